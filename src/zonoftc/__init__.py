@@ -1,0 +1,10 @@
+"""zonoftc: sensor-fault-tolerant control of robot manipulators with zonotopic fault detection."""
+
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("zonoftc")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
+    __version__ = "0.0.0+unknown"
+
+__all__ = ["__version__"]
