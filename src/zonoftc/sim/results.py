@@ -1,0 +1,330 @@
+"""The frozen result of one closed-loop simulation, and its files.
+
+A :class:`SimulationResult` holds time-major arrays (``(N, ...)``, sample ``k`` at ``t[k] = k*dt``)
+and the discrete events of the run. It is written as ``timeseries.npz`` (arrays) plus
+``summary.json`` (the scalar summary of the issue's schema, and the events).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from zonoftc.errors import DimensionError
+
+#: Event kinds recorded by the simulator.
+EVENT_KINDS = ("fault", "alarm", "isolation", "switch", "stop")
+
+_ARRAY_FIELDS = (
+    "t",
+    "x",
+    "x_ref",
+    "u_ref",
+    "u_cmd",
+    "u",
+    "readings",
+    "x_hat",
+    "X_hat_lower",
+    "X_hat_upper",
+    "R_lower",
+    "R_upper",
+    "alarm",
+    "latched",
+    "pair_healthy",
+    "selected",
+    "state_in_hull",
+)
+
+
+@dataclass(frozen=True)
+class Event:
+    """A discrete event of a run.
+
+    Attributes
+    ----------
+    t : float
+        Time [s] of the sample at which the event happened.
+    kind : str
+        One of :data:`EVENT_KINDS`.
+    subject : str
+        The sensor (fault, isolation), the pair (alarm, switch) or the stop reason (stop).
+    """
+
+    t: float
+    kind: str
+    subject: str
+
+    def to_list(self) -> list[Any]:
+        return [self.t, self.kind, self.subject]
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Everything one closed-loop run produced.
+
+    Arrays (N samples, P pairs), all time-major:
+
+    ``t`` (N,) s; ``x`` (N, 4) true state (absolute angles, eq. 2); ``x_ref`` (N, 4);
+    ``u_ref`` (N, 2) and ``u_cmd`` (N, 2) commanded torque before saturation, ``u`` (N, 2) applied
+    torque [N m]; ``readings`` (N, 4) sensor readings in :data:`zonoftc.sensors.SENSORS` order
+    [rad]; ``x_hat`` (N, P, 4) estimates (eq. 14); ``X_hat_lower``/``X_hat_upper`` (N, P, 4) the
+    interval hull of the set-valued observer (eq. 18); ``R_lower``/``R_upper`` (N, P, 2) the
+    interval hull of the residual set (eq. 19); ``alarm`` (N, P) bool, ``0 not in box(R)`` at
+    that sample; ``latched`` (N, P) bool, the pair is declared faulty; ``pair_healthy`` (N, P)
+    bool, ground truth: all sensors of the pair healthy at that sample; ``selected`` (N,) int,
+    index of the pair used by the controller (eq. 20), -1 when none (stopped);
+    ``state_in_hull`` (N, P) bool, the true state lies in the interval hull of X_hat.
+    """
+
+    name: str
+    pairs: tuple[str, ...]
+    dt: float
+    seed: int
+    scenario: dict[str, Any]
+    t: np.ndarray
+    x: np.ndarray
+    x_ref: np.ndarray
+    u_ref: np.ndarray
+    u_cmd: np.ndarray
+    u: np.ndarray
+    readings: np.ndarray
+    x_hat: np.ndarray
+    X_hat_lower: np.ndarray
+    X_hat_upper: np.ndarray
+    R_lower: np.ndarray
+    R_upper: np.ndarray
+    alarm: np.ndarray
+    latched: np.ndarray
+    pair_healthy: np.ndarray
+    selected: np.ndarray
+    state_in_hull: np.ndarray
+    events: tuple[Event, ...] = ()
+    stop_time: float | None = None
+    stop_reason: str | None = None
+    wall_time_s: float = float("nan")
+    engine: str = "reference"
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = self.t.shape[0]
+        p = len(self.pairs)
+        expected = {
+            "x": (n, 4),
+            "x_ref": (n, 4),
+            "u_ref": (n, 2),
+            "u_cmd": (n, 2),
+            "u": (n, 2),
+            "readings": (n, 4),
+            "x_hat": (n, p, 4),
+            "X_hat_lower": (n, p, 4),
+            "X_hat_upper": (n, p, 4),
+            "R_lower": (n, p, 2),
+            "R_upper": (n, p, 2),
+            "alarm": (n, p),
+            "latched": (n, p),
+            "pair_healthy": (n, p),
+            "selected": (n,),
+            "state_in_hull": (n, p),
+        }
+        for name, shape in expected.items():
+            arr = np.asarray(getattr(self, name))
+            if arr.shape != shape:
+                raise DimensionError(f"{name} must be {shape}, got {arr.shape}")
+            object.__setattr__(self, name, _frozen(arr))
+        object.__setattr__(self, "t", _frozen(self.t))
+
+    # ----------------------------------------------------------------- derived quantities
+    @property
+    def steps(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def duration(self) -> float:
+        return float(self.steps * self.dt)
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated time divided by wall time (> 1 means faster than real time)."""
+        return self.duration / self.wall_time_s if self.wall_time_s > 0 else float("nan")
+
+    @property
+    def q(self) -> np.ndarray:
+        """Relative joint angles (N, 2) of the plant."""
+        return np.column_stack([self.x[:, 0], self.x[:, 1] - self.x[:, 0]])
+
+    @property
+    def q_ref(self) -> np.ndarray:
+        """Relative joint angles (N, 2) of the reference."""
+        return np.column_stack([self.x_ref[:, 0], self.x_ref[:, 1] - self.x_ref[:, 0]])
+
+    @property
+    def tracking_error(self) -> np.ndarray:
+        """Joint-space tracking error q - q_ref (N, 2) [rad] (paper Figs. 7 and 12)."""
+        return self.q - self.q_ref
+
+    def first_time(self, mask: np.ndarray) -> float | None:
+        """Time of the first True sample of a (N,) mask, or None."""
+        idx = np.flatnonzero(mask)
+        return float(self.t[idx[0]]) if idx.size else None
+
+    def detections(self) -> dict[str, float | None]:
+        """Pair -> time of the first ``0 not in box(R)``, or None."""
+        return {p: self.first_time(self.alarm[:, i]) for i, p in enumerate(self.pairs)}
+
+    def false_alarms(self) -> int:
+        """Number of samples at which a pair whose sensors were all healthy raised an alarm."""
+        return int(np.count_nonzero(self.alarm & self.pair_healthy))
+
+    def events_of(self, kind: str) -> list[Event]:
+        return [e for e in self.events if e.kind == kind]
+
+    def fault_times(self) -> list[float]:
+        return [e.t for e in self.events_of("fault")]
+
+    def summary(self) -> dict[str, Any]:
+        """The ``summary.json`` content (issue #4 schema)."""
+        faults = self.scenario.get("faults", [])
+        fault_times = self.fault_times()
+        t_first_fault = min(fault_times) if fault_times else None
+        selected_at_fault = None
+        if t_first_fault is not None:
+            k = int(round(t_first_fault / self.dt))
+            k = min(max(k, 0), self.steps - 1)
+            s = int(self.selected[k])
+            selected_at_fault = self.pairs[s] if s >= 0 else None
+        alarms = self.events_of("alarm")
+        after = []
+        if alarms:
+            t_last = max(e.t for e in alarms)
+            sel = self.selected[self.t >= t_last]
+            after = sorted({self.pairs[int(s)] for s in np.unique(sel) if s >= 0})
+        err = self.tracking_error
+        fault_to_det = None
+        dets = [v for v in self.detections().values() if v is not None]
+        if t_first_fault is not None:
+            t_end = min([d for d in dets if d >= t_first_fault], default=self.duration)
+            window = (self.t >= t_first_fault) & (self.t <= t_end)
+            if np.any(window):
+                fault_to_det = np.max(np.abs(err[window]), axis=0).tolist()
+        in_hull = {}
+        for i, p in enumerate(self.pairs):
+            healthy = self.pair_healthy[:, i]
+            n_healthy = int(np.count_nonzero(healthy))
+            in_hull[p] = (
+                float(np.count_nonzero(self.state_in_hull[:, i] & healthy) / n_healthy)
+                if n_healthy
+                else None
+            )
+        return {
+            "name": self.name,
+            "duration": self.duration,
+            "dt": self.dt,
+            "steps": self.steps,
+            "seed": self.seed,
+            "engine": self.engine,
+            "estimators": list(self.pairs),
+            "faults": faults,
+            "detections": self.detections(),
+            "false_alarms": self.false_alarms(),
+            "isolated_sensors": [[e.subject, e.t] for e in self.events_of("isolation")],
+            "selected_at_fault": selected_at_fault,
+            "switches": [[e.t, e.subject] for e in self.events_of("switch")],
+            "selected_after_last_detection": after,
+            "stopped": self.stop_time is not None,
+            "stop_time": self.stop_time,
+            "stop_reason": self.stop_reason,
+            "tracking_rmse": np.sqrt(np.mean(err**2, axis=0)).tolist(),
+            "max_abs_tracking_error": np.max(np.abs(err), axis=0).tolist(),
+            "max_abs_tracking_error_fault_to_detection": fault_to_det,
+            "state_in_hull_fraction": in_hull,
+            "events": [e.to_list() for e in self.events],
+            "wall_time_s": self.wall_time_s,
+            "realtime_factor": self.realtime_factor,
+            **self.extra,
+        }
+
+    # ----------------------------------------------------------------- files
+    def save(self, directory: str | Path) -> Path:
+        """Write ``timeseries.npz`` and ``summary.json`` into ``directory`` (created)."""
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        arrays = {name: getattr(self, name) for name in _ARRAY_FIELDS}
+        np.savez_compressed(d / "timeseries.npz", **arrays)
+        meta = self.summary()
+        meta["scenario"] = self.scenario
+        meta["pairs"] = list(self.pairs)
+        (d / "summary.json").write_text(json.dumps(meta, indent=2, default=_json_default) + "\n")
+        return d
+
+    @classmethod
+    def load(cls, directory: str | Path) -> SimulationResult:
+        """Read a result written by :meth:`save`."""
+        d = Path(directory)
+        meta = json.loads((d / "summary.json").read_text())
+        with np.load(d / "timeseries.npz", allow_pickle=False) as data:
+            arrays = {name: data[name] for name in _ARRAY_FIELDS}
+        events = tuple(Event(float(t), str(k), str(s)) for t, k, s in meta["events"])
+        known = set(_SUMMARY_KEYS) | {"scenario", "pairs"}
+        extra = {k: v for k, v in meta.items() if k not in known}
+        return cls(
+            name=meta["name"],
+            pairs=tuple(meta["pairs"]),
+            dt=float(meta["dt"]),
+            seed=int(meta["seed"]),
+            scenario=meta["scenario"],
+            events=events,
+            stop_time=meta["stop_time"],
+            stop_reason=meta["stop_reason"],
+            wall_time_s=float(meta["wall_time_s"]),
+            engine=meta.get("engine", "reference"),
+            extra=extra,
+            **arrays,
+        )
+
+
+_SUMMARY_KEYS = (
+    "name",
+    "duration",
+    "dt",
+    "steps",
+    "seed",
+    "engine",
+    "estimators",
+    "faults",
+    "detections",
+    "false_alarms",
+    "isolated_sensors",
+    "selected_at_fault",
+    "switches",
+    "selected_after_last_detection",
+    "stopped",
+    "stop_time",
+    "stop_reason",
+    "tracking_rmse",
+    "max_abs_tracking_error",
+    "max_abs_tracking_error_fault_to_detection",
+    "state_in_hull_fraction",
+    "events",
+    "wall_time_s",
+    "realtime_factor",
+)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
