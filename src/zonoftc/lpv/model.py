@@ -1,0 +1,235 @@
+"""Quasi-LPV form of the manipulator, eqs. (5)-(7) of [Seed].
+
+The nonlinear model of eq. (3) is written exactly as ``xdot = A_ss(theta) x + B_ss(theta) u`` with
+``theta = f(x)``. [Seed] takes the map f from its reference [16], which is not available; PAPER.md
+gives the factorisation used here:
+
+- ``c~ + tau~_f = N(x) dq~`` with ``N = [[b6 + b3 s dq~1, -b3 s dq~2], [b3 s dq~1 - b9, b9]]``,
+- ``g~ = G(q~) q~`` with ``G = [[-b5 S1, -b4 S2], [0, -b4 S2]]``, ``S_i = sin(q~i) / q~i``,
+- ``A_ss = [[0, I], [-D~^{-1} G, -D~^{-1} N]]``, ``B_ss = [[0], [D~^{-1}]]``.
+
+The scheduling vector ``theta = [h1, ..., h12]`` is the twelve varying entries of eqs. (6)-(7) in
+their printed order: ``h1..h4 = A_ss[2, :]``, ``h5..h8 = A_ss[3, :]``, ``h9, h10 = B_ss[2, :]``,
+``h11, h12 = B_ss[3, :]``. A_ss and B_ss are then affine (indeed linear) in theta.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from zonoftc.errors import DimensionError, NonFiniteError
+from zonoftc.robot.dynamics import _vector
+from zonoftc.robot.params import ManipulatorParams
+
+__all__ = ["N_THETA", "QuasiLPVModel", "sample_envelope"]
+
+N_THETA = 12
+"""Number of scheduling parameters h1..h12 of eqs. (6)-(7)."""
+
+
+def _sinc(q: float) -> float:
+    """sin(q)/q, exactly 1 at q = 0 (np.sinc(q/pi), smooth and exact)."""
+    return float(np.sinc(q / np.pi))
+
+
+class QuasiLPVModel:
+    """Exact quasi-LPV embedding of the manipulator, eqs. (5)-(7) of [Seed].
+
+    Parameters
+    ----------
+    params : ManipulatorParams
+        Physical parameters; ``params.b`` enters the matrices.
+    """
+
+    def __init__(self, params: ManipulatorParams) -> None:
+        if not isinstance(params, ManipulatorParams):
+            raise TypeError(f"params must be ManipulatorParams, got {type(params).__name__}")
+        self._params = params
+        self._b = tuple(float(v) for v in params.b)
+
+    @property
+    def params(self) -> ManipulatorParams:
+        """The physical parameters."""
+        return self._params
+
+    # -- the exact factorisation --------------------------------------------------------------
+
+    def _blocks(self, x0: float, x1: float, v1: float, v2: float):
+        """Return (Dinv (2,2) as 4 floats, -Dinv G, -Dinv N) as nested tuples; unchecked."""
+        b1, b2, b3, b4, b5, b6, b7, b8, b9 = self._b
+        d = x1 - x0
+        s = math.sin(d)
+        c = math.cos(d)
+        b3c = b3 * c
+        d11, d12, d21, d22 = b1 + b3c, b2 + b3c, b3c - b8, b7  # eq. (4)
+        det = d11 * d22 - d12 * d21
+        i11, i12, i21, i22 = d22 / det, -d12 / det, -d21 / det, d11 / det
+        S1 = _sinc(x0)
+        S2 = _sinc(x1)
+        # G = [[-b5 S1, -b4 S2], [0, -b4 S2]]  so that g~ = G q~
+        g11, g12, g21, g22 = -b5 * S1, -b4 * S2, 0.0, -b4 * S2
+        # N = [[b6 + b3 s v1, -b3 s v2], [b3 s v1 - b9, b9]]  so that c~ + tau~_f = N dq~
+        n11, n12, n21, n22 = b6 + b3 * s * v1, -b3 * s * v2, b3 * s * v1 - b9, b9
+        mg = (
+            -(i11 * g11 + i12 * g21),
+            -(i11 * g12 + i12 * g22),
+            -(i21 * g11 + i22 * g21),
+            -(i21 * g12 + i22 * g22),
+        )
+        mn = (
+            -(i11 * n11 + i12 * n21),
+            -(i11 * n12 + i12 * n22),
+            -(i21 * n11 + i22 * n21),
+            -(i21 * n12 + i22 * n22),
+        )
+        return (i11, i12, i21, i22), mg, mn
+
+    def _theta(self, x: np.ndarray) -> np.ndarray:
+        inv, mg, mn = self._blocks(float(x[0]), float(x[1]), float(x[2]), float(x[3]))
+        return np.array(
+            [mg[0], mg[1], mn[0], mn[1], mg[2], mg[3], mn[2], mn[3], inv[0], inv[1], inv[2], inv[3]]
+        )
+
+    def scheduling(self, x: np.ndarray) -> np.ndarray:
+        """theta = f(x): the twelve varying entries h1..h12 of eqs. (6)-(7).
+
+        Parameters
+        ----------
+        x : array_like, shape (4,)
+            Absolute state [q~1, q~2, dq~1, dq~2].
+
+        Returns
+        -------
+        theta : ndarray, shape (12,)
+            ``[A_ss[2, :], A_ss[3, :], B_ss[2, :], B_ss[3, :]]`` (units 1/s^2, 1/s, 1/(kg m^2)).
+        """
+        return self._theta(_vector("x", x, 4))
+
+    @staticmethod
+    def _check_theta(theta: np.ndarray) -> np.ndarray:
+        theta = np.asarray(theta, dtype=np.float64)
+        if theta.shape != (N_THETA,):
+            raise DimensionError(f"theta must be ({N_THETA},), got {theta.shape}")
+        if not np.all(np.isfinite(theta)):
+            raise NonFiniteError("theta must be finite")
+        return theta
+
+    @staticmethod
+    def _A_from_theta(theta: np.ndarray) -> np.ndarray:
+        A = np.zeros((4, 4))
+        A[0, 2] = 1.0
+        A[1, 3] = 1.0
+        A[2, :] = theta[0:4]  # eq. (6): h1..h4
+        A[3, :] = theta[4:8]  # eq. (6): h5..h8
+        return A
+
+    @staticmethod
+    def _B_from_theta(theta: np.ndarray) -> np.ndarray:
+        B = np.zeros((4, 2))
+        B[2, :] = theta[8:10]  # eq. (7): h9, h10
+        B[3, :] = theta[10:12]  # eq. (7): h11, h12
+        return B
+
+    def A_ss(self, theta: np.ndarray) -> np.ndarray:
+        """System matrix of eq. (6), shape (4, 4), affine in ``theta`` (12,)."""
+        return self._A_from_theta(self._check_theta(theta))
+
+    def B_ss(self, theta: np.ndarray) -> np.ndarray:
+        """Input matrix of eq. (7), shape (4, 2), affine in ``theta`` (12,)."""
+        return self._B_from_theta(self._check_theta(theta))
+
+    def matrices(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(A_ss(f(x)), B_ss(f(x)))`` in one call, shapes (4, 4) and (4, 2). Eqs. (5)-(7)."""
+        theta = self._theta(_vector("x", x, 4))
+        return self._A_from_theta(theta), self._B_from_theta(theta)
+
+    def jacobian(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Analytic Jacobian d f / d x of the nonlinear vector field of eq. (3).
+
+        Parameters
+        ----------
+        x : array_like, shape (4,)
+            Absolute state.
+        tau : array_like, shape (2,)
+            Joint torques [N m].
+
+        Returns
+        -------
+        J : ndarray, shape (4, 4)
+            ``d xdot / d x`` with ``xdot = [dq~, D~^{-1} r]``, ``r = tau - c~ - g~ - tau~_f``;
+            ``d(D^{-1} r)/dx_j = D^{-1} (dr/dx_j - dD/dx_j D^{-1} r)``.
+        """
+        x = _vector("x", x, 4)
+        tau = _vector("tau", tau, 2)
+        b1, b2, b3, b4, b5, b6, b7, b8, b9 = self._b
+        q1, q2, v1, v2 = (float(v) for v in x)
+        s = math.sin(q2 - q1)
+        c = math.cos(q2 - q1)
+        D = np.array([[b1 + b3 * c, b2 + b3 * c], [b3 * c - b8, b7]])
+        r = np.array(
+            [
+                tau[0]
+                - (b3 * s * (v1 * v1 - v2 * v2) - b4 * math.sin(q2) - b5 * math.sin(q1) + b6 * v1),
+                tau[1] - (b3 * s * v1 * v1 - b4 * math.sin(q2) + b9 * (v2 - v1)),
+            ]
+        )
+        Dinv = np.linalg.inv(D)
+        a = Dinv @ r
+        dD_dc = b3 * np.array([[1.0, 1.0], [1.0, 0.0]])
+        # dc/dq1 = s, dc/dq2 = -s ; ds/dq1 = -c, ds/dq2 = c
+        dr = np.array(
+            [
+                [
+                    b3 * c * (v1 * v1 - v2 * v2) + b5 * math.cos(q1),
+                    -b3 * c * (v1 * v1 - v2 * v2) + b4 * math.cos(q2),
+                    -(2.0 * b3 * s * v1 + b6),
+                    2.0 * b3 * s * v2,
+                ],
+                [
+                    b3 * c * v1 * v1,
+                    -b3 * c * v1 * v1 + b4 * math.cos(q2),
+                    -(2.0 * b3 * s * v1 - b9),
+                    -b9,
+                ],
+            ]
+        )
+        dDa = np.zeros((2, 4))
+        dDa[:, 0] = (dD_dc * s) @ a
+        dDa[:, 1] = (dD_dc * -s) @ a
+        J = np.zeros((4, 4))
+        J[0, 2] = 1.0
+        J[1, 3] = 1.0
+        J[2:, :] = Dinv @ (dr - dDa)
+        return J
+
+
+def sample_envelope(params: ManipulatorParams, rng: np.random.Generator, n: int) -> np.ndarray:
+    """Draw absolute states uniformly from the operating envelope.
+
+    The envelope is the box of RELATIVE joint angles ``[q_min, q_max]`` and relative joint
+    velocities ``[-qd_max, qd_max]``; the samples are mapped by eq. (2), so
+    ``dq~2 = dq1 + dq2`` ranges over ``+-2 qd_max``.
+
+    Parameters
+    ----------
+    params : ManipulatorParams
+        Supplies the limits.
+    rng : numpy.random.Generator
+        Source of randomness (injected).
+    n : int
+        Number of samples, >= 1.
+
+    Returns
+    -------
+    X : ndarray, shape (n, 4)
+        Absolute states, time-major convention (one state per row).
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be numpy.random.Generator, got {type(rng).__name__}")
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise ValueError(f"n must be an integer >= 1, got {n!r}")
+    q = rng.uniform(params.q_min, params.q_max, size=(n, 2))
+    qd = rng.uniform(-params.qd_max, params.qd_max, size=(n, 2))
+    return np.column_stack([q[:, 0], q[:, 0] + q[:, 1], qd[:, 0], qd[:, 0] + qd[:, 1]])
