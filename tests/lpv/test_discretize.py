@@ -123,3 +123,32 @@ def test_batch_shape_errors():
 def test_taylor_order_validation():
     with pytest.raises(ValueError, match="order"):
         zoh_taylor(np.eye(2), np.zeros((2, 1)), T, order=0)
+
+
+# -- frozen-theta discretisation vs the nonlinear plant over one sample -------------------------
+
+W_SECOND_ORDER_RTOL = 5e-2  # third-order remainder / second-order term over a batch; measured 1.7 %
+OMEGA_POSITION = 4e-5  # [Seed] Sec. 4, Omega bound of the two angle components
+
+
+def test_frozen_theta_step_error_is_second_order_in_T():
+    """w = x+(plant) - (A_d(theta(x)) x + B_d(theta(x)) u) has zero first-order term (exact
+    embedding) and second-order term T^2/2 (J - A_ss) xdot, J the Jacobian of the plant."""
+    from zonoftc.robot.dynamics import Manipulator
+
+    robot = Manipulator(CRS_A465)
+    rng = np.random.default_rng(99)
+    X = sample_envelope(CRS_A465, rng, 300)
+    U = rng.uniform(-CRS_A465.tau_max, CRS_A465.tau_max, size=(300, 2))
+    W, W2 = [], []
+    for x, u in zip(X, U, strict=True):
+        A, B = LPV.matrices(x)
+        A_d, B_d = zoh_taylor(A, B, T)
+        W.append(robot.step(x, u, T, substeps=10) - (A_d @ x + B_d @ u))
+        W2.append(0.5 * T**2 * (LPV.jacobian(x, u) - A) @ (A @ x + B @ u))
+    W, W2 = np.array(W), np.array(W2)
+    # angles: no T^2 term (rows 1-2 of J and A_ss agree); O(T^3), far inside Omega
+    assert np.abs(W[:, :2]).max() <= OMEGA_POSITION
+    assert_allclose(W2[:, :2], 0.0, atol=1e-15)
+    # velocities: w is the T^2 term up to a remainder of relative order T ||A||
+    assert np.abs(W[:, 2:] - W2[:, 2:]).max() <= W_SECOND_ORDER_RTOL * np.abs(W2[:, 2:]).max()
