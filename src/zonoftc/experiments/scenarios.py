@@ -1,0 +1,582 @@
+"""Scenario schema (TOML), validation and the paper presets.
+
+A scenario is the problem data of one closed-loop simulation: horizon and sampling, the
+reference trajectory, the estimators (sensor pairs and zonotope reduction), the noise and
+disturbance bounds, the safety stop, and the injected sensor faults. Schema::
+
+    name = "paper_sim1"                 # required, non-empty string
+    description = "..."                 # optional, default ""
+    [simulation]
+    duration = 20.0                     # required, s, > 0
+    dt = 0.001                          # required, s, 0 < dt < duration
+    seed = 0                            # required, int >= 0
+    substeps = 4                        # optional, int >= 1 (plant RK4 substeps per dt)
+    initial_state = "rest"              # optional: "rest" | "reference"
+    [trajectory]
+    kind = "sine"                       # required, only "sine"
+    amplitude = [1.0, 1.0]              # required, rad (relative joint angles q1, q2)
+    angular_frequency = [1.0, 1.0]      # required, rad/s
+    phase = [0.0, 0.0]                  # optional, rad
+    offset = [0.0, 0.0]                 # optional, rad
+    [estimators]
+    pairs = ["S1H-S2E", "S1E-S2E"]      # required, non-empty subset of sensors.PAIRS, no repeats
+    reduction_order = 20                # optional, the paper's s, int >= 4
+    reduction_method = "combastel"      # optional: combastel | girard | pca
+    [noise]                             # optional table; defaults = [Seed] Sec. 4
+    hall_bound = 0.011                  # rad, >= hall resolution
+    encoder_bound = 3.2e-5              # rad, >= encoder resolution
+    omega = [4e-5, 4e-5, 7e-5, 7e-5]    # radii of the box Omega (E = I4)
+    initial_radius = 0.01               # radius of the box X_i(0)
+    [controller]                        # optional table
+    torque_stop_limit = 0.0             # N m, >= 0; 0 = off
+    [[faults]]                          # zero or more, at most one per sensor
+    sensor = "S1E"
+    kind = "outage"                     # outage | bias | drift | scale | noise
+    time = 9.999                        # s, 0 <= time < duration
+    value = 0.0                         # required for bias / drift / scale / noise, absent else
+
+Unknown keys are errors naming the full dotted key; wrong types name the field and the expected
+type. Cross-field limits (trajectory against the CRS A465 limits over the simulated duration,
+noise bounds against the sensor resolutions, fault times against the duration) are checked on
+construction, so a :class:`Scenario` that exists is valid.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from numbers import Integral, Real
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from zonoftc.controller.reference import SineTrajectory
+from zonoftc.errors import ConfigError
+from zonoftc.robot.params import CRS_A465, ManipulatorParams
+from zonoftc.sensors import PAIRS, SENSORS, NoiseBounds, SensorFault
+
+__all__ = [
+    "INITIAL_STATES",
+    "REDUCTION_METHODS",
+    "ControllerConfig",
+    "EstimatorConfig",
+    "NoiseConfig",
+    "Scenario",
+    "SimulationConfig",
+    "dump_scenario",
+    "load_scenario",
+]
+
+INITIAL_STATES = ("rest", "reference")
+REDUCTION_METHODS = ("combastel", "girard", "pca")
+
+# Decision (gap: the paper's plant is 4-state; Property 3 needs n < s): s >= n = 4 is accepted,
+# s = 4 meaning "reduce to the interval hull" (still sound).
+MIN_REDUCTION_ORDER = 4
+
+# [Seed] Sec. 4 defaults.
+DEFAULT_OMEGA = (4e-5, 4e-5, 7e-5, 7e-5)  # Omega = diag(4e-5, 4e-5, 7e-5, 7e-5) B^4, E = I4
+DEFAULT_INITIAL_RADIUS = 0.01  # X_i(0) = 0 (+) 0.01 I4 B^4
+DEFAULT_SUBSTEPS = 4  # same as robot.dynamics.DEFAULT_SUBSTEPS
+DEFAULT_REDUCTION_ORDER = 20  # the paper's s is not printed; 20 generators (order 5 in R^4)
+
+
+# -- typed field readers ----------------------------------------------------------------------
+
+
+def _number(key: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, Real):
+        raise ConfigError(f"{key} must be a number (float), got {type(v).__name__} {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise ConfigError(f"{key} must be finite, got {v}")
+    return v
+
+
+def _integer(key: str, v: Any) -> int:
+    if isinstance(v, bool) or not isinstance(v, Integral):
+        raise ConfigError(f"{key} must be an integer, got {type(v).__name__} {v!r}")
+    return int(v)
+
+
+def _string(key: str, v: Any) -> str:
+    if not isinstance(v, str):
+        raise ConfigError(f"{key} must be a string, got {type(v).__name__} {v!r}")
+    return v
+
+
+def _numbers(key: str, v: Any, n: int) -> tuple[float, ...]:
+    if isinstance(v, (str, bytes)) or not isinstance(v, (list, tuple)):
+        raise ConfigError(f"{key} must be an array of {n} numbers, got {type(v).__name__} {v!r}")
+    if len(v) != n:
+        raise ConfigError(f"{key} must have {n} entries, got {len(v)}")
+    return tuple(_number(f"{key}[{i}]", x) for i, x in enumerate(v))
+
+
+def _table(key: str, v: Any) -> Mapping[str, Any]:
+    if not isinstance(v, Mapping):
+        raise ConfigError(f"{key} must be a table, got {type(v).__name__} {v!r}")
+    return v
+
+
+def _check_keys(prefix: str, d: Mapping[str, Any], allowed: tuple[str, ...],
+                required: tuple[str, ...] = ()) -> None:
+    for k in d:
+        if k not in allowed:
+            full = f"{prefix}.{k}" if prefix else str(k)
+            raise ConfigError(f"unknown key {full!r}; expected one of "
+                              f"{[f'{prefix}.{a}' if prefix else a for a in allowed]}")
+    for k in required:
+        if k not in d:
+            full = f"{prefix}.{k}" if prefix else k
+            raise ConfigError(f"missing required key {full!r}")
+
+
+# -- the tables -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Horizon and sampling of a simulation.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time [s], > 0.
+    dt : float
+        Sampling time T [s], 0 < dt < duration (the designs are computed for this dt).
+    seed : int
+        Root seed (>= 0) of the run's random numbers.
+    substeps : int
+        Plant RK4 substeps per dt, >= 1.
+    initial_state : str
+        ``"rest"``: the reference's initial pose with zero velocity ([Seed] Sec. 4: x(0) = 0 for
+        a reference starting at 0); ``"reference"``: on the reference, with its velocity.
+    """
+
+    duration: float
+    dt: float
+    seed: int
+    substeps: int = DEFAULT_SUBSTEPS
+    initial_state: str = "rest"
+
+    def __post_init__(self) -> None:
+        p = "simulation"
+        duration = _number(f"{p}.duration", self.duration)
+        dt = _number(f"{p}.dt", self.dt)
+        seed = _integer(f"{p}.seed", self.seed)
+        substeps = _integer(f"{p}.substeps", self.substeps)
+        init = _string(f"{p}.initial_state", self.initial_state)
+        if duration <= 0.0:
+            raise ConfigError(f"{p}.duration must be > 0 s, got {duration}")
+        if dt <= 0.0:
+            raise ConfigError(f"{p}.dt must be > 0 s, got {dt}")
+        if dt >= duration:
+            raise ConfigError(f"{p}.dt = {dt} s must be < {p}.duration = {duration} s")
+        if seed < 0:
+            raise ConfigError(f"{p}.seed must be >= 0, got {seed}")
+        if substeps < 1:
+            raise ConfigError(f"{p}.substeps must be >= 1, got {substeps}")
+        if init not in INITIAL_STATES:
+            raise ConfigError(f"{p}.initial_state must be one of {list(INITIAL_STATES)}, "
+                              f"got {init!r}")
+        for k, v in (("duration", duration), ("dt", dt), ("seed", seed), ("substeps", substeps)):
+            object.__setattr__(self, k, v)
+
+    @property
+    def n_steps(self) -> int:
+        """Number of sampling steps, ``round(duration / dt)``."""
+        return round(self.duration / self.dt)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Canonical mapping."""
+        return {"duration": self.duration, "dt": self.dt, "seed": self.seed,
+                "substeps": self.substeps, "initial_state": self.initial_state}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> SimulationConfig:
+        """Build from the ``[simulation]`` table; unknown keys raise ConfigError."""
+        d = _table("simulation", d)
+        _check_keys("simulation", d, tuple(f.name for f in dataclasses.fields(cls)),
+                    ("duration", "dt", "seed"))
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """The estimators: which sensor pairs, and how the zonotopes are reduced.
+
+    Parameters
+    ----------
+    pairs : tuple of str
+        Non-empty, no repeats, each in :data:`zonoftc.sensors.PAIRS`; estimator i uses pair i.
+    reduction_order : int
+        Maximum number of generators s of the state zonotopes (Property 3), >= 4.
+    reduction_method : str
+        ``"combastel"`` (Property 3 as printed), ``"girard"`` or ``"pca"``.
+    """
+
+    pairs: tuple[str, ...]
+    reduction_order: int = DEFAULT_REDUCTION_ORDER
+    reduction_method: str = "combastel"
+
+    def __post_init__(self) -> None:
+        p = "estimators"
+        raw = self.pairs
+        if isinstance(raw, (str, bytes)) or not isinstance(raw, (list, tuple)):
+            raise ConfigError(f"{p}.pairs must be an array of strings, got "
+                              f"{type(raw).__name__} {raw!r}")
+        if len(raw) == 0:
+            raise ConfigError(f"{p}.pairs must not be empty")
+        pairs = tuple(_string(f"{p}.pairs[{i}]", v) for i, v in enumerate(raw))
+        for i, v in enumerate(pairs):
+            if v not in PAIRS:
+                raise ConfigError(f"{p}.pairs[{i}] must be one of {list(PAIRS)}, got {v!r}")
+            if v in pairs[:i]:
+                raise ConfigError(f"{p}.pairs[{i}] = {v!r} is a duplicate")
+        order = _integer(f"{p}.reduction_order", self.reduction_order)
+        if order < MIN_REDUCTION_ORDER:
+            raise ConfigError(f"{p}.reduction_order must be >= {MIN_REDUCTION_ORDER}, "
+                              f"got {order}")
+        method = _string(f"{p}.reduction_method", self.reduction_method)
+        if method not in REDUCTION_METHODS:
+            raise ConfigError(f"{p}.reduction_method must be one of {list(REDUCTION_METHODS)}, "
+                              f"got {method!r}")
+        object.__setattr__(self, "pairs", pairs)
+        object.__setattr__(self, "reduction_order", order)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Canonical mapping."""
+        return {"pairs": list(self.pairs), "reduction_order": self.reduction_order,
+                "reduction_method": self.reduction_method}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> EstimatorConfig:
+        """Build from the ``[estimators]`` table; unknown keys raise ConfigError."""
+        d = _table("estimators", d)
+        _check_keys("estimators", d, tuple(f.name for f in dataclasses.fields(cls)), ("pairs",))
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Bounds of the measurement noise, the disturbance and the initial estimate ([Seed] Sec. 4).
+
+    Parameters
+    ----------
+    hall_bound, encoder_bound : float
+        Bounds of the counters' errors [rad], > 0 (checked against the resolutions by
+        :class:`Scenario`). V_i is built by :func:`zonoftc.sensors.noise_bound`.
+    omega : tuple of 4 floats
+        Radii of the disturbance box Omega (E = I4), > 0 [rad, rad, rad/s, rad/s per step].
+    initial_radius : float
+        Radius of the box X_i(0) around x_i(0), > 0.
+    """
+
+    hall_bound: float = 0.011
+    encoder_bound: float = 3.2e-5
+    omega: tuple[float, ...] = DEFAULT_OMEGA
+    initial_radius: float = DEFAULT_INITIAL_RADIUS
+
+    def __post_init__(self) -> None:
+        p = "noise"
+        for name in ("hall_bound", "encoder_bound", "initial_radius"):
+            v = _number(f"{p}.{name}", getattr(self, name))
+            if v <= 0.0:
+                raise ConfigError(f"{p}.{name} must be > 0, got {v}")
+            object.__setattr__(self, name, v)
+        omega = _numbers(f"{p}.omega", self.omega, 4)
+        for i, v in enumerate(omega):
+            if v <= 0.0:
+                raise ConfigError(f"{p}.omega[{i}] must be > 0, got {v}")
+        object.__setattr__(self, "omega", omega)
+
+    @property
+    def bounds(self) -> NoiseBounds:
+        """The sensor noise bounds as :class:`zonoftc.sensors.NoiseBounds`."""
+        return NoiseBounds(hall=self.hall_bound, encoder=self.encoder_bound)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Canonical mapping."""
+        return {"hall_bound": self.hall_bound, "encoder_bound": self.encoder_bound,
+                "omega": list(self.omega), "initial_radius": self.initial_radius}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> NoiseConfig:
+        """Build from the ``[noise]`` table; unknown keys raise ConfigError."""
+        d = _table("noise", d)
+        _check_keys("noise", d, tuple(f.name for f in dataclasses.fields(cls)))
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Controller options.
+
+    Parameters
+    ----------
+    torque_stop_limit : float
+        [N m], >= 0. 0 = off; > 0: stop the arm when a commanded torque magnitude exceeds it
+        (conclusion (3) of [Seed] Sec. 4).
+    """
+
+    torque_stop_limit: float = 0.0
+
+    def __post_init__(self) -> None:
+        v = _number("controller.torque_stop_limit", self.torque_stop_limit)
+        if v < 0.0:
+            raise ConfigError(f"controller.torque_stop_limit must be >= 0 N m, got {v}")
+        object.__setattr__(self, "torque_stop_limit", v)
+
+    @property
+    def torque_stop_enabled(self) -> bool:
+        """Whether the safety stop is on (limit > 0)."""
+        return self.torque_stop_limit > 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """Canonical mapping."""
+        return {"torque_stop_limit": self.torque_stop_limit}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> ControllerConfig:
+        """Build from the ``[controller]`` table; unknown keys raise ConfigError."""
+        d = _table("controller", d)
+        _check_keys("controller", d, ("torque_stop_limit",))
+        return cls(**d)
+
+
+_TRAJECTORY_KEYS = ("kind", "amplitude", "angular_frequency", "phase", "offset")
+_FAULT_KEYS = ("sensor", "kind", "time", "value")
+_TOP_KEYS = ("name", "description", "simulation", "trajectory", "estimators", "noise",
+             "controller", "faults")
+
+
+def _trajectory_from_dict(d: Any) -> SineTrajectory:
+    d = _table("trajectory", d)
+    _check_keys("trajectory", d, _TRAJECTORY_KEYS, ("kind", "amplitude", "angular_frequency"))
+    kind = _string("trajectory.kind", d["kind"])
+    if kind != "sine":
+        raise ConfigError(f"trajectory.kind must be 'sine', got {kind!r}")
+    kw = {k: _numbers(f"trajectory.{k}", d[k], 2) for k in _TRAJECTORY_KEYS[1:] if k in d}
+    return SineTrajectory(**kw)
+
+
+def _fault_from_dict(i: int, d: Any) -> SensorFault:
+    key = f"faults[{i}]"
+    d = _table(key, d)
+    _check_keys(key, d, _FAULT_KEYS, ("sensor", "kind", "time"))
+    sensor = _string(f"{key}.sensor", d["sensor"])
+    kind = _string(f"{key}.kind", d["kind"])
+    time = _number(f"{key}.time", d["time"])
+    value = _number(f"{key}.value", d["value"]) if "value" in d else None
+    try:
+        return SensorFault(sensor, kind, time, value)
+    except ConfigError as exc:
+        raise ConfigError(f"{key}: {exc}".replace("fault.", f"{key}.")) from exc
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One validated simulation scenario (problem data only).
+
+    Parameters
+    ----------
+    name : str
+        Non-empty identifier.
+    description : str
+        Free text.
+    simulation : SimulationConfig
+    trajectory : SineTrajectory
+    estimators : EstimatorConfig
+    noise : NoiseConfig
+    controller : ControllerConfig
+    faults : tuple of SensorFault
+        Stored in :data:`zonoftc.sensors.SENSORS` order (at most one per sensor).
+
+    Raises
+    ------
+    ConfigError
+        Any invalid field or cross-field limit; the message names the field.
+
+    Examples
+    --------
+    >>> s = load_scenario("scenarios/paper_sim1.toml")        # doctest: +SKIP
+    >>> s2 = s.with_overrides({"simulation.seed": 3})          # doctest: +SKIP
+    """
+
+    name: str
+    simulation: SimulationConfig
+    trajectory: SineTrajectory
+    estimators: EstimatorConfig
+    description: str = ""
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    faults: tuple[SensorFault, ...] = ()
+
+    def __post_init__(self) -> None:
+        name = _string("name", self.name)
+        if not name.strip():
+            raise ConfigError("name must be a non-empty string")
+        _string("description", self.description)
+        for fname, typ in (("simulation", SimulationConfig), ("trajectory", SineTrajectory),
+                           ("estimators", EstimatorConfig), ("noise", NoiseConfig),
+                           ("controller", ControllerConfig)):
+            v = getattr(self, fname)
+            if not isinstance(v, typ):
+                raise ConfigError(f"{fname} must be {typ.__name__}, got {type(v).__name__}")
+        faults = self.faults
+        if isinstance(faults, (str, bytes)) or not isinstance(faults, (list, tuple)):
+            raise ConfigError(f"faults must be an array of tables, got {type(faults).__name__}")
+        seen: dict[str, int] = {}
+        for i, f in enumerate(faults):
+            if not isinstance(f, SensorFault):
+                raise ConfigError(f"faults[{i}] must be SensorFault, got {type(f).__name__}")
+            if f.sensor in seen:
+                raise ConfigError(f"faults[{i}].sensor = {f.sensor!r}: sensor already has a "
+                                  f"fault (faults[{seen[f.sensor]}]); at most one per sensor")
+            seen[f.sensor] = i
+            if f.time >= self.simulation.duration:
+                raise ConfigError(f"faults[{i}].time = {f.time} s must be < simulation.duration "
+                                  f"= {self.simulation.duration} s")
+        object.__setattr__(self, "faults",
+                           tuple(sorted(faults, key=lambda f: SENSORS.index(f.sensor))))
+        self.validate(CRS_A465)
+
+    def validate(self, params: ManipulatorParams) -> None:
+        """Cross-field limits against a robot: the trajectory (ranges, speeds, accelerations,
+        torques over the simulated duration) and the noise bounds (>= the resolutions).
+
+        Raises
+        ------
+        ConfigError
+            Naming the field and the limit.
+        """
+        if not isinstance(params, ManipulatorParams):
+            raise TypeError(f"params must be ManipulatorParams, got {type(params).__name__}")
+        self.trajectory.validate(params, duration=self.simulation.duration)
+        for key, res in (("hall_bound", params.hall_resolution),
+                         ("encoder_bound", params.encoder_resolution)):
+            bound = getattr(self.noise, key)
+            worst = max(float(r) for r in res)
+            if bound < worst:
+                # soundness: a healthy counter's error reaches up to one resolution
+                raise ConfigError(
+                    f"noise.{key} = {bound:.6g} rad is below the sensor resolution "
+                    f"{worst:.6g} rad: healthy readings would raise false alarms"
+                )
+
+    # -- (de)serialisation --------------------------------------------------------------------
+
+    @classmethod
+    def from_dict(cls, d: Any) -> Scenario:
+        """Build and validate a scenario from a mapping shaped like the TOML schema.
+
+        Raises
+        ------
+        ConfigError
+            Unknown key (full dotted name), missing required key, wrong type, invalid value.
+        """
+        d = _table("scenario", d)
+        _check_keys("", d, _TOP_KEYS, ("name", "simulation", "trajectory", "estimators"))
+        faults_raw = d.get("faults", [])
+        if isinstance(faults_raw, (str, bytes)) or not isinstance(faults_raw, (list, tuple)):
+            raise ConfigError(f"faults must be an array of tables, got "
+                              f"{type(faults_raw).__name__} {faults_raw!r}")
+        kwargs: dict[str, Any] = {
+            "name": _string("name", d["name"]),
+            "description": _string("description", d.get("description", "")),
+            "simulation": SimulationConfig.from_dict(d["simulation"]),
+            "trajectory": _trajectory_from_dict(d["trajectory"]),
+            "estimators": EstimatorConfig.from_dict(d["estimators"]),
+            "faults": tuple(_fault_from_dict(i, f) for i, f in enumerate(faults_raw)),
+        }
+        if "noise" in d:
+            kwargs["noise"] = NoiseConfig.from_dict(d["noise"])
+        if "controller" in d:
+            kwargs["controller"] = ControllerConfig.from_dict(d["controller"])
+        return cls(**kwargs)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Canonical mapping: every default filled in, fixed key order, plain Python values.
+
+        ``Scenario.from_dict(s.to_dict()) == s``; used for hashing by campaigns.
+        """
+        return {
+            "name": self.name,
+            "description": self.description,
+            "simulation": self.simulation.to_dict(),
+            "trajectory": self.trajectory.to_dict(),
+            "estimators": self.estimators.to_dict(),
+            "noise": self.noise.to_dict(),
+            "controller": self.controller.to_dict(),
+            "faults": [f.to_dict() for f in self.faults],
+        }
+
+    def digest(self) -> str:
+        """SHA-256 hex digest of the canonical JSON of :meth:`to_dict`."""
+        blob = json.dumps(self.to_dict(), sort_keys=False, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()
+
+    def replace(self, **changes: Any) -> Scenario:
+        """``dataclasses.replace`` with re-validation, e.g. ``s.replace(faults=())``."""
+        return dataclasses.replace(self, **changes)
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> Scenario:
+        """A copy with dotted keys overridden, e.g. ``{"simulation.seed": 3}``.
+
+        Raises
+        ------
+        ConfigError
+            Unknown dotted key, or an invalid result.
+        """
+        d = self.to_dict()
+        for dotted, value in overrides.items():
+            parts = str(dotted).split(".")
+            node: Any = d
+            for part in parts[:-1]:
+                if not isinstance(node, dict) or part not in node:
+                    raise ConfigError(f"unknown key {dotted!r}")
+                node = node[part]
+            if not isinstance(node, dict) or parts[-1] not in node:
+                raise ConfigError(f"unknown key {dotted!r}")
+            node[parts[-1]] = value
+        return Scenario.from_dict(d)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file.
+
+    Raises
+    ------
+    ConfigError
+        Missing or unreadable file, invalid TOML, or invalid content; the message starts with
+        the path.
+    """
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{p}: scenario file not found") from exc
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read scenario file: {exc}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: invalid TOML: {exc}") from exc
+    try:
+        return Scenario.from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from exc
+
+
+def dump_scenario(scenario: Scenario, path: str | Path) -> None:
+    """Write ``scenario.to_dict()`` to ``path`` as TOML (round-trips through load_scenario)."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be Scenario, got {type(scenario).__name__}")
+    with Path(path).open("wb") as fh:
+        tomli_w.dump(scenario.to_dict(), fh)
