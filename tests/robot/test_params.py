@@ -139,3 +139,12 @@ def test_toml_errors_name_the_key(tmp_path, text, pattern):
     path.write_text(text)
     with pytest.raises(ConfigError, match=pattern):
         ManipulatorParams.from_toml(path)
+
+
+def test_pickle_round_trip_keeps_arrays_read_only():
+    import pickle
+
+    p = pickle.loads(pickle.dumps(ManipulatorParams(m1=5.0)))
+    assert p == ManipulatorParams(m1=5.0)
+    with pytest.raises(ValueError, match="read-only"):
+        p.q_max[0] = 0.0

@@ -247,6 +247,10 @@ class ManipulatorParams:
     def __hash__(self) -> int:
         return hash(self._key())
 
+    def __reduce__(self):
+        # Rebuild through __init__ so unpickled arrays are validated and write-protected again.
+        return (type(self), tuple(getattr(self, f.name) for f in fields(self)))
+
     # -- (de)serialisation --------------------------------------------------------------------
 
     def to_mapping(self) -> dict[str, dict[str, Any]]:
