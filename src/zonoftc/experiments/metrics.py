@@ -1,0 +1,317 @@
+"""Per-run metrics of a campaign, computed from one :class:`SimulationResult`.
+
+Every metric is a plain scalar (float, int, str or None for "does not apply"), so that a run is one
+row of the results store. The column layout depends only on the estimator pairs of the campaign:
+:func:`metric_columns`.
+
+Definitions (the issue leaves them open; see docs/assumptions_campaign.md):
+
+- ``t_f``: the configured fault time (the campaign puts it on the sample grid); ``k_f`` its sample.
+- Detection of a pair: its first alarm (0 not in box(R), eq. 19) at or after ``t_f``; in a healthy
+  run its first alarm at all (which is a false alarm). The run's detection time ``t_detect`` is
+  the earliest detection among the pairs that contain the faulty sensor.
+- Windows of the tracking error ``e = q - q_ref``: *pre* = [T_TRANSIENT, t_f) (the initial
+  transient is excluded), *undetected* = [t_f, t_detect) (to the end when not detected), *post* =
+  [t_detect, end].
+- Healthy error envelope of joint j: ``max(ENVELOPE_FACTOR * max|e_j| over pre, ENVELOPE_FLOOR)``.
+  ``time_to_recover``: from ``t_detect`` to the first sample after which every joint stays inside
+  its envelope until the end of the run (0 if it never leaves it; None if it is still outside at
+  the last sample or the fault was not detected).
+- Normalised slack of the FD test for a residual box [lo, hi] (per sample, healthy pairs only):
+  ``min_i min(-lo_i, hi_i) / ((hi_i - lo_i) / 2)``: 1 = zero at the centre, 0 = on the boundary,
+  negative = alarm.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from zonoftc.errors import ConfigError
+from zonoftc.sim.results import SimulationResult
+
+__all__ = [
+    "ENVELOPE_FACTOR",
+    "ENVELOPE_FLOOR",
+    "T_TRANSIENT",
+    "FaultSpec",
+    "compute_metrics",
+    "metric_columns",
+    "normalised_slack",
+    "pair_column",
+]
+
+#: [s] start of the pre-fault window: the initial transient from x(0) to the reference is excluded.
+#: ASSUMPTION (issue silent): 0.25 s, i.e. 250 samples at T = 1 ms.
+T_TRANSIENT = 0.25
+#: Factor on the pre-fault peak error defining the healthy error envelope.
+#: ASSUMPTION (issue silent).
+ENVELOPE_FACTOR = 1.5
+#: [rad] Floor of the healthy error envelope: the hall-sensor resolution 2*pi/100/6
+#: ([Seed] Sec. 4), the accuracy the arm is left with after a switch to a hall-sensor pair.
+#: ASSUMPTION (issue silent).
+ENVELOPE_FLOOR = 2.0 * math.pi / 100.0 / 6.0
+
+_SENSOR_JOINT = {"S1H": 0, "S1E": 0, "S2H": 1, "S2E": 1}
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """The fault a run was given (at most one per campaign run).
+
+    Attributes
+    ----------
+    sensor : str or None
+        "S1H", "S1E", "S2H", "S2E", or None for a healthy run.
+    kind : str or None
+        Fault kind (``outage``, ``bias``, ...), None for a healthy run.
+    time : float or None
+        Fault time t_f [s], None for a healthy run.
+    """
+
+    sensor: str | None = None
+    kind: str | None = None
+    time: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.sensor is not None and self.sensor not in _SENSOR_JOINT:
+            raise ConfigError(
+                f"fault.sensor must be one of {sorted(_SENSOR_JOINT)}, got {self.sensor!r}"
+            )
+        if (self.sensor is None) != (self.time is None):
+            raise ConfigError("fault.sensor and fault.time must be given together")
+
+    @property
+    def joint(self) -> int | None:
+        """Index (0 or 1) of the joint the faulty sensor measures."""
+        return None if self.sensor is None else _SENSOR_JOINT[self.sensor]
+
+
+def pair_column(pair: str) -> str:
+    """SQL-safe column suffix of a pair name: ``"S1E-S2E" -> "S1E_S2E"``."""
+    return pair.replace("-", "_")
+
+
+_JOINTS = ("q1", "q2")
+
+
+def metric_columns(pairs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
+    """(name, SQL type) of the metric columns for a campaign with these estimator pairs."""
+    cols: list[tuple[str, str]] = []
+    for p in pairs:
+        c = pair_column(p)
+        cols += [(f"det_{c}", "REAL"), (f"delay_{c}", "REAL"), (f"min_slack_{c}", "REAL")]
+    cols += [
+        ("detected", "INTEGER"),
+        ("t_detect", "REAL"),
+        ("delay", "REAL"),
+        ("detect_displacement", "REAL"),
+        ("speed_at_fault", "REAL"),
+        ("pair_at_fault", "TEXT"),
+        ("faulty_pair_in_use", "INTEGER"),
+        ("false_alarms", "INTEGER"),
+    ]
+    for w in ("pre", "undetected", "post"):
+        cols += [(f"rmse_{w}_{j}", "REAL") for j in _JOINTS]
+    cols += [(f"pre_peak_{j}", "REAL") for j in _JOINTS]
+    cols += [(f"peak_undetected_{j}", "REAL") for j in _JOINTS]
+    cols += [(f"envelope_{j}", "REAL") for j in _JOINTS]
+    cols += [
+        ("err_jump", "REAL"),
+        ("torque_jump", "REAL"),
+        ("time_to_recover", "REAL"),
+        ("stopped", "INTEGER"),
+        ("stop_time", "REAL"),
+        ("stop_reason", "TEXT"),
+        ("stop_events", "INTEGER"),
+        ("switches", "INTEGER"),
+        ("isolated_sensors", "TEXT"),
+        ("min_slack", "REAL"),
+        ("min_state_in_hull", "REAL"),
+        ("max_abs_error_q1", "REAL"),
+        ("max_abs_error_q2", "REAL"),
+        ("sim_wall_time", "REAL"),
+    ]
+    return tuple(cols)
+
+
+def normalised_slack(R_lower: np.ndarray, R_upper: np.ndarray) -> np.ndarray:
+    """Normalised slack of ``0 in [lo, hi]`` per sample.
+
+    Parameters
+    ----------
+    R_lower, R_upper : ndarray, shape (N, m)
+        Interval hull of the residual set per sample.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        ``min_i min(-lo_i, hi_i) / ((hi_i - lo_i) / 2)``: 1 when zero is the centre of the box, 0
+        on its boundary, negative when 0 is outside (an alarm). A degenerate component
+        (``hi_i == lo_i``) counts 0 if it is exactly 0 and ``-inf`` otherwise. NaN rows stay NaN.
+    """
+    lo = np.asarray(R_lower, dtype=np.float64)
+    hi = np.asarray(R_upper, dtype=np.float64)
+    if lo.ndim != 2 or lo.shape != hi.shape:
+        raise ConfigError(f"R_lower and R_upper must both be (N, m), got {lo.shape} and {hi.shape}")
+    half = (hi - lo) / 2.0
+    margin = np.minimum(-lo, hi)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(half > 0, margin / np.where(half > 0, half, 1.0), np.nan)
+    degenerate = half == 0
+    s = np.where(degenerate & (margin == 0), 0.0, s)
+    s = np.where(degenerate & (margin != 0), -np.inf, s)
+    s = np.where(np.isnan(lo) | np.isnan(hi), np.nan, s)
+    out = np.full(lo.shape[0], np.nan)
+    valid = ~np.all(np.isnan(s), axis=1)
+    out[valid] = np.nanmin(s[valid], axis=1)
+    return out
+
+
+def _f(v: Any) -> float | None:
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _rmse(e: np.ndarray, mask: np.ndarray) -> list[float | None]:
+    if not np.any(mask):
+        return [None, None]
+    return [_f(np.sqrt(np.mean(e[mask, j] ** 2))) for j in range(2)]
+
+
+def _peak(a: np.ndarray, mask: np.ndarray) -> list[float | None]:
+    if not np.any(mask):
+        return [None, None]
+    return [_f(np.max(np.abs(a[mask, j]))) for j in range(2)]
+
+
+def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any]:
+    """The metric row of one run (keys exactly :func:`metric_columns` of ``result.pairs``).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The finished run.
+    fault : FaultSpec
+        The fault the run was configured with (sensor None for a healthy run).
+
+    Returns
+    -------
+    dict
+        Column -> scalar or None. See the module docstring for the definitions.
+    """
+    r = result
+    t = r.t
+    n = r.steps
+    pairs = r.pairs
+    e = r.tracking_error
+    qd = np.column_stack([r.x[:, 2], r.x[:, 3] - r.x[:, 2]])  # relative joint speeds
+    out: dict[str, Any] = {}
+
+    if fault.sensor is not None and fault.time is not None:
+        # first sample at or after t_f (tolerance: a fault time on the grid maps to its sample)
+        k_f = int(np.searchsorted(t, fault.time - 1e-9 * r.dt, side="left"))
+        k_f = min(k_f, n - 1)
+    else:
+        k_f = n  # no fault: every sample is "pre-fault"
+
+    # ---------------------------------------------------------------- detections per pair
+    det_k: dict[str, int | None] = {}
+    for i, p in enumerate(pairs):
+        start = k_f if k_f < n else 0
+        idx = np.flatnonzero(r.alarm[start:, i])
+        det_k[p] = int(idx[0]) + start if idx.size else None
+    faulty_pairs = [p for p in pairs if fault.sensor is not None and fault.sensor in p.split("-")]
+    for i, p in enumerate(pairs):
+        c = pair_column(p)
+        k = det_k[p]
+        out[f"det_{c}"] = None if k is None else float(t[k])
+        out[f"delay_{c}"] = None if (k is None or k_f >= n) else float(t[k] - t[k_f])
+        healthy = r.pair_healthy[:, i]
+        s = normalised_slack(r.R_lower[healthy, i, :], r.R_upper[healthy, i, :])
+        out[f"min_slack_{c}"] = _f(np.nanmin(s)) if np.any(~np.isnan(s)) else None
+
+    ks = [det_k[p] for p in faulty_pairs if det_k[p] is not None]
+    k_d = min(ks) if ks else None  # type: ignore[type-var]
+    out["detected"] = None if k_f >= n else int(k_d is not None)
+    out["t_detect"] = None if k_d is None else float(t[k_d])
+    out["delay"] = None if (k_d is None or k_f >= n) else float(t[k_d] - t[k_f])
+    j = fault.joint
+    if k_f < n and j is not None:
+        out["detect_displacement"] = None if k_d is None else float(abs(r.q[k_d, j] - r.q[k_f, j]))
+        out["speed_at_fault"] = float(abs(qd[k_f, j]))
+        s_idx = int(r.selected[k_f])
+        out["pair_at_fault"] = pairs[s_idx] if s_idx >= 0 else None
+        out["faulty_pair_in_use"] = None if s_idx < 0 else int(pairs[s_idx] in faulty_pairs)
+    else:
+        out["detect_displacement"] = None
+        out["speed_at_fault"] = None
+        out["pair_at_fault"] = None
+        out["faulty_pair_in_use"] = None
+    out["false_alarms"] = r.false_alarms()
+
+    # ---------------------------------------------------------------- tracking windows
+    pre = (t >= T_TRANSIENT) & (np.arange(n) < k_f)
+    end_undetected = k_d if k_d is not None else n
+    undetected = (np.arange(n) >= k_f) & (np.arange(n) < end_undetected)
+    post = np.arange(n) >= (k_d if k_d is not None else n)
+    for name, mask in (("pre", pre), ("undetected", undetected), ("post", post)):
+        for jj, v in zip(_JOINTS, _rmse(e, mask), strict=True):
+            out[f"rmse_{name}_{jj}"] = v
+    pre_peak = _peak(e, pre)
+    und_peak = _peak(e, undetected)
+    envelope = [
+        max(ENVELOPE_FACTOR * (pp if pp is not None else 0.0), ENVELOPE_FLOOR) for pp in pre_peak
+    ]
+    for jj, a, b, c in zip(_JOINTS, pre_peak, und_peak, envelope, strict=True):
+        out[f"pre_peak_{jj}"] = a
+        out[f"peak_undetected_{jj}"] = b
+        out[f"envelope_{jj}"] = c
+    if j is not None and und_peak[j] is not None:
+        out["err_jump"] = und_peak[j] - (pre_peak[j] if pre_peak[j] is not None else 0.0)
+        du = r.u_cmd - r.u_ref
+        du_und = _peak(du, undetected)[j]
+        du_pre = _peak(du, pre)[j]
+        out["torque_jump"] = (
+            _f(du_und - (du_pre if du_pre is not None else 0.0)) if du_und is not None else None
+        )
+    else:
+        out["err_jump"] = None
+        out["torque_jump"] = None
+
+    # ---------------------------------------------------------------- recovery
+    out["time_to_recover"] = None
+    if k_d is not None:
+        outside = np.any(np.abs(e[k_d:]) > np.asarray(envelope), axis=1)
+        idx = np.flatnonzero(outside)
+        if idx.size == 0:
+            out["time_to_recover"] = 0.0
+        elif idx[-1] + k_d < n - 1:
+            out["time_to_recover"] = float(t[idx[-1] + k_d + 1] - t[k_d])
+
+    # ---------------------------------------------------------------- events, FD margin
+    out["stopped"] = int(r.stop_time is not None)
+    out["stop_time"] = _f(r.stop_time)
+    out["stop_reason"] = r.stop_reason
+    out["stop_events"] = len(r.events_of("stop"))
+    out["switches"] = len(r.events_of("switch"))
+    iso = [f"{ev.subject}@{ev.t:.3f}" for ev in r.events_of("isolation")]
+    out["isolated_sensors"] = ";".join(iso) if iso else None
+    slacks = [out[f"min_slack_{pair_column(p)}"] for p in pairs]
+    slacks = [s for s in slacks if s is not None]
+    out["min_slack"] = min(slacks) if slacks else None
+    fractions = []
+    for i in range(len(pairs)):
+        healthy = r.pair_healthy[:, i]
+        if np.any(healthy):
+            fractions.append(float(np.mean(r.state_in_hull[healthy, i])))
+    out["min_state_in_hull"] = min(fractions) if fractions else None
+    peak_all = _peak(e, np.ones(n, dtype=bool))
+    out["max_abs_error_q1"], out["max_abs_error_q2"] = peak_all
+    out["sim_wall_time"] = _f(r.wall_time_s)
+    return out
