@@ -1,0 +1,138 @@
+"""Gain schedules and the on-disk design cache (design/gains.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+from zonoftc.design import gains
+from zonoftc.design.gains import (
+    DesignOptions,
+    Designs,
+    default_cache_dir,
+    design_key,
+    load_or_design,
+)
+from zonoftc.design.lmi import ObserverLMIOptions
+from zonoftc.errors import ConfigError, NonFiniteError
+from zonoftc.robot.params import CRS_A465, ManipulatorParams
+
+T = 1e-3
+PAIRS = ("S1H_S2H", "S1H_S2E", "S1E_S2H", "S1E_S2E")
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("designs")
+
+
+@pytest.fixture(scope="module")
+def fresh(cache: Path) -> Designs:
+    return load_or_design(CRS_A465, T, PAIRS, cache_dir=cache)
+
+
+def _assert_equal_designs(a: Designs, b: Designs) -> None:
+    assert a.key == b.key and a.pairs == b.pairs
+    for name in gains._POLY_FIELDS:
+        assert_array_equal(getattr(a.polytope, name), getattr(b.polytope, name))
+    for p in a.pairs:
+        assert_array_equal(a.observers[p].L_vertices, b.observers[p].L_vertices)
+        assert_array_equal(a.observers[p].P, b.observers[p].P)
+        assert a.observers[p].certificate == b.observers[p].certificate
+    assert_array_equal(a.feedback.K, b.feedback.K)
+    assert_array_equal(a.feedback.P, b.feedback.P)
+
+
+def test_cold_design_writes_npz_and_json(fresh: Designs, cache: Path) -> None:
+    assert (cache / f"{fresh.key}.npz").is_file()
+    meta = json.loads((cache / f"{fresh.key}.json").read_text())
+    assert meta["key"] == fresh.key and meta["pairs"] == list(PAIRS)
+    assert meta["inputs"]["solver"] == "CLARABEL"
+    with np.load(cache / f"{fresh.key}.npz", allow_pickle=False) as z:  # no object arrays
+        assert all(z[k].dtype != object for k in z.files)
+
+
+def test_cache_round_trip_loads_without_solving(fresh, cache, monkeypatch) -> None:
+    def boom(*args, **kwargs):
+        raise AssertionError("a cached design must not be re-solved")
+
+    monkeypatch.setattr(gains, "design_observer", boom)
+    monkeypatch.setattr(gains, "design_feedback", boom)
+    loaded = load_or_design(CRS_A465, T, PAIRS, cache_dir=cache)
+    _assert_equal_designs(fresh, loaded)
+
+
+def test_cached_designs_equal_fresh_ones(fresh, tmp_path) -> None:
+    again = load_or_design(CRS_A465, T, PAIRS, cache_dir=tmp_path)  # a second cold solve
+    _assert_equal_designs(fresh, again)
+
+
+def test_key_depends_on_every_input(fresh) -> None:
+    base = design_key(CRS_A465, T, PAIRS)
+    assert base == fresh.key and len(base) == 64
+    changed = [
+        design_key(CRS_A465, 2e-3, PAIRS),
+        design_key(CRS_A465, T, PAIRS[:2]),
+        design_key(ManipulatorParams(f1=2.5), T, PAIRS),
+        design_key(CRS_A465, T, PAIRS, DesignOptions(observer=ObserverLMIOptions(rate=0.96))),
+    ]
+    assert len({base, *changed}) == 5
+
+
+def test_tampered_entry_is_redesigned(fresh, cache, monkeypatch) -> None:
+    npz = cache / f"{fresh.key}.npz"
+    with np.load(npz, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["fb_K"] = 2.0 * arrays["fb_K"]
+    with open(npz, "wb") as fh:
+        np.savez(fh, **arrays)
+    calls = []
+    real = gains.design_feedback
+    monkeypatch.setattr(gains, "design_feedback", lambda *a, **k: calls.append(1) or real(*a, **k))
+    d = load_or_design(CRS_A465, T, PAIRS, cache_dir=cache)
+    assert calls == [1]  # hash mismatch detected: the doubled gain was not used
+    _assert_equal_designs(fresh, d)
+
+
+def test_pairs_sharing_options_share_one_design_and_overrides_differ(tmp_path) -> None:
+    slow = ObserverLMIOptions(rate=0.98)
+    opts = DesignOptions(observer_overrides=(("S1E_S2E", slow),))
+    d = load_or_design(CRS_A465, T, PAIRS, opts, cache_dir=tmp_path)
+    assert d.observers["S1H_S2H"] is d.observers["S1H_S2E"]
+    assert d.observers["S1E_S2E"].rate == 0.98
+    assert d.observers["S1H_S2H"].rate == 0.97
+    with pytest.raises(TypeError):
+        d.observers["new"] = d.observers["S1H_S2H"]  # read-only mapping
+    loaded = load_or_design(CRS_A465, T, PAIRS, opts, cache_dir=tmp_path)
+    assert loaded.observers["S1E_S2E"].rate == 0.98
+
+
+def test_default_cache_dir_honours_environment(monkeypatch, tmp_path) -> None:
+    monkeypatch.setenv("ZONOFTC_CACHE_DIR", str(tmp_path))
+    assert default_cache_dir() == tmp_path
+    monkeypatch.delenv("ZONOFTC_CACHE_DIR")
+    assert default_cache_dir().parts[-3:] == (".cache", "zonoftc", "designs")
+
+
+@pytest.mark.parametrize("pairs", [(), ("a", "a"), "S1H_S2E", ("",)])
+def test_bad_pairs(pairs, tmp_path) -> None:
+    with pytest.raises(ConfigError, match="pairs"):
+        load_or_design(CRS_A465, T, pairs, cache_dir=tmp_path)
+
+
+def test_bad_T(tmp_path) -> None:
+    with pytest.raises(NonFiniteError):
+        load_or_design(CRS_A465, float("nan"), PAIRS, cache_dir=tmp_path)
+    with pytest.raises(ConfigError):
+        load_or_design(CRS_A465, 0.0, PAIRS, cache_dir=tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_options_are_frozen() -> None:
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        DesignOptions().observer = ObserverLMIOptions()  # type: ignore[misc]
