@@ -378,7 +378,7 @@ def _fault_from_dict(i: int, d: Any) -> SensorFault:
     try:
         return SensorFault(sensor, kind, time, value)
     except ConfigError as exc:
-        raise ConfigError(f"{key}: {exc}".replace("fault.", f"{key}.")) from exc
+        raise ConfigError(str(exc).replace("fault.", f"{key}.")) from exc
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,251 @@
+"""Tests of zonoftc.experiments.scenarios: schema, validation messages, round trips, presets."""
+
+from __future__ import annotations
+
+import copy
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from zonoftc.errors import ConfigError
+from zonoftc.experiments.scenarios import Scenario, dump_scenario, load_scenario
+from zonoftc.robot.params import CRS_A465
+from zonoftc.sensors import DEFAULT_PAIRS, SensorArray, SensorFault
+
+ROOT = Path(__file__).resolve().parents[2]
+SIM1 = ROOT / "scenarios" / "paper_sim1.toml"
+SIM2 = ROOT / "scenarios" / "paper_sim2.toml"
+
+MINIMAL = {
+    "name": "mini",
+    "simulation": {"duration": 2.0, "dt": 0.001, "seed": 1},
+    "trajectory": {"kind": "sine", "amplitude": [0.5, 0.4], "angular_frequency": [1.0, 2.0]},
+    "estimators": {"pairs": ["S1H-S2E", "S1E-S2E"]},
+}
+
+
+def _mini(**patch):
+    d = copy.deepcopy(MINIMAL)
+    for dotted, value in patch.items():
+        *head, last = dotted.split("__")
+        node = d
+        for part in head:
+            node = node.setdefault(part, {})
+        node[last] = value
+    return d
+
+
+# -- presets ----------------------------------------------------------------------------------
+
+
+def test_presets_load_and_match_the_paper_setup():
+    for path, tf in ((SIM1, 9.999), (SIM2, 7.855)):
+        s = load_scenario(path)
+        assert s.simulation.duration == 20.0 and s.simulation.dt == 0.001
+        assert s.estimators.pairs == DEFAULT_PAIRS
+        assert s.faults == (SensorFault("S1E", "outage", tf),)
+        assert s.noise.hall_bound == 0.011 and s.noise.encoder_bound == 3.2e-5
+        assert s.noise.omega == (4e-5, 4e-5, 7e-5, 7e-5) and s.noise.initial_radius == 0.01
+        s.validate(CRS_A465)
+        # the paper's x(0) = 0: the reference starts at the upright pose
+        np.testing.assert_array_equal(s.trajectory.reference_states(np.zeros(1))[0, :2], 0.0)
+
+
+def test_preset_fault_instants_fall_where_intended():
+    _, qd1, _ = load_scenario(SIM1).trajectory.evaluate(np.array([9.999]))
+    _, qd2, _ = load_scenario(SIM2).trajectory.evaluate(np.array([7.855]))
+    assert abs(qd1[0, 0]) > 0.8  # fast stretch of joint 1 (conclusion 4)
+    assert abs(qd2[0, 0]) < 2e-3  # near a velocity zero of joint 1 (conclusion 3)
+
+
+# -- round trips ------------------------------------------------------------------------------
+
+
+def test_dict_round_trip_and_canonical_defaults():
+    s = Scenario.from_dict(MINIMAL)
+    d = s.to_dict()
+    assert list(d) == ["name", "description", "simulation", "trajectory", "estimators", "noise",
+                       "controller", "faults"]
+    assert d["simulation"] == {"duration": 2.0, "dt": 0.001, "seed": 1, "substeps": 4,
+                               "initial_state": "rest"}
+    assert d["trajectory"]["phase"] == [0.0, 0.0] and d["trajectory"]["offset"] == [0.0, 0.0]
+    assert d["estimators"]["reduction_order"] == 20
+    assert d["estimators"]["reduction_method"] == "combastel"
+    assert d["controller"] == {"torque_stop_limit": 0.0}
+    assert Scenario.from_dict(d) == s
+    assert Scenario.from_dict(d).to_dict() == d
+    assert Scenario.from_dict(d).digest() == s.digest()
+
+
+def test_toml_round_trip(tmp_path):
+    for path in (SIM1, SIM2):
+        s = load_scenario(path)
+        out = tmp_path / path.name
+        dump_scenario(s, out)
+        s2 = load_scenario(out)
+        assert s2 == s and s2.digest() == s.digest()
+    s = Scenario.from_dict(MINIMAL)  # no faults
+    dump_scenario(s, tmp_path / "mini.toml")
+    assert load_scenario(tmp_path / "mini.toml") == s
+
+
+def test_digest_and_overrides():
+    s = load_scenario(SIM1)
+    s3 = s.with_overrides({"simulation.seed": 3})
+    assert s3.simulation.seed == 3 and s3.digest() != s.digest()
+    assert s3.with_overrides({"simulation.seed": 0}) == s
+    assert s.replace(faults=()).faults == ()
+    with pytest.raises(ConfigError, match=r"simulation\.sed"):
+        s.with_overrides({"simulation.sed": 3})
+    with pytest.raises(ConfigError, match=r"simulation\.seed"):
+        s.with_overrides({"simulation.seed": -3})
+
+
+def test_faults_are_stored_in_sensor_order():
+    d = _mini(faults=[{"sensor": "S2E", "kind": "bias", "time": 0.5, "value": 0.01},
+                      {"sensor": "S1H", "kind": "outage", "time": 1.0}])
+    s = Scenario.from_dict(d)
+    assert [f.sensor for f in s.faults] == ["S1H", "S2E"]
+    d["faults"].reverse()
+    assert Scenario.from_dict(d) == s
+
+
+# -- unknown keys and types -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("patch", "key"),
+    [
+        ({"colour": 1}, "colour"),
+        ({"simulation__durations": 2.0}, "simulation.durations"),
+        ({"trajectory__freq": [1.0, 1.0]}, "trajectory.freq"),
+        ({"estimators__order": 20}, "estimators.order"),
+        ({"noise__hall": 0.02}, "noise.hall"),
+        ({"controller__limit": 5.0}, "controller.limit"),
+        ({"faults": [{"sensor": "S1E", "kind": "outage", "time": 1.0, "when": 2}]},
+         "faults[0].when"),
+    ],
+)
+def test_unknown_key_named_with_its_full_path(patch, key):
+    with pytest.raises(ConfigError, match=r"unknown key '" + re.escape(key) + "'"):
+        Scenario.from_dict(_mini(**patch))
+
+
+@pytest.mark.parametrize(
+    ("drop", "key"),
+    [(("name",), "name"), (("simulation", "dt"), "simulation.dt"),
+     (("simulation", "seed"), "simulation.seed"), (("trajectory", "kind"), "trajectory.kind"),
+     (("estimators", "pairs"), "estimators.pairs"), (("estimators",), "estimators")],
+)
+def test_missing_required_key_named(drop, key):
+    d = copy.deepcopy(MINIMAL)
+    node = d
+    for part in drop[:-1]:
+        node = node[part]
+    del node[drop[-1]]
+    with pytest.raises(ConfigError, match=r"missing required key '" + re.escape(key) + "'"):
+        Scenario.from_dict(d)
+
+
+@pytest.mark.parametrize(
+    ("patch", "pattern"),
+    [
+        ({"name": 3}, r"name must be a string"),
+        ({"simulation": 5}, r"simulation must be a table"),
+        ({"simulation__duration": "20"}, r"simulation\.duration must be a number"),
+        ({"simulation__seed": 1.5}, r"simulation\.seed must be an integer"),
+        ({"simulation__seed": True}, r"simulation\.seed must be an integer"),
+        ({"simulation__substeps": 4.0}, r"simulation\.substeps must be an integer"),
+        ({"trajectory__amplitude": [0.5, "a"]}, r"trajectory\.amplitude\[1\] must be a number"),
+        ({"trajectory__phase": 0.0}, r"trajectory\.phase must be an array of 2 numbers"),
+        ({"estimators__pairs": "S1H-S2E"}, r"estimators\.pairs must be an array of strings"),
+        ({"estimators__pairs": [1]}, r"estimators\.pairs\[0\] must be a string"),
+        ({"estimators__reduction_order": 20.0}, r"estimators\.reduction_order must be an int"),
+        ({"noise__omega": [1e-4, 1e-4, 1e-4]}, r"noise\.omega must have 4 entries"),
+        ({"controller__torque_stop_limit": True},
+         r"controller\.torque_stop_limit must be a number"),
+        ({"faults": {"sensor": "S1E"}}, r"faults must be an array of tables"),
+        ({"faults": [{"sensor": "S1E", "kind": "outage", "time": "9"}]},
+         r"faults\[0\]\.time must be a number"),
+    ],
+)
+def test_wrong_types_name_field_and_expected_type(patch, pattern):
+    with pytest.raises(ConfigError, match=pattern):
+        Scenario.from_dict(_mini(**patch))
+
+
+# -- values and cross-field limits ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("patch", "pattern"),
+    [
+        ({"name": "  "}, r"name must be a non-empty"),
+        ({"simulation__duration": 0.0}, r"simulation\.duration must be > 0"),
+        ({"simulation__dt": -1e-3}, r"simulation\.dt must be > 0"),
+        ({"simulation__dt": 2.0}, r"simulation\.dt = 2\.0 s must be < simulation\.duration"),
+        ({"simulation__seed": -1}, r"simulation\.seed must be >= 0"),
+        ({"simulation__substeps": 0}, r"simulation\.substeps must be >= 1"),
+        ({"simulation__initial_state": "zero"}, r"simulation\.initial_state must be one of"),
+        ({"trajectory__kind": "ramp"}, r"trajectory\.kind must be 'sine'"),
+        ({"trajectory__amplitude": [2.0, 0.4]}, r"trajectory\.amplitude\[0\] \+ offset\[0\]"),
+        ({"trajectory__angular_frequency": [1.0, 8.0]}, r"joint 2 speed limit"),
+        ({"estimators__pairs": []}, r"estimators\.pairs must not be empty"),
+        ({"estimators__pairs": ["S1H-S1E"]}, r"estimators\.pairs\[0\] must be one of"),
+        ({"estimators__pairs": ["S1H-S2E", "S1H-S2E"]}, r"estimators\.pairs\[1\].*duplicate"),
+        ({"estimators__reduction_order": 3}, r"estimators\.reduction_order must be >= 4"),
+        ({"estimators__reduction_method": "box"}, r"estimators\.reduction_method must be one"),
+        ({"noise__hall_bound": 0.01}, r"noise\.hall_bound = 0\.01 rad is below"),
+        ({"noise__encoder_bound": 3e-5}, r"noise\.encoder_bound = 3e-05 rad is below"),
+        ({"noise__omega": [1e-4, 0.0, 1e-4, 1e-4]}, r"noise\.omega\[1\] must be > 0"),
+        ({"noise__initial_radius": 0.0}, r"noise\.initial_radius must be > 0"),
+        ({"controller__torque_stop_limit": -1.0}, r"controller\.torque_stop_limit must be >= 0"),
+        ({"faults": [{"sensor": "S3E", "kind": "outage", "time": 1.0}]},
+         r"faults\[0\]\.sensor must be one of"),
+        ({"faults": [{"sensor": "S1E", "kind": "melt", "time": 1.0}]},
+         r"faults\[0\]\.kind must be one of"),
+        ({"faults": [{"sensor": "S1E", "kind": "drift", "time": 1.0}]},
+         r"faults\[0\]\.value is required"),
+        ({"faults": [{"sensor": "S1E", "kind": "outage", "time": -0.5}]},
+         r"faults\[0\]\.time must be finite and >= 0"),
+        ({"faults": [{"sensor": "S1E", "kind": "outage", "time": 1.0},
+                     {"sensor": "S1E", "kind": "bias", "time": 1.5, "value": 0.1}]},
+         r"faults\[1\]\.sensor = 'S1E'.*at most one per sensor"),
+    ],
+)
+def test_invalid_values_name_their_field(patch, pattern):
+    with pytest.raises(ConfigError, match=pattern):
+        Scenario.from_dict(_mini(**patch))
+
+
+def test_fault_time_semantics():
+    # fault times lie in [0, duration): the last sample before the end can still be faulty
+    with pytest.raises(ConfigError, match=r"faults\[0\]\.time = 2\.0 s must be < simulation"):
+        Scenario.from_dict(_mini(faults=[{"sensor": "S1E", "kind": "outage", "time": 2.0}]))
+    Scenario.from_dict(_mini(faults=[{"sensor": "S1E", "kind": "outage", "time": 0.0}]))
+    s = Scenario.from_dict(_mini(faults=[{"sensor": "S1E", "kind": "outage", "time": 1.999}]))
+    arr = SensorArray(CRS_A465, s.faults, np.random.default_rng(s.simulation.seed), np.zeros(2))
+    dt = s.simulation.dt
+    assert not arr.fault_active("S1E", 1999 * dt)  # the sample at t_f is the last good one
+    assert arr.fault_active("S1E", 2000 * dt)
+    # the paper's sim 1: first frozen sample at 10.000 s
+    s1 = load_scenario(SIM1)
+    arr1 = SensorArray(CRS_A465, s1.faults, np.random.default_rng(0), np.zeros(2))
+    assert arr1.faulty_sensors(9999 * 0.001) == frozenset()
+    assert arr1.faulty_sensors(10000 * 0.001) == frozenset({"S1E"})
+
+
+def test_load_errors_name_the_path(tmp_path):
+    missing = tmp_path / "nope.toml"
+    with pytest.raises(ConfigError, match=re.escape(str(missing))):
+        load_scenario(missing)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = \n")
+    with pytest.raises(ConfigError, match=r"bad\.toml: invalid TOML"):
+        load_scenario(bad)
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text(SIM1.read_text().replace("seed = 0", "seed = -2"))
+    with pytest.raises(ConfigError, match=r"wrong\.toml: simulation\.seed must be >= 0"):
+        load_scenario(wrong)
