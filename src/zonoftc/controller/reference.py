@@ -14,6 +14,7 @@ to the ZOH / frozen-theta discretisation error, O(T^2) in velocity and O(T^3) in
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -232,38 +233,48 @@ class SineTrajectory:
                     f"trajectory.amplitude[{j}] * angular_frequency[{j}]^2 = {a:.6g} rad/s^2 "
                     f"exceeds the joint {j + 1} acceleration limit {params.qdd_max[j]:.6g} rad/s^2"
                 )
-        robot = Manipulator(params)
-        if duration is None:
-            psi = np.linspace(0.0, 2.0 * np.pi, TORUS_GRID)
-            p1, p2 = np.meshgrid(psi, psi, indexing="ij")
-            psi = np.stack([p1.ravel(), p2.ravel()], axis=1)
-            s, c = np.sin(psi), np.cos(psi)
-            q, qd, qdd = o + A * s, (A * w) * c, -(A * w * w) * s
-            where = "over all phase combinations"
-            t = None
-        else:
+        if duration is not None:
             if isinstance(duration, bool):
                 raise ConfigError(f"duration must be a number, got {duration!r}")
             duration = float(duration)
             if not math.isfinite(duration) or duration <= 0.0:
                 raise ConfigError(f"duration must be finite and > 0, got {duration}")
-            n = math.ceil(duration / TORQUE_CHECK_STEP) + 1
-            t = np.linspace(0.0, duration, n)
-            q, qd, qdd = self.evaluate(t)
-            where = f"within {duration:.6g} s"
-        x = self._absolute(q, qd)
-        a_abs = np.stack([qdd[:, 0], qdd[:, 0] + qdd[:, 1]], axis=1)
-        u = _inverse_dynamics(robot, x, a_abs)
-        peak = np.max(np.abs(u), axis=0)
+        where = ("over all phase combinations" if duration is None
+                 else f"within {duration:.6g} s")
+        peak, t_peak = _torque_peak(self, params, duration)
         for j in range(2):
             if peak[j] > params.tau_max[j]:
-                k = int(np.argmax(np.abs(u[:, j])))
-                at = f" (at t = {t[k]:.4g} s)" if t is not None else ""
+                at = f" (at t = {t_peak[j]:.4g} s)" if t_peak is not None else ""
                 raise ConfigError(
                     f"trajectory: reference torque u_ref[{j}] reaches {peak[j]:.6g} N m{at}, "
                     f"exceeding the joint {j + 1} continuous torque tau_max[{j}] = "
                     f"{params.tau_max[j]:.6g} N m {where}"
                 )
+
+
+# Cached: campaigns re-validate the same trajectory for every run (a 20 s check costs ~0.2 s).
+@functools.lru_cache(maxsize=64)
+def _torque_peak(
+    ref: SineTrajectory, params: ManipulatorParams, duration: float | None
+) -> tuple[tuple[float, float], tuple[float, float] | None]:
+    """Peak |u_ref_j| over the checked horizon, and the times where it occurs (None: torus)."""
+    A, w, o = ref.amplitude, ref.angular_frequency, ref.offset
+    if duration is None:
+        psi = np.linspace(0.0, 2.0 * np.pi, TORUS_GRID)
+        p1, p2 = np.meshgrid(psi, psi, indexing="ij")
+        psi = np.stack([p1.ravel(), p2.ravel()], axis=1)
+        s, c = np.sin(psi), np.cos(psi)
+        q, qd, qdd = o + A * s, (A * w) * c, -(A * w * w) * s
+        t = None
+    else:
+        t = np.linspace(0.0, duration, math.ceil(duration / TORQUE_CHECK_STEP) + 1)
+        q, qd, qdd = ref.evaluate(t)
+    x = ref._absolute(q, qd)
+    a_abs = np.stack([qdd[:, 0], qdd[:, 0] + qdd[:, 1]], axis=1)
+    u = np.abs(_inverse_dynamics(Manipulator(params), x, a_abs))
+    k = np.argmax(u, axis=0)
+    peak = (float(u[k[0], 0]), float(u[k[1], 1]))
+    return peak, (None if t is None else (float(t[k[0]]), float(t[k[1]])))
 
 
 def _inverse_dynamics(robot: Manipulator, x: np.ndarray, a: np.ndarray) -> np.ndarray:
