@@ -570,9 +570,10 @@ def _draw_run(
             break
         except ConfigError as exc:
             last_error = str(exc)
-            if not sampled or all(f in grid_point for f in TRAJECTORY_FIELDS):
+            if all(f in grid_point for f in TRAJECTORY_FIELDS):
                 break  # nothing is random: a redraw cannot help
-            redraws += 1
+            if _attempt < config.max_redraws:
+                redraws += 1
     inputs = {
         "seed": scenario_seed,
         "redraws": redraws,
@@ -884,7 +885,8 @@ def run_campaign(
                 for fut in futures:
                     fut.cancel()
                 if own_executor:
-                    pool.shutdown(wait=True, cancel_futures=True)
+                    # pending futures are cancelled above; (dask's executor has no cancel_futures)
+                    pool.shutdown(wait=True)
                 if client is not None:
                     client.close()
         counts = store.status_counts()

@@ -1,0 +1,105 @@
+"""The ``zonoftc campaign`` and ``zonoftc report`` commands (they only parse and call).
+
+``register(app)`` adds them to the main typer app (called from :mod:`zonoftc.cli`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from zonoftc.errors import ConfigError
+
+__all__ = ["register"]
+
+_CAMPAIGN_HELP = """Run a Monte Carlo campaign, or export its results.
+
+\b
+  zonoftc campaign CAMPAIGN.toml --out DIR [--workers N] [--scheduler ADDRESS] [--quiet]
+  zonoftc campaign export DIR [--format csv|parquet]
+
+The first form runs (or resumes: completed runs are skipped) the campaign into
+DIR/results.sqlite on a local process pool (N defaults to the CPU count) or on the Dask
+cluster at ADDRESS (tcp://host:port, needs zonoftc[dask]). The second writes DIR/runs.csv
+or DIR/runs.parquet (parquet needs pyarrow). A bad campaign file exits with code 2.
+"""
+
+
+def _fail(message: str) -> typer.Exit:
+    typer.echo(f"error: {message}", err=True)
+    return typer.Exit(code=2)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``campaign`` and ``report`` commands to ``app``."""
+
+    @app.command("campaign", help=_CAMPAIGN_HELP, no_args_is_help=True)
+    def campaign(
+        target: Annotated[
+            str, typer.Argument(metavar="CAMPAIGN.toml|export", help="Campaign file, or 'export'.")
+        ],
+        directory: Annotated[
+            Path | None, typer.Argument(metavar="[DIR]", help="With 'export': campaign directory.")
+        ] = None,
+        out: Annotated[
+            Path | None, typer.Option("--out", help="Campaign output directory.")
+        ] = None,
+        workers: Annotated[
+            int | None, typer.Option("--workers", help="Local worker processes (default: CPUs).")
+        ] = None,
+        scheduler: Annotated[
+            str | None, typer.Option("--scheduler", help="Dask scheduler address tcp://host:port.")
+        ] = None,
+        quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+        fmt: Annotated[
+            str, typer.Option("--format", help="Export format: csv or parquet.")
+        ] = "csv",
+    ) -> None:
+        from zonoftc.experiments.campaign import load_campaign, run_campaign
+        from zonoftc.experiments.store import export
+
+        try:
+            if target == "export":
+                if directory is None:
+                    raise ConfigError("campaign export needs the campaign directory: export DIR")
+                path = export(directory, fmt)
+                typer.echo(str(path))
+                return
+            if directory is not None:
+                raise ConfigError(f"unexpected argument {str(directory)!r}; use --out DIR")
+            if out is None:
+                raise ConfigError("missing --out DIR (where results.sqlite is written)")
+            if workers is not None and workers < 1:
+                raise ConfigError(f"--workers must be >= 1, got {workers}")
+            if workers is not None and scheduler is not None:
+                raise ConfigError("--workers and --scheduler exclude each other")
+            config = load_campaign(target)
+            summary = run_campaign(
+                config, out, workers=workers, scheduler=scheduler, progress=not quiet
+            )
+        except ConfigError as exc:
+            raise _fail(str(exc)) from None
+        except KeyboardInterrupt:
+            typer.echo("interrupted: run the same command again to resume", err=True)
+            raise typer.Exit(code=130) from None
+        typer.echo(
+            f"campaign {summary.name}: {summary.ok} ok, {summary.errors} errors, "
+            f"{summary.rejected} rejected of {summary.planned} planned "
+            f"({summary.skipped} already done, {summary.executed} run now, "
+            f"{summary.redraws} redraws) in {summary.wall_time_s:.1f} s -> {summary.db_path}"
+        )
+
+    @app.command("report")
+    def report_cmd(
+        directory: Annotated[Path, typer.Argument(metavar="DIR", help="Campaign directory.")],
+    ) -> None:
+        """Write DIR/report.md and PNG plots from a campaign's results."""
+        from zonoftc.experiments.report import report
+
+        try:
+            path = report(directory)
+        except ConfigError as exc:
+            raise _fail(str(exc)) from None
+        typer.echo(str(path))
