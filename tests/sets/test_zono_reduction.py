@@ -45,17 +45,29 @@ def test_s_equal_n_boxes_everything_into_the_interval_hull(Z4, method):
     assert_array_equal(R.interval_hull().lower, Z4.interval_hull().lower)
 
 
-def test_pca_by_hand_keeps_largest_and_boxes_the_rest_in_orthogonal_axes(Z4):
+def _assert_tight_in_own_frame(R, Z, n, rtol):
+    # the box Q of pca is tight in its frame: along each row d of Q^{-1} (the dual basis),
+    # h_R(±d) = h_Z(±d), since both sets share the kept generators and the box touches G_d B
+    Q = R.generators[:, R.num_generators - n :]
+    for d in np.linalg.inv(Q):
+        for e in (d, -d):
+            assert_allclose(R.support(e), Z.support(e), rtol=rtol)
+
+
+def test_pca_by_hand_keeps_largest_and_boxes_the_rest_tightly(Z4):
     R = reduce_order(Z4, 3, "pca")
     assert R.num_generators == 3
     assert_array_equal(R.generators[:, 0], H4[:, 0])  # g1 kept
+    _assert_tight_in_own_frame(R, Z4, 2, EXACT_RTOL)
+
+
+def test_pca_with_equal_row_norms_has_orthogonal_box():
+    # rows of G_d with equal norms: the row normalisation is a scalar, the box is orthogonal
+    H = np.array([[3.0, 1.0, 1.0, 1.0], [0.0, 1.0, -1.0, 1.0]])
+    R = reduce_order(Zonotope([0.0, 0.0], H), 3, "pca")
     Q = R.generators[:, 1:]
     gram = Q.T @ Q
     assert_allclose(gram - np.diag(np.diag(gram)), 0.0, atol=ORTHO_ATOL)
-    # tight in its own axes: along each new generator u, the reduced set's support equals Z's
-    for u in Q.T / np.linalg.norm(Q, axis=0)[:, None]:
-        for d in (u, -u):
-            assert_allclose(R.support(d), Z4.support(d), rtol=EXACT_RTOL)
 
 
 @pytest.mark.parametrize("method", REDUCTION_METHODS)
@@ -93,8 +105,9 @@ def test_kept_columns_are_original_and_box_is_abs_sum_of_the_rest(method):
         assert_allclose(R.interval_hull().upper, Z.interval_hull().upper, rtol=EXACT_RTOL)
 
 
-def test_pca_result_has_orthogonal_box_and_s_generators():
+def test_pca_result_is_tight_in_its_frame_and_independent_of_units():
     rng = np.random.default_rng(22)
+    D = rng.normal(size=(200, 4))
     for _ in range(30):
         n = int(rng.integers(1, 5))
         m = int(rng.integers(n + 1, 30))
@@ -102,9 +115,19 @@ def test_pca_result_has_orthogonal_box_and_s_generators():
         Z = Zonotope(rng.normal(size=n), rng.normal(size=(n, m)))
         R = reduce_order(Z, s, "pca")
         assert R.num_generators == s
-        Q = R.generators[:, s - n :]
-        gram = Q.T @ Q
-        assert_allclose(gram - np.diag(np.diag(gram)), 0.0, atol=ORTHO_ATOL * m)
+        _assert_tight_in_own_frame(R, Z, n, 1e-9)
+        # a change of units S (diagonal, 1e-3..1e3) commutes with the box part: with s = n
+        # every generator is boxed, so the choice of dropped generators plays no role
+        S = np.diag(10.0 ** rng.uniform(-3.0, 3.0, size=n))
+        R_S = reduce_order(S @ Z, n, "pca")
+        SR = S @ reduce_order(Z, n, "pca")
+        assert_allclose(R_S.support_batch(D[:, :n]), SR.support_batch(D[:, :n]), rtol=1e-9)
+
+
+def test_pca_keeps_zero_rows_zero():
+    H = np.array([[1.0, 0.5, 0.2, -0.1], [0.0, 0.0, 0.0, 0.0], [2.0, 0.3, -0.4, 0.1]])
+    R = reduce_order(Zonotope(np.zeros(3), H), 3, "pca")
+    assert_array_equal(R.generators[1], 0.0)
 
 
 def test_reduction_leaves_input_untouched(Z4):

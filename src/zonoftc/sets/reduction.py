@@ -68,12 +68,21 @@ def _girard(H: _Array, keep: int) -> _Array:
 
 
 def _pca(H: _Array, keep: int) -> _Array:
-    # [Kopetzki2017]: box the dropped generators in their principal axes U
+    # [Kopetzki2017]: box the dropped generators in their principal axes, computed in
+    # coordinates normalised per row (see the reduce_order docstring for why)
     sq_norms = np.einsum("ij,ij->j", H, H)
     G_keep, G_drop = _split(H, sq_norms, keep)
-    U = np.linalg.svd(G_drop, full_matrices=True)[0]  # (n, n), left singular vectors
-    half_widths = np.abs(U.T @ G_drop).sum(axis=1)  # tight box of U^T G_drop B in U-frame
-    return np.concatenate((G_keep, U * half_widths), axis=1)
+    n = H.shape[0]
+    Q = np.zeros((n, n))
+    row_max = np.abs(G_drop).max(axis=1, initial=0.0)  # inf-norm: no under/overflow of squares
+    rows = np.flatnonzero(row_max > 0.0)
+    if rows.size:
+        D = row_max[rows]
+        G_n = G_drop[rows] / D[:, None]  # (r, k), unit rows
+        U = np.linalg.svd(G_n, full_matrices=True)[0]  # (r, r) orthogonal, principal axes
+        half_widths = np.abs(U.T @ G_n).sum(axis=1)  # tight box of U^T G_n B in the U-frame
+        Q[rows, : rows.size] = D[:, None] * (U * half_widths)  # back to the original units
+    return np.concatenate((G_keep, Q), axis=1)
 
 
 _METHODS: dict[str, Callable[[_Array, int], _Array]] = {
@@ -105,10 +114,19 @@ def reduce_order(Z: Zonotope, max_generators: int, method: str = "combastel") ->
         unchanged.
     ``"pca"`` -- [Kopetzki2017]
         ``G_d``: the ``m - (s - n)`` columns of smallest Euclidean norm (as combastel; CORA's
-        ``priv_reducePCA`` picks them by the Girard score instead). ``U`` is the left singular
-        matrix of ``G_d`` (``numpy.linalg.svd``, full, so U is (n, n) orthogonal; the same U as
-        the eigenvectors of the covariance of ``[G_d, -G_d]`` used by CORA) and
-        ``Q = U diag(sum_j |(Uᵀ G_d)_ij|)``: the tight box of ``G_d B`` in the frame U.
+        ``priv_reducePCA`` picks them by the Girard score instead). The rows of ``G_d`` are
+        first normalised, ``G_n = D⁻¹ G_d`` with ``D = diag(max_j |G_d_ij|)`` (rows that are
+        zero are left out and stay zero); ``U`` is the left singular matrix of ``G_n``
+        (``numpy.linalg.svd``, full, so U is orthogonal; the same U as the eigenvectors of the
+        covariance of ``[G_n, -G_n]`` used by CORA) and ``Q = D U diag(sum_j |(Uᵀ G_n)_ij|)``:
+        the tight box of ``G_d B`` in the frame ``D U``. Any invertible frame gives a sound
+        enclosure; the row normalisation is our variant (not in [Kopetzki2017] or CORA): it
+        makes the result independent of the units of each coordinate (the observer state mixes
+        rad and rad/s, so Euclidean principal axes would depend on the choice of units), and it
+        keeps each row exact to its own rounding; without it the SVD leaks ``eps * ||G_d||``
+        into rows much smaller than the largest one, which shears thin rows and loses points of
+        Z there (found by the hypothesis tests). When all rows have the same largest entry
+        this is the plain method.
 
     Parameters
     ----------

@@ -55,12 +55,17 @@ _EPS = float(np.finfo(np.float64).eps)
 BOX_MARGIN_ULPS = 8.0
 
 # Gap: exact membership (not used by [Seed], used for tests and diagnostics) is decided by the
-# linear program "min t s.t. H beta = p - c, |beta_j| <= t" (the gauge of Z - c at p - c). The
-# point is accepted when t* <= 1 + CONTAINS_GAUGE_TOL; the equality rows are scaled to unit size
-# and solved by HiGHS with feasibility tolerance _LP_FEAS_TOL, so CONTAINS_GAUGE_TOL must stay
-# well above it.
-CONTAINS_GAUGE_TOL = 1e-9
-_LP_FEAS_TOL = 1e-10
+# linear program "min t s.t. H beta = p - c (up to the rounding of the data), |beta_j| <= t"
+# (the gauge of Z - c at p - c). The point is accepted when t* <= 1 + CONTAINS_GAUGE_TOL; the
+# rows are scaled to unit size and solved by HiGHS with feasibility tolerance _LP_FEAS_TOL, so
+# CONTAINS_GAUGE_TOL must stay well above it.
+CONTAINS_GAUGE_TOL = 1e-7
+_LP_FEAS_TOL = 1e-9
+# HiGHS drops matrix coefficients below 1e-9 (its small_matrix_value, not settable through
+# scipy), and the rotation by U rounds, so each orthonormalised LP row and each null-space
+# condition (right-hand sides O(1) for points in the hull) gets this slack on top of the
+# rounding of the data.
+_LP_ROW_SLACK = 1e-8
 
 # Gap: compact() drops generators that are negligible, not only exact zeros. A generator is
 # dropped when every entry satisfies |H_ij| <= COMPACT_RTOL * max_k |H_ik| (its row's largest
@@ -488,11 +493,17 @@ class Zonotope:
     def contains(self, point: ArrayLike) -> bool:
         """Exact membership ``p in Z`` by a linear program.
 
-        Solves ``min t  s.t.  H beta = p - c,  -t <= beta_j <= t`` with HiGHS
-        (``scipy.optimize.linprog(method="highs")``) after scaling each equality row by
-        ``||H_i||_1``; the point is inside when it lies in the interval hull (with the
-        :class:`Box` margin) and ``t* <= 1 + CONTAINS_GAUGE_TOL``. Rows with ``H_i = 0`` are
-        decided by the interval hull alone. NaN or inf coordinates count as outside.
+        Solves ``min t  s.t.  H beta = p - c (up to rounding),  -t <= beta_j <= t`` with HiGHS
+        (``scipy.optimize.linprog(method="highs")``). Each row is scaled by ``||H_i||_1`` and
+        the system is rotated by the SVD ``H = U S Vᵀ`` so that the LP rows ``Vᵀ`` are
+        orthonormal; components of ``p - c`` outside the numerical range of ``H`` must vanish.
+        The equality holds up to the rounding of the data,
+        ``e_i = BOX_MARGIN_ULPS * eps * (|c_i| + ||H_i||_1 + |p_i|)`` as in
+        :meth:`Box.contains`, projected on each singular direction: a point computed as
+        ``c + H beta`` in floating point is inside even for thin or tiny zonotopes. The point
+        is inside when it lies in the interval hull (with the :class:`Box` margin) and
+        ``t* <= 1 + CONTAINS_GAUGE_TOL``. Rows with ``H_i = 0`` are decided by the interval hull
+        alone. NaN or inf coordinates count as outside.
 
         Parameters
         ----------
@@ -518,21 +529,42 @@ class Zonotope:
         active = row_scale > 0.0
         if not active.any():
             return True  # a point (or zero generators): the hull test was exact
-        H = self._generators[active] / row_scale[active, None]
-        b = (p - self._center)[active] / row_scale[active]
-        m = H.shape[1]
+        # H beta = p - c up to the rounding e of the data (the Box margin), rows scaled to unit
+        # size, then rotated by the SVD of the scaled H so that the LP rows are orthonormal
+        # (a thin or nearly degenerate zonotope stays well conditioned)
+        rounding = BOX_MARGIN_ULPS * _EPS * (np.abs(self._center) + row_scale + np.abs(p))
+        scale = row_scale[active]
+        H = self._generators[active] / scale[:, None]
+        b = (p - self._center)[active] / scale
+        e = rounding[active] / scale
+        k, m = H.shape
+        U, sigma, Vt = np.linalg.svd(H, full_matrices=True)
+        rank = int(np.count_nonzero(sigma > sigma[0] * max(k, m) * _EPS))
+        proj_b = U.T @ b
+        proj_e = np.abs(U.T) @ e
+        # directions outside the (numerical) range of H: p - c must have no component there
+        sigma_full = np.zeros(k)
+        sigma_full[: sigma.size] = sigma
+        null = slice(rank, k)
+        null_slack = proj_e[null] + sigma_full[null] * np.sqrt(m) + _LP_ROW_SLACK
+        if (np.abs(proj_b[null]) > null_slack).any():
+            return False
+        A = Vt[:rank]  # (rank, m), orthonormal rows
+        rhs = proj_b[:rank] / sigma[:rank]
+        slack = proj_e[:rank] / sigma[:rank] + _LP_ROW_SLACK
         # variables x = (beta_1..beta_m, t); minimise t
         cost = np.zeros(m + 1)
         cost[-1] = 1.0
         eye = np.eye(m)
         ones = np.ones((m, 1))
-        A_ub = np.block([[eye, -ones], [-eye, -ones]])
-        A_eq = np.hstack((H, np.zeros((H.shape[0], 1))))
-        res = linprog(cost, A_ub=A_ub, b_ub=np.zeros(2 * m), A_eq=A_eq, b_eq=b,
+        zeros = np.zeros((rank, 1))
+        A_ub = np.block([[eye, -ones], [-eye, -ones], [A, zeros], [-A, zeros]])
+        b_ub = np.concatenate((np.zeros(2 * m), rhs + slack, slack - rhs))
+        res = linprog(cost, A_ub=A_ub, b_ub=b_ub,
                       bounds=[(None, None)] * m + [(0.0, None)], method="highs",
                       options={"primal_feasibility_tolerance": _LP_FEAS_TOL,
                                "dual_feasibility_tolerance": _LP_FEAS_TOL})
-        if res.status == 2:  # infeasible: p - c is outside the range of H
+        if res.status == 2:  # infeasible: p - c is outside the range of H (beyond rounding)
             return False
         if res.status != 0:
             raise RuntimeError(f"membership LP failed: status {res.status}, {res.message}")
