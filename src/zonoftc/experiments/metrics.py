@@ -314,4 +314,4 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     peak_all = _peak(e, np.ones(n, dtype=bool))
     out["max_abs_error_q1"], out["max_abs_error_q2"] = peak_all
     out["sim_wall_time"] = _f(r.wall_time_s)
-    return out
+    return {c: out[c] for c, _ in metric_columns(pairs)}  # column order
