@@ -524,3 +524,74 @@ def test_cli_report_writes_markdown(tmp_path: Path) -> None:
     text = (tmp_path / "report.md").read_text()
     assert "False alarms" in text and "Conclusion (1)" in text
     assert list(tmp_path.glob("*.png"))
+
+
+# --------------------------------------------------------------------------- real short runs
+def _simulator_available() -> bool:
+    try:
+        import zonoftc.sim.closed_loop  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+real = pytest.mark.skipif(not _simulator_available(), reason="simulator not importable yet")
+
+REAL: dict[str, Any] = dict(
+    BASE,
+    runs=3,
+    duration=0.5,
+    fault={"sensors": ["S1E", "none"], "kind": "outage", "time": [0.25, 0.35]},
+    scenario={"simulation": {"initial_state": "reference"}},
+)
+
+
+@real
+def test_real_runs_two_processes_match_in_process(tmp_path: Path) -> None:
+    c = CampaignConfig.from_dict(REAL)
+    s = run_campaign(c, tmp_path / "p", workers=2, progress=False)
+    assert (s.ok, s.errors, s.rejected) == (3, 0, 0), read_runs(tmp_path / "p").column("error")
+    run_campaign(c, tmp_path / "s", executor=SerialExecutor())
+    rows = stable_rows(tmp_path / "p")
+    assert rows == stable_rows(tmp_path / "s")
+    for r in rows:
+        assert json.loads(r["scenario_json"])["simulation"]["seed"] == r["seed"]
+        assert r["false_alarms"] == 0  # no alarm on a healthy pair, ever
+        assert r["min_slack"] > 0
+        if r["fault_sensor"] == "none":
+            assert r["delay"] is None and r["speed_at_fault"] is None
+        else:
+            assert r["speed_at_fault"] >= 0 and r["pair_at_fault"] in REAL["estimators"]["pairs"]
+
+
+@real
+def test_real_campaign_through_the_cli(tmp_path: Path) -> None:
+    toml = tmp_path / "c.toml"
+    toml.write_text(
+        textwrap.dedent(
+            """
+            name = "cli"
+            runs = 2
+            seed = 1
+            duration = 0.4
+            [sample]
+            amplitude = [[0.2, 1.0], [0.2, 1.0]]
+            angular_frequency = [[0.5, 1.5], [0.5, 1.5]]
+            phase = [[0.0, 6.2832], [0.0, 6.2832]]
+            [fault]
+            sensors = ["S2E"]
+            time = [0.2, 0.3]
+            [estimators]
+            pairs = ["S1H-S2E", "S1E-S2E"]
+            """
+        )
+    )
+    app = _app()
+    out = tmp_path / "o"
+    res = CliRunner().invoke(app, ["campaign", str(toml), "--out", str(out), "--workers", "1",
+                                   "--quiet"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert "2 ok" in res.stdout
+    res = CliRunner().invoke(app, ["campaign", str(toml), "--out", str(out), "--quiet"])
+    assert res.exit_code == 0 and "2 already done, 0 run now" in res.stdout
+    assert read_runs(out).column("run_id") == [0, 1]

@@ -19,6 +19,7 @@ Campaign schema (all keys other than these are errors, named by their dotted key
     seed = 5
     duration = 3.0             # s
     dt = 0.001                 # s, optional
+    engine = "reference"       # optional: simulator engine, "reference" | "fast"
     max_redraws = 100          # optional
     [sample]                   # uniform [[lo1, hi1], [lo2, hi2]] per joint; offset optional (0)
     amplitude = [[0.2, 1.4], [0.2, 1.7]]
@@ -44,6 +45,7 @@ Campaign schema (all keys other than these are errors, named by their dotted key
 from __future__ import annotations
 
 import concurrent.futures as cf
+import functools
 import hashlib
 import itertools
 import json
@@ -83,6 +85,7 @@ __all__ = [
 SENSORS = ("S1H", "S1E", "S2H", "S2E")
 PAIRS = ("S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E")
 FAULT_KINDS = ("outage", "bias", "drift", "scale", "noise")
+ENGINES = ("reference", "fast")  # zonoftc.sim.closed_loop.ENGINES
 
 TRAJECTORY_FIELDS = ("amplitude", "angular_frequency", "phase", "offset")
 GRID_FIELDS = (*TRAJECTORY_FIELDS, "fault_sensor", "fault_time")
@@ -93,6 +96,7 @@ _TOP_KEYS = (
     "seed",
     "duration",
     "dt",
+    "engine",
     "max_redraws",
     "sample",
     "grid",
@@ -199,6 +203,7 @@ class CampaignConfig:
     pairs: tuple[str, ...]
     reduction_order: int | None
     reduction_method: str | None
+    engine: str = "reference"
     scenario_json: str = "{}"
     description: str = ""
 
@@ -233,6 +238,9 @@ class CampaignConfig:
         if dt <= 0 or dt > duration:
             raise ConfigError(f"dt must be in (0, duration], got {dt}")
         max_redraws = _int("max_redraws", d.get("max_redraws", DEFAULT_MAX_REDRAWS), 0)
+        engine = d.get("engine", "reference")
+        if engine not in ENGINES:
+            raise ConfigError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
 
         # ------------------------------------------------------------- grid
         grid_d = _table("grid", d.get("grid", {}))
@@ -361,6 +369,7 @@ class CampaignConfig:
             pairs=tuple(raw_pairs),
             reduction_order=order,
             reduction_method=method,
+            engine=engine,
             scenario_json=json.dumps(_jsonable(scen), sort_keys=True),
             description=description,
         )
@@ -375,6 +384,7 @@ class CampaignConfig:
             "duration": self.duration,
             "dt": self.dt,
             "max_redraws": self.max_redraws,
+            "engine": self.engine,
             "sample": {f: [list(r) for r in rr] for f, rr in self.sample},
             "fault": {"kind": self.fault_kind},
             "estimators": {"pairs": list(self.pairs)},
@@ -639,12 +649,16 @@ def plan_runs(
 
 
 # ===================================================================== workers
-def simulate_scenario(scenario: Mapping[str, Any]) -> Any:
-    """Default run function: build the Scenario and run the reference simulator on it."""
+def simulate_scenario(scenario: Mapping[str, Any], engine: str = "reference") -> Any:
+    """Default run function: build the Scenario and simulate it with ``engine``.
+
+    The simulator loads the LPV designs from the on-disk cache (designing them once if absent),
+    so a worker process pays that cost on its first run only.
+    """
     from zonoftc.experiments.scenarios import Scenario
     from zonoftc.sim.closed_loop import simulate
 
-    return simulate(Scenario.from_dict(dict(scenario)))
+    return simulate(Scenario.from_dict(dict(scenario)), engine=engine)
 
 
 def execute_run(
@@ -799,7 +813,7 @@ def run_campaign(
         Address of a running Dask scheduler (``tcp://host:port``); needs ``zonoftc[dask]``.
     run_fn : callable, optional
         ``scenario dict -> SimulationResult``; top-level (picklable) for process pools. Default
-        :func:`simulate_scenario`.
+        :func:`simulate_scenario` with the campaign's ``engine``.
     validate : callable, optional
         Scenario validation used by the expansion (default :func:`validate_scenario`).
     progress : bool
@@ -827,7 +841,8 @@ def run_campaign(
         raise ConfigError("give either executor or workers/scheduler, not both")
     if workers is not None and (isinstance(workers, bool) or workers < 1):
         raise ConfigError(f"workers must be >= 1, got {workers}")
-    run_fn = simulate_scenario if run_fn is None else run_fn
+    if run_fn is None:
+        run_fn = functools.partial(simulate_scenario, engine=config.engine)  # picklable
     out = Path(out_dir)
     with ResultStore(
         out,
