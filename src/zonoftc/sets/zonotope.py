@@ -45,13 +45,14 @@ __all__ = [
 ]
 
 _EPS = float(np.finfo(np.float64).eps)
+_TINY = float(np.finfo(np.float64).smallest_subnormal)  # absolute rounding step near zero
 
 # Gap: [Seed] decides faults by "0 in box(R)" (Sec. 3.2) but says nothing about floating point.
 # A point equal to a face of the box up to rounding must count as inside, otherwise a healthy
 # estimator whose residual touches the hull would raise a false alarm. Box.contains therefore
-# widens each side by BOX_MARGIN_ULPS * eps * (|lower_i| + |upper_i| + |p_i|): a few ulps of the
-# magnitudes that enter the comparison, far below any physical noise bound (see
-# docs/assumptions_sets.md).
+# widens each side by BOX_MARGIN_ULPS * (eps * (|lower_i| + |upper_i| + |p_i|) + tiny): a few ulps
+# of the magnitudes that enter the comparison (tiny = the smallest subnormal, the absolute
+# rounding step near zero), far below any physical noise bound (see docs/assumptions_sets.md).
 BOX_MARGIN_ULPS = 8.0
 
 # Gap: exact membership (not used by [Seed], used for tests and diagnostics) is decided by the
@@ -195,13 +196,16 @@ class Box:
 
     def _margin(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         # see BOX_MARGIN_ULPS: a few ulps of the magnitudes compared
-        return BOX_MARGIN_ULPS * _EPS * (np.abs(self._lower) + np.abs(self._upper) + np.abs(p))
+        return BOX_MARGIN_ULPS * (_EPS * (np.abs(self._lower) + np.abs(self._upper) + np.abs(p))
+                                  + _TINY)
 
     def contains(self, point: ArrayLike) -> bool:
         """Whether `point` lies in the box, counting points on a face up to rounding as inside.
 
-        Each side is widened by ``BOX_MARGIN_ULPS * eps * (|lower_i| + |upper_i| + |p_i|)``
-        (a few ulps), so a point computed on a face or corner in floating point is inside.
+        Each side is widened by
+        ``BOX_MARGIN_ULPS * (eps * (|lower_i| + |upper_i| + |p_i|) + tiny)`` (a few ulps; tiny
+        is the smallest subnormal), so a point computed on a face or corner in floating point
+        is inside.
         A NaN or infinite coordinate counts as outside (no warning).
 
         Parameters
@@ -498,12 +502,13 @@ class Zonotope:
         the system is rotated by the SVD ``H = U S Vᵀ`` so that the LP rows ``Vᵀ`` are
         orthonormal; components of ``p - c`` outside the numerical range of ``H`` must vanish.
         The equality holds up to the rounding of the data,
-        ``e_i = BOX_MARGIN_ULPS * eps * (|c_i| + ||H_i||_1 + |p_i|)`` as in
+        ``e_i = BOX_MARGIN_ULPS * (eps * (|c_i| + ||H_i||_1 + |p_i|) + (m + 1) * tiny)`` as in
         :meth:`Box.contains`, projected on each singular direction: a point computed as
         ``c + H beta`` in floating point is inside even for thin or tiny zonotopes. The point
         is inside when it lies in the interval hull (with the :class:`Box` margin) and
         ``t* <= 1 + CONTAINS_GAUGE_TOL``. Rows with ``H_i = 0`` are decided by the interval hull
-        alone. NaN or inf coordinates count as outside.
+        alone, and so are rows whose generators are below that rounding. NaN or inf coordinates
+        count as outside.
 
         Parameters
         ----------
@@ -526,13 +531,15 @@ class Zonotope:
         if not self.interval_hull().contains(p):
             return False
         row_scale = np.abs(self._generators).sum(axis=1)
-        active = row_scale > 0.0
-        if not active.any():
-            return True  # a point (or zero generators): the hull test was exact
         # H beta = p - c up to the rounding e of the data (the Box margin), rows scaled to unit
         # size, then rotated by the SVD of the scaled H so that the LP rows are orthonormal
-        # (a thin or nearly degenerate zonotope stays well conditioned)
-        rounding = BOX_MARGIN_ULPS * _EPS * (np.abs(self._center) + row_scale + np.abs(p))
+        # (a thin or nearly degenerate zonotope stays well conditioned). A row whose
+        # generators do not exceed that rounding carries no information beyond the hull test.
+        rounding = BOX_MARGIN_ULPS * (_EPS * (np.abs(self._center) + row_scale + np.abs(p))
+                                      + (self.num_generators + 1) * _TINY)
+        active = row_scale > rounding
+        if not active.any():
+            return True  # a point up to rounding: the hull test was exact
         scale = row_scale[active]
         H = self._generators[active] / scale[:, None]
         b = (p - self._center)[active] / scale
@@ -552,16 +559,25 @@ class Zonotope:
         A = Vt[:rank]  # (rank, m), orthonormal rows
         rhs = proj_b[:rank] / sigma[:rank]
         slack = proj_e[:rank] / sigma[:rank] + _LP_ROW_SLACK
-        # variables x = (beta_1..beta_m, t); minimise t
-        cost = np.zeros(m + 1)
+        # a row whose slack exceeds |rhs| + 2 sqrt(m) holds for every beta in [-2, 2]^m: it
+        # cannot change the decision t* <= 1 + tol, and huge values would upset the solver
+        binding = slack < np.abs(rhs) + 2.0 * np.sqrt(m)
+        if not binding.any():
+            return True
+        A, rhs, slack = A[binding], rhs[binding], slack[binding]
+        rank = A.shape[0]
+        # variables x = (beta_1..beta_m, r_1..r_rank, t); minimise t subject to
+        # A beta + r = rhs, |r_k| <= slack_k (as bounds: simplex handles them robustly)
+        cost = np.zeros(m + rank + 1)
         cost[-1] = 1.0
         eye = np.eye(m)
         ones = np.ones((m, 1))
-        zeros = np.zeros((rank, 1))
-        A_ub = np.block([[eye, -ones], [-eye, -ones], [A, zeros], [-A, zeros]])
-        b_ub = np.concatenate((np.zeros(2 * m), rhs + slack, slack - rhs))
-        res = linprog(cost, A_ub=A_ub, b_ub=b_ub,
-                      bounds=[(None, None)] * m + [(0.0, None)], method="highs",
+        A_ub = np.hstack((np.vstack((eye, -eye)), np.zeros((2 * m, rank)),
+                          -np.vstack((ones, ones))))
+        A_eq = np.hstack((A, np.eye(rank), np.zeros((rank, 1))))
+        bounds = ([(None, None)] * m + [(-sk, sk) for sk in slack.tolist()] + [(0.0, None)])
+        res = linprog(cost, A_ub=A_ub, b_ub=np.zeros(2 * m), A_eq=A_eq, b_eq=rhs, bounds=bounds,
+                      method="highs",
                       options={"primal_feasibility_tolerance": _LP_FEAS_TOL,
                                "dual_feasibility_tolerance": _LP_FEAS_TOL})
         if res.status == 2:  # infeasible: p - c is outside the range of H (beyond rounding)
