@@ -1,12 +1,24 @@
-"""The ``zonoftc`` command line: it only parses arguments and calls the library."""
+"""The ``zonoftc`` command line: it only parses arguments and calls the library.
+
+Errors a user can cause (a bad scenario, a missing file) end the command with exit code 2 and
+one line on stderr that names the field, never a traceback.
+"""
 
 from __future__ import annotations
 
+import json
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from importlib import resources
+from pathlib import Path
 from typing import Annotated
 
 import typer
 
 from zonoftc import __version__
+from zonoftc.cli_campaign import register as register_campaign_commands
+from zonoftc.errors import ZonoftcError
 
 app = typer.Typer(
     name="zonoftc",
@@ -15,6 +27,9 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+#: The paper's two simulations, in the order of [Seed] Sec. 4, with their first figure number.
+PAPER_SCENARIOS = (("paper_sim1", 3), ("paper_sim2", 8))
 
 
 def _version_callback(value: bool) -> None:
@@ -27,7 +42,122 @@ def _version_callback(value: bool) -> None:
 def main(
     version: Annotated[
         bool,
-        typer.Option("--version", callback=_version_callback, is_eager=True, help="Print the version."),
+        typer.Option("--version", callback=_version_callback, is_eager=True,
+                     help="Print the version."),
     ] = False,
 ) -> None:
     """zonoftc: reproduce and extend multi-sensor switching FTC with zonotopic fault detection."""
+
+
+def fail(message: str) -> typer.Exit:
+    """Print one error line on stderr and return the exit (code 2) to raise."""
+    typer.echo(f"error: {message}", err=True)
+    return typer.Exit(code=2)
+
+
+@contextmanager
+def user_errors() -> Iterator[None]:
+    """Turn the library's typed errors and missing files into one line and exit code 2."""
+    try:
+        yield
+    except (ZonoftcError, FileNotFoundError) as exc:
+        raise fail(str(exc)) from None
+
+
+def scenario_dir() -> Path:
+    """Where the shipped scenarios live: inside the wheel, or the repository's scenarios/."""
+    packaged = resources.files("zonoftc") / "scenarios"
+    if packaged.is_dir():
+        return Path(str(packaged))
+    return Path(__file__).resolve().parents[2] / "scenarios"
+
+
+@contextmanager
+def progress_bar(label: str, quiet: bool) -> Iterator[Callable[[int, int], None] | None]:
+    """A rich progress bar on stderr (off when quiet or when stderr is not a terminal)."""
+    if quiet or not sys.stderr.isatty():
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
+
+    with Progress(
+        "[progress.description]{task.description}", BarColumn(),
+        "[progress.percentage]{task.percentage:>3.0f}%", TimeElapsedColumn(),
+        TimeRemainingColumn(), console=Console(stderr=True), transient=False,
+    ) as prog:
+        task = prog.add_task(label, total=1)
+
+        def update(done: int, total: int) -> None:
+            prog.update(task, completed=done, total=total)
+
+        yield update
+
+
+def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
+             first_figure: int = 3) -> dict:
+    from zonoftc.experiments.scenarios import load_scenario
+    from zonoftc.sim.closed_loop import simulate
+
+    scenario = load_scenario(path)
+    with progress_bar(scenario.name, quiet) as prog:
+        result = simulate(scenario, engine=engine, progress=prog)
+    result.save(out)
+    if plots:
+        from zonoftc.viz.figures import save_paper_figures
+
+        save_paper_figures(result, out, first_figure=first_figure)
+    return result.summary()
+
+
+def _print_summary(summary: dict, out: Path) -> None:
+    det = {p: (f"{t:.3f} s" if t is not None else "none") for p, t in summary["detections"].items()}
+    typer.echo(
+        f"{summary['name']}: detections {det}; false alarms {summary['false_alarms']}; "
+        f"stopped {summary['stopped']}; tracking RMSE "
+        f"{[round(v, 5) for v in summary['tracking_rmse']]} rad; "
+        f"{summary['realtime_factor']:.1f}x real time -> {out}"
+    )
+
+
+EngineOpt = Annotated[
+    str, typer.Option("--engine", help="fast (compiled, default) or reference (readable numpy).")
+]
+QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")]
+
+
+@app.command()
+def run(
+    scenario: Annotated[Path, typer.Argument(help="Scenario TOML file.")],
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="Output directory.")
+    ] = Path("results/run"),
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
+    engine: EngineOpt = "reference",
+    quiet: QuietOpt = False,
+) -> None:
+    """Run one scenario: timeseries.npz, summary.json and the paper's figures into OUT."""
+    with user_errors():
+        summary = _run_one(scenario, out, not no_plots, engine, quiet)
+    _print_summary(summary, out)
+
+
+@app.command()
+def reproduce(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")] = Path("results"),
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
+    engine: EngineOpt = "reference",
+    quiet: QuietOpt = False,
+) -> None:
+    """Reproduce the paper's two simulations (Sec. 4, Figs. 3-12) into OUT/paper_sim{1,2}."""
+    summaries = {}
+    with user_errors():
+        for name, first in PAPER_SCENARIOS:
+            path = scenario_dir() / f"{name}.toml"
+            summary = _run_one(path, out / name, not no_plots, engine, quiet, first_figure=first)
+            _print_summary(summary, out / name)
+            summaries[name] = summary
+    (out / "reproduce_summary.json").write_text(json.dumps(summaries, indent=2) + "\n")
+
+
+register_campaign_commands(app)

@@ -79,7 +79,7 @@ def test_key_depends_on_every_input(fresh) -> None:
         design_key(CRS_A465, 2e-3, PAIRS),
         design_key(CRS_A465, T, PAIRS[:2]),
         design_key(ManipulatorParams(f1=2.5), T, PAIRS),
-        design_key(CRS_A465, T, PAIRS, DesignOptions(observer=ObserverLMIOptions(rate=0.96))),
+        design_key(CRS_A465, T, PAIRS, DesignOptions(observer=ObserverLMIOptions(rate=0.95))),
     ]
     assert len({base, *changed}) == 5
 
@@ -100,16 +100,16 @@ def test_tampered_entry_is_redesigned(fresh, cache, monkeypatch) -> None:
 
 
 def test_pairs_sharing_options_share_one_design_and_overrides_differ(tmp_path) -> None:
-    slow = ObserverLMIOptions(rate=0.98)
+    slow = ObserverLMIOptions(rate=0.96)
     opts = DesignOptions(observer_overrides=(("S1E_S2E", slow),))
     d = load_or_design(CRS_A465, T, PAIRS, opts, cache_dir=tmp_path)
     assert d.observers["S1H_S2H"] is d.observers["S1H_S2E"]
-    assert d.observers["S1E_S2E"].rate == 0.98
-    assert d.observers["S1H_S2H"].rate == 0.97
+    assert d.observers["S1E_S2E"].rate == 0.96
+    assert d.observers["S1H_S2H"].rate == 0.98
     with pytest.raises(TypeError):
         d.observers["new"] = d.observers["S1H_S2H"]  # read-only mapping
     loaded = load_or_design(CRS_A465, T, PAIRS, opts, cache_dir=tmp_path)
-    assert loaded.observers["S1E_S2E"].rate == 0.98
+    assert loaded.observers["S1E_S2E"].rate == 0.96
 
 
 def test_default_cache_dir_honours_environment(monkeypatch, tmp_path) -> None:

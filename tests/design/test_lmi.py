@@ -115,10 +115,18 @@ def test_feedback_certifies_the_real_model_off_grid(feedback, random_envelope) -
     assert_allclose(np.linalg.eigvalsh(feedback.P)[-1], 1.0, rtol=1e-12)
 
 
-def test_infeasible_observer_rate_raises_with_status(poly) -> None:
+def test_infeasible_observer_pole_region_raises_with_status(poly) -> None:
+    # joint 2 unmeasured: its gravity-unstable mode cannot be moved inside the rate disk
+    C_blind = np.array([[1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]])
     with pytest.raises(DesignInfeasibleError) as info:
-        design_observer(poly, CRS_A465, C, ObserverLMIOptions(rate=0.5))
-    assert info.value.status == "infeasible"
+        design_observer(poly, CRS_A465, C_blind, ObserverLMIOptions(rate=0.9))
+    assert info.value.status in ("infeasible", "infeasible_inaccurate")
+
+
+def test_fast_observer_rates_are_feasible_without_a_gain_bound(poly) -> None:
+    # two position outputs make the pair observable: the noise-shaped design meets fast rates
+    d = design_observer(poly, CRS_A465, C, ObserverLMIOptions(rate=0.5))
+    assert d.certificate.vertex_radius <= 0.5 + 1e-6
 
 
 def test_infeasible_feedback_rate_raises_with_status(poly) -> None:

@@ -53,7 +53,7 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-DESIGN_CODE_VERSION = "1"
+DESIGN_CODE_VERSION = "2"  # 2: noise-shaped observer LMI with the covariance bound Sigma
 """Bumped whenever the design formulation changes, so old cache entries are not reused."""
 
 C_PAIR = np.array([[1.0, 0.0, 0.0, 0.0], [-1.0, 1.0, 0.0, 0.0]])  # eq. (12), same for every pair
@@ -230,6 +230,7 @@ def _save(d: Designs, inputs: dict[str, Any], directory: Path) -> None:
         arrays[f"obs{i}_L_vertices"] = o.L_vertices
         arrays[f"obs{i}_P"] = o.P
         arrays[f"obs{i}_rate"] = np.array(o.rate)
+        arrays[f"obs{i}_Sigma"] = o.Sigma
     arrays["fb_K"] = d.feedback.K
     arrays["fb_P"] = d.feedback.P
     arrays["fb_rate"] = np.array(d.feedback.rate)
@@ -282,6 +283,7 @@ def _load(key: str, directory: Path) -> Designs | None:
                 P=z[f"obs{i}_P"],
                 rate=float(z[f"obs{i}_rate"]),
                 certificate=Certificate(**meta["observer_certificates"][i]),
+                Sigma=z[f"obs{i}_Sigma"],
             )
         fb = FeedbackDesign(
             K=z["fb_K"],

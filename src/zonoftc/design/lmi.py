@@ -24,7 +24,7 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cvxpy as cp
 import numpy as np
@@ -83,41 +83,48 @@ def _check_grid(name: str, n: int) -> None:
 
 @dataclass(frozen=True)
 class ObserverLMIOptions:
-    """Options of the observer-gain LMI.
+    """Options of the observer-gain LMI (a guaranteed-cost, noise-shaped design).
+
+    The observer of one sensor pair minimises a bound Σ of the steady-state "covariance" of the
+    estimation error driven by the disturbance ``w`` (radii ``omega``) and the measurement noise
+    ``eta`` (radii ``noise_bound``) — the LMI counterpart of a Kalman filter with a common
+    Lyapunov matrix over the polytope — subject to a decay rate. Σ bounds the Frobenius size of
+    the zonotope the set-valued observer propagates (the F-radius minimised by zonotopic observer
+    designs, Combastel 2015; Le et al. 2013), and it is the basis in which the set observer
+    reduces its zonotopes.
 
     Parameters
     ----------
     rate : float
         Per-step decay ``lam`` of ``sqrt(V(e))`` on the polytope, in (0, 1). Decision (gap: the
-        paper gives no pole region): 0.97 per 1 ms step, a 33 ms time constant. With the
-        default gain bound the fastest feasible rate for CRS_A465 is about 0.918
-        (docs/assumptions_design.md); 0.97 keeps margin for the model mismatch of the reduced
-        polytope and keeps L small, which matters because the set observer adds ``-L V``.
+        paper gives no pole region): 0.98 per 1 ms step (50 ms time constant). The slowest
+        error modes (the velocities) sit at this bound; the margin ``1 - lam`` must stay well
+        above the scheduling-mismatch feedback of the set observer (about ``T ||M||`` = 0.003,
+        zonoftc.estimation.set_observer), or the sets grow without bound.
+    noise_bound : tuple of 2 floats
+        Radii of the measurement noise of the pair [rad] (hall 0.011, encoder 3.2e-5).
+    omega : tuple of 4 floats
+        Radii of the disturbance box E Ω (paper Sec. 4).
     velocity_scale : float
-        ``s`` [1/s] of the diagonal state scaling ``e = diag(1, 1, s, s) e_s`` in which the LMI
-        is solved (a balancing for the solver: velocity errors are about ``s`` times position
-        errors at the observer's bandwidth). Decision: 30 1/s, about ``(1 - rate) / T``.
-    max_gain : float
-        Bound on ``||diag(1, 1, 1/s, 1/s) L_v||_2`` (imposed as ``Y^T P^{-1} Y <= max_gain^2``
-        with ``P >= I`` in scaled coordinates). Decision: 1, i.e. a position correction never
-        larger than the innovation and a velocity correction of at most ``s`` rad/s per rad.
-        It is what makes fast rates infeasible (with vertex gains and position measurements any
-        rate would otherwise be feasible at the price of huge, noise-amplifying gains).
-    gain_slack : float
-        The gain level is first minimised; the returned solution is a feasibility solve with
-        the level relaxed by this factor (>= 1), which the interior-point solver returns
-        accurately, unlike the tight minimiser.
+        Ratio of the velocity to the position scaling of the coordinates the LMI is solved in,
+        ``e = diag(s_q, s_q, k s_q, k s_q) e_s`` with ``s_q = max(noise_bound)`` (a balancing
+        for the solver). Decision: k = 100 1/s.
+    cost_slack : float
+        The cost is first minimised; the returned solution is a feasibility solve with the cost
+        relaxed by this factor (>= 1), which the interior-point solver returns accurately,
+        unlike the tight minimiser.
     epsilon : float
-        Strictness margin of the decay LMIs (scaled coordinates, ``P >= I``).
+        Strictness margin of the decay LMIs (scaled coordinates).
     verify_angles, verify_velocities : int
         Grid of the envelope for the certificate on the unreduced model (points per relative
         angle and per relative velocity).
     """
 
-    rate: float = 0.97
-    velocity_scale: float = 30.0
-    max_gain: float = 1.0
-    gain_slack: float = 1.2
+    rate: float = 0.98
+    noise_bound: tuple[float, float] = (3.2e-5, 3.2e-5)
+    omega: tuple[float, float, float, float] = (4e-5, 4e-5, 7e-5, 7e-5)
+    velocity_scale: float = 100.0
+    cost_slack: float = 1.2
     epsilon: float = 1e-7
     verify_angles: int = 15
     verify_velocities: int = 5
@@ -125,10 +132,14 @@ class ObserverLMIOptions:
     def __post_init__(self) -> None:
         _check_rate("rate", self.rate)
         _check_positive("velocity_scale", self.velocity_scale)
-        _check_positive("max_gain", self.max_gain)
         _check_positive("epsilon", self.epsilon)
-        if not (isinstance(self.gain_slack, int | float) and self.gain_slack >= 1.0):
-            raise ConfigError(f"gain_slack must be >= 1, got {self.gain_slack!r}")
+        for name, n in (("noise_bound", 2), ("omega", 4)):
+            v = tuple(float(x) for x in getattr(self, name))
+            if len(v) != n or not all(np.isfinite(x) and x > 0 for x in v):
+                raise ConfigError(f"{name} must be {n} finite positive numbers, got {v}")
+            object.__setattr__(self, name, v)
+        if not (isinstance(self.cost_slack, int | float) and self.cost_slack >= 1.0):
+            raise ConfigError(f"cost_slack must be >= 1, got {self.cost_slack!r}")
         _check_grid("verify_angles", self.verify_angles)
         _check_grid("verify_velocities", self.verify_velocities)
 
@@ -224,12 +235,17 @@ class ObserverDesign:
         eigenvalue.
     rate : float
     certificate : Certificate
+    Sigma : ndarray, shape (4, 4)
+        Bound of the steady-state error "covariance" for unit-box noises,
+        ``Σ ⪰ F Σ Fᵀ + W Wᵀ + L V Vᵀ Lᵀ`` on the polytope (absolute coordinates, rad², ...);
+        its Cholesky factor is the reduction basis of the set observer.
     """
 
     L_vertices: np.ndarray
     P: np.ndarray
     rate: float
     certificate: Certificate
+    Sigma: np.ndarray = field(default_factory=lambda: np.eye(4))
 
     def __post_init__(self) -> None:
         L = np.asarray(self.L_vertices, dtype=np.float64)
@@ -240,8 +256,12 @@ class ObserverDesign:
             raise DimensionError(f"P must be (4, 4), got {P.shape}")
         if not (np.all(np.isfinite(L)) and np.all(np.isfinite(P))):
             raise NonFiniteError("L_vertices and P must be finite")
+        Sg = np.asarray(self.Sigma, dtype=np.float64)
+        if Sg.shape != (4, 4) or not np.all(np.isfinite(Sg)):
+            raise DimensionError(f"Sigma must be a finite (4, 4) array, got {Sg.shape}")
         object.__setattr__(self, "L_vertices", _readonly(L))
         object.__setattr__(self, "P", _readonly(P))
+        object.__setattr__(self, "Sigma", _readonly(_sym(Sg)))
         object.__setattr__(self, "rate", float(self.rate))
 
     def gain(self, mu: np.ndarray) -> np.ndarray:
@@ -374,28 +394,41 @@ def design_observer(
     """
     opts = ObserverLMIOptions() if options is None else options
     C = _check_C(C)
-    s = opts.velocity_scale
-    S = np.diag([1.0, 1.0, s, s])
-    Si = np.diag([1.0, 1.0, 1.0 / s, 1.0 / s])
-    As = [Si @ A @ S for A in poly.vertices_A_d]  # scaled coordinates e = S e_s
-    Cs = C @ S
+    v = np.array(opts.noise_bound)
+    sq = float(v.max())
+    S = np.diag([sq, sq, opts.velocity_scale * sq, opts.velocity_scale * sq])
+    Si = np.linalg.inv(S)
+    # scaled coordinates e = S e_s and outputs y = sq y_s: F = S (A_s - L_s C_s) S^{-1}
+    As = [Si @ A @ S for A in poly.vertices_A_d]
+    Cs = C @ S / sq
+    Ws = Si @ np.diag(opts.omega)
+    Vs = np.diag(v) / sq
     lam = opts.rate
     nv = len(As)
     P = cp.Variable((4, 4), symmetric=True)
+    Z = cp.Variable((4, 4), symmetric=True)
     Ys = [cp.Variable((4, 2)) for _ in range(nv)]
-    mu = cp.Variable()
+    cost = cp.Variable()
     I4, I8 = np.eye(4), np.eye(8)
-    cons = [P >> I4, mu <= opts.max_gain**2]
+    O44, O42 = np.zeros((4, 4)), np.zeros((4, 2))
+    cons = [cost >= cp.trace(Z), cp.bmat([[Z, I4], [I4, P]]) >> 0]  # Z >= P^{-1} = Sigma_s
     for A, Y in zip(As, Ys, strict=True):
-        M = P @ A - Y @ Cs
+        M = P @ A - Y @ Cs  # P F_v
+        PW, YV = P @ Ws, -Y @ Vs
+        # Schur: P^{-1} >= F P^{-1} F^T + W W^T + L V V^T L^T (covariance bound, L = P^{-1} Y)
+        cons.append(cp.bmat([
+            [P, M, PW, YV],
+            [M.T, P, O44, O42],
+            [PW.T, O44, I4, O42],
+            [YV.T, O42.T, O42.T, np.eye(2)],
+        ]) >> 0)
+        # decay: F^T P F <= lam^2 P
         cons.append(cp.bmat([[lam**2 * P, M.T], [M, P]]) >> opts.epsilon * I8)
-        # Y^T P^{-1} Y <= mu I, i.e. L_s^T P L_s <= mu I, hence ||L_s||^2 <= mu since P >= I
-        cons.append(cp.bmat([[mu * np.eye(2), Y.T], [Y, P]]) >> 0)
-    status = _solve(cp.Problem(cp.Minimize(mu), cons), "observer LMI")
-    if status not in ("optimal", "optimal_inaccurate") or mu.value is None:
+    status = _solve(cp.Problem(cp.Minimize(cost), cons), "observer LMI")
+    if status not in ("optimal", "optimal_inaccurate") or cost.value is None:
         raise DesignInfeasibleError(f"observer LMI at rate {lam} has no solution", status)
-    level = min(opts.max_gain**2, opts.gain_slack * float(mu.value))
-    cons[1] = mu <= level
+    cons[0] = cost >= 0
+    cons.append(cp.trace(Z) <= opts.cost_slack * float(cost.value))
     status = _solve(cp.Problem(cp.Minimize(0), cons), "observer LMI")
     if status != "optimal" or P.value is None:
         raise DesignInfeasibleError(f"observer LMI at rate {lam} not solved accurately", status)
@@ -405,11 +438,12 @@ def design_observer(
         _min_eig_rel(np.block([[lam**2 * Pv, (Pv @ A - Y @ Cs).T], [Pv @ A - Y @ Cs, Pv]]))
         for A, Y in zip(As, Yv, strict=True)
     )
-    L = np.stack([S @ np.linalg.solve(Pv, Y) for Y in Yv])
+    L = np.stack([S @ np.linalg.solve(Pv, Y) / sq for Y in Yv])
+    Sigma = S @ np.linalg.inv(Pv) @ S  # covariance bound in absolute coordinates
     P_orig = Si @ Pv @ Si  # V = e_s^T P e_s = e^T S^{-1} P S^{-1} e
     P_orig = _sym(P_orig) / float(np.linalg.eigvalsh(P_orig)[-1])
     cert = verify_observer(L, P_orig, lam, poly, params, C, opts, lmi_min_eig=lmi_eig)
-    return ObserverDesign(L_vertices=L, P=P_orig, rate=lam, certificate=cert)
+    return ObserverDesign(L_vertices=L, P=P_orig, rate=lam, certificate=cert, Sigma=Sigma)
 
 
 def verify_observer(

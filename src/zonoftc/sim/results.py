@@ -198,7 +198,7 @@ class SimulationResult:
         t_first_fault = min(fault_times) if fault_times else None
         selected_at_fault = None
         if t_first_fault is not None:
-            k = int(round(t_first_fault / self.dt))
+            k = round(t_first_fault / self.dt)
             k = min(max(k, 0), self.steps - 1)
             s = int(self.selected[k])
             selected_at_fault = self.pairs[s] if s >= 0 else None

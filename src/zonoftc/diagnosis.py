@@ -1,0 +1,115 @@
+"""Set-based fault detection and isolation.
+
+Implements eq. (19) of [Seed]: the residual set ``R_i = {y_i} ⊕ (−Ŷ_i)`` and the decision
+``0 ∈ □R_i`` made on every step, with the outward-rounded :meth:`Box.contains`, so that a residual
+box that touches zero up to rounding still counts as healthy (soundness first). An alarm latches
+the pair as faulty for the rest of the run. When the pattern of latched and silent pairs pins down
+one sensor (shared by every latched pair and by no silent one), that sensor is isolated.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from zonoftc.sensors import PAIRS
+from zonoftc.sets import Box, Zonotope
+
+_ZERO2 = np.zeros(2)
+
+
+def residual_set(y: np.ndarray, Y_hat: Zonotope) -> Zonotope:
+    """Residual zonotope ``R = {y} ⊕ (−Ŷ)``.
+
+    Implements eq. (19) of [Seed].
+
+    Parameters
+    ----------
+    y : ndarray, shape (2,)
+        Measurement of the sensor pair [rad].
+    Y_hat : Zonotope, dim 2
+        Output bounding set ``Ŷ = C X̂ ⊕ V`` of eq. (18).
+    """
+    return y - Y_hat  # eq. (19)
+
+
+def zero_in_hull(R: Zonotope) -> tuple[bool, Box]:
+    """The fault-detection test ``0 ∈ □R`` on a residual zonotope, and its box.
+
+    Implements the decision rule below eq. (19) of [Seed]: healthy iff zero lies in the interval
+    hull (Definition 2) of the residual set. The simulator uses :func:`detect`, the same test
+    evaluated where rounding cannot hide a boundary point.
+    """
+    box = R.interval_hull()
+    return bool(box.contains(np.zeros(R.dim))), box
+
+
+def detect(y: np.ndarray, Y_hat: Zonotope) -> tuple[bool, Box]:
+    """``0 ∈ □({y} ⊕ (−Ŷ))`` decided as ``y ∈ □Ŷ``; returns (healthy, □R).
+
+    Implements eqs. (18)-(19) of [Seed] and the decision rule below them. Both forms are the
+    same set statement (□({y} ⊕ (−Ŷ)) = {y} − □Ŷ exactly); deciding it on □Ŷ keeps the
+    ulp-relative margin of :meth:`Box.contains` relative to |y|, so a measurement that lies on
+    a face of □Ŷ up to rounding counts as inside at any magnitude (soundness first).
+    """
+    hull = Y_hat.interval_hull()
+    healthy = bool(hull.contains(y))
+    return healthy, Box(y - hull.upper, y - hull.lower)
+
+
+def normalised_slack(lower: np.ndarray, upper: np.ndarray) -> float:
+    """How far zero lies inside a box, per unit half-width, over all components.
+
+    1 means zero at the centre, 0 on the boundary, negative outside (an alarm).
+    """
+    half = 0.5 * (np.asarray(upper) - np.asarray(lower))
+    margin = np.minimum(-np.asarray(lower), np.asarray(upper))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(half > 0, margin / half, np.where(margin >= 0, 1.0, -np.inf))
+    return float(np.min(ratio))
+
+
+def isolate(pairs: Sequence[str], latched: Sequence[bool]) -> frozenset[str]:
+    """Sensors the alarm pattern pins down as failed.
+
+    A sensor is isolated when it belongs to every latched pair and to no silent pair. With the
+    paper's pairs ["S1H-S2E", "S1E-S2E"]: only "S1E-S2E" latched -> {"S1E"}; only "S1H-S2E"
+    latched -> {"S1H"}; both latched -> {"S2E"}.
+
+    Returns
+    -------
+    frozenset of str
+        Empty when no pair is latched or when the pattern is ambiguous.
+    """
+    latched_sets = [set(PAIRS[p]) for p, f in zip(pairs, latched, strict=True) if f]
+    silent = set().union(*[set(PAIRS[p]) for p, f in zip(pairs, latched, strict=True) if not f])
+    if not latched_sets:
+        return frozenset()
+    common = set.intersection(*latched_sets) - silent
+    return frozenset(common) if len(common) == 1 else frozenset()
+
+
+@dataclass
+class FaultDiagnoser:
+    """Latching bookkeeping of the per-pair decisions and the isolation they imply.
+
+    A small stateful process (not a value): the simulator owns one per run.
+    """
+
+    pairs: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        self.latched = np.zeros(len(self.pairs), dtype=bool)
+        self.isolated: set[str] = set()
+
+    def update(self, alarms: np.ndarray) -> tuple[list[int], frozenset[str]]:
+        """Latch new alarms; return the newly latched pair indices and newly isolated sensors."""
+        new = [i for i in range(len(self.pairs)) if alarms[i] and not self.latched[i]]
+        if not new:
+            return [], frozenset()
+        self.latched[new] = True
+        found = isolate(self.pairs, self.latched) - self.isolated
+        self.isolated |= found
+        return new, frozenset(found)

@@ -1,0 +1,176 @@
+"""The paper's figures as functions: SimulationResult -> matplotlib Figure.
+
+Sim 1 of [Seed] shows Figs. 3-7 and sim 2 Figs. 8-12, in the same order: reference vs tracking
+in joint space, the residual bounding sets of R1 and R2 with zero marked, the switching signal,
+and the tracking errors. :func:`save_paper_figures` writes them as PNG. matplotlib is imported
+lazily (Agg backend) so that the library does not need a display.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from zonoftc.sim.results import SimulationResult
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+_REF = dict(color="tab:blue", lw=1.6, label="reference")
+_TRK = dict(color="tab:red", lw=1.4, ls="--", label="tracking")
+_FAULT = dict(color="0.3", ls=":", lw=1.2)
+_DETECT = dict(color="tab:purple", ls="-.", lw=1.2)
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _mark_events(ax, result: SimulationResult, legend: bool = False) -> None:
+    for i, tf in enumerate(result.fault_times()):
+        ax.axvline(tf, **_FAULT, label="fault" if (legend and i == 0) else None)
+    dets = sorted(t for t in result.detections().values() if t is not None)
+    for i, td in enumerate(dets[:1]):
+        ax.axvline(td, **_DETECT, label="first detection" if (legend and i == 0) else None)
+    if result.stop_time is not None:
+        ax.axvline(result.stop_time, color="k", lw=1.5, label="stop" if legend else None)
+
+
+def figure_tracking(result: SimulationResult) -> Figure:
+    """Reference (solid blue) and tracking (dashed red) in joint space (paper Figs. 3 and 8)."""
+    plt = _plt()
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, layout="constrained")
+    q, qr = result.q, result.q_ref
+    for j, ax in enumerate(axes):
+        ax.plot(result.t, qr[:, j], **_REF)
+        ax.plot(result.t, q[:, j], **_TRK)
+        _mark_events(ax, result, legend=(j == 0))
+        ax.set_ylabel(f"$q_{j + 1}$ [rad]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"{result.name}: reference and tracking in joint space")
+    return fig
+
+
+def _zoom_window(result: SimulationResult, i: int) -> tuple[float, float] | None:
+    faults = result.fault_times()
+    if not faults:
+        return None
+    tf = min(faults)
+    td = result.detections()[result.pairs[i]]
+    end = td if td is not None and td >= tf else tf
+    span = max(end - tf, 0.01)
+    return tf - 0.5 * span - 0.005, end + 0.5 * span + 0.005
+
+
+def figure_residual(result: SimulationResult, i: int) -> Figure:
+    """Interval hull of the residual set R_i over time with zero marked (Figs. 4-5, 9-10).
+
+    Left: the whole run; right (when the run has a fault): a zoom from the fault to the
+    detection of this pair. An alarm is a sample where the band does not contain zero.
+    """
+    plt = _plt()
+    pair = result.pairs[i]
+    zoom = _zoom_window(result, i)
+    ncols = 2 if zoom is not None else 1
+    fig, axes = plt.subplots(
+        2, ncols, figsize=(11 if zoom else 8, 5.5), squeeze=False, layout="constrained"
+    )
+    lo, hi = result.R_lower[:, i, :], result.R_upper[:, i, :]
+    alarm = result.alarm[:, i]
+    for c in range(ncols):
+        for j in range(2):
+            ax = axes[j, c]
+            if c == 0:
+                sel = slice(None)
+            else:
+                assert zoom is not None
+                sel = (result.t >= zoom[0]) & (result.t <= zoom[1])
+            t = result.t[sel]
+            ax.fill_between(t, lo[sel, j], hi[sel, j], color="tab:green", alpha=0.35, step="post",
+                            label=r"$\square R$")
+            ax.axhline(0.0, color="k", lw=1.0, label="zero")
+            a = alarm[sel]
+            if np.any(a):
+                ax.plot(t[a], np.zeros(np.count_nonzero(a)), "x", color="tab:red", ms=4,
+                        label=r"$0 \notin \square R$")
+            _mark_events(ax, result, legend=(j == 0 and c == 0))
+            ax.grid(alpha=0.3)
+            if c == 0:
+                ax.set_ylabel(f"component {j + 1} [rad]")
+            if j == 1:
+                ax.set_xlabel("time [s]")
+    axes[0, 0].legend(loc="upper right", fontsize=8, ncol=2)
+    if zoom is not None:
+        axes[0, 1].set_title("zoom: fault to detection", fontsize=9)
+    fig.suptitle(f"{result.name}: residual bounding set of R{i + 1} (pair {pair})")
+    return fig
+
+
+def figure_switching(result: SimulationResult) -> Figure:
+    """The pair the controller closes the loop through, over time (Figs. 6 and 11)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 3.2), layout="constrained")
+    sel = result.selected.astype(float)
+    sel[result.selected < 0] = np.nan
+    ax.step(result.t, sel + 1, where="post", color="tab:blue", lw=1.2)
+    ax.set_yticks(range(1, len(result.pairs) + 1),
+                  [f"$\\hat\\xi_{i + 1}$ ({p})" for i, p in enumerate(result.pairs)])
+    ax.set_ylim(0.5, len(result.pairs) + 0.5)
+    _mark_events(ax, result, legend=True)
+    ax.set_xlabel("time [s]")
+    ax.grid(alpha=0.3)
+    if result.fault_times() or result.stop_time is not None:
+        ax.legend(loc="upper right", fontsize=8, ncol=3)
+    fig.suptitle(f"{result.name}: switching result of the controller (eq. 20)")
+    return fig
+
+
+def figure_tracking_error(result: SimulationResult) -> Figure:
+    """Joint-space tracking error q − q_ref (Figs. 7 and 12)."""
+    plt = _plt()
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, layout="constrained")
+    err = result.tracking_error
+    for j, ax in enumerate(axes):
+        ax.plot(result.t, err[:, j], color="tab:red", lw=1.0)
+        _mark_events(ax, result, legend=(j == 0))
+        ax.set_ylabel(f"$q_{j + 1} - q_{{{j + 1},ref}}$ [rad]")
+        ax.grid(alpha=0.3)
+    if result.fault_times() or result.stop_time is not None:
+        axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"{result.name}: tracking error in joint space")
+    return fig
+
+
+def save_paper_figures(
+    result: SimulationResult, out_dir: str | Path, first_figure: int = 3, dpi: int = 120
+) -> list[Path]:
+    """Write the paper's five figures of one simulation as PNG files.
+
+    File names: ``fig{n}_tracking.png``, ``fig{n+1}_residual_R1.png``, ...,
+    ``fig{..}_switching.png``, ``fig{..}_tracking_error.png`` with n = `first_figure` (3 for
+    sim 1, 8 for sim 2). Runs with more than two pairs get one residual figure per pair.
+    """
+    plt = _plt()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    figs: list[tuple[str, Figure]] = [("tracking", figure_tracking(result))]
+    figs += [(f"residual_R{i + 1}", figure_residual(result, i)) for i in range(len(result.pairs))]
+    figs += [("switching", figure_switching(result)),
+             ("tracking_error", figure_tracking_error(result))]
+    paths = []
+    for n, (name, fig) in enumerate(figs, start=first_figure):
+        path = out / f"fig{n}_{name}.png"
+        fig.savefig(path, dpi=dpi)
+        plt.close(fig)
+        paths.append(path)
+    return paths
