@@ -1,0 +1,944 @@
+"""The compiled closed-loop engine: the per-step loop of :func:`run_reference` in numba.
+
+Same set-up (:func:`zonoftc.sim.closed_loop.prepare`), same order of operations, same results
+(to rounding: the kernels sum in a fixed order where numpy's BLAS may use FMA, so states agree
+to about 1e-13; alarms, switches and events are identical, checked by
+tests/sim/test_fast_engine.py). One ``@njit`` function per job, each citing what it implements:
+
+=========================  ==========================================================
+kernel                     implements
+=========================  ==========================================================
+``_measure``               sensors, eqs. (12)-(13) (:class:`zonoftc.sensors.SensorArray`)
+``_scheduling``            θ = f(x), eqs. (5)-(7) (``QuasiLPVModel._blocks``)
+``_zoh_taylor``            truncated-series ZOH, eq. (8) (:func:`zoh_taylor`)
+``_weights``, ``_gain``    polytopic weights μ(θ) and L(θ) = Σ μ_v L_v, eq. (14)
+``_hull``, ``_contains``   interval hull (Definition 2) and ``Box.contains`` with its margin
+``_detect``                Ŷ = C X̂ ⊕ V, the test y ∈ □Ŷ and □R, eqs. (18)-(19)
+``_observer_step``         X̂⁺ of eq. (18) with the mismatch box Δ, whitened reduction
+``_reduce``                Property 3 (combastel) and Girard's reduction
+``_isolate``               isolation from the latched pattern (:func:`isolate`)
+``_select``, ``_command``  eqs. (20)-(22), saturation, the conclusion-(3) stop
+``_rk4``, ``_brake_step``  the plant (RK4 substeps) and the category-0 stop
+``_run_chunk``             the loop of :func:`run_reference` over a block of samples
+=========================  ==========================================================
+
+The loop runs in chunks of :data:`CHUNK` samples with all state in arrays, so ``progress`` is
+called between chunks. The events, stop time and reason are rebuilt in Python from compact
+arrays (latch and isolation steps, the selected pair, a stop code).
+
+numba cache: compiled kernels are cached on disk (``cache=True``) in ``$NUMBA_CACHE_DIR``,
+which this module sets, if unset, to ``~/.cache/zonoftc/numba`` before importing numba. The
+first run after an install compiles (a few seconds); later runs, in new processes too, load
+the machine code from the cache.
+
+``reduction_method = "pca"`` is not compiled: :func:`run_fast` raises :class:`ConfigError`
+naming the reference engine.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+os.environ.setdefault("NUMBA_CACHE_DIR", str(Path.home() / ".cache" / "zonoftc" / "numba"))
+
+import math  # noqa: E402
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+from zonoftc.errors import ConfigError  # noqa: E402
+from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER  # noqa: E402
+from zonoftc.sensors import HALL_SENSORS, SENSORS, TIME_EPS  # noqa: E402
+from zonoftc.sets.zonotope import BOX_MARGIN_ULPS  # noqa: E402
+from zonoftc.sim.results import Event, SimulationResult  # noqa: E402
+
+__all__ = ["CHUNK", "COMPILED_REDUCTIONS", "FastInputs", "run_fast"]
+
+#: Samples per kernel call (progress is reported between calls).
+CHUNK = 1000
+#: Reduction methods with a compiled kernel (code = index).
+COMPILED_REDUCTIONS = ("combastel", "girard")
+
+_EPS = float(np.finfo(np.float64).eps)
+_TINY = float(np.finfo(np.float64).smallest_subnormal)
+_PI = float(np.pi)
+
+_STOP_NONE, _STOP_HALL, _STOP_NO_PAIR, _STOP_TORQUE = 0, 1, 2, 3
+# integer state carried between chunks
+_I_PREV_SEL, _I_STOP_K, _I_STOP_CODE, _I_STOP_SENSOR = 0, 1, 2, 3
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+# ---------------------------------------------------------------- sensors, eqs. (12)-(13)
+@_jit
+def _splitmix64_uniform(key: np.uint64, n: np.int64) -> float:
+    """:func:`zonoftc.sensors.splitmix64_uniform` in uint64 arithmetic (wrapping)."""
+    z = key + np.uint64(n + 1) * np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@_jit
+def _measure(t, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, held, noise_n, out):
+    """Read the four counters at time t for relative angles q (2,) into out (4,).
+
+    Implements eqs. (12)-(13): the exact formula of the :mod:`zonoftc.sensors` docstring, with
+    the outage latch ``held`` and the noise counters ``noise_n`` updated in place.
+    """
+    for s in range(4):
+        d = q[joint[s]] - q0_s[s]
+        c = np.floor(phase[s] + d / res[s])
+        y = q0_s[s] + res[s] * c
+        code = kind[s]
+        if code != 0:
+            tf = ftime[s]
+            if t <= tf + TIME_EPS:
+                if code == 1:
+                    held[s] = y  # latch: the value the counter holds at t_f
+            elif code == 1:  # outage, eq. (13)
+                y = held[s]
+            elif code == 2:  # bias
+                y = y + fval[s]
+            elif code == 3:  # drift
+                y = y + fval[s] * (t - tf)
+            elif code == 4:  # scale: res * c is the counted displacement
+                y = q0_s[s] + (1.0 + fval[s]) * (res[s] * c)
+            else:  # noise
+                u = _splitmix64_uniform(noise_key[s], noise_n[s])
+                noise_n[s] += 1
+                y = y + fval[s] * (2.0 * u - 1.0)
+        out[s] = y
+
+
+# ---------------------------------------------------------------- model, eqs. (5)-(8), (14)
+@_jit
+def _sinc(q: float) -> float:
+    """sin(q)/q as ``np.sinc(q / pi)`` computes it (pi * (q / pi), 1e-20 at zero)."""
+    x = q / _PI
+    if x == 0.0:
+        x = 1.0e-20
+    y = _PI * x
+    return math.sin(y) / y
+
+
+@_jit
+def _scheduling(b, x, theta):
+    """θ = f(x) (12,): the varying entries h1..h12 of eqs. (6)-(7) (``QuasiLPVModel._blocks``)."""
+    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
+    x0, x1, v1, v2 = x[0], x[1], x[2], x[3]
+    d = x1 - x0
+    s = math.sin(d)
+    c = math.cos(d)
+    b3c = b3 * c
+    d11, d12, d21, d22 = b1 + b3c, b2 + b3c, b3c - b8, b7  # eq. (4)
+    det = d11 * d22 - d12 * d21
+    i11, i12, i21, i22 = d22 / det, -d12 / det, -d21 / det, d11 / det
+    S1 = _sinc(x0)
+    S2 = _sinc(x1)
+    g11, g12, g21, g22 = -b5 * S1, -b4 * S2, 0.0, -b4 * S2
+    n11, n12, n21, n22 = b6 + b3 * s * v1, -b3 * s * v2, b3 * s * v1 - b9, b9
+    theta[0] = -(i11 * g11 + i12 * g21)  # h1..h4 = A_ss[2, :], eq. (6)
+    theta[1] = -(i11 * g12 + i12 * g22)
+    theta[2] = -(i11 * n11 + i12 * n21)
+    theta[3] = -(i11 * n12 + i12 * n22)
+    theta[4] = -(i21 * g11 + i22 * g21)  # h5..h8 = A_ss[3, :]
+    theta[5] = -(i21 * g12 + i22 * g22)
+    theta[6] = -(i21 * n11 + i22 * n21)
+    theta[7] = -(i21 * n12 + i22 * n22)
+    theta[8] = i11  # h9..h12 = B_ss[2:, :], eq. (7)
+    theta[9] = i12
+    theta[10] = i21
+    theta[11] = i22
+
+
+@_jit
+def _model_from_theta(theta, A, B):
+    """A_ss(θ) (4, 4) and B_ss(θ) (4, 2) of eqs. (6)-(7)."""
+    A[:, :] = 0.0
+    B[:, :] = 0.0
+    A[0, 2] = 1.0
+    A[1, 3] = 1.0
+    for j in range(4):
+        A[2, j] = theta[j]
+        A[3, j] = theta[4 + j]
+    B[2, 0] = theta[8]
+    B[2, 1] = theta[9]
+    B[3, 0] = theta[10]
+    B[3, 1] = theta[11]
+
+
+@_jit
+def _zoh_taylor(A, B, T, order, A_d, B_d, AT, Psi, tmp):
+    """Truncated-series ZOH of eq. (8) in Horner form (:func:`zoh_taylor`).
+
+    ``Psi = I + AT/2 (I + AT/3 (... (I + AT/(p+1))))``, ``A_d = I + AT Psi``, ``B_d = T Psi B``.
+    """
+    for i in range(4):
+        for j in range(4):
+            AT[i, j] = A[i, j] * T
+            Psi[i, j] = 1.0 if i == j else 0.0
+    for k in range(order + 1, 1, -1):
+        for i in range(4):
+            for j in range(4):
+                acc = 0.0
+                for m in range(4):
+                    acc += AT[i, m] * Psi[m, j]
+                tmp[i, j] = acc
+        for i in range(4):
+            for j in range(4):
+                Psi[i, j] = (1.0 if i == j else 0.0) + tmp[i, j] / k
+    for i in range(4):
+        for j in range(4):
+            acc = 0.0
+            for m in range(4):
+                acc += AT[i, m] * Psi[m, j]
+            A_d[i, j] = (1.0 if i == j else 0.0) + acc  # eq. (8)
+        for j in range(2):
+            acc = 0.0
+            for m in range(4):
+                acc += (T * Psi[i, m]) * B[m, j]
+            B_d[i, j] = acc  # eq. (8)
+
+
+@_jit
+def _weights(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, lam, mu):
+    """Multilinear polytope weights μ(θ) (``PolytopicModel._weights_from_theta``)."""
+    r = W.shape[1]
+    nv = bits.shape[0]
+    for j in range(r):
+        rho = 0.0
+        for i in range(theta.shape[0]):
+            rho += ((theta[i] - theta_mean[i]) / theta_scale[i]) * W[i, j]
+        v = (rho - rho_lo[j]) / (rho_hi[j] - rho_lo[j])
+        lam[j] = min(max(v, 0.0), 1.0)
+    for v in range(nv):
+        p = 1.0
+        for j in range(r):
+            p *= lam[j] if bits[v, j] else 1.0 - lam[j]
+        mu[v] = p
+
+
+@_jit
+def _gain(mu, L_vertices, L):
+    """Scheduled observer gain ``L(θ̂) = Σ_v μ_v L_v`` (4, 2) of eq. (14)."""
+    for i in range(4):
+        for j in range(2):
+            acc = 0.0
+            for v in range(mu.shape[0]):
+                acc += mu[v] * L_vertices[v, i, j]
+            L[i, j] = acc
+
+
+# ---------------------------------------------------------------- sets and detection
+@_jit
+def _pairwise_sum(a, lo, n):
+    """``a[lo:lo+n].sum()`` with numpy's pairwise algorithm (same rounding as numpy)."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+        i = 8
+        while i < n - (n % 8):
+            r0 += a[lo + i]
+            r1 += a[lo + i + 1]
+            r2 += a[lo + i + 2]
+            r3 += a[lo + i + 3]
+            r4 += a[lo + i + 4]
+            r5 += a[lo + i + 5]
+            r6 += a[lo + i + 6]
+            r7 += a[lo + i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[lo + i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
+
+
+@_jit
+def _abs_row_sums(G, m, buf, out):
+    """``np.abs(G[:, :m]).sum(axis=1)`` (the radius of □Z, Definition 2) into out."""
+    for i in range(G.shape[0]):
+        for j in range(m):
+            buf[j] = abs(G[i, j])
+        out[i] = _pairwise_sum(buf, 0, m)
+
+
+@_jit
+def _contains(lo, hi, p):
+    """``Box(lo, hi).contains(p)`` with the margin ``BOX_MARGIN_ULPS (eps (|l|+|u|+|p|) + tiny)``."""
+    for i in range(p.shape[0]):
+        if not math.isfinite(p[i]):
+            return False
+    for i in range(p.shape[0]):
+        m = BOX_MARGIN_ULPS * (_EPS * (abs(lo[i]) + abs(hi[i]) + abs(p[i])) + _TINY)
+        if not (lo[i] - m <= p[i]) or not (p[i] <= hi[i] + m):
+            return False
+    return True
+
+
+@_jit
+def _hull(c, G, m, buf, rs, lo, hi):
+    """Interval hull □Z = [c − r, c + r], r_i = ||G_i||_1 (Definition 2)."""
+    _abs_row_sums(G, m, buf, rs)
+    for i in range(c.shape[0]):
+        lo[i] = c[i] - rs[i]
+        hi[i] = c[i] + rs[i]
+
+
+@_jit
+def _detect(c, G, m, v_bound, y, buf, lo, hi, r_lo, r_hi):
+    """``y ∈ □Ŷ`` with ``Ŷ = C X̂ ⊕ V`` (eq. 18) and □R = y − □Ŷ (eq. 19); True = healthy.
+
+    C = [[1, 0, 0, 0], [-1, 1, 0, 0]]; the generators of Ŷ are ``[C G, diag(v_bound)]``.
+    """
+    yc0 = c[0]
+    yc1 = c[1] - c[0]
+    for j in range(m):
+        buf[j] = abs(G[0, j])
+    buf[m] = abs(v_bound[0])
+    buf[m + 1] = 0.0
+    rad0 = _pairwise_sum(buf, 0, m + 2)
+    for j in range(m):
+        buf[j] = abs(G[1, j] - G[0, j])
+    buf[m] = 0.0
+    buf[m + 1] = abs(v_bound[1])
+    rad1 = _pairwise_sum(buf, 0, m + 2)
+    lo[0], hi[0] = yc0 - rad0, yc0 + rad0
+    lo[1], hi[1] = yc1 - rad1, yc1 + rad1
+    healthy = _contains(lo, hi, y)
+    for i in range(2):
+        r_lo[i] = y[i] - hi[i]  # eq. (19): □R = {y} − □Ŷ
+        r_hi[i] = y[i] - lo[i]
+    return healthy
+
+
+@_jit
+def _sort_desc(score, m, order):
+    """``argsort(-score, kind="stable")``: decreasing score, ties to the lower index."""
+    for j in range(m):
+        order[j] = j
+    for j in range(1, m):
+        key = order[j]
+        sk = score[key]
+        i = j - 1
+        while i >= 0 and score[order[i]] < sk:
+            order[i + 1] = order[i]
+            i -= 1
+        order[i + 1] = key
+
+
+@_jit
+def _reduce(H, m, s, method, score, order, buf, out):
+    """Reduce the n x m generators H to s columns into out (4, s).
+
+    Implements Property 3 of [Seed] / [Combastel2003] (method 0: keep the s − n columns of
+    largest Euclidean norm) and [Girard2005] (method 1: largest ``||g||_1 − ||g||_inf``); the
+    others are boxed by ``diag(sum_j |G_d_ij|)`` (:mod:`zonoftc.sets.reduction`).
+    """
+    n = H.shape[0]
+    keep = s - n
+    for j in range(m):
+        if method == 0:
+            acc = 0.0
+            for i in range(n):
+                acc += H[i, j] * H[i, j]
+            score[j] = acc
+        else:
+            a = abs(H[0, j])
+            mx = a
+            for i in range(1, n):
+                b = abs(H[i, j])
+                a = a + b
+                if b > mx:
+                    mx = b
+            score[j] = a - mx
+    _sort_desc(score, m, order)
+    for k in range(keep):
+        col = order[k]
+        for i in range(n):
+            out[i, k] = H[i, col]
+    nd = m - keep
+    for i in range(n):
+        for k in range(nd):
+            buf[k] = abs(H[i, order[keep + k]])
+        box = _pairwise_sum(buf, 0, nd)
+        for k in range(n):
+            out[k, keep + i] = box if k == i else 0.0
+
+
+@_jit
+def _observer_step(
+    b, c, G, m, u, y, T, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
+    L_vertices, v_bound, omega, M0, Mtau, basis, basis_inv, s, method, ws, c_out, G_out,
+):
+    """One step of eq. (18) with the mismatch box Δ and the whitened reduction; returns m⁺.
+
+    ``X̂⁺ = T_b reduce(T_b⁻¹ (F X̂ ⊕ {B_d u + L y} ⊕ (−L) V ⊕ diag(ω + Δ) B⁴))`` with
+    ``F = A_d − L C`` at θ̂ = f(x̂) (:meth:`SetValuedObserver.step`). ``ws`` holds the scratch
+    buffers (see :func:`_workspace`).
+    """
+    (theta, A, B, A_d, B_d, AT, Psi, tmp, lam, mu, L, F, rs, lo, hi, r, M, zd, Gn, Gw, Gr, cn,
+     cw, score, order, buf) = ws
+    _scheduling(b, c, theta)
+    _model_from_theta(theta, A, B)
+    _zoh_taylor(A, B, T, taylor_order, A_d, B_d, AT, Psi, tmp)  # eq. (8)
+    _weights(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, lam, mu)
+    _gain(mu, L_vertices, L)
+    for i in range(4):  # F = A_d − L C
+        F[i, 0] = A_d[i, 0] - (L[i, 0] - L[i, 1])
+        F[i, 1] = A_d[i, 1] - L[i, 1]
+        F[i, 2] = A_d[i, 2]
+        F[i, 3] = A_d[i, 3]
+    _hull(c, G, m, buf, rs, lo, hi)
+    for i in range(4):
+        r[i] = 0.5 * (hi[i] - lo[i])
+    a0, a1 = abs(u[0]), abs(u[1])
+    for i in range(2):
+        for j in range(4):
+            M[i, j] = M0[i, j] + a0 * Mtau[0, i, j] + a1 * Mtau[1, i, j]
+    # ż = [|v̂| + r_v, |â| + M r], â = A[2:] x̂ + B[2:] u
+    for i in range(2):
+        ah = 0.0
+        for j in range(4):
+            ah += A[2 + i, j] * c[j]
+        bu = B[2 + i, 0] * u[0] + B[2 + i, 1] * u[1]
+        mr = 0.0
+        for j in range(4):
+            mr += M[i, j] * r[j]
+        zd[i] = abs(c[2 + i]) + r[2 + i]
+        zd[2 + i] = abs(ah + bu) + mr
+    hT2 = 0.5 * T * T
+    T3 = math.pow(T, 3.0) / 6.0
+    for i in range(2):
+        dq = 0.0
+        dv = 0.0
+        for j in range(4):
+            dq += M[i, j] * (hT2 * r[j] + T3 * zd[j])  # Δ_q
+            dv += M[i, j] * (T * r[j] + hT2 * zd[j])  # Δ_v
+        # W = E Ω ⊕ Δ: the last four generators of X̂⁺ (diagonal)
+        Gn[i, m + 2 + i] = omega[i] + dq
+        Gn[2 + i, m + 4 + i] = omega[2 + i] + dv
+    # eq. (18): center F x̂ + (B_d u + L y), generators [F G, −L V, W]
+    for i in range(4):
+        fc = 0.0
+        for j in range(4):
+            fc += F[i, j] * c[j]
+        bl = (B_d[i, 0] * u[0] + B_d[i, 1] * u[1]) + (L[i, 0] * y[0] + L[i, 1] * y[1])
+        cn[i] = fc + bl
+        for k in range(m):
+            acc = 0.0
+            for j in range(4):
+                acc += F[i, j] * G[j, k]
+            Gn[i, k] = acc
+        Gn[i, m] = -L[i, 0] * v_bound[0]
+        Gn[i, m + 1] = -L[i, 1] * v_bound[1]
+        for k in range(4):
+            if k != i:
+                Gn[i, m + 2 + k] = 0.0
+    mn = m + 6
+    # whitened basis: T_b⁻¹ X̂⁺
+    for i in range(4):
+        acc = 0.0
+        for j in range(4):
+            acc += basis_inv[i, j] * cn[j]
+        cw[i] = acc
+        for k in range(mn):
+            acc = 0.0
+            for j in range(4):
+                acc += basis_inv[i, j] * Gn[j, k]
+            Gw[i, k] = acc
+    if mn > s:
+        _reduce(Gw, mn, s, method, score, order, buf, Gr)
+        m_out = s
+    else:
+        for i in range(4):
+            for k in range(mn):
+                Gr[i, k] = Gw[i, k]
+        m_out = mn
+    for i in range(4):  # back: T_b (.)
+        acc = 0.0
+        for j in range(4):
+            acc += basis[i, j] * cw[j]
+        c_out[i] = acc
+        for k in range(m_out):
+            acc = 0.0
+            for j in range(4):
+                acc += basis[i, j] * Gr[j, k]
+            G_out[i, k] = acc
+    return m_out
+
+
+@_jit
+def _workspace(nv, r, s):
+    """Scratch buffers of :func:`_observer_step`, allocated once per chunk."""
+    mmax = s + 6
+    return (
+        np.empty(12), np.empty((4, 4)), np.empty((4, 2)), np.empty((4, 4)), np.empty((4, 2)),
+        np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.empty(r), np.empty(nv),
+        np.empty((4, 2)), np.empty((4, 4)), np.empty(4), np.empty(4), np.empty(4), np.empty(4),
+        np.empty((2, 4)), np.empty(4), np.zeros((4, mmax)), np.empty((4, mmax)),
+        np.empty((4, mmax)), np.empty(4), np.empty(4), np.empty(mmax),
+        np.empty(mmax, dtype=np.int64), np.empty(mmax + 2),
+    )
+
+
+# ---------------------------------------------------------------- diagnosis and control
+@_jit
+def _isolate(latched, pair_sensor_idx, isolated, is_hall):
+    """Newly isolated sensor (index) or -1; updates ``isolated``. Implements :func:`isolate`.
+
+    A sensor is isolated when it is in every latched pair and in no silent pair, and it is the
+    only such sensor. Returns the newly isolated sensor (at most one per update).
+    """
+    P = latched.shape[0]
+    any_latched = False
+    for i in range(P):
+        if latched[i]:
+            any_latched = True
+    if not any_latched:
+        return -1
+    found = -1
+    count = 0
+    for sensor in range(4):
+        ok = True
+        for i in range(P):
+            in_pair = pair_sensor_idx[i, 0] == sensor or pair_sensor_idx[i, 1] == sensor
+            if latched[i] and not in_pair:
+                ok = False
+            if not latched[i] and in_pair:
+                ok = False
+        if ok:
+            count += 1
+            found = sensor
+    if count != 1 or isolated[found]:
+        return -1
+    isolated[found] = True
+    return found
+
+
+@_jit
+def _select(xi, P_w, latched):
+    """The healthy pair minimising ξ̂ᵀPξ̂ (eq. 20), ties to the lower index; -1 if none."""
+    best = -1
+    best_cost = np.inf
+    for p in range(xi.shape[0]):
+        if latched[p]:
+            continue
+        cost = 0.0
+        for i in range(4):
+            for j in range(4):
+                cost += xi[p, i] * P_w[i, j] * xi[p, j]  # eq. (20)
+        if best < 0 or cost < best_cost:
+            best = p
+            best_cost = cost
+    return best
+
+
+@_jit
+def _command(u_ref, K, xi_star, u_cmd):
+    """``u = u_ref − K ξ̂*`` before saturation, eqs. (21)-(22)."""
+    for i in range(2):
+        acc = 0.0
+        for j in range(4):
+            acc += K[i, j] * xi_star[j]
+        u_cmd[i] = u_ref[i] - acc
+
+
+# ---------------------------------------------------------------- plant
+@_jit
+def _f(b, x0, x1, v1, v2, t1, t2):
+    """Absolute accelerations of eq. (3) (``zonoftc.robot.dynamics._f``)."""
+    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
+    d = x1 - x0
+    s = math.sin(d)
+    c = math.cos(d)
+    b3c = b3 * c
+    sin2 = math.sin(x1)
+    r1 = t1 - (b3 * s * (v1 * v1 - v2 * v2) - b4 * sin2 - b5 * math.sin(x0) + b6 * v1)
+    r2 = t2 - (b3 * s * v1 * v1 - b4 * sin2 + b9 * (v2 - v1))
+    d11 = b1 + b3c
+    d12 = b2 + b3c
+    d21 = b3c - b8
+    det = d11 * b7 - d12 * d21
+    return (b7 * r1 - d12 * r2) / det, (d11 * r2 - d21 * r1) / det
+
+
+@_jit
+def _rk4(b, x, t1, t2, dt, substeps):
+    """Fixed-step RK4 over dt with the torque held (``zonoftc.robot.dynamics._rk4``), in place."""
+    x0, x1, v1, v2 = x[0], x[1], x[2], x[3]
+    h = dt / substeps
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    for _ in range(substeps):
+        a1, a2 = _f(b, x0, x1, v1, v2, t1, t2)
+        k2q1, k2q2 = v1 + h2 * a1, v2 + h2 * a2
+        b1_, b2_ = _f(b, x0 + h2 * v1, x1 + h2 * v2, k2q1, k2q2, t1, t2)
+        k3q1, k3q2 = v1 + h2 * b1_, v2 + h2 * b2_
+        c1, c2 = _f(b, x0 + h2 * k2q1, x1 + h2 * k2q2, k3q1, k3q2, t1, t2)
+        k4q1, k4q2 = v1 + h * c1, v2 + h * c2
+        d1, d2 = _f(b, x0 + h * k3q1, x1 + h * k3q2, k4q1, k4q2, t1, t2)
+        x0 += h6 * (v1 + 2.0 * k2q1 + 2.0 * k3q1 + k4q1)
+        x1 += h6 * (v2 + 2.0 * k2q2 + 2.0 * k3q2 + k4q2)
+        v1 += h6 * (a1 + 2.0 * b1_ + 2.0 * c1 + d1)
+        v2 += h6 * (a2 + 2.0 * b2_ + 2.0 * c2 + d2)
+    x[0], x[1], x[2], x[3] = x0, x1, v1, v2
+
+
+@_jit
+def _sign(v):
+    if v > 0.0:
+        return 1.0
+    if v < 0.0:
+        return -1.0
+    return v  # 0 (and NaN) as np.sign
+
+
+@_jit
+def _brake_step(x, dt, deceleration):
+    """Category-0 stop sample (``closed_loop.brake_step``), in place."""
+    qd0, qd1 = x[2], x[3] - x[2]
+    q0, q1 = x[0], x[1] - x[0]
+    dv = deceleration * dt
+    n0 = _sign(qd0) * max(abs(qd0) - dv, 0.0)
+    n1 = _sign(qd1) * max(abs(qd1) - dv, 0.0)
+    q0 = q0 + 0.5 * (qd0 + n0) * dt
+    q1 = q1 + 0.5 * (qd1 + n1) * dt
+    x[0], x[1], x[2], x[3] = q0, q0 + q1, n0, n0 + n1
+
+
+# ---------------------------------------------------------------- the loop
+@_jit
+def _run_chunk(
+    k0, k1,
+    # problem data
+    b, dt, substeps, taylor_order, t, x_ref, u_ref,
+    theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices, basis, basis_inv,
+    v_bound, omega, M0, Mtau, s, method,
+    K, P_w, tau_max, stop_limit, brake_decel, pair_sensor_idx, is_hall,
+    res, phase, noise_key, q0_s, joint, kind, ftime, fval,
+    # state carried between chunks
+    x, Xc, XG, Xm, latched, isolated, held, noise_n, istate,
+    # logs
+    x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log,
+    alarm, latched_log, selected, in_hull, iso_step,
+):
+    """Samples k0..k1-1 of the loop of :func:`run_reference` (same order of operations).
+
+    1. sensors at x_k; 2. detection per pair (eqs. 18-19), latching, isolation; 3. selection
+    (eq. 20) and command (eqs. 21-22) or a stop; 4. set observers (eq. 18); 5. plant (RK4), or
+    the brakes after a stop.
+    """
+    P = Xc.shape[0]
+    ws = _workspace(bits.shape[0], W.shape[1], s)
+    buf = np.empty(s + 8)
+    q = np.empty(2)
+    lo2 = np.empty(2)
+    hi2 = np.empty(2)
+    y_all = np.empty(4)
+    ys = np.empty((P, 2))
+    xi = np.empty((P, 4))
+    rs = np.empty(4)
+    u_cmd = np.empty(2)
+    u = np.empty(2)
+    c_new = np.empty(4)
+    G_new = np.empty((4, s))
+    for k in range(k0, k1):
+        tk = t[k]
+        for j in range(4):
+            x_log[k, j] = x[j]
+        q[0] = x[0]
+        q[1] = x[1] - x[0]
+        _measure(tk, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, held, noise_n,
+                 y_all)  # eqs. (12)-(13)
+        for j in range(4):
+            y_log[k, j] = y_all[j]
+        if istate[_I_STOP_K] < 0:
+            stopping = _STOP_NONE
+            stop_sensor = -1
+            new_alarm = False
+            for i in range(P):
+                ys[i, 0] = y_all[pair_sensor_idx[i, 0]]
+                ys[i, 1] = y_all[pair_sensor_idx[i, 1]]
+                m = Xm[i]
+                ok = _detect(Xc[i], XG[i], m, v_bound[i], ys[i], buf, lo2, hi2,
+                             rl_log[k, i], ru_log[k, i])  # eqs. (18)-(19)
+                alarm[k, i] = not ok
+                _hull(Xc[i], XG[i], m, buf, rs, xl_log[k, i], xu_log[k, i])
+                for j in range(4):
+                    xh_log[k, i, j] = Xc[i, j]
+                in_hull[k, i] = _contains(xl_log[k, i], xu_log[k, i], x)
+                if not ok and not latched[i]:
+                    new_alarm = True
+            if new_alarm:
+                for i in range(P):
+                    if alarm[k, i]:
+                        latched[i] = True
+                found = _isolate(latched, pair_sensor_idx, isolated, is_hall)
+                if found >= 0:
+                    iso_step[found] = k
+                    if is_hall[found]:
+                        stopping = _STOP_HALL
+                        stop_sensor = found
+            for i in range(P):
+                for j in range(4):
+                    xi[i, j] = xh_log[k, i, j] - x_ref[k, j]  # eq. (15)
+            sel = _select(xi, P_w, latched)  # eq. (20)
+            if sel < 0 and stopping == _STOP_NONE:
+                stopping = _STOP_NO_PAIR
+            if stopping == _STOP_NONE:
+                _command(u_ref[k], K, xi[sel], u_cmd)  # eqs. (21)-(22)
+                u_cmd_log[k, 0] = u_cmd[0]
+                u_cmd_log[k, 1] = u_cmd[1]
+                if stop_limit > 0 and (abs(u_cmd[0]) > stop_limit or abs(u_cmd[1]) > stop_limit):
+                    stopping = _STOP_TORQUE
+            if stopping == _STOP_NONE:
+                istate[_I_PREV_SEL] = sel
+                selected[k] = sel
+                for j in range(2):
+                    u[j] = min(max(u_cmd[j], -tau_max[j]), tau_max[j])  # saturation
+                    u_log[k, j] = u[j]
+                for i in range(P):
+                    m = _observer_step(
+                        b, Xc[i], XG[i], Xm[i], u, ys[i], dt, taylor_order, theta_mean,
+                        theta_scale, W, rho_lo, rho_hi, bits, L_vertices[i], v_bound[i],
+                        omega[i], M0, Mtau, basis[i], basis_inv[i], s, method, ws, c_new, G_new,
+                    )  # eqs. (14), (18)
+                    Xm[i] = m
+                    for j in range(4):
+                        Xc[i, j] = c_new[j]
+                        for g in range(m):
+                            XG[i, j, g] = G_new[j, g]
+                _rk4(b, x, u[0], u[1], dt, substeps)
+            else:
+                istate[_I_STOP_K] = k
+                istate[_I_STOP_CODE] = stopping
+                istate[_I_STOP_SENSOR] = stop_sensor
+        else:
+            for i in range(P):
+                for j in range(4):
+                    xh_log[k, i, j] = Xc[i, j]
+                _hull(Xc[i], XG[i], Xm[i], buf, rs, xl_log[k, i], xu_log[k, i])
+                in_hull[k, i] = _contains(xl_log[k, i], xu_log[k, i], x)
+                for j in range(2):
+                    rl_log[k, i, j] = rl_log[k - 1, i, j]
+                    ru_log[k, i, j] = ru_log[k - 1, i, j]
+        if istate[_I_STOP_K] >= 0:
+            _brake_step(x, dt, brake_decel)
+        for i in range(P):
+            latched_log[k, i] = latched[i]
+
+
+# ---------------------------------------------------------------- Python side
+class FastInputs:
+    """The numbers of a :class:`SimulationSetup` as contiguous arrays for :func:`_run_chunk`.
+
+    Attributes hold the problem data (``data``, a tuple in the kernel's argument order) and the
+    state carried between chunks; built by :meth:`from_setup`.
+    """
+
+    def __init__(self, setup) -> None:
+        from zonoftc.sim.closed_loop import BRAKE_DECELERATION
+
+        sc = setup.scenario
+        method = sc.estimators.reduction_method
+        if method not in COMPILED_REDUCTIONS:
+            raise ConfigError(
+                f"engine 'fast' compiles the reductions {COMPILED_REDUCTIONS}, not {method!r}; "
+                "run this scenario with engine='reference'"
+            )
+        obs = setup.observers
+        poly = setup.designs.polytope
+        sensors = setup.sensors()
+        ctrl = setup.controller
+        f64 = np.float64
+
+        def arr(a, dtype=f64):
+            return np.ascontiguousarray(np.asarray(a, dtype=dtype))
+
+        mismatch = obs[0].mismatch
+        orders = {o.model.taylor_order for o in obs}
+        if len(orders) != 1:
+            raise ConfigError(f"observers use different Taylor orders {sorted(orders)}")
+        self.steps = setup.steps
+        self.P = len(obs)
+        self.s = int(sc.estimators.reduction_order)
+        self.data = (
+            arr(setup.manipulator.b_tuple), float(sc.simulation.dt), int(sc.simulation.substeps),
+            int(orders.pop() if orders else DEFAULT_TAYLOR_ORDER), arr(setup.t), arr(setup.x_ref),
+            arr(setup.u_ref),
+            arr(poly.theta_mean), arr(poly.theta_scale), arr(poly.W), arr(poly.rho_lo),
+            arr(poly.rho_hi), arr(poly._bits, np.bool_),
+            arr(np.stack([o.model.design.L_vertices for o in obs])),
+            arr(np.stack([o.basis for o in obs])), arr(np.stack([o.basis_inv for o in obs])),
+            arr(np.stack([o.v_bound for o in obs])), arr(np.stack([o.omega for o in obs])),
+            arr(mismatch.M0), arr(mismatch.Mtau), self.s, COMPILED_REDUCTIONS.index(method),
+            arr(ctrl.K), arr(ctrl.P), arr(ctrl.tau_max), float(ctrl.torque_stop_limit),
+            float(BRAKE_DECELERATION), arr(setup.pair_sensor_idx, np.int64),
+            np.array([s in HALL_SENSORS for s in SENSORS]),
+            arr(sensors.resolution), arr(sensors.phase), arr(sensors.noise_key, np.uint64),
+            arr(sensors.q0[[0, 0, 1, 1]]), np.array([0, 0, 1, 1], dtype=np.int64),
+            arr(sensors.fault_kind, np.int64), arr(sensors.fault_time), arr(sensors.fault_value),
+        )
+        n, P, s = self.steps, self.P, self.s
+        x0 = arr(setup.x0).copy()
+        X0 = [o.initial_set(setup.x0, setup.initial_radius) for o in obs]
+        XG = np.zeros((P, 4, s))
+        Xm = np.zeros(P, dtype=np.int64)
+        for i, Z in enumerate(X0):
+            m = Z.num_generators
+            if m > s:
+                raise ConfigError(f"initial set has {m} generators > reduction order {s}")
+            XG[i, :, :m] = Z.generators
+            Xm[i] = m
+        self.state = (
+            x0, arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm, np.zeros(P, dtype=np.bool_),
+            np.zeros(4, dtype=np.bool_), arr(sensors.q0[[0, 0, 1, 1]]).copy(),
+            np.zeros(4, dtype=np.int64), np.array([-2, -1, 0, -1], dtype=np.int64),
+        )
+        self.logs = (
+            np.empty((n, 4)), np.zeros((n, 2)), np.zeros((n, 2)), np.empty((n, 4)),
+            np.empty((n, P, 4)), np.empty((n, P, 4)), np.empty((n, P, 4)), np.empty((n, P, 2)),
+            np.empty((n, P, 2)), np.zeros((n, P), dtype=np.bool_),
+            np.zeros((n, P), dtype=np.bool_), np.full(n, -1, dtype=np.int64),
+            np.zeros((n, P), dtype=np.bool_), np.full(4, -1, dtype=np.int64),
+        )
+
+    @classmethod
+    def from_setup(cls, setup) -> FastInputs:
+        return cls(setup)
+
+    def run(self, k0: int, k1: int) -> None:
+        """Advance the loop over samples k0..k1-1."""
+        _run_chunk(k0, k1, *self.data, *self.state, *self.logs)
+
+
+_STOP_REASONS = {
+    _STOP_NO_PAIR: "no healthy sensor pair",
+    _STOP_TORQUE: "torque limit exceeded",
+}
+
+
+def _events(setup, alarm_latched: np.ndarray, selected: np.ndarray, iso_step: np.ndarray,
+            stop_k: int, stop_reason: str | None) -> tuple[Event, ...]:
+    """The events of :func:`run_reference` in its order: faults, then per sample alarms (pair
+    order), isolations (sorted by name), switch, stop; then a stable sort on time."""
+    t = setup.t
+    per_step: dict[int, list[Event]] = {}
+    n = alarm_latched.shape[0]
+    for i, pair in enumerate(setup.pairs):
+        hit = np.flatnonzero(alarm_latched[:, i])
+        if hit.size:
+            per_step.setdefault(int(hit[0]), []).append((0, i, Event(float(t[hit[0]]), "alarm",
+                                                                        pair)))
+    for s, k in enumerate(iso_step):
+        if k >= 0:
+            per_step.setdefault(int(k), []).append((1, SENSORS[s], Event(float(t[k]), "isolation",
+                                                                         SENSORS[s])))
+    prev = -2
+    for k in np.flatnonzero(selected >= 0):
+        sel = int(selected[k])
+        if sel != prev:
+            per_step.setdefault(int(k), []).append((2, 0, Event(float(t[k]), "switch",
+                                                                setup.pairs[sel])))
+            prev = sel
+    if stop_k >= 0:
+        per_step.setdefault(stop_k, []).append((3, 0, Event(float(t[stop_k]), "stop",
+                                                            stop_reason)))
+    events = [Event(f.time, "fault", f.sensor) for f in setup.faults]
+    for k in sorted(per_step):
+        if k < n:
+            events.extend(e for *_, e in sorted(per_step[k], key=lambda r: (r[0], r[1])))
+    return tuple(sorted(events, key=lambda e: e.t))
+
+
+ProgressFn = Callable[[int, int], None]
+
+
+def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -> SimulationResult:
+    """Run the closed loop with the compiled engine; the same result as :func:`run_reference`.
+
+    Parameters
+    ----------
+    setup : SimulationSetup
+        From :func:`zonoftc.sim.closed_loop.prepare`.
+    progress : callable(done, total), optional
+        Called after each chunk of ``chunk`` samples.
+    chunk : int
+        Samples per kernel call, >= 1.
+
+    Raises
+    ------
+    ConfigError
+        ``reduction_method`` without a compiled kernel ("pca"): use ``engine="reference"``.
+    """
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise ConfigError(f"chunk must be an integer >= 1, got {chunk!r}")
+    start = time.perf_counter()
+    fi = FastInputs(setup)
+    n = fi.steps
+    for k0 in range(0, n, chunk):
+        k1 = min(k0 + chunk, n)
+        fi.run(k0, k1)
+        if progress is not None:
+            progress(k1, n)
+    (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
+     selected, in_hull, iso_step) = fi.logs
+    istate = fi.state[-1]
+    stop_k = int(istate[_I_STOP_K])
+    stop_time: float | None = None
+    stop_reason: str | None = None
+    if stop_k >= 0:
+        stop_time = float(setup.t[stop_k])
+        code = int(istate[_I_STOP_CODE])
+        if code == _STOP_HALL:
+            sensor = SENSORS[int(istate[_I_STOP_SENSOR])]
+            stop_reason = f"hall sensor {sensor} isolated: motor commutation lost"
+        else:
+            stop_reason = _STOP_REASONS[code]
+    events = _events(setup, latched, selected, iso_step, stop_k, stop_reason)
+    sim = setup.scenario.simulation
+    wall = time.perf_counter() - start
+    return SimulationResult(
+        name=setup.scenario.name,
+        pairs=setup.pairs,
+        dt=sim.dt,
+        seed=sim.seed,
+        scenario=setup.scenario.to_dict(),
+        t=setup.t,
+        x=x_log,
+        x_ref=setup.x_ref,
+        u_ref=setup.u_ref,
+        u_cmd=u_cmd_log,
+        u=u_log,
+        readings=y_log,
+        x_hat=xh_log,
+        X_hat_lower=xl_log,
+        X_hat_upper=xu_log,
+        R_lower=rl_log,
+        R_upper=ru_log,
+        alarm=alarm,
+        latched=latched,
+        pair_healthy=setup.pair_healthy,
+        selected=selected,
+        state_in_hull=in_hull,
+        events=events,
+        stop_time=stop_time,
+        stop_reason=stop_reason,
+        wall_time_s=wall,
+        engine="fast",
+    )
