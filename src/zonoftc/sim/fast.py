@@ -55,10 +55,13 @@ from zonoftc.sensors import HALL_SENSORS, SENSORS, TIME_EPS  # noqa: E402
 from zonoftc.sets.zonotope import BOX_MARGIN_ULPS  # noqa: E402
 from zonoftc.sim.results import Event, SimulationResult  # noqa: E402
 
-__all__ = ["CHUNK", "COMPILED_REDUCTIONS", "FastInputs", "run_fast"]
+__all__ = ["CHUNK", "COMPILED_REDUCTIONS", "MAX_REDUCTION_ORDER", "FastInputs", "run_fast"]
 
 #: Samples per kernel call (progress is reported between calls).
 CHUNK = 1000
+#: Largest reduction order s of the fast engine: the sums of |G| over s + 6 generators stay in
+#: one block of numpy's pairwise summation (128), which the kernels reproduce exactly.
+MAX_REDUCTION_ORDER = 120
 #: Reduction methods with a compiled kernel (code = index).
 COMPILED_REDUCTIONS = ("combastel", "girard")
 
@@ -238,34 +241,31 @@ def _gain(mu, L_vertices, L):
 # ---------------------------------------------------------------- sets and detection
 @_jit
 def _pairwise_sum(a, lo, n):
-    """``a[lo:lo+n].sum()`` with numpy's pairwise algorithm (same rounding as numpy)."""
+    """``a[lo:lo+n].sum()`` with numpy's pairwise algorithm, n <= 128 (numpy's block size, one
+    block: no recursion, which numba's cache does not handle); the same rounding as numpy."""
     if n < 8:
         res = 0.0
         for i in range(n):
             res += a[lo + i]
         return res
-    if n <= 128:
-        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-        i = 8
-        while i < n - (n % 8):
-            r0 += a[lo + i]
-            r1 += a[lo + i + 1]
-            r2 += a[lo + i + 2]
-            r3 += a[lo + i + 3]
-            r4 += a[lo + i + 4]
-            r5 += a[lo + i + 5]
-            r6 += a[lo + i + 6]
-            r7 += a[lo + i + 7]
-            i += 8
-        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            res += a[lo + i]
-            i += 1
-        return res
-    n2 = n // 2
-    n2 -= n2 % 8
-    return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
 
 
 @_jit
@@ -777,6 +777,11 @@ class FastInputs:
         self.steps = setup.steps
         self.P = len(obs)
         self.s = int(sc.estimators.reduction_order)
+        if self.s > MAX_REDUCTION_ORDER:
+            raise ConfigError(
+                f"engine 'fast' supports reduction_order <= {MAX_REDUCTION_ORDER}, got {self.s}; "
+                "run this scenario with engine='reference'"
+            )
         self.data = (
             arr(setup.manipulator.b_tuple), float(sc.simulation.dt), int(sc.simulation.substeps),
             int(orders.pop() if orders else DEFAULT_TAYLOR_ORDER), arr(setup.t), arr(setup.x_ref),
