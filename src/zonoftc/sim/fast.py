@@ -14,7 +14,8 @@ kernel                     implements
 ``_weights``, ``_gain``    polytopic weights μ(θ) and L(θ) = Σ μ_v L_v, eq. (14)
 ``_hull``, ``_contains``   interval hull (Definition 2) and ``Box.contains`` with its margin
 ``_detect``                Ŷ = C X̂ ⊕ V, the test y ∈ □Ŷ and □R, eqs. (18)-(19)
-``_observer_step``         X̂⁺ of eq. (18) with the mismatch box Δ, whitened reduction
+``_observer_step``         X̂⁺ of eq. (18) with the model-error terms, whitened reduction
+``_model_error``, ``_jacobian``  the model-error radii Δ and the linearisation D = J − A_ss
 ``_reduce``                Property 3 (combastel) and Girard's reduction
 ``_isolate``               isolation from the latched pattern (:func:`isolate`)
 ``_select``, ``_command``  eqs. (20)-(22), saturation, the conclusion-(3) stop
@@ -161,52 +162,39 @@ def _scheduling(b, x, theta):
 
 
 @_jit
-def _model_from_theta(theta, A, B):
-    """A_ss(θ) (4, 4) and B_ss(θ) (4, 2) of eqs. (6)-(7)."""
-    A[:, :] = 0.0
-    B[:, :] = 0.0
-    A[0, 2] = 1.0
-    A[1, 3] = 1.0
-    for j in range(4):
-        A[2, j] = theta[j]
-        A[3, j] = theta[4 + j]
-    B[2, 0] = theta[8]
-    B[2, 1] = theta[9]
-    B[3, 0] = theta[10]
-    B[3, 1] = theta[11]
-
-
-@_jit
-def _zoh_taylor(A, B, T, order, A_d, B_d, AT, Psi, tmp):
-    """Truncated-series ZOH of eq. (8) in Horner form (:func:`zoh_taylor`).
+def _zoh_taylor(theta, T, order, A_d, B_d, Psi, tmp):
+    """Truncated-series ZOH of eq. (8) in Horner form (:func:`zoh_taylor`) at A_ss(θ), B_ss(θ).
 
     ``Psi = I + AT/2 (I + AT/3 (... (I + AT/(p+1))))``, ``A_d = I + AT Psi``, ``B_d = T Psi B``.
+    The products use the structure of eqs. (6)-(7): rows 0-1 of A are [0 I], rows 0-1 of B are
+    zero, rows 2-3 are θ (the skipped terms are exact zeros).
     """
     for i in range(4):
         for j in range(4):
-            AT[i, j] = A[i, j] * T
             Psi[i, j] = 1.0 if i == j else 0.0
     for k in range(order + 1, 1, -1):
-        for i in range(4):
-            for j in range(4):
+        for j in range(4):
+            tmp[0, j] = T * Psi[2, j]  # (AT Psi)[0, :], A[0, 2] = 1
+            tmp[1, j] = T * Psi[3, j]  # A[1, 3] = 1
+            for i in range(2):
                 acc = 0.0
                 for m in range(4):
-                    acc += AT[i, m] * Psi[m, j]
-                tmp[i, j] = acc
+                    acc += (theta[4 * i + m] * T) * Psi[m, j]  # A[2 + i, m] = θ[4 i + m]
+                tmp[2 + i, j] = acc
         for i in range(4):
             for j in range(4):
                 Psi[i, j] = (1.0 if i == j else 0.0) + tmp[i, j] / k
+    for j in range(4):
+        A_d[0, j] = (1.0 if j == 0 else 0.0) + T * Psi[2, j]  # eq. (8)
+        A_d[1, j] = (1.0 if j == 1 else 0.0) + T * Psi[3, j]
+        for i in range(2):
+            acc = 0.0
+            for m in range(4):
+                acc += (theta[4 * i + m] * T) * Psi[m, j]
+            A_d[2 + i, j] = (1.0 if j == 2 + i else 0.0) + acc
     for i in range(4):
-        for j in range(4):
-            acc = 0.0
-            for m in range(4):
-                acc += AT[i, m] * Psi[m, j]
-            A_d[i, j] = (1.0 if i == j else 0.0) + acc  # eq. (8)
-        for j in range(2):
-            acc = 0.0
-            for m in range(4):
-                acc += (T * Psi[i, m]) * B[m, j]
-            B_d[i, j] = acc  # eq. (8)
+        for j in range(2):  # B[2, j] = θ[8 + j], B[3, j] = θ[10 + j]
+            B_d[i, j] = (T * Psi[i, 2]) * theta[8 + j] + (T * Psi[i, 3]) * theta[10 + j]  # eq. (8)
 
 
 @_jit
@@ -381,21 +369,136 @@ def _reduce(H, m, s, method, score, order, buf, out):
 
 
 @_jit
+def _jacobian(b, x, t1, t2, J):
+    """Velocity rows (2, 4) of the analytic Jacobian of eq. (3) (``QuasiLPVModel.jacobian``)."""
+    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
+    q1, q2, v1, v2 = x[0], x[1], x[2], x[3]
+    s = math.sin(q2 - q1)
+    c = math.cos(q2 - q1)
+    d11, d12, d21, d22 = b1 + b3 * c, b2 + b3 * c, b3 * c - b8, b7
+    r1 = t1 - (b3 * s * (v1 * v1 - v2 * v2) - b4 * math.sin(q2) - b5 * math.sin(q1) + b6 * v1)
+    r2 = t2 - (b3 * s * v1 * v1 - b4 * math.sin(q2) + b9 * (v2 - v1))
+    det = d11 * d22 - d12 * d21
+    i11, i12, i21, i22 = d22 / det, -d12 / det, -d21 / det, d11 / det
+    a1 = i11 * r1 + i12 * r2
+    a2 = i21 * r1 + i22 * r2
+    bs = b3 * s
+    # dD/dq1 a = (dD/dc s) a, dD/dq2 a = (dD/dc (-s)) a with dD/dc = b3 [[1, 1], [1, 0]]
+    e00, e10 = bs * a1 + bs * a2, bs * a1
+    e01, e11 = (b3 * -s) * a1 + (b3 * -s) * a2, (b3 * -s) * a1
+    w = v1 * v1 - v2 * v2
+    g0 = (b3 * c * w + b5 * math.cos(q1) - e00, -b3 * c * w + b4 * math.cos(q2) - e01,
+          -(2.0 * b3 * s * v1 + b6), 2.0 * b3 * s * v2)
+    g1 = (b3 * c * v1 * v1 - e10, -b3 * c * v1 * v1 + b4 * math.cos(q2) - e11,
+          -(2.0 * b3 * s * v1 - b9), -b9)
+    for j in range(4):
+        J[0, j] = i11 * g0[j] + i12 * g1[j]
+        J[1, j] = i21 * g0[j] + i22 * g1[j]
+
+
+@_jit
+def _remainder(Hu, Mu, absD, r, out):
+    """``min(½ Σ_kl H_jkl r_k r_l, (M + |D|) r)`` (2,): ``ModelErrorBound.remainder``."""
+    for j in range(2):
+        acc = 0.0
+        for k in range(4):
+            for l in range(4):
+                acc += Hu[j, k, l] * r[k] * r[l]
+        mv = 0.0
+        for k in range(4):
+            mv += (Mu[j, k] + absD[j, k]) * r[k]
+        out[j] = min(0.5 * acc, mv)
+
+
+@_jit
+def _model_error(kind, b, c, u, theta, T, M0, Mtau, H0, Htau, r, D, ws2, delta):
+    """The model-error radii Δ (4,) of the scheduled prediction, and D (2, 4) for F_lin.
+
+    kind 0 -- the mismatch box of ``MismatchBound``: ``Δ_q = M(u)(T²/2 r + T³/6 ż)``,
+    ``Δ_v = M(u)(T r + T²/2 ż)``, ``ż = [|v̂| + r_v, |â| + M r]``, D = 0.
+    kind 1 -- the linearisation at x̂ (``ModelErrorBound``): ``D = J(x̂, u) − A_ss(θ̂)`` (rows
+    2-3) goes on the generators; the box holds the intra-sample motion ``|D| ż`` and the
+    remainder ``min(Lagrange, mean value)`` at ``r + T ż``.
+    """
+    J, Mu, Hu, absD, zd, rb, rem, intra = ws2
+    a0, a1 = abs(u[0]), abs(u[1])
+    for i in range(2):
+        for j in range(4):
+            Mu[i, j] = M0[i, j] + a0 * Mtau[0, i, j] + a1 * Mtau[1, i, j]
+    hT2 = 0.5 * T * T
+    T3 = math.pow(T, 3.0) / 6.0
+    if kind == 0:
+        for i in range(2):
+            ah = 0.0
+            for j in range(4):
+                ah += theta[4 * i + j] * c[j]  # â = A[2:] x̂ + B[2:] u
+            ah += theta[8 + 2 * i] * u[0] + theta[9 + 2 * i] * u[1]
+            mr = 0.0
+            for j in range(4):
+                mr += Mu[i, j] * r[j]
+            zd[i] = abs(c[2 + i]) + r[2 + i]
+            zd[2 + i] = abs(ah) + mr
+        for i in range(2):
+            dq = 0.0
+            dv = 0.0
+            for j in range(4):
+                dq += Mu[i, j] * (hT2 * r[j] + T3 * zd[j])  # Δ_q
+                dv += Mu[i, j] * (T * r[j] + hT2 * zd[j])  # Δ_v
+            delta[i] = dq
+            delta[2 + i] = dv
+            for j in range(4):
+                D[i, j] = 0.0
+        return
+    for i in range(2):
+        for j in range(4):
+            for k in range(4):
+                Hu[i, j, k] = H0[i, j, k] + a0 * Htau[0, i, j, k] + a1 * Htau[1, i, j, k]
+    _jacobian(b, c, u[0], u[1], J)
+    for i in range(2):
+        for j in range(4):
+            D[i, j] = J[i, j] - theta[4 * i + j]  # term 1: D = (J − A_ss)[2:, :]
+            absD[i, j] = abs(D[i, j])
+    _remainder(Hu, Mu, absD, r, rem)
+    for i in range(2):
+        ah = 0.0
+        for j in range(4):
+            ah += theta[4 * i + j] * c[j]
+        ah += theta[8 + 2 * i] * u[0] + theta[9 + 2 * i] * u[1]
+        jr = 0.0
+        for j in range(4):
+            jr += abs(J[i, j]) * r[j]
+        zd[i] = abs(c[2 + i]) + r[2 + i]
+        zd[2 + i] = abs(ah) + jr + rem[i]  # bound of |ẋ| on X̂
+    for i in range(2):
+        acc = 0.0
+        for j in range(4):
+            acc += absD[i, j] * zd[j]
+        intra[i] = acc  # term 2, per unit time
+    for j in range(4):
+        rb[j] = r[j] + T * zd[j]
+    _remainder(Hu, Mu, absD, rb, rem)  # term 3
+    for i in range(2):
+        delta[i] = T3 * intra[i] + hT2 * rem[i]
+        delta[2 + i] = hT2 * intra[i] + T * rem[i]
+
+
+@_jit
 def _observer_step(
-    b, c, G, m, u, y, T, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
-    L_vertices, v_bound, omega, M0, Mtau, basis, basis_inv, s, method, ws, c_out, G_out,
+    b, c, G, m, lo, hi, u, y, T, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
+    L_vertices, v_bound, omega, err_kind, M0, Mtau, H0, Htau, basis, basis_inv, s, method, ws,
+    c_out, G_out,
 ):
-    """One step of eq. (18) with the mismatch box Δ and the whitened reduction; returns m⁺.
+    """One step of eq. (18) with the model-error terms and the whitened reduction; returns m⁺.
 
     ``X̂⁺ = T_b reduce(T_b⁻¹ (F X̂ ⊕ {B_d u + L y} ⊕ (−L) V ⊕ diag(ω + Δ) B⁴))`` with
-    ``F = A_d − L C`` at θ̂ = f(x̂) (:meth:`SetValuedObserver.step`). ``ws`` holds the scratch
-    buffers (see :func:`_workspace`).
+    ``F = A_d − L C`` at θ̂ = f(x̂) (:meth:`SetValuedObserver.step`); with the linearised model
+    error the generators are mapped by ``F_lin = F + [T²/2 D; T D]``. ``lo``, ``hi`` is □X̂
+    (already computed for the log); ``ws`` holds the scratch buffers (:func:`_workspace`).
     """
-    (theta, A, B, A_d, B_d, AT, Psi, tmp, lam, mu, L, F, rs, lo, hi, r, M, zd, Gn, Gw, Gr, cn,
-     cw, score, order, buf) = ws
+    (theta, A_d, B_d, Psi, tmp, lam, mu, L, F, M1, r, D, delta, cn, cw, Gw, Gr, score, order,
+     buf, ws2) = ws
     _scheduling(b, c, theta)
-    _model_from_theta(theta, A, B)
-    _zoh_taylor(A, B, T, taylor_order, A_d, B_d, AT, Psi, tmp)  # eq. (8)
+    _zoh_taylor(theta, T, taylor_order, A_d, B_d, Psi, tmp)  # eq. (8)
     _weights(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, lam, mu)
     _gain(mu, L_vertices, L)
     for i in range(4):  # F = A_d − L C
@@ -403,64 +506,45 @@ def _observer_step(
         F[i, 1] = A_d[i, 1] - L[i, 1]
         F[i, 2] = A_d[i, 2]
         F[i, 3] = A_d[i, 3]
-    _hull(c, G, m, buf, rs, lo, hi)
-    for i in range(4):
         r[i] = 0.5 * (hi[i] - lo[i])
-    a0, a1 = abs(u[0]), abs(u[1])
-    for i in range(2):
-        for j in range(4):
-            M[i, j] = M0[i, j] + a0 * Mtau[0, i, j] + a1 * Mtau[1, i, j]
-    # ż = [|v̂| + r_v, |â| + M r], â = A[2:] x̂ + B[2:] u
-    for i in range(2):
-        ah = 0.0
-        for j in range(4):
-            ah += A[2 + i, j] * c[j]
-        bu = B[2 + i, 0] * u[0] + B[2 + i, 1] * u[1]
-        mr = 0.0
-        for j in range(4):
-            mr += M[i, j] * r[j]
-        zd[i] = abs(c[2 + i]) + r[2 + i]
-        zd[2 + i] = abs(ah + bu) + mr
-    hT2 = 0.5 * T * T
-    T3 = math.pow(T, 3.0) / 6.0
-    for i in range(2):
-        dq = 0.0
-        dv = 0.0
-        for j in range(4):
-            dq += M[i, j] * (hT2 * r[j] + T3 * zd[j])  # Δ_q
-            dv += M[i, j] * (T * r[j] + hT2 * zd[j])  # Δ_v
-        # W = E Ω ⊕ Δ: the last four generators of X̂⁺ (diagonal)
-        Gn[i, m + 2 + i] = omega[i] + dq
-        Gn[2 + i, m + 4 + i] = omega[2 + i] + dv
-    # eq. (18): center F x̂ + (B_d u + L y), generators [F G, −L V, W]
+    _model_error(err_kind, b, c, u, theta, T, M0, Mtau, H0, Htau, r, D, ws2, delta)
+    # eq. (18), center: F x̂ + B_d u + L y (summed in the reference's order)
     for i in range(4):
         fc = 0.0
         for j in range(4):
             fc += F[i, j] * c[j]
-        bl = (B_d[i, 0] * u[0] + B_d[i, 1] * u[1]) + (L[i, 0] * y[0] + L[i, 1] * y[1])
-        cn[i] = fc + bl
-        for k in range(m):
+        bu = B_d[i, 0] * u[0] + B_d[i, 1] * u[1]
+        ly = L[i, 0] * y[0] + L[i, 1] * y[1]
+        cn[i] = (fc + bu) + ly if err_kind == 1 else fc + (bu + ly)
+    hT2 = 0.5 * T * T
+    for i in range(4):  # M1 = T_b⁻¹ F_lin, F_lin = F + [T²/2 D; T D]
+        for j in range(4):
             acc = 0.0
-            for j in range(4):
-                acc += F[i, j] * G[j, k]
-            Gn[i, k] = acc
-        Gn[i, m] = -L[i, 0] * v_bound[0]
-        Gn[i, m + 1] = -L[i, 1] * v_bound[1]
-        for k in range(4):
-            if k != i:
-                Gn[i, m + 2 + k] = 0.0
-    mn = m + 6
-    # whitened basis: T_b⁻¹ X̂⁺
+            for k in range(4):
+                f = F[k, j]
+                if err_kind == 1:
+                    f = f + (hT2 * D[k, j] if k < 2 else T * D[k - 2, j])
+                acc += basis_inv[i, k] * f
+            M1[i, j] = acc
+    # whitened generators T_b⁻¹ [F_lin G, −L V, diag(ω + Δ)]
     for i in range(4):
         acc = 0.0
         for j in range(4):
             acc += basis_inv[i, j] * cn[j]
         cw[i] = acc
-        for k in range(mn):
+        for k in range(m):
             acc = 0.0
             for j in range(4):
-                acc += basis_inv[i, j] * Gn[j, k]
+                acc += M1[i, j] * G[j, k]
             Gw[i, k] = acc
+        for k in range(2):
+            acc = 0.0
+            for j in range(4):
+                acc += basis_inv[i, j] * (-L[j, k] * v_bound[k])
+            Gw[i, m + k] = acc
+        for k in range(4):
+            Gw[i, m + 2 + k] = basis_inv[i, k] * (omega[k] + delta[k])
+    mn = m + 6
     if mn > s:
         _reduce(Gw, mn, s, method, score, order, buf, Gr)
         m_out = s
@@ -486,13 +570,14 @@ def _observer_step(
 def _workspace(nv, r, s):
     """Scratch buffers of :func:`_observer_step`, allocated once per chunk."""
     mmax = s + 6
+    ws2 = (np.empty((2, 4)), np.empty((2, 4)), np.empty((2, 4, 4)), np.empty((2, 4)),
+           np.empty(4), np.empty(4), np.empty(2), np.empty(2))
     return (
-        np.empty(12), np.empty((4, 4)), np.empty((4, 2)), np.empty((4, 4)), np.empty((4, 2)),
-        np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.empty(r), np.empty(nv),
-        np.empty((4, 2)), np.empty((4, 4)), np.empty(4), np.empty(4), np.empty(4), np.empty(4),
-        np.empty((2, 4)), np.empty(4), np.zeros((4, mmax)), np.empty((4, mmax)),
-        np.empty((4, mmax)), np.empty(4), np.empty(4), np.empty(mmax),
-        np.empty(mmax, dtype=np.int64), np.empty(mmax + 2),
+        np.empty(12), np.empty((4, 4)), np.empty((4, 2)), np.empty((4, 4)), np.empty((4, 4)),
+        np.empty(r), np.empty(nv), np.empty((4, 2)), np.empty((4, 4)), np.empty((4, 4)),
+        np.empty(4), np.zeros((2, 4)), np.empty(4), np.empty(4), np.empty(4),
+        np.empty((4, mmax)), np.empty((4, mmax)), np.empty(mmax), np.empty(mmax, dtype=np.int64),
+        np.empty(mmax + 2), ws2,
     )
 
 
@@ -628,7 +713,7 @@ def _run_chunk(
     # problem data
     b, dt, substeps, taylor_order, t, x_ref, u_ref,
     theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices, basis, basis_inv,
-    v_bound, omega, M0, Mtau, s, method,
+    v_bound, omega, err_kind, M0, Mtau, H0, Htau, s, method,
     K, P_w, tau_max, stop_limit, brake_decel, pair_sensor_idx, is_hall,
     res, phase, noise_key, q0_s, joint, kind, ftime, fval,
     # state carried between chunks
@@ -714,9 +799,10 @@ def _run_chunk(
                     u_log[k, j] = u[j]
                 for i in range(P):
                     m = _observer_step(
-                        b, Xc[i], XG[i], Xm[i], u, ys[i], dt, taylor_order, theta_mean,
-                        theta_scale, W, rho_lo, rho_hi, bits, L_vertices[i], v_bound[i],
-                        omega[i], M0, Mtau, basis[i], basis_inv[i], s, method, ws, c_new, G_new,
+                        b, Xc[i], XG[i], Xm[i], xl_log[k, i], xu_log[k, i], u, ys[i], dt,
+                        taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
+                        L_vertices[i], v_bound[i], omega[i], err_kind, M0, Mtau, H0, Htau,
+                        basis[i], basis_inv[i], s, method, ws, c_new, G_new,
                     )  # eqs. (14), (18)
                     Xm[i] = m
                     for j in range(4):
@@ -744,6 +830,19 @@ def _run_chunk(
 
 
 # ---------------------------------------------------------------- Python side
+def _model_error_arrays(observer):
+    """(kind, M0, Mtau, H0, Htau) of the observer's model-error bound (see :func:`_model_error`).
+
+    kind 1 for a ``model_error`` (``ModelErrorBound``: mismatch and Hessian bounds), kind 0 for
+    a plain ``mismatch`` (``MismatchBound``, no Hessian).
+    """
+    bound = getattr(observer, "model_error", None)
+    if bound is not None:
+        return 1, bound.mismatch.M0, bound.mismatch.Mtau, bound.hessian.H0, bound.hessian.Htau
+    mm = observer.mismatch
+    return 0, mm.M0, mm.Mtau, np.zeros((2, 4, 4)), np.zeros((2, 2, 4, 4))
+
+
 class FastInputs:
     """The numbers of a :class:`SimulationSetup` as contiguous arrays for :func:`_run_chunk`.
 
@@ -770,7 +869,7 @@ class FastInputs:
         def arr(a, dtype=f64):
             return np.ascontiguousarray(np.asarray(a, dtype=dtype))
 
-        mismatch = obs[0].mismatch
+        err_kind, M0, Mtau, H0, Htau = _model_error_arrays(obs[0])
         orders = {o.model.taylor_order for o in obs}
         if len(orders) != 1:
             raise ConfigError(f"observers use different Taylor orders {sorted(orders)}")
@@ -791,7 +890,7 @@ class FastInputs:
             arr(np.stack([o.model.design.L_vertices for o in obs])),
             arr(np.stack([o.basis for o in obs])), arr(np.stack([o.basis_inv for o in obs])),
             arr(np.stack([o.v_bound for o in obs])), arr(np.stack([o.omega for o in obs])),
-            arr(mismatch.M0), arr(mismatch.Mtau), self.s, COMPILED_REDUCTIONS.index(method),
+            err_kind, arr(M0), arr(Mtau), arr(H0), arr(Htau), self.s, COMPILED_REDUCTIONS.index(method),
             arr(ctrl.K), arr(ctrl.P), arr(ctrl.tau_max), float(ctrl.torque_stop_limit),
             float(BRAKE_DECELERATION), arr(setup.pair_sensor_idx, np.int64),
             np.array([s in HALL_SENSORS for s in SENSORS]),
