@@ -1,29 +1,36 @@
 """The zonotopic set-valued observer of eqs. (17)-(18) of [Seed].
 
-``X̂⁺ = (A_d − L C) X̂ ⊕ {B_d u} ⊕ {L y} ⊕ (−L V) ⊕ E Ω ⊕ Δ``, ``Ŷ = C X̂ ⊕ V``, then order
-reduction to ``s`` generators (Property 3). The center of X̂ follows eq. (14) exactly (the
-centers of V, Ω and Δ are zero and the reductions keep the center), so the estimator E_i is the
-center of its set observer.
+``X̂⁺ = (A_d − L C) X̂ ⊕ {B_d u} ⊕ {L y} ⊕ (−L V) ⊕ E Ω ⊕ (model-error terms)``,
+``Ŷ = C X̂ ⊕ V``, then order reduction to ``s`` generators (Property 3). The center of X̂ follows
+eq. (14) exactly (the model-error terms are centred and the reductions keep the center), so the
+estimator E_i is the center of its set observer.
 
-Δ — model-error bound of the scheduled, frozen-θ prediction (a gap of [Seed];
-docs/assumptions.md, "Scheduling on the estimate"). The observer schedules on θ̂ = f(x̂), not on
-the unknown θ = f(x), and freezes it over the sample. Over one sample the true state obeys
-``ẋ = A_ss(θ̂) x + B_ss(θ̂) u + e(t)`` with, by the mean-value theorem,
-``e = f(x, u) − f(x̂, u) − A_ss(θ̂)(x − x̂) = (J̄ − A_ss(θ̂)) (x(t) − x̂)`` (``f(x̂, u) =
-A_ss(θ̂) x̂ + B_ss(θ̂) u`` exactly, eq. 5), where ``J̄`` is the Jacobian of the vector field averaged
-along the segment; the position rows of J and A_ss agree, so e lives in the velocity rows. Since J
-is affine in the torque, ``|J − A_ss| <= M(u) = M0 + |u1| M1 + |u2| M2`` elementwise, with the
-(2, 4) matrices bounded once over the operating envelope (:func:`scheduling_mismatch_bound`).
-With ``r`` the radius of □X̂ and ``ż`` a bound of ``|ẋ|`` over the sample,
-``|x(t) − x̂| <= r + t ż``, so integrating over the sample (ZOH)::
+Model error of the scheduled prediction (a gap of [Seed]; docs/assumptions.md, "Scheduling on the
+estimate"). The observer schedules on θ̂ = f(x̂), not on the unknown θ = f(x), and holds it over
+the sample. Over one sample the true state obeys ``ẋ = A_ss(θ̂) x + B_ss(θ̂) u + e(t)`` with
+``e = f(x, u) − f(x̂, u) − A_ss(θ̂)(x − x̂)`` (because ``f(x̂, u) = A_ss(θ̂) x̂ + B_ss(θ̂) u`` exactly,
+eq. 5); e lives in the velocity rows (the position rows of f are linear). Following the
+conservative linearisation of nonlinear zonotopic reachability (Althoff, Stursberg & Buss,
+CDC 2008), e is split at the estimate, with ``D = (J(x̂, u) − A_ss(θ̂))[2:, :]`` (J the analytic
+Jacobian of eq. 3) and ``δ(t) = x(t) − x̂``:
 
-    velocity rows:  |Δ_v| <= M(u) (T r + T²/2 ż)
-    position rows:  |Δ_q| <= M(u) (T²/2 r + T³/6 ż)
+1. ``D (x_k − x̂)``: linear in the state error, mapped EXACTLY as generators, ``Γ D (X̂ − x̂)``
+   with ``Γ = [T²/2 I; T I]`` (ZOH of a held acceleration error), so no correlation is lost;
+2. ``D (x(t) − x_k)``: the motion within the sample, ``|x(t) − x_k| <= t ż`` with ż bounding
+   |ẋ| over the set: a box of radii ``|D| ż T³/6`` (positions) and ``|D| ż T²/2`` (velocities);
+3. the remainder ``R2 = e − D δ``, bounded by the smaller of two valid bounds (elementwise):
+   the Lagrange form ``½ Σ_kl H_jkl r̄_k r̄_l`` with ``r̄ = r + T ż`` (r the radius of □X̂) and
+   ``H(u) = H0 + |u1| H1 + |u2| H2`` bounding the second derivatives of f over the operating
+   envelope (f is affine in u, so is its Hessian), and the mean-value form
+   ``(M(u) + |D|) r̄`` with ``M(u) = M0 + |u1| M1 + |u2| M2 >= |J − A_ss|`` over the envelope.
+   The first is tight for small sets (encoder pairs), the second caps the quadratic growth for
+   large ones (hall pairs, whose velocity uncertainty is of order 1 rad/s). A box of radii
+   ``T²/2 R2``, ``T R2``.
 
-with ``ż = [|v̂| + r_v, |â| + M(u) r]`` (â = f(x̂, u)). Each step adds the box Δ to E Ω; the paper's
-Ω is left to cover what remains (the plant integrator, the truncated series, the cross terms of
-the ZOH propagation), all orders of magnitude smaller. Without Δ the set observer is not sound: a
-healthy run leaves X̂ and raises false alarms.
+The paper's Ω is left to cover what remains (the plant integrator, the truncated series, the
+propagation of e through A over the sample), orders of magnitude smaller (measured in
+docs/assumptions.md). Without these terms the set observer is not sound: a healthy run leaves X̂
+and raises false alarms.
 """
 
 from __future__ import annotations
@@ -41,12 +48,37 @@ from zonoftc.robot.dynamics import joint_to_absolute
 from zonoftc.robot.params import ManipulatorParams
 from zonoftc.sets import REDUCTION_METHODS, Zonotope, reduce_order
 
-#: Relative margin on the gridded supremum of the Jacobian mismatch: covers the variation of the
-#: Jacobian between grid points and along the mean-value segment (second-order terms), measured
-#: in tests/estimation/test_set_observer.py against a 4x finer grid.
-MISMATCH_MARGIN = 0.25
-#: Grid points per envelope dimension (relative q1, q2, dq1, dq2) for the mismatch bound.
-MISMATCH_GRID = 9
+#: Relative margin on the gridded suprema of |J - A_ss| and of the second derivatives: covers their variation
+#: between grid points (checked in tests/estimation/test_set_observer.py on a finer grid).
+HESSIAN_MARGIN = 0.25
+#: Grid points per envelope dimension (relative q1, q2, dq1, dq2) for the Hessian bound.
+HESSIAN_GRID = 7
+#: Step of the central differences of the analytic Jacobian [rad, rad/s].
+_FD_STEP = 1e-5
+
+
+@dataclass(frozen=True)
+class HessianBound:
+    """Elementwise bound ``|∂²f_j/∂x_k∂x_l| <= H0 + |u1| H1 + |u2| H2`` (velocity rows j).
+
+    Attributes
+    ----------
+    H0 : ndarray, shape (2, 4, 4)
+        Torque-free part.
+    Htau : ndarray, shape (2, 2, 4, 4)
+        ``Htau[i]`` multiplies ``|u_i|`` [per N m].
+    """
+
+    H0: np.ndarray
+    Htau: np.ndarray
+
+    def at(self, u: np.ndarray) -> np.ndarray:
+        """The (2, 4, 4) bound at torque ``u``."""
+        return self.H0 + abs(u[0]) * self.Htau[0] + abs(u[1]) * self.Htau[1]
+
+    def remainder(self, u: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """``½ Σ_kl H_jkl r_k r_l`` (2,): the Lagrange remainder for ``|x − x̂| <= r``."""
+        return 0.5 * np.einsum("jkl,k,l->j", self.at(u), r, r)
 
 
 @dataclass(frozen=True)
@@ -58,7 +90,7 @@ class MismatchBound:
     M0 : ndarray, shape (2, 4)
         Torque-free part [1/s², 1/s].
     Mtau : ndarray, shape (2, 2, 4)
-        ``Mtau[j]`` multiplies ``|u_j|`` [per N m].
+        ``Mtau[i]`` multiplies ``|u_i|`` [per N m].
     """
 
     M0: np.ndarray
@@ -69,38 +101,71 @@ class MismatchBound:
         return self.M0 + abs(u[0]) * self.Mtau[0] + abs(u[1]) * self.Mtau[1]
 
 
-@functools.lru_cache(maxsize=8)
-def scheduling_mismatch_bound(
-    params: ManipulatorParams, grid: int = MISMATCH_GRID, margin: float = MISMATCH_MARGIN
-) -> MismatchBound:
-    """Bound the mismatch between the Jacobian and the frozen quasi-LPV matrix over the envelope.
+@dataclass(frozen=True)
+class ModelErrorBound:
+    """The two envelope bounds of the scheduling error: |J − A_ss| and the second derivatives."""
 
-    Grids the operating envelope (relative joint ranges and speed limits of `params`) with
-    `grid` points per dimension and takes elementwise suprema, times ``1 + margin``.
-    """
-    lpv = QuasiLPVModel(params)
-    M0 = np.zeros((2, 4))
-    Mtau = np.zeros((2, 2, 4))
+    mismatch: MismatchBound
+    hessian: HessianBound
+
+    def remainder(self, u: np.ndarray, r: np.ndarray, D: np.ndarray) -> np.ndarray:
+        """Bound (2,) of ``|e − D δ|`` for ``|δ| <= r``: min of the Lagrange and mean-value forms."""
+        lagrange = self.hessian.remainder(u, r)
+        mean_value = (self.mismatch.matrix(u) + np.abs(D)) @ r
+        return np.minimum(lagrange, mean_value)
+
+
+def _envelope_states(params: ManipulatorParams, grid: int):
     axes = [
         np.linspace(params.q_min[0], params.q_max[0], grid),
         np.linspace(params.q_min[1], params.q_max[1], grid),
         np.linspace(-params.qd_max[0], params.qd_max[0], grid),
         np.linspace(-params.qd_max[1], params.qd_max[1], grid),
     ]
-    e = np.eye(2)
     for q1, q2, v1, v2 in itertools.product(*axes):
-        x = joint_to_absolute(np.array([q1, q2]), np.array([v1, v2]))
+        yield joint_to_absolute(np.array([q1, q2]), np.array([v1, v2]))
+
+
+@functools.lru_cache(maxsize=8)
+def model_error_bound(
+    params: ManipulatorParams, grid: int = HESSIAN_GRID, margin: float = HESSIAN_MARGIN
+) -> ModelErrorBound:
+    """Both envelope bounds of the scheduling error (see the module docstring), cached per
+    parameter set.
+
+    Gridded elementwise suprema over the envelope (relative joint ranges and speed limits of
+    `params`, `grid` points per dimension), times ``1 + margin``. |J − A_ss| and the Hessian are
+    affine in the torque, so their torque parts are exact differences at unit torques.
+    """
+    lpv = QuasiLPVModel(params)
+    M0 = np.zeros((2, 4))
+    Mtau = np.zeros((2, 2, 4))
+    H0 = np.zeros((2, 4, 4))
+    Htau = np.zeros((2, 2, 4, 4))
+    torques = (np.zeros(2), np.array([1.0, 0.0]), np.array([0.0, 1.0]))
+    h = _FD_STEP
+    for x in _envelope_states(params, grid):
         A, _ = lpv.matrices(x)
-        J0 = lpv.jacobian(x, np.zeros(2))
-        np.maximum(M0, np.abs(J0[2:] - A[2:]), out=M0)
-        for j in range(2):
-            Jj = lpv.jacobian(x, e[j]) - J0  # J is affine in the torque
-            np.maximum(Mtau[j], np.abs(Jj[2:]), out=Mtau[j])
-    M0 *= 1.0 + margin
-    Mtau *= 1.0 + margin
-    M0.setflags(write=False)
-    Mtau.setflags(write=False)
-    return MismatchBound(M0, Mtau)
+        Js = [lpv.jacobian(x, u)[2:] for u in torques]
+        np.maximum(M0, np.abs(Js[0] - A[2:]), out=M0)
+        Hs = []
+        for u in torques:
+            H = np.empty((2, 4, 4))
+            for ll in range(4):
+                e = np.zeros(4)
+                e[ll] = h
+                H[:, :, ll] = (lpv.jacobian(x + e, u)[2:] - lpv.jacobian(x - e, u)[2:]) / (2 * h)
+            Hs.append(H)
+        np.maximum(H0, np.abs(Hs[0]), out=H0)
+        for i in range(2):
+            np.maximum(Mtau[i], np.abs(Js[i + 1] - Js[0]), out=Mtau[i])
+            np.maximum(Htau[i], np.abs(Hs[i + 1] - Hs[0]), out=Htau[i])
+    arrays = []
+    for a in (M0, Mtau, H0, Htau):
+        a *= 1.0 + margin
+        a.setflags(write=False)
+        arrays.append(a)
+    return ModelErrorBound(MismatchBound(arrays[0], arrays[1]), HessianBound(arrays[2], arrays[3]))
 
 
 @dataclass(frozen=True)
@@ -143,8 +208,8 @@ class SetValuedObserver:
         Radii of the measurement-noise box V_i [rad].
     omega : ndarray, shape (4,)
         Radii of the disturbance box E Ω (E = I, paper Sec. 4).
-    mismatch : MismatchBound
-        Scheduling-mismatch bound (see the module docstring).
+    model_error : ModelErrorBound
+        Envelope bounds of the scheduling error (see the module docstring).
     options : SetObserverOptions
 
     Notes
@@ -163,7 +228,7 @@ class SetValuedObserver:
     model: ScheduledModel
     v_bound: np.ndarray
     omega: np.ndarray
-    mismatch: MismatchBound
+    model_error: ModelErrorBound
     options: SetObserverOptions = field(default_factory=SetObserverOptions)
     basis: np.ndarray = field(init=False, repr=False)
     basis_inv: np.ndarray = field(init=False, repr=False)
@@ -198,7 +263,7 @@ class SetValuedObserver:
         return C_PAIR @ X_hat + self.V  # eq. (18)
 
     def step(self, X_hat: Zonotope, u: np.ndarray, y: np.ndarray) -> Zonotope:
-        """One step of eq. (18) with the scheduling-mismatch box Δ, then order reduction.
+        """One step of eq. (18) with the model-error terms, then order reduction.
 
         Parameters
         ----------
@@ -211,18 +276,27 @@ class SetValuedObserver:
         """
         x_hat = X_hat.center
         A, B, A_d, B_d, L = self.model.at(x_hat)
-        F = A_d - L @ C_PAIR
-        r = X_hat.interval_hull().radius
-        M = self.mismatch.matrix(u)
-        a_hat = A[2:] @ x_hat + B[2:] @ u  # f(x̂, u), accelerations
-        z_dot = np.concatenate([np.abs(x_hat[2:]) + r[2:], np.abs(a_hat) + M @ r])
         T = self.model.T
+        J = self.model.lpv.jacobian(x_hat, u)
+        D = J[2:] - A[2:]  # (2, 4): first-order scheduling error, term 1
+        F = A_d - L @ C_PAIR
+        F_lin = F + np.vstack([0.5 * T * T * D, T * D])  # eq. (18) plus Γ D on the generators
+        r = X_hat.interval_hull().radius
+        a_hat = A[2:] @ x_hat + B[2:] @ u  # f(x̂, u), accelerations
+        a_bound = np.abs(a_hat) + np.abs(J[2:]) @ r + self.model_error.remainder(u, r, D)
+        z_dot = np.concatenate([np.abs(x_hat[2:]) + r[2:], a_bound])  # bound of |ẋ| on X̂
+        intra = np.abs(D) @ z_dot  # term 2, per unit time
+        rem = self.model_error.remainder(u, r + T * z_dot, D)  # term 3
         delta = np.concatenate([
-            M @ (0.5 * T * T * r + (T**3 / 6.0) * z_dot),  # Δ_q
-            M @ (T * r + 0.5 * T * T * z_dot),  # Δ_v
+            (T**3 / 6.0) * intra + 0.5 * T * T * rem,
+            0.5 * T * T * intra + T * rem,
         ])
         W = Zonotope(np.zeros(4), np.diag(self.omega + delta))  # E Ω ⊕ Δ (boxes add exactly)
-        X_next = F @ X_hat + (B_d @ u + L @ y) + (-L) @ self.V + W  # eq. (18)
+        X_next = Zonotope._trusted(  # eq. (18): center by F (D x̂ − D x̂ = 0), generators by F_lin
+            F @ x_hat + B_d @ u + L @ y,
+            np.hstack([F_lin @ X_hat.generators, -L @ np.diag(self.v_bound),
+                       np.diag(self.omega + delta)]),
+        )
         return self.basis @ reduce_order(
             self.basis_inv @ X_next, self.options.reduction_order, self.options.reduction_method
         )

@@ -41,7 +41,7 @@ from zonoftc.estimation.observer import ScheduledModel
 from zonoftc.estimation.set_observer import (
     SetObserverOptions,
     SetValuedObserver,
-    scheduling_mismatch_bound,
+    model_error_bound,
 )
 from zonoftc.experiments.scenarios import Scenario
 from zonoftc.lpv.model import QuasiLPVModel
@@ -101,17 +101,30 @@ class SimulationSetup:
         )
 
 
+#: Disturbance weight of the observer design for pairs with a hall sensor, relative to Ω.
+#: Gap (docs/assumptions.md, "Observer design of hall pairs"): the LMI polytope holds the
+#: quasi-LPV matrices A_ss(θ), but the estimation error of a set observer scheduled on its
+#: estimate evolves with the Jacobian J (see zonoftc.estimation.set_observer); for the coarse
+#: hall pairs the difference J − A_ss (gravity and inertia terms, up to ~50 1/s²) acting on
+#: hall-level errors (~0.01 rad) destabilises the error sets unless the position modes are fast.
+#: Weighting the design's disturbance 100x makes the position correction strong enough
+#: (measured: S1H-S2H sets diverge with 1x, stay at 0.02 rad with 100x). The set observer itself
+#: always uses the scenario's Ω.
+HALL_DESIGN_NOISE_SCALE = 100.0
+
+
 def design_options(
     pairs: tuple[str, ...], bounds: np.ndarray, omega: tuple[float, ...]
 ) -> DesignOptions:
     """Design options whose observer of each pair is shaped by that pair's noise bounds."""
-    return DesignOptions(
-        observer_overrides=tuple(
-            (p, ObserverLMIOptions(noise_bound=(float(b[0]), float(b[1])),
-                                   omega=tuple(float(w) for w in omega)))
-            for p, b in zip(pairs, bounds, strict=True)
-        )
-    )
+    overrides = []
+    for p, b in zip(pairs, bounds, strict=True):
+        scale = HALL_DESIGN_NOISE_SCALE if any(s in HALL_SENSORS for s in PAIRS[p]) else 1.0
+        overrides.append((p, ObserverLMIOptions(
+            noise_bound=(float(b[0]), float(b[1])),
+            omega=tuple(scale * float(w) for w in omega),
+        )))
+    return DesignOptions(observer_overrides=tuple(overrides))
 
 
 def prepare(
@@ -156,7 +169,7 @@ def prepare(
     else:
         x0 = x_ref[0].copy()
 
-    mismatch = scheduling_mismatch_bound(params)
+    model_error = model_error_bound(params)
     options = SetObserverOptions(
         scenario.estimators.reduction_order, scenario.estimators.reduction_method
     )
@@ -166,7 +179,7 @@ def prepare(
             model=ScheduledModel(lpv, designs.polytope, designs.observers[p], sim.dt),
             v_bound=bounds[i],
             omega=np.asarray(noise.omega, dtype=float),
-            mismatch=mismatch,
+            model_error=model_error,
             options=options,
         )
         for i, p in enumerate(pairs)

@@ -1,0 +1,182 @@
+"""Closed-loop behaviour: the paper's two simulations as windows, soundness of healthy runs, the
+alarm patterns the sensor sets imply, and the safe stops."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from zonoftc.experiments.scenarios import load_scenario
+from zonoftc.robot.params import CRS_A465
+from zonoftc.sim.closed_loop import simulate
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+ALL_PAIRS = ["S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E"]
+HALL_RES = float(CRS_A465.hall_resolution[0])  # 0.01047 rad
+ENC_RES = float(CRS_A465.encoder_resolution[0])  # 3.14e-5 rad
+ENGINE = "reference"
+
+
+def _scenario(name, **overrides):
+    return load_scenario(SCENARIOS / f"{name}.toml").with_overrides(overrides)
+
+
+@pytest.fixture(scope="module")
+def sim1():
+    return simulate(_scenario("paper_sim1"), engine=ENGINE)
+
+
+@pytest.fixture(scope="module")
+def sim2():
+    return simulate(_scenario("paper_sim2"), engine=ENGINE)
+
+
+def test_sim1_detects_the_encoder_outage_within_two_samples(sim1):
+    t_f = 9.999
+    det = sim1.detections()
+    assert det["S1H-S2E"] is None  # 0 in box(R1) throughout (paper Fig. 4)
+    assert det["S1E-S2E"] is not None
+    assert 0.0 < det["S1E-S2E"] - t_f <= 0.002 + 1e-9  # paper: 10.000 s (Fig. 5)
+    assert sim1.false_alarms() == 0
+    assert [e.subject for e in sim1.events_of("isolation")] == ["S1E"]
+
+
+def test_sim1_switches_to_the_hall_pair_and_tracks_at_hall_accuracy(sim1):
+    s = sim1.summary()
+    assert s["selected_after_last_detection"] == ["S1H-S2E"]  # paper Fig. 6
+    assert not s["stopped"]
+    t, err = sim1.t, np.abs(sim1.tracking_error)
+    t_d = sim1.detections()["S1E-S2E"]
+    before = err[(t > 2.0) & (t < 9.999), 0].max()
+    after = err[t > t_d + 1.0, 0].max()
+    # paper Fig. 7: the joint-1 error grows after the switch, to hall-sensor level
+    assert after > before
+    assert after < 2.0 * HALL_RES
+
+
+def test_sim2_detection_is_delayed_near_a_velocity_zero(sim2):
+    t_f = 7.855
+    det = sim2.detections()
+    assert det["S1H-S2E"] is None
+    assert sim2.false_alarms() == 0
+    delay = det["S1E-S2E"] - t_f
+    # paper: 442 ms; "tens to hundreds of milliseconds"
+    assert 0.02 <= delay < 1.0
+    # the joint was slow at the fault instant (conclusions 1 and 3)
+    k_f = round(t_f / sim2.dt)
+    assert abs(sim2.x[k_f, 2]) < 0.05
+
+
+def test_sim2_abrupt_error_between_fault_and_detection_then_recovery(sim2):
+    t, err = sim2.t, np.abs(sim2.tracking_error[:, 0])
+    t_f, t_d = 7.855, sim2.detections()["S1E-S2E"]
+    assert sim2.summary()["selected_at_fault"] == "S1E-S2E"  # the faulty pair was in use
+    before = err[(t > 2.0) & (t <= t_f)].max()
+    jump = err[(t > t_f) & (t <= t_d)].max()
+    tail = err[t > t_d + 2.0].max()
+    assert jump > 3.0 * before  # paper Fig. 12: abrupt change
+    assert tail < 2.0 * HALL_RES  # back under control, at hall-sensor accuracy
+    assert not sim2.summary()["stopped"]
+
+
+@pytest.mark.parametrize("sim", ["sim1", "sim2"])
+def test_true_state_stays_in_every_healthy_hull(sim, request):
+    r = request.getfixturevalue(sim)
+    healthy = r.pair_healthy
+    assert np.all(r.state_in_hull[healthy])
+
+
+@pytest.mark.parametrize(
+    ("seed", "amplitude", "omega", "phase"),
+    [
+        (1, [1.4, 1.6], [2.0, 1.7], [0.3, 2.0]),
+        (2, [0.5, 1.8], [3.0, 1.5], [4.0, 1.0]),
+        (3, [1.5, 0.4], [1.9, 3.1], [1.2, 5.5]),
+    ],
+)
+def test_healthy_runs_anywhere_in_the_envelope_raise_no_alarm(seed, amplitude, omega, phase):
+    sc = _scenario(
+        "paper_sim1",
+        **{
+            "simulation.duration": 1.5,
+            "simulation.seed": seed,
+            "simulation.initial_state": "reference",
+            "trajectory.amplitude": amplitude,
+            "trajectory.angular_frequency": omega,
+            "trajectory.phase": phase,
+            "estimators.pairs": ALL_PAIRS,
+            "faults": [],
+        },
+    )
+    r = simulate(sc, engine=ENGINE)
+    assert not r.alarm.any()
+    assert r.state_in_hull.all()
+    assert r.stop_time is None
+
+
+@pytest.mark.parametrize(
+    ("sensor", "expected_alarms"),
+    [
+        ("S2E", {"S1H-S2E", "S1E-S2E"}),
+        ("S1E", {"S1E-S2H", "S1E-S2E"}),
+    ],
+)
+def test_encoder_outages_with_four_pairs_alarm_exactly_the_pairs_holding_the_sensor(
+    sensor, expected_alarms
+):
+    # joint 1 and joint 2 both move fast at t = 0.6 s
+    sc = _scenario(
+        "paper_sim1",
+        **{
+            "simulation.duration": 1.6,
+            "simulation.initial_state": "reference",
+            "trajectory.amplitude": [1.0, 1.0],
+            "trajectory.angular_frequency": [2.0, 2.0],
+            "estimators.pairs": ALL_PAIRS,
+            "faults": [{"sensor": sensor, "kind": "outage", "time": 0.6}],
+        },
+    )
+    r = simulate(sc, engine=ENGINE)
+    alarmed = {p for p, t in r.detections().items() if t is not None}
+    assert alarmed == expected_alarms
+    assert r.false_alarms() == 0
+    assert [e.subject for e in r.events_of("isolation")] == [sensor]
+    assert r.stop_time is None
+    # afterwards the controller only uses pairs without the failed sensor
+    t_iso = r.events_of("isolation")[0].t
+    used = {r.pairs[s] for s in np.unique(r.selected[r.t > t_iso])}
+    assert all(sensor not in p for p in used)
+
+
+def test_hall_outage_ends_in_a_category_0_stop():
+    sc = _scenario(
+        "paper_sim1",
+        **{
+            "simulation.duration": 2.0,
+            "simulation.initial_state": "reference",
+            "trajectory.amplitude": [1.0, 0.8],
+            "trajectory.angular_frequency": [2.0, 1.0],
+            "faults": [{"sensor": "S1H", "kind": "outage", "time": 0.5}],
+        },
+    )
+    r = simulate(sc, engine=ENGINE)
+    assert r.detections()["S1H-S2E"] is not None
+    assert r.detections()["S1E-S2E"] is None
+    assert [e.subject for e in r.events_of("isolation")] == ["S1H"]
+    assert r.stop_time is not None and "S1H" in r.stop_reason
+    after = r.t >= r.stop_time
+    assert np.all(r.u[after] == 0.0)  # drives powered off
+    assert np.all(r.selected[after] == -1)
+    # the brakes bring both joints to rest and hold them
+    qd_rel = np.column_stack([r.x[:, 2], r.x[:, 3] - r.x[:, 2]])
+    assert np.all(np.abs(qd_rel[-100:]) == 0.0)
+
+
+def test_torque_limit_stop_of_conclusion_3():
+    sc = _scenario(
+        "paper_sim1",
+        **{"simulation.duration": 0.5, "controller.torque_stop_limit": 20.0, "faults": []},
+    )
+    r = simulate(sc, engine=ENGINE)  # u_ref alone needs ~26 N m on joint 1
+    assert r.stop_reason == "torque limit exceeded"
+    assert r.stop_time is not None and r.stop_time < 0.5
