@@ -1,10 +1,13 @@
 import numpy as np
 import pytest
 
+from zonoftc.sensors import PAIRS
+
 from zonoftc.diagnosis import (
     FaultDiagnoser,
     detect,
     isolate,
+    joint_consistency,
     normalised_slack,
     residual_set,
     zero_in_hull,
@@ -13,6 +16,10 @@ from zonoftc.sets import Zonotope
 
 PAPER = ("S1H-S2E", "S1E-S2E")
 ALL = ("S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E")
+
+
+def sets(pairs):
+    return tuple(frozenset(PAIRS[p]) for p in pairs)
 
 
 def test_residual_is_y_minus_output_set():
@@ -49,7 +56,7 @@ def test_normalised_slack_centre_and_outside():
     ],
 )
 def test_isolation_with_the_paper_pairs(latched, expected):
-    assert isolate(PAPER, latched) == frozenset(expected)
+    assert isolate(sets(PAPER), latched) == frozenset(expected)
 
 
 @pytest.mark.parametrize(
@@ -58,16 +65,16 @@ def test_isolation_with_the_paper_pairs(latched, expected):
 )
 def test_isolation_with_all_four_pairs_pins_every_sensor(faulty, expected):
     latched = [faulty in p.split("-") for p in ALL]
-    assert isolate(ALL, latched) == frozenset(expected)
+    assert isolate(sets(ALL), latched) == frozenset(expected)
 
 
 def test_ambiguous_pattern_isolates_nothing():
     # a single pair alarming among all four: both of its sensors appear in silent pairs
-    assert isolate(ALL, [True, False, False, False]) == frozenset()
+    assert isolate(sets(ALL), [True, False, False, False]) == frozenset()
 
 
 def test_diagnoser_latches_and_reports_once():
-    d = FaultDiagnoser(PAPER)
+    d = FaultDiagnoser(sets(PAPER))
     new, iso = d.update(np.array([False, True]))
     assert new == [1] and iso == {"S1E"}
     new, iso = d.update(np.array([False, False]))  # alarm gone: still latched
@@ -96,3 +103,15 @@ def test_detect_agrees_with_the_residual_box_and_is_robust_at_large_magnitude():
     assert detect(hull.upper.copy(), Y)[0]
     assert detect(hull.lower.copy(), Y)[0]
     assert not detect(hull.upper + 1e-9, Y)[0]
+
+
+def test_joint_consistency_is_sound_and_detects_a_departure():
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-1.5, 1.5, 500)
+    e_h = rng.uniform(-1, 1, 500) * 0.0105  # healthy counting errors below the resolutions
+    e_e = rng.uniform(-1, 1, 500) * 3.14e-5
+    for qi, a, b in zip(q, e_h, e_e, strict=True):
+        ok, lo, hi = joint_consistency(qi + a, qi + b, 0.011, 3.2e-5)
+        assert ok and lo <= 0.0 <= hi
+    ok, lo, hi = joint_consistency(0.5 + 0.012, 0.5, 0.011, 3.2e-5)  # hall frozen 12 mrad off
+    assert not ok and lo > 0.0

@@ -71,20 +71,52 @@ def normalised_slack(lower: np.ndarray, upper: np.ndarray) -> float:
     return float(np.min(ratio))
 
 
-def isolate(pairs: Sequence[str], latched: Sequence[bool]) -> frozenset[str]:
+#: The joint-consistency tests: the hall counter and the encoder of one joint (Sec. 3.1).
+JOINT_TESTS: tuple[tuple[str, str], ...] = (("S1H", "S1E"), ("S2H", "S2E"))
+
+
+def joint_consistency(
+    y_hall: float, y_enc: float, v_hall: float, v_enc: float
+) -> tuple[bool, float, float]:
+    """Analytic redundancy of the two counters of one joint; returns (healthy, r_lo, r_hi).
+
+    Both sensors measure the same joint angle q_j (eq. 12): healthy readings obey
+    ``|y_H − q| < v_H`` and ``|y_E − q| < v_E``, so the residual ``y_H − y_E`` lies in
+    ``[−(v_H + v_E), v_H + v_E]``: the test ``y_H ∈ □({y_E} ⊕ V_H ⊕ V_E)`` cannot raise a false
+    alarm. An extension of [Seed] (its pairs never compare the two sensors of one joint): it
+    detects that a sensor of joint j failed as soon as the two readings part by more than
+    v_H + v_E, also where the coarse sets of the hall pairs see nothing; it cannot tell which of
+    the two failed, so it is reported and does not enter the isolation.
+    Returns the residual box ``y_H − y_E − [−w, w]`` as (r_lo, r_hi), w = v_H + v_E.
+    """
+    w = v_hall + v_enc
+    box = Box(np.array([y_enc - w]), np.array([y_enc + w]))
+    healthy = bool(box.contains(np.array([y_hall])))
+    return healthy, y_hall - y_enc - w, y_hall - y_enc + w
+
+
+def isolate(tests: Sequence[frozenset[str]], latched: Sequence[bool]) -> frozenset[str]:
     """Sensors the alarm pattern pins down as failed.
 
-    A sensor is isolated when it belongs to every latched pair and to no silent pair. With the
-    paper's pairs ["S1H-S2E", "S1E-S2E"]: only "S1E-S2E" latched -> {"S1E"}; only "S1H-S2E"
-    latched -> {"S1H"}; both latched -> {"S2E"}.
+    A sensor is isolated when it belongs to every latched test and to no silent test (a single
+    fault, each test sensitive to all of its sensors). With the paper's pairs ["S1H-S2E",
+    "S1E-S2E"] alone: only "S1E-S2E" latched -> {"S1E"}; only "S1H-S2E" latched -> {"S1H"};
+    both latched -> {"S2E"}.
+
+    Parameters
+    ----------
+    tests : sequence of frozenset of str
+        The sensors each test depends on (:func:`test_sensor_sets`).
+    latched : sequence of bool
+        Which tests have alarmed.
 
     Returns
     -------
     frozenset of str
-        Empty when no pair is latched or when the pattern is ambiguous.
+        Empty when no test is latched or when the pattern is ambiguous.
     """
-    latched_sets = [set(PAIRS[p]) for p, f in zip(pairs, latched, strict=True) if f]
-    silent = set().union(*[set(PAIRS[p]) for p, f in zip(pairs, latched, strict=True) if not f])
+    latched_sets = [set(t) for t, f in zip(tests, latched, strict=True) if f]
+    silent = set().union(*[set(t) for t, f in zip(tests, latched, strict=True) if not f])
     if not latched_sets:
         return frozenset()
     common = set.intersection(*latched_sets) - silent
@@ -93,23 +125,23 @@ def isolate(pairs: Sequence[str], latched: Sequence[bool]) -> frozenset[str]:
 
 @dataclass
 class FaultDiagnoser:
-    """Latching bookkeeping of the per-pair decisions and the isolation they imply.
+    """Latching bookkeeping of the decisions of every test and the isolation they imply.
 
     A small stateful process (not a value): the simulator owns one per run.
     """
 
-    pairs: tuple[str, ...]
+    tests: tuple[frozenset[str], ...]
 
     def __post_init__(self) -> None:
-        self.latched = np.zeros(len(self.pairs), dtype=bool)
+        self.latched = np.zeros(len(self.tests), dtype=bool)
         self.isolated: set[str] = set()
 
     def update(self, alarms: np.ndarray) -> tuple[list[int], frozenset[str]]:
-        """Latch new alarms; return the newly latched pair indices and newly isolated sensors."""
-        new = [i for i in range(len(self.pairs)) if alarms[i] and not self.latched[i]]
+        """Latch new alarms; return the newly latched test indices and newly isolated sensors."""
+        new = [i for i in range(len(self.tests)) if alarms[i] and not self.latched[i]]
         if not new:
             return [], frozenset()
         self.latched[new] = True
-        found = isolate(self.pairs, self.latched) - self.isolated
+        found = isolate(self.tests, self.latched) - self.isolated
         self.isolated |= found
         return new, frozenset(found)

@@ -124,21 +124,22 @@ def test_healthy_runs_anywhere_in_the_envelope_raise_no_alarm(seed, amplitude, o
 def test_encoder_outages_with_four_pairs_alarm_exactly_the_pairs_holding_the_sensor(
     sensor, expected_alarms
 ):
-    # joint 1 and joint 2 both move fast at t = 0.6 s
+    # both joints move at 3 rad/s at t = 1.047 s (cos(3 t) = -1): conclusion (2), fast detection
     sc = _scenario(
         "paper_sim1",
         **{
-            "simulation.duration": 1.6,
+            "simulation.duration": 1.5,
             "simulation.initial_state": "reference",
             "trajectory.amplitude": [1.0, 1.0],
-            "trajectory.angular_frequency": [2.0, 2.0],
+            "trajectory.angular_frequency": [3.0, 3.0],
             "estimators.pairs": ALL_PAIRS,
-            "faults": [{"sensor": sensor, "kind": "outage", "time": 0.6}],
+            "faults": [{"sensor": sensor, "kind": "outage", "time": 1.047}],
         },
     )
     r = simulate(sc, engine=ENGINE)
     alarmed = {p for p, t in r.detections().items() if t is not None}
     assert alarmed == expected_alarms
+    assert all(0 < t - 1.047 <= 0.003 for t in r.detections().values() if t is not None)
     assert r.false_alarms() == 0
     assert [e.subject for e in r.events_of("isolation")] == [sensor]
     assert r.stop_time is None
@@ -148,28 +149,50 @@ def test_encoder_outages_with_four_pairs_alarm_exactly_the_pairs_holding_the_sen
     assert all(sensor not in p for p in used)
 
 
-def test_hall_outage_ends_in_a_category_0_stop():
+@pytest.mark.parametrize("pairs", [["S1H-S2E", "S1E-S2E"], ALL_PAIRS])
+@pytest.mark.parametrize("sensor", ["S1H", "S2H"])
+def test_hall_outage_ends_in_a_category_0_stop(sensor, pairs):
     sc = _scenario(
         "paper_sim1",
         **{
-            "simulation.duration": 2.0,
+            "simulation.duration": 1.2,
             "simulation.initial_state": "reference",
             "trajectory.amplitude": [1.0, 0.8],
-            "trajectory.angular_frequency": [2.0, 1.0],
-            "faults": [{"sensor": "S1H", "kind": "outage", "time": 0.5}],
+            "trajectory.angular_frequency": [2.0, 2.0],
+            "estimators.pairs": pairs,
+            "faults": [{"sensor": sensor, "kind": "outage", "time": 0.5}],
         },
     )
     r = simulate(sc, engine=ENGINE)
-    assert r.detections()["S1H-S2E"] is not None
-    assert r.detections()["S1E-S2E"] is None
-    assert [e.subject for e in r.events_of("isolation")] == ["S1H"]
-    assert r.stop_time is not None and "S1H" in r.stop_reason
+    # the motor driver loses commutation at the first frozen sample (Sec. 3.1)
+    assert r.stop_time == pytest.approx(0.501)
+    assert sensor in r.stop_reason and "commutation" in r.stop_reason
     after = r.t >= r.stop_time
-    assert np.all(r.u[after] == 0.0)  # drives powered off
+    assert np.all(r.u[after] == 0.0)  # drives powered off (category 0)
     assert np.all(r.selected[after] == -1)
-    # the brakes bring both joints to rest and hold them
+    # the brakes bring both joints to rest within 2 * qd_max / a_brake and hold them
     qd_rel = np.column_stack([r.x[:, 2], r.x[:, 3] - r.x[:, 2]])
-    assert np.all(np.abs(qd_rel[-100:]) == 0.0)
+    assert np.all(qd_rel[r.t > r.stop_time + 0.5] == 0.0)
+    assert r.false_alarms() == 0
+
+
+def test_joint_consistency_sees_a_hall_outage_that_the_pairs_miss():
+    sc = _scenario(
+        "paper_sim1",
+        **{
+            "simulation.duration": 0.6,
+            "simulation.initial_state": "reference",
+            "trajectory.amplitude": [1.0, 0.8],
+            "trajectory.angular_frequency": [2.0, 2.0],
+            "faults": [{"sensor": "S1H", "kind": "bias", "time": 0.3, "value": 0.02}],
+        },
+    )
+    r = simulate(sc, engine=ENGINE)
+    # a 20 mrad hall bias (two hall pulses) leaves joint 1 consistent in the coarse hall pair,
+    # but hall and encoder of joint 1 now disagree by more than v_H + v_E at the first sample
+    assert r.joint_detections()["S1H-S1E"] == pytest.approx(0.301)
+    assert r.joint_detections()["S2H-S2E"] is None
+    assert r.false_alarms() == 0
 
 
 def test_torque_limit_stop_of_conclusion_3():

@@ -5,10 +5,13 @@ Order of operations at sample k (t_k = k T):
 
 1. the sensors are read at the plant state x_k (eqs. 12-13);
 2. every set-valued observer forms its residual set R_i (eq. 19) and tests 0 ∈ □R_i; alarms
-   latch; a pattern that pins down one sensor isolates it;
+   latch; a pattern that pins down one sensor isolates it; the two joint-consistency tests
+   (hall vs encoder of one joint, :func:`zonoftc.diagnosis.joint_consistency`) are evaluated and
+   reported (they do not enter the isolation: they cannot tell which of their sensors failed);
 3. the controller picks the healthy pair minimising ξ̂ᵀPξ̂ (eq. 20) and commands
-   u = u_ref − K ξ̂* (eqs. 21-22), saturated at the continuous torques; a hall isolation, no
-   healthy pair, or the torque-limit stop of conclusion (3) stops the arm instead;
+   u = u_ref − K ξ̂* (eqs. 21-22), saturated at the continuous torques; a hall isolation, a lost
+   commutation (a hall outage: the motor driver reports it at once, Sec. 3.1), no healthy pair,
+   or the torque-limit stop of conclusion (3) stops the arm instead;
 4. estimators and set observers advance with the applied torque (eqs. 14, 18);
 5. the plant is integrated over [t_k, t_k + T] with the torque held (RK4 substeps).
 
@@ -35,7 +38,7 @@ import numpy as np
 from zonoftc.controller.switching import SwitchingController
 from zonoftc.design.gains import DesignOptions, Designs, load_or_design
 from zonoftc.design.lmi import ObserverLMIOptions
-from zonoftc.diagnosis import FaultDiagnoser, detect
+from zonoftc.diagnosis import JOINT_TESTS, FaultDiagnoser, detect, joint_consistency
 from zonoftc.errors import ConfigError
 from zonoftc.estimation.observer import ScheduledModel
 from zonoftc.estimation.set_observer import (
@@ -86,6 +89,9 @@ class SimulationSetup:
     x0: np.ndarray  # (4,)
     initial_radius: float
     pair_healthy: np.ndarray  # (N, P) ground truth
+    joint_healthy: np.ndarray  # (N, 2) ground truth of the joint tests
+    commutation_loss_step: int  # first sample with a hall outage (the drive stops), or N
+    commutation_loss_sensor: str
     faults: tuple[SensorFault, ...]
     sensor_seed: np.random.SeedSequence
 
@@ -192,11 +198,20 @@ def prepare(
     pair_sensor_idx = np.array([[SENSORS.index(s) for s in PAIRS[p]] for p in pairs])
     faults = tuple(scenario.faults)
     fault_time = {f.sensor: f.time for f in faults}
-    pair_healthy = np.ones((n_steps, len(pairs)), dtype=bool)
-    for i, p in enumerate(pairs):
-        for s in PAIRS[p]:
+    tests = [PAIRS[p] for p in pairs] + list(JOINT_TESTS)
+    test_healthy = np.ones((n_steps, len(tests)), dtype=bool)
+    for i, sensors in enumerate(tests):
+        for s in sensors:
             if s in fault_time:
-                pair_healthy[t > fault_time[s] + TIME_EPS, i] = False
+                test_healthy[t > fault_time[s] + TIME_EPS, i] = False
+    # a hall outage takes the commutation of its motor away (Sec. 3.1): the drive reports it at
+    # the first faulty sample
+    loss = sorted(
+        (int(np.argmax(t > f.time + TIME_EPS)), f.sensor)
+        for f in faults
+        if f.kind == "outage" and f.sensor in HALL_SENSORS and np.any(t > f.time + TIME_EPS)
+    )
+    loss_step, loss_sensor = loss[0] if loss else (n_steps, "")
     return SimulationSetup(
         scenario=scenario,
         params=params,
@@ -211,7 +226,10 @@ def prepare(
         u_ref=u_ref,
         x0=x0,
         initial_radius=float(noise.initial_radius),
-        pair_healthy=pair_healthy,
+        pair_healthy=test_healthy[:, : len(pairs)],
+        joint_healthy=test_healthy[:, len(pairs) :],
+        commutation_loss_step=loss_step,
+        commutation_loss_sensor=loss_sensor,
         faults=faults,
         sensor_seed=np.random.SeedSequence(sim.seed),
     )
@@ -241,7 +259,10 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     b = setup.manipulator.b_tuple
     ctrl = setup.controller
     sensors = setup.sensors()
-    diag = FaultDiagnoser(setup.pairs)
+    diag = FaultDiagnoser(tuple(frozenset(PAIRS[p]) for p in setup.pairs))
+    joint_idx = [(SENSORS.index(h), SENSORS.index(e)) for h, e in JOINT_TESTS]
+    bounds = setup.scenario.noise.bounds
+    v_hall, v_enc = bounds.hall, bounds.encoder
 
     x_log = np.empty((n, 4))
     u_cmd_log = np.zeros((n, 2))
@@ -252,11 +273,14 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     xu_log = np.empty((n, P, 4))
     rl_log = np.empty((n, P, 2))
     ru_log = np.empty((n, P, 2))
-    alarm = np.zeros((n, P), dtype=bool)
-    latched = np.zeros((n, P), dtype=bool)
+    alarm = np.zeros((n, P + 2), dtype=bool)  # pairs, then the two joint tests
+    latched = np.zeros((n, P + 2), dtype=bool)
+    jl_log = np.zeros((n, 2))
+    ju_log = np.zeros((n, 2))
     selected = np.full(n, -1, dtype=np.int64)
     in_hull = np.zeros((n, P), dtype=bool)
     events: list[Event] = [Event(f.time, "fault", f.sensor) for f in setup.faults]
+    test_names = list(setup.pairs) + [f"{h}-{e}" for h, e in JOINT_TESTS]
 
     x = setup.x0.copy()
     X = [obs.initial_set(setup.x0, setup.initial_radius) for obs in setup.observers]
@@ -284,13 +308,22 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 xl_log[k, i], xu_log[k, i] = hull.lower, hull.upper
                 xh_log[k, i] = X[i].center
                 in_hull[k, i] = hull.contains(x)
-            new, isolated = diag.update(alarm[k])
-            events.extend(Event(tk, "alarm", setup.pairs[i]) for i in new)
+            for j, (ih, ie) in enumerate(joint_idx):
+                ok, jl_log[k, j], ju_log[k, j] = joint_consistency(y_all[ih], y_all[ie], v_hall,
+                                                                  v_enc)
+                alarm[k, P + j] = not ok
+                if not ok and not latched[k, P + j]:
+                    latched[k:, P + j] = True
+                    events.append(Event(tk, "alarm", test_names[P + j]))
+            new, isolated = diag.update(alarm[k, :P])
+            events.extend(Event(tk, "alarm", test_names[i]) for i in new)
             events.extend(Event(tk, "isolation", s) for s in sorted(isolated))
             hall = sorted(s for s in isolated if s in HALL_SENSORS)
             if hall:
                 stopping = f"hall sensor {hall[0]} isolated: motor commutation lost"
-            healthy = ~diag.latched
+            if k >= setup.commutation_loss_step:
+                stopping = f"{setup.commutation_loss_sensor} outage: motor driver lost commutation"
+            healthy = ~diag.latched[:P]
             xi = xh_log[k] - setup.x_ref[k]  # eq. (15)
             sel = ctrl.select(xi, healthy)  # eq. (20)
             if sel < 0 and stopping is None:
@@ -320,9 +353,10 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 xl_log[k, i], xu_log[k, i] = hull.lower, hull.upper
                 in_hull[k, i] = hull.contains(x)
             rl_log[k], ru_log[k] = rl_log[k - 1], ru_log[k - 1]
+            jl_log[k], ju_log[k] = jl_log[k - 1], ju_log[k - 1]
         if stop_time is not None:
             x = brake_step(x, dt)
-        latched[k] = diag.latched
+        latched[k, :P] = diag.latched
         if progress is not None and (k % report_every == 0 or k == n - 1):
             progress(k + 1, n)
 
@@ -345,9 +379,13 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
         X_hat_upper=xu_log,
         R_lower=rl_log,
         R_upper=ru_log,
-        alarm=alarm,
-        latched=latched,
+        alarm=alarm[:, :P],
+        latched=latched[:, :P],
+        joint_alarm=alarm[:, P:],
+        joint_R_lower=jl_log,
+        joint_R_upper=ju_log,
         pair_healthy=setup.pair_healthy,
+        joint_healthy=setup.joint_healthy,
         selected=selected,
         state_in_hull=in_hull,
         events=tuple(sorted(events, key=lambda e: e.t)),

@@ -75,6 +75,9 @@ _STOP_NONE, _STOP_HALL, _STOP_NO_PAIR, _STOP_TORQUE = 0, 1, 2, 3
 _I_PREV_SEL, _I_STOP_K, _I_STOP_CODE, _I_STOP_SENSOR = 0, 1, 2, 3
 
 _jit = numba.njit(cache=True, nogil=True)
+# small kernels called once per pair and sample: inlined into their caller at numba IR level
+# (a call boundary passes every array as a struct and reference-counts it: measured 2x slower)
+_jit_inline = numba.njit(cache=True, nogil=True, inline="always")
 
 
 # ---------------------------------------------------------------- sensors, eqs. (12)-(13)
@@ -121,7 +124,7 @@ def _measure(t, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, held, 
 
 
 # ---------------------------------------------------------------- model, eqs. (5)-(8), (14)
-@_jit
+@_jit_inline
 def _sinc(q: float) -> float:
     """sin(q)/q as ``np.sinc(q / pi)`` computes it (pi * (q / pi), 1e-20 at zero)."""
     x = q / _PI
@@ -131,7 +134,7 @@ def _sinc(q: float) -> float:
     return math.sin(y) / y
 
 
-@_jit
+@_jit_inline
 def _scheduling(b, x, theta):
     """θ = f(x) (12,): the varying entries h1..h12 of eqs. (6)-(7) (``QuasiLPVModel._blocks``)."""
     b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
@@ -161,7 +164,7 @@ def _scheduling(b, x, theta):
     theta[11] = i22
 
 
-@_jit
+@_jit_inline
 def _zoh_taylor(theta, T, order, A_d, B_d, Psi, tmp):
     """Truncated-series ZOH of eq. (8) in Horner form (:func:`zoh_taylor`) at A_ss(θ), B_ss(θ).
 
@@ -197,7 +200,7 @@ def _zoh_taylor(theta, T, order, A_d, B_d, Psi, tmp):
             B_d[i, j] = (T * Psi[i, 2]) * theta[8 + j] + (T * Psi[i, 3]) * theta[10 + j]  # eq. (8)
 
 
-@_jit
+@_jit_inline
 def _weights(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, lam, mu):
     """Multilinear polytope weights μ(θ) (``PolytopicModel._weights_from_theta``)."""
     r = W.shape[1]
@@ -215,7 +218,7 @@ def _weights(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, lam, mu):
         mu[v] = p
 
 
-@_jit
+@_jit_inline
 def _gain(mu, L_vertices, L):
     """Scheduled observer gain ``L(θ̂) = Σ_v μ_v L_v`` (4, 2) of eq. (14)."""
     for i in range(4):
@@ -368,7 +371,7 @@ def _reduce(H, m, s, method, score, order, buf, out):
             out[k, keep + i] = box if k == i else 0.0
 
 
-@_jit
+@_jit_inline
 def _jacobian(b, x, t1, t2, J):
     """Velocity rows (2, 4) of the analytic Jacobian of eq. (3) (``QuasiLPVModel.jacobian``)."""
     b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
@@ -396,7 +399,7 @@ def _jacobian(b, x, t1, t2, J):
         J[1, j] = i21 * g0[j] + i22 * g1[j]
 
 
-@_jit
+@_jit_inline
 def _remainder(Hu, Mu, absD, r, out):
     """``min(½ Σ_kl H_jkl r_k r_l, (M + |D|) r)`` (2,): ``ModelErrorBound.remainder``."""
     for j in range(2):
@@ -410,8 +413,8 @@ def _remainder(Hu, Mu, absD, r, out):
         out[j] = min(0.5 * acc, mv)
 
 
-@_jit
-def _model_error(kind, b, c, u, theta, T, M0, Mtau, H0, Htau, r, D, ws2, delta):
+@_jit_inline
+def _model_error(kind, b, c, u, theta, T, T3, M0, Mtau, H0, Htau, r, D, ws2, delta):
     """The model-error radii Δ (4,) of the scheduled prediction, and D (2, 4) for F_lin.
 
     kind 0 -- the mismatch box of ``MismatchBound``: ``Δ_q = M(u)(T²/2 r + T³/6 ż)``,
@@ -426,7 +429,6 @@ def _model_error(kind, b, c, u, theta, T, M0, Mtau, H0, Htau, r, D, ws2, delta):
         for j in range(4):
             Mu[i, j] = M0[i, j] + a0 * Mtau[0, i, j] + a1 * Mtau[1, i, j]
     hT2 = 0.5 * T * T
-    T3 = math.pow(T, 3.0) / 6.0
     if kind == 0:
         for i in range(2):
             ah = 0.0
@@ -484,7 +486,7 @@ def _model_error(kind, b, c, u, theta, T, M0, Mtau, H0, Htau, r, D, ws2, delta):
 
 @_jit
 def _observer_step(
-    b, c, G, m, lo, hi, u, y, T, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
+    b, c, G, m, lo, hi, u, y, T, T3, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
     L_vertices, v_bound, omega, err_kind, M0, Mtau, H0, Htau, basis, basis_inv, s, method, ws,
     c_out, G_out,
 ):
@@ -507,7 +509,7 @@ def _observer_step(
         F[i, 2] = A_d[i, 2]
         F[i, 3] = A_d[i, 3]
         r[i] = 0.5 * (hi[i] - lo[i])
-    _model_error(err_kind, b, c, u, theta, T, M0, Mtau, H0, Htau, r, D, ws2, delta)
+    _model_error(err_kind, b, c, u, theta, T, T3, M0, Mtau, H0, Htau, r, D, ws2, delta)
     # eq. (18), center: F x̂ + B_d u + L y (summed in the reference's order)
     for i in range(4):
         fc = 0.0
@@ -711,7 +713,7 @@ def _brake_step(x, dt, deceleration):
 def _run_chunk(
     k0, k1,
     # problem data
-    b, dt, substeps, taylor_order, t, x_ref, u_ref,
+    b, dt, T3, substeps, taylor_order, t, x_ref, u_ref,
     theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices, basis, basis_inv,
     v_bound, omega, err_kind, M0, Mtau, H0, Htau, s, method,
     K, P_w, tau_max, stop_limit, brake_decel, pair_sensor_idx, is_hall,
@@ -799,7 +801,7 @@ def _run_chunk(
                     u_log[k, j] = u[j]
                 for i in range(P):
                     m = _observer_step(
-                        b, Xc[i], XG[i], Xm[i], xl_log[k, i], xu_log[k, i], u, ys[i], dt,
+                        b, Xc[i], XG[i], Xm[i], xl_log[k, i], xu_log[k, i], u, ys[i], dt, T3,
                         taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
                         L_vertices[i], v_bound[i], omega[i], err_kind, M0, Mtau, H0, Htau,
                         basis[i], basis_inv[i], s, method, ws, c_new, G_new,
@@ -882,7 +884,9 @@ class FastInputs:
                 "run this scenario with engine='reference'"
             )
         self.data = (
-            arr(setup.manipulator.b_tuple), float(sc.simulation.dt), int(sc.simulation.substeps),
+            arr(setup.manipulator.b_tuple), float(sc.simulation.dt),
+            float(sc.simulation.dt) ** 3 / 6.0,  # T³/6 as the reference computes it (C pow)
+            int(sc.simulation.substeps),
             int(orders.pop() if orders else DEFAULT_TAYLOR_ORDER), arr(setup.t), arr(setup.x_ref),
             arr(setup.u_ref),
             arr(poly.theta_mean), arr(poly.theta_scale), arr(poly.W), arr(poly.rho_lo),

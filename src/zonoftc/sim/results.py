@@ -37,7 +37,14 @@ _ARRAY_FIELDS = (
     "pair_healthy",
     "selected",
     "state_in_hull",
+    "joint_alarm",
+    "joint_R_lower",
+    "joint_R_upper",
+    "joint_healthy",
 )
+
+#: Names of the two joint-consistency tests (hall vs encoder of one joint), as in the events.
+JOINT_TEST_NAMES = ("S1H-S1E", "S2H-S2E")
 
 
 @dataclass(frozen=True)
@@ -83,7 +90,10 @@ class SimulationResult:
     that sample; ``latched`` (N, P) bool, the pair is declared faulty; ``pair_healthy`` (N, P)
     bool, ground truth: all sensors of the pair healthy at that sample; ``selected`` (N,) int,
     index of the pair used by the controller (eq. 20), -1 when none (stopped);
-    ``state_in_hull`` (N, P) bool, the true state lies in the interval hull of X_hat.
+    ``state_in_hull`` (N, P) bool, the true state lies in the interval hull of X_hat;
+    ``joint_alarm`` (N, 2) bool, the joint-consistency test of joint j (hall vs encoder,
+    :func:`zonoftc.diagnosis.joint_consistency`) fails; ``joint_R_lower``/``joint_R_upper``
+    (N, 2) its residual interval [rad]; ``joint_healthy`` (N, 2) bool, ground truth.
     """
 
     name: str
@@ -108,6 +118,10 @@ class SimulationResult:
     pair_healthy: np.ndarray
     selected: np.ndarray
     state_in_hull: np.ndarray
+    joint_alarm: np.ndarray
+    joint_R_lower: np.ndarray
+    joint_R_upper: np.ndarray
+    joint_healthy: np.ndarray
     events: tuple[Event, ...] = ()
     stop_time: float | None = None
     stop_reason: str | None = None
@@ -135,6 +149,10 @@ class SimulationResult:
             "pair_healthy": (n, p),
             "selected": (n,),
             "state_in_hull": (n, p),
+            "joint_alarm": (n, 2),
+            "joint_R_lower": (n, 2),
+            "joint_R_upper": (n, 2),
+            "joint_healthy": (n, 2),
         }
         for name, shape in expected.items():
             arr = np.asarray(getattr(self, name))
@@ -181,9 +199,14 @@ class SimulationResult:
         """Pair -> time of the first ``0 not in box(R)``, or None."""
         return {p: self.first_time(self.alarm[:, i]) for i, p in enumerate(self.pairs)}
 
+    def joint_detections(self) -> dict[str, float | None]:
+        """Joint test -> time of its first alarm, or None."""
+        return {n: self.first_time(self.joint_alarm[:, j]) for j, n in enumerate(JOINT_TEST_NAMES)}
+
     def false_alarms(self) -> int:
-        """Number of samples at which a pair whose sensors were all healthy raised an alarm."""
-        return int(np.count_nonzero(self.alarm & self.pair_healthy))
+        """Samples at which a test (pair or joint) whose sensors were all healthy alarmed."""
+        return int(np.count_nonzero(self.alarm & self.pair_healthy)
+                   + np.count_nonzero(self.joint_alarm & self.joint_healthy))
 
     def events_of(self, kind: str) -> list[Event]:
         return [e for e in self.events if e.kind == kind]
@@ -235,6 +258,7 @@ class SimulationResult:
             "estimators": list(self.pairs),
             "faults": faults,
             "detections": self.detections(),
+            "joint_detections": self.joint_detections(),
             "false_alarms": self.false_alarms(),
             "isolated_sensors": [[e.subject, e.t] for e in self.events_of("isolation")],
             "selected_at_fault": selected_at_fault,
@@ -302,6 +326,7 @@ _SUMMARY_KEYS = (
     "estimators",
     "faults",
     "detections",
+    "joint_detections",
     "false_alarms",
     "isolated_sensors",
     "selected_at_fault",
