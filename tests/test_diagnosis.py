@@ -1,8 +1,6 @@
 import numpy as np
 import pytest
 
-from zonoftc.sensors import PAIRS
-
 from zonoftc.diagnosis import (
     FaultDiagnoser,
     detect,
@@ -12,6 +10,7 @@ from zonoftc.diagnosis import (
     residual_set,
     zero_in_hull,
 )
+from zonoftc.sensors import PAIRS
 from zonoftc.sets import Zonotope
 
 PAPER = ("S1H-S2E", "S1E-S2E")

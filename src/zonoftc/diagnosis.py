@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zonoftc.sensors import PAIRS
 from zonoftc.sets import Box, Zonotope
 
 _ZERO2 = np.zeros(2)

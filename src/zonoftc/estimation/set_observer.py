@@ -48,7 +48,8 @@ from zonoftc.robot.dynamics import joint_to_absolute
 from zonoftc.robot.params import ManipulatorParams
 from zonoftc.sets import REDUCTION_METHODS, Zonotope, reduce_order
 
-#: Relative margin on the gridded suprema of |J - A_ss| and of the second derivatives: covers their variation
+#: Relative margin on the gridded suprema of |J - A_ss| and of the second derivatives: covers
+#: their variation
 #: between grid points (checked in tests/estimation/test_set_observer.py on a finer grid).
 HESSIAN_MARGIN = 0.25
 #: Grid points per envelope dimension (relative q1, q2, dq1, dq2) for the Hessian bound.
@@ -109,7 +110,8 @@ class ModelErrorBound:
     hessian: HessianBound
 
     def remainder(self, u: np.ndarray, r: np.ndarray, D: np.ndarray) -> np.ndarray:
-        """Bound (2,) of ``|e − D δ|`` for ``|δ| <= r``: min of the Lagrange and mean-value forms."""
+        """Bound (2,) of ``|e − D δ|`` for ``|δ| <= r``: min of the Lagrange and mean-value
+        forms."""
         lagrange = self.hessian.remainder(u, r)
         mean_value = (self.mismatch.matrix(u) + np.abs(D)) @ r
         return np.minimum(lagrange, mean_value)
@@ -291,8 +293,9 @@ class SetValuedObserver:
             (T**3 / 6.0) * intra + 0.5 * T * T * rem,
             0.5 * T * T * intra + T * rem,
         ])
-        W = Zonotope(np.zeros(4), np.diag(self.omega + delta))  # E Ω ⊕ Δ (boxes add exactly)
-        X_next = Zonotope._trusted(  # eq. (18): center by F (D x̂ − D x̂ = 0), generators by F_lin
+        # eq. (18): the center by F (D (x̂ − x̂) = 0), the generators by F_lin, then −L V and
+        # E Ω ⊕ Δ (two centred boxes add exactly)
+        X_next = Zonotope._trusted(
             F @ x_hat + B_d @ u + L @ y,
             np.hstack([F_lin @ X_hat.generators, -L @ np.diag(self.v_bound),
                        np.diag(self.omega + delta)]),
