@@ -52,6 +52,7 @@ import numpy as np  # noqa: E402
 
 from zonoftc.errors import ConfigError  # noqa: E402
 from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER  # noqa: E402
+from zonoftc.diagnosis import JOINT_TESTS  # noqa: E402
 from zonoftc.sensors import HALL_SENSORS, SENSORS, TIME_EPS  # noqa: E402
 from zonoftc.sets.zonotope import BOX_MARGIN_ULPS  # noqa: E402
 from zonoftc.sim.results import Event, SimulationResult  # noqa: E402
@@ -70,7 +71,7 @@ _EPS = float(np.finfo(np.float64).eps)
 _TINY = float(np.finfo(np.float64).smallest_subnormal)
 _PI = float(np.pi)
 
-_STOP_NONE, _STOP_HALL, _STOP_NO_PAIR, _STOP_TORQUE = 0, 1, 2, 3
+_STOP_NONE, _STOP_HALL, _STOP_NO_PAIR, _STOP_TORQUE, _STOP_COMMUTATION = 0, 1, 2, 3, 4
 # integer state carried between chunks
 _I_PREV_SEL, _I_STOP_K, _I_STOP_CODE, _I_STOP_SENSOR = 0, 1, 2, 3
 
@@ -716,13 +717,13 @@ def _run_chunk(
     b, dt, T3, substeps, taylor_order, t, x_ref, u_ref,
     theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices, basis, basis_inv,
     v_bound, omega, err_kind, M0, Mtau, H0, Htau, s, method,
-    K, P_w, tau_max, stop_limit, brake_decel, pair_sensor_idx, is_hall,
-    res, phase, noise_key, q0_s, joint, kind, ftime, fval,
+    K, P_w, tau_max, stop_limit, brake_decel, pair_sensor_idx, is_hall, joint_idx, joint_w,
+    commutation_loss_step, res, phase, noise_key, q0_s, joint, kind, ftime, fval,
     # state carried between chunks
-    x, Xc, XG, Xm, latched, isolated, held, noise_n, istate,
+    x, Xc, XG, Xm, latched, joint_latched, isolated, held, noise_n, istate,
     # logs
     x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log,
-    alarm, latched_log, selected, in_hull, iso_step,
+    alarm, latched_log, selected, in_hull, iso_step, joint_alarm, jl_log, ju_log, joint_first,
 ):
     """Samples k0..k1-1 of the loop of :func:`run_reference` (same order of operations).
 
@@ -771,6 +772,19 @@ def _run_chunk(
                 in_hull[k, i] = _contains(xl_log[k, i], xu_log[k, i], x)
                 if not ok and not latched[i]:
                     new_alarm = True
+            for j in range(2):  # joint-consistency tests: y_H ∈ □({y_E} ⊕ V_H ⊕ V_E)
+                y_h = y_all[joint_idx[j, 0]]
+                y_e = y_all[joint_idx[j, 1]]
+                lo2[0] = y_e - joint_w
+                hi2[0] = y_e + joint_w
+                q[0] = y_h
+                ok = _contains(lo2[:1], hi2[:1], q[:1])
+                jl_log[k, j] = y_h - y_e - joint_w
+                ju_log[k, j] = y_h - y_e + joint_w
+                joint_alarm[k, j] = not ok
+                if not ok and not joint_latched[j]:
+                    joint_latched[j] = True
+                    joint_first[j] = k
             if new_alarm:
                 for i in range(P):
                     if alarm[k, i]:
@@ -781,6 +795,8 @@ def _run_chunk(
                     if is_hall[found]:
                         stopping = _STOP_HALL
                         stop_sensor = found
+            if k >= commutation_loss_step:  # a hall outage: the drive reports it at once
+                stopping = _STOP_COMMUTATION
             for i in range(P):
                 for j in range(4):
                     xi[i, j] = xh_log[k, i, j] - x_ref[k, j]  # eq. (15)
@@ -825,6 +841,9 @@ def _run_chunk(
                 for j in range(2):
                     rl_log[k, i, j] = rl_log[k - 1, i, j]
                     ru_log[k, i, j] = ru_log[k - 1, i, j]
+            for j in range(2):
+                jl_log[k, j] = jl_log[k - 1, j]
+                ju_log[k, j] = ju_log[k - 1, j]
         if istate[_I_STOP_K] >= 0:
             _brake_step(x, dt, brake_decel)
         for i in range(P):
@@ -898,6 +917,10 @@ class FastInputs:
             arr(ctrl.K), arr(ctrl.P), arr(ctrl.tau_max), float(ctrl.torque_stop_limit),
             float(BRAKE_DECELERATION), arr(setup.pair_sensor_idx, np.int64),
             np.array([s in HALL_SENSORS for s in SENSORS]),
+            np.array([[SENSORS.index(h), SENSORS.index(e)] for h, e in JOINT_TESTS],
+                     dtype=np.int64),
+            float(sc.noise.bounds.hall + sc.noise.bounds.encoder),
+            int(setup.commutation_loss_step),
             arr(sensors.resolution), arr(sensors.phase), arr(sensors.noise_key, np.uint64),
             arr(sensors.q0[[0, 0, 1, 1]]), np.array([0, 0, 1, 1], dtype=np.int64),
             arr(sensors.fault_kind, np.int64), arr(sensors.fault_time), arr(sensors.fault_value),
@@ -915,7 +938,7 @@ class FastInputs:
             Xm[i] = m
         self.state = (
             x0, arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm, np.zeros(P, dtype=np.bool_),
-            np.zeros(4, dtype=np.bool_), arr(sensors.q0[[0, 0, 1, 1]]).copy(),
+            np.zeros(2, dtype=np.bool_), np.zeros(4, dtype=np.bool_), arr(sensors.q0[[0, 0, 1, 1]]).copy(),
             np.zeros(4, dtype=np.int64), np.array([-2, -1, 0, -1], dtype=np.int64),
         )
         self.logs = (
@@ -924,6 +947,8 @@ class FastInputs:
             np.empty((n, P, 2)), np.zeros((n, P), dtype=np.bool_),
             np.zeros((n, P), dtype=np.bool_), np.full(n, -1, dtype=np.int64),
             np.zeros((n, P), dtype=np.bool_), np.full(4, -1, dtype=np.int64),
+            np.zeros((n, 2), dtype=np.bool_), np.zeros((n, 2)), np.zeros((n, 2)),
+            np.full(2, -1, dtype=np.int64),
         )
 
     @classmethod
@@ -941,36 +966,39 @@ _STOP_REASONS = {
 }
 
 
-def _events(setup, alarm_latched: np.ndarray, selected: np.ndarray, iso_step: np.ndarray,
-            stop_k: int, stop_reason: str | None) -> tuple[Event, ...]:
-    """The events of :func:`run_reference` in its order: faults, then per sample alarms (pair
-    order), isolations (sorted by name), switch, stop; then a stable sort on time."""
+def _events(setup, joint_first: np.ndarray, alarm_latched: np.ndarray, selected: np.ndarray,
+            iso_step: np.ndarray, stop_k: int, stop_reason: str | None) -> tuple[Event, ...]:
+    """The events of :func:`run_reference` in its order: faults, then per sample the joint-test
+    alarms, the pair alarms (pair order), isolations (sorted by name), switch, stop; then a
+    stable sort on time."""
     t = setup.t
-    per_step: dict[int, list[Event]] = {}
-    n = alarm_latched.shape[0]
+    per_step: dict[int, list[tuple[int, object, Event]]] = {}
+
+    def add(k: int, rank: int, key: object, kind: str, subject: str) -> None:
+        per_step.setdefault(int(k), []).append((rank, key, Event(float(t[k]), kind, subject)))
+
+    for j, k in enumerate(joint_first):
+        if k >= 0:
+            h, e = JOINT_TESTS[j]
+            add(k, 0, j, "alarm", f"{h}-{e}")
     for i, pair in enumerate(setup.pairs):
         hit = np.flatnonzero(alarm_latched[:, i])
         if hit.size:
-            per_step.setdefault(int(hit[0]), []).append((0, i, Event(float(t[hit[0]]), "alarm",
-                                                                        pair)))
+            add(hit[0], 1, i, "alarm", pair)
     for s, k in enumerate(iso_step):
         if k >= 0:
-            per_step.setdefault(int(k), []).append((1, SENSORS[s], Event(float(t[k]), "isolation",
-                                                                         SENSORS[s])))
+            add(k, 2, SENSORS[s], "isolation", SENSORS[s])
     prev = -2
     for k in np.flatnonzero(selected >= 0):
         sel = int(selected[k])
         if sel != prev:
-            per_step.setdefault(int(k), []).append((2, 0, Event(float(t[k]), "switch",
-                                                                setup.pairs[sel])))
+            add(k, 3, 0, "switch", setup.pairs[sel])
             prev = sel
     if stop_k >= 0:
-        per_step.setdefault(stop_k, []).append((3, 0, Event(float(t[stop_k]), "stop",
-                                                            stop_reason)))
+        add(stop_k, 4, 0, "stop", stop_reason)
     events = [Event(f.time, "fault", f.sensor) for f in setup.faults]
     for k in sorted(per_step):
-        if k < n:
-            events.extend(e for *_, e in sorted(per_step[k], key=lambda r: (r[0], r[1])))
+        events.extend(e for *_, e in sorted(per_step[k], key=lambda r: (r[0], r[1])))
     return tuple(sorted(events, key=lambda e: e.t))
 
 
@@ -1005,7 +1033,7 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         if progress is not None:
             progress(k1, n)
     (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
-     selected, in_hull, iso_step) = fi.logs
+     selected, in_hull, iso_step, joint_alarm, jl_log, ju_log, joint_first) = fi.logs
     istate = fi.state[-1]
     stop_k = int(istate[_I_STOP_K])
     stop_time: float | None = None
@@ -1016,9 +1044,11 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         if code == _STOP_HALL:
             sensor = SENSORS[int(istate[_I_STOP_SENSOR])]
             stop_reason = f"hall sensor {sensor} isolated: motor commutation lost"
+        elif code == _STOP_COMMUTATION:
+            stop_reason = f"{setup.commutation_loss_sensor} outage: motor driver lost commutation"
         else:
             stop_reason = _STOP_REASONS[code]
-    events = _events(setup, latched, selected, iso_step, stop_k, stop_reason)
+    events = _events(setup, joint_first, latched, selected, iso_step, stop_k, stop_reason)
     sim = setup.scenario.simulation
     wall = time.perf_counter() - start
     return SimulationResult(
@@ -1041,7 +1071,11 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         R_upper=ru_log,
         alarm=alarm,
         latched=latched,
+        joint_alarm=joint_alarm,
+        joint_R_lower=jl_log,
+        joint_R_upper=ju_log,
         pair_healthy=setup.pair_healthy,
+        joint_healthy=setup.joint_healthy,
         selected=selected,
         state_in_hull=in_hull,
         events=events,
