@@ -72,22 +72,19 @@ def main() -> None:
         "vertex-interpolation one-step error (|u| <= tau_max):", np.array2string(err, precision=3)
     )
     print("  Omega of [Seed]:                                   [4.e-05 4.e-05 7.e-05 7.e-05]")
-    obs = design_observer(poly, CRS_A465, C_PAIR)
+    for name, v in (("encoder pair", (3.2e-5, 3.2e-5)), ("hall-encoder pair", (0.011, 3.2e-5))):
+        obs = design_observer(poly, CRS_A465, C_PAIR, ObserverLMIOptions(noise_bound=v))
+        print(f"observer ({name}) certificate:", obs.certificate)
+        print("  sqrt(diag Sigma):", np.array2string(np.sqrt(np.diag(obs.Sigma)), precision=3))
+        L_max = np.abs(obs.L_vertices).max(axis=0)
+        print("  max |L| entries:", np.array2string(L_max, precision=3))
     fb = design_feedback(poly, CRS_A465)
-    print("observer certificate:", obs.certificate)
-    print("max |L| entries:", np.array2string(np.abs(obs.L_vertices).max(axis=0), precision=3))
     print("feedback certificate:", fb.certificate)
     print("K =", np.array2string(fb.K, precision=2))
     if not args.no_rates:
-        r_obs = _bisect(
-            lambda r: design_observer(poly, CRS_A465, C_PAIR, ObserverLMIOptions(rate=r)),
-            0.5,
-            0.97,
-        )
         r_fb = _bisect(
             lambda r: design_feedback(poly, CRS_A465, FeedbackLMIOptions(rate=r)), 0.9, 0.995
         )
-        print(f"fastest feasible observer rate (default max_gain): {r_obs:.4f} per step")
         print(f"fastest feasible feedback rate (default box, torque budget): {r_fb:.4f} per step")
 
 
