@@ -1,0 +1,125 @@
+"""The compiled engine (zonoftc.sim.fast) reproduces the reference engine: identical alarms,
+latches, switches, stops and events, and states equal to 1e-9 (absolute), on short scenarios
+that exercise every fault kind, both stops, four pairs and both compiled reductions."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from zonoftc.errors import ConfigError
+from zonoftc.experiments.scenarios import load_scenario
+from zonoftc.sim.closed_loop import prepare, run_reference
+from zonoftc.sim.fast import run_fast
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+ALL_PAIRS = ["S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E"]
+STATE_ATOL = 1e-9  # issue 6: states of the two engines agree to 1e-9
+
+CASES = {
+    "encoder_outage": {"simulation.duration": 1.5,
+                       "faults": [{"sensor": "S1E", "kind": "outage", "time": 0.7}]},
+    "healthy_four_pairs": {"simulation.duration": 1.0, "estimators.pairs": ALL_PAIRS,
+                           "faults": []},
+    "bias_four_pairs": {"simulation.duration": 1.0, "estimators.pairs": ALL_PAIRS,
+                        "faults": [{"sensor": "S2E", "kind": "bias", "time": 0.4,
+                                    "value": 2e-3}]},
+    "drift": {"simulation.duration": 1.0,
+              "faults": [{"sensor": "S2E", "kind": "drift", "time": 0.3, "value": 0.05}]},
+    "noise": {"simulation.duration": 1.0,
+              "faults": [{"sensor": "S1E", "kind": "noise", "time": 0.2, "value": 1e-3}]},
+    "scale": {"simulation.duration": 1.0,
+              "faults": [{"sensor": "S1E", "kind": "scale", "time": 0.1, "value": 0.5}]},
+    "hall_outage_stop": {"simulation.duration": 1.0,
+                         "faults": [{"sensor": "S1H", "kind": "outage", "time": 0.4}]},
+    "torque_stop": {"simulation.duration": 0.5, "controller.torque_stop_limit": 5.0,
+                    "faults": []},
+    "girard": {"simulation.duration": 1.0, "estimators.reduction_method": "girard",
+               "faults": [{"sensor": "S2E", "kind": "outage", "time": 0.5}]},
+}
+
+EXACT = ("alarm", "latched", "selected", "state_in_hull", "pair_healthy", "joint_alarm",
+         "joint_healthy", "readings", "t")
+CLOSE = ("x", "x_hat", "X_hat_lower", "X_hat_upper", "R_lower", "R_upper", "u", "u_cmd",
+         "joint_R_lower", "joint_R_upper")
+
+
+def _scenario(overrides):
+    return load_scenario(SCENARIOS / "paper_sim1.toml").with_overrides(overrides)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """Both engines on every case, computed once (designs from the on-disk cache)."""
+    out = {}
+    for name, overrides in CASES.items():
+        setup = prepare(_scenario(overrides))
+        out[name] = (setup, run_reference(setup), run_fast(setup))
+    return out
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_fast_engine_equals_reference(runs, case):
+    _, ref, fast = runs[case]
+    assert fast.engine == "fast" and ref.engine == "reference"
+    for name in EXACT:
+        assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
+    for name in CLOSE:
+        assert_allclose(getattr(fast, name), getattr(ref, name), rtol=0, atol=STATE_ATOL,
+                        err_msg=name)
+    assert fast.events == ref.events
+    assert fast.stop_time == ref.stop_time
+    assert fast.stop_reason == ref.stop_reason
+
+
+def test_cases_exercise_what_they_name(runs):
+    """The equality above covers alarms, isolations, switches and both stops."""
+    def kinds(case):
+        return {e.kind for e in runs[case][1].events}
+
+    assert "isolation" in kinds("encoder_outage")
+    assert "alarm" not in kinds("healthy_four_pairs")
+    assert "alarm" in kinds("bias_four_pairs")
+    assert len(runs["healthy_four_pairs"][1].events_of("switch")) >= 1
+    assert "commutation" in runs["hall_outage_stop"][1].stop_reason
+    assert runs["torque_stop"][1].stop_reason == "torque limit exceeded"
+    for case in ("drift", "noise", "scale", "girard"):
+        assert "alarm" in kinds(case), case
+
+
+def test_chunk_size_does_not_change_the_result(runs):
+    """State carried between kernel calls: 7-sample chunks give the same arrays bit for bit."""
+    setup, _, whole = runs["encoder_outage"]
+    calls = []
+    chunked = run_fast(setup, progress=lambda done, total: calls.append((done, total)),
+                       chunk=7)
+    for name in EXACT + CLOSE:
+        assert_array_equal(getattr(chunked, name), getattr(whole, name), err_msg=name)
+    assert chunked.events == whole.events
+    n = setup.steps
+    assert calls[-1] == (n, n)
+    assert len(calls) == -(-n // 7)
+    assert all(a[0] < b[0] for a, b in zip(calls, calls[1:], strict=False))
+
+
+def test_pca_reduction_is_not_compiled_and_says_so():
+    setup = prepare(_scenario({"simulation.duration": 0.1, "faults": [],
+                               "estimators.reduction_method": "pca"}))
+    with pytest.raises(ConfigError, match="reference"):
+        run_fast(setup)
+
+
+def test_bad_chunk_is_rejected(runs):
+    setup = runs["torque_stop"][0]
+    with pytest.raises(ConfigError, match="chunk"):
+        run_fast(setup, chunk=0)
+
+
+def test_fast_engine_does_not_mutate_the_setup(runs):
+    setup, _, fast = runs["drift"]
+    x0 = setup.x0.copy()
+    again = run_fast(setup)
+    assert_array_equal(setup.x0, x0)
+    assert_array_equal(again.x, fast.x)
+    assert np.all(np.isfinite(again.X_hat_upper))
