@@ -160,7 +160,7 @@ def test_truncation_error_window_and_monotone_in_r(poly, model, thetas) -> None:
     e3 = _rel_error(poly, model, thetas)
     p5 = PolytopicModel.build(CRS_A465, T, PolytopeOptions(r=5, samples=5000, bounds_grid=5))
     e5 = _rel_error(p5, model, thetas)
-    # measured (docs/assumptions_design.md): about 0.33 at r = 3, 0.12 at r = 5
+    # measured (docs/assumptions.md): about 0.33 at r = 3, 0.12 at r = 5
     assert 0.1 < e3 < 0.5
     assert e5 < e3
 

@@ -353,7 +353,7 @@ def test_box_contains_points_on_faces_and_corners_computed_in_float():
 def test_box_contains_zero_when_translated_hull_touches_zero():
     # residual-shaped: R = Z translated by the negated corner of its hull; 0 is on the corner
     # of box(R) up to rounding. |c| within 10 radii (a residual's center is of the order of its
-    # radius); see docs/assumptions_sets.md for why the margin is relative to the box itself.
+    # radius); see docs/assumptions.md for why the margin is relative to the box itself.
     rng = np.random.default_rng(5)
     for _ in range(500):
         n, m = 2, int(rng.integers(1, 27))

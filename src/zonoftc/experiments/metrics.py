@@ -4,7 +4,7 @@ Every metric is a plain scalar (float, int, str or None for "does not apply"), s
 row of the results store. The column layout depends only on the estimator pairs of the campaign:
 :func:`metric_columns`.
 
-Definitions (the issue leaves them open; see docs/assumptions_campaign.md):
+Definitions (the issue leaves them open; see docs/assumptions.md):
 
 - ``t_f``: the configured fault time (the campaign puts it on the sample grid); ``k_f`` its sample.
 - Detection of a pair: its first alarm (0 not in box(R), eq. 19) at or after ``t_f``; in a healthy

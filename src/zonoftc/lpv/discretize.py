@@ -21,7 +21,7 @@ __all__ = ["DEFAULT_TAYLOR_ORDER", "taylor_remainder_bound", "zoh", "zoh_batch",
 
 # Decision: order p = 6 (the series of B_d up to A^6 T^7 / 7!, of A_d up to (AT)^7 / 7!). At the
 # envelope's largest ||A||_2 (measured 32.9 1/s for CRS_A465) and T = 1 ms, ||A|| T = 0.033 and
-# the remainder bound (||A||T)^7/7! e^{||A||T} = 8.5e-15 relative; see docs/assumptions_model.md.
+# the remainder bound (||A||T)^7/7! e^{||A||T} = 8.5e-15 relative; see docs/assumptions.md.
 DEFAULT_TAYLOR_ORDER = 6
 
 

@@ -131,7 +131,7 @@ class PolytopeOptions:
         default 3 (8 vertices). The energy criterion at 0.99 would need r = 6 (64 vertices) for
         CRS_A465 (the spectrum is flat: 0.67, 0.77, 0.86, 0.94, 0.98, 0.995 cumulative); r = 3
         keeps the LMIs and the per-step weights cheap, and the design is re-certified on the
-        unreduced model anyway (docs/assumptions_design.md).
+        unreduced model anyway (docs/assumptions.md).
     margin : float
         Relative margin of the rho box: each side widened by ``margin * (hi - lo)``, >= 0.
     samples : int

@@ -30,7 +30,7 @@ __all__ = ["DEFAULT_SUBSTEPS", "Manipulator", "absolute_to_joint", "joint_to_abs
 
 # Decision (gap: the paper does not say how the plant is simulated): fixed-step RK4 with the
 # torque held over the sample (ZOH) and 4 substeps per 1 ms sample. Measured one-step error vs
-# solve_ivp (rtol = atol = 1e-13) at fast envelope states: see docs/assumptions_model.md
+# solve_ivp (rtol = atol = 1e-13) at fast envelope states: see docs/assumptions.md
 # (max 3.2e-14 abs with 4 substeps, far below the 1e-7 requirement and the encoder resolution).
 DEFAULT_SUBSTEPS = 4
 

@@ -52,7 +52,7 @@ _TINY = float(np.finfo(np.float64).smallest_subnormal)  # absolute rounding step
 # estimator whose residual touches the hull would raise a false alarm. Box.contains therefore
 # widens each side by BOX_MARGIN_ULPS * (eps * (|lower_i| + |upper_i| + |p_i|) + tiny): a few ulps
 # of the magnitudes that enter the comparison (tiny = the smallest subnormal, the absolute
-# rounding step near zero), far below any physical noise bound (see docs/assumptions_sets.md).
+# rounding step near zero), far below any physical noise bound (see docs/assumptions.md).
 BOX_MARGIN_ULPS = 8.0
 
 # Gap: exact membership (not used by [Seed], used for tests and diagnostics) is decided by the

@@ -96,12 +96,12 @@ def figure_residual(result: SimulationResult, i: int) -> Figure:
                 sel = (result.t >= zoom[0]) & (result.t <= zoom[1])
             t = result.t[sel]
             ax.fill_between(t, lo[sel, j], hi[sel, j], color="tab:green", alpha=0.35, step="post",
-                            label=r"$\square R$")
+                            label="□R (interval hull)")
             ax.axhline(0.0, color="k", lw=1.0, label="zero")
             a = alarm[sel]
             if np.any(a):
                 ax.plot(t[a], np.zeros(np.count_nonzero(a)), "x", color="tab:red", ms=4,
-                        label=r"$0 \notin \square R$")
+                        label="0 ∉ □R (alarm)")
             _mark_events(ax, result, legend=(j == 0 and c == 0))
             ax.grid(alpha=0.3)
             if c == 0:
