@@ -106,6 +106,11 @@ def figure_residual(result: SimulationResult, i: int) -> Figure:
             ax.grid(alpha=0.3)
             if c == 0:
                 ax.set_ylabel(f"component {j + 1} [rad]")
+                # leave out the first 50 ms: the initial set X̂(0) would set the scale
+                steady = result.t > min(0.05, 0.5 * result.duration)
+                y0, y1 = lo[steady, j].min(), hi[steady, j].max()
+                pad = 0.1 * (y1 - y0) + 1e-12
+                ax.set_ylim(min(y0, 0.0) - pad, max(y1, 0.0) + pad)
             if j == 1:
                 ax.set_xlabel("time [s]")
     axes[0, 0].legend(loc="upper right", fontsize=8, ncol=2)
