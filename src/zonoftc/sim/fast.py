@@ -76,8 +76,10 @@ _STOP_NONE, _STOP_HALL, _STOP_NO_PAIR, _STOP_TORQUE, _STOP_COMMUTATION = 0, 1, 2
 _I_PREV_SEL, _I_STOP_K, _I_STOP_CODE, _I_STOP_SENSOR = 0, 1, 2, 3
 
 _jit = numba.njit(cache=True, nogil=True)
-# small kernels called once per pair and sample: inlined into their caller at numba IR level
-# (a call boundary passes every array as a struct and reference-counts it: measured 2x slower)
+# kernels called several times per pair and sample: inlined into their caller at numba IR level
+# (a call passes every array as a struct and reference-counts it). Measured on the 20 s paper
+# run: 2 pairs 165x -> 189x real time; the first compile grows from ~10 s to ~14 s. Kernels
+# called once per sample stay calls (no measurable gain, and each inline costs compile time).
 _jit_inline = numba.njit(cache=True, nogil=True, inline="always")
 
 
@@ -231,7 +233,7 @@ def _gain(mu, L_vertices, L):
 
 
 # ---------------------------------------------------------------- sets and detection
-@_jit
+@_jit_inline
 def _pairwise_sum(a, lo, n):
     """``a[lo:lo+n].sum()`` with numpy's pairwise algorithm, n <= 128 (numpy's block size, one
     block: no recursion, which numba's cache does not handle); the same rounding as numpy."""
@@ -260,7 +262,7 @@ def _pairwise_sum(a, lo, n):
     return res
 
 
-@_jit
+@_jit_inline
 def _abs_row_sums(G, m, buf, out):
     """``np.abs(G[:, :m]).sum(axis=1)`` (the radius of □Z, Definition 2) into out."""
     for i in range(G.shape[0]):
@@ -269,7 +271,7 @@ def _abs_row_sums(G, m, buf, out):
         out[i] = _pairwise_sum(buf, 0, m)
 
 
-@_jit
+@_jit_inline
 def _contains(lo, hi, p):
     """``Box(lo, hi).contains(p)`` with the margin ``BOX_MARGIN_ULPS (eps (|l|+|u|+|p|) + tiny)``."""
     for i in range(p.shape[0]):
@@ -282,7 +284,7 @@ def _contains(lo, hi, p):
     return True
 
 
-@_jit
+@_jit_inline
 def _hull(c, G, m, buf, rs, lo, hi):
     """Interval hull □Z = [c − r, c + r], r_i = ||G_i||_1 (Definition 2)."""
     _abs_row_sums(G, m, buf, rs)
@@ -291,7 +293,7 @@ def _hull(c, G, m, buf, rs, lo, hi):
         hi[i] = c[i] + rs[i]
 
 
-@_jit
+@_jit_inline
 def _detect(c, G, m, v_bound, y, buf, lo, hi, r_lo, r_hi):
     """``y ∈ □Ŷ`` with ``Ŷ = C X̂ ⊕ V`` (eq. 18) and □R = y − □Ŷ (eq. 19); True = healthy.
 
@@ -318,7 +320,7 @@ def _detect(c, G, m, v_bound, y, buf, lo, hi, r_lo, r_hi):
     return healthy
 
 
-@_jit
+@_jit_inline
 def _sort_desc(score, m, order):
     """``argsort(-score, kind="stable")``: decreasing score, ties to the lower index."""
     for j in range(m):
@@ -333,7 +335,7 @@ def _sort_desc(score, m, order):
         order[i + 1] = key
 
 
-@_jit
+@_jit_inline
 def _reduce(H, m, s, method, score, order, buf, out):
     """Reduce the n x m generators H to s columns into out (4, s).
 
@@ -647,7 +649,7 @@ def _command(u_ref, K, xi_star, u_cmd):
 
 
 # ---------------------------------------------------------------- plant
-@_jit
+@_jit_inline
 def _f(b, x0, x1, v1, v2, t1, t2):
     """Absolute accelerations of eq. (3) (``zonoftc.robot.dynamics._f``)."""
     b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
@@ -665,7 +667,7 @@ def _f(b, x0, x1, v1, v2, t1, t2):
     return (b7 * r1 - d12 * r2) / det, (d11 * r2 - d21 * r1) / det
 
 
-@_jit
+@_jit_inline
 def _rk4(b, x, t1, t2, dt, substeps):
     """Fixed-step RK4 over dt with the torque held (``zonoftc.robot.dynamics._rk4``), in place."""
     x0, x1, v1, v2 = x[0], x[1], x[2], x[3]
