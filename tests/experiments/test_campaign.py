@@ -121,6 +121,8 @@ def fake_run(s: dict[str, Any]) -> SimulationResult:
         X_hat_lower=np.zeros((n, p, 4)), X_hat_upper=np.zeros((n, p, 4)), R_lower=R_lo,
         R_upper=R_hi, alarm=alarm, latched=alarm, pair_healthy=healthy, selected=selected,
         state_in_hull=np.ones((n, p), dtype=bool), events=tuple(events), wall_time_s=0.01,
+        joint_alarm=np.zeros((n, 2), dtype=bool), joint_R_lower=-np.ones((n, 2)),
+        joint_R_upper=np.ones((n, 2)), joint_healthy=np.ones((n, 2), dtype=bool),
     )  # fmt: skip
 
 

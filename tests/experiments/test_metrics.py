@@ -77,6 +77,8 @@ def build(
         X_hat_lower=np.zeros((N, p, 4)), X_hat_upper=np.zeros((N, p, 4)), R_lower=R_lo,
         R_upper=R_hi, alarm=alarm, latched=alarm, pair_healthy=healthy, selected=selected,
         state_in_hull=np.ones((N, p), dtype=bool), events=tuple(events), wall_time_s=0.25,
+        joint_alarm=np.zeros((N, 2), dtype=bool), joint_R_lower=-np.ones((N, 2)),
+        joint_R_upper=np.ones((N, 2)), joint_healthy=np.ones((N, 2), dtype=bool),
     )  # fmt: skip
 
 
