@@ -133,7 +133,7 @@ def run(
         Path, typer.Option("--out", "-o", help="Output directory.")
     ] = Path("results/run"),
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
-    engine: EngineOpt = "reference",
+    engine: EngineOpt = "fast",
     quiet: QuietOpt = False,
 ) -> None:
     """Run one scenario: timeseries.npz, summary.json and the paper's figures into OUT."""
@@ -146,7 +146,7 @@ def run(
 def reproduce(
     out: Annotated[Path, typer.Option("--out", "-o", help="Output directory.")] = Path("results"),
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
-    engine: EngineOpt = "reference",
+    engine: EngineOpt = "fast",
     quiet: QuietOpt = False,
 ) -> None:
     """Reproduce the paper's two simulations (Sec. 4, Figs. 3-12) into OUT/paper_sim{1,2}."""

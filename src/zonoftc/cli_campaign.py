@@ -53,6 +53,10 @@ def register(app: typer.Typer) -> None:
             str | None, typer.Option("--scheduler", help="Dask scheduler address tcp://host:port.")
         ] = None,
         quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+        engine: Annotated[
+            str | None,
+            typer.Option("--engine", help="fast or reference (default: the campaign's, fast)."),
+        ] = None,
         fmt: Annotated[
             str, typer.Option("--format", help="Export format: csv or parquet.")
         ] = "csv",
@@ -76,6 +80,8 @@ def register(app: typer.Typer) -> None:
             if workers is not None and scheduler is not None:
                 raise ConfigError("--workers and --scheduler exclude each other")
             config = load_campaign(target)
+            if engine is not None:
+                config = config.with_engine(engine)
             summary = run_campaign(
                 config, out, workers=workers, scheduler=scheduler, progress=not quiet
             )

@@ -19,7 +19,7 @@ Campaign schema (all keys other than these are errors, named by their dotted key
     seed = 5
     duration = 3.0             # s
     dt = 0.001                 # s, optional
-    engine = "reference"       # optional: simulator engine, "reference" | "fast"
+    engine = "fast"            # optional: simulator engine, "fast" (default) | "reference"
     max_redraws = 100          # optional
     [sample]                   # uniform [[lo1, hi1], [lo2, hi2]] per joint; offset optional (0)
     amplitude = [[0.2, 1.4], [0.2, 1.7]]
@@ -45,6 +45,7 @@ Campaign schema (all keys other than these are errors, named by their dotted key
 from __future__ import annotations
 
 import concurrent.futures as cf
+import dataclasses
 import functools
 import hashlib
 import itertools
@@ -203,7 +204,7 @@ class CampaignConfig:
     pairs: tuple[str, ...]
     reduction_order: int | None
     reduction_method: str | None
-    engine: str = "reference"
+    engine: str = "fast"
     scenario_json: str = "{}"
     description: str = ""
 
@@ -238,7 +239,7 @@ class CampaignConfig:
         if dt <= 0 or dt > duration:
             raise ConfigError(f"dt must be in (0, duration], got {dt}")
         max_redraws = _int("max_redraws", d.get("max_redraws", DEFAULT_MAX_REDRAWS), 0)
-        engine = d.get("engine", "reference")
+        engine = d.get("engine", "fast")
         if engine not in ENGINES:
             raise ConfigError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
 
@@ -413,10 +414,21 @@ class CampaignConfig:
     def canonical_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
 
+    def with_engine(self, engine: str) -> CampaignConfig:
+        """The same campaign run by another engine (the engines give the same results)."""
+        if engine not in ENGINES:
+            raise ConfigError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+        return dataclasses.replace(self, engine=engine)
+
     @property
     def sha256(self) -> str:
-        """sha256 of the canonical JSON: the identity of the campaign in its store."""
-        return hashlib.sha256(self.canonical_json().encode()).hexdigest()
+        """sha256 of the canonical JSON without the engine: the identity of the campaign in its
+        store. The engine is how the runs are computed, not what (the engines agree to 1e-9,
+        tests/sim/test_fast_engine.py), so a campaign may be resumed with the other engine."""
+        d = self.to_dict()
+        d.pop("engine", None)
+        canonical = json.dumps(d, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode()).hexdigest()
 
     @property
     def grid_size(self) -> int:
@@ -649,7 +661,7 @@ def plan_runs(
 
 
 # ===================================================================== workers
-def simulate_scenario(scenario: Mapping[str, Any], engine: str = "reference") -> Any:
+def simulate_scenario(scenario: Mapping[str, Any], engine: str = "fast") -> Any:
     """Default run function: build the Scenario and simulate it with ``engine``.
 
     The simulator loads the LPV designs from the on-disk cache (designing them once if absent),
