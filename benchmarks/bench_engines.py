@@ -82,13 +82,13 @@ def _state_after(seconds: float):
     sc = load_scenario(SIM1).with_overrides({"simulation.duration": seconds + 0.1, "faults": []})
     setup = prepare(sc)
     fi = F.FastInputs(setup)
-    k = int(round(seconds / sc.simulation.dt))
+    k = round(seconds / sc.simulation.dt)
     fi.run(0, k)
     return setup, fi, k
 
 
 @numba.njit(cache=True)
-def _fast_block(n, b, c, G, m, u, y, T, T3, order, tm, ts, W, rlo, rhi, bits, Lv, vb, om, ek,
+def _fast_block(n, b, c, G, m, u, y, T, T3, order, tm, ts, W, rlo, rhi, bits, Lv, vb, om,
                 M0, Mt, H0, Ht, basis, binv, s, method):
     """n observer steps from the same set: detection (eqs. 18-19), hull, eq. (18) + reduction."""
     ws = F._workspace(bits.shape[0], W.shape[1], s)
@@ -102,7 +102,7 @@ def _fast_block(n, b, c, G, m, u, y, T, T3, order, tm, ts, W, rlo, rhi, bits, Lv
         alarms += 0 if ok else 1
         F._hull(c, G, m, buf, rs, lo, hi)
         F._observer_step(b, c, G, m, lo, hi, u, y, T, T3, order, tm, ts, W, rlo, rhi, bits, Lv,
-                         vb, om, ek, M0, Mt, H0, Ht, basis, binv, s, method, ws, c_out, G_out)
+                         vb, om, M0, Mt, H0, Ht, basis, binv, s, method, ws, c_out, G_out)
     return alarms
 
 
@@ -129,9 +129,9 @@ def bench_step(reps: int) -> dict[str, tuple[float, float] | None]:
 
     d = fi.data
     (b, dt, T3, _sub, order, _t, _xr, _ur, tm, ts, W, rlo, rhi, bits, Lv, basis, binv, vb, om,
-     ek, M0, Mt, H0, Ht, s, method) = d[:26]
+     M0, Mt, H0, Ht, s, method) = d[:25]
     args = (b, Xc[i].copy(), XG[i].copy(), m, u, y, dt, T3, order, tm, ts, W, rlo, rhi, bits,
-            Lv[i], vb[i], om[i], ek, M0, Mt, H0, Ht, basis[i], binv[i], s, method)
+            Lv[i], vb[i], om[i], M0, Mt, H0, Ht, basis[i], binv[i], s, method)
     _fast_block(BLOCK, *args)  # compile / load
     blocks = max(reps // BLOCK, 50)
     us = np.empty(blocks)

@@ -2,6 +2,7 @@
 latches, switches, stops and events, and states equal to 1e-9 (absolute), on short scenarios
 that exercise every fault kind, both stops, four pairs and both compiled reductions."""
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -100,7 +101,7 @@ def test_chunk_size_does_not_change_the_result(runs):
     n = setup.steps
     assert calls[-1] == (n, n)
     assert len(calls) == -(-n // 7)
-    assert all(a[0] < b[0] for a, b in zip(calls, calls[1:], strict=False))
+    assert all(a[0] < b[0] for a, b in itertools.pairwise(calls))
 
 
 def test_pca_reduction_is_not_compiled_and_says_so():

@@ -5,23 +5,24 @@ Same set-up (:func:`zonoftc.sim.closed_loop.prepare`), same order of operations,
 to about 1e-13; alarms, switches and events are identical, checked by
 tests/sim/test_fast_engine.py). One ``@njit`` function per job, each citing what it implements:
 
-=========================  ==========================================================
-kernel                     implements
-=========================  ==========================================================
-``_measure``               sensors, eqs. (12)-(13) (:class:`zonoftc.sensors.SensorArray`)
-``_scheduling``            θ = f(x), eqs. (5)-(7) (``QuasiLPVModel._blocks``)
-``_zoh_taylor``            truncated-series ZOH, eq. (8) (:func:`zoh_taylor`)
-``_weights``, ``_gain``    polytopic weights μ(θ) and L(θ) = Σ μ_v L_v, eq. (14)
-``_hull``, ``_contains``   interval hull (Definition 2) and ``Box.contains`` with its margin
-``_detect``                Ŷ = C X̂ ⊕ V, the test y ∈ □Ŷ and □R, eqs. (18)-(19)
-``_observer_step``         X̂⁺ of eq. (18) with the model-error terms, whitened reduction
-``_model_error``, ``_jacobian``  the model-error radii Δ and the linearisation D = J − A_ss
-``_reduce``                Property 3 (combastel) and Girard's reduction
-``_isolate``               isolation from the latched pattern (:func:`isolate`)
-``_select``, ``_command``  eqs. (20)-(22), saturation, the conclusion-(3) stop
-``_rk4``, ``_brake_step``  the plant (RK4 substeps) and the category-0 stop
-``_run_chunk``             the loop of :func:`run_reference` over a block of samples
-=========================  ==========================================================
+================================  ==============================================================
+kernel                            implements
+================================  ==============================================================
+``_measure``                      sensors, eqs. (12)-(13) (:class:`zonoftc.sensors.SensorArray`)
+``_scheduling``                   θ = f(x), eqs. (5)-(7) (``QuasiLPVModel._blocks``)
+``_zoh_taylor``                   truncated-series ZOH, eq. (8) (:func:`zoh_taylor`)
+``_weights``, ``_gain``           polytopic weights μ(θ) and L(θ) = Σ μ_v L_v, eq. (14)
+``_hull``, ``_contains``          interval hull (Definition 2) and ``Box.contains`` with its margin
+``_detect``                       Ŷ = C X̂ ⊕ V, the test y ∈ □Ŷ and □R, eqs. (18)-(19)
+``_jacobian``, ``_model_error``   D = J − A_ss and the model-error radii Δ (set_observer)
+``_observer_step``                X̂⁺ of eq. (18), whitened reduction (``SetValuedObserver.step``)
+``_reduce``                       Property 3 (combastel) and Girard's reduction
+``_isolate``                      isolation from the latched pattern (:func:`isolate`)
+``_select``, ``_command``         eqs. (20)-(22), saturation, the conclusion-(3) stop
+``_rk4``, ``_brake_step``         the plant (RK4 substeps) and the category-0 stop
+``_run_chunk``                    the loop of :func:`run_reference` over a block of samples, with the
+                                  joint-consistency tests and the commutation-loss stop
+================================  ==============================================================
 
 The loop runs in chunks of :data:`CHUNK` samples with all state in arrays, so ``progress`` is
 called between chunks. The events, stop time and reason are rebuilt in Python from compact
@@ -29,8 +30,9 @@ arrays (latch and isolation steps, the selected pair, a stop code).
 
 numba cache: compiled kernels are cached on disk (``cache=True``) in ``$NUMBA_CACHE_DIR``,
 which this module sets, if unset, to ``~/.cache/zonoftc/numba`` before importing numba. The
-first run after an install compiles (a few seconds); later runs, in new processes too, load
-the machine code from the cache.
+first run after an install compiles (about 14 s on a 2-core Xeon); later runs, in new processes
+too, load the machine code from the cache (about 0.3 s). Delete that directory to force a
+recompile. Recursive kernels are avoided: numba 0.68 segfaults loading them from its cache.
 
 ``reduction_method = "pca"`` is not compiled: :func:`run_fast` raises :class:`ConfigError`
 naming the reference engine.
@@ -45,17 +47,17 @@ from pathlib import Path
 
 os.environ.setdefault("NUMBA_CACHE_DIR", str(Path.home() / ".cache" / "zonoftc" / "numba"))
 
-import math  # noqa: E402
+import math
 
-import numba  # noqa: E402
-import numpy as np  # noqa: E402
+import numba
+import numpy as np
 
-from zonoftc.errors import ConfigError  # noqa: E402
-from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER  # noqa: E402
-from zonoftc.diagnosis import JOINT_TESTS  # noqa: E402
-from zonoftc.sensors import HALL_SENSORS, SENSORS, TIME_EPS  # noqa: E402
-from zonoftc.sets.zonotope import BOX_MARGIN_ULPS  # noqa: E402
-from zonoftc.sim.results import Event, SimulationResult  # noqa: E402
+from zonoftc.diagnosis import JOINT_TESTS
+from zonoftc.errors import ConfigError
+from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
+from zonoftc.sensors import HALL_SENSORS, SENSORS, TIME_EPS
+from zonoftc.sets.zonotope import BOX_MARGIN_ULPS
+from zonoftc.sim.results import Event, SimulationResult
 
 __all__ = ["CHUNK", "COMPILED_REDUCTIONS", "MAX_REDUCTION_ORDER", "FastInputs", "run_fast"]
 
@@ -273,7 +275,7 @@ def _abs_row_sums(G, m, buf, out):
 
 @_jit_inline
 def _contains(lo, hi, p):
-    """``Box(lo, hi).contains(p)`` with the margin ``BOX_MARGIN_ULPS (eps (|l|+|u|+|p|) + tiny)``."""
+    """``Box(lo, hi).contains(p)``, margin ``BOX_MARGIN_ULPS (eps (|l| + |u| + |p|) + tiny)``."""
     for i in range(p.shape[0]):
         if not math.isfinite(p[i]):
             return False
@@ -417,14 +419,13 @@ def _remainder(Hu, Mu, absD, r, out):
 
 
 @_jit_inline
-def _model_error(kind, b, c, u, theta, T, T3, M0, Mtau, H0, Htau, r, D, ws2, delta):
+def _model_error(b, c, u, theta, T, T3, M0, Mtau, H0, Htau, r, D, ws2, delta):
     """The model-error radii Δ (4,) of the scheduled prediction, and D (2, 4) for F_lin.
 
-    kind 0 -- the mismatch box of ``MismatchBound``: ``Δ_q = M(u)(T²/2 r + T³/6 ż)``,
-    ``Δ_v = M(u)(T r + T²/2 ż)``, ``ż = [|v̂| + r_v, |â| + M r]``, D = 0.
-    kind 1 -- the linearisation at x̂ (``ModelErrorBound``): ``D = J(x̂, u) − A_ss(θ̂)`` (rows
-    2-3) goes on the generators; the box holds the intra-sample motion ``|D| ż`` and the
-    remainder ``min(Lagrange, mean value)`` at ``r + T ż``.
+    The linearisation at x̂ of ``ModelErrorBound`` (:mod:`zonoftc.estimation.set_observer`):
+    ``D = J(x̂, u) − A_ss(θ̂)`` (rows 2-3) goes on the generators; the box holds the
+    intra-sample motion ``|D| ż`` and the remainder ``min(Lagrange, mean value)`` at
+    ``r + T ż``, ``ż = [|v̂| + r_v, |â| + |J| r + rem(r)]``.
     """
     J, Mu, Hu, absD, zd, rb, rem, intra = ws2
     a0, a1 = abs(u[0]), abs(u[1])
@@ -432,28 +433,6 @@ def _model_error(kind, b, c, u, theta, T, T3, M0, Mtau, H0, Htau, r, D, ws2, del
         for j in range(4):
             Mu[i, j] = M0[i, j] + a0 * Mtau[0, i, j] + a1 * Mtau[1, i, j]
     hT2 = 0.5 * T * T
-    if kind == 0:
-        for i in range(2):
-            ah = 0.0
-            for j in range(4):
-                ah += theta[4 * i + j] * c[j]  # â = A[2:] x̂ + B[2:] u
-            ah += theta[8 + 2 * i] * u[0] + theta[9 + 2 * i] * u[1]
-            mr = 0.0
-            for j in range(4):
-                mr += Mu[i, j] * r[j]
-            zd[i] = abs(c[2 + i]) + r[2 + i]
-            zd[2 + i] = abs(ah) + mr
-        for i in range(2):
-            dq = 0.0
-            dv = 0.0
-            for j in range(4):
-                dq += Mu[i, j] * (hT2 * r[j] + T3 * zd[j])  # Δ_q
-                dv += Mu[i, j] * (T * r[j] + hT2 * zd[j])  # Δ_v
-            delta[i] = dq
-            delta[2 + i] = dv
-            for j in range(4):
-                D[i, j] = 0.0
-        return
     for i in range(2):
         for j in range(4):
             for k in range(4):
@@ -490,14 +469,14 @@ def _model_error(kind, b, c, u, theta, T, T3, M0, Mtau, H0, Htau, r, D, ws2, del
 @_jit
 def _observer_step(
     b, c, G, m, lo, hi, u, y, T, T3, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
-    L_vertices, v_bound, omega, err_kind, M0, Mtau, H0, Htau, basis, basis_inv, s, method, ws,
+    L_vertices, v_bound, omega, M0, Mtau, H0, Htau, basis, basis_inv, s, method, ws,
     c_out, G_out,
 ):
     """One step of eq. (18) with the model-error terms and the whitened reduction; returns m⁺.
 
     ``X̂⁺ = T_b reduce(T_b⁻¹ (F X̂ ⊕ {B_d u + L y} ⊕ (−L) V ⊕ diag(ω + Δ) B⁴))`` with
-    ``F = A_d − L C`` at θ̂ = f(x̂) (:meth:`SetValuedObserver.step`); with the linearised model
-    error the generators are mapped by ``F_lin = F + [T²/2 D; T D]``. ``lo``, ``hi`` is □X̂
+    ``F = A_d − L C`` at θ̂ = f(x̂) (:meth:`SetValuedObserver.step`); the generators are mapped
+    by ``F_lin = F + [T²/2 D; T D]`` (the linearised model error). ``lo``, ``hi`` is □X̂
     (already computed for the log); ``ws`` holds the scratch buffers (:func:`_workspace`).
     """
     (theta, A_d, B_d, Psi, tmp, lam, mu, L, F, M1, r, D, delta, cn, cw, Gw, Gr, score, order,
@@ -512,7 +491,7 @@ def _observer_step(
         F[i, 2] = A_d[i, 2]
         F[i, 3] = A_d[i, 3]
         r[i] = 0.5 * (hi[i] - lo[i])
-    _model_error(err_kind, b, c, u, theta, T, T3, M0, Mtau, H0, Htau, r, D, ws2, delta)
+    _model_error(b, c, u, theta, T, T3, M0, Mtau, H0, Htau, r, D, ws2, delta)
     # eq. (18), center: F x̂ + B_d u + L y (summed in the reference's order)
     for i in range(4):
         fc = 0.0
@@ -520,15 +499,13 @@ def _observer_step(
             fc += F[i, j] * c[j]
         bu = B_d[i, 0] * u[0] + B_d[i, 1] * u[1]
         ly = L[i, 0] * y[0] + L[i, 1] * y[1]
-        cn[i] = (fc + bu) + ly if err_kind == 1 else fc + (bu + ly)
+        cn[i] = (fc + bu) + ly
     hT2 = 0.5 * T * T
     for i in range(4):  # M1 = T_b⁻¹ F_lin, F_lin = F + [T²/2 D; T D]
         for j in range(4):
             acc = 0.0
             for k in range(4):
-                f = F[k, j]
-                if err_kind == 1:
-                    f = f + (hT2 * D[k, j] if k < 2 else T * D[k - 2, j])
+                f = F[k, j] + (hT2 * D[k, j] if k < 2 else T * D[k - 2, j])
                 acc += basis_inv[i, k] * f
             M1[i, j] = acc
     # whitened generators T_b⁻¹ [F_lin G, −L V, diag(ω + Δ)]
@@ -718,7 +695,7 @@ def _run_chunk(
     # problem data
     b, dt, T3, substeps, taylor_order, t, x_ref, u_ref,
     theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices, basis, basis_inv,
-    v_bound, omega, err_kind, M0, Mtau, H0, Htau, s, method,
+    v_bound, omega, M0, Mtau, H0, Htau, s, method,
     K, P_w, tau_max, stop_limit, brake_decel, pair_sensor_idx, is_hall, joint_idx, joint_w,
     commutation_loss_step, res, phase, noise_key, q0_s, joint, kind, ftime, fval,
     # state carried between chunks
@@ -821,7 +798,7 @@ def _run_chunk(
                     m = _observer_step(
                         b, Xc[i], XG[i], Xm[i], xl_log[k, i], xu_log[k, i], u, ys[i], dt, T3,
                         taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
-                        L_vertices[i], v_bound[i], omega[i], err_kind, M0, Mtau, H0, Htau,
+                        L_vertices[i], v_bound[i], omega[i], M0, Mtau, H0, Htau,
                         basis[i], basis_inv[i], s, method, ws, c_new, G_new,
                     )  # eqs. (14), (18)
                     Xm[i] = m
@@ -853,19 +830,6 @@ def _run_chunk(
 
 
 # ---------------------------------------------------------------- Python side
-def _model_error_arrays(observer):
-    """(kind, M0, Mtau, H0, Htau) of the observer's model-error bound (see :func:`_model_error`).
-
-    kind 1 for a ``model_error`` (``ModelErrorBound``: mismatch and Hessian bounds), kind 0 for
-    a plain ``mismatch`` (``MismatchBound``, no Hessian).
-    """
-    bound = getattr(observer, "model_error", None)
-    if bound is not None:
-        return 1, bound.mismatch.M0, bound.mismatch.Mtau, bound.hessian.H0, bound.hessian.Htau
-    mm = observer.mismatch
-    return 0, mm.M0, mm.Mtau, np.zeros((2, 4, 4)), np.zeros((2, 2, 4, 4))
-
-
 class FastInputs:
     """The numbers of a :class:`SimulationSetup` as contiguous arrays for :func:`_run_chunk`.
 
@@ -892,7 +856,9 @@ class FastInputs:
         def arr(a, dtype=f64):
             return np.ascontiguousarray(np.asarray(a, dtype=dtype))
 
-        err_kind, M0, Mtau, H0, Htau = _model_error_arrays(obs[0])
+        bound = obs[0].model_error  # ModelErrorBound, shared by the observers
+        M0, Mtau = bound.mismatch.M0, bound.mismatch.Mtau
+        H0, Htau = bound.hessian.H0, bound.hessian.Htau
         orders = {o.model.taylor_order for o in obs}
         if len(orders) != 1:
             raise ConfigError(f"observers use different Taylor orders {sorted(orders)}")
@@ -915,7 +881,7 @@ class FastInputs:
             arr(np.stack([o.model.design.L_vertices for o in obs])),
             arr(np.stack([o.basis for o in obs])), arr(np.stack([o.basis_inv for o in obs])),
             arr(np.stack([o.v_bound for o in obs])), arr(np.stack([o.omega for o in obs])),
-            err_kind, arr(M0), arr(Mtau), arr(H0), arr(Htau), self.s, COMPILED_REDUCTIONS.index(method),
+            arr(M0), arr(Mtau), arr(H0), arr(Htau), self.s, COMPILED_REDUCTIONS.index(method),
             arr(ctrl.K), arr(ctrl.P), arr(ctrl.tau_max), float(ctrl.torque_stop_limit),
             float(BRAKE_DECELERATION), arr(setup.pair_sensor_idx, np.int64),
             np.array([s in HALL_SENSORS for s in SENSORS]),
@@ -940,7 +906,8 @@ class FastInputs:
             Xm[i] = m
         self.state = (
             x0, arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm, np.zeros(P, dtype=np.bool_),
-            np.zeros(2, dtype=np.bool_), np.zeros(4, dtype=np.bool_), arr(sensors.q0[[0, 0, 1, 1]]).copy(),
+            np.zeros(2, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
+            arr(sensors.q0[[0, 0, 1, 1]]).copy(),
             np.zeros(4, dtype=np.int64), np.array([-2, -1, 0, -1], dtype=np.int64),
         )
         self.logs = (
