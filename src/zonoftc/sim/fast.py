@@ -20,8 +20,8 @@ kernel                            implements
 ``_isolate``                      isolation from the latched pattern (:func:`isolate`)
 ``_select``, ``_command``         eqs. (20)-(22), saturation, the conclusion-(3) stop
 ``_rk4``, ``_brake_step``         the plant (RK4 substeps) and the category-0 stop
-``_run_chunk``                    the loop of :func:`run_reference` over a block of samples, with the
-                                  joint-consistency tests and the commutation-loss stop
+``_run_chunk``                    the loop of :func:`run_reference` over a block of samples,
+                                  with the joint-consistency tests and the commutation stop
 ================================  ==============================================================
 
 The loop runs in chunks of :data:`CHUNK` samples with all state in arrays, so ``progress`` is
