@@ -1,0 +1,62 @@
+"""The CLI parses and calls; bad input ends with exit code 2 and one line naming the field."""
+
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from zonoftc.cli import app
+
+runner = CliRunner()
+SIM1 = Path(__file__).resolve().parents[1] / "scenarios" / "paper_sim1.toml"
+
+
+def _bad(tmp_path, old, new):
+    text = SIM1.read_text().replace(old, new)
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field"),
+    [
+        ("amplitude = [1.0, 0.8]", "amplitude = [1.0, 2.5]", "amplitude"),
+        ("duration = 20.0", "duration = -1.0", "duration"),
+        ('sensor = "S1E"', 'sensor = "S9X"', "sensor"),
+        ("seed = 0", "seed = 0\nseeed = 1", "seeed"),
+    ],
+)
+def test_bad_scenario_exits_2_with_one_line_naming_the_field(tmp_path, old, new, field):
+    result = runner.invoke(app, ["run", str(_bad(tmp_path, old, new)), "--out", str(tmp_path)])
+    assert result.exit_code == 2
+    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: ")
+    assert field in lines[0]
+    assert "Traceback" not in result.output
+
+
+def test_missing_scenario_file(tmp_path):
+    result = runner.invoke(app, ["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path)])
+    assert result.exit_code == 2
+    assert "nope.toml" in result.stderr
+
+
+def test_run_writes_results_and_figures(tmp_path):
+    text = SIM1.read_text().replace("duration = 20.0", "duration = 0.3").replace(
+        "time = 9.999", "time = 0.2"
+    )
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(text)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(scenario), "--out", str(out), "--engine", "reference"])
+    assert result.exit_code == 0, result.output
+    assert (out / "summary.json").is_file() and (out / "timeseries.npz").is_file()
+    assert sorted(p.name for p in out.glob("*.png")) == [
+        "fig3_tracking.png",
+        "fig4_residual_R1.png",
+        "fig5_residual_R2.png",
+        "fig6_switching.png",
+        "fig7_tracking_error.png",
+    ]
+    assert "paper_sim1" in result.stdout
