@@ -6,10 +6,10 @@ from zonoftc.diagnosis import (
     detect,
     isolate,
     joint_consistency,
-    normalised_slack,
     residual_set,
     zero_in_hull,
 )
+from zonoftc.experiments.metrics import normalised_slack
 from zonoftc.sensors import PAIRS
 from zonoftc.sets import Zonotope
 
@@ -37,12 +37,7 @@ def test_zero_on_the_boundary_counts_as_healthy():
     y = Y.center + Y.interval_hull().radius  # corner, computed in floating point
     ok, box = zero_in_hull(residual_set(y, Y))
     assert ok
-    assert normalised_slack(box.lower, box.upper) == pytest.approx(0.0, abs=1e-12)
-
-
-def test_normalised_slack_centre_and_outside():
-    assert normalised_slack(np.array([-1.0, -2.0]), np.array([1.0, 2.0])) == pytest.approx(1.0)
-    assert normalised_slack(np.array([0.5, -1.0]), np.array([1.5, 1.0])) < 0
+    assert normalised_slack(box.lower[None], box.upper[None])[0] == pytest.approx(0.0, abs=1e-12)
 
 
 @pytest.mark.parametrize(

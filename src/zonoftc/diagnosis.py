@@ -58,18 +58,6 @@ def detect(y: np.ndarray, Y_hat: Zonotope) -> tuple[bool, Box]:
     return healthy, Box(y - hull.upper, y - hull.lower)
 
 
-def normalised_slack(lower: np.ndarray, upper: np.ndarray) -> float:
-    """How far zero lies inside a box, per unit half-width, over all components.
-
-    1 means zero at the centre, 0 on the boundary, negative outside (an alarm).
-    """
-    half = 0.5 * (np.asarray(upper) - np.asarray(lower))
-    margin = np.minimum(-np.asarray(lower), np.asarray(upper))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(half > 0, margin / half, np.where(margin >= 0, 1.0, -np.inf))
-    return float(np.min(ratio))
-
-
 #: The joint-consistency tests: the hall counter and the encoder of one joint (Sec. 3.1).
 JOINT_TESTS: tuple[tuple[str, str], ...] = (("S1H", "S1E"), ("S2H", "S2E"))
 
