@@ -216,7 +216,7 @@ def test_assess_conclusions_on_data_with_the_paper_trends() -> None:
     rng = np.random.default_rng(3)
     rows = []
     for _ in range(200):
-        speed = float(rng.uniform(0.01, 3.0))
+        speed = float(10 ** rng.uniform(-2.0, 0.5))  # log-uniform: every speed class populated
         in_use = int(rng.integers(2))
         delay = 0.002 / speed * float(rng.uniform(0.5, 1.5))
         jump = (0.05 / (1 + 10 * speed) + 0.02) if in_use else 1e-4

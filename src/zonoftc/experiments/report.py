@@ -77,11 +77,22 @@ def _fmt(v: float | None, unit: str = "", digits: int = 3) -> str:
     return f"{v:.{digits}g}{unit}"
 
 
+#: Speed classes of the faulty joint at t_f [rad/s] (ASSUMPTION: the paper says "slow" and
+#: "fast" only). A frozen encoder is seen at the next sample when the joint moves more than the
+#: residual radius of the encoder pair (~3e-4 rad) in one 1 ms sample, i.e. above ~0.3 rad/s:
+#: FAST_SPEED. SLOW_SPEED is a third of it. A median split (the first version) put mostly
+#: one-sample detections into the "slow" half and hid the slow-fault behaviour.
+SLOW_SPEED = 0.1
+FAST_SPEED = 0.3
+
+
 def assess_conclusions(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list[Verdict]]:
     """Numbers and verdicts on conclusions (1)-(4) of [Seed] Sec. 4 from faulty runs.
 
-    Runs are split at the median speed of the faulty joint at t_f (slow/fast) and by whether the
-    faulty pair was in use at t_f. Criteria (ASSUMPTION: the paper gives none):
+    Runs are classed by the speed of the faulty joint at t_f — slow below :data:`SLOW_SPEED`,
+    fast above :data:`FAST_SPEED`, the runs between are left out of the four groups (not of the
+    trend) — and by whether the faulty pair was in use at t_f. Criteria (ASSUMPTION: the paper
+    gives none):
 
     - trend: Spearman correlation of delay against speed is negative with p < 0.05;
     - "tracks as normal" (1, 2): the median error jump (peak error of the faulty joint between
@@ -115,13 +126,16 @@ def assess_conclusions(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list
         nums["spearman_rho"], nums["spearman_p"] = float(rho), float(p)
     else:
         nums["spearman_rho"], nums["spearman_p"] = None, None
-    split = float(np.median(speed)) if rows else float("nan")
-    nums["speed_split"] = split
+    nums["speed_split"] = (SLOW_SPEED, FAST_SPEED)
+    nums["n_between"] = int(np.count_nonzero((speed > SLOW_SPEED) & (speed < FAST_SPEED)))
 
     def group(slow: bool | None, in_use: bool | None) -> list[dict[str, Any]]:
         out = []
         for r in rows:
-            if slow is not None and (r["speed_at_fault"] <= split) != slow:
+            v = r["speed_at_fault"]
+            if slow is True and not v <= SLOW_SPEED:
+                continue
+            if slow is False and not v >= FAST_SPEED:
                 continue
             if in_use is not None and bool(r["faulty_pair_in_use"]) != in_use:
                 continue
@@ -177,8 +191,11 @@ def assess_conclusions(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list
         md = nums[f"median_delay_{name}_{use_name}"]
         det = nums[f"detected_{name}_{use_name}"]
         rec = nums[f"recovered_{name}_{use_name}"]
+        speed_class = (
+            f"<= {_fmt(SLOW_SPEED, ' rad/s')}" if slow else f">= {_fmt(FAST_SPEED, ' rad/s')}"
+        )
         head = (
-            f"{n_g} runs ({name} at t_f: speed {'<=' if slow else '>'} {_fmt(split, ' rad/s')}, "
+            f"{n_g} runs ({name} at t_f: speed {speed_class}, "
             f"faulty pair {'in use' if in_use else 'not in use'}): median delay "
             f"{_fmt(md, ' s')}, detected {_fmt(None if det is None else 100 * det, ' %')}, "
             f"median error jump {_fmt(mj, ' rad')}"
@@ -401,9 +418,9 @@ def report(out_dir: str | Path) -> Path:
             f"- {nums['trend_text']}: "
             + ("delay falls as the speed at the fault grows" if nums["trend_supported"]
                else "no significant fall of the delay with the speed"),
-            f"- median delay: slow half {_fmt(nums['median_delay_slow'], ' s')}, fast half "
-            f"{_fmt(nums['median_delay_fast'], ' s')} (split at "
-            f"{_fmt(nums['speed_split'], ' rad/s')})",
+            f"- median delay: slow (<= {_fmt(SLOW_SPEED, ' rad/s')}) "
+            f"{_fmt(nums['median_delay_slow'], ' s')}, fast (>= {_fmt(FAST_SPEED, ' rad/s')}) "
+            f"{_fmt(nums['median_delay_fast'], ' s')}; {nums['n_between']} runs in between",
             "- median tracking-error jump: faulty pair in use "
             f"{_fmt(nums['median_jump_in_use'], ' rad')}, not in use "
             f"{_fmt(nums['median_jump_not_in_use'], ' rad')} (one-sided "
