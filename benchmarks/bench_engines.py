@@ -87,11 +87,13 @@ def _state_after(seconds: float):
     return setup, fi, k
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _fast_block(n, b, c, G, m, u, y, T, T3, order, tm, ts, W, rlo, rhi, bits, Lv, vb, om,
                 M0, Mt, H0, Ht, basis, binv, s, method):
-    """n observer steps from the same set: detection (eqs. 18-19), hull, eq. (18) + reduction."""
+    """n observer steps from the same set: detection (eqs. 18-19), hull, eq. (18) + reduction
+    (with the model-error coefficients M(u), H(u), which the engine shares between pairs)."""
     ws = F._workspace(bits.shape[0], W.shape[1], s)
+    Mu, Hu = np.empty((2, 4)), np.empty((2, 4, 4))
     buf = np.empty(s + 8)
     lo, hi, rs = np.empty(4), np.empty(4), np.empty(4)
     lo2, hi2, rl, ru = np.empty(2), np.empty(2), np.empty(2), np.empty(2)
@@ -101,8 +103,9 @@ def _fast_block(n, b, c, G, m, u, y, T, T3, order, tm, ts, W, rlo, rhi, bits, Lv
         ok = F._detect(c, G, m, vb, y, buf, lo2, hi2, rl, ru)
         alarms += 0 if ok else 1
         F._hull(c, G, m, buf, rs, lo, hi)
+        F._error_coefficients(u, M0, Mt, H0, Ht, Mu, Hu)
         F._observer_step(b, c, G, m, lo, hi, u, y, T, T3, order, tm, ts, W, rlo, rhi, bits, Lv,
-                         vb, om, M0, Mt, H0, Ht, basis, binv, s, method, ws, c_out, G_out)
+                         vb, om, Mu, Hu, basis, binv, s, method, ws, c_out, G_out)
     return alarms
 
 

@@ -15,6 +15,7 @@ kernel                            implements
 ``_hull``, ``_contains``          interval hull (Definition 2) and ``Box.contains`` with its margin
 ``_detect``                       Ŷ = C X̂ ⊕ V, the test y ∈ □Ŷ and □R, eqs. (18)-(19)
 ``_jacobian``, ``_model_error``   D = J − A_ss and the model-error radii Δ (set_observer)
+``_error_coefficients``          M(u), H(u) of the model-error bound, once per sample
 ``_observer_step``                X̂⁺ of eq. (18), whitened reduction (``SetValuedObserver.step``)
 ``_reduce``                       Property 3 (combastel) and Girard's reduction
 ``_isolate``                      isolation from the latched pattern (:func:`isolate`)
@@ -77,12 +78,16 @@ _STOP_NONE, _STOP_HALL, _STOP_NO_PAIR, _STOP_TORQUE, _STOP_COMMUTATION = 0, 1, 2
 # integer state carried between chunks
 _I_PREV_SEL, _I_STOP_K, _I_STOP_CODE, _I_STOP_SENSOR = 0, 1, 2, 3
 
-_jit = numba.njit(cache=True, nogil=True)
+# error_model="numpy": a float division by zero gives inf / nan as in the reference's numpy
+# arrays, without the branch and Python exception path of the default model; that branch kept
+# LLVM from vectorising the loops. Measured on the 20 s paper run: 2 pairs 237x -> 325x real
+# time, and the first compile ~1 s shorter.
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 # kernels called several times per pair and sample: inlined into their caller at numba IR level
 # (a call passes every array as a struct and reference-counts it). Measured on the 20 s paper
 # run: 2 pairs 165x -> 189x real time; the first compile grows from ~10 s to ~14 s. Kernels
 # called once per sample stay calls (no measurable gain, and each inline costs compile time).
-_jit_inline = numba.njit(cache=True, nogil=True, inline="always")
+_jit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 
 
 # ---------------------------------------------------------------- sensors, eqs. (12)-(13)
@@ -141,7 +146,8 @@ def _sinc(q: float) -> float:
 
 @_jit_inline
 def _scheduling(b, x, theta):
-    """θ = f(x) (12,): the varying entries h1..h12 of eqs. (6)-(7) (``QuasiLPVModel._blocks``)."""
+    """θ = f(x) (12,): the varying entries h1..h12 of eqs. (6)-(7) (``QuasiLPVModel._blocks``);
+    returns sin, cos of x2 − x1 (reused by :func:`_jacobian`)."""
     b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
     x0, x1, v1, v2 = x[0], x[1], x[2], x[3]
     d = x1 - x0
@@ -167,39 +173,40 @@ def _scheduling(b, x, theta):
     theta[9] = i12
     theta[10] = i21
     theta[11] = i22
+    return s, c
 
 
 @_jit_inline
-def _zoh_taylor(theta, T, order, A_d, B_d, Psi, tmp):
+def _zoh_taylor(theta, T, order, A_d, B_d, Psi):
     """Truncated-series ZOH of eq. (8) in Horner form (:func:`zoh_taylor`) at A_ss(θ), B_ss(θ).
 
     ``Psi = I + AT/2 (I + AT/3 (... (I + AT/(p+1))))``, ``A_d = I + AT Psi``, ``B_d = T Psi B``.
     The products use the structure of eqs. (6)-(7): rows 0-1 of A are [0 I], rows 0-1 of B are
-    zero, rows 2-3 are θ (the skipped terms are exact zeros).
+    zero, rows 2-3 are θ (the skipped terms are exact zeros). The recursion maps each column of
+    Psi on its own, so a column is iterated in four scalars (same operations, same order).
     """
-    for i in range(4):
-        for j in range(4):
-            Psi[i, j] = 1.0 if i == j else 0.0
-    for k in range(order + 1, 1, -1):
-        for j in range(4):
-            tmp[0, j] = T * Psi[2, j]  # (AT Psi)[0, :], A[0, 2] = 1
-            tmp[1, j] = T * Psi[3, j]  # A[1, 3] = 1
-            for i in range(2):
-                acc = 0.0
-                for m in range(4):
-                    acc += (theta[4 * i + m] * T) * Psi[m, j]  # A[2 + i, m] = θ[4 i + m]
-                tmp[2 + i, j] = acc
-        for i in range(4):
-            for j in range(4):
-                Psi[i, j] = (1.0 if i == j else 0.0) + tmp[i, j] / k
+    a00, a01, a02, a03 = theta[0] * T, theta[1] * T, theta[2] * T, theta[3] * T
+    a10, a11, a12, a13 = theta[4] * T, theta[5] * T, theta[6] * T, theta[7] * T
     for j in range(4):
-        A_d[0, j] = (1.0 if j == 0 else 0.0) + T * Psi[2, j]  # eq. (8)
-        A_d[1, j] = (1.0 if j == 1 else 0.0) + T * Psi[3, j]
-        for i in range(2):
-            acc = 0.0
-            for m in range(4):
-                acc += (theta[4 * i + m] * T) * Psi[m, j]
-            A_d[2 + i, j] = (1.0 if j == 2 + i else 0.0) + acc
+        e0 = 1.0 if j == 0 else 0.0
+        e1 = 1.0 if j == 1 else 0.0
+        e2 = 1.0 if j == 2 else 0.0
+        e3 = 1.0 if j == 3 else 0.0
+        p0, p1, p2, p3 = e0, e1, e2, e3
+        for k in range(order + 1, 1, -1):
+            t0 = T * p2  # (AT Psi)[0, j], A[0, 2] = 1
+            t1 = T * p3  # A[1, 3] = 1
+            t2 = (((0.0 + a00 * p0) + a01 * p1) + a02 * p2) + a03 * p3  # A[2, m] = θ[m]
+            t3 = (((0.0 + a10 * p0) + a11 * p1) + a12 * p2) + a13 * p3  # A[3, m] = θ[4 + m]
+            p0 = e0 + t0 / k
+            p1 = e1 + t1 / k
+            p2 = e2 + t2 / k
+            p3 = e3 + t3 / k
+        Psi[0, j], Psi[1, j], Psi[2, j], Psi[3, j] = p0, p1, p2, p3
+        A_d[0, j] = e0 + T * p2  # eq. (8)
+        A_d[1, j] = e1 + T * p3
+        A_d[2, j] = e2 + ((((0.0 + a00 * p0) + a01 * p1) + a02 * p2) + a03 * p3)
+        A_d[3, j] = e3 + ((((0.0 + a10 * p0) + a11 * p1) + a12 * p2) + a13 * p3)
     for i in range(4):
         for j in range(2):  # B[2, j] = θ[8 + j], B[3, j] = θ[10 + j]
             B_d[i, j] = (T * Psi[i, 2]) * theta[8 + j] + (T * Psi[i, 3]) * theta[10 + j]  # eq. (8)
@@ -211,10 +218,13 @@ def _weights(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, lam, mu):
     r = W.shape[1]
     nv = bits.shape[0]
     for j in range(r):
-        rho = 0.0
-        for i in range(theta.shape[0]):
-            rho += ((theta[i] - theta_mean[i]) / theta_scale[i]) * W[i, j]
-        v = (rho - rho_lo[j]) / (rho_hi[j] - rho_lo[j])
+        lam[j] = 0.0
+    for i in range(theta.shape[0]):  # rho = ((θ − mean) / scale) @ W, each sum in i order
+        z = (theta[i] - theta_mean[i]) / theta_scale[i]
+        for j in range(r):
+            lam[j] += z * W[i, j]
+    for j in range(r):
+        v = (lam[j] - rho_lo[j]) / (rho_hi[j] - rho_lo[j])
         lam[j] = min(max(v, 0.0), 1.0)
     for v in range(nv):
         p = 1.0
@@ -338,8 +348,9 @@ def _sort_desc(score, m, order):
 
 
 @_jit_inline
-def _reduce(H, m, s, method, score, order, buf, out):
-    """Reduce the n x m generators H to s columns into out (4, s).
+def _reduce(H, m, s, method, score, order, buf, out, box):
+    """Reduce the n x m generators H to s columns: the s − n kept columns into out (4, s − n),
+    the box ``diag(box)`` (n,) as its diagonal (the caller maps it without the zeros).
 
     Implements Property 3 of [Seed] / [Combastel2003] (method 0: keep the s − n columns of
     largest Euclidean norm) and [Girard2005] (method 1: largest ``||g||_1 − ||g||_inf``); the
@@ -347,13 +358,14 @@ def _reduce(H, m, s, method, score, order, buf, out):
     """
     n = H.shape[0]
     keep = s - n
-    for j in range(m):
-        if method == 0:
-            acc = 0.0
-            for i in range(n):
-                acc += H[i, j] * H[i, j]
-            score[j] = acc
-        else:
+    if method == 0:
+        for j in range(m):
+            score[j] = 0.0
+        for i in range(n):  # column sums of squares, each in i order
+            for j in range(m):
+                score[j] += H[i, j] * H[i, j]
+    else:
+        for j in range(m):
             a = abs(H[0, j])
             mx = a
             for i in range(1, n):
@@ -371,21 +383,19 @@ def _reduce(H, m, s, method, score, order, buf, out):
     for i in range(n):
         for k in range(nd):
             buf[k] = abs(H[i, order[keep + k]])
-        box = _pairwise_sum(buf, 0, nd)
-        for k in range(n):
-            out[k, keep + i] = box if k == i else 0.0
+        box[i] = _pairwise_sum(buf, 0, nd)
 
 
 @_jit_inline
-def _jacobian(b, x, t1, t2, J):
-    """Velocity rows (2, 4) of the analytic Jacobian of eq. (3) (``QuasiLPVModel.jacobian``)."""
+def _jacobian(b, x, s, c, t1, t2, J):
+    """Velocity rows (2, 4) of the analytic Jacobian of eq. (3) (``QuasiLPVModel.jacobian``);
+    s, c = sin, cos of q2 − q1 (from :func:`_scheduling`, the same argument)."""
     b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
     q1, q2, v1, v2 = x[0], x[1], x[2], x[3]
-    s = math.sin(q2 - q1)
-    c = math.cos(q2 - q1)
+    sq1, sq2 = math.sin(q1), math.sin(q2)
     d11, d12, d21, d22 = b1 + b3 * c, b2 + b3 * c, b3 * c - b8, b7
-    r1 = t1 - (b3 * s * (v1 * v1 - v2 * v2) - b4 * math.sin(q2) - b5 * math.sin(q1) + b6 * v1)
-    r2 = t2 - (b3 * s * v1 * v1 - b4 * math.sin(q2) + b9 * (v2 - v1))
+    r1 = t1 - (b3 * s * (v1 * v1 - v2 * v2) - b4 * sq2 - b5 * sq1 + b6 * v1)
+    r2 = t2 - (b3 * s * v1 * v1 - b4 * sq2 + b9 * (v2 - v1))
     det = d11 * d22 - d12 * d21
     i11, i12, i21, i22 = d22 / det, -d12 / det, -d21 / det, d11 / det
     a1 = i11 * r1 + i12 * r2
@@ -395,13 +405,33 @@ def _jacobian(b, x, t1, t2, J):
     e00, e10 = bs * a1 + bs * a2, bs * a1
     e01, e11 = (b3 * -s) * a1 + (b3 * -s) * a2, (b3 * -s) * a1
     w = v1 * v1 - v2 * v2
-    g0 = (b3 * c * w + b5 * math.cos(q1) - e00, -b3 * c * w + b4 * math.cos(q2) - e01,
-          -(2.0 * b3 * s * v1 + b6), 2.0 * b3 * s * v2)
-    g1 = (b3 * c * v1 * v1 - e10, -b3 * c * v1 * v1 + b4 * math.cos(q2) - e11,
-          -(2.0 * b3 * s * v1 - b9), -b9)
-    for j in range(4):
-        J[0, j] = i11 * g0[j] + i12 * g1[j]
-        J[1, j] = i21 * g0[j] + i22 * g1[j]
+    cq1, cq2 = math.cos(q1), math.cos(q2)
+    g00 = b3 * c * w + b5 * cq1 - e00
+    g01 = -b3 * c * w + b4 * cq2 - e01
+    g02 = -(2.0 * b3 * s * v1 + b6)
+    g03 = 2.0 * b3 * s * v2
+    g10 = b3 * c * v1 * v1 - e10
+    g11 = -b3 * c * v1 * v1 + b4 * cq2 - e11
+    g12 = -(2.0 * b3 * s * v1 - b9)
+    g13 = -b9
+    J[0, 0], J[1, 0] = i11 * g00 + i12 * g10, i21 * g00 + i22 * g10
+    J[0, 1], J[1, 1] = i11 * g01 + i12 * g11, i21 * g01 + i22 * g11
+    J[0, 2], J[1, 2] = i11 * g02 + i12 * g12, i21 * g02 + i22 * g12
+    J[0, 3], J[1, 3] = i11 * g03 + i12 * g13, i21 * g03 + i22 * g13
+
+
+@_jit
+def _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu):
+    """``M(u) = M0 + |u1| Mτ1 + |u2| Mτ2`` (2, 4) and H(u) (2, 4, 4) of ``ModelErrorBound``:
+    they depend on the applied torque only, so they are computed once per sample for all pairs."""
+    a0, a1 = abs(u[0]), abs(u[1])
+    for i in range(2):
+        for j in range(4):
+            Mu[i, j] = M0[i, j] + a0 * Mtau[0, i, j] + a1 * Mtau[1, i, j]
+    for i in range(2):
+        for j in range(4):
+            for k in range(4):
+                Hu[i, j, k] = H0[i, j, k] + a0 * Htau[0, i, j, k] + a1 * Htau[1, i, j, k]
 
 
 @_jit_inline
@@ -419,25 +449,18 @@ def _remainder(Hu, Mu, absD, r, out):
 
 
 @_jit_inline
-def _model_error(b, c, u, theta, T, T3, M0, Mtau, H0, Htau, r, D, ws2, delta):
+def _model_error(b, c, sd, cd, u, theta, T, T3, Mu, Hu, r, D, ws2, delta):
     """The model-error radii Δ (4,) of the scheduled prediction, and D (2, 4) for F_lin.
 
     The linearisation at x̂ of ``ModelErrorBound`` (:mod:`zonoftc.estimation.set_observer`):
     ``D = J(x̂, u) − A_ss(θ̂)`` (rows 2-3) goes on the generators; the box holds the
     intra-sample motion ``|D| ż`` and the remainder ``min(Lagrange, mean value)`` at
-    ``r + T ż``, ``ż = [|v̂| + r_v, |â| + |J| r + rem(r)]``.
+    ``r + T ż``, ``ż = [|v̂| + r_v, |â| + |J| r + rem(r)]``. Mu, Hu from
+    :func:`_error_coefficients`; sd, cd = sin, cos of x̂2 − x̂1.
     """
-    J, Mu, Hu, absD, zd, rb, rem, intra = ws2
-    a0, a1 = abs(u[0]), abs(u[1])
-    for i in range(2):
-        for j in range(4):
-            Mu[i, j] = M0[i, j] + a0 * Mtau[0, i, j] + a1 * Mtau[1, i, j]
+    J, absD, zd, rb, rem, intra = ws2
     hT2 = 0.5 * T * T
-    for i in range(2):
-        for j in range(4):
-            for k in range(4):
-                Hu[i, j, k] = H0[i, j, k] + a0 * Htau[0, i, j, k] + a1 * Htau[1, i, j, k]
-    _jacobian(b, c, u[0], u[1], J)
+    _jacobian(b, c, sd, cd, u[0], u[1], J)
     for i in range(2):
         for j in range(4):
             D[i, j] = J[i, j] - theta[4 * i + j]  # term 1: D = (J − A_ss)[2:, :]
@@ -468,21 +491,26 @@ def _model_error(b, c, u, theta, T, T3, M0, Mtau, H0, Htau, r, D, ws2, delta):
 
 @_jit
 def _observer_step(
-    b, c, G, m, lo, hi, u, y, T, T3, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
-    L_vertices, v_bound, omega, M0, Mtau, H0, Htau, basis, basis_inv, s, method, ws,
-    c_out, G_out,
+    b, c, G, m, lo, hi, u, y, T, T3, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi,
+    bits, L_vertices, v_bound, omega, Mu, Hu, basis, basis_inv, s, method, ws, c_out, G_out,
 ):
     """One step of eq. (18) with the model-error terms and the whitened reduction; returns m⁺.
 
     ``X̂⁺ = T_b reduce(T_b⁻¹ (F X̂ ⊕ {B_d u + L y} ⊕ (−L) V ⊕ diag(ω + Δ) B⁴))`` with
     ``F = A_d − L C`` at θ̂ = f(x̂) (:meth:`SetValuedObserver.step`); the generators are mapped
     by ``F_lin = F + [T²/2 D; T D]`` (the linearised model error). ``lo``, ``hi`` is □X̂
-    (already computed for the log); ``ws`` holds the scratch buffers (:func:`_workspace`).
+    (already computed for the log); Mu, Hu from :func:`_error_coefficients`; ``ws`` holds the
+    scratch buffers (:func:`_workspace`). c_out, G_out may be c, G (read before written).
+
+    At most 29 arguments: CPython compiles a call with more than 30 as ``f(*args)``, which
+    numba calls through a tuple of all arguments (measured: about 0.5 µs of a 1.9 µs step).
+    Inlining it into :func:`_run_chunk` saves another ~0.1 µs per call but adds ~4 s to the
+    first compile.
     """
-    (theta, A_d, B_d, Psi, tmp, lam, mu, L, F, M1, r, D, delta, cn, cw, Gw, Gr, score, order,
+    (theta, A_d, B_d, Psi, lam, mu, L, F, M1, r, D, delta, cn, cw, Gw, Gr, box, score, order,
      buf, ws2) = ws
-    _scheduling(b, c, theta)
-    _zoh_taylor(theta, T, taylor_order, A_d, B_d, Psi, tmp)  # eq. (8)
+    sd, cd = _scheduling(b, c, theta)
+    _zoh_taylor(theta, T, taylor_order, A_d, B_d, Psi)  # eq. (8)
     _weights(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, lam, mu)
     _gain(mu, L_vertices, L)
     for i in range(4):  # F = A_d − L C
@@ -491,7 +519,7 @@ def _observer_step(
         F[i, 2] = A_d[i, 2]
         F[i, 3] = A_d[i, 3]
         r[i] = 0.5 * (hi[i] - lo[i])
-    _model_error(b, c, u, theta, T, T3, M0, Mtau, H0, Htau, r, D, ws2, delta)
+    _model_error(b, c, sd, cd, u, theta, T, T3, Mu, Hu, r, D, ws2, delta)
     # eq. (18), center: F x̂ + B_d u + L y (summed in the reference's order)
     for i in range(4):
         fc = 0.0
@@ -508,17 +536,15 @@ def _observer_step(
                 f = F[k, j] + (hT2 * D[k, j] if k < 2 else T * D[k - 2, j])
                 acc += basis_inv[i, k] * f
             M1[i, j] = acc
-    # whitened generators T_b⁻¹ [F_lin G, −L V, diag(ω + Δ)]
+    # whitened generators T_b⁻¹ [F_lin G, −L V, diag(ω + Δ)]; each entry summed in j order
     for i in range(4):
         acc = 0.0
         for j in range(4):
             acc += basis_inv[i, j] * cn[j]
         cw[i] = acc
+        m0, m1, m2, m3 = M1[i, 0], M1[i, 1], M1[i, 2], M1[i, 3]
         for k in range(m):
-            acc = 0.0
-            for j in range(4):
-                acc += M1[i, j] * G[j, k]
-            Gw[i, k] = acc
+            Gw[i, k] = (((0.0 + m0 * G[0, k]) + m1 * G[1, k]) + m2 * G[2, k]) + m3 * G[3, k]
         for k in range(2):
             acc = 0.0
             for j in range(4):
@@ -528,23 +554,28 @@ def _observer_step(
             Gw[i, m + 2 + k] = basis_inv[i, k] * (omega[k] + delta[k])
     mn = m + 6
     if mn > s:
-        _reduce(Gw, mn, s, method, score, order, buf, Gr)
+        _reduce(Gw, mn, s, method, score, order, buf, Gr, box)
+        keep = s - 4
+        for i in range(4):  # back: T_b (.), the box columns diag(box) without their zeros
+            b0, b1, b2, b3 = basis[i, 0], basis[i, 1], basis[i, 2], basis[i, 3]
+            for k in range(keep):
+                G_out[i, k] = (((0.0 + b0 * Gr[0, k]) + b1 * Gr[1, k]) + b2 * Gr[2, k]
+                               + b3 * Gr[3, k])
+            for k in range(4):
+                G_out[i, keep + k] = 0.0 + basis[i, k] * box[k]
         m_out = s
     else:
-        for i in range(4):
+        for i in range(4):  # back: T_b (.)
+            b0, b1, b2, b3 = basis[i, 0], basis[i, 1], basis[i, 2], basis[i, 3]
             for k in range(mn):
-                Gr[i, k] = Gw[i, k]
+                G_out[i, k] = (((0.0 + b0 * Gw[0, k]) + b1 * Gw[1, k]) + b2 * Gw[2, k]
+                               + b3 * Gw[3, k])
         m_out = mn
-    for i in range(4):  # back: T_b (.)
+    for i in range(4):
         acc = 0.0
         for j in range(4):
             acc += basis[i, j] * cw[j]
         c_out[i] = acc
-        for k in range(m_out):
-            acc = 0.0
-            for j in range(4):
-                acc += basis[i, j] * Gr[j, k]
-            G_out[i, k] = acc
     return m_out
 
 
@@ -552,14 +583,14 @@ def _observer_step(
 def _workspace(nv, r, s):
     """Scratch buffers of :func:`_observer_step`, allocated once per chunk."""
     mmax = s + 6
-    ws2 = (np.empty((2, 4)), np.empty((2, 4)), np.empty((2, 4, 4)), np.empty((2, 4)),
-           np.empty(4), np.empty(4), np.empty(2), np.empty(2))
+    ws2 = (np.empty((2, 4)), np.empty((2, 4)), np.empty(4), np.empty(4), np.empty(2),
+           np.empty(2))
     return (
-        np.empty(12), np.empty((4, 4)), np.empty((4, 2)), np.empty((4, 4)), np.empty((4, 4)),
+        np.empty(12), np.empty((4, 4)), np.empty((4, 2)), np.empty((4, 4)),
         np.empty(r), np.empty(nv), np.empty((4, 2)), np.empty((4, 4)), np.empty((4, 4)),
         np.empty(4), np.zeros((2, 4)), np.empty(4), np.empty(4), np.empty(4),
-        np.empty((4, mmax)), np.empty((4, mmax)), np.empty(mmax), np.empty(mmax, dtype=np.int64),
-        np.empty(mmax + 2), ws2,
+        np.empty((4, mmax)), np.empty((4, mmax)), np.empty(4), np.empty(mmax),
+        np.empty(mmax, dtype=np.int64), np.empty(mmax + 2), ws2,
     )
 
 
@@ -722,8 +753,8 @@ def _run_chunk(
     rs = np.empty(4)
     u_cmd = np.empty(2)
     u = np.empty(2)
-    c_new = np.empty(4)
-    G_new = np.empty((4, s))
+    Mu = np.empty((2, 4))
+    Hu = np.empty((2, 4, 4))
     for k in range(k0, k1):
         tk = t[k]
         for j in range(4):
@@ -794,18 +825,14 @@ def _run_chunk(
                 for j in range(2):
                     u[j] = min(max(u_cmd[j], -tau_max[j]), tau_max[j])  # saturation
                     u_log[k, j] = u[j]
+                _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu)
                 for i in range(P):
-                    m = _observer_step(
+                    Xm[i] = _observer_step(
                         b, Xc[i], XG[i], Xm[i], xl_log[k, i], xu_log[k, i], u, ys[i], dt, T3,
                         taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
-                        L_vertices[i], v_bound[i], omega[i], M0, Mtau, H0, Htau,
-                        basis[i], basis_inv[i], s, method, ws, c_new, G_new,
-                    )  # eqs. (14), (18)
-                    Xm[i] = m
-                    for j in range(4):
-                        Xc[i, j] = c_new[j]
-                        for g in range(m):
-                            XG[i, j, g] = G_new[j, g]
+                        L_vertices[i], v_bound[i], omega[i], Mu, Hu, basis[i], basis_inv[i], s,
+                        method, ws, Xc[i], XG[i],
+                    )  # eqs. (14), (18), in place
                 _rk4(b, x, u[0], u[1], dt, substeps)
             else:
                 istate[_I_STOP_K] = k
@@ -957,12 +984,11 @@ def _events(setup, joint_first: np.ndarray, alarm_latched: np.ndarray, selected:
     for s, k in enumerate(iso_step):
         if k >= 0:
             add(k, 2, SENSORS[s], "isolation", SENSORS[s])
-    prev = -2
-    for k in np.flatnonzero(selected >= 0):
-        sel = int(selected[k])
-        if sel != prev:
-            add(k, 3, 0, "switch", setup.pairs[sel])
-            prev = sel
+    ks = np.flatnonzero(selected >= 0)  # a switch: the first sample, or a new pair
+    if ks.size:
+        sel = selected[ks]
+        for k in ks[np.concatenate(([True], sel[1:] != sel[:-1]))]:
+            add(k, 3, 0, "switch", setup.pairs[int(selected[k])])
     if stop_k >= 0:
         add(stop_k, 4, 0, "stop", stop_reason)
     events = [Event(f.time, "fault", f.sensor) for f in setup.faults]
