@@ -129,6 +129,6 @@ class FaultDiagnoser:
         if not new:
             return [], frozenset()
         self.latched[new] = True
-        found = isolate(self.tests, self.latched) - self.isolated
+        found = isolate(self.tests, self.latched.tolist()) - self.isolated
         self.isolated |= found
         return new, frozenset(found)

@@ -238,7 +238,7 @@ def _save(d: Designs, inputs: dict[str, Any], directory: Path) -> None:
 
     def write_npz(p: Path) -> None:
         with open(p, "wb") as fh:
-            np.savez(fh, **arrays)
+            np.savez(fh, allow_pickle=False, **arrays)
 
     _atomic_write(npz, write_npz)
     meta = {

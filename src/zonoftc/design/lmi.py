@@ -433,7 +433,7 @@ def design_observer(
     if status != "optimal" or P.value is None:
         raise DesignInfeasibleError(f"observer LMI at rate {lam} not solved accurately", status)
     Pv = _sym(P.value)
-    Yv = [Y.value for Y in Ys]
+    Yv = [np.asarray(Y.value, dtype=np.float64) for Y in Ys]
     lmi_eig = min(
         _min_eig_rel(np.block([[lam**2 * Pv, (Pv @ A - Y @ Cs).T], [Pv @ A - Y @ Cs, Pv]]))
         for A, Y in zip(As, Yv, strict=True)

@@ -891,6 +891,8 @@ def run_campaign(
             futures: dict[cf.Future[Any], int] = {}
             try:
                 for rid, p in runnable.items():
+                    if p.scenario_json is None:  # rejected plans are never runnable
+                        raise RuntimeError(f"run {rid} has no scenario")
                     fut = pool.submit(execute_run, run_fn, rid, p.scenario_json, p.fault)
                     futures[fut] = rid
                 for fut in cf.as_completed(futures):

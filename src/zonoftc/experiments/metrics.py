@@ -268,12 +268,14 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     envelope = [
         max(ENVELOPE_FACTOR * (pp if pp is not None else 0.0), ENVELOPE_FLOOR) for pp in pre_peak
     ]
-    for jj, a, b, c in zip(_JOINTS, pre_peak, und_peak, envelope, strict=True):
+    for jj, a, b, env in zip(_JOINTS, pre_peak, und_peak, envelope, strict=True):
         out[f"pre_peak_{jj}"] = a
         out[f"peak_undetected_{jj}"] = b
-        out[f"envelope_{jj}"] = c
-    if j is not None and und_peak[j] is not None:
-        out["err_jump"] = und_peak[j] - (pre_peak[j] if pre_peak[j] is not None else 0.0)
+        out[f"envelope_{jj}"] = env
+    und_j = und_peak[j] if j is not None else None
+    if j is not None and und_j is not None:
+        pre_j = pre_peak[j]
+        out["err_jump"] = und_j - (pre_j if pre_j is not None else 0.0)
         du = r.u_cmd - r.u_ref
         du_und = _peak(du, undetected)[j]
         du_pre = _peak(du, pre)[j]

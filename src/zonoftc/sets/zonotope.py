@@ -247,7 +247,7 @@ class Box:
         with np.errstate(invalid="ignore"):
             m = self._margin(P)
             inside = ((self._lower - m) <= P).all(axis=1) & (P <= (self._upper + m)).all(axis=1)
-        return inside & finite
+        return np.asarray(inside & finite, dtype=np.bool_)
 
     def __repr__(self) -> str:
         lo = np.array2string(self._lower, precision=6, separator=", ")

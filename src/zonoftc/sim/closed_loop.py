@@ -126,9 +126,9 @@ def design_options(
     overrides = []
     for p, b in zip(pairs, bounds, strict=True):
         scale = HALL_DESIGN_NOISE_SCALE if any(s in HALL_SENSORS for s in PAIRS[p]) else 1.0
+        w = [scale * float(v) for v in omega]
         overrides.append((p, ObserverLMIOptions(
-            noise_bound=(float(b[0]), float(b[1])),
-            omega=tuple(scale * float(w) for w in omega),
+            noise_bound=(float(b[0]), float(b[1])), omega=(w[0], w[1], w[2], w[3])
         )))
     return DesignOptions(observer_overrides=tuple(overrides))
 

@@ -89,10 +89,9 @@ def figure_residual(result: SimulationResult, i: int) -> Figure:
     for c in range(ncols):
         for j in range(2):
             ax = axes[j, c]
-            if c == 0:
-                sel = slice(None)
+            if c == 0 or zoom is None:
+                sel = np.ones(result.steps, dtype=bool)
             else:
-                assert zoom is not None
                 sel = (result.t >= zoom[0]) & (result.t <= zoom[1])
             t = result.t[sel]
             ax.fill_between(t, lo[sel, j], hi[sel, j], color="tab:green", alpha=0.35, step="post",
