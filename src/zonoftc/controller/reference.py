@@ -278,10 +278,7 @@ def _torque_peak(
 
 
 def _inverse_dynamics(robot: Manipulator, x: np.ndarray, a: np.ndarray) -> np.ndarray:
-    u = np.empty((x.shape[0], 2))
-    for k in range(x.shape[0]):
-        u[k] = robot.inverse_dynamics(x[k], a[k])  # eq. (3)
-    return u
+    return robot.inverse_dynamics_batch(x, a)  # eq. (3)
 
 
 def reference_inputs(manipulator: Manipulator, trajectory: SineTrajectory,

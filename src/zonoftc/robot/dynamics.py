@@ -243,15 +243,44 @@ class Manipulator:
         """
         x = _vector("x", x, 4)
         qdd = _vector("qdd_abs", qdd_abs, 2)
+        return self.inverse_dynamics_batch(x[None, :], qdd[None, :])[0]
+
+    def inverse_dynamics_batch(self, X: np.ndarray, QDD: np.ndarray) -> np.ndarray:
+        """:meth:`inverse_dynamics` for a time series, vectorised.
+
+        Parameters
+        ----------
+        X : array_like, shape (N, 4)
+            Absolute states.
+        QDD : array_like, shape (N, 2)
+            Absolute accelerations [rad/s^2].
+
+        Returns
+        -------
+        tau : ndarray, shape (N, 2)
+            ``D~ ddq~ + c~ + g~ + tau~_f`` (eq. 3) at every sample [N m].
+        """
+        X = np.asarray(X, dtype=np.float64)
+        QDD = np.asarray(QDD, dtype=np.float64)
+        if X.ndim != 2 or X.shape[1] != 4:
+            raise DimensionError(f"X must be (N, 4), got {X.shape}")
+        if QDD.shape != (X.shape[0], 2):
+            raise DimensionError(f"QDD must be ({X.shape[0]}, 2), got {QDD.shape}")
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(QDD))):
+            raise NonFiniteError("X and QDD must be finite")
         b1, b2, b3, b4, b5, b6, b7, b8, b9 = self._b
-        q1, q2, v1, v2 = x
-        s = math.sin(q2 - q1)
-        c = math.cos(q2 - q1)
-        D = np.array([[b1 + b3 * c, b2 + b3 * c], [b3 * c - b8, b7]])  # eq. (4)
-        c_t = np.array([b3 * s * (v1 * v1 - v2 * v2), b3 * s * v1 * v1])
-        g_t = np.array([-b4 * math.sin(q2) - b5 * math.sin(q1), -b4 * math.sin(q2)])
-        f_t = np.array([b6 * v1, b9 * (v2 - v1)])
-        return D @ qdd + c_t + g_t + f_t  # eq. (3)
+        q1, q2, v1, v2 = X.T
+        a1, a2 = QDD.T
+        s = np.sin(q2 - q1)
+        c = np.cos(q2 - q1)
+        sin2 = np.sin(q2)
+        tau = np.empty((X.shape[0], 2))
+        # eq. (3) with D~, c~, g~, tau~_f of eq. (4) (c~ with squared velocities, PAPER.md)
+        tau[:, 0] = ((b1 + b3 * c) * a1 + (b2 + b3 * c) * a2 + b3 * s * (v1 * v1 - v2 * v2)
+                     - b4 * sin2 - b5 * np.sin(q1) + b6 * v1)
+        tau[:, 1] = ((b3 * c - b8) * a1 + b7 * a2 + b3 * s * v1 * v1 - b4 * sin2
+                     + b9 * (v2 - v1))
+        return tau
 
     def step(
         self, x: np.ndarray, tau: np.ndarray, dt: float, substeps: int = DEFAULT_SUBSTEPS
