@@ -989,7 +989,7 @@ def _events(setup, joint_first: np.ndarray, alarm_latched: np.ndarray, selected:
         sel = selected[ks]
         for k in ks[np.concatenate(([True], sel[1:] != sel[:-1]))]:
             add(k, 3, 0, "switch", setup.pairs[int(selected[k])])
-    if stop_k >= 0:
+    if stop_k >= 0 and stop_reason is not None:
         add(stop_k, 4, 0, "stop", stop_reason)
     events = [Event(f.time, "fault", f.sensor) for f in setup.faults]
     for k in sorted(per_step):
