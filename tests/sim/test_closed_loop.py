@@ -203,3 +203,29 @@ def test_torque_limit_stop_of_conclusion_3():
     r = simulate(sc, engine=ENGINE)  # u_ref alone needs ~26 N m on joint 1
     assert r.stop_reason == "torque limit exceeded"
     assert r.stop_time is not None and r.stop_time < 0.5
+
+
+@pytest.mark.parametrize(
+    ("kind", "value", "max_delay"),
+    [
+        ("bias", 2e-3, 0.002),  # a step of 2 mrad: above the encoder pair's residual radius
+        ("drift", 0.5, 0.01),  # 0.5 rad/s of counted drift: 0.5 mrad per sample
+        ("scale", 0.01, 0.002),  # 1 % wrong resolution at |q2 - q2(0)| ~ 0.8 rad: ~8 mrad step
+        ("noise", 5e-3, 0.05),  # erratic readings of +-5 mrad
+    ],
+)
+def test_other_fault_kinds_on_an_encoder_are_detected_by_its_pairs(kind, value, max_delay):
+    sc = _scenario(
+        "paper_sim1",
+        **{
+            "simulation.duration": 1.2,
+            "simulation.initial_state": "reference",
+            "trajectory.amplitude": [1.0, 0.8],
+            "trajectory.angular_frequency": [2.0, 2.0],
+            "faults": [{"sensor": "S2E", "kind": kind, "time": 0.8, "value": value}],
+        },
+    )
+    r = simulate(sc, engine="fast")  # equal to the reference engine (test_fast_engine.py)
+    t_d = r.detections()["S1E-S2E"]
+    assert t_d is not None and 0.0 < t_d - 0.8 <= max_delay
+    assert r.false_alarms() == 0
