@@ -229,3 +229,28 @@ def test_other_fault_kinds_on_an_encoder_are_detected_by_its_pairs(kind, value, 
     t_d = r.detections()["S1E-S2E"]
     assert t_d is not None and 0.0 < t_d - 0.8 <= max_delay
     assert r.false_alarms() == 0
+
+
+@pytest.mark.parametrize(
+    ("sensor", "expected_alarms"),
+    [("S1H", {"S1H-S2H", "S1H-S2E"}), ("S2H", {"S1H-S2H", "S1E-S2H"})],
+)
+def test_hall_bias_with_four_pairs_alarms_the_hall_pairs_and_stops(sensor, expected_alarms):
+    # five hall pulses (0.05 rad): above the hall pairs' residual radius (~0.03 rad)
+    sc = _scenario(
+        "paper_sim1",
+        **{
+            "simulation.duration": 1.0,
+            "simulation.initial_state": "reference",
+            "trajectory.amplitude": [1.0, 0.8],
+            "trajectory.angular_frequency": [2.0, 2.0],
+            "estimators.pairs": ALL_PAIRS,
+            "faults": [{"sensor": sensor, "kind": "bias", "time": 0.8, "value": 0.05}],
+        },
+    )
+    r = simulate(sc, engine="fast")
+    alarmed = {p for p, t in r.detections().items() if t is not None}
+    assert alarmed == expected_alarms
+    assert [e.subject for e in r.events_of("isolation")] == [sensor]
+    assert r.stop_time is not None and sensor in r.stop_reason  # hall isolated: safe stop
+    assert r.false_alarms() == 0
