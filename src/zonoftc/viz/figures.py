@@ -85,7 +85,6 @@ def figure_residual(result: SimulationResult, i: int) -> Figure:
         2, ncols, figsize=(11 if zoom else 8, 5.5), squeeze=False, layout="constrained"
     )
     lo, hi = result.R_lower[:, i, :], result.R_upper[:, i, :]
-    alarm = result.alarm[:, i]
     for c in range(ncols):
         for j in range(2):
             ax = axes[j, c]
@@ -97,12 +96,13 @@ def figure_residual(result: SimulationResult, i: int) -> Figure:
             ax.fill_between(t, lo[sel, j], hi[sel, j], color="tab:green", alpha=0.35, step="post",
                             label="□R (interval hull)")
             ax.axhline(0.0, color="k", lw=1.0, label="zero")
-            a = alarm[sel]
+            a = result.alarm[sel, i] & ((lo[sel, j] > 0.0) | (hi[sel, j] < 0.0))  # this component
             if np.any(a):
                 ax.plot(t[a], np.zeros(np.count_nonzero(a)), "x", color="tab:red", ms=4,
                         label="0 ∉ □R (alarm)")
             _mark_events(ax, result, legend=(j == 0 and c == 0))
             ax.grid(alpha=0.3)
+            ax.ticklabel_format(axis="x", useOffset=False)
             if c == 0:
                 ax.set_ylabel(f"component {j + 1} [rad]")
                 # leave out the first 50 ms: the initial set X̂(0) would set the scale
@@ -112,7 +112,8 @@ def figure_residual(result: SimulationResult, i: int) -> Figure:
                 ax.set_ylim(min(y0, 0.0) - pad, max(y1, 0.0) + pad)
             if j == 1:
                 ax.set_xlabel("time [s]")
-    axes[0, 0].legend(loc="upper right", fontsize=8, ncol=2)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8)
     if zoom is not None:
         axes[0, 1].set_title("zoom: fault to detection", fontsize=9)
     fig.suptitle(f"{result.name}: residual bounding set of R{i + 1} (pair {pair})")
