@@ -236,3 +236,14 @@ def test_assess_conclusions_small_groups_are_insufficient() -> None:
     rows = [_row(1.0 + i, 0.01, 1, 0.1) for i in range(4)]
     _, verdicts = assess_conclusions(rows)
     assert {v.status for v in verdicts} == {"insufficient data"}
+
+
+def test_faulty_pair_used_between_fault_and_detection() -> None:
+    # pair 1 (S1E-S2E) in use from the fault until the detection at k_d: the faulty estimate
+    # drove the loop with frozen data
+    assert compute_metrics(build(selected_at_fault=1), FAULT)["faulty_pair_used_undetected"] == 1
+    # the healthy pair 0 in use throughout: never
+    assert compute_metrics(build(selected_at_fault=0), FAULT)["faulty_pair_used_undetected"] == 0
+    # detected at the first faulty sample: the faulty data never reached the controller
+    m = compute_metrics(build(selected_at_fault=1, k_d=501), FAULT)
+    assert m["faulty_pair_used_undetected"] == 0

@@ -112,6 +112,7 @@ def metric_columns(pairs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
         ("speed_at_fault", "REAL"),
         ("pair_at_fault", "TEXT"),
         ("faulty_pair_in_use", "INTEGER"),
+        ("faulty_pair_used_undetected", "INTEGER"),
         ("false_alarms", "INTEGER"),
     ]
     for w in ("pre", "undetected", "post"):
@@ -253,6 +254,15 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
         out["speed_at_fault"] = None
         out["pair_at_fault"] = None
         out["faulty_pair_in_use"] = None
+    # did a faulty estimate drive the loop with faulty data before the detection? (samples after
+    # t_f, before the detection sample, at which the controller selected a pair with the sensor)
+    if k_f < n and faulty_pairs:
+        end = k_d if k_d is not None else n
+        sel = r.selected[k_f + 1 : end]
+        faulty_idx = [pairs.index(p) for p in faulty_pairs]
+        out["faulty_pair_used_undetected"] = int(np.isin(sel, faulty_idx).any())
+    else:
+        out["faulty_pair_used_undetected"] = None
     out["false_alarms"] = r.false_alarms()
 
     # ---------------------------------------------------------------- tracking windows

@@ -167,6 +167,17 @@ def assess_conclusions(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list
             nums[f"recovered_{name}_{use_name}"] = recovered(g)
     j_in, j_out = jumps(group(None, True)), jumps(group(None, False))
     nums["median_jump_in_use"], nums["median_jump_not_in_use"] = _median(j_in), _median(j_out)
+    # the mechanism of conclusion (3): a faulty estimate drove the loop before the detection
+    j_used = [r["err_jump"] for r in rows
+              if r.get("faulty_pair_used_undetected") == 1 and r["err_jump"] is not None]
+    j_unused = [r["err_jump"] for r in rows
+                if r.get("faulty_pair_used_undetected") == 0 and r["err_jump"] is not None]
+    nums["n_used"], nums["n_unused"] = len(j_used), len(j_unused)
+    nums["median_jump_used"], nums["median_jump_unused"] = _median(j_used), _median(j_unused)
+    nums["jump_used_mwu_p"] = (
+        float(mannwhitneyu(j_used, j_unused, alternative="greater").pvalue)
+        if len(j_used) >= 2 and len(j_unused) >= 2 else None
+    )
     if len(j_in) >= 2 and len(j_out) >= 2:
         nums["jump_mwu_p"] = float(mannwhitneyu(j_in, j_out, alternative="greater").pvalue)
     else:
@@ -425,6 +436,10 @@ def report(out_dir: str | Path) -> Path:
             f"{_fmt(nums['median_jump_in_use'], ' rad')}, not in use "
             f"{_fmt(nums['median_jump_not_in_use'], ' rad')} (one-sided "
             f"Mann-Whitney p = {_fmt(nums['jump_mwu_p'], digits=2)})",
+            "- median tracking-error jump when a faulty estimate drove the loop between fault and "
+            f"detection: {_fmt(nums['median_jump_used'], ' rad')} ({nums['n_used']} runs), when it "
+            f"never did: {_fmt(nums['median_jump_unused'], ' rad')} ({nums['n_unused']} runs) "
+            f"(one-sided Mann-Whitney p = {_fmt(nums['jump_used_mwu_p'], digits=2)})",
             f"- safety stops: {nums['stops']}",
             "",
             "## The paper's conclusions (Sec. 4)",
