@@ -323,7 +323,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 stopping = f"hall sensor {hall[0]} isolated: motor commutation lost"
             if k >= setup.commutation_loss_step:
                 stopping = f"{setup.commutation_loss_sensor} outage: motor driver lost commutation"
-            healthy = ~diag.latched[:P]
+            healthy = ~diag.latched
             xi = xh_log[k] - setup.x_ref[k]  # eq. (15)
             sel = ctrl.select(xi, healthy)  # eq. (20)
             if sel < 0 and stopping is None:
