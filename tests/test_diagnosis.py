@@ -4,6 +4,7 @@ import pytest
 from zonoftc.diagnosis import (
     FaultDiagnoser,
     detect,
+    fault_test_sensors,
     isolate,
     joint_consistency,
     residual_set,
@@ -40,17 +41,22 @@ def test_zero_on_the_boundary_counts_as_healthy():
     assert normalised_slack(box.lower[None], box.upper[None])[0] == pytest.approx(0.0, abs=1e-12)
 
 
+TESTS = fault_test_sensors(PAPER)  # S1H-S2E, S1E-S2E, S1H-S1E (joint 1), S2H-S2E (joint 2)
+
+
 @pytest.mark.parametrize(
     ("latched", "expected"),
     [
-        ((False, True), {"S1E"}),  # paper's sims: S1E-S2E alarms alone
-        ((True, False), {"S1H"}),
-        ((True, True), {"S2E"}),
-        ((False, False), set()),
+        ((False, True, False, False), set()),  # S1E-S2E alone: S1E or S2E, ambiguous
+        ((False, True, True, False), {"S1E"}),  # ... and the joint-1 test: sim 1 and sim 2
+        ((False, True, False, True), {"S2E"}),  # ... and the joint-2 test
+        ((True, True, False, False), {"S2E"}),  # both pairs
+        ((True, False, True, False), {"S1H"}),
+        ((False, False, False, False), set()),
     ],
 )
-def test_isolation_with_the_paper_pairs(latched, expected):
-    assert isolate(sets(PAPER), latched) == frozenset(expected)
+def test_isolation_needs_agreeing_alarms(latched, expected):
+    assert isolate(TESTS, latched) == frozenset(expected)
 
 
 @pytest.mark.parametrize(
@@ -62,23 +68,23 @@ def test_isolation_with_all_four_pairs_pins_every_sensor(faulty, expected):
     assert isolate(sets(ALL), latched) == frozenset(expected)
 
 
-def test_ambiguous_pattern_isolates_nothing():
-    # a single pair alarming among all four: both of its sensors appear in silent pairs
+def test_silent_tests_exonerate_nothing():
+    # one pair alarming among all four: both of its sensors remain candidates
     assert isolate(sets(ALL), [True, False, False, False]) == frozenset()
+    # the hall pair silent does not clear S1H of a joint-1 discrepancy
+    assert isolate(TESTS, [False, False, True, False]) == frozenset()
 
 
 def test_diagnoser_latches_and_reports_once():
-    d = FaultDiagnoser(sets(PAPER))
-    new, iso = d.update(np.array([False, True]))
-    assert new == [1] and iso == {"S1E"}
-    new, iso = d.update(np.array([False, False]))  # alarm gone: still latched
+    d = FaultDiagnoser(TESTS)
+    new, iso = d.update(np.array([False, True, False, False]))
+    assert new == [1] and iso == frozenset()  # ambiguous so far
+    new, iso = d.update(np.array([False, False, False, False]))  # alarm gone: still latched
     assert new == [] and iso == frozenset()
-    assert d.latched.tolist() == [False, True]
-    new, iso = d.update(np.array([True, True]))
-    assert new == [0]
-    # both latched: the pattern now points at the shared sensor S2E, reported as new
-    assert iso == {"S2E"}
-    assert d.isolated == {"S1E", "S2E"}
+    assert d.latched.tolist() == [False, True, False, False]
+    new, iso = d.update(np.array([False, False, True, False]))
+    assert new == [2] and iso == {"S1E"}
+    assert d.isolated == {"S1E"}
 
 
 def test_detect_agrees_with_the_residual_box_and_is_robust_at_large_magnitude():

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zonoftc.sensors import PAIRS
 from zonoftc.sets import Box, Zonotope
 
 _ZERO2 = np.zeros(2)
@@ -72,8 +73,8 @@ def joint_consistency(
     ``[−(v_H + v_E), v_H + v_E]``: the test ``y_H ∈ □({y_E} ⊕ V_H ⊕ V_E)`` cannot raise a false
     alarm. An extension of [Seed] (its pairs never compare the two sensors of one joint): it
     detects that a sensor of joint j failed as soon as the two readings part by more than
-    v_H + v_E, also where the coarse sets of the hall pairs see nothing; it cannot tell which of
-    the two failed, so it is reported and does not enter the isolation.
+    v_H + v_E, also where the coarse sets of the hall pairs see nothing. It cannot tell which of
+    the two failed on its own; with a pair alarm it pins the sensor down (:func:`isolate`).
     Returns the residual box ``y_H − y_E − [−w, w]`` as (r_lo, r_hi), w = v_H + v_E.
     """
     w = v_hall + v_enc
@@ -83,31 +84,36 @@ def joint_consistency(
 
 
 def isolate(tests: Sequence[frozenset[str]], latched: Sequence[bool]) -> frozenset[str]:
-    """Sensors the alarm pattern pins down as failed.
+    """The sensor the alarm pattern pins down as failed (a single fault).
 
-    A sensor is isolated when it belongs to every latched test and to no silent test (a single
-    fault, each test sensitive to all of its sensors). With the paper's pairs ["S1H-S2E",
-    "S1E-S2E"] alone: only "S1E-S2E" latched -> {"S1E"}; only "S1H-S2E" latched -> {"S1H"};
-    both latched -> {"S2E"}.
+    A sensor is isolated when it is the only sensor common to every latched test. Silent tests
+    exonerate nothing: a silent test may merely be slow (a coarse hall pair, or an estimator
+    that follows a frozen reading), so isolation needs two alarms that agree. With the paper's
+    pairs ["S1H-S2E", "S1E-S2E"] and the joint tests: "S1E-S2E" alone -> ambiguous ({S1E, S2E});
+    with the joint-1 test (S1H, S1E) -> {"S1E"}; "S1H-S2E" and "S1E-S2E" -> {"S2E"}.
 
     Parameters
     ----------
     tests : sequence of frozenset of str
-        The sensors each test depends on (:func:`test_sensor_sets`).
+        The sensors each test depends on (pairs, then the joint tests).
     latched : sequence of bool
         Which tests have alarmed.
 
     Returns
     -------
     frozenset of str
-        Empty when no test is latched or when the pattern is ambiguous.
+        One sensor, or empty when no test is latched or the pattern is ambiguous.
     """
     latched_sets = [set(t) for t, f in zip(tests, latched, strict=True) if f]
-    silent = set().union(*[set(t) for t, f in zip(tests, latched, strict=True) if not f])
     if not latched_sets:
         return frozenset()
-    common = set.intersection(*latched_sets) - silent
+    common = set.intersection(*latched_sets)
     return frozenset(common) if len(common) == 1 else frozenset()
+
+
+def fault_test_sensors(pairs: Sequence[str]) -> tuple[frozenset[str], ...]:
+    """Sensor sets of the fault tests of a run: the pairs in use, then the two joint tests."""
+    return tuple(frozenset(PAIRS[p]) for p in pairs) + tuple(frozenset(j) for j in JOINT_TESTS)
 
 
 @dataclass

@@ -254,3 +254,24 @@ def test_hall_bias_with_four_pairs_alarms_the_hall_pairs_and_stops(sensor, expec
     assert [e.subject for e in r.events_of("isolation")] == [sensor]
     assert r.stop_time is not None and sensor in r.stop_reason  # hall isolated: safe stop
     assert r.false_alarms() == 0
+
+
+def test_encoder_2_outage_with_the_paper_pairs_ends_in_a_stop():
+    # S2E is in both of the paper's pairs: once the pair alarm and the joint-2 test agree on
+    # S2E, no pair without it is left and the arm is stopped (category 0)
+    sc = _scenario(
+        "paper_sim1",
+        **{
+            "simulation.duration": 1.5,
+            "simulation.initial_state": "reference",
+            "trajectory.amplitude": [1.0, 0.8],
+            "trajectory.angular_frequency": [2.0, 2.0],
+            "faults": [{"sensor": "S2E", "kind": "outage", "time": 0.8}],
+        },
+    )
+    r = simulate(sc, engine="fast")
+    t_iso = [e.t for e in r.events_of("isolation") if e.subject == "S2E"]
+    assert len(t_iso) == 1
+    assert r.joint_detections()["S2H-S2E"] <= t_iso[0]
+    assert r.stop_reason == "no healthy sensor pair" and r.stop_time == pytest.approx(t_iso[0])
+    assert r.false_alarms() == 0

@@ -4,11 +4,12 @@ the switching controller at the sampling period T (paper Fig. 2 and Sec. 4).
 Order of operations at sample k (t_k = k T):
 
 1. the sensors are read at the plant state x_k (eqs. 12-13);
-2. every set-valued observer forms its residual set R_i (eq. 19) and tests 0 ∈ □R_i; alarms
-   latch; a pattern that pins down one sensor isolates it; the two joint-consistency tests
-   (hall vs encoder of one joint, :func:`zonoftc.diagnosis.joint_consistency`) are evaluated and
-   reported (they do not enter the isolation: they cannot tell which of their sensors failed);
-3. the controller picks the healthy pair minimising ξ̂ᵀPξ̂ (eq. 20) and commands
+2. every set-valued observer forms its residual set R_i (eq. 19) and tests 0 ∈ □R_i, and the two
+   joint-consistency tests (hall vs encoder of one joint,
+   :func:`zonoftc.diagnosis.joint_consistency`) compare the two counters of each joint; alarms
+   latch; when the latched tests share exactly one sensor, it is isolated;
+3. the controller picks, among the pairs that have not alarmed and hold no isolated sensor, the
+   one minimising ξ̂ᵀPξ̂ (eq. 20) and commands
    u = u_ref − K ξ̂* (eqs. 21-22), saturated at the continuous torques; a hall isolation, a lost
    commutation (a hall outage: the motor driver reports it at once, Sec. 3.1), no healthy pair,
    or the torque-limit stop of conclusion (3) stops the arm instead;
@@ -38,7 +39,13 @@ import numpy as np
 from zonoftc.controller.switching import SwitchingController
 from zonoftc.design.gains import DesignOptions, Designs, load_or_design
 from zonoftc.design.lmi import ObserverLMIOptions
-from zonoftc.diagnosis import JOINT_TESTS, FaultDiagnoser, detect, joint_consistency
+from zonoftc.diagnosis import (
+    JOINT_TESTS,
+    FaultDiagnoser,
+    detect,
+    fault_test_sensors,
+    joint_consistency,
+)
 from zonoftc.errors import ConfigError
 from zonoftc.estimation.observer import ScheduledModel
 from zonoftc.estimation.set_observer import (
@@ -259,7 +266,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     b = setup.manipulator.b_tuple
     ctrl = setup.controller
     sensors = setup.sensors()
-    diag = FaultDiagnoser(tuple(frozenset(PAIRS[p]) for p in setup.pairs))
+    diag = FaultDiagnoser(fault_test_sensors(setup.pairs))  # pairs, then the joint tests
     joint_idx = [(SENSORS.index(h), SENSORS.index(e)) for h, e in JOINT_TESTS]
     bounds = setup.scenario.noise.bounds
     v_hall, v_enc = bounds.hall, bounds.encoder
@@ -281,6 +288,11 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     in_hull = np.zeros((n, P), dtype=bool)
     events: list[Event] = [Event(f.time, "fault", f.sensor) for f in setup.faults]
     test_names = list(setup.pairs) + [f"{h}-{e}" for h, e in JOINT_TESTS]
+
+    pair_sensors = [set(PAIRS[p]) for p in setup.pairs]
+
+    def pair_has_isolated(isolated: set[str]) -> np.ndarray:
+        return np.array([bool(ps & isolated) for ps in pair_sensors])
 
     x = setup.x0.copy()
     X = [obs.initial_set(setup.x0, setup.initial_radius) for obs in setup.observers]
@@ -312,18 +324,17 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 ok, jl_log[k, j], ju_log[k, j] = joint_consistency(y_all[ih], y_all[ie], v_hall,
                                                                   v_enc)
                 alarm[k, P + j] = not ok
-                if not ok and not latched[k, P + j]:
-                    latched[k:, P + j] = True
-                    events.append(Event(tk, "alarm", test_names[P + j]))
-            new, isolated = diag.update(alarm[k, :P])
-            events.extend(Event(tk, "alarm", test_names[i]) for i in new)
+            new, isolated = diag.update(alarm[k])
+            events.extend(Event(tk, "alarm", test_names[i]) for i in new if i >= P)  # joints
+            events.extend(Event(tk, "alarm", test_names[i]) for i in new if i < P)
             events.extend(Event(tk, "isolation", s) for s in sorted(isolated))
             hall = sorted(s for s in isolated if s in HALL_SENSORS)
             if hall:
                 stopping = f"hall sensor {hall[0]} isolated: motor commutation lost"
             if k >= setup.commutation_loss_step:
                 stopping = f"{setup.commutation_loss_sensor} outage: motor driver lost commutation"
-            healthy = ~diag.latched
+            # a pair is healthy while it has not alarmed and holds no isolated sensor
+            healthy = ~diag.latched[:P] & ~pair_has_isolated(diag.isolated)
             xi = xh_log[k] - setup.x_ref[k]  # eq. (15)
             sel = ctrl.select(xi, healthy)  # eq. (20)
             if sel < 0 and stopping is None:
@@ -356,7 +367,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             jl_log[k], ju_log[k] = jl_log[k - 1], ju_log[k - 1]
         if stop_time is not None:
             x = brake_step(x, dt)
-        latched[k, :P] = diag.latched
+        latched[k] = diag.latched
         if progress is not None and (k % report_every == 0 or k == n - 1):
             progress(k + 1, n)
 

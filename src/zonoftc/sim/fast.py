@@ -596,16 +596,19 @@ def _workspace(nv, r, s):
 
 # ---------------------------------------------------------------- diagnosis and control
 @_jit
-def _isolate(latched, pair_sensor_idx, isolated, is_hall):
+def _isolate(latched, joint_latched, pair_sensor_idx, joint_idx, isolated):
     """Newly isolated sensor (index) or -1; updates ``isolated``. Implements :func:`isolate`.
 
-    A sensor is isolated when it is in every latched pair and in no silent pair, and it is the
-    only such sensor. Returns the newly isolated sensor (at most one per update).
+    A sensor is isolated when it is the only sensor common to every latched test (pairs and
+    joint tests); silent tests exonerate nothing. At most one new sensor per update.
     """
     P = latched.shape[0]
     any_latched = False
     for i in range(P):
         if latched[i]:
+            any_latched = True
+    for j in range(2):
+        if joint_latched[j]:
             any_latched = True
     if not any_latched:
         return -1
@@ -617,7 +620,9 @@ def _isolate(latched, pair_sensor_idx, isolated, is_hall):
             in_pair = pair_sensor_idx[i, 0] == sensor or pair_sensor_idx[i, 1] == sensor
             if latched[i] and not in_pair:
                 ok = False
-            if not latched[i] and in_pair:
+        for j in range(2):
+            in_joint = joint_idx[j, 0] == sensor or joint_idx[j, 1] == sensor
+            if joint_latched[j] and not in_joint:
                 ok = False
         if ok:
             count += 1
@@ -629,12 +634,15 @@ def _isolate(latched, pair_sensor_idx, isolated, is_hall):
 
 
 @_jit
-def _select(xi, P_w, latched):
-    """The healthy pair minimising ξ̂ᵀPξ̂ (eq. 20), ties to the lower index; -1 if none."""
+def _select(xi, P_w, latched, pair_sensor_idx, isolated):
+    """The healthy pair minimising ξ̂ᵀPξ̂ (eq. 20), ties to the lower index; -1 if none.
+
+    Healthy: not latched and holding no isolated sensor.
+    """
     best = -1
     best_cost = np.inf
     for p in range(xi.shape[0]):
-        if latched[p]:
+        if latched[p] or isolated[pair_sensor_idx[p, 0]] or isolated[pair_sensor_idx[p, 1]]:
             continue
         cost = 0.0
         for i in range(4):
@@ -795,11 +803,12 @@ def _run_chunk(
                 if not ok and not joint_latched[j]:
                     joint_latched[j] = True
                     joint_first[j] = k
+                    new_alarm = True
             if new_alarm:
                 for i in range(P):
                     if alarm[k, i]:
                         latched[i] = True
-                found = _isolate(latched, pair_sensor_idx, isolated, is_hall)
+                found = _isolate(latched, joint_latched, pair_sensor_idx, joint_idx, isolated)
                 if found >= 0:
                     iso_step[found] = k
                     if is_hall[found]:
@@ -810,7 +819,7 @@ def _run_chunk(
             for i in range(P):
                 for j in range(4):
                     xi[i, j] = xh_log[k, i, j] - x_ref[k, j]  # eq. (15)
-            sel = _select(xi, P_w, latched)  # eq. (20)
+            sel = _select(xi, P_w, latched, pair_sensor_idx, isolated)  # eq. (20)
             if sel < 0 and stopping == _STOP_NONE:
                 stopping = _STOP_NO_PAIR
             if stopping == _STOP_NONE:
