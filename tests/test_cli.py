@@ -60,3 +60,27 @@ def test_run_writes_results_and_figures(tmp_path):
         "fig7_tracking_error.png",
     ]
     assert "paper_sim1" in result.stdout
+
+
+def test_run_with_identified_parameters_and_a_bad_parameter_file(tmp_path):
+    from zonoftc.robot.params import CRS_A465
+
+    text = SIM1.read_text().replace("duration = 20.0", "duration = 0.2").replace(
+        "time = 9.999", "time = 0.1"
+    )
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(text)
+    params = tmp_path / "robot.toml"
+    CRS_A465.to_toml(params)
+    params.write_text(params.read_text().replace("m2 = 4.0", "m2 = 4.2"))
+    out = tmp_path / "out"
+    result = runner.invoke(
+        app, ["run", str(scenario), "--out", str(out), "--no-plots", "--params", str(params)]
+    )
+    assert result.exit_code == 0, result.output
+    assert (out / "summary.json").is_file()
+    bad = tmp_path / "bad_robot.toml"
+    bad.write_text(params.read_text().replace("m2 = 4.2", "m2 = -1.0"))
+    result = runner.invoke(app, ["run", str(scenario), "--out", str(out), "--params", str(bad)])
+    assert result.exit_code == 2
+    assert "m2" in result.stderr

@@ -94,14 +94,21 @@ def progress_bar(label: str, quiet: bool) -> Iterator[Callable[[int, int], None]
         yield update
 
 
+def _params(path: Path | None):
+    from zonoftc.robot.params import CRS_A465, ManipulatorParams
+
+    return CRS_A465 if path is None else ManipulatorParams.from_toml(path)
+
+
 def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
-             first_figure: int = 3) -> dict:
+             first_figure: int = 3, params_path: Path | None = None) -> dict:
     from zonoftc.experiments.scenarios import load_scenario
     from zonoftc.sim.closed_loop import simulate
 
+    params = _params(params_path)
     scenario = load_scenario(path)
     with progress_bar(scenario.name, quiet) as prog:
-        result = simulate(scenario, engine=engine, progress=prog)
+        result = simulate(scenario, engine=engine, params=params, progress=prog)
     result.save(out)
     if plots:
         from zonoftc.viz.figures import save_paper_figures
@@ -124,6 +131,10 @@ EngineOpt = Annotated[
     str, typer.Option("--engine", help="fast (compiled, default) or reference (readable numpy).")
 ]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")]
+ParamsOpt = Annotated[
+    Path | None,
+    typer.Option("--params", help="Robot parameters TOML (identified values; default CRS A465)."),
+]
 
 
 @app.command()
@@ -135,10 +146,11 @@ def run(
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
     engine: EngineOpt = "fast",
     quiet: QuietOpt = False,
+    params: ParamsOpt = None,
 ) -> None:
     """Run one scenario: timeseries.npz, summary.json and the paper's figures into OUT."""
     with user_errors():
-        summary = _run_one(scenario, out, not no_plots, engine, quiet)
+        summary = _run_one(scenario, out, not no_plots, engine, quiet, params_path=params)
     _print_summary(summary, out)
 
 
@@ -148,13 +160,15 @@ def reproduce(
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
     engine: EngineOpt = "fast",
     quiet: QuietOpt = False,
+    params: ParamsOpt = None,
 ) -> None:
     """Reproduce the paper's two simulations (Sec. 4, Figs. 3-12) into OUT/paper_sim{1,2}."""
     summaries = {}
     with user_errors():
         for name, first in PAPER_SCENARIOS:
             path = scenario_dir() / f"{name}.toml"
-            summary = _run_one(path, out / name, not no_plots, engine, quiet, first_figure=first)
+            summary = _run_one(path, out / name, not no_plots, engine, quiet, first_figure=first,
+                               params_path=params)
             _print_summary(summary, out / name)
             summaries[name] = summary
     (out / "reproduce_summary.json").write_text(json.dumps(summaries, indent=2) + "\n")

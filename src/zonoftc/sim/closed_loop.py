@@ -157,6 +157,8 @@ def prepare(
     params : ManipulatorParams
         Robot parameters. Default :data:`CRS_A465`.
     """
+    if params is not CRS_A465:
+        scenario.validate(params)  # the trajectory and noise bounds against this robot's limits
     sim = scenario.simulation
     pairs = tuple(scenario.estimators.pairs)
     noise = scenario.noise
