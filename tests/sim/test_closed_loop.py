@@ -21,6 +21,21 @@ def _scenario(name, **overrides):
     return load_scenario(SCENARIOS / f"{name}.toml").with_overrides(overrides)
 
 
+def _moving(duration, faults, **overrides):
+    """Paper sim 1 set-up started on a brisk reference (both joints at 2 rad/s)."""
+    return _scenario(
+        "paper_sim1",
+        **{
+            "simulation.duration": duration,
+            "simulation.initial_state": "reference",
+            "trajectory.amplitude": [1.0, 0.8],
+            "trajectory.angular_frequency": [2.0, 2.0],
+            "faults": faults,
+            **overrides,
+        },
+    )
+
+
 @pytest.fixture(scope="module")
 def sim1():
     return simulate(_scenario("paper_sim1"), engine=ENGINE)
@@ -152,17 +167,8 @@ def test_encoder_outages_with_four_pairs_alarm_exactly_the_pairs_holding_the_sen
 @pytest.mark.parametrize("pairs", [["S1H-S2E", "S1E-S2E"], ALL_PAIRS])
 @pytest.mark.parametrize("sensor", ["S1H", "S2H"])
 def test_hall_outage_ends_in_a_category_0_stop(sensor, pairs):
-    sc = _scenario(
-        "paper_sim1",
-        **{
-            "simulation.duration": 1.2,
-            "simulation.initial_state": "reference",
-            "trajectory.amplitude": [1.0, 0.8],
-            "trajectory.angular_frequency": [2.0, 2.0],
-            "estimators.pairs": pairs,
-            "faults": [{"sensor": sensor, "kind": "outage", "time": 0.5}],
-        },
-    )
+    fault = {"sensor": sensor, "kind": "outage", "time": 0.5}
+    sc = _moving(1.2, [fault], **{"estimators.pairs": pairs})
     r = simulate(sc, engine=ENGINE)
     # the motor driver loses commutation at the first frozen sample (Sec. 3.1)
     assert r.stop_time == pytest.approx(0.501)
@@ -177,16 +183,7 @@ def test_hall_outage_ends_in_a_category_0_stop(sensor, pairs):
 
 
 def test_joint_consistency_sees_a_hall_outage_that_the_pairs_miss():
-    sc = _scenario(
-        "paper_sim1",
-        **{
-            "simulation.duration": 0.6,
-            "simulation.initial_state": "reference",
-            "trajectory.amplitude": [1.0, 0.8],
-            "trajectory.angular_frequency": [2.0, 2.0],
-            "faults": [{"sensor": "S1H", "kind": "bias", "time": 0.3, "value": 0.02}],
-        },
-    )
+    sc = _moving(0.6, [{"sensor": "S1H", "kind": "bias", "time": 0.3, "value": 0.02}])
     r = simulate(sc, engine=ENGINE)
     # a 20 mrad hall bias (two hall pulses) leaves joint 1 consistent in the coarse hall pair,
     # but hall and encoder of joint 1 now disagree by more than v_H + v_E at the first sample
@@ -215,16 +212,7 @@ def test_torque_limit_stop_of_conclusion_3():
     ],
 )
 def test_other_fault_kinds_on_an_encoder_are_detected_by_its_pairs(kind, value, max_delay):
-    sc = _scenario(
-        "paper_sim1",
-        **{
-            "simulation.duration": 1.2,
-            "simulation.initial_state": "reference",
-            "trajectory.amplitude": [1.0, 0.8],
-            "trajectory.angular_frequency": [2.0, 2.0],
-            "faults": [{"sensor": "S2E", "kind": kind, "time": 0.8, "value": value}],
-        },
-    )
+    sc = _moving(1.2, [{"sensor": "S2E", "kind": kind, "time": 0.8, "value": value}])
     r = simulate(sc, engine="fast")  # equal to the reference engine (test_fast_engine.py)
     t_d = r.detections()["S1E-S2E"]
     assert t_d is not None and 0.0 < t_d - 0.8 <= max_delay
@@ -237,17 +225,8 @@ def test_other_fault_kinds_on_an_encoder_are_detected_by_its_pairs(kind, value, 
 )
 def test_hall_bias_with_four_pairs_alarms_the_hall_pairs_and_stops(sensor, expected_alarms):
     # five hall pulses (0.05 rad): above the hall pairs' residual radius (~0.03 rad)
-    sc = _scenario(
-        "paper_sim1",
-        **{
-            "simulation.duration": 1.0,
-            "simulation.initial_state": "reference",
-            "trajectory.amplitude": [1.0, 0.8],
-            "trajectory.angular_frequency": [2.0, 2.0],
-            "estimators.pairs": ALL_PAIRS,
-            "faults": [{"sensor": sensor, "kind": "bias", "time": 0.8, "value": 0.05}],
-        },
-    )
+    fault = {"sensor": sensor, "kind": "bias", "time": 0.8, "value": 0.05}
+    sc = _moving(1.0, [fault], **{"estimators.pairs": ALL_PAIRS})
     r = simulate(sc, engine="fast")
     alarmed = {p for p, t in r.detections().items() if t is not None}
     assert alarmed == expected_alarms
@@ -259,16 +238,7 @@ def test_hall_bias_with_four_pairs_alarms_the_hall_pairs_and_stops(sensor, expec
 def test_encoder_2_outage_with_the_paper_pairs_ends_in_a_stop():
     # S2E is in both of the paper's pairs: once the pair alarm and the joint-2 test agree on
     # S2E, no pair without it is left and the arm is stopped (category 0)
-    sc = _scenario(
-        "paper_sim1",
-        **{
-            "simulation.duration": 1.5,
-            "simulation.initial_state": "reference",
-            "trajectory.amplitude": [1.0, 0.8],
-            "trajectory.angular_frequency": [2.0, 2.0],
-            "faults": [{"sensor": "S2E", "kind": "outage", "time": 0.8}],
-        },
-    )
+    sc = _moving(1.5, [{"sensor": "S2E", "kind": "outage", "time": 0.8}])
     r = simulate(sc, engine="fast")
     t_iso = [e.t for e in r.events_of("isolation") if e.subject == "S2E"]
     assert len(t_iso) == 1

@@ -33,6 +33,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -105,6 +106,31 @@ class SimulationSetup:
     @property
     def steps(self) -> int:
         return int(self.t.shape[0])
+
+    def result(self, *, engine: str, events: tuple[Event, ...], stop_time: float | None,
+               stop_reason: str | None, wall_time_s: float, **arrays: Any
+               ) -> SimulationResult:
+        """The run's :class:`SimulationResult`: the set-up's own fields plus an engine's arrays
+        (x, u_cmd, u, readings, x_hat, X_hat_lower/upper, R_lower/upper, alarm, latched,
+        joint_alarm, joint_R_lower/upper, selected, state_in_hull)."""
+        return SimulationResult(
+            name=self.scenario.name,
+            pairs=self.pairs,
+            dt=self.scenario.simulation.dt,
+            seed=self.scenario.simulation.seed,
+            scenario=self.scenario.to_dict(),
+            t=self.t,
+            x_ref=self.x_ref,
+            u_ref=self.u_ref,
+            pair_healthy=self.pair_healthy,
+            joint_healthy=self.joint_healthy,
+            events=events,
+            stop_time=stop_time,
+            stop_reason=stop_reason,
+            wall_time_s=wall_time_s,
+            engine=engine,
+            **arrays,
+        )
 
     def sensors(self) -> SensorArray:
         """A fresh sensor array with the run's seeded power-on phases and noise keys."""
@@ -374,16 +400,13 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             progress(k + 1, n)
 
     wall = time.perf_counter() - start
-    return SimulationResult(
-        name=setup.scenario.name,
-        pairs=setup.pairs,
-        dt=dt,
-        seed=setup.scenario.simulation.seed,
-        scenario=setup.scenario.to_dict(),
-        t=setup.t,
+    return setup.result(
+        engine="reference",
+        events=tuple(sorted(events, key=lambda e: e.t)),
+        stop_time=stop_time,
+        stop_reason=stop_reason,
+        wall_time_s=wall,
         x=x_log,
-        x_ref=setup.x_ref,
-        u_ref=setup.u_ref,
         u_cmd=u_cmd_log,
         u=u_log,
         readings=y_log,
@@ -397,15 +420,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
         joint_alarm=alarm[:, P:],
         joint_R_lower=jl_log,
         joint_R_upper=ju_log,
-        pair_healthy=setup.pair_healthy,
-        joint_healthy=setup.joint_healthy,
         selected=selected,
         state_in_hull=in_hull,
-        events=tuple(sorted(events, key=lambda e: e.t)),
-        stop_time=stop_time,
-        stop_reason=stop_reason,
-        wall_time_s=wall,
-        engine="reference",
     )
 
 

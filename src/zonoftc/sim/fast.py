@@ -1053,18 +1053,14 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         else:
             stop_reason = _STOP_REASONS[code]
     events = _events(setup, joint_first, latched, selected, iso_step, stop_k, stop_reason)
-    sim = setup.scenario.simulation
     wall = time.perf_counter() - start
-    return SimulationResult(
-        name=setup.scenario.name,
-        pairs=setup.pairs,
-        dt=sim.dt,
-        seed=sim.seed,
-        scenario=setup.scenario.to_dict(),
-        t=setup.t,
+    return setup.result(
+        engine="fast",
+        events=events,
+        stop_time=stop_time,
+        stop_reason=stop_reason,
+        wall_time_s=wall,
         x=x_log,
-        x_ref=setup.x_ref,
-        u_ref=setup.u_ref,
         u_cmd=u_cmd_log,
         u=u_log,
         readings=y_log,
@@ -1078,13 +1074,6 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         joint_alarm=joint_alarm,
         joint_R_lower=jl_log,
         joint_R_upper=ju_log,
-        pair_healthy=setup.pair_healthy,
-        joint_healthy=setup.joint_healthy,
         selected=selected,
         state_in_hull=in_hull,
-        events=events,
-        stop_time=stop_time,
-        stop_reason=stop_reason,
-        wall_time_s=wall,
-        engine="fast",
     )
