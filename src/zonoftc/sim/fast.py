@@ -667,7 +667,12 @@ def _command(u_ref, K, xi_star, u_cmd):
 # ---------------------------------------------------------------- plant
 @_jit_inline
 def _f(b, x0, x1, v1, v2, t1, t2):
-    """Absolute accelerations of eq. (3) (``zonoftc.robot.dynamics._f``)."""
+    """Absolute accelerations of eq. (3) (``zonoftc.robot.dynamics._f``).
+
+    The same expression, term for term (the equality test holds the two engines to it).
+    Compiling ``robot.dynamics._f`` itself instead was measured 35 % slower on the 2-pair paper
+    run (205× vs 314× real time), so the formula is restated here.
+    """
     b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
     d = x1 - x0
     s = math.sin(d)
