@@ -101,12 +101,13 @@ def _params(path: Path | None):
 
 
 def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
-             first_figure: int = 3, params_path: Path | None = None) -> dict:
+             first_figure: int = 3, params_path: Path | None = None, scenario=None) -> dict:
     from zonoftc.experiments.scenarios import load_scenario
     from zonoftc.sim.closed_loop import simulate
 
     params = _params(params_path)
-    scenario = load_scenario(path)
+    if scenario is None:
+        scenario = load_scenario(path)
     with progress_bar(scenario.name, quiet) as prog:
         result = simulate(scenario, engine=engine, params=params, progress=prog)
     result.save(out)
@@ -162,7 +163,11 @@ def reproduce(
     quiet: QuietOpt = False,
     params: ParamsOpt = None,
 ) -> None:
-    """Reproduce the paper's two simulations (Sec. 4, Figs. 3-12) into OUT/paper_sim{1,2}."""
+    """Reproduce the paper's two simulations (Sec. 4, Figs. 3-12) into OUT/paper_sim{1,2}, then
+    run both again with zonoftc's default configuration (the fail-safe layer on) into
+    OUT/paper_sim{1,2}_default, and print one table of the four runs."""
+    from zonoftc.experiments.scenarios import SafetyConfig, load_scenario
+
     summaries = {}
     with user_errors():
         for name, first in PAPER_SCENARIOS:
@@ -171,7 +176,48 @@ def reproduce(
                                params_path=params)
             _print_summary(summary, out / name)
             summaries[name] = summary
+        for name, _first in PAPER_SCENARIOS:
+            base = load_scenario(scenario_dir() / f"{name}.toml")
+            default = base.replace(name=f"{name}_default", safety=SafetyConfig())
+            summary = _run_one(Path(), out / f"{name}_default", False, engine, quiet,
+                               params_path=params, scenario=default)
+            summaries[f"{name}_default"] = summary
     (out / "reproduce_summary.json").write_text(json.dumps(summaries, indent=2) + "\n")
+    typer.echo(_comparison_table(summaries))
+
+
+def _comparison_table(summaries: dict) -> str:
+    """The paper's scheme and zonoftc's default configuration side by side (markdown)."""
+    def first(s: dict, kind: str) -> str:
+        ts = [e for e in s["events"] if e[1] == kind]
+        return "; ".join(f"{e[2]} {e[0]:.3f} s" for e in ts[:3]) or "none"
+
+    def after(s: dict) -> str:
+        faults = [f["time"] for f in s["faults"]]
+        if not faults:
+            return "n/a"
+        used = sorted({e[2] for e in s["events"] if e[1] == "switch" and e[0] >= min(faults)})
+        return ", ".join(used) or "no switch"
+
+    rows = [("configuration", lambda s: "paper" if not s["name"].endswith("_default")
+             else "default (fail-safe)"),
+            ("first alarms", lambda s: first(s, "alarm")),
+            ("isolation", lambda s: first(s, "isolation")),
+            ("suspensions", lambda s: str(len(s["suspensions"]))),
+            ("pairs switched to after the fault", after),
+            ("stop", lambda s: f"{s['stop_reason']} at {s['stop_time']:.3f} s"
+             if s["stopped"] else "none"),
+            ("max error after the fault [rad]",
+             lambda s: "n/a" if s["max_abs_tracking_error_after_fault"] is None
+             else "/".join(f"{v:.2e}" for v in s["max_abs_tracking_error_after_fault"])),
+            ("time to safe state [s]", lambda s: "never" if s["time_to_safe_state"] is None
+             else f"{s['time_to_safe_state']:.3f}"),
+            ("false alarms", lambda s: str(s["false_alarms"]))]
+    names = list(summaries)
+    lines = ["| | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for label, fn in rows:
+        lines.append(f"| {label} | " + " | ".join(fn(summaries[n]) for n in names) + " |")
+    return "\n".join(lines)
 
 
 register_campaign_commands(app)

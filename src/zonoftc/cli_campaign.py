@@ -18,12 +18,15 @@ _CAMPAIGN_HELP = """Run a Monte Carlo campaign, or export its results.
 
 \b
   zonoftc campaign CAMPAIGN.toml --out DIR [--workers N] [--scheduler ADDRESS] [--quiet]
+                   [--no-safety]
   zonoftc campaign export DIR [--format csv|parquet]
 
 The first form runs (or resumes: completed runs are skipped) the campaign into
 DIR/results.sqlite on a local process pool (N defaults to the CPU count) or on the Dask
 cluster at ADDRESS (tcp://host:port, needs zonoftc[dask]). The second writes DIR/runs.csv
-or DIR/runs.parquet (parquet needs pyarrow). A bad campaign file exits with code 2.
+or DIR/runs.parquet (parquet needs pyarrow). --no-safety runs the same study with the
+fail-safe layer off (the paper's scheme as printed; another campaign, use another DIR).
+A bad campaign file exits with code 2.
 """
 
 
@@ -60,6 +63,9 @@ def register(app: typer.Typer) -> None:
         fmt: Annotated[
             str, typer.Option("--format", help="Export format: csv or parquet.")
         ] = "csv",
+        no_safety: Annotated[
+            bool, typer.Option("--no-safety", help="Fail-safe layer off (the paper's scheme).")
+        ] = False,
     ) -> None:
         from zonoftc.experiments.campaign import load_campaign, run_campaign
         from zonoftc.experiments.store import export
@@ -82,6 +88,8 @@ def register(app: typer.Typer) -> None:
             config = load_campaign(target)
             if engine is not None:
                 config = config.with_engine(engine)
+            if no_safety:
+                config = config.with_safety(False)
             summary = run_campaign(
                 config, out, workers=workers, scheduler=scheduler, progress=not quiet
             )

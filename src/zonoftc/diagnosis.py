@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zonoftc.sensors import PAIRS
+from zonoftc.sensors import PAIRS, SENSORS
 from zonoftc.sets import Box, Zonotope
 
 _ZERO2 = np.zeros(2)
@@ -111,9 +111,14 @@ def isolate(tests: Sequence[frozenset[str]], latched: Sequence[bool]) -> frozens
     return frozenset(common) if len(common) == 1 else frozenset()
 
 
-def fault_test_sensors(pairs: Sequence[str]) -> tuple[frozenset[str], ...]:
-    """Sensor sets of the fault tests of a run: the pairs in use, then the two joint tests."""
-    return tuple(frozenset(PAIRS[p]) for p in pairs) + tuple(frozenset(j) for j in JOINT_TESTS)
+def fault_test_sensors(pairs: Sequence[str], kinematic: bool = False
+                       ) -> tuple[frozenset[str], ...]:
+    """Sensor sets of the fault tests of a run: the pairs in use, then the two joint tests, then
+    (``kinematic``) the four single-sensor plausibility tests of :mod:`zonoftc.supervision`."""
+    tests = tuple(frozenset(PAIRS[p]) for p in pairs) + tuple(frozenset(j) for j in JOINT_TESTS)
+    if kinematic:
+        tests += tuple(frozenset((s,)) for s in SENSORS)
+    return tests
 
 
 @dataclass

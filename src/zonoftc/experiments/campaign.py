@@ -34,12 +34,15 @@ Campaign schema (all keys other than these are errors, named by their dotted key
     kind = "outage"            # outage | bias | drift | scale | noise
     time = [0.5, 2.5]          # uniform, s (rounded to the dt grid)
     value = [0.01, 0.05]       # uniform, only for the non-outage kinds
+    max_speed = 0.1            # optional, rad/s: t_f only where the faulty joint's reference
+                               # speed is at most this (uniform over those samples of `time`)
     [estimators]
     pairs = ["S1H-S2E", "S1E-S2E"]
     reduction_order = 20       # optional, passed to the scenario
     reduction_method = "combastel"
     [scenario]                 # optional: tables copied into every scenario
     controller = { torque_stop_limit = [60.0, 35.0] }
+    safety = { enabled = false }   # the paper's scheme as printed (or `zonoftc campaign --no-safety`)
 """
 
 from __future__ import annotations
@@ -105,10 +108,10 @@ _TOP_KEYS = (
     "estimators",
     "scenario",
 )
-_FAULT_KEYS = ("sensors", "kind", "time", "value")
+_FAULT_KEYS = ("sensors", "kind", "time", "value", "max_speed")
 _ESTIMATOR_KEYS = ("pairs", "reduction_order", "reduction_method")
 # Tables of the scenario schema a campaign may fix for all its runs; the campaign owns the rest.
-_SCENARIO_TABLES = ("simulation", "noise", "controller")
+_SCENARIO_TABLES = ("simulation", "noise", "controller", "safety")
 _CAMPAIGN_OWNED_SIMULATION_KEYS = ("duration", "dt", "seed")
 
 #: Default bound on deterministic redraws of a trajectory that breaks the limits.
@@ -207,6 +210,7 @@ class CampaignConfig:
     engine: str = "fast"
     scenario_json: str = "{}"
     description: str = ""
+    fault_max_speed: float | None = None
 
     # ----------------------------------------------------------------- construction
     @classmethod
@@ -322,6 +326,13 @@ class CampaignConfig:
             fault_value = _range("fault.value", fault_d["value"])
         elif kind != "outage" and any_fault:
             raise ConfigError(f"missing fault.value (needed by kind {kind!r})")
+        fault_max_speed = None
+        if "max_speed" in fault_d:
+            fault_max_speed = _number("fault.max_speed", fault_d["max_speed"])
+            if fault_max_speed <= 0:
+                raise ConfigError(f"fault.max_speed must be > 0 rad/s, got {fault_max_speed}")
+            if fault_time is None:
+                raise ConfigError("fault.max_speed needs fault.time (the window to draw from)")
 
         # ------------------------------------------------------------- estimators
         est = _table("estimators", d["estimators"])
@@ -373,6 +384,7 @@ class CampaignConfig:
             engine=engine,
             scenario_json=json.dumps(_jsonable(scen), sort_keys=True),
             description=description,
+            fault_max_speed=fault_max_speed,
         )
 
     # ----------------------------------------------------------------- canonical form
@@ -402,6 +414,8 @@ class CampaignConfig:
             d["fault"]["time"] = list(self.fault_time)
         if self.fault_value is not None:
             d["fault"]["value"] = list(self.fault_value)
+        if self.fault_max_speed is not None:
+            d["fault"]["max_speed"] = self.fault_max_speed
         if self.reduction_order is not None:
             d["estimators"]["reduction_order"] = self.reduction_order
         if self.reduction_method is not None:
@@ -413,6 +427,14 @@ class CampaignConfig:
 
     def canonical_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+
+    def with_safety(self, enabled: bool) -> CampaignConfig:
+        """The same campaign with the fail-safe layer on or off (``[scenario.safety] enabled``):
+        another campaign (its identity changes), for side-by-side studies."""
+        scen = json.loads(self.scenario_json)
+        scen.setdefault("safety", {})["enabled"] = bool(enabled)
+        return dataclasses.replace(self, scenario_json=json.dumps(_jsonable(scen),
+                                                                  sort_keys=True))
 
     def with_engine(self, engine: str) -> CampaignConfig:
         """The same campaign run by another engine (the engines give the same results)."""
@@ -579,6 +601,17 @@ def _draw_run(
                 traj[fname] = [float(v) for v in grid_point[fname]]
             else:
                 traj[fname] = [float(rng.uniform(lo, hi)) for lo, hi in sampled[fname]]
+        if config.fault_max_speed is not None and not healthy and config.fault_time is not None:
+            slow = _slow_times(traj, _SENSOR_JOINT[sensor], config.fault_time, config.dt,
+                               config.fault_max_speed)
+            if slow.size == 0:
+                last_error = (f"the reference of joint {_SENSOR_JOINT[sensor] + 1} is never "
+                              f"slower than fault.max_speed in fault.time")
+                if _attempt < config.max_redraws:
+                    redraws += 1
+                continue
+            t_f = round(float(slow[int(rng.integers(slow.size))]), 12)
+            faults[0]["time"] = t_f
         scenario = {
             "name": f"{config.name}-{run_id:05d}",
             "simulation": {"duration": config.duration, "dt": config.dt, "seed": scenario_seed},
@@ -619,6 +652,23 @@ def _draw_run(
         )
     text = json.dumps(_jsonable(canonical), sort_keys=True, separators=(",", ":"))
     return PlannedRun(run_id, "planned", tuple(inputs.items()), text, fault)
+
+
+_SENSOR_JOINT = {"S1H": 0, "S1E": 0, "S2H": 1, "S2E": 1}
+
+
+def _slow_times(traj: Mapping[str, list[float]], joint: int, window: tuple[float, float],
+                dt: float, max_speed: float) -> np.ndarray:
+    """Sample times in ``window`` at which the sine reference of ``joint`` moves at most
+    ``max_speed``: ``|A ω cos(ω t + φ)| <= max_speed`` (the campaign's slow-fault instants)."""
+    k0 = math.ceil(window[0] / dt - 1e-9)
+    k1 = math.floor(window[1] / dt + 1e-9)
+    t = np.arange(k0, k1 + 1) * dt
+    a = traj["amplitude"][joint]
+    w = traj["angular_frequency"][joint]
+    ph = traj["phase"][joint]
+    speed = np.abs(a * w * np.cos(w * t + ph))
+    return np.round(t[speed <= max_speed], 12)
 
 
 def plan_runs(

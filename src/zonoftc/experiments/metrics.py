@@ -17,6 +17,13 @@ Definitions (the issue leaves them open; see docs/assumptions.md):
   ``time_to_recover``: from ``t_detect`` to the first sample after which every joint stays inside
   its envelope until the end of the run (0 if it never leaves it; None if it is still outside at
   the last sample or the fault was not detected).
+- Safety (the fail-safe layer): ``max_error_after_fault`` is the largest |q − q_ref| over both
+  joints from t_f to the stop trip (or the end: after a stop the arm brakes while the reference
+  moves on); ``max_speed_ratio`` the largest |q̇_j| / qd_max,j; a run is a ``runaway`` when its
+  error after the fault exceeds :data:`RUNAWAY_ERROR`, it hits an end stop, or its speed exceeds
+  :data:`RUNAWAY_SPEED_RATIO` x qd_max; ``available``: ran to the end without a stop;
+  ``suspended``: suspension events; ``faulty_in_loop_time``: time a pair with a faulty sensor
+  closed the loop after t_f; ``time_to_safe_state`` as :meth:`SimulationResult.time_to_safe_state`.
 - Normalised slack of the FD test for a residual box [lo, hi] (per sample, healthy pairs only):
   ``min_i min(-lo_i, hi_i) / ((hi_i - lo_i) / 2)``: 1 = zero at the centre, 0 = on the boundary,
   negative = alarm.
@@ -31,9 +38,12 @@ from typing import Any
 import numpy as np
 
 from zonoftc.errors import ConfigError
+from zonoftc.robot.params import CRS_A465
 from zonoftc.sim.results import SimulationResult
 
 __all__ = [
+    "RUNAWAY_ERROR",
+    "RUNAWAY_SPEED_RATIO",
     "ENVELOPE_FACTOR",
     "ENVELOPE_FLOOR",
     "T_TRANSIENT",
@@ -56,6 +66,12 @@ ENVELOPE_FACTOR = 1.5
 ENVELOPE_FLOOR = 2.0 * math.pi / 100.0 / 6.0
 
 _SENSOR_JOINT = {"S1H": 0, "S1E": 0, "S2H": 1, "S2E": 1}
+
+#: [rad] tracking error after a fault above which a run counts as a runaway (issue: 0.1 rad).
+RUNAWAY_ERROR = 0.1
+#: Speed above this multiple of the rated joint speed counts as a runaway: the default
+#: safely-limited speed (zonoftc.experiments.scenarios.DEFAULT_SPEED_LIMIT_FACTOR).
+RUNAWAY_SPEED_RATIO = 1.25
 
 
 @dataclass(frozen=True)
@@ -135,6 +151,17 @@ def metric_columns(pairs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
         ("max_abs_error_q1", "REAL"),
         ("max_abs_error_q2", "REAL"),
         ("sim_wall_time", "REAL"),
+        # the fail-safe layer (zonoftc.supervision)
+        ("max_error_after_fault", "REAL"),
+        ("joint_limit_hits", "INTEGER"),
+        ("max_speed", "REAL"),
+        ("max_speed_ratio", "REAL"),
+        ("suspended", "INTEGER"),
+        ("available", "INTEGER"),
+        ("stop_category", "INTEGER"),
+        ("time_to_safe_state", "REAL"),
+        ("faulty_in_loop_time", "REAL"),
+        ("runaway", "INTEGER"),
     ]
     return tuple(cols)
 
@@ -326,4 +353,31 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     peak_all = _peak(e, np.ones(n, dtype=bool))
     out["max_abs_error_q1"], out["max_abs_error_q2"] = peak_all
     out["sim_wall_time"] = _f(r.wall_time_s)
+
+    # ---------------------------------------------------------------- safety
+    after = r.max_error_after_fault()
+    out["max_error_after_fault"] = None if after is None else _f(max(after))
+    out["joint_limit_hits"] = len(r.events_of("joint_limit"))
+    qd_max = np.asarray(r.extra.get("rated_speed", CRS_A465.qd_max), dtype=float)
+    speed = np.max(np.abs(qd), axis=0)
+    out["max_speed"] = _f(np.max(speed))
+    out["max_speed_ratio"] = _f(np.max(speed / qd_max))
+    out["suspended"] = len(r.events_of("suspension"))
+    out["available"] = int(r.stop_time is None)
+    cat = r.extra.get("stop_category")
+    out["stop_category"] = None if cat is None else int(cat)
+    out["time_to_safe_state"] = _f(r.time_to_safe_state())
+    if k_f < n:
+        sel = r.selected[k_f:]
+        closed = sel >= 0
+        bad = np.zeros(sel.shape[0], dtype=bool)
+        bad[closed] = ~r.pair_healthy[k_f:][np.flatnonzero(closed), sel[closed]]
+        out["faulty_in_loop_time"] = float(np.count_nonzero(bad) * r.dt)
+    else:
+        out["faulty_in_loop_time"] = None
+    out["runaway"] = int(
+        (out["max_error_after_fault"] is not None and out["max_error_after_fault"] > RUNAWAY_ERROR)
+        or out["joint_limit_hits"] > 0
+        or (out["max_speed_ratio"] is not None and out["max_speed_ratio"] > RUNAWAY_SPEED_RATIO)
+    )
     return {c: out[c] for c, _ in metric_columns(pairs)}  # column order

@@ -29,6 +29,15 @@ disturbance bounds, the safety stop, and the injected sensor faults. Schema::
     initial_radius = 0.01               # radius of the box X_i(0)
     [controller]                        # optional table
     torque_stop_limit = 0.0             # N m, >= 0; 0 = off
+    torque_stop_on = "deviation"        # "deviation" |u_cmd - u_ref| (default) | "command" |u_cmd|
+    [safety]                            # optional table: the fail-safe layer (zonoftc.supervision)
+    enabled = true                      # false: the paper's scheme as printed
+    speed_limit = [3.927, 3.927]        # rad/s, SLS; default 1.25 x the rated joint speeds
+    position_tolerance = 0.05           # rad, SLP tolerance beyond the joint range
+    following_error = [0.1, 0.1]        # rad, following-error limit per joint
+    following_error_after = 0.5         # s, the following-error monitor is armed from then on
+    stop_deceleration = [12.566, 12.566]  # rad/s^2, category-1 brake; default the accel. limits
+    hold_samples = 5                    # held-value isolation: samples a counter must hold
     [[faults]]                          # zero or more, at most one per sensor
     sensor = "S1E"
     kind = "outage"                     # outage | bias | drift | scale | noise
@@ -64,9 +73,11 @@ from zonoftc.sensors import PAIRS, SENSORS, NoiseBounds, SensorFault
 __all__ = [
     "INITIAL_STATES",
     "REDUCTION_METHODS",
+    "TORQUE_STOP_ON",
     "ControllerConfig",
     "EstimatorConfig",
     "NoiseConfig",
+    "SafetyConfig",
     "Scenario",
     "SimulationConfig",
     "dump_scenario",
@@ -74,6 +85,7 @@ __all__ = [
 ]
 
 INITIAL_STATES = ("rest", "reference")
+TORQUE_STOP_ON = ("deviation", "command")
 REDUCTION_METHODS = ("combastel", "girard", "pca")
 
 # Decision (gap: the paper's plant is 4-state; Property 3 needs n < s): s >= n = 4 is accepted,
@@ -322,16 +334,25 @@ class ControllerConfig:
     Parameters
     ----------
     torque_stop_limit : float
-        [N m], >= 0. 0 = off; > 0: stop the arm when a commanded torque magnitude exceeds it
-        (conclusion (3) of [Seed] Sec. 4).
+        [N m], >= 0. 0 = off; > 0: stop the arm when the tested torque magnitude of a joint
+        exceeds it (conclusion (3) of [Seed] Sec. 4).
+    torque_stop_on : str
+        What the stop tests: ``"deviation"`` (default) ``|u_cmd − u_ref|``, the correction the
+        feedback adds to the feed-forward torque (the abrupt change the paper speaks of, without
+        gravity), or ``"command"`` ``|u_cmd|`` (the earlier behaviour).
     """
 
     torque_stop_limit: float = 0.0
+    torque_stop_on: str = "deviation"
 
     def __post_init__(self) -> None:
         v = _number("controller.torque_stop_limit", self.torque_stop_limit)
         if v < 0.0:
             raise ConfigError(f"controller.torque_stop_limit must be >= 0 N m, got {v}")
+        on = _string("controller.torque_stop_on", self.torque_stop_on)
+        if on not in TORQUE_STOP_ON:
+            raise ConfigError(f"controller.torque_stop_on must be one of {list(TORQUE_STOP_ON)}, "
+                              f"got {on!r}")
         object.__setattr__(self, "torque_stop_limit", v)
 
     @property
@@ -341,20 +362,136 @@ class ControllerConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Canonical mapping."""
-        return {"torque_stop_limit": self.torque_stop_limit}
+        return {"torque_stop_limit": self.torque_stop_limit,
+                "torque_stop_on": self.torque_stop_on}
 
     @classmethod
     def from_dict(cls, d: Any) -> ControllerConfig:
         """Build from the ``[controller]`` table; unknown keys raise ConfigError."""
         d = _table("controller", d)
-        _check_keys("controller", d, ("torque_stop_limit",))
+        _check_keys("controller", d, ("torque_stop_limit", "torque_stop_on"))
+        return cls(**d)
+
+
+#: Default SLS limit as a multiple of the rated joint speeds (qd_max). ASSUMPTION (issue silent,
+#: docs/assumptions.md "Fail-safe layer"): drives set the safely-limited speed above the fastest
+#: planned motion; references are validated against qd_max, estimates add their error.
+DEFAULT_SPEED_LIMIT_FACTOR = 1.25
+#: Default SLP tolerance beyond the joint range [rad]: above the largest healthy estimation error
+#: of a hall pair (~0.03 rad measured), so a healthy arm on the edge of its range never trips.
+DEFAULT_POSITION_TOLERANCE = 0.05
+#: Default following-error limit [rad] per joint (estimate − reference): the runaway criterion of
+#: the fail-safe studies is 0.1 rad of true tracking error; healthy runs stay far below (measured
+#: in docs/assumptions.md).
+DEFAULT_FOLLOWING_ERROR = (0.1, 0.1)
+#: Default arming time of the following-error monitor [s]. Measured (docs/assumptions.md): a run
+#: from rest follows a reference that starts at speed, and its start-up error peaks near 0.11 rad
+#: at ~0.1 s; after 0.5 s the largest healthy following error was 0.011 rad (200 runs).
+DEFAULT_FOLLOWING_ERROR_AFTER = 0.5
+#: Default held-value window [samples] of the held-value isolation.
+DEFAULT_HOLD_SAMPLES = 5
+
+
+def _positive_pair(key: str, v: Any) -> tuple[float, float]:
+    a, b = _numbers(key, v, 2)
+    for i, x in enumerate((a, b)):
+        if x <= 0.0:
+            raise ConfigError(f"{key}[{i}] must be > 0, got {x}")
+    return (a, b)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """The fail-safe layer (:mod:`zonoftc.supervision`): suspension, plausibility tests,
+    held-value isolation, SLS / SLP / following-error supervision, category-1 stops.
+
+    Parameters
+    ----------
+    enabled : bool
+        True (default): all of it on. False: the paper's scheme as printed (a pair leaves eq. (20)
+        when its own test alarms or it holds an isolated sensor; no supervision).
+    speed_limit : (float, float) or None
+        SLS limits [rad/s]; None = 1.25 x the robot's rated speeds qd_max.
+    position_tolerance : float
+        SLP tolerance beyond the joint range [rad], > 0.
+    following_error : (float, float)
+        Following-error limits [rad], > 0.
+    following_error_after : float
+        The following-error monitor is armed from this time on [s], >= 0 (the start-up
+        transient of a run from rest lies before it).
+    stop_deceleration : (float, float) or None
+        Category-1 brake deceleration [rad/s²]; None = the robot's acceleration limits qdd_max.
+    hold_samples : int
+        Samples a counter must hold its value for the held-value isolation, >= 1.
+    """
+
+    enabled: bool = True
+    speed_limit: tuple[float, float] | None = None
+    position_tolerance: float = DEFAULT_POSITION_TOLERANCE
+    following_error: tuple[float, float] = DEFAULT_FOLLOWING_ERROR
+    following_error_after: float = DEFAULT_FOLLOWING_ERROR_AFTER
+    stop_deceleration: tuple[float, float] | None = None
+    hold_samples: int = DEFAULT_HOLD_SAMPLES
+
+    def __post_init__(self) -> None:
+        p = "safety"
+        if not isinstance(self.enabled, bool):
+            raise ConfigError(f"{p}.enabled must be true or false, got "
+                              f"{type(self.enabled).__name__} {self.enabled!r}")
+        if self.speed_limit is not None:
+            object.__setattr__(self, "speed_limit",
+                               _positive_pair(f"{p}.speed_limit", self.speed_limit))
+        tol = _number(f"{p}.position_tolerance", self.position_tolerance)
+        if tol <= 0.0:
+            raise ConfigError(f"{p}.position_tolerance must be > 0 rad, got {tol}")
+        object.__setattr__(self, "position_tolerance", tol)
+        object.__setattr__(self, "following_error",
+                           _positive_pair(f"{p}.following_error", self.following_error))
+        arm = _number(f"{p}.following_error_after", self.following_error_after)
+        if arm < 0.0:
+            raise ConfigError(f"{p}.following_error_after must be >= 0 s, got {arm}")
+        object.__setattr__(self, "following_error_after", arm)
+        if self.stop_deceleration is not None:
+            object.__setattr__(self, "stop_deceleration",
+                               _positive_pair(f"{p}.stop_deceleration", self.stop_deceleration))
+        hold = _integer(f"{p}.hold_samples", self.hold_samples)
+        if hold < 1:
+            raise ConfigError(f"{p}.hold_samples must be >= 1, got {hold}")
+        object.__setattr__(self, "hold_samples", hold)
+
+    def resolved(self, params: ManipulatorParams) -> tuple[tuple[float, float],
+                                                           tuple[float, float]]:
+        """(speed_limit, stop_deceleration) with the robot's defaults filled in."""
+        sls = self.speed_limit or tuple(DEFAULT_SPEED_LIMIT_FACTOR * float(v)
+                                        for v in params.qd_max)
+        dec = self.stop_deceleration or tuple(float(v) for v in params.qdd_max)
+        return (sls[0], sls[1]), (dec[0], dec[1])
+
+    def to_dict(self) -> dict[str, Any]:
+        """Canonical mapping (the robot-dependent defaults stay unset)."""
+        d: dict[str, Any] = {"enabled": self.enabled,
+                             "position_tolerance": self.position_tolerance,
+                             "following_error": list(self.following_error),
+                             "following_error_after": self.following_error_after,
+                             "hold_samples": self.hold_samples}
+        if self.speed_limit is not None:
+            d["speed_limit"] = list(self.speed_limit)
+        if self.stop_deceleration is not None:
+            d["stop_deceleration"] = list(self.stop_deceleration)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Any) -> SafetyConfig:
+        """Build from the ``[safety]`` table; unknown keys raise ConfigError."""
+        d = _table("safety", d)
+        _check_keys("safety", d, tuple(f.name for f in dataclasses.fields(cls)))
         return cls(**d)
 
 
 _TRAJECTORY_KEYS = ("kind", "amplitude", "angular_frequency", "phase", "offset")
 _FAULT_KEYS = ("sensor", "kind", "time", "value")
 _TOP_KEYS = ("name", "description", "simulation", "trajectory", "estimators", "noise",
-             "controller", "faults")
+             "controller", "safety", "faults")
 
 
 def _trajectory_from_dict(d: Any) -> SineTrajectory:
@@ -396,6 +533,8 @@ class Scenario:
     estimators : EstimatorConfig
     noise : NoiseConfig
     controller : ControllerConfig
+    safety : SafetyConfig
+        The fail-safe layer; on by default, ``enabled = false`` for the paper's scheme.
     faults : tuple of SensorFault
         Stored in :data:`zonoftc.sensors.SENSORS` order (at most one per sensor).
 
@@ -417,6 +556,7 @@ class Scenario:
     description: str = ""
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
     faults: tuple[SensorFault, ...] = ()
 
     def __post_init__(self) -> None:
@@ -426,7 +566,7 @@ class Scenario:
         _string("description", self.description)
         for fname, typ in (("simulation", SimulationConfig), ("trajectory", SineTrajectory),
                            ("estimators", EstimatorConfig), ("noise", NoiseConfig),
-                           ("controller", ControllerConfig)):
+                           ("controller", ControllerConfig), ("safety", SafetyConfig)):
             v = getattr(self, fname)
             if not isinstance(v, typ):
                 raise ConfigError(f"{fname} must be {typ.__name__}, got {type(v).__name__}")
@@ -500,6 +640,8 @@ class Scenario:
             kwargs["noise"] = NoiseConfig.from_dict(d["noise"])
         if "controller" in d:
             kwargs["controller"] = ControllerConfig.from_dict(d["controller"])
+        if "safety" in d:
+            kwargs["safety"] = SafetyConfig.from_dict(d["safety"])
         return cls(**kwargs)
 
     def to_dict(self) -> dict[str, Any]:
@@ -515,6 +657,7 @@ class Scenario:
             "estimators": self.estimators.to_dict(),
             "noise": self.noise.to_dict(),
             "controller": self.controller.to_dict(),
+            "safety": self.safety.to_dict(),
             "faults": [f.to_dict() for f in self.faults],
         }
 
@@ -543,9 +686,9 @@ class Scenario:
                 if not isinstance(node, dict) or part not in node:
                     raise ConfigError(f"unknown key {dotted!r}")
                 node = node[part]
-            if not isinstance(node, dict) or parts[-1] not in node:
+            if not isinstance(node, dict):
                 raise ConfigError(f"unknown key {dotted!r}")
-            node[parts[-1]] = value
+            node[parts[-1]] = value  # a key the schema does not know is refused by from_dict
         return Scenario.from_dict(d)
 
 

@@ -1,35 +1,41 @@
-"""The closed-loop simulator: plant, sensors, estimators, set-valued observers, fault detection and
-the switching controller at the sampling period T (paper Fig. 2 and Sec. 4).
+"""The closed-loop simulator: plant, sensors, estimators, set-valued observers, fault detection,
+the fail-safe layer and the switching controller at the sampling period T (paper Fig. 2, Sec. 4).
 
 Order of operations at sample k (t_k = k T):
 
-1. the sensors are read at the plant state x_k (eqs. 12-13);
-2. every set-valued observer forms its residual set R_i (eq. 19) and tests 0 ∈ □R_i, and the two
+1. the sensors are read at the plant state x_k (eqs. 12-13) and their reading history advances;
+2. every set-valued observer forms its residual set R_i (eq. 19) and tests 0 ∈ □R_i; the two
    joint-consistency tests (hall vs encoder of one joint,
-   :func:`zonoftc.diagnosis.joint_consistency`) compare the two counters of each joint; alarms
-   latch; when the latched tests share exactly one sensor, it is isolated;
-3. the controller picks, among the pairs that have not alarmed and hold no isolated sensor, the
-   one minimising ξ̂ᵀPξ̂ (eq. 20) and commands
-   u = u_ref − K ξ̂* (eqs. 21-22), saturated at the continuous torques; a hall isolation, a lost
-   commutation (a hall outage: the motor driver reports it at once, Sec. 3.1), no healthy pair,
-   or the torque-limit stop of conclusion (3) stops the arm instead;
+   :func:`zonoftc.diagnosis.joint_consistency`) and, with the safety layer, the four kinematic
+   plausibility tests (:func:`zonoftc.supervision.kinematic_alarms`) run too; alarms latch; a
+   sensor is isolated when it is the only one common to the latched tests, or, with the safety
+   layer, by the held-value rule after a latched joint test; the drive's commutation check
+   (:func:`zonoftc.supervision.commutation_check`) compares each hall counter with its encoder;
+3. the controller picks, among the available pairs (not latched, holding no isolated sensor and,
+   with the safety layer, no sensor implicated by an unexplained latched test), the one
+   minimising ξ̂ᵀPξ̂ (eq. 20); with the safety layer the SLS / SLP / following-error monitors
+   check its estimate; it commands u = u_ref − K ξ̂* (eqs. 21-22), saturated at the continuous
+   torques — or a stop: category 0 (power off, brakes) for a hall isolated, a lost commutation,
+   no pair at all or the torque stop; category 1 (a controlled brake along a decelerating
+   reference on a pair's estimate, then power off) for a supervision trip or when only suspended
+   pairs are left;
 4. estimators and set observers advance with the applied torque (eqs. 14, 18);
-5. the plant is integrated over [t_k, t_k + T] with the torque held (RK4 substeps).
+5. the plant is integrated over [t_k, t_k + T] with the torque held (RK4 substeps), or braked
+   after power-off, and held at its end stops (:func:`zonoftc.supervision.end_stops`).
 
-Safe stop (a gap of [Seed]; docs/assumptions.md, "Safe stop"): stop category 0 of IEC 60204-1 —
-power is removed from both drives at once and the spring-applied holding brakes stop the joints.
-A hall outage leaves no way to commutate the motor (Sec. 3.1), so a controlled stop (categories
-1-2) is not available for that joint; the same category is used for every stop reason. The brakes
-are modelled kinematically: each relative joint speed falls at ``BRAKE_DECELERATION`` until it
-is zero, then the joint is held. After the stop the observers are no longer updated (their model
-input, the brake torque, is unknown) and no fault decision is made.
+Safe stop (a gap of [Seed]; docs/assumptions.md, "Safe stop" and "Fail-safe layer"): the
+category-0 brakes are modelled kinematically: each relative joint speed falls at
+``BRAKE_DECELERATION`` until it is zero, then the joint is held. After power-off the observers are
+no longer updated (their model input, the brake torque, is unknown) and no fault decision is made.
 
-Two engines share :func:`prepare`: ``"reference"`` (this module, readable numpy with the set
-library) and ``"fast"`` (:mod:`zonoftc.sim.fast`, compiled) — the same set-up, the same results.
+Two engines share :func:`prepare` and :func:`build_events`: ``"reference"`` (this module,
+readable numpy with the set library) and ``"fast"`` (:mod:`zonoftc.sim.fast`, compiled; it
+compiles the kernels of :mod:`zonoftc.supervision` that this engine calls as Python).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -37,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from zonoftc import supervision as sv
 from zonoftc.controller.switching import SwitchingController
 from zonoftc.design.gains import DesignOptions, Designs, load_or_design
 from zonoftc.design.lmi import ObserverLMIOptions
@@ -60,14 +67,16 @@ from zonoftc.robot.dynamics import Manipulator, _step
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.sensors import (
     HALL_SENSORS,
+    JOINT_OF,
     PAIRS,
     SENSORS,
     TIME_EPS,
     SensorArray,
     SensorFault,
     pair_noise_bounds,
+    sensor_resolutions,
 )
-from zonoftc.sim.results import Event, SimulationResult
+from zonoftc.sim.results import JOINT_TEST_NAMES, Event, SimulationResult
 
 #: Joint deceleration of the holding brakes during a category-0 stop [rad/s²]. Gap: the CRS
 #: A465 brake data are not public; we take the arm's acceleration limit (12.566 rad/s²).
@@ -76,6 +85,31 @@ BRAKE_DECELERATION = 12.566
 ENGINES = ("fast", "reference")
 
 ProgressFn = Callable[[int, int], None]
+
+#: Names of the kinematic plausibility tests (one per sensor), as in the events.
+KIN_TEST_NAMES = tuple(f"{s}-kin" for s in SENSORS)
+
+#: Controller modes carried through the loop.
+MODE_RUN, MODE_BRAKE, MODE_OFF = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """The resolved numbers of the fail-safe layer of a run (:mod:`zonoftc.supervision`)."""
+
+    enabled: bool
+    speed_limit: np.ndarray  # (2,) rad/s
+    position_tolerance: float  # rad
+    following_error: np.ndarray  # (2,) rad
+    following_error_from: int  # first sample at which the following-error monitor is armed
+    stop_deceleration: np.ndarray  # (2,) rad/s^2
+    hold_samples: int
+    acceleration_bound: np.ndarray  # (2,) rad/s^2, proven (supervision.acceleration_bound)
+    kin_threshold: np.ndarray  # (4,) rad, A_j T^2 + 2 w_s
+    q_min: np.ndarray  # (2,)
+    q_max: np.ndarray  # (2,)
+    resolution: np.ndarray  # (4,) counter widths w_s
+    torque_stop_deviation: bool  # the torque stop tests |u_cmd - u_ref| (else |u_cmd|)
 
 
 @dataclass(frozen=True)
@@ -91,6 +125,7 @@ class SimulationSetup:
     observers: tuple[SetValuedObserver, ...]
     controller: SwitchingController
     pair_sensor_idx: np.ndarray  # (P, 2) indices into SENSORS
+    test_mask: np.ndarray  # (P + 6, 4) bool: the sensors of each test (pairs, joints, kinematic)
     t: np.ndarray  # (N,)
     x_ref: np.ndarray  # (N, 4)
     u_ref: np.ndarray  # (N, 2)
@@ -98,8 +133,8 @@ class SimulationSetup:
     initial_radius: float
     pair_healthy: np.ndarray  # (N, P) ground truth
     joint_healthy: np.ndarray  # (N, 2) ground truth of the joint tests
-    commutation_loss_step: int  # first sample with a hall outage (the drive stops), or N
-    commutation_loss_sensor: str
+    sensor_healthy: np.ndarray  # (N, 4) ground truth per sensor
+    safety: SafetyParams
     faults: tuple[SensorFault, ...]
     sensor_seed: np.random.SeedSequence
 
@@ -107,12 +142,18 @@ class SimulationSetup:
     def steps(self) -> int:
         return int(self.t.shape[0])
 
+    @property
+    def test_names(self) -> tuple[str, ...]:
+        """Names of the tests in the order of :attr:`test_mask` (as in the events)."""
+        return (*self.pairs, *JOINT_TEST_NAMES, *KIN_TEST_NAMES)
+
     def result(self, *, engine: str, events: tuple[Event, ...], stop_time: float | None,
-               stop_reason: str | None, wall_time_s: float, **arrays: Any
-               ) -> SimulationResult:
+               stop_reason: str | None, wall_time_s: float, extra: dict[str, Any] | None = None,
+               **arrays: Any) -> SimulationResult:
         """The run's :class:`SimulationResult`: the set-up's own fields plus an engine's arrays
         (x, u_cmd, u, readings, x_hat, X_hat_lower/upper, R_lower/upper, alarm, latched,
-        joint_alarm, joint_R_lower/upper, selected, state_in_hull)."""
+        joint_alarm, joint_R_lower/upper, selected, state_in_hull, sensor_alarm, isolated,
+        available, at_limit)."""
         return SimulationResult(
             name=self.scenario.name,
             pairs=self.pairs,
@@ -124,11 +165,13 @@ class SimulationSetup:
             u_ref=self.u_ref,
             pair_healthy=self.pair_healthy,
             joint_healthy=self.joint_healthy,
+            sensor_healthy=self.sensor_healthy,
             events=events,
             stop_time=stop_time,
             stop_reason=stop_reason,
             wall_time_s=wall_time_s,
             engine=engine,
+            extra=dict(extra or {}),
             **arrays,
         )
 
@@ -164,6 +207,35 @@ def design_options(
             noise_bound=(float(b[0]), float(b[1])), omega=(w[0], w[1], w[2], w[3])
         )))
     return DesignOptions(observer_overrides=tuple(overrides))
+
+
+def safety_params(scenario: Scenario, params: ManipulatorParams) -> SafetyParams:
+    """Resolve the scenario's ``[safety]`` table against the robot (proven bounds included)."""
+    cfg = scenario.safety
+    sls, dec = cfg.resolved(params)
+    speed_limit = np.array(sls)
+    res = sensor_resolutions(params)
+    bound = sv.acceleration_bound(params, speed_limit)
+    dt = scenario.simulation.dt
+    # eq. of supervision.kinematic_alarms: A_j T^2 + 2 w_s, rounded up by a relative 1e-9 (the
+    # float evaluation of the second difference)
+    kin = np.array([(bound[JOINT_OF[s]] * dt * dt + 2.0 * res[s]) * (1.0 + 1e-9)
+                    for s in range(4)])
+    return SafetyParams(
+        enabled=cfg.enabled,
+        speed_limit=speed_limit,
+        position_tolerance=float(cfg.position_tolerance),
+        following_error=np.array(cfg.following_error, dtype=float),
+        following_error_from=math.ceil(cfg.following_error_after / dt - 1e-9),
+        stop_deceleration=np.array(dec),
+        hold_samples=int(cfg.hold_samples),
+        acceleration_bound=bound,
+        kin_threshold=kin,
+        q_min=np.asarray(params.q_min, dtype=float),
+        q_max=np.asarray(params.q_max, dtype=float),
+        resolution=res,
+        torque_stop_deviation=scenario.controller.torque_stop_on == "deviation",
+    )
 
 
 def prepare(
@@ -231,22 +303,17 @@ def prepare(
         torque_stop_limit=scenario.controller.torque_stop_limit,
     )
     pair_sensor_idx = np.array([[SENSORS.index(s) for s in PAIRS[p]] for p in pairs])
+    tests = fault_test_sensors(pairs, kinematic=True)
+    test_mask = np.array([[s in tst for s in SENSORS] for tst in tests], dtype=bool)
     faults = tuple(scenario.faults)
     fault_time = {f.sensor: f.time for f in faults}
-    tests = [PAIRS[p] for p in pairs] + list(JOINT_TESTS)
-    test_healthy = np.ones((n_steps, len(tests)), dtype=bool)
-    for i, sensors in enumerate(tests):
-        for s in sensors:
-            if s in fault_time:
-                test_healthy[t > fault_time[s] + TIME_EPS, i] = False
-    # a hall outage takes the commutation of its motor away (Sec. 3.1): the drive reports it at
-    # the first faulty sample
-    loss = sorted(
-        (int(np.argmax(t > f.time + TIME_EPS)), f.sensor)
-        for f in faults
-        if f.kind == "outage" and f.sensor in HALL_SENSORS and np.any(t > f.time + TIME_EPS)
-    )
-    loss_step, loss_sensor = loss[0] if loss else (n_steps, "")
+    sensor_healthy = np.ones((n_steps, 4), dtype=bool)
+    for s, sensor in enumerate(SENSORS):
+        if sensor in fault_time:
+            sensor_healthy[t > fault_time[sensor] + TIME_EPS, s] = False
+    test_healthy = np.array([np.all(sensor_healthy[:, test_mask[i]], axis=1)
+                             for i in range(len(tests))]).T.reshape(n_steps, len(tests))
+    P = len(pairs)
     return SimulationSetup(
         scenario=scenario,
         params=params,
@@ -256,15 +323,16 @@ def prepare(
         observers=observers,
         controller=controller,
         pair_sensor_idx=pair_sensor_idx,
+        test_mask=test_mask,
         t=t,
         x_ref=x_ref,
         u_ref=u_ref,
         x0=x0,
         initial_radius=float(noise.initial_radius),
-        pair_healthy=test_healthy[:, : len(pairs)],
-        joint_healthy=test_healthy[:, len(pairs) :],
-        commutation_loss_step=loss_step,
-        commutation_loss_sensor=loss_sensor,
+        pair_healthy=test_healthy[:, :P],
+        joint_healthy=test_healthy[:, P : P + 2],
+        sensor_healthy=sensor_healthy,
+        safety=safety_params(scenario, params),
         faults=faults,
         sensor_seed=np.random.SeedSequence(sim.seed),
     )
@@ -285,6 +353,164 @@ def brake_step(x: np.ndarray, dt: float, deceleration: float = BRAKE_DECELERATIO
     return np.array([q[0], q[0] + q[1], new_qd[0], new_qd[0] + new_qd[1]])
 
 
+#: Joint-side index arrays of the joint tests: hall and encoder sensor of joint j.
+JOINT_HALL = np.array([SENSORS.index(h) for h, _ in JOINT_TESTS], dtype=np.int64)
+JOINT_ENC = np.array([SENSORS.index(e) for _, e in JOINT_TESTS], dtype=np.int64)
+#: The other sensor of the same joint, per sensor.
+PARTNER = np.array([1, 0, 3, 2], dtype=np.int64)
+IS_HALL = np.array([s in HALL_SENSORS for s in SENSORS])
+
+
+def brake_duration(v0: np.ndarray, deceleration: np.ndarray, dt: float) -> int:
+    """Samples of a category-1 stop: the slowest joint's braking time plus the settle time."""
+    t_end = float(np.max(np.abs(v0) / deceleration)) + sv.CAT1_SETTLE_TIME
+    return max(1, math.ceil(t_end / dt - 1e-9))
+
+
+def stop_message(code: int, subject: int, pairs: tuple[str, ...]) -> str:
+    """The human-readable stop reason of a stop code (both engines)."""
+    joint = f"joint {subject + 1}" if subject >= 0 else ""
+    sensor = SENSORS[subject] if 0 <= subject < 4 else ""
+    if code == sv.STOP_HALL:
+        return f"hall sensor {sensor} isolated: motor commutation lost"
+    if code == sv.STOP_COMMUTATION:
+        h, e = JOINT_TESTS[subject]
+        return f"{h} held while {e} moved more than one hall count: motor driver lost commutation"
+    if code == sv.STOP_NO_PAIR:
+        return "no healthy sensor pair"
+    if code == sv.STOP_TORQUE:
+        return "torque limit exceeded"
+    if code == sv.STOP_SUSPENDED:
+        return f"no unsuspected sensor pair: controlled brake on {pairs[subject]}"
+    if code == sv.STOP_SPEED:
+        return f"safely-limited speed exceeded on {joint}"
+    if code == sv.STOP_POSITION:
+        return f"safely-limited position exceeded on {joint}"
+    if code == sv.STOP_FOLLOWING:
+        return f"following error exceeded on {joint}"
+    if code == sv.STOP_ESCALATED:
+        return f"the braking pair {pairs[subject]} became faulty"
+    raise ValueError(f"unknown stop code {code}")
+
+
+@dataclass(frozen=True)
+class StopRecord:
+    """How a run stopped: the trip, its category, an escalation, the power-off sample."""
+
+    k: int = -1  # trip sample, -1 = never
+    code: int = 0
+    subject: int = -1  # joint, sensor or pair index the reason names
+    escalation_k: int = -1  # a category-1 brake escalated to category 0 at this sample
+    escalation_code: int = 0
+    escalation_subject: int = -1
+    off_k: int = -1  # power removed (brakes) at this sample
+
+    def category(self) -> int | None:
+        if self.k < 0:
+            return None
+        return 0 if self.escalation_k >= 0 else int(sv.STOP_CATEGORY[self.code])
+
+
+def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.ndarray,
+                 sensor_alarm: np.ndarray, isolated: np.ndarray, available: np.ndarray,
+                 selected: np.ndarray, at_limit: np.ndarray, stop: StopRecord
+                 ) -> tuple[Event, ...]:
+    """The events of a run from its logs, for both engines (one implementation).
+
+    Per sample, in this order: joint-test alarms, pair alarms, kinematic-test alarms (first alarm
+    of each test), isolations (sorted by name), suspensions and releases of pairs (pair order),
+    the switch, the stop (and its escalation), joint-limit contacts; the faults first; then a
+    stable sort on time. A suspension is a pair leaving eq. (20) while its own test is silent;
+    its detail names why (the isolated sensor, or the unexplained latched tests implicating it).
+    """
+    t = setup.t
+    n = setup.steps
+    P = len(setup.pairs)
+    names = setup.test_names
+    per_step: dict[int, list[tuple[int, int, Event]]] = {}
+
+    def add(k: int, rank: int, key: int, ev: Event) -> None:
+        per_step.setdefault(int(k), []).append((rank, key, ev))
+
+    def first(col: np.ndarray) -> int:
+        hit = np.flatnonzero(col)
+        return int(hit[0]) if hit.size else -1
+
+    for j in range(2):
+        k = first(joint_alarm[:, j])
+        if k >= 0:
+            add(k, 0, j, Event(float(t[k]), "alarm", JOINT_TEST_NAMES[j]))
+    for i, pair in enumerate(setup.pairs):
+        k = first(alarm[:, i])
+        if k >= 0:
+            add(k, 1, i, Event(float(t[k]), "alarm", pair))
+    for s in range(4):
+        k = first(sensor_alarm[:, s])
+        if k >= 0:
+            add(k, 2, s, Event(float(t[k]), "alarm", KIN_TEST_NAMES[s]))
+    for s in np.argsort(np.array(SENSORS)):
+        k = first(isolated[:, s])
+        if k >= 0:
+            add(k, 3, int(s), Event(float(t[k]), "isolation", SENSORS[int(s)]))
+    # suspensions: available -> unavailable while the pair's own test is silent
+    latched_pairs = np.maximum.accumulate(alarm, axis=0) if n else alarm
+    latched_tests = np.maximum.accumulate(
+        np.concatenate([alarm, joint_alarm, sensor_alarm], axis=1), axis=0) if n else alarm
+    closed = selected >= 0
+    for i, pair in enumerate(setup.pairs):
+        a = available[:, i]
+        prev = np.concatenate(([True], a[:-1]))
+        for k in np.flatnonzero(closed & (a != prev)):
+            if not a[k] and latched_pairs[k, i]:
+                continue  # the pair's own alarm: an "alarm" event, not a suspension
+            if a[k]:
+                add(k, 4, i, Event(float(t[k]), "release", pair))
+                continue
+            ps = setup.pair_sensor_idx[i]
+            iso = [SENSORS[s] for s in ps if isolated[k, s]]
+            if iso:
+                why = "holds isolated " + ", ".join(iso)
+            else:
+                expl = [bool(np.any(setup.test_mask[tt] & isolated[k])) for tt in range(len(names))]
+                imp = [names[tt] for tt in range(len(names))
+                       if latched_tests[k, tt] and not expl[tt]
+                       and np.any(setup.test_mask[tt][ps])]
+                why = "implicated by " + ", ".join(imp)
+            add(k, 4, i, Event(float(t[k]), "suspension", pair, why))
+    ks = np.flatnonzero(selected >= 0)  # a switch: the first sample, or a new pair
+    if ks.size:
+        sel = selected[ks]
+        for k in ks[np.concatenate(([True], sel[1:] != sel[:-1]))]:
+            add(k, 5, 0, Event(float(t[k]), "switch", setup.pairs[int(selected[k])]))
+    if stop.k >= 0:
+        add(stop.k, 6, 0, Event(float(t[stop.k]), "stop",
+                                stop_message(stop.code, stop.subject, setup.pairs)))
+    if stop.escalation_k >= 0:
+        msg = stop_message(stop.escalation_code, stop.escalation_subject, setup.pairs)
+        add(stop.escalation_k, 6, 1, Event(float(t[stop.escalation_k]), "stop",
+                                           "brake escalated to category 0: " + msg))
+    for j in range(2):
+        col = at_limit[:, j]
+        onset = np.flatnonzero(col & ~np.concatenate(([False], col[:-1])))
+        for k in onset:
+            add(k, 7, j, Event(float(t[k]), "joint_limit", f"q{j + 1}"))
+    events = [Event(f.time, "fault", f.sensor) for f in setup.faults]
+    for k in sorted(per_step):
+        events.extend(e for *_, e in sorted(per_step[k], key=lambda r: (r[0], r[1])))
+    del P
+    return tuple(sorted(events, key=lambda e: e.t))
+
+
+def stop_extra(setup: SimulationSetup, stop: StopRecord) -> dict[str, Any]:
+    """Stop fields of the result beyond time and reason: category and power-off time."""
+    t = setup.t
+    return {
+        "stop_category": stop.category(),
+        "power_off_time": float(t[stop.off_k]) if stop.off_k >= 0 else None,
+        "rated_speed": [float(v) for v in setup.params.qd_max],
+    }
+
+
 def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) -> SimulationResult:
     """Run the closed loop with the readable numpy engine (the reference for every other)."""
     start = time.perf_counter()
@@ -292,12 +518,15 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     dt = setup.scenario.simulation.dt
     substeps = setup.scenario.simulation.substeps
     b = setup.manipulator.b_tuple
+    b_arr = np.array(b)
     ctrl = setup.controller
+    sf = setup.safety
     sensors = setup.sensors()
-    diag = FaultDiagnoser(fault_test_sensors(setup.pairs))  # pairs, then the joint tests
+    diag = FaultDiagnoser(fault_test_sensors(setup.pairs, kinematic=True))
     joint_idx = [(SENSORS.index(h), SENSORS.index(e)) for h, e in JOINT_TESTS]
     bounds = setup.scenario.noise.bounds
     v_hall, v_enc = bounds.hall, bounds.encoder
+    T_tests = P + sv.N_TESTS_EXTRA
 
     x_log = np.empty((n, 4))
     u_cmd_log = np.zeros((n, 2))
@@ -308,25 +537,40 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     xu_log = np.empty((n, P, 4))
     rl_log = np.empty((n, P, 2))
     ru_log = np.empty((n, P, 2))
-    alarm = np.zeros((n, P + 2), dtype=bool)  # pairs, then the two joint tests
-    latched = np.zeros((n, P + 2), dtype=bool)
+    alarm = np.zeros((n, T_tests), dtype=bool)  # pairs, joint tests, kinematic tests
+    latched = np.zeros((n, P), dtype=bool)
     jl_log = np.zeros((n, 2))
     ju_log = np.zeros((n, 2))
     selected = np.full(n, -1, dtype=np.int64)
     in_hull = np.zeros((n, P), dtype=bool)
-    events: list[Event] = [Event(f.time, "fault", f.sensor) for f in setup.faults]
-    test_names = list(setup.pairs) + [f"{h}-{e}" for h, e in JOINT_TESTS]
+    iso_log = np.zeros((n, 4), dtype=bool)
+    avail_log = np.zeros((n, P), dtype=bool)
+    limit_log = np.zeros((n, 2), dtype=bool)
 
-    pair_sensors = [set(PAIRS[p]) for p in setup.pairs]
-
-    def pair_has_isolated(isolated: set[str]) -> np.ndarray:
-        return np.array([bool(ps & isolated) for ps in pair_sensors])
+    # reading history (supervision.update_history)
+    y_prev = np.zeros(4)
+    y_prev2 = np.zeros(4)
+    last_change = np.zeros(4, dtype=np.int64)
+    partner_at = np.zeros(4)
+    bad_step = np.zeros(4, dtype=bool)
+    kin = np.zeros(4, dtype=bool)
+    comm = np.zeros(2, dtype=bool)
+    available = np.zeros(P, dtype=bool)
+    unlatched = np.zeros(P, dtype=bool)
+    implicated = np.zeros(4, dtype=bool)
+    hit = np.zeros(2, dtype=bool)
+    xs = np.zeros(4)
+    qdds = np.zeros(2)
+    u_ref_s = np.zeros(2)
 
     x = setup.x0.copy()
     X = [obs.initial_set(setup.x0, setup.initial_radius) for obs in setup.observers]
-    stop_time: float | None = None
-    stop_reason: str | None = None
-    prev_sel = -2
+    mode = MODE_RUN
+    stop = StopRecord()
+    brake_pair = -1
+    brake_q0 = np.zeros(2)
+    brake_v0 = np.zeros(2)
+    brake_len = 0
     report_every = max(n // 100, 1)
 
     for k in range(n):
@@ -335,8 +579,9 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
         q = np.array([x[0], x[1] - x[0]])
         y_all = sensors.measure(tk, q)
         y_log[k] = y_all
-        stopping: str | None = None
-        if stop_time is None:
+        if mode != MODE_OFF:
+            sv.update_history(k, y_all, y_prev, y_prev2, last_change, partner_at, bad_step,
+                              sf.resolution, IS_HALL, PARTNER)
             ys = []
             for i, obs in enumerate(setup.observers):
                 y_i = y_all[setup.pair_sensor_idx[i]]
@@ -352,40 +597,98 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 ok, jl_log[k, j], ju_log[k, j] = joint_consistency(y_all[ih], y_all[ie], v_hall,
                                                                   v_enc)
                 alarm[k, P + j] = not ok
-            new, isolated = diag.update(alarm[k])
-            events.extend(Event(tk, "alarm", test_names[i]) for i in new if i >= P)  # joints
-            events.extend(Event(tk, "alarm", test_names[i]) for i in new if i < P)
-            events.extend(Event(tk, "isolation", s) for s in sorted(isolated))
-            hall = sorted(s for s in isolated if s in HALL_SENSORS)
+            if sf.enabled:
+                sv.kinematic_alarms(k, y_all, y_prev, y_prev2, sf.kin_threshold, kin)
+                alarm[k, P + 2 :] = kin
+            sv.commutation_check(y_all, last_change, partner_at, sf.resolution, JOINT_HALL,
+                                 JOINT_ENC, comm)
+            sv.shift_history(y_all, y_prev, y_prev2)
+            diag.update(alarm[k])
+            if sf.enabled:  # held-value isolation after a latched joint test
+                for j in range(2):
+                    h, e = int(JOINT_HALL[j]), int(JOINT_ENC[j])
+                    if diag.latched[P + j] and SENSORS[h] not in diag.isolated \
+                            and SENSORS[e] not in diag.isolated:
+                        r = sv.held_value_resolve(k, j, last_change, bad_step, JOINT_HALL,
+                                                  JOINT_ENC, sf.hold_samples)
+                        if r >= 0:
+                            diag.isolated.add(SENSORS[r])
+            isolated = np.array([s in diag.isolated for s in SENSORS])
+            iso_log[k] = isolated
+            sv.pair_availability(diag.latched, setup.test_mask, isolated, setup.pair_sensor_idx,
+                                 sf.enabled, available, unlatched, implicated)
+            avail_log[k] = available
+            code, subject = sv.STOP_NONE, -1
+            hall = [s for s in range(4) if IS_HALL[s] and isolated[s]]
             if hall:
-                stopping = f"hall sensor {hall[0]} isolated: motor commutation lost"
-            if k >= setup.commutation_loss_step:
-                stopping = f"{setup.commutation_loss_sensor} outage: motor driver lost commutation"
-            # a pair is healthy while it has not alarmed and holds no isolated sensor
-            healthy = ~diag.latched[:P] & ~pair_has_isolated(diag.isolated)
+                code, subject = sv.STOP_HALL, hall[0]
+            for j in range(2):
+                if code == sv.STOP_NONE and comm[j]:
+                    code, subject = sv.STOP_COMMUTATION, j
             xi = xh_log[k] - setup.x_ref[k]  # eq. (15)
-            sel = ctrl.select(xi, healthy)  # eq. (20)
-            if sel < 0 and stopping is None:
-                stopping = "no healthy sensor pair"
-            if stopping is None:
-                u_cmd = ctrl.command(setup.u_ref[k], xi[sel])  # eqs. (21)-(22)
-                u_cmd_log[k] = u_cmd
-                if ctrl.exceeds_stop_limit(u_cmd):
-                    stopping = "torque limit exceeded"
-            if stopping is None:
-                if sel != prev_sel:
-                    events.append(Event(tk, "switch", setup.pairs[sel]))
-                    prev_sel = sel
-                selected[k] = sel
+            u_cmd = np.zeros(2)
+            if mode == MODE_RUN:
+                sel = ctrl.select(xi, available)  # eq. (20)
+                if code == sv.STOP_NONE and sel < 0:
+                    bp = ctrl.select(xi, unlatched)
+                    if sf.enabled and bp >= 0:
+                        code, subject = sv.STOP_SUSPENDED, bp
+                    else:
+                        code, subject = sv.STOP_NO_PAIR, -1
+                if code == sv.STOP_NONE and sf.enabled:
+                    sensor_ok = ~isolated & ~implicated  # the sensors not under suspicion
+                    code, subject = sv.supervise(
+                        xh_log[k, sel], setup.x_ref[k], y_all, sensor_ok,
+                        np.array(JOINT_OF), sf.q_min, sf.q_max, sf.speed_limit,
+                        sf.position_tolerance, sf.following_error,
+                        k >= sf.following_error_from, sf.stop_deceleration)
+                if code == sv.STOP_NONE:
+                    u_cmd = ctrl.command(setup.u_ref[k], xi[sel])  # eqs. (21)-(22)
+                    u_cmd_log[k] = u_cmd
+                    tested = u_cmd - setup.u_ref[k] if sf.torque_stop_deviation else u_cmd
+                    if ctrl.exceeds_stop_limit(tested):
+                        code, subject = sv.STOP_TORQUE, -1
+                if code != sv.STOP_NONE:
+                    stop = StopRecord(k=k, code=code, subject=subject)
+                    if sv.STOP_CATEGORY[code] == 1:
+                        mode = MODE_BRAKE
+                        brake_pair = sel if code != sv.STOP_SUSPENDED else subject
+                        xb = xh_log[k, brake_pair]
+                        brake_q0 = np.array([xb[0], xb[1] - xb[0]])
+                        brake_v0 = np.array([xb[2], xb[3] - xb[2]])
+                        brake_len = brake_duration(brake_v0, sf.stop_deceleration, dt)
+                        code = sv.STOP_NONE
+                    else:
+                        mode = MODE_OFF
+                        stop = StopRecord(k=k, code=code, subject=subject, off_k=k)
+                else:
+                    selected[k] = sel
+            if mode == MODE_BRAKE:
+                if code == sv.STOP_NONE and not unlatched[brake_pair]:
+                    code, subject = sv.STOP_ESCALATED, brake_pair
+                if code != sv.STOP_NONE:  # a category-0 cause during the brake
+                    stop = StopRecord(k=stop.k, code=stop.code, subject=stop.subject,
+                                      escalation_k=k, escalation_code=code,
+                                      escalation_subject=subject, off_k=k)
+                    mode = MODE_OFF
+                elif k - stop.k >= brake_len:
+                    stop = StopRecord(k=stop.k, code=stop.code, subject=stop.subject, off_k=k)
+                    mode = MODE_OFF
+                else:
+                    sv.stop_reference(brake_q0, brake_v0, sf.stop_deceleration,
+                                      (k - stop.k) * dt, xs, qdds)
+                    sv.inverse_dynamics(b_arr, xs, qdds, u_ref_s)
+                    u_cmd = ctrl.command(u_ref_s, xh_log[k, brake_pair] - xs)  # eqs. (21)-(22)
+                    u_cmd_log[k] = u_cmd
+                    selected[k] = brake_pair
+            if mode != MODE_OFF:
                 u = ctrl.saturate(u_cmd)
                 u_log[k] = u
                 for i, obs in enumerate(setup.observers):
                     X[i] = obs.step(X[i], u, ys[i])  # eqs. (14), (18)
                 x = _step(b, x, u, dt, substeps)
-            else:
-                stop_time, stop_reason = tk, stopping
-                events.append(Event(tk, "stop", stopping))
         else:
+            iso_log[k] = iso_log[k - 1]
             for i in range(P):
                 xh_log[k, i] = X[i].center
                 hull = X[i].interval_hull()
@@ -393,19 +696,26 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 in_hull[k, i] = hull.contains(x)
             rl_log[k], ru_log[k] = rl_log[k - 1], ru_log[k - 1]
             jl_log[k], ju_log[k] = jl_log[k - 1], ju_log[k - 1]
-        if stop_time is not None:
+        if mode == MODE_OFF:
             x = brake_step(x, dt)
-        latched[k] = diag.latched
+        sv.end_stops(x, sf.q_min, sf.q_max, hit)
+        limit_log[k] = hit
+        latched[k] = diag.latched[:P]
         if progress is not None and (k % report_every == 0 or k == n - 1):
             progress(k + 1, n)
 
+    arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
+                  sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
+                  selected=selected, at_limit=limit_log)
+    events = build_events(setup, stop=stop, **arrays)
     wall = time.perf_counter() - start
     return setup.result(
         engine="reference",
-        events=tuple(sorted(events, key=lambda e: e.t)),
-        stop_time=stop_time,
-        stop_reason=stop_reason,
+        events=events,
+        stop_time=float(setup.t[stop.k]) if stop.k >= 0 else None,
+        stop_reason=stop_message(stop.code, stop.subject, setup.pairs) if stop.k >= 0 else None,
         wall_time_s=wall,
+        extra=stop_extra(setup, stop),
         x=x_log,
         u_cmd=u_cmd_log,
         u=u_log,
@@ -415,13 +725,11 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
         X_hat_upper=xu_log,
         R_lower=rl_log,
         R_upper=ru_log,
-        alarm=alarm[:, :P],
-        latched=latched[:, :P],
-        joint_alarm=alarm[:, P:],
+        latched=latched,
         joint_R_lower=jl_log,
         joint_R_upper=ju_log,
-        selected=selected,
         state_in_hull=in_hull,
+        **arrays,
     )
 
 
@@ -459,9 +767,15 @@ def simulate(
 __all__ = [
     "BRAKE_DECELERATION",
     "ENGINES",
+    "KIN_TEST_NAMES",
+    "SafetyParams",
     "SimulationSetup",
+    "StopRecord",
     "brake_step",
+    "build_events",
     "prepare",
     "run_reference",
+    "safety_params",
     "simulate",
+    "stop_message",
 ]

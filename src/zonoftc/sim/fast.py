@@ -53,12 +53,12 @@ import math
 import numba
 import numpy as np
 
-from zonoftc.diagnosis import JOINT_TESTS
+from zonoftc import supervision as sv
 from zonoftc.errors import ConfigError
 from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
-from zonoftc.sensors import HALL_SENSORS, SENSORS, TIME_EPS
+from zonoftc.sensors import JOINT_OF, TIME_EPS
 from zonoftc.sets.zonotope import BOX_MARGIN_ULPS
-from zonoftc.sim.results import Event, SimulationResult
+from zonoftc.sim.results import SimulationResult
 
 __all__ = ["CHUNK", "COMPILED_REDUCTIONS", "MAX_REDUCTION_ORDER", "FastInputs", "run_fast"]
 
@@ -74,9 +74,10 @@ _EPS = float(np.finfo(np.float64).eps)
 _TINY = float(np.finfo(np.float64).smallest_subnormal)
 _PI = float(np.pi)
 
-_STOP_NONE, _STOP_HALL, _STOP_NO_PAIR, _STOP_TORQUE, _STOP_COMMUTATION = 0, 1, 2, 3, 4
 # integer state carried between chunks
-_I_PREV_SEL, _I_STOP_K, _I_STOP_CODE, _I_STOP_SENSOR = 0, 1, 2, 3
+(_I_PREV_SEL, _I_MODE, _I_STOP_K, _I_STOP_CODE, _I_STOP_SUBJ, _I_ESC_K, _I_ESC_CODE, _I_ESC_SUBJ,
+ _I_OFF_K, _I_BRAKE_PAIR, _I_BRAKE_LEN) = range(11)
+_MODE_RUN, _MODE_BRAKE, _MODE_OFF = 0, 1, 2  # closed_loop.MODE_*
 
 # error_model="numpy": a float division by zero gives inf / nan as in the reference's numpy
 # arrays, without the branch and Python exception path of the default model; that branch kept
@@ -595,54 +596,28 @@ def _workspace(nv, r, s):
 
 
 # ---------------------------------------------------------------- diagnosis and control
-@_jit
-def _isolate(latched, joint_latched, pair_sensor_idx, joint_idx, isolated):
-    """Newly isolated sensor (index) or -1; updates ``isolated``. Implements :func:`isolate`.
-
-    A sensor is isolated when it is the only sensor common to every latched test (pairs and
-    joint tests); silent tests exonerate nothing. At most one new sensor per update.
-    """
-    P = latched.shape[0]
-    any_latched = False
-    for i in range(P):
-        if latched[i]:
-            any_latched = True
-    for j in range(2):
-        if joint_latched[j]:
-            any_latched = True
-    if not any_latched:
-        return -1
-    found = -1
-    count = 0
-    for sensor in range(4):
-        ok = True
-        for i in range(P):
-            in_pair = pair_sensor_idx[i, 0] == sensor or pair_sensor_idx[i, 1] == sensor
-            if latched[i] and not in_pair:
-                ok = False
-        for j in range(2):
-            in_joint = joint_idx[j, 0] == sensor or joint_idx[j, 1] == sensor
-            if joint_latched[j] and not in_joint:
-                ok = False
-        if ok:
-            count += 1
-            found = sensor
-    if count != 1 or isolated[found]:
-        return -1
-    isolated[found] = True
-    return found
+# the fail-safe layer: the very functions the reference engine calls, compiled
+_update_history = _jit(sv.update_history)
+_shift_history = _jit(sv.shift_history)
+_kinematic_alarms = _jit(sv.kinematic_alarms)
+_commutation_check = _jit(sv.commutation_check)
+_held_value_resolve = _jit(sv.held_value_resolve)
+_isolate_common = _jit(sv.isolate_common)
+_pair_availability = _jit(sv.pair_availability)
+_supervise = _jit(sv.supervise)
+_stop_reference = _jit(sv.stop_reference)
+_inverse_dynamics = _jit(sv.inverse_dynamics)
+_end_stops = _jit(sv.end_stops)
 
 
 @_jit
-def _select(xi, P_w, latched, pair_sensor_idx, isolated):
-    """The healthy pair minimising ξ̂ᵀPξ̂ (eq. 20), ties to the lower index; -1 if none.
-
-    Healthy: not latched and holding no isolated sensor.
-    """
+def _select(xi, P_w, mask):
+    """The pair of ``mask`` minimising ξ̂ᵀPξ̂ (eq. 20), ties to the lower index; -1 if none
+    (``SwitchingController.select``)."""
     best = -1
     best_cost = np.inf
     for p in range(xi.shape[0]):
-        if latched[p] or isolated[pair_sensor_idx[p, 0]] or isolated[pair_sensor_idx[p, 1]]:
+        if not mask[p]:
             continue
         cost = 0.0
         for i in range(4):
@@ -741,20 +716,25 @@ def _run_chunk(
     theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices, basis, basis_inv,
     v_bound, omega, M0, Mtau, H0, Htau, s, method,
     K, P_w, tau_max, stop_limit, brake_decel, pair_sensor_idx, is_hall, joint_idx, joint_w,
-    commutation_loss_step, res, phase, noise_key, q0_s, joint, kind, ftime, fval,
+    res, phase, noise_key, q0_s, joint, kind, ftime, fval,
+    test_mask, safety_on, kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold,
+    q_min, q_max, torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
     # state carried between chunks
-    x, Xc, XG, Xm, latched, joint_latched, isolated, held, noise_n, istate,
+    x, Xc, XG, Xm, latched, isolated, held, noise_n, istate, y_prev, y_prev2, last_change,
+    partner_at, bad_step, brake_q0, brake_v0,
     # logs
     x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log,
-    alarm, latched_log, selected, in_hull, iso_step, joint_alarm, jl_log, ju_log, joint_first,
+    alarm, latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log,
 ):
     """Samples k0..k1-1 of the loop of :func:`run_reference` (same order of operations).
 
-    1. sensors at x_k; 2. detection per pair (eqs. 18-19), latching, isolation; 3. selection
-    (eq. 20) and command (eqs. 21-22) or a stop; 4. set observers (eq. 18); 5. plant (RK4), or
-    the brakes after a stop.
+    1. sensors at x_k and their history; 2. detection per pair (eqs. 18-19), joint and
+    kinematic tests, latching, isolation, the drive's commutation check; 3. availability,
+    selection (eq. 20), supervision and command (eqs. 21-22), or a stop (category 0, or a
+    category-1 brake); 4. set observers (eq. 18); 5. plant (RK4) or the brakes, end stops.
     """
     P = Xc.shape[0]
+    T_tests = latched.shape[0]
     ws = _workspace(bits.shape[0], W.shape[1], s)
     buf = np.empty(s + 8)
     q = np.empty(2)
@@ -768,6 +748,17 @@ def _run_chunk(
     u = np.empty(2)
     Mu = np.empty((2, 4))
     Hu = np.empty((2, 4, 4))
+    kin = np.zeros(4, dtype=np.bool_)
+    comm = np.zeros(2, dtype=np.bool_)
+    available = np.zeros(P, dtype=np.bool_)
+    unlatched = np.zeros(P, dtype=np.bool_)
+    implicated = np.zeros(4, dtype=np.bool_)
+    sensor_ok = np.zeros(4, dtype=np.bool_)
+    hit = np.zeros(2, dtype=np.bool_)
+    xs = np.zeros(4)
+    qdds = np.zeros(2)
+    u_ref_s = np.zeros(2)
+    xb = np.empty(4)
     for k in range(k0, k1):
         tk = t[k]
         for j in range(4):
@@ -778,9 +769,10 @@ def _run_chunk(
                  y_all)  # eqs. (12)-(13)
         for j in range(4):
             y_log[k, j] = y_all[j]
-        if istate[_I_STOP_K] < 0:
-            stopping = _STOP_NONE
-            stop_sensor = -1
+        mode = istate[_I_MODE]
+        if mode != _MODE_OFF:
+            _update_history(k, y_all, y_prev, y_prev2, last_change, partner_at, bad_step, res,
+                            is_hall, partner)
             new_alarm = False
             for i in range(P):
                 ys[i, 0] = y_all[pair_sensor_idx[i, 0]]
@@ -793,8 +785,6 @@ def _run_chunk(
                 for j in range(4):
                     xh_log[k, i, j] = Xc[i, j]
                 in_hull[k, i] = _contains(xl_log[k, i], xu_log[k, i], x)
-                if not ok and not latched[i]:
-                    new_alarm = True
             for j in range(2):  # joint-consistency tests: y_H ∈ □({y_E} ⊕ V_H ⊕ V_E)
                 y_h = y_all[joint_idx[j, 0]]
                 y_e = y_all[joint_idx[j, 1]]
@@ -804,38 +794,124 @@ def _run_chunk(
                 ok = _contains(lo2[:1], hi2[:1], q[:1])
                 jl_log[k, j] = y_h - y_e - joint_w
                 ju_log[k, j] = y_h - y_e + joint_w
-                joint_alarm[k, j] = not ok
-                if not ok and not joint_latched[j]:
-                    joint_latched[j] = True
-                    joint_first[j] = k
+                alarm[k, P + j] = not ok
+            if safety_on:
+                _kinematic_alarms(k, y_all, y_prev, y_prev2, kin_threshold, kin)
+                for j in range(4):
+                    alarm[k, P + 2 + j] = kin[j]
+            _commutation_check(y_all, last_change, partner_at, res, joint_hall, joint_enc, comm)
+            _shift_history(y_all, y_prev, y_prev2)
+            for i in range(T_tests):
+                if alarm[k, i] and not latched[i]:
+                    latched[i] = True
                     new_alarm = True
             if new_alarm:
-                for i in range(P):
-                    if alarm[k, i]:
-                        latched[i] = True
-                found = _isolate(latched, joint_latched, pair_sensor_idx, joint_idx, isolated)
-                if found >= 0:
-                    iso_step[found] = k
-                    if is_hall[found]:
-                        stopping = _STOP_HALL
-                        stop_sensor = found
-            if k >= commutation_loss_step:  # a hall outage: the drive reports it at once
-                stopping = _STOP_COMMUTATION
+                _isolate_common(latched, test_mask, isolated)
+            if safety_on:  # held-value isolation after a latched joint test
+                for j in range(2):
+                    h = joint_hall[j]
+                    e = joint_enc[j]
+                    if latched[P + j] and not isolated[h] and not isolated[e]:
+                        r = _held_value_resolve(k, j, last_change, bad_step, joint_hall,
+                                                joint_enc, hold)
+                        if r >= 0:
+                            isolated[r] = True
+            for j in range(4):
+                iso_log[k, j] = isolated[j]
+            _pair_availability(latched, test_mask, isolated, pair_sensor_idx, safety_on,
+                               available, unlatched, implicated)
+            for i in range(P):
+                avail_log[k, i] = available[i]
+            code = sv.STOP_NONE
+            subject = -1
+            for j in range(4):
+                if code == sv.STOP_NONE and is_hall[j] and isolated[j]:
+                    code = sv.STOP_HALL
+                    subject = j
+            for j in range(2):
+                if code == sv.STOP_NONE and comm[j]:
+                    code = sv.STOP_COMMUTATION
+                    subject = j
             for i in range(P):
                 for j in range(4):
                     xi[i, j] = xh_log[k, i, j] - x_ref[k, j]  # eq. (15)
-            sel = _select(xi, P_w, latched, pair_sensor_idx, isolated)  # eq. (20)
-            if sel < 0 and stopping == _STOP_NONE:
-                stopping = _STOP_NO_PAIR
-            if stopping == _STOP_NONE:
-                _command(u_ref[k], K, xi[sel], u_cmd)  # eqs. (21)-(22)
-                u_cmd_log[k, 0] = u_cmd[0]
-                u_cmd_log[k, 1] = u_cmd[1]
-                if stop_limit > 0 and (abs(u_cmd[0]) > stop_limit or abs(u_cmd[1]) > stop_limit):
-                    stopping = _STOP_TORQUE
-            if stopping == _STOP_NONE:
-                istate[_I_PREV_SEL] = sel
-                selected[k] = sel
+            u_cmd[0] = 0.0
+            u_cmd[1] = 0.0
+            if mode == _MODE_RUN:
+                sel = _select(xi, P_w, available)  # eq. (20)
+                if code == sv.STOP_NONE and sel < 0:
+                    bp = _select(xi, P_w, unlatched)
+                    if safety_on and bp >= 0:
+                        code = sv.STOP_SUSPENDED
+                        subject = bp
+                    else:
+                        code = sv.STOP_NO_PAIR
+                        subject = -1
+                if code == sv.STOP_NONE and safety_on:
+                    for j in range(4):
+                        sensor_ok[j] = not isolated[j] and not implicated[j]
+                    code, subject = _supervise(xh_log[k, sel], x_ref[k], y_all, sensor_ok,
+                                               joint_of, q_min, q_max, speed_limit, pos_tol,
+                                               fe_limit, k >= fe_from, stop_decel)
+                if code == sv.STOP_NONE:
+                    _command(u_ref[k], K, xi[sel], u_cmd)  # eqs. (21)-(22)
+                    u_cmd_log[k, 0] = u_cmd[0]
+                    u_cmd_log[k, 1] = u_cmd[1]
+                    d0 = u_cmd[0] - u_ref[k, 0] if torque_dev else u_cmd[0]
+                    d1 = u_cmd[1] - u_ref[k, 1] if torque_dev else u_cmd[1]
+                    if stop_limit > 0 and (abs(d0) > stop_limit or abs(d1) > stop_limit):
+                        code = sv.STOP_TORQUE
+                        subject = -1
+                if code != sv.STOP_NONE:
+                    istate[_I_STOP_K] = k
+                    istate[_I_STOP_CODE] = code
+                    istate[_I_STOP_SUBJ] = subject
+                    if sv.STOP_CATEGORY[code] == 1:
+                        mode = _MODE_BRAKE
+                        bp = sel if code != sv.STOP_SUSPENDED else subject
+                        istate[_I_BRAKE_PAIR] = bp
+                        for j in range(4):
+                            xb[j] = xh_log[k, bp, j]
+                        brake_q0[0] = xb[0]
+                        brake_q0[1] = xb[1] - xb[0]
+                        brake_v0[0] = xb[2]
+                        brake_v0[1] = xb[3] - xb[2]
+                        t_end = max(abs(brake_v0[0]) / stop_decel[0],
+                                    abs(brake_v0[1]) / stop_decel[1]) + settle_time
+                        istate[_I_BRAKE_LEN] = max(1, math.ceil(t_end / dt - 1e-9))
+                        code = sv.STOP_NONE
+                    else:
+                        mode = _MODE_OFF
+                        istate[_I_OFF_K] = k
+                else:
+                    istate[_I_PREV_SEL] = sel
+                    selected[k] = sel
+            if mode == _MODE_BRAKE:
+                bp = istate[_I_BRAKE_PAIR]
+                if code == sv.STOP_NONE and not unlatched[bp]:
+                    code = sv.STOP_ESCALATED
+                    subject = bp
+                if code != sv.STOP_NONE:  # a category-0 cause during the brake
+                    istate[_I_ESC_K] = k
+                    istate[_I_ESC_CODE] = code
+                    istate[_I_ESC_SUBJ] = subject
+                    istate[_I_OFF_K] = k
+                    mode = _MODE_OFF
+                elif k - istate[_I_STOP_K] >= istate[_I_BRAKE_LEN]:
+                    istate[_I_OFF_K] = k
+                    mode = _MODE_OFF
+                else:
+                    _stop_reference(brake_q0, brake_v0, stop_decel, (k - istate[_I_STOP_K]) * dt,
+                                    xs, qdds)
+                    _inverse_dynamics(b, xs, qdds, u_ref_s)
+                    for j in range(4):
+                        xb[j] = xh_log[k, bp, j] - xs[j]
+                    _command(u_ref_s, K, xb, u_cmd)  # eqs. (21)-(22)
+                    u_cmd_log[k, 0] = u_cmd[0]
+                    u_cmd_log[k, 1] = u_cmd[1]
+                    selected[k] = bp
+            istate[_I_MODE] = mode
+            if mode != _MODE_OFF:
                 for j in range(2):
                     u[j] = min(max(u_cmd[j], -tau_max[j]), tau_max[j])  # saturation
                     u_log[k, j] = u[j]
@@ -848,11 +924,9 @@ def _run_chunk(
                         method, ws, Xc[i], XG[i],
                     )  # eqs. (14), (18), in place
                 _rk4(b, x, u[0], u[1], dt, substeps)
-            else:
-                istate[_I_STOP_K] = k
-                istate[_I_STOP_CODE] = stopping
-                istate[_I_STOP_SENSOR] = stop_sensor
         else:
+            for j in range(4):
+                iso_log[k, j] = iso_log[k - 1, j]
             for i in range(P):
                 for j in range(4):
                     xh_log[k, i, j] = Xc[i, j]
@@ -864,8 +938,11 @@ def _run_chunk(
             for j in range(2):
                 jl_log[k, j] = jl_log[k - 1, j]
                 ju_log[k, j] = ju_log[k - 1, j]
-        if istate[_I_STOP_K] >= 0:
+        if istate[_I_MODE] == _MODE_OFF:
             _brake_step(x, dt, brake_decel)
+        _end_stops(x, q_min, q_max, hit)
+        limit_log[k, 0] = hit[0]
+        limit_log[k, 1] = hit[1]
         for i in range(P):
             latched_log[k, i] = latched[i]
 
@@ -879,7 +956,13 @@ class FastInputs:
     """
 
     def __init__(self, setup) -> None:
-        from zonoftc.sim.closed_loop import BRAKE_DECELERATION
+        from zonoftc.sim.closed_loop import (
+            BRAKE_DECELERATION,
+            IS_HALL,
+            JOINT_ENC,
+            JOINT_HALL,
+            PARTNER,
+        )
 
         sc = setup.scenario
         method = sc.estimators.reduction_method
@@ -892,6 +975,7 @@ class FastInputs:
         poly = setup.designs.polytope
         sensors = setup.sensors()
         ctrl = setup.controller
+        sf = setup.safety
         f64 = np.float64
 
         def arr(a, dtype=f64):
@@ -911,6 +995,7 @@ class FastInputs:
                 f"engine 'fast' supports reduction_order <= {MAX_REDUCTION_ORDER}, got {self.s}; "
                 "run this scenario with engine='reference'"
             )
+        i64 = np.int64
         self.data = (
             arr(setup.manipulator.b_tuple), float(sc.simulation.dt),
             float(sc.simulation.dt) ** 3 / 6.0,  # T³/6 as the reference computes it (C pow)
@@ -924,41 +1009,50 @@ class FastInputs:
             arr(np.stack([o.v_bound for o in obs])), arr(np.stack([o.omega for o in obs])),
             arr(M0), arr(Mtau), arr(H0), arr(Htau), self.s, COMPILED_REDUCTIONS.index(method),
             arr(ctrl.K), arr(ctrl.P), arr(ctrl.tau_max), float(ctrl.torque_stop_limit),
-            float(BRAKE_DECELERATION), arr(setup.pair_sensor_idx, np.int64),
-            np.array([s in HALL_SENSORS for s in SENSORS]),
-            np.array([[SENSORS.index(h), SENSORS.index(e)] for h, e in JOINT_TESTS],
-                     dtype=np.int64),
+            float(BRAKE_DECELERATION), arr(setup.pair_sensor_idx, i64),
+            arr(IS_HALL, np.bool_), arr(np.stack([JOINT_HALL, JOINT_ENC], axis=1), i64),
             float(sc.noise.bounds.hall + sc.noise.bounds.encoder),
-            int(setup.commutation_loss_step),
             arr(sensors.resolution), arr(sensors.phase), arr(sensors.noise_key, np.uint64),
-            arr(sensors.q0[[0, 0, 1, 1]]), np.array([0, 0, 1, 1], dtype=np.int64),
-            arr(sensors.fault_kind, np.int64), arr(sensors.fault_time), arr(sensors.fault_value),
+            arr(sensors.q0[[0, 0, 1, 1]]), np.array([0, 0, 1, 1], dtype=i64),
+            arr(sensors.fault_kind, i64), arr(sensors.fault_time), arr(sensors.fault_value),
+            arr(setup.test_mask, np.bool_), bool(sf.enabled), arr(sf.kin_threshold),
+            arr(sf.speed_limit), float(sf.position_tolerance), arr(sf.following_error),
+            int(sf.following_error_from), arr(sf.stop_deceleration), int(sf.hold_samples), arr(sf.q_min), arr(sf.q_max),
+            bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
+            arr(PARTNER, i64), arr(JOINT_OF, i64), float(sv.CAT1_SETTLE_TIME),
         )
         n, P, s = self.steps, self.P, self.s
-        x0 = arr(setup.x0).copy()
+        T_tests = setup.test_mask.shape[0]
         X0 = [o.initial_set(setup.x0, setup.initial_radius) for o in obs]
         XG = np.zeros((P, 4, s))
-        Xm = np.zeros(P, dtype=np.int64)
+        Xm = np.zeros(P, dtype=i64)
         for i, Z in enumerate(X0):
             m = Z.num_generators
             if m > s:
                 raise ConfigError(f"initial set has {m} generators > reduction order {s}")
             XG[i, :, :m] = Z.generators
             Xm[i] = m
+        istate = np.full(11, -1, dtype=i64)
+        istate[_I_PREV_SEL] = -2
+        istate[_I_MODE] = _MODE_RUN
+        istate[_I_STOP_CODE] = 0
+        istate[_I_ESC_CODE] = 0
+        istate[_I_BRAKE_LEN] = 0
         self.state = (
-            x0, arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm, np.zeros(P, dtype=np.bool_),
-            np.zeros(2, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
-            arr(sensors.q0[[0, 0, 1, 1]]).copy(),
-            np.zeros(4, dtype=np.int64), np.array([-2, -1, 0, -1], dtype=np.int64),
+            arr(setup.x0).copy(), arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm,
+            np.zeros(T_tests, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
+            arr(sensors.q0[[0, 0, 1, 1]]).copy(), np.zeros(4, dtype=i64), istate,
+            np.zeros(4), np.zeros(4), np.zeros(4, dtype=i64), np.zeros(4),
+            np.zeros(4, dtype=np.bool_), np.zeros(2), np.zeros(2),
         )
         self.logs = (
             np.empty((n, 4)), np.zeros((n, 2)), np.zeros((n, 2)), np.empty((n, 4)),
             np.empty((n, P, 4)), np.empty((n, P, 4)), np.empty((n, P, 4)), np.empty((n, P, 2)),
-            np.empty((n, P, 2)), np.zeros((n, P), dtype=np.bool_),
-            np.zeros((n, P), dtype=np.bool_), np.full(n, -1, dtype=np.int64),
-            np.zeros((n, P), dtype=np.bool_), np.full(4, -1, dtype=np.int64),
-            np.zeros((n, 2), dtype=np.bool_), np.zeros((n, 2)), np.zeros((n, 2)),
-            np.full(2, -1, dtype=np.int64),
+            np.empty((n, P, 2)), np.zeros((n, T_tests), dtype=np.bool_),
+            np.zeros((n, P), dtype=np.bool_), np.full(n, -1, dtype=i64),
+            np.zeros((n, P), dtype=np.bool_), np.zeros((n, 2)), np.zeros((n, 2)),
+            np.zeros((n, 4), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
+            np.zeros((n, 2), dtype=np.bool_),
         )
 
     @classmethod
@@ -969,46 +1063,15 @@ class FastInputs:
         """Advance the loop over samples k0..k1-1."""
         _run_chunk(k0, k1, *self.data, *self.state, *self.logs)
 
+    def stop_record(self):
+        """The run's :class:`zonoftc.sim.closed_loop.StopRecord` from the integer state."""
+        from zonoftc.sim.closed_loop import StopRecord
 
-_STOP_REASONS = {
-    _STOP_NO_PAIR: "no healthy sensor pair",
-    _STOP_TORQUE: "torque limit exceeded",
-}
-
-
-def _events(setup, joint_first: np.ndarray, alarm_latched: np.ndarray, selected: np.ndarray,
-            iso_step: np.ndarray, stop_k: int, stop_reason: str | None) -> tuple[Event, ...]:
-    """The events of :func:`run_reference` in its order: faults, then per sample the joint-test
-    alarms, the pair alarms (pair order), isolations (sorted by name), switch, stop; then a
-    stable sort on time."""
-    t = setup.t
-    per_step: dict[int, list[tuple[int, object, Event]]] = {}
-
-    def add(k: int, rank: int, key: object, kind: str, subject: str) -> None:
-        per_step.setdefault(int(k), []).append((rank, key, Event(float(t[k]), kind, subject)))
-
-    for j, k in enumerate(joint_first):
-        if k >= 0:
-            h, e = JOINT_TESTS[j]
-            add(k, 0, j, "alarm", f"{h}-{e}")
-    for i, pair in enumerate(setup.pairs):
-        hit = np.flatnonzero(alarm_latched[:, i])
-        if hit.size:
-            add(hit[0], 1, i, "alarm", pair)
-    for s, k in enumerate(iso_step):
-        if k >= 0:
-            add(k, 2, SENSORS[s], "isolation", SENSORS[s])
-    ks = np.flatnonzero(selected >= 0)  # a switch: the first sample, or a new pair
-    if ks.size:
-        sel = selected[ks]
-        for k in ks[np.concatenate(([True], sel[1:] != sel[:-1]))]:
-            add(k, 3, 0, "switch", setup.pairs[int(selected[k])])
-    if stop_k >= 0 and stop_reason is not None:
-        add(stop_k, 4, 0, "stop", stop_reason)
-    events = [Event(f.time, "fault", f.sensor) for f in setup.faults]
-    for k in sorted(per_step):
-        events.extend(e for *_, e in sorted(per_step[k], key=lambda r: (r[0], r[1])))
-    return tuple(sorted(events, key=lambda e: e.t))
+        st = self.state[8]
+        return StopRecord(k=int(st[_I_STOP_K]), code=int(st[_I_STOP_CODE]),
+                          subject=int(st[_I_STOP_SUBJ]), escalation_k=int(st[_I_ESC_K]),
+                          escalation_code=int(st[_I_ESC_CODE]),
+                          escalation_subject=int(st[_I_ESC_SUBJ]), off_k=int(st[_I_OFF_K]))
 
 
 ProgressFn = Callable[[int, int], None]
@@ -1031,6 +1094,8 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
     ConfigError
         ``reduction_method`` without a compiled kernel ("pca"): use ``engine="reference"``.
     """
+    from zonoftc.sim.closed_loop import build_events, stop_extra, stop_message
+
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
         raise ConfigError(f"chunk must be an integer >= 1, got {chunk!r}")
     start = time.perf_counter()
@@ -1042,29 +1107,21 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         if progress is not None:
             progress(k1, n)
     (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
-     selected, in_hull, iso_step, joint_alarm, jl_log, ju_log, joint_first) = fi.logs
-    istate = fi.state[-1]
-    stop_k = int(istate[_I_STOP_K])
-    stop_time: float | None = None
-    stop_reason: str | None = None
-    if stop_k >= 0:
-        stop_time = float(setup.t[stop_k])
-        code = int(istate[_I_STOP_CODE])
-        if code == _STOP_HALL:
-            sensor = SENSORS[int(istate[_I_STOP_SENSOR])]
-            stop_reason = f"hall sensor {sensor} isolated: motor commutation lost"
-        elif code == _STOP_COMMUTATION:
-            stop_reason = f"{setup.commutation_loss_sensor} outage: motor driver lost commutation"
-        else:
-            stop_reason = _STOP_REASONS[code]
-    events = _events(setup, joint_first, latched, selected, iso_step, stop_k, stop_reason)
+     selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log) = fi.logs
+    P = fi.P
+    stop = fi.stop_record()
+    arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
+                  sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
+                  selected=selected, at_limit=limit_log)
+    events = build_events(setup, stop=stop, **arrays)
     wall = time.perf_counter() - start
     return setup.result(
         engine="fast",
         events=events,
-        stop_time=stop_time,
-        stop_reason=stop_reason,
+        stop_time=float(setup.t[stop.k]) if stop.k >= 0 else None,
+        stop_reason=stop_message(stop.code, stop.subject, setup.pairs) if stop.k >= 0 else None,
         wall_time_s=wall,
+        extra=stop_extra(setup, stop),
         x=x_log,
         u_cmd=u_cmd_log,
         u=u_log,
@@ -1074,11 +1131,9 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         X_hat_upper=xu_log,
         R_lower=rl_log,
         R_upper=ru_log,
-        alarm=alarm,
         latched=latched,
-        joint_alarm=joint_alarm,
         joint_R_lower=jl_log,
         joint_R_upper=ju_log,
-        selected=selected,
         state_in_hull=in_hull,
+        **arrays,
     )

@@ -17,7 +17,8 @@ import numpy as np
 from zonoftc.errors import DimensionError
 
 #: Event kinds recorded by the simulator.
-EVENT_KINDS = ("fault", "alarm", "isolation", "switch", "stop")
+EVENT_KINDS = ("fault", "alarm", "isolation", "suspension", "release", "switch", "stop",
+               "joint_limit")
 
 _ARRAY_FIELDS = (
     "t",
@@ -41,6 +42,11 @@ _ARRAY_FIELDS = (
     "joint_R_lower",
     "joint_R_upper",
     "joint_healthy",
+    "sensor_alarm",
+    "sensor_healthy",
+    "isolated",
+    "available",
+    "at_limit",
 )
 
 #: Names of the two joint-consistency tests (hall vs encoder of one joint), as in the events.
@@ -58,15 +64,23 @@ class Event:
     kind : str
         One of :data:`EVENT_KINDS`.
     subject : str
-        The sensor (fault, isolation), the pair (alarm, switch) or the stop reason (stop).
+        The sensor (fault, isolation), the test (alarm), the pair (switch, suspension, release),
+        the stop reason (stop) or the joint ``"q1"``/``"q2"`` (joint_limit).
+    detail : str
+        Why, where the kind has a reason (a suspension: the isolated sensor or the latched tests
+        that implicate the pair); "" otherwise.
     """
 
     t: float
     kind: str
     subject: str
+    detail: str = ""
 
     def to_list(self) -> list[Any]:
-        return [self.t, self.kind, self.subject]
+        out: list[Any] = [self.t, self.kind, self.subject]
+        if self.detail:
+            out.append(self.detail)
+        return out
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -93,7 +107,12 @@ class SimulationResult:
     ``state_in_hull`` (N, P) bool, the true state lies in the interval hull of X_hat;
     ``joint_alarm`` (N, 2) bool, the joint-consistency test of joint j (hall vs encoder,
     :func:`zonoftc.diagnosis.joint_consistency`) fails; ``joint_R_lower``/``joint_R_upper``
-    (N, 2) its residual interval [rad]; ``joint_healthy`` (N, 2) bool, ground truth.
+    (N, 2) its residual interval [rad]; ``joint_healthy`` (N, 2) bool, ground truth;
+    ``sensor_alarm`` (N, 4) bool, the kinematic plausibility test of each sensor fails
+    (:func:`zonoftc.supervision.kinematic_alarms`); ``sensor_healthy`` (N, 4) bool, ground
+    truth; ``isolated`` (N, 4) bool, the sensor is isolated; ``available`` (N, P) bool, the pair
+    may be chosen by eq. (20) (not latched, not suspended); ``at_limit`` (N, 2) bool, the joint
+    is on its end stop after the sample.
     """
 
     name: str
@@ -122,6 +141,11 @@ class SimulationResult:
     joint_R_lower: np.ndarray
     joint_R_upper: np.ndarray
     joint_healthy: np.ndarray
+    sensor_alarm: np.ndarray
+    sensor_healthy: np.ndarray
+    isolated: np.ndarray
+    available: np.ndarray
+    at_limit: np.ndarray
     events: tuple[Event, ...] = ()
     stop_time: float | None = None
     stop_reason: str | None = None
@@ -153,6 +177,11 @@ class SimulationResult:
             "joint_R_lower": (n, 2),
             "joint_R_upper": (n, 2),
             "joint_healthy": (n, 2),
+            "sensor_alarm": (n, 4),
+            "sensor_healthy": (n, 4),
+            "isolated": (n, 4),
+            "available": (n, p),
+            "at_limit": (n, 2),
         }
         for name, shape in expected.items():
             arr = np.asarray(getattr(self, name))
@@ -204,9 +233,62 @@ class SimulationResult:
         return {n: self.first_time(self.joint_alarm[:, j]) for j, n in enumerate(JOINT_TEST_NAMES)}
 
     def false_alarms(self) -> int:
-        """Samples at which a test (pair or joint) whose sensors were all healthy alarmed."""
+        """Samples at which a test (pair, joint or kinematic) whose sensors were all healthy
+        alarmed."""
         return int(np.count_nonzero(self.alarm & self.pair_healthy)
-                   + np.count_nonzero(self.joint_alarm & self.joint_healthy))
+                   + np.count_nonzero(self.joint_alarm & self.joint_healthy)
+                   + np.count_nonzero(self.sensor_alarm & self.sensor_healthy))
+
+    @property
+    def joint_speed(self) -> np.ndarray:
+        """Relative joint speeds (N, 2) of the plant [rad/s]."""
+        return np.column_stack([self.x[:, 2], self.x[:, 3] - self.x[:, 2]])
+
+    def tracking_end(self) -> int:
+        """Samples during which the loop tracks the reference: up to the stop trip (or N)."""
+        if self.stop_time is None:
+            return self.steps
+        return int(np.searchsorted(self.t, self.stop_time - 1e-9 * self.dt, side="left"))
+
+    def max_error_after_fault(self) -> list[float] | None:
+        """Per joint, the largest |q − q_ref| from the first fault to the stop trip (or the end);
+        None without a fault. After a stop the arm brakes while the reference moves on, so the
+        tracking error is no measure of safety there (joint limits and speeds are)."""
+        times = self.fault_times()
+        if not times:
+            return None
+        k_f = int(np.searchsorted(self.t, min(times) - 1e-9 * self.dt, side="left"))
+        end = self.tracking_end()
+        if k_f >= end:
+            return [0.0, 0.0]
+        return np.max(np.abs(self.tracking_error[k_f:end]), axis=0).tolist()
+
+    def time_to_safe_state(self) -> float | None:
+        """From the first fault to the first sample from which on the loop runs only on pairs
+        whose sensors are all healthy, or is open (power off); None without a fault, or when a
+        faulty pair is still in the loop at the last sample."""
+        times = self.fault_times()
+        if not times:
+            return None
+        t_f = min(times)
+        k_f = int(np.searchsorted(self.t, t_f - 1e-9 * self.dt, side="left"))
+        n = self.steps
+        sel = self.selected
+        ok = np.ones(n, dtype=bool)
+        closed = sel >= 0
+        idx = np.flatnonzero(closed)
+        ok[idx] = self.pair_healthy[idx, sel[idx]]
+        bad = np.flatnonzero(~ok[k_f:])
+        if bad.size == 0:
+            return 0.0
+        k_last = k_f + int(bad[-1])
+        if k_last >= n - 1:
+            return None
+        return float(self.t[k_last + 1] - t_f)
+
+    def suspensions(self) -> list[list[Any]]:
+        """[time, pair, reason] of every suspension event."""
+        return [[e.t, e.subject, e.detail] for e in self.events_of("suspension")]
 
     def events_of(self, kind: str) -> list[Event]:
         return [e for e in self.events if e.kind == kind]
@@ -271,6 +353,11 @@ class SimulationResult:
             "max_abs_tracking_error": np.max(np.abs(err), axis=0).tolist(),
             "max_abs_tracking_error_fault_to_detection": fault_to_det,
             "state_in_hull_fraction": in_hull,
+            "max_abs_tracking_error_after_fault": self.max_error_after_fault(),
+            "joint_limit_hits": len(self.events_of("joint_limit")),
+            "max_abs_velocity": np.max(np.abs(self.joint_speed), axis=0).tolist(),
+            "suspensions": self.suspensions(),
+            "time_to_safe_state": self.time_to_safe_state(),
             "events": [e.to_list() for e in self.events],
             "wall_time_s": self.wall_time_s,
             "realtime_factor": self.realtime_factor,
@@ -297,7 +384,8 @@ class SimulationResult:
         meta = json.loads((d / "summary.json").read_text())
         with np.load(d / "timeseries.npz", allow_pickle=False) as data:
             arrays = {name: data[name] for name in _ARRAY_FIELDS}
-        events = tuple(Event(float(t), str(k), str(s)) for t, k, s in meta["events"])
+        events = tuple(Event(float(e[0]), str(e[1]), str(e[2]), str(e[3]) if len(e) > 3 else "")
+                       for e in meta["events"])
         known = set(_SUMMARY_KEYS) | {"scenario", "pairs"}
         extra = {k: v for k, v in meta.items() if k not in known}
         return cls(
@@ -339,6 +427,11 @@ _SUMMARY_KEYS = (
     "max_abs_tracking_error",
     "max_abs_tracking_error_fault_to_detection",
     "state_in_hull_fraction",
+    "max_abs_tracking_error_after_fault",
+    "joint_limit_hits",
+    "max_abs_velocity",
+    "suspensions",
+    "time_to_safe_state",
     "events",
     "wall_time_s",
     "realtime_factor",

@@ -1,0 +1,440 @@
+"""The safety layer: sensor plausibility, held-value isolation, suspension, drive supervision
+(IEC 61800-5-2 safe functions), category-1 stop references and the joint end stops.
+
+[Seed] keeps a sensor pair in eq. (20) until that pair's own residual test alarms; when an encoder
+freezes on a slow joint that alarm comes seconds later and the faulty estimate drives the arm
+meanwhile. This module holds what the controller adds so that it fails safe
+(docs/assumptions.md, "Fail-safe layer"):
+
+- **Kinematic plausibility** of each counter (:func:`kinematic_alarms`): the second difference of a
+  healthy counter's readings is bounded by the proven joint acceleration bound times T² plus its
+  quantisation (:func:`acceleration_bound`, interval arithmetic). A single-sensor test: its alarm
+  names one sensor.
+- **Drive commutation check** (:func:`commutation_check`): a hall counter that held its value while
+  the encoder of the same motor moved by more than one hall count plus one encoder count cannot be
+  healthy if the encoder is (what a servo drive that reads both sees).
+- **Held-value isolation** (:func:`held_value_resolve`): after a latched joint test, the counter
+  that holds its value while the other one counts is the failed one (the outage signature).
+- **Suspension** (:func:`pair_availability`): a pair holding a sensor implicated by a latched test
+  that no isolated sensor explains leaves eq. (20) at once.
+- **Supervision** (:func:`supervise`): safely-limited speed (SLS), safely-limited position (SLP,
+  with the braking distance) and following-error monitoring on the estimate in the loop and the
+  readings of the sensors not under suspicion.
+- **Category-1 stop** (:func:`stop_reference`): a controlled brake along a decelerating reference
+  on a pair's estimate, then power off; :func:`inverse_dynamics` gives its feed-forward torque.
+- **End stops** (:func:`end_stops`): the plant's hard stops at the joint range.
+
+Every kernel is plain Python on scalars and numpy arrays, written once: the reference engine calls
+it as it is, the compiled engine compiles the same function with numba (``zonoftc.sim.fast``), so
+the two engines share this logic instead of restating it.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from zonoftc.errors import ConfigError
+from zonoftc.robot.params import ManipulatorParams
+
+__all__ = [
+    "CAT1_SETTLE_TIME",
+    "N_TESTS_EXTRA",
+    "STOP_CATEGORY",
+    "STOP_CODES",
+    "acceleration_bound",
+    "commutation_check",
+    "end_stops",
+    "held_value_resolve",
+    "inverse_dynamics",
+    "kinematic_alarms",
+    "pair_availability",
+    "stop_reference",
+    "supervise",
+    "update_history",
+]
+
+#: Tests after the pairs: the two joint tests, then the four kinematic (single-sensor) tests.
+N_TESTS_EXTRA = 6
+
+#: Holding time after a category-1 brake reaches zero speed, before power is removed [s].
+#: Gap (IEC 60204-1 leaves it to the application): 0.1 s.
+CAT1_SETTLE_TIME = 0.1
+
+# stop codes (shared by both engines; messages in zonoftc.sim.closed_loop.stop_message)
+STOP_NONE = 0
+STOP_HALL = 1  # a hall sensor isolated by the tests: motor commutation lost
+STOP_NO_PAIR = 2  # no pair left at all (every pair latched or holding an isolated sensor)
+STOP_TORQUE = 3  # the conclusion-(3) torque stop
+STOP_COMMUTATION = 4  # the drive's commutation check
+STOP_SUSPENDED = 5  # no unsuspected pair left: controlled brake on a suspended, unlatched pair
+STOP_SPEED = 6  # safely-limited speed
+STOP_POSITION = 7  # safely-limited position
+STOP_FOLLOWING = 8  # following error
+STOP_ESCALATED = 9  # a category-1 brake whose pair became faulty: category 0
+
+STOP_CODES = {
+    "hall": STOP_HALL, "no_pair": STOP_NO_PAIR, "torque": STOP_TORQUE,
+    "commutation": STOP_COMMUTATION, "suspended": STOP_SUSPENDED, "speed": STOP_SPEED,
+    "position": STOP_POSITION, "following": STOP_FOLLOWING, "escalated": STOP_ESCALATED,
+}
+
+#: Stop category per code (IEC 60204-1): 0 = power off at once and brake; 1 = controlled brake on
+#: a healthy estimate, then power off. A motor without commutation cannot be driven (0); a torque
+#: stop means the estimate in the loop is not trusted (0); the supervision trips and the loss of
+#: every unsuspected pair leave an estimate that no latched test contradicts (1).
+STOP_CATEGORY = np.array([-1, 0, 0, 0, 0, 1, 1, 1, 1, 0], dtype=np.int64)
+
+
+# ----------------------------------------------------------------------------- proven bound
+def _iv_accelerations(b, q1, q2, w1, w2, t1, t2):  # type: ignore[no-untyped-def]
+    """Relative joint accelerations (q̈1, q̈2) of eq. (3) over interval boxes (mpmath.iv).
+
+    Variables in relative coordinates (q2, w2 relative), so that the dependency of the absolute
+    angle and speed on q1, w1 is kept: x~1 = q1, x~2 = q1 + q2, v~1 = w1, v~2 = w1 + w2.
+    """
+    from mpmath import iv
+
+    b1, b2, b3, b4, b5, b6, b7, b8, b9 = (iv.mpf(v) for v in b)
+    s = iv.sin(q2)
+    c = iv.cos(q2)
+    sin_a = iv.sin(q1 + q2)
+    v1sq = w1**2
+    v2sq = (w1 + w2) ** 2
+    r1 = t1 - (b3 * s * (v1sq - v2sq) - b4 * sin_a - b5 * iv.sin(q1) + b6 * w1)
+    r2 = t2 - (b3 * s * v1sq - b4 * sin_a + b9 * w2)
+    d11 = b1 + b3 * c
+    d12 = b2 + b3 * c
+    d21 = b3 * c - b8
+    det = d11 * b7 - d12 * d21
+    a1 = (b7 * r1 - d12 * r2) / det
+    a2 = (d11 * r2 - d21 * r1) / det
+    return a1, a2 - a1
+
+
+def _iv_abs_max(x) -> float:  # type: ignore[no-untyped-def]
+    return float(max(abs(x.a), abs(x.b)))
+
+
+@functools.lru_cache(maxsize=8)
+def _acceleration_bound_cached(key: tuple[float, ...], cells: int) -> tuple[float, float]:
+    from mpmath import iv
+
+    iv.prec = 53
+    b = key[:9]
+    qlo, qhi, vmax, tmax = key[9:11], key[11:13], key[13:15], key[15:17]
+    t1 = iv.mpf([-tmax[0], tmax[0]])
+    t2 = iv.mpf([-tmax[1], tmax[1]])
+    w1 = iv.mpf([-vmax[0], vmax[0]])
+    w2 = iv.mpf([-vmax[1], vmax[1]])
+    e1 = np.linspace(qlo[0], qhi[0], cells + 1)
+    e2 = np.linspace(qlo[1], qhi[1], 2 * cells + 1)
+    best = [0.0, 0.0]
+    for i in range(cells):
+        q1 = iv.mpf([float(e1[i]), float(e1[i + 1])])
+        for j in range(2 * cells):
+            q2 = iv.mpf([float(e2[j]), float(e2[j + 1])])
+            a1, a2 = _iv_accelerations(b, q1, q2, w1, w2, t1, t2)
+            best[0] = max(best[0], _iv_abs_max(a1))
+            best[1] = max(best[1], _iv_abs_max(a2))
+    return best[0], best[1]
+
+
+def acceleration_bound(
+    params: ManipulatorParams, speed_limit: np.ndarray, cells: int = 8
+) -> np.ndarray:
+    """Proven bound of |q̈_j| (2,) [rad/s²] over the joint ranges, |q̇_j| <= speed_limit_j and
+    |τ_j| <= τ_max,j (the saturated torques).
+
+    Interval arithmetic (``mpmath.iv``, outward rounded) on eq. (3) over ``cells x 2 cells``
+    boxes of (q1, q2) with the full speed and torque intervals: the maximum over the boxes of
+    the interval's magnitude is a bound for every state of the envelope, not a sample. Cached
+    per parameter set in the process (about 0.2 s cold).
+
+    Raises
+    ------
+    ConfigError
+        A bound that is not finite (a mass matrix that is singular somewhere on the envelope).
+    """
+    v = np.asarray(speed_limit, dtype=float)
+    key = (*map(float, params.b), *map(float, params.q_min), *map(float, params.q_max),
+           *map(float, v), *map(float, params.tau_max))
+    out = np.array(_acceleration_bound_cached(key, int(cells)))
+    if not np.all(np.isfinite(out)):
+        raise ConfigError(f"joint acceleration bound over the envelope is not finite: {out}")
+    return out
+
+
+# ----------------------------------------------------------------------------- kernels
+# Every kernel below is numba-compatible (scalars, numpy arrays, math): zonoftc.sim.fast compiles
+# these very functions.
+
+def update_history(k, y, y_prev, y_prev2, last_change, partner_at_change, bad_step, res,
+                   is_hall, partner):  # type: ignore[no-untyped-def]
+    """Advance the per-sensor reading history with the readings y (4,) of sample k.
+
+    ``last_change[s]``: last sample at which sensor s changed its reading (0 at power-on);
+    ``partner_at_change[s]``: the reading of the other sensor of the same joint at that sample;
+    ``bad_step[s]`` latches when a hall counter changes by anything but one whole count in one
+    sample (a healthy hall counter moves at most one count per 1 ms sample below 10 rad/s, and a
+    counter reports whole counts). y_prev, y_prev2: the readings of samples k-1, k-2.
+    """
+    if k == 0:
+        for s in range(4):
+            y_prev2[s] = y[s]
+            y_prev[s] = y[s]
+            last_change[s] = 0
+            partner_at_change[s] = y[partner[s]]
+        return
+    for s in range(4):
+        if y[s] != y_prev[s]:
+            if is_hall[s]:
+                n = abs(y[s] - y_prev[s]) / res[s]
+                if abs(n - 1.0) > 1e-6:
+                    bad_step[s] = True
+            last_change[s] = k
+            partner_at_change[s] = y[partner[s]]
+
+
+def shift_history(y, y_prev, y_prev2):  # type: ignore[no-untyped-def]
+    """y_prev2 <- y_prev <- y (after the sample's tests)."""
+    for s in range(4):
+        y_prev2[s] = y_prev[s]
+        y_prev[s] = y[s]
+
+
+def kinematic_alarms(k, y, y_prev, y_prev2, threshold, out):  # type: ignore[no-untyped-def]
+    """Single-sensor plausibility: ``|y_k − 2 y_{k−1} + y_{k−2}| > A_j T² + 2 w_s`` (4,).
+
+    The second difference of the true angle is T² times a weighted mean of q̈ over two samples,
+    so |Δ²q| <= A_j T² (:func:`acceleration_bound`); a counter's error lies in an interval of
+    width one count w_s, so |Δ²e| < 2 w_s. ``threshold[s] = A_j T² + 2 w_s``. Sound while the
+    speeds stay within the bound's speed limit (the SLS trips before) and no end stop is hit.
+    """
+    for s in range(4):
+        if k < 2:
+            out[s] = False
+        else:
+            d2 = y[s] - 2.0 * y_prev[s] + y_prev2[s]
+            out[s] = not (abs(d2) <= threshold[s])
+
+
+def commutation_check(y, last_change, partner_at_change, res, joint_hall, joint_enc,
+                      out):  # type: ignore[no-untyped-def]
+    """The drive's commutation check per joint (2,): the hall counter held its value since its
+    last change while the encoder moved by more than one hall count plus one encoder count.
+
+    With both counters healthy the true angle stays within one hall count while the hall holds
+    (the counter's error interval has width w_H), and moved by more than |Δy_E| − w_E: the two
+    contradict when |Δy_E| > w_H + w_E. The drive reads both and blames the hall (its
+    commutation source) — sound when the encoder is healthy (docs/assumptions.md).
+    """
+    for j in range(2):
+        h = joint_hall[j]
+        e = joint_enc[j]
+        moved = abs(y[e] - partner_at_change[h])
+        out[j] = moved > (res[h] + res[e]) * (1.0 + 1e-9)
+
+
+def held_value_resolve(k, j, last_change, bad_step, joint_hall, joint_enc,
+                       min_hold):  # type: ignore[no-untyped-def]
+    """Which sensor of joint j failed, after its joint test latched: index, or -1 (unresolved).
+
+    1. a hall counter with an implausible step (``bad_step``) is the failed one (sound);
+    2. the outage signature: the counter that has held its value for at least ``min_hold``
+       samples while the other counter changed after its last change is the failed one.
+       Assumption (docs/assumptions.md, "Held-value isolation"): a failed counter does not mimic
+       motion — it does not count whole, single, plausible steps while the joint rests.
+    """
+    h = joint_hall[j]
+    e = joint_enc[j]
+    if bad_step[h]:
+        return h
+    if last_change[h] > last_change[e] and k - last_change[e] >= min_hold:
+        return e
+    if last_change[e] > last_change[h] and k - last_change[h] >= min_hold:
+        return h
+    return -1
+
+
+def pair_availability(latched, test_mask, isolated, pair_sensor_idx, suspend,
+                      available, unlatched, implicated):  # type: ignore[no-untyped-def]
+    """Which pairs eq. (20) may use (P,), and which are merely suspended (P,).
+
+    A pair is out when its own test latched or it holds an isolated sensor (the paper's rule
+    plus isolation); with ``suspend`` also when it holds a sensor implicated by a latched test
+    that no isolated sensor explains (single-fault assumption: a latched test that contains an
+    isolated sensor is explained by it). ``unlatched[p]``: not latched and holding no isolated
+    sensor (a pair a category-1 brake may use). Returns the number of available pairs.
+    """
+    P = pair_sensor_idx.shape[0]
+    T = latched.shape[0]
+    implicated = np.zeros(4, dtype=np.bool_)
+    if suspend:
+        for t in range(T):
+            if not latched[t]:
+                continue
+            explained = False
+            for s in range(4):
+                if test_mask[t, s] and isolated[s]:
+                    explained = True
+            if not explained:
+                for s in range(4):
+                    if test_mask[t, s]:
+                        implicated[s] = True
+    n = 0
+    for p in range(P):
+        a = pair_sensor_idx[p, 0]
+        b = pair_sensor_idx[p, 1]
+        ok = not latched[p] and not isolated[a] and not isolated[b]
+        unlatched[p] = ok
+        if ok and (implicated[a] or implicated[b]):
+            ok = False
+        available[p] = ok
+        if ok:
+            n += 1
+    return n
+
+
+def isolate_common(latched, test_mask, isolated):  # type: ignore[no-untyped-def]
+    """The sensor common to every latched test, newly isolated (index), or -1; updates
+    ``isolated``. The rule of :func:`zonoftc.diagnosis.isolate` on a test mask (T, 4)."""
+    T = latched.shape[0]
+    any_latched = False
+    for t in range(T):
+        if latched[t]:
+            any_latched = True
+    if not any_latched:
+        return -1
+    found = -1
+    count = 0
+    for s in range(4):
+        ok = True
+        for t in range(T):
+            if latched[t] and not test_mask[t, s]:
+                ok = False
+        if ok:
+            count += 1
+            found = s
+    if count != 1 or isolated[found]:
+        return -1
+    isolated[found] = True
+    return found
+
+
+def supervise(x_hat, x_ref, y, sensor_ok, joint_of, q_min, q_max, speed_limit, pos_tol,
+              fe_limit, fe_armed, decel):  # type: ignore[no-untyped-def]
+    """IEC 61800-5-2 style monitors on what the controller knows; returns (code, joint) or (0, -1).
+
+    On the estimate in the loop (absolute x_hat (4,)), in relative joint coordinates:
+    SLS ``|q̇̂_j| > speed_limit_j``; SLP ``q̂_j + q̇̂_j |q̇̂_j| / (2 decel_j)`` (where a brake at
+    ``decel_j`` would stop) outside ``[q_min − tol, q_max + tol]``; following error
+    ``|q̂_j − q_ref,j| > fe_limit_j`` (once ``fe_armed``). And SLP on the readings y (4,) of every sensor not under
+    suspicion (``sensor_ok``): a reading outside the tolerant range.
+    """
+    qh0 = x_hat[0]
+    qh1 = x_hat[1] - x_hat[0]
+    vh0 = x_hat[2]
+    vh1 = x_hat[3] - x_hat[2]
+    qr0 = x_ref[0]
+    qr1 = x_ref[1] - x_ref[0]
+    for j in range(2):
+        q = qh0 if j == 0 else qh1
+        v = vh0 if j == 0 else vh1
+        if not (abs(v) <= speed_limit[j]):
+            return STOP_SPEED, j
+        reach = q + v * abs(v) / (2.0 * decel[j])
+        if not (q_min[j] - pos_tol <= reach <= q_max[j] + pos_tol):
+            return STOP_POSITION, j
+    for s in range(4):
+        if sensor_ok[s]:
+            j = joint_of[s]
+            if not (q_min[j] - pos_tol <= y[s] <= q_max[j] + pos_tol):
+                return STOP_POSITION, j
+    if fe_armed:
+        for j in range(2):
+            q = qh0 if j == 0 else qh1
+            qr = qr0 if j == 0 else qr1
+            if not (abs(q - qr) <= fe_limit[j]):
+                return STOP_FOLLOWING, j
+    return STOP_NONE, -1
+
+
+def stop_reference(q0, v0, decel, tau, x_out, qdd_abs_out):  # type: ignore[no-untyped-def]
+    """The category-1 brake reference at time tau >= 0 after the trip.
+
+    Per joint (relative coordinates) from the estimate (q0, v0) at the trip: deceleration decel_j
+    until zero speed, then hold. Writes the absolute state (4,) and absolute accelerations (2,).
+    """
+    q = np.empty(2)
+    v = np.empty(2)
+    a = np.empty(2)
+    for j in range(2):
+        sgn = 1.0 if v0[j] > 0.0 else (-1.0 if v0[j] < 0.0 else 0.0)
+        t_stop = abs(v0[j]) / decel[j]
+        if tau < t_stop:
+            q[j] = q0[j] + v0[j] * tau - 0.5 * sgn * decel[j] * tau * tau
+            v[j] = v0[j] - sgn * decel[j] * tau
+            a[j] = -sgn * decel[j]
+        else:
+            q[j] = q0[j] + 0.5 * v0[j] * t_stop
+            v[j] = 0.0
+            a[j] = 0.0
+    x_out[0] = q[0]
+    x_out[1] = q[0] + q[1]
+    x_out[2] = v[0]
+    x_out[3] = v[0] + v[1]
+    qdd_abs_out[0] = a[0]
+    qdd_abs_out[1] = a[0] + a[1]
+
+
+def inverse_dynamics(b, x, qdd, out):  # type: ignore[no-untyped-def]
+    """``D~ q~̈ + c~ + g~ + τ~_f`` of eq. (3) at the absolute state x (4,) and accelerations
+    qdd (2,) into out (2,) (the formula of ``Manipulator.inverse_dynamics_batch``)."""
+    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
+    q1, q2, v1, v2 = x[0], x[1], x[2], x[3]
+    s = math.sin(q2 - q1)
+    c = math.cos(q2 - q1)
+    sin2 = math.sin(q2)
+    a1, a2 = qdd[0], qdd[1]
+    out[0] = ((b1 + b3 * c) * a1 + (b2 + b3 * c) * a2 + b3 * s * (v1 * v1 - v2 * v2)
+              - b4 * sin2 - b5 * math.sin(q1) + b6 * v1)
+    out[1] = (b3 * c - b8) * a1 + b7 * a2 + b3 * s * v1 * v1 - b4 * sin2 + b9 * (v2 - v1)
+
+
+def end_stops(x, q_min, q_max, hit):  # type: ignore[no-untyped-def]
+    """Hard end stops at the joint range, in place on the absolute state x (4,).
+
+    A joint beyond its range is put back on the limit and its speed towards the stop is removed
+    (a perfectly inelastic stop: the joint halts at the limit). ``hit[j]`` tells whether joint j
+    is on its stop after this sample.
+    """
+    q0 = x[0]
+    q1 = x[1] - x[0]
+    v0 = x[2]
+    v1 = x[3] - x[2]
+    hit[0] = False
+    hit[1] = False
+    if q0 > q_max[0]:
+        q0 = q_max[0]
+        v0 = min(v0, 0.0)
+        hit[0] = True
+    elif q0 < q_min[0]:
+        q0 = q_min[0]
+        v0 = max(v0, 0.0)
+        hit[0] = True
+    if q1 > q_max[1]:
+        q1 = q_max[1]
+        v1 = min(v1, 0.0)
+        hit[1] = True
+    elif q1 < q_min[1]:
+        q1 = q_min[1]
+        v1 = max(v1, 0.0)
+        hit[1] = True
+    if hit[0] or hit[1]:
+        x[0] = q0
+        x[1] = q0 + q1
+        x[2] = v0
+        x[3] = v0 + v1
