@@ -25,6 +25,16 @@ def _bad(tmp_path, old, new):
         ("duration = 20.0", "duration = -1.0", "duration"),
         ('sensor = "S1E"', 'sensor = "S9X"', "sensor"),
         ("seed = 0", "seed = 0\nseeed = 1", "seeed"),
+        # the [safety] table (issue 9): unknown keys, non-positive limits, NaN, wrong types
+        ("enabled = false ", "enabled = false\nspeed_limt = [1.0, 1.0] ", "safety.speed_limt"),
+        ("enabled = false ", "enabled = true\nspeed_limit = [1.0, 0.0] ", "safety.speed_limit[1]"),
+        ("enabled = false ", "enabled = true\nposition_tolerance = nan ", "safety.position_tol"),
+        ("enabled = false ", "enabled = true\nfollowing_error = [0.1] ", "safety.following_error"),
+        ("enabled = false ", "enabled = 1 ", "safety.enabled"),
+        ("enabled = false ", "enabled = true\nhold_samples = 0 ", "safety.hold_samples"),
+        ("enabled = false ", "enabled = true\nfollowing_error_after = -1.0 ",
+         "safety.following_error_after"),
+        ('torque_stop_on = "command"', 'torque_stop_on = "both"', "controller.torque_stop_on"),
     ],
 )
 def test_bad_scenario_exits_2_with_one_line_naming_the_field(tmp_path, old, new, field):

@@ -89,7 +89,7 @@ STOP_CATEGORY = np.array([-1, 0, 0, 0, 0, 1, 1, 1, 1, 0], dtype=np.int64)
 
 
 # ----------------------------------------------------------------------------- proven bound
-def _iv_accelerations(b, q1, q2, w1, w2, t1, t2):  # type: ignore[no-untyped-def]
+def _iv_accelerations(b, q1, q2, w1, w2, t1, t2):
     """Relative joint accelerations (q̈1, q̈2) of eq. (3) over interval boxes (mpmath.iv).
 
     Variables in relative coordinates (q2, w2 relative), so that the dependency of the absolute
@@ -114,7 +114,7 @@ def _iv_accelerations(b, q1, q2, w1, w2, t1, t2):  # type: ignore[no-untyped-def
     return a1, a2 - a1
 
 
-def _iv_abs_max(x) -> float:  # type: ignore[no-untyped-def]
+def _iv_abs_max(x) -> float:
     return float(max(abs(x.a), abs(x.b)))
 
 
@@ -172,7 +172,7 @@ def acceleration_bound(
 # these very functions.
 
 def update_history(k, y, y_prev, y_prev2, last_change, partner_at_change, bad_step, res,
-                   is_hall, partner):  # type: ignore[no-untyped-def]
+                   is_hall, partner):
     """Advance the per-sensor reading history with the readings y (4,) of sample k.
 
     ``last_change[s]``: last sample at which sensor s changed its reading (0 at power-on);
@@ -198,14 +198,14 @@ def update_history(k, y, y_prev, y_prev2, last_change, partner_at_change, bad_st
             partner_at_change[s] = y[partner[s]]
 
 
-def shift_history(y, y_prev, y_prev2):  # type: ignore[no-untyped-def]
+def shift_history(y, y_prev, y_prev2):
     """y_prev2 <- y_prev <- y (after the sample's tests)."""
     for s in range(4):
         y_prev2[s] = y_prev[s]
         y_prev[s] = y[s]
 
 
-def kinematic_alarms(k, y, y_prev, y_prev2, threshold, out):  # type: ignore[no-untyped-def]
+def kinematic_alarms(k, y, y_prev, y_prev2, threshold, out):
     """Single-sensor plausibility: ``|y_k − 2 y_{k−1} + y_{k−2}| > A_j T² + 2 w_s`` (4,).
 
     The second difference of the true angle is T² times a weighted mean of q̈ over two samples,
@@ -222,7 +222,7 @@ def kinematic_alarms(k, y, y_prev, y_prev2, threshold, out):  # type: ignore[no-
 
 
 def commutation_check(y, last_change, partner_at_change, res, joint_hall, joint_enc,
-                      out):  # type: ignore[no-untyped-def]
+                      out):
     """The drive's commutation check per joint (2,): the hall counter held its value since its
     last change while the encoder moved by more than one hall count plus one encoder count.
 
@@ -239,7 +239,7 @@ def commutation_check(y, last_change, partner_at_change, res, joint_hall, joint_
 
 
 def held_value_resolve(k, j, last_change, bad_step, joint_hall, joint_enc,
-                       min_hold):  # type: ignore[no-untyped-def]
+                       min_hold):
     """Which sensor of joint j failed, after its joint test latched: index, or -1 (unresolved).
 
     1. a hall counter with an implausible step (``bad_step``) is the failed one (sound);
@@ -260,18 +260,20 @@ def held_value_resolve(k, j, last_change, bad_step, joint_hall, joint_enc,
 
 
 def pair_availability(latched, test_mask, isolated, pair_sensor_idx, suspend,
-                      available, unlatched, implicated):  # type: ignore[no-untyped-def]
+                      available, unlatched, implicated):
     """Which pairs eq. (20) may use (P,), and which are merely suspended (P,).
 
     A pair is out when its own test latched or it holds an isolated sensor (the paper's rule
     plus isolation); with ``suspend`` also when it holds a sensor implicated by a latched test
     that no isolated sensor explains (single-fault assumption: a latched test that contains an
     isolated sensor is explained by it). ``unlatched[p]``: not latched and holding no isolated
-    sensor (a pair a category-1 brake may use). Returns the number of available pairs.
+    sensor (a pair a category-1 brake may use). ``implicated`` (4,) receives the implicated
+    sensors. Returns the number of available pairs.
     """
     P = pair_sensor_idx.shape[0]
     T = latched.shape[0]
-    implicated = np.zeros(4, dtype=np.bool_)
+    for s in range(4):
+        implicated[s] = False
     if suspend:
         for t in range(T):
             if not latched[t]:
@@ -298,7 +300,7 @@ def pair_availability(latched, test_mask, isolated, pair_sensor_idx, suspend,
     return n
 
 
-def isolate_common(latched, test_mask, isolated):  # type: ignore[no-untyped-def]
+def isolate_common(latched, test_mask, isolated):
     """The sensor common to every latched test, newly isolated (index), or -1; updates
     ``isolated``. The rule of :func:`zonoftc.diagnosis.isolate` on a test mask (T, 4)."""
     T = latched.shape[0]
@@ -325,13 +327,14 @@ def isolate_common(latched, test_mask, isolated):  # type: ignore[no-untyped-def
 
 
 def supervise(x_hat, x_ref, y, sensor_ok, joint_of, q_min, q_max, speed_limit, pos_tol,
-              fe_limit, fe_armed, decel):  # type: ignore[no-untyped-def]
+              fe_limit, fe_armed, decel):
     """IEC 61800-5-2 style monitors on what the controller knows; returns (code, joint) or (0, -1).
 
     On the estimate in the loop (absolute x_hat (4,)), in relative joint coordinates:
     SLS ``|q̇̂_j| > speed_limit_j``; SLP ``q̂_j + q̇̂_j |q̇̂_j| / (2 decel_j)`` (where a brake at
     ``decel_j`` would stop) outside ``[q_min − tol, q_max + tol]``; following error
-    ``|q̂_j − q_ref,j| > fe_limit_j`` (once ``fe_armed``). And SLP on the readings y (4,) of every sensor not under
+    ``|q̂_j − q_ref,j| > fe_limit_j`` (once ``fe_armed``). And SLP on the readings y (4,) of
+    every sensor not under
     suspicion (``sensor_ok``): a reading outside the tolerant range.
     """
     qh0 = x_hat[0]
@@ -362,7 +365,7 @@ def supervise(x_hat, x_ref, y, sensor_ok, joint_of, q_min, q_max, speed_limit, p
     return STOP_NONE, -1
 
 
-def stop_reference(q0, v0, decel, tau, x_out, qdd_abs_out):  # type: ignore[no-untyped-def]
+def stop_reference(q0, v0, decel, tau, x_out, qdd_abs_out):
     """The category-1 brake reference at time tau >= 0 after the trip.
 
     Per joint (relative coordinates) from the estimate (q0, v0) at the trip: deceleration decel_j
@@ -390,7 +393,7 @@ def stop_reference(q0, v0, decel, tau, x_out, qdd_abs_out):  # type: ignore[no-u
     qdd_abs_out[1] = a[0] + a[1]
 
 
-def inverse_dynamics(b, x, qdd, out):  # type: ignore[no-untyped-def]
+def inverse_dynamics(b, x, qdd, out):
     """``D~ q~̈ + c~ + g~ + τ~_f`` of eq. (3) at the absolute state x (4,) and accelerations
     qdd (2,) into out (2,) (the formula of ``Manipulator.inverse_dynamics_batch``)."""
     b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
@@ -404,7 +407,7 @@ def inverse_dynamics(b, x, qdd, out):  # type: ignore[no-untyped-def]
     out[1] = (b3 * c - b8) * a1 + b7 * a2 + b3 * s * v1 * v1 - b4 * sin2 + b9 * (v2 - v1)
 
 
-def end_stops(x, q_min, q_max, hit):  # type: ignore[no-untyped-def]
+def end_stops(x, q_min, q_max, hit):
     """Hard end stops at the joint range, in place on the absolute state x (4,).
 
     A joint beyond its range is put back on the limit and its speed towards the stop is removed

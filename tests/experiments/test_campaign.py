@@ -2,7 +2,7 @@
 
 Most tests inject a fake run function (a synthetic SimulationResult built from the scenario in
 microseconds) so that the machinery is tested apart from the simulator; the real short runs are
-at the end and skip while the simulator cannot be imported.
+at the end (a simulator that cannot be imported fails them).
 """
 
 from __future__ import annotations
@@ -123,6 +123,9 @@ def fake_run(s: dict[str, Any]) -> SimulationResult:
         state_in_hull=np.ones((n, p), dtype=bool), events=tuple(events), wall_time_s=0.01,
         joint_alarm=np.zeros((n, 2), dtype=bool), joint_R_lower=-np.ones((n, 2)),
         joint_R_upper=np.ones((n, 2)), joint_healthy=np.ones((n, 2), dtype=bool),
+        sensor_alarm=np.zeros((n, 4), dtype=bool), sensor_healthy=np.ones((n, 4), dtype=bool),
+        isolated=np.zeros((n, 4), dtype=bool), available=~alarm,
+        at_limit=np.zeros((n, 2), dtype=bool),
     )  # fmt: skip
 
 
@@ -268,6 +271,38 @@ def test_unsatisfiable_runs_are_rejected_not_run(tmp_path: Path) -> None:
     )
     assert (s.rejected, s.ok, s.executed) == (3, 0, 0)
     assert set(read_runs(tmp_path).column("status")) == {"rejected"}
+
+
+def test_slow_fault_instants_are_where_the_faulty_joint_is_slow() -> None:
+    c = cfg(runs=30, fault={"sensors": ["S1E", "S2E"], "kind": "outage", "time": [0.1, 0.5],
+                            "max_speed": 0.1})
+    runs = plan_runs(c, validate=kinematic_validate)
+    planned = [r for r in runs if r.status == "planned"]
+    assert len(planned) >= 20
+    for r in planned:
+        s = r.scenario
+        f = s["faults"][0]
+        j = 0 if f["sensor"] == "S1E" else 1
+        tr = s["trajectory"]
+        a, w, ph = tr["amplitude"][j], tr["angular_frequency"][j], tr["phase"][j]
+        assert abs(a * w * math.cos(w * f["time"] + ph)) <= 0.1 + 1e-9
+        assert 0.1 - 1e-9 <= f["time"] <= 0.5 + 1e-9
+        assert dict(r.inputs)["fault_time"] == f["time"]
+    # without max_speed the same campaign draws its fault times uniformly (the stream is kept)
+    fast = cfg(runs=30, fault={"sensors": ["S1E", "S2E"], "kind": "outage", "time": [0.1, 0.5]})
+    assert [r.scenario["faults"][0]["time"] for r in plan_runs(fast, validate=kinematic_validate)
+            if r.status == "planned"] != [r.scenario["faults"][0]["time"] for r in planned]
+    with pytest.raises(ConfigError, match="fault.max_speed"):
+        cfg(fault={"sensors": ["S1E"], "kind": "outage", "time": [0.1, 0.5], "max_speed": 0.0})
+
+
+def test_no_safety_is_another_campaign_with_the_paper_scheme() -> None:
+    c = cfg()
+    off = c.with_safety(False)
+    assert off.sha256 != c.sha256
+    run = plan_runs(off, validate=kinematic_validate)[0]
+    assert run.scenario["safety"] == {"enabled": False}
+    assert CampaignConfig.from_dict(off.to_dict()) == off
 
 
 def test_grid_crossed_with_samples() -> None:
@@ -525,19 +560,12 @@ def test_cli_report_writes_markdown(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     text = (tmp_path / "report.md").read_text()
     assert "False alarms" in text and "Conclusion (1)" in text
+    assert "## Safety" in text and "runaways" in text and "Worst runs" in text
     assert list(tmp_path.glob("*.png"))
 
 
 # --------------------------------------------------------------------------- real short runs
-def _simulator_available() -> bool:
-    try:
-        import zonoftc.sim.closed_loop  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-real = pytest.mark.skipif(not _simulator_available(), reason="simulator not importable yet")
+# (a simulator that fails to import fails these tests: no skip)
 
 REAL: dict[str, Any] = dict(
     BASE,
@@ -548,7 +576,6 @@ REAL: dict[str, Any] = dict(
 )
 
 
-@real
 def test_real_runs_two_processes_match_in_process(tmp_path: Path) -> None:
     c = CampaignConfig.from_dict(REAL)
     s = run_campaign(c, tmp_path / "p", workers=2, progress=False)
@@ -566,7 +593,6 @@ def test_real_runs_two_processes_match_in_process(tmp_path: Path) -> None:
             assert r["speed_at_fault"] >= 0 and r["pair_at_fault"] in REAL["estimators"]["pairs"]
 
 
-@real
 def test_real_campaign_through_the_cli(tmp_path: Path) -> None:
     toml = tmp_path / "c.toml"
     toml.write_text(

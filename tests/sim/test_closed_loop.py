@@ -170,9 +170,11 @@ def test_hall_outage_ends_in_a_category_0_stop(sensor, pairs):
     fault = {"sensor": sensor, "kind": "outage", "time": 0.5}
     sc = _moving(1.2, [fault], **{"estimators.pairs": pairs})
     r = simulate(sc, engine=ENGINE)
-    # the motor driver loses commutation at the first frozen sample (Sec. 3.1)
-    assert r.stop_time == pytest.approx(0.501)
+    # the motor driver sees the hall hold while the encoder moves on (Sec. 3.1): it stops the
+    # arm once the encoder has moved one hall count beyond the hall's last change
+    assert 0.5 < r.stop_time < 0.5 + 2 * HALL_RES / 0.8  # joint speeds >= 0.86 rad/s here
     assert sensor in r.stop_reason and "commutation" in r.stop_reason
+    assert r.summary()["stop_category"] == 0
     after = r.t >= r.stop_time
     assert np.all(r.u[after] == 0.0)  # drives powered off (category 0)
     assert np.all(r.selected[after] == -1)

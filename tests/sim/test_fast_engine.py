@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
+from test_fail_safe import SLOW_FREEZE  # tests/sim is on sys.path (rootdir import mode)
 
 from zonoftc.errors import ConfigError
 from zonoftc.experiments.scenarios import load_scenario
@@ -38,10 +39,21 @@ CASES = {
                     "faults": []},
     "girard": {"simulation.duration": 1.0, "estimators.reduction_method": "girard",
                "faults": [{"sensor": "S2E", "kind": "outage", "time": 0.5}]},
+    # the fail-safe layer (issue 9): held-value isolation and suspension, the end stop of the
+    # paper's scheme, a category-1 brake, a brake on a suspended pair
+    "safe_slow_freeze": {**SLOW_FREEZE, "simulation.duration": 0.6, "safety.enabled": True},
+    "runaway_end_stop": {**SLOW_FREEZE, "simulation.duration": 1.4},
+    "following_error_brake": {"simulation.duration": 0.9, "simulation.initial_state": "reference",
+                              "safety.enabled": True, "safety.following_error": [1e-5, 1e-5],
+                              "safety.following_error_after": 0.5, "faults": []},
+    "suspended_brake": {"simulation.duration": 0.8, "simulation.initial_state": "reference",
+                        "trajectory.amplitude": [1.0, 0.8],
+                        "trajectory.angular_frequency": [0.2, 0.5], "safety.enabled": True,
+                        "faults": [{"sensor": "S2E", "kind": "outage", "time": 0.5}]},
 }
 
 EXACT = ("alarm", "latched", "selected", "state_in_hull", "pair_healthy", "joint_alarm",
-         "joint_healthy", "readings", "t")
+         "joint_healthy", "readings", "t", "sensor_alarm", "isolated", "available", "at_limit")
 CLOSE = ("x", "x_hat", "X_hat_lower", "X_hat_upper", "R_lower", "R_upper", "u", "u_cmd",
          "joint_R_lower", "joint_R_upper")
 
@@ -72,6 +84,7 @@ def test_fast_engine_equals_reference(runs, case):
     assert fast.events == ref.events
     assert fast.stop_time == ref.stop_time
     assert fast.stop_reason == ref.stop_reason
+    assert fast.extra == ref.extra  # stop category and power-off time
 
 
 def test_cases_exercise_what_they_name(runs):
@@ -87,6 +100,10 @@ def test_cases_exercise_what_they_name(runs):
     assert runs["torque_stop"][1].stop_reason == "torque limit exceeded"
     for case in ("drift", "noise", "scale", "girard"):
         assert "alarm" in kinds(case), case
+    assert "suspension" in kinds("safe_slow_freeze")
+    assert "joint_limit" in kinds("runaway_end_stop")
+    assert runs["following_error_brake"][1].extra["stop_category"] == 1
+    assert "controlled brake" in runs["suspended_brake"][1].stop_reason
 
 
 def test_chunk_size_does_not_change_the_result(runs):

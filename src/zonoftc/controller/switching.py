@@ -20,6 +20,10 @@ import numpy as np
 from zonoftc.errors import ConfigError, DimensionError
 
 
+#: Relative tolerance under which two costs of eq. (20) are a tie (to the lower index).
+SELECT_TIE_RTOL = 1e-9
+
+
 @dataclass(frozen=True)
 class SwitchingController:
     """Problem data of the switching controller.
@@ -59,7 +63,10 @@ class SwitchingController:
     def select(self, xi_hat: np.ndarray, healthy: np.ndarray) -> int:
         """Index of the healthy pair minimising ``ξ̂ᵀPξ̂``, or -1 when none is healthy.
 
-        Implements eq. (20) of [Seed]. Ties go to the lower index (deterministic).
+        Implements eq. (20) of [Seed]. Ties go to the lower index (deterministic); costs within
+        a relative :data:`SELECT_TIE_RTOL` count as ties, so that the rounding of two engines
+        (1e-14 relative) cannot choose different pairs on equal costs (a run started on the
+        reference has all estimates, hence all costs, equal up to rounding).
 
         Parameters
         ----------
@@ -71,8 +78,11 @@ class SwitchingController:
         if not np.any(healthy):
             return -1
         cost = np.einsum("pi,ij,pj->p", xi_hat, self.P, xi_hat)  # eq. (20)
-        cost = np.where(healthy, cost, np.inf)
-        return int(np.argmin(cost))
+        best = -1
+        for p in range(cost.shape[0]):
+            if healthy[p] and (best < 0 or cost[p] < cost[best] * (1.0 - SELECT_TIE_RTOL)):
+                best = p
+        return best
 
     def command(self, u_ref: np.ndarray, xi_star: np.ndarray) -> np.ndarray:
         """Commanded torque ``u = u_ref − K ξ̂*`` before saturation. Implements eqs. (21)-(22)."""

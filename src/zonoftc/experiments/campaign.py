@@ -42,7 +42,7 @@ Campaign schema (all keys other than these are errors, named by their dotted key
     reduction_method = "combastel"
     [scenario]                 # optional: tables copied into every scenario
     controller = { torque_stop_limit = [60.0, 35.0] }
-    safety = { enabled = false }   # the paper's scheme as printed (or `zonoftc campaign --no-safety`)
+    safety = { enabled = false }   # the paper's scheme (or `zonoftc campaign --no-safety`)
 """
 
 from __future__ import annotations

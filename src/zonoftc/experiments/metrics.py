@@ -42,10 +42,10 @@ from zonoftc.robot.params import CRS_A465
 from zonoftc.sim.results import SimulationResult
 
 __all__ = [
-    "RUNAWAY_ERROR",
-    "RUNAWAY_SPEED_RATIO",
     "ENVELOPE_FACTOR",
     "ENVELOPE_FLOOR",
+    "RUNAWAY_ERROR",
+    "RUNAWAY_SPEED_RATIO",
     "T_TRANSIENT",
     "FaultSpec",
     "compute_metrics",

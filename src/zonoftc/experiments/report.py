@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from zonoftc.errors import ConfigError
-from zonoftc.experiments.metrics import ENVELOPE_FLOOR
+from zonoftc.experiments.metrics import ENVELOPE_FLOOR, RUNAWAY_ERROR, RUNAWAY_SPEED_RATIO
 from zonoftc.experiments.store import read_config, read_manifest, read_runs
 
 __all__ = [
@@ -342,6 +342,96 @@ def _plots_faulty(out: Path, rows: list[dict[str, Any]], dt: float) -> list[str]
     return names
 
 
+def _plot_safety(out: Path, rows: list[dict[str, Any]]) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = [r for r in rows if r.get("max_error_after_fault") is not None
+           and r.get("speed_at_fault") is not None]
+    if not pts:
+        return []
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for cond, colour, label in (
+        (lambda r: not r["available"], "tab:orange", "stopped safely"),
+        (lambda r: r["available"] and not r["runaway"], "tab:blue", "ran to the end"),
+        (lambda r: r["runaway"], "tab:red", "runaway"),
+    ):
+        g = [r for r in pts if cond(r)]
+        if g:
+            ax.scatter([max(r["speed_at_fault"], 1e-4) for r in g],
+                       [max(r["max_error_after_fault"], 1e-6) for r in g],
+                       s=12, c=colour, alpha=0.7, label=f"{label} ({len(g)})")
+    ax.axhline(RUNAWAY_ERROR, color="red", lw=1, ls="--", label="runaway threshold")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("|dq_j/dt| of the faulty joint at t_f [rad/s]")
+    ax.set_ylabel("largest tracking error after the fault [rad]")
+    ax.set_title(f"{len(pts)} faulty runs")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "safety_error_vs_speed.png", dpi=120)
+    plt.close(fig)
+    return ["safety_error_vs_speed.png"]
+
+
+def _safety_lines(rows: list[dict[str, Any]], safety_on: bool) -> list[str]:
+    """The Safety section: runaways (with the worst runs), availability, time to a safe state."""
+    if not rows or "runaway" not in rows[0]:
+        return []
+    faulty = [r for r in rows if r["fault_sensor"] != "none"]
+    run = [r for r in rows if r["runaway"]]
+    stops: dict[str, int] = {}
+    for r in rows:
+        if not r["available"]:
+            stops[r["stop_reason"]] = stops.get(r["stop_reason"], 0) + 1
+    n_av = sum(1 for r in rows if r["available"])
+    lines = [
+        "",
+        "## Safety",
+        "",
+        f"- configuration: fail-safe layer **{'on' if safety_on else 'off (the paper scheme)'}**",
+        f"- runaways (tracking error after the fault > {RUNAWAY_ERROR} rad, an end stop hit, or a "
+        f"joint speed > {RUNAWAY_SPEED_RATIO} x its rated speed): **{len(run)} of {len(rows)}**; "
+        f"end-stop hits {sum(r['joint_limit_hits'] or 0 for r in rows)}; largest speed "
+        f"{_fmt(max((r['max_speed_ratio'] or 0) for r in rows))} x rated",
+        f"- availability (ran to the end without a stop): **{n_av} of {len(rows)}** "
+        f"({100.0 * n_av / len(rows):.1f} %)",
+    ]
+    for reason, count in sorted(stops.items(), key=lambda kv: -kv[1]):
+        lines.append(f"  - stopped: {count} x {reason}")
+    if faulty:
+        tts = [r["time_to_safe_state"] for r in faulty if r["time_to_safe_state"] is not None]
+        never = len(faulty) - len(tts)
+        loop = [r["faulty_in_loop_time"] for r in faulty if r["faulty_in_loop_time"] is not None]
+        err = [r["max_error_after_fault"] for r in faulty if r["max_error_after_fault"] is not None]
+        lines += [
+            f"- time to a safe state (loop only on healthy pairs, or stopped): median "
+            f"{_fmt(_median(tts), ' s')}, 95th percentile "
+            f"{_fmt(float(np.percentile(tts, 95)) if tts else None, ' s')}, max "
+            f"{_fmt(max(tts) if tts else None, ' s')}; never reached in {never} runs",
+            f"- time a faulty pair closed the loop after the fault: median "
+            f"{_fmt(_median(loop), ' s')}, max {_fmt(max(loop) if loop else None, ' s')}",
+            f"- largest tracking error after the fault: median {_fmt(_median(err), ' rad')}, max "
+            f"{_fmt(max(err) if err else None, ' rad')}",
+            "",
+            "Worst runs by tracking error after the fault:",
+            "",
+            "| run | sensor | t_f [s] | speed at t_f [rad/s] | error after fault [rad] | "
+            "faulty pair in loop [s] | isolated | stop |",
+            "|---:|---|---:|---:|---:|---:|---|---|",
+        ]
+        worst = sorted(faulty, key=lambda r: -(r["max_error_after_fault"] or 0.0))[:8]
+        for r in worst:
+            lines.append(
+                f"| {r['run_id']} | {r['fault_sensor']} | {_fmt(r['fault_time'], digits=4)} | "
+                f"{_fmt(r['speed_at_fault'])} | {_fmt(r['max_error_after_fault'])} | "
+                f"{_fmt(r['faulty_in_loop_time'])} | {r['isolated_sensors'] or 'none'} | "
+                f"{r['stop_reason'] or 'none'} |")
+    return lines
+
+
 # ===================================================================== report
 def report(out_dir: str | Path) -> Path:
     """Write ``DIR/report.md`` and the PNG plots for the campaign stored in ``DIR``.
@@ -447,6 +537,9 @@ def report(out_dir: str | Path) -> Path:
         ]  # fmt: skip
         for v in verdicts:
             lines.append(f"- **Conclusion ({v.conclusion}): {v.status}.** {v.evidence}")
+        plots += _plot_safety(out, faulty)
+    safety_on = bool(config.get("scenario", {}).get("safety", {}).get("enabled", True))
+    lines += _safety_lines(all_ok, safety_on)
     if plots:
         lines += ["", "## Plots", ""]
         lines += [f"![{p}]({p})" for p in plots]

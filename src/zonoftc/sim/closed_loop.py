@@ -460,7 +460,8 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     for i, pair in enumerate(setup.pairs):
         a = available[:, i]
         prev = np.concatenate(([True], a[:-1]))
-        for k in np.flatnonzero(closed & (a != prev)):
+        for kk in np.flatnonzero(closed & (a != prev)):
+            k = int(kk)
             if not a[k] and latched_pairs[k, i]:
                 continue  # the pair's own alarm: an "alarm" event, not a suspension
             if a[k]:
@@ -492,8 +493,8 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     for j in range(2):
         col = at_limit[:, j]
         onset = np.flatnonzero(col & ~np.concatenate(([False], col[:-1])))
-        for k in onset:
-            add(k, 7, j, Event(float(t[k]), "joint_limit", f"q{j + 1}"))
+        for kk in onset:
+            add(int(kk), 7, j, Event(float(t[kk]), "joint_limit", f"q{j + 1}"))
     events = [Event(f.time, "fault", f.sensor) for f in setup.faults]
     for k in sorted(per_step):
         events.extend(e for *_, e in sorted(per_step[k], key=lambda r: (r[0], r[1])))

@@ -54,6 +54,7 @@ import numba
 import numpy as np
 
 from zonoftc import supervision as sv
+from zonoftc.controller.switching import SELECT_TIE_RTOL
 from zonoftc.errors import ConfigError
 from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
 from zonoftc.sensors import JOINT_OF, TIME_EPS
@@ -623,7 +624,7 @@ def _select(xi, P_w, mask):
         for i in range(4):
             for j in range(4):
                 cost += xi[p, i] * P_w[i, j] * xi[p, j]  # eq. (20)
-        if best < 0 or cost < best_cost:
+        if best < 0 or cost < best_cost * (1.0 - SELECT_TIE_RTOL):  # ties to the lower index
             best = p
             best_cost = cost
     return best
@@ -717,7 +718,8 @@ def _run_chunk(
     v_bound, omega, M0, Mtau, H0, Htau, s, method,
     K, P_w, tau_max, stop_limit, brake_decel, pair_sensor_idx, is_hall, joint_idx, joint_w,
     res, phase, noise_key, q0_s, joint, kind, ftime, fval,
-    test_mask, safety_on, kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold,
+    test_mask, safety_on, kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel,
+    hold,
     q_min, q_max, torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
     # state carried between chunks
     x, Xc, XG, Xm, latched, isolated, held, noise_n, istate, y_prev, y_prev2, last_change,
@@ -1017,7 +1019,8 @@ class FastInputs:
             arr(sensors.fault_kind, i64), arr(sensors.fault_time), arr(sensors.fault_value),
             arr(setup.test_mask, np.bool_), bool(sf.enabled), arr(sf.kin_threshold),
             arr(sf.speed_limit), float(sf.position_tolerance), arr(sf.following_error),
-            int(sf.following_error_from), arr(sf.stop_deceleration), int(sf.hold_samples), arr(sf.q_min), arr(sf.q_max),
+            int(sf.following_error_from), arr(sf.stop_deceleration), int(sf.hold_samples),
+            arr(sf.q_min), arr(sf.q_max),
             bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
             arr(PARTNER, i64), arr(JOINT_OF, i64), float(sv.CAT1_SETTLE_TIME),
         )

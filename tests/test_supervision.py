@@ -1,0 +1,239 @@
+"""The kernels of the fail-safe layer (zonoftc.supervision): the proven acceleration bound, the
+plausibility and commutation checks on healthy and failed counters, held-value isolation,
+suspension, supervision, the category-1 brake reference and the end stops."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from zonoftc import supervision as sv
+from zonoftc.errors import ConfigError
+from zonoftc.robot.dynamics import Manipulator
+from zonoftc.robot.params import CRS_A465
+from zonoftc.sensors import SENSORS, SensorArray, SensorFault, sensor_resolutions
+from zonoftc.sim.closed_loop import IS_HALL, JOINT_ENC, JOINT_HALL, PARTNER
+
+SLS = 1.25 * CRS_A465.qd_max
+RES = sensor_resolutions(CRS_A465)
+DT = 1e-3
+
+
+def _random_states(rng, n):
+    p = CRS_A465
+    q = rng.uniform(p.q_min, p.q_max, size=(n, 2))
+    qd = rng.uniform(-SLS, SLS, size=(n, 2))
+    tau = rng.uniform(-p.tau_max, p.tau_max, size=(n, 2))
+    # corners of the speed and torque boxes, where the extremes lie
+    corners = rng.random((n, 4)) < 0.5
+    qd = np.where(corners[:, :2], np.sign(qd) * SLS, qd)
+    tau = np.where(corners[:, 2:], np.sign(tau) * p.tau_max, tau)
+    return q, qd, tau
+
+
+def _relative_accelerations(q, qd, tau):
+    m = Manipulator(CRS_A465)
+    out = np.empty_like(q)
+    for i in range(q.shape[0]):
+        x = np.array([q[i, 0], q[i, 0] + q[i, 1], qd[i, 0], qd[i, 0] + qd[i, 1]])
+        a = m.forward_dynamics(x, tau[i])[2:]
+        out[i] = [a[0], a[1] - a[0]]
+    return out
+
+
+def test_acceleration_bound_holds_on_samples_and_is_not_vacuous():
+    bound = sv.acceleration_bound(CRS_A465, SLS)
+    q, qd, tau = _random_states(np.random.default_rng(7), 20000)
+    acc = np.abs(_relative_accelerations(q, qd, tau)).max(axis=0)
+    assert np.all(acc <= bound)  # interval arithmetic: a bound for every state, samples included
+    # and not needlessly loose: within 2x of the sampled supremum (measured 0.85 and 0.58)
+    assert np.all(acc >= 0.5 * bound)
+
+
+def test_a_bound_that_is_not_finite_is_a_config_error(monkeypatch):
+    monkeypatch.setattr(sv, "_acceleration_bound_cached", lambda key, cells: (np.inf, 1.0))
+    with pytest.raises(ConfigError, match="acceleration bound"):
+        sv.acceleration_bound(CRS_A465, SLS)
+
+
+def _counter_run(fault=None, omega=(1.0, 0.7), amp=(1.0, 0.8), n=3000, seed=3):
+    """Readings of the four counters on a smooth sine motion (|q''| well below the bound)."""
+    t = np.arange(n) * DT
+    q = np.column_stack([a * np.sin(w * t) for a, w in zip(amp, omega, strict=True)])
+    faults = () if fault is None else (fault,)
+    arr = SensorArray(CRS_A465, faults, np.random.default_rng(seed), q[0])
+    return t, q, np.array([arr.measure(float(tk), qk) for tk, qk in zip(t, q, strict=True)])
+
+
+def _scan(y, threshold):
+    """Run update_history / kinematic_alarms / commutation_check over a reading series."""
+    n = y.shape[0]
+    prev, prev2 = np.zeros(4), np.zeros(4)
+    last, partner_at = np.zeros(4, dtype=np.int64), np.zeros(4)
+    bad = np.zeros(4, dtype=bool)
+    kin, comm = np.zeros(4, dtype=bool), np.zeros(2, dtype=bool)
+    kin_log = np.zeros((n, 4), dtype=bool)
+    comm_log = np.zeros((n, 2), dtype=bool)
+    for k in range(n):
+        sv.update_history(k, y[k], prev, prev2, last, partner_at, bad, RES, IS_HALL, PARTNER)
+        sv.kinematic_alarms(k, y[k], prev, prev2, threshold, kin)
+        sv.commutation_check(y[k], last, partner_at, RES, JOINT_HALL, JOINT_ENC, comm)
+        sv.shift_history(y[k], prev, prev2)
+        kin_log[k], comm_log[k] = kin, comm
+    return kin_log, comm_log, last, bad
+
+
+def _threshold():
+    bound = sv.acceleration_bound(CRS_A465, SLS)
+    return np.array([bound[j] * DT * DT + 2.0 * RES[s] for s, j in enumerate((0, 0, 1, 1))])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_healthy_counters_pass_the_kinematic_and_commutation_checks(seed):
+    _, _, y = _counter_run(seed=seed, omega=(2.0 + seed, 1.5), amp=(1.2, 1.0))
+    kin, comm, _, bad = _scan(y, _threshold())
+    assert not kin.any() and not comm.any() and not bad.any()
+
+
+def test_a_frozen_encoder_on_a_fast_joint_fails_its_kinematic_test_at_once():
+    fault = SensorFault("S1E", "outage", 1.0)
+    t, _, y = _counter_run(fault, omega=(2.0, 0.7))
+    kin, _, _, _ = _scan(y, _threshold())
+    k = int(np.flatnonzero(kin[:, 1])[0])
+    assert t[k] == pytest.approx(1.001)  # the first frozen sample
+    assert not kin[:, [0, 2, 3]].any()
+
+
+def test_a_frozen_hall_counter_is_seen_by_the_drive_when_it_misses_its_step():
+    fault = SensorFault("S2H", "outage", 0.5)
+    _, _, y = _counter_run(fault, omega=(1.0, 2.0))
+    _, comm, _, _ = _scan(y, _threshold())
+    k = int(np.flatnonzero(comm[:, 1])[0])
+    assert not comm[:, 0].any()
+    # detected at the first sample at which the encoder has moved more than one hall count plus
+    # one encoder count beyond the last hall change: the contradiction is provable from there on
+    k_h = int(np.flatnonzero(np.diff(y[: k + 1, 2]))[-1]) + 1
+    moved = np.abs(y[: k + 1, 3] - y[k_h, 3])
+    assert moved[k] > RES[2] + RES[3] and moved[k - 1] <= (RES[2] + RES[3]) * (1 + 1e-9)
+
+
+def test_hall_steps_that_are_not_one_count_are_implausible():
+    fault = SensorFault("S1H", "bias", 0.5, 0.004)  # 0.4 count: no counter reports that
+    _, _, y = _counter_run(fault)
+    _, _, _, bad = _scan(y, _threshold())
+    assert bad.tolist() == [True, False, False, False]
+
+
+def test_held_value_rule_names_the_counter_that_holds():
+    last = np.array([900, 400, 0, 0])  # S1H changed at 900, S1E has held since 400
+    bad = np.zeros(4, dtype=bool)
+    assert sv.held_value_resolve(1000, 0, last, bad, JOINT_HALL, JOINT_ENC, 5) == 1
+    last = np.array([400, 999, 0, 0])  # the hall holds while the encoder counts
+    assert sv.held_value_resolve(1000, 0, last, bad, JOINT_HALL, JOINT_ENC, 5) == 0
+    last = np.array([998, 997, 0, 0])  # both counting: no held value, unresolved
+    assert sv.held_value_resolve(1000, 0, last, bad, JOINT_HALL, JOINT_ENC, 5) == -1
+    bad[0] = True
+    assert sv.held_value_resolve(1000, 0, last, bad, JOINT_HALL, JOINT_ENC, 5) == 0
+
+
+def _mask(tests):
+    return np.array([[s in t for s in SENSORS] for t in tests], dtype=bool)
+
+
+def test_suspension_removes_implicated_pairs_until_an_isolation_explains_the_alarm():
+    pairs = np.array([[0, 3], [1, 3]])  # the paper's S1H-S2E, S1E-S2E
+    tests = [("S1H", "S2E"), ("S1E", "S2E"), ("S1H", "S1E"), ("S2H", "S2E")] + [(s,) for s in
+                                                                                  SENSORS]
+    mask = _mask(tests)
+    latched = np.zeros(len(tests), dtype=bool)
+    latched[1] = True  # S1E-S2E alarmed: S1E or S2E failed
+    isolated = np.zeros(4, dtype=bool)
+    avail, unl, imp = np.zeros(2, bool), np.zeros(2, bool), np.zeros(4, bool)
+    assert sv.pair_availability(latched, mask, isolated, pairs, True, avail, unl, imp) == 0
+    assert unl.tolist() == [True, False] and imp.tolist() == [False, True, False, True]
+    # without the safety layer the paper keeps S1H-S2E in eq. (20)
+    assert sv.pair_availability(latched, mask, isolated, pairs, False, avail, unl, imp) == 1
+    isolated[1] = True  # S1E isolated: the alarm is explained, S2E is exonerated
+    assert sv.pair_availability(latched, mask, isolated, pairs, True, avail, unl, imp) == 1
+    assert avail.tolist() == [True, False]
+
+
+def test_isolate_common_agrees_with_the_set_rule():
+    from zonoftc.diagnosis import isolate
+
+    tests = [frozenset(t) for t in (("S1H", "S2E"), ("S1E", "S2E"), ("S1H", "S1E"),
+                                    ("S2H", "S2E"), ("S1E",))]
+    mask = _mask(tests)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        latched = rng.random(len(tests)) < 0.4
+        iso = np.zeros(4, dtype=bool)
+        found = sv.isolate_common(latched, mask, iso)
+        expect = isolate(tests, latched.tolist())
+        assert (SENSORS[found] if found >= 0 else None) == (next(iter(expect)) if expect
+                                                            else None)
+
+
+def test_supervision_trips_on_speed_position_and_following_error():
+    q_min, q_max = CRS_A465.q_min, CRS_A465.q_max
+    dec = CRS_A465.qdd_max
+    fe = np.array([0.1, 0.1])
+    ok = np.ones(4, dtype=bool)
+    joint_of = np.array([0, 0, 1, 1])
+    y = np.zeros(4)
+
+    def run(x_hat, x_ref=(0.0, 0.0, 0.0, 0.0), armed=True, yy=y):
+        return sv.supervise(np.asarray(x_hat, float), np.asarray(x_ref, float), yy, ok, joint_of,
+                            q_min, q_max, SLS, 0.05, fe, armed, dec)
+
+    assert run([0, 0, 0, 0]) == (sv.STOP_NONE, -1)
+    assert run([0, 0, 0, 1.3 * CRS_A465.qd_max[1]]) == (sv.STOP_SPEED, 1)
+    # 1.4 rad at 2.5 rad/s: a brake at 12.566 rad/s^2 ends 0.25 rad further, beyond the range
+    assert run([1.4, 1.4, 2.5, 2.5], [1.4, 1.4, 2.5, 2.5]) == (sv.STOP_POSITION, 0)
+    assert run([0.2, 0.2, 0, 0]) == (sv.STOP_FOLLOWING, 0)
+    assert run([0.2, 0.2, 0, 0], armed=False) == (sv.STOP_NONE, -1)
+    assert run([0, 0, 0, 0], yy=np.array([0, 0, 0, 2.0])) == (sv.STOP_POSITION, 1)
+
+
+def test_a_healthy_sine_within_the_limits_never_trips_the_position_monitor():
+    # q + v|v|/(2a) <= A + offset when A w^2 <= a: a validated reference never trips SLP
+    a, w = 1.55, np.sqrt(12.566 / 1.55) * 0.999
+    t = np.linspace(0, 2 * np.pi / w, 2000)
+    q, v = a * np.sin(w * t), a * w * np.cos(w * t)
+    reach = q + v * np.abs(v) / (2 * 12.566)
+    assert np.all(np.abs(reach) <= a + 1e-12)
+
+
+def test_stop_reference_decelerates_from_the_estimate_and_holds():
+    q0, v0, dec = np.array([0.3, -0.2]), np.array([1.0, -0.5]), np.array([10.0, 10.0])
+    x, a = np.zeros(4), np.zeros(2)
+    sv.stop_reference(q0, v0, dec, 0.0, x, a)
+    assert_allclose(x, [0.3, 0.1, 1.0, 0.5])
+    assert_allclose(a, [-10.0, -10.0 + 10.0])
+    sv.stop_reference(q0, v0, dec, 1.0, x, a)
+    assert_allclose(x, [0.3 + 0.05, 0.35 + (-0.2 - 0.0125), 0.0, 0.0])
+    assert_allclose(a, [0.0, 0.0])
+
+
+def test_inverse_dynamics_kernel_matches_the_manipulator():
+    m = Manipulator(CRS_A465)
+    rng = np.random.default_rng(2)
+    out = np.zeros(2)
+    for _ in range(50):
+        x = rng.uniform(-1.5, 1.5, 4)
+        qdd = rng.uniform(-10, 10, 2)
+        sv.inverse_dynamics(np.array(m.b_tuple), x, qdd, out)
+        assert_allclose(out, m.inverse_dynamics(x, qdd), rtol=1e-12, atol=1e-12)
+        assert_allclose(m.forward_dynamics(x, out)[2:], qdd, rtol=1e-9, atol=1e-9)
+
+
+def test_end_stops_hold_the_joint_at_its_limit():
+    x = np.array([1.7, 1.7 + 0.1, 2.0, 2.0 - 0.3])  # joint 1 beyond +1.5708 moving out
+    hit = np.zeros(2, dtype=bool)
+    sv.end_stops(x, CRS_A465.q_min, CRS_A465.q_max, hit)
+    assert hit.tolist() == [True, False]
+    assert x[0] == CRS_A465.q_max[0] and x[2] == 0.0
+    assert x[1] - x[0] == pytest.approx(0.1) and x[3] - x[2] == pytest.approx(-0.3)
+    y = np.array([1.0, 1.5, -0.5, 0.5])
+    before = y.copy()
+    sv.end_stops(y, CRS_A465.q_min, CRS_A465.q_max, hit)
+    assert not hit.any() and np.array_equal(y, before)
