@@ -292,7 +292,7 @@ def test_slow_fault_instants_are_where_the_faulty_joint_is_slow() -> None:
     fast = cfg(runs=30, fault={"sensors": ["S1E", "S2E"], "kind": "outage", "time": [0.1, 0.5]})
     assert [r.scenario["faults"][0]["time"] for r in plan_runs(fast, validate=kinematic_validate)
             if r.status == "planned"] != [r.scenario["faults"][0]["time"] for r in planned]
-    with pytest.raises(ConfigError, match="fault.max_speed"):
+    with pytest.raises(ConfigError, match=r"fault\.max_speed"):
         cfg(fault={"sensors": ["S1E"], "kind": "outage", "time": [0.1, 0.5], "max_speed": 0.0})
 
 

@@ -29,6 +29,18 @@ SLOW_FREEZE = {
 }
 
 
+# run 24 of conclusions_paper.toml, shifted so that the fault comes at 0.3 s
+SUSPENDED_BRAKE = {
+    "simulation.initial_state": "reference",
+    "simulation.seed": 1470454923,
+    "trajectory.amplitude": [0.6891666876706198, 1.4930188530436055],
+    "trajectory.angular_frequency": [0.39320711521491536, 1.373743166268357],
+    "trajectory.phase": [3.847427050002538, 5.993677066919153],
+    "safety.enabled": True,
+    "faults": [{"sensor": "S1E", "kind": "outage", "time": 0.3}],
+}
+
+
 def _scenario(name="paper_sim1", **overrides):
     return load_scenario(SCENARIOS / f"{name}.toml").with_overrides(overrides)
 
@@ -122,22 +134,20 @@ def test_the_speed_monitor_trips_on_the_estimate():
 
 
 def test_no_unsuspected_pair_left_brakes_on_an_unlatched_pair():
-    # the paper's pairs; S1E-S2E alarms on the freeze before any test can tell S1E from S2E:
-    # both pairs hold a suspect, S1H-S2E is unlatched: a controlled brake on it
-    sc = _scenario(**{"simulation.duration": 1.0, "simulation.initial_state": "reference",
-                      "trajectory.amplitude": [1.0, 0.8], "trajectory.angular_frequency":
-                      [0.2, 0.5], "safety.enabled": True,
-                      "faults": [{"sensor": "S2E", "kind": "outage", "time": 0.5}]})
-    r = simulate(sc, engine="fast")
+    # the paper's pairs; S1E-S2E alarms on the freeze (joint 1 at 0.18 rad/s, below the
+    # kinematic test's reach) before any test can tell S1E from S2E: both pairs hold a suspect,
+    # S1H-S2E is unlatched: a category-1 brake on it
+    r = simulate(_scenario(**SUSPENDED_BRAKE, **{"simulation.duration": 0.7}), engine="fast")
     s = r.summary()
-    assert s["stopped"] and s["stop_category"] in (0, 1)
-    # whatever the order of the evidence, the arm ends stopped within its range and never ran
-    # on a pair holding the frozen S2E after the first alarm that implicates it
-    first = min(e.t for e in r.events_of("alarm"))
-    k = int(np.searchsorted(r.t, first))
-    assert np.all(r.selected[k + 1 :] != r.pairs.index("S1E-S2E"))
-    assert max(s["max_abs_tracking_error_after_fault"]) < 0.1
-    assert s["joint_limit_hits"] == 0
+    assert s["stop_reason"] == "no unsuspected sensor pair: controlled brake on S1H-S2E"
+    assert s["stop_category"] == 1
+    assert s["suspensions"] == [[s["stop_time"], "S1H-S2E", "implicated by S1E-S2E"]]
+    k = int(np.searchsorted(r.t, s["stop_time"]))
+    k_off = int(np.searchsorted(r.t, s["power_off_time"]))
+    assert np.all(r.selected[k:k_off] == r.pairs.index("S1H-S2E"))
+    assert max(s["max_abs_tracking_error_after_fault"]) < 0.01
+    # the joint test later isolates S1E and exonerates S1H-S2E (a release), the brake goes on
+    assert [e.subject for e in r.events_of("release")] == ["S1H-S2E"]
 
 
 @pytest.mark.parametrize("initial_state", ["rest", "reference"])

@@ -8,7 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
-from test_fail_safe import SLOW_FREEZE  # tests/sim is on sys.path (rootdir import mode)
+
+# tests/sim is on sys.path (rootdir import mode)
+from test_fail_safe import SLOW_FREEZE, SUSPENDED_BRAKE
 
 from zonoftc.errors import ConfigError
 from zonoftc.experiments.scenarios import load_scenario
@@ -46,10 +48,7 @@ CASES = {
     "following_error_brake": {"simulation.duration": 0.9, "simulation.initial_state": "reference",
                               "safety.enabled": True, "safety.following_error": [1e-5, 1e-5],
                               "safety.following_error_after": 0.5, "faults": []},
-    "suspended_brake": {"simulation.duration": 0.8, "simulation.initial_state": "reference",
-                        "trajectory.amplitude": [1.0, 0.8],
-                        "trajectory.angular_frequency": [0.2, 0.5], "safety.enabled": True,
-                        "faults": [{"sensor": "S2E", "kind": "outage", "time": 0.5}]},
+    "suspended_brake": {**SUSPENDED_BRAKE, "simulation.duration": 0.6},
 }
 
 EXACT = ("alarm", "latched", "selected", "state_in_hull", "pair_healthy", "joint_alarm",

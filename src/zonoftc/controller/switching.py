@@ -19,9 +19,10 @@ import numpy as np
 
 from zonoftc.errors import ConfigError, DimensionError
 
-
-#: Relative tolerance under which two costs of eq. (20) are a tie (to the lower index).
+#: Tolerances under which two costs of eq. (20) are a tie (to the lower index): relative, and
+#: absolute [cost units], 1e-4 of the smallest steady-state cost measured (~1e-8, encoder pair).
 SELECT_TIE_RTOL = 1e-9
+SELECT_TIE_ATOL = 1e-12
 
 
 @dataclass(frozen=True)
@@ -64,9 +65,10 @@ class SwitchingController:
         """Index of the healthy pair minimising ``ξ̂ᵀPξ̂``, or -1 when none is healthy.
 
         Implements eq. (20) of [Seed]. Ties go to the lower index (deterministic); costs within
-        a relative :data:`SELECT_TIE_RTOL` count as ties, so that the rounding of two engines
-        (1e-14 relative) cannot choose different pairs on equal costs (a run started on the
-        reference has all estimates, hence all costs, equal up to rounding).
+        :data:`SELECT_TIE_RTOL` (relative) plus :data:`SELECT_TIE_ATOL` count as ties, so that
+        the rounding of two engines cannot choose different pairs on equal costs (a run started
+        on the reference has all estimates, hence all costs, equal up to rounding: about 1.5e-14
+        one sample in, with engine differences in the 9th digit).
 
         Parameters
         ----------
@@ -80,7 +82,8 @@ class SwitchingController:
         cost = np.einsum("pi,ij,pj->p", xi_hat, self.P, xi_hat)  # eq. (20)
         best = -1
         for p in range(cost.shape[0]):
-            if healthy[p] and (best < 0 or cost[p] < cost[best] * (1.0 - SELECT_TIE_RTOL)):
+            if healthy[p] and (best < 0 or cost[p] < cost[best] * (1.0 - SELECT_TIE_RTOL)
+                               - SELECT_TIE_ATOL):
                 best = p
         return best
 

@@ -54,7 +54,7 @@ import numba
 import numpy as np
 
 from zonoftc import supervision as sv
-from zonoftc.controller.switching import SELECT_TIE_RTOL
+from zonoftc.controller.switching import SELECT_TIE_ATOL, SELECT_TIE_RTOL
 from zonoftc.errors import ConfigError
 from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
 from zonoftc.sensors import JOINT_OF, TIME_EPS
@@ -624,7 +624,7 @@ def _select(xi, P_w, mask):
         for i in range(4):
             for j in range(4):
                 cost += xi[p, i] * P_w[i, j] * xi[p, j]  # eq. (20)
-        if best < 0 or cost < best_cost * (1.0 - SELECT_TIE_RTOL):  # ties to the lower index
+        if best < 0 or cost < best_cost * (1.0 - SELECT_TIE_RTOL) - SELECT_TIE_ATOL:  # ties
             best = p
             best_cost = cost
     return best
