@@ -1,12 +1,16 @@
 """The ``zonoftc`` command line: it only parses arguments and calls the library.
 
-Errors a user can cause (a bad scenario, a missing file) end the command with exit code 2 and
-one line on stderr that names the field, never a traceback.
+Errors a user can cause (a bad scenario, a missing file, a damaged store) end the command with
+exit code 2 and one line on stderr that names the field, never a traceback. Failures of the
+environment (a full disk, a read-only directory, another campaign holding the directory) end it
+with exit code 1 and one line naming the path and the error; the same command can then be run
+again (``ZonoftcError.exit_code``).
 """
 
 from __future__ import annotations
 
 import json
+import signal
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -47,21 +51,42 @@ def main(
     ] = False,
 ) -> None:
     """zonoftc: reproduce and extend multi-sensor switching FTC with zonotopic fault detection."""
+    ignore_file_size_signal()
 
 
-def fail(message: str) -> typer.Exit:
-    """Print one error line on stderr and return the exit (code 2) to raise."""
+def ignore_file_size_signal() -> None:
+    """Make a file-size limit (``ulimit -f``) an EFBIG write error, not a killing SIGXFSZ.
+
+    The write then fails like a full disk: one line and exit 1 instead of a core dump. Pool
+    workers forked later inherit the setting.
+    """
+    if hasattr(signal, "SIGXFSZ"):
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+
+
+def fail(message: str, code: int = 2) -> typer.Exit:
+    """Print one error line on stderr and return the exit (default code 2) to raise."""
     typer.echo(f"error: {message}", err=True)
-    return typer.Exit(code=2)
+    return typer.Exit(code=code)
 
 
 @contextmanager
 def user_errors() -> Iterator[None]:
-    """Turn the library's typed errors and missing files into one line and exit code 2."""
+    """Turn the library's typed errors and OS errors into one line and an exit code.
+
+    ``ZonoftcError`` exits with its ``exit_code`` (2 for bad input, 1 for a failed write or a
+    busy directory), a missing file with 2, any other ``OSError`` (a write outside the atomic
+    helpers) with 1, naming the path.
+    """
     try:
         yield
-    except (ZonoftcError, FileNotFoundError) as exc:
+    except ZonoftcError as exc:
+        raise fail(str(exc), exc.exit_code) from None
+    except FileNotFoundError as exc:
         raise fail(str(exc)) from None
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        raise fail(f"{where}{exc.strerror or exc}", 1) from None
 
 
 def scenario_dir() -> Path:
@@ -109,11 +134,16 @@ def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
     scenario = load_scenario(path)
     with progress_bar(scenario.name, quiet) as prog:
         result = simulate(scenario, engine=engine, params=params, progress=prog)
-    result.save(out)
+    from zonoftc.atomic import write_marker
+    from zonoftc.sim.results import RESULT_FILES
+
+    result.save(out, mark_complete=False)  # removes an old marker first
+    files = list(RESULT_FILES)
     if plots:
         from zonoftc.viz.figures import save_paper_figures
 
-        save_paper_figures(result, out, first_figure=first_figure)
+        files += [p.name for p in save_paper_figures(result, out, first_figure=first_figure)]
+    write_marker(out, files, kind="run")  # last: the directory is complete
     return result.summary()
 
 
@@ -171,7 +201,9 @@ def reproduce(
                                params_path=params)
             _print_summary(summary, out / name)
             summaries[name] = summary
-    (out / "reproduce_summary.json").write_text(json.dumps(summaries, indent=2) + "\n")
+        from zonoftc.atomic import write_text
+
+        write_text(out / "reproduce_summary.json", json.dumps(summaries, indent=2) + "\n")
 
 
 register_campaign_commands(app)

@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from zonoftc.errors import ConfigError
+from zonoftc.errors import ConfigError, ZonoftcError
 
 __all__ = ["register"]
 
@@ -23,13 +23,28 @@ _CAMPAIGN_HELP = """Run a Monte Carlo campaign, or export its results.
 The first form runs (or resumes: completed runs are skipped) the campaign into
 DIR/results.sqlite on a local process pool (N defaults to the CPU count) or on the Dask
 cluster at ADDRESS (tcp://host:port, needs zonoftc[dask]). The second writes DIR/runs.csv
-or DIR/runs.parquet (parquet needs pyarrow). A bad campaign file exits with code 2.
+or DIR/runs.parquet (parquet needs pyarrow). A bad campaign file, or a DIR whose store is
+damaged, not a database or of a newer zonoftc, exits with code 2. A second campaign on a DIR
+that one is running into, or a write that fails (full disk, read-only), exits with code 1;
+every committed run stays and the same command resumes.
 """
 
 
-def _fail(message: str) -> typer.Exit:
+def _fail(message: str, code: int = 2) -> typer.Exit:
     typer.echo(f"error: {message}", err=True)
-    return typer.Exit(code=2)
+    return typer.Exit(code=code)
+
+
+def _error_exit(exc: BaseException) -> typer.Exit:
+    """One line and the exit code for a library error or an OS error (see zonoftc.cli)."""
+    if isinstance(exc, ZonoftcError):
+        return _fail(str(exc), exc.exit_code)
+    if isinstance(exc, FileNotFoundError):
+        return _fail(str(exc))
+    if isinstance(exc, OSError):
+        where = f"{exc.filename}: " if exc.filename else ""
+        return _fail(f"{where}{exc.strerror or exc}", 1)
+    raise exc
 
 
 def register(app: typer.Typer) -> None:
@@ -85,8 +100,8 @@ def register(app: typer.Typer) -> None:
             summary = run_campaign(
                 config, out, workers=workers, scheduler=scheduler, progress=not quiet
             )
-        except ConfigError as exc:
-            raise _fail(str(exc)) from None
+        except (ZonoftcError, OSError) as exc:
+            raise _error_exit(exc) from None
         except KeyboardInterrupt:
             typer.echo("interrupted: run the same command again to resume", err=True)
             raise typer.Exit(code=130) from None
@@ -100,12 +115,16 @@ def register(app: typer.Typer) -> None:
     @app.command("report")
     def report_cmd(
         directory: Annotated[Path, typer.Argument(metavar="DIR", help="Campaign directory.")],
+        partial: Annotated[
+            bool,
+            typer.Option("--partial", help="Report a campaign that has not stored all its runs."),
+        ] = False,
     ) -> None:
         """Write DIR/report.md and PNG plots from a campaign's results."""
         from zonoftc.experiments.report import report
 
         try:
-            path = report(directory)
-        except ConfigError as exc:
-            raise _fail(str(exc)) from None
+            path = report(directory, partial=partial)
+        except (ZonoftcError, OSError) as exc:
+            raise _error_exit(exc) from None
         typer.echo(str(path))

@@ -4,6 +4,11 @@ The designs depend on every input (parameters, T, options, the design code and t
 cache key is a SHA-256 over all of them. Entries are ``<key>.npz`` (``np.savez``; loaded with
 ``allow_pickle=False``) plus a ``<key>.json`` sidecar of metadata holding the key, the SHA-256 of
 the npz bytes and the certificates. Nothing is pickled.
+
+Both files are written atomically (:mod:`zonoftc.atomic`), the sidecar last. An entry that fails
+to load for any reason (truncated, unreadable, another format, hash mismatch) is designed again
+and rewritten, never trusted and never an error. A cache that cannot be written (read-only or
+full) is logged as a warning: the cache only saves time, the designs are used all the same.
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
+import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +30,7 @@ import cvxpy as cp
 import numpy as np
 
 from zonoftc import __version__
+from zonoftc.atomic import atomic_write, make_dir, write_text
 from zonoftc.design.lmi import (
     SOLVER,
     Certificate,
@@ -35,7 +41,7 @@ from zonoftc.design.lmi import (
     design_feedback,
     design_observer,
 )
-from zonoftc.errors import ConfigError
+from zonoftc.errors import ConfigError, OutputError
 from zonoftc.lpv.polytope import PolytopeOptions, PolytopicModel, _check_T
 from zonoftc.robot.params import ManipulatorParams
 
@@ -208,19 +214,8 @@ def _sha256_file(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _atomic_write(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def _save(d: Designs, inputs: dict[str, Any], directory: Path) -> None:
-    directory.mkdir(parents=True, exist_ok=True)
+    make_dir(directory)
     arrays: dict[str, np.ndarray] = {"key": np.array(d.key)}
     arrays["poly_T"] = np.array(d.polytope.T)
     arrays["poly_energy_captured"] = np.array(d.polytope.energy_captured)
@@ -235,12 +230,7 @@ def _save(d: Designs, inputs: dict[str, Any], directory: Path) -> None:
     arrays["fb_P"] = d.feedback.P
     arrays["fb_rate"] = np.array(d.feedback.rate)
     npz = directory / f"{d.key}.npz"
-
-    def write_npz(p: Path) -> None:
-        with open(p, "wb") as fh:
-            np.savez(fh, allow_pickle=False, **arrays)
-
-    _atomic_write(npz, write_npz)
+    atomic_write(npz, lambda fh: np.savez(fh, allow_pickle=False, **arrays))
     meta = {
         "key": d.key,
         "npz_sha256": _sha256_file(npz),
@@ -249,21 +239,33 @@ def _save(d: Designs, inputs: dict[str, Any], directory: Path) -> None:
         "feedback_certificate": dataclasses.asdict(d.feedback.certificate),
         "inputs": inputs,
     }
-    _atomic_write(
-        directory / f"{d.key}.json", lambda p: p.write_text(json.dumps(meta, indent=1) + "\n")
-    )
+    write_text(directory / f"{d.key}.json", json.dumps(meta, indent=1) + "\n")
+
+
+#: What a damaged or foreign cache entry can raise while it is read back.
+_LOAD_FAILURES = (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile, EOFError)
 
 
 def _load(key: str, directory: Path) -> Designs | None:
-    """The cached entry of ``key``, or None if absent or failing the hash checks."""
+    """The cached entry of ``key``, or None if absent or failing to load (never raises)."""
     npz, js = directory / f"{key}.npz", directory / f"{key}.json"
     if not (npz.is_file() and js.is_file()):
         return None
+    try:
+        return _read_entry(key, npz, js)
+    except _LOAD_FAILURES as exc:  # truncated, another format, ...: not trusted
+        _log.warning("design cache %s: entry does not load (%s), redesigning", key, exc)
+        return None
+
+
+def _read_entry(key: str, npz: Path, js: Path) -> Designs | None:
     try:
         meta = json.loads(js.read_text())
     except (OSError, json.JSONDecodeError):
         _log.info("design cache %s: unreadable sidecar, redesigning", key)
         return None
+    if not isinstance(meta, dict):
+        raise ValueError("sidecar is not a JSON object")
     if meta.get("key") != key or meta.get("npz_sha256") != _sha256_file(npz):
         _log.info("design cache %s: hash mismatch, redesigning", key)
         return None
@@ -336,5 +338,8 @@ def load_or_design(
     if cached is not None:
         return cached
     d = _design(params, T, pairs_t, opts, key)
-    _save(d, _inputs(params, T, pairs_t, opts), directory)
+    try:
+        _save(d, _inputs(params, T, pairs_t, opts), directory)
+    except OutputError as exc:  # the cache saves time only; the designs are valid
+        _log.warning("design cache not written (%s); the next run designs again", exc)
     return d

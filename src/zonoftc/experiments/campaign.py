@@ -64,7 +64,7 @@ import numpy as np
 
 from zonoftc.errors import ConfigError
 from zonoftc.experiments.metrics import FaultSpec, compute_metrics, metric_columns
-from zonoftc.experiments.store import ResultStore, utc_now
+from zonoftc.experiments.store import ResultStore, mark_campaign_complete, utc_now
 
 __all__ = [
     "FAULT_KINDS",
@@ -839,6 +839,14 @@ def run_campaign(
     ------
     ConfigError
         Bad arguments, or ``out_dir`` holds a different campaign.
+    StoreError
+        ``out_dir`` holds a damaged store, a file that is not a database, a store of a newer
+        schema or an SQLite file that is not a store (left untouched).
+    StoreBusyError
+        Another process is running a campaign into ``out_dir``.
+    OutputError
+        A write failed (full disk, read-only, ...); every row committed before stays and the
+        same call resumes.
 
     Notes
     -----
@@ -846,7 +854,9 @@ def run_campaign(
     (the only writing) process at once, so an interruption loses only the runs in flight and the
     same call resumes. An exception raised by the future itself (not by the run, which
     :func:`execute_run` catches), e.g. a worker process killed, is not recorded: it stops the
-    campaign after the completed rows are written, and a rerun retries those runs.
+    campaign after the completed rows are written, and a rerun retries those runs. The
+    directory's completion marker (:func:`zonoftc.experiments.store.check_campaign_complete`) is
+    removed while runs are missing and written once every planned row is stored.
     """
     t0 = time.perf_counter()
     if executor is not None and (scheduler is not None or workers is not None):
@@ -865,6 +875,8 @@ def run_campaign(
     ) as store:
         done_ids = store.completed_ids()
         todo = [i for i in range(config.planned_runs) if i not in done_ids]
+        if todo:
+            mark_campaign_complete(out, store, complete=False)
         plan = plan_runs(config, validate=validate, only=todo) if todo else []
         redraws = sum(int(dict(p.inputs)["redraws"]) for p in plan)
         for p in plan:
@@ -934,4 +946,5 @@ def run_campaign(
         )
         if summary.complete:
             store.set_manifest({"end_time": utc_now()})
+            mark_campaign_complete(out, store, complete=True)
     return summary

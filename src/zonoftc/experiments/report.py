@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from zonoftc.atomic import save_figure, write_text
 from zonoftc.errors import ConfigError
 from zonoftc.experiments.metrics import ENVELOPE_FLOOR
-from zonoftc.experiments.store import read_config, read_manifest, read_runs
+from zonoftc.experiments.store import check_campaign_complete, read_config, read_manifest, read_runs
 
 __all__ = [
     "MIN_GROUP",
@@ -269,7 +270,7 @@ def _plots_healthy(out: Path, rows: list[dict[str, Any]]) -> list[str]:
     ax.set_ylabel("runs")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "healthy_min_slack.png", dpi=120)
+    save_figure(fig, out / "healthy_min_slack.png", dpi=120)
     plt.close(fig)
     return ["healthy_min_slack.png"]
 
@@ -300,7 +301,7 @@ def _plots_faulty(out: Path, rows: list[dict[str, Any]], dt: float) -> list[str]
     ax.set_title(f"{len(det)} detected of {len(rows)} faulty runs")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "delay_vs_speed.png", dpi=120)
+    save_figure(fig, out / "delay_vs_speed.png", dpi=120)
     plt.close(fig)
     names.append("delay_vs_speed.png")
 
@@ -314,7 +315,7 @@ def _plots_faulty(out: Path, rows: list[dict[str, Any]], dt: float) -> list[str]
         ax.set_ylim(0, 1.02)
         ax.grid(True, which="both", alpha=0.3)
         fig.tight_layout()
-        fig.savefig(out / "delay_ecdf.png", dpi=120)
+        save_figure(fig, out / "delay_ecdf.png", dpi=120)
         plt.close(fig)
         names.append("delay_ecdf.png")
 
@@ -336,15 +337,23 @@ def _plots_faulty(out: Path, rows: list[dict[str, Any]], dt: float) -> list[str]
         ax.set_ylabel("tracking-error jump of the faulty joint [rad]")
         ax.legend(fontsize=8)
         fig.tight_layout()
-        fig.savefig(out / "error_jump.png", dpi=120)
+        save_figure(fig, out / "error_jump.png", dpi=120)
         plt.close(fig)
         names.append("error_jump.png")
     return names
 
 
 # ===================================================================== report
-def report(out_dir: str | Path) -> Path:
+def report(out_dir: str | Path, *, partial: bool = False) -> Path:
     """Write ``DIR/report.md`` and the PNG plots for the campaign stored in ``DIR``.
+
+    Every file is written atomically; ``report.md`` last.
+
+    Parameters
+    ----------
+    out_dir : path
+    partial : bool
+        Report a campaign that has not stored all its planned runs (default: refused).
 
     Returns
     -------
@@ -355,8 +364,16 @@ def report(out_dir: str | Path) -> Path:
     ------
     ConfigError
         ``DIR`` holds no campaign store.
+    StoreError
+        The store is damaged, not a database or of a newer schema (left untouched).
+    IncompleteResultError
+        The campaign is not complete (no completion marker) and ``partial`` is False.
+    OutputError
+        A file could not be written.
     """
     out = Path(out_dir)
+    if not partial:
+        check_campaign_complete(out)
     runs = read_runs(out)
     manifest = read_manifest(out)
     config = read_config(out)
@@ -451,6 +468,6 @@ def report(out_dir: str | Path) -> Path:
         lines += ["", "## Plots", ""]
         lines += [f"![{p}]({p})" for p in plots]
     path = out / "report.md"
-    path.write_text("\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")
     return path
 

@@ -56,6 +56,7 @@ from typing import Any
 
 import tomli_w
 
+from zonoftc.atomic import atomic_write
 from zonoftc.controller.reference import SineTrajectory
 from zonoftc.errors import ConfigError
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
@@ -578,5 +579,5 @@ def dump_scenario(scenario: Scenario, path: str | Path) -> None:
     """Write ``scenario.to_dict()`` to ``path`` as TOML (round-trips through load_scenario)."""
     if not isinstance(scenario, Scenario):
         raise TypeError(f"scenario must be Scenario, got {type(scenario).__name__}")
-    with Path(path).open("wb") as fh:
-        tomli_w.dump(scenario.to_dict(), fh)
+    data = scenario.to_dict()
+    atomic_write(path, lambda fh: tomli_w.dump(data, fh))  # a failure is an OutputError

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import tomli_w
 
+from zonoftc.atomic import atomic_write
 from zonoftc.errors import ConfigError
 
 __all__ = ["CRS_A465", "ManipulatorParams"]
@@ -302,9 +303,12 @@ class ManipulatorParams:
         return cls.from_mapping(data)
 
     def to_toml(self, path: str | Path) -> None:
-        """Write all parameters to ``path`` as TOML (``[physical]`` and ``[limits]`` tables)."""
-        with Path(path).open("wb") as fh:
-            tomli_w.dump(self.to_mapping(), fh)
+        """Write all parameters to ``path`` as TOML (``[physical]`` and ``[limits]`` tables).
+
+        Written atomically (:func:`zonoftc.atomic.atomic_write`); a failure is an OutputError.
+        """
+        data = self.to_mapping()
+        atomic_write(path, lambda fh: tomli_w.dump(data, fh))
 
 
 CRS_A465 = ManipulatorParams()

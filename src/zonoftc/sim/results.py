@@ -14,6 +14,14 @@ from typing import Any
 
 import numpy as np
 
+from zonoftc.atomic import (
+    atomic_write,
+    check_complete,
+    clear_marker,
+    make_dir,
+    write_marker,
+    write_text,
+)
 from zonoftc.errors import DimensionError
 
 #: Event kinds recorded by the simulator.
@@ -42,6 +50,9 @@ _ARRAY_FIELDS = (
     "joint_R_upper",
     "joint_healthy",
 )
+
+#: Files of a saved result (the completion marker lists at least these).
+RESULT_FILES = ("timeseries.npz", "summary.json")
 
 #: Names of the two joint-consistency tests (hall vs encoder of one joint), as in the events.
 JOINT_TEST_NAMES = ("S1H-S1E", "S2H-S2E")
@@ -278,22 +289,43 @@ class SimulationResult:
         }
 
     # ----------------------------------------------------------------- files
-    def save(self, directory: str | Path) -> Path:
-        """Write ``timeseries.npz`` and ``summary.json`` into ``directory`` (created)."""
-        d = Path(directory)
-        d.mkdir(parents=True, exist_ok=True)
+    def save(self, directory: str | Path, *, mark_complete: bool = True) -> Path:
+        """Write ``timeseries.npz`` and ``summary.json`` into ``directory`` (created).
+
+        Each file is written atomically (:mod:`zonoftc.atomic`); the directory's completion
+        marker is removed first and, with ``mark_complete``, written last (a caller that adds
+        more files, e.g. figures, passes False and writes the marker itself with
+        :func:`zonoftc.atomic.write_marker`).
+
+        Raises
+        ------
+        OutputError
+            A file could not be written (full disk, read-only, ...); no marker is left.
+        """
+        d = make_dir(directory)
+        clear_marker(d)
         arrays = {name: getattr(self, name) for name in _ARRAY_FIELDS}
-        np.savez_compressed(d / "timeseries.npz", **arrays)
+        atomic_write(d / "timeseries.npz", lambda fh: np.savez_compressed(fh, **arrays))
         meta = self.summary()
         meta["scenario"] = self.scenario
         meta["pairs"] = list(self.pairs)
-        (d / "summary.json").write_text(json.dumps(meta, indent=2, default=_json_default) + "\n")
+        write_text(d / "summary.json", json.dumps(meta, indent=2, default=_json_default) + "\n")
+        if mark_complete:
+            write_marker(d, RESULT_FILES, kind="run")
         return d
 
     @classmethod
     def load(cls, directory: str | Path) -> SimulationResult:
-        """Read a result written by :meth:`save`."""
+        """Read a result written by :meth:`save`.
+
+        Raises
+        ------
+        IncompleteResultError
+            ``directory`` has no valid completion marker (its writer did not finish) or its
+            files differ from what the marker recorded.
+        """
         d = Path(directory)
+        check_complete(d)
         meta = json.loads((d / "summary.json").read_text())
         with np.load(d / "timeseries.npz", allow_pickle=False) as data:
             arrays = {name: data[name] for name in _ARRAY_FIELDS}

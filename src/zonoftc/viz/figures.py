@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from zonoftc.atomic import make_dir, save_figure
 from zonoftc.sim.results import SimulationResult
 
 if TYPE_CHECKING:
@@ -166,8 +167,7 @@ def save_paper_figures(
     sim 1, 8 for sim 2). Runs with more than two pairs get one residual figure per pair.
     """
     plt = _plt()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_dir(out_dir)
     figs: list[tuple[str, Figure]] = [("tracking", figure_tracking(result))]
     figs += [(f"residual_R{i + 1}", figure_residual(result, i)) for i in range(len(result.pairs))]
     figs += [("switching", figure_switching(result)),
@@ -175,7 +175,9 @@ def save_paper_figures(
     paths = []
     for n, (name, fig) in enumerate(figs, start=first_figure):
         path = out / f"fig{n}_{name}.png"
-        fig.savefig(path, dpi=dpi)
-        plt.close(fig)
+        try:
+            save_figure(fig, path, dpi=dpi)  # atomic: a crash never leaves half a PNG
+        finally:
+            plt.close(fig)
         paths.append(path)
     return paths
