@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -97,6 +99,47 @@ def test_tampered_entry_is_redesigned(fresh, cache, monkeypatch) -> None:
     d = load_or_design(CRS_A465, T, PAIRS, cache_dir=cache)
     assert calls == [1]  # hash mismatch detected: the doubled gain was not used
     _assert_equal_designs(fresh, d)
+
+
+@pytest.mark.parametrize("damage", ["truncated npz", "sidecar without pairs", "sidecar a list"])
+def test_an_entry_that_fails_to_load_is_redesigned_and_rewritten(
+    fresh, cache, monkeypatch, damage
+) -> None:
+    npz, js = cache / f"{fresh.key}.npz", cache / f"{fresh.key}.json"
+    meta = json.loads(js.read_text())
+    if damage == "truncated npz":  # with a matching hash, so that the loader itself must cope
+        os.truncate(npz, npz.stat().st_size // 2)
+        meta["npz_sha256"] = hashlib.sha256(npz.read_bytes()).hexdigest()
+    elif damage == "sidecar without pairs":
+        del meta["pairs"]
+    else:
+        meta = [meta]
+    js.write_text(json.dumps(meta))
+    calls = []
+    # the design itself is tested above; here it only counts (and returns the fresh one)
+    monkeypatch.setattr(gains, "_design", lambda *a: calls.append(1) or fresh)
+    d = load_or_design(CRS_A465, T, PAIRS, cache_dir=cache)  # no traceback
+    assert calls == [1]
+    _assert_equal_designs(fresh, d)
+    again = load_or_design(CRS_A465, T, PAIRS, cache_dir=cache)
+    assert calls == [1]  # the entry was rewritten whole and loads again
+    _assert_equal_designs(fresh, again)
+
+
+def test_a_cache_that_cannot_be_written_is_a_warning(tmp_path, monkeypatch, caplog) -> None:
+    blocked = tmp_path / "file"
+    blocked.write_text("a file where the cache directory should be")
+    monkeypatch.setattr(gains, "_design", lambda *a: "designed")
+    with caplog.at_level("WARNING", logger="zonoftc.design.gains"):
+        monkeypatch.setattr(gains, "_save", _raise_output_error)
+        assert load_or_design(CRS_A465, T, PAIRS, cache_dir=blocked) == "designed"
+    assert "design cache not written" in caplog.text and "No space left" in caplog.text
+
+
+def _raise_output_error(*a) -> None:
+    from zonoftc.errors import OutputError
+
+    raise OutputError("cannot write x.npz: No space left on device", "x.npz")
 
 
 def test_pairs_sharing_options_share_one_design_and_overrides_differ(tmp_path) -> None:

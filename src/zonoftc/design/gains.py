@@ -269,7 +269,7 @@ def _read_entry(key: str, npz: Path, js: Path) -> Designs | None:
     if meta.get("key") != key or meta.get("npz_sha256") != _sha256_file(npz):
         _log.info("design cache %s: hash mismatch, redesigning", key)
         return None
-    with np.load(npz, allow_pickle=False) as z:
+    with open(npz, "rb") as fh, np.load(fh, allow_pickle=False) as z:  # fh: closed on failure
         if str(z["key"]) != key:
             _log.info("design cache %s: stored key mismatch, redesigning", key)
             return None
