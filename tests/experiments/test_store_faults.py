@@ -170,6 +170,20 @@ def test_an_older_store_without_a_schema_version_opens_and_resumes(cli, tmp_path
     conn.close()
 
 
+def test_a_store_interrupted_while_it_was_created_is_completed(cli, tmp_path):
+    # found by the soak: a WAL damaged between the two CREATE TABLEs of older code (one
+    # transaction each) left a store holding only the manifest
+    toml, out = _toml(tmp_path), tmp_path / "c"
+    out.mkdir()
+    conn = sqlite3.connect(out / DB_NAME)
+    conn.execute("PRAGMA journal_mode=WAL")
+    conn.execute("CREATE TABLE manifest (key TEXT PRIMARY KEY, value TEXT)")
+    conn.close()
+    res = _campaign(cli, toml, out)
+    assert res.exit_code == 0, res.output
+    assert stable_rows(out) == _reference(tmp_path)
+
+
 # --------------------------------------------------------------------------- one writer
 _RUNNING_CAMPAIGN = """
 import sys

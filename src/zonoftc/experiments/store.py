@@ -180,9 +180,10 @@ def check_store(path: str | Path) -> int:
     ------
     StoreError
         The file is not an SQLite database, is damaged (``PRAGMA quick_check`` is not ``ok``),
-        has a newer schema than :data:`SCHEMA_VERSION`, or is an SQLite database without the
-        ``runs`` and ``manifest`` tables. The message says what was found and what to do; the
-        file is not modified.
+        has a newer schema than :data:`SCHEMA_VERSION`, or is an SQLite database with tables
+        other than ``runs`` and ``manifest`` (one of them alone is a store whose creation was
+        interrupted, by older versions that created them in two transactions: it is completed).
+        The message says what was found and what to do; the file is not modified.
     """
     p = Path(path)
     try:
@@ -219,7 +220,7 @@ def check_store(path: str | Path) -> int:
             f"{p} has store schema {found}, newer than this zonoftc reads ({SCHEMA_VERSION}); "
             f"{_UNTOUCHED}: upgrade zonoftc, or use a new --out directory"
         )
-    if tables and not {"runs", "manifest"} <= tables:
+    if tables - {"runs", "manifest"}:  # (a subset of ours: a store interrupted while created)
         raise StoreError(
             f"{p} is an SQLite database but not a zonoftc campaign store (tables: "
             f"{', '.join(sorted(tables))}); {_UNTOUCHED}: use a new --out directory"
@@ -422,6 +423,8 @@ class ResultStore:
     ) -> None:
         cols = ", ".join(f'"{n}" {t}' for n, t in (*INPUT_COLUMNS, *metric_columns))
         with self._conn:
+            # one transaction (sqlite3 does not open one for DDL): never half a store
+            self._conn.execute("BEGIN")
             self._conn.execute(
                 "CREATE TABLE IF NOT EXISTS manifest (key TEXT PRIMARY KEY, value TEXT)"
             )
