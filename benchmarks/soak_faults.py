@@ -3,7 +3,8 @@
 Every campaign (``--runs`` short real runs of the fast engine, two local workers, through the
 ``zonoftc campaign`` command in a forked process) is hit by one fault drawn at random:
 
-``sigkill``   the command's process group is killed (SIGKILL) at a random moment;
+``sigkill``   the command's process group is killed (SIGKILL) at a random moment (after a
+              random number of committed rows, plus up to 20 ms);
 ``enospc``    the directory is on a small tmpfs filled up to a random few kB (a real ENOSPC;
               as root with mount permission, else it falls back to ``efbig``);
 ``efbig``     the command runs under a random ``RLIMIT_FSIZE`` (the write fails with EFBIG);
@@ -167,7 +168,6 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--keep", type=Path, default=None, help="Keep the directories here.")
     args = ap.parse_args()
-    rng = np.random.default_rng(args.seed)
     root = Path(tempfile.mkdtemp(prefix="zonoftc-soak-")) if args.keep is None else args.keep
     root.mkdir(parents=True, exist_ok=True)
     toml = campaign_toml(root / "soak.toml", args.runs)
@@ -197,6 +197,7 @@ def main() -> None:
     problems: list[str] = []
     t_soak = time.perf_counter()
     for i in range(args.campaigns):
+        rng = np.random.default_rng([args.seed, i])  # campaign i draws the same faults always
         fault = FAULTS[int(rng.integers(len(FAULTS)))]
         if fault == "enospc" and not can_mount:
             fault = "efbig"
@@ -216,8 +217,15 @@ def main() -> None:
         try:
             note = ""
             if fault in ("sigkill", "wal"):
+                # a random moment: after a random number of committed rows (0 = during the
+                # start-up), plus up to 20 ms (inside a run, a commit or the next submission)
+                k = int(rng.integers(0, config.planned_runs))
                 proc = start(cmd(out), log)
-                time.sleep(float(rng.uniform(0.0, 1.2 * t_clean)))
+                deadline = time.monotonic() + 60
+                while (count_rows(out / DB_NAME) < k and proc.exitcode is None
+                       and time.monotonic() < deadline):  # fmt: skip
+                    time.sleep(0.002)
+                time.sleep(float(rng.uniform(0.0, 0.02)))
                 finished = proc.exitcode is not None
                 kill_group(proc)
                 if finished:

@@ -170,6 +170,17 @@ def test_an_older_store_without_a_schema_version_opens_and_resumes(cli, tmp_path
     conn.close()
 
 
+def test_a_complete_store_without_marker_is_marked_by_the_same_command(cli, tmp_path):
+    toml, out = _toml(tmp_path), tmp_path / "c"
+    assert _campaign(cli, toml, out).exit_code == 0
+    (out / MARKER_NAME).unlink()  # as a campaign finished by an older zonoftc
+    line = _one_line(cli("report", str(out)), 2)
+    assert "all 8 planned runs are stored but there is no valid complete.json" in line
+    res = _campaign(cli, toml, out)
+    assert res.exit_code == 0 and "8 already done, 0 run now" in res.stdout
+    assert check_campaign_complete(out) == (8, 8)
+
+
 def test_a_store_interrupted_while_it_was_created_is_completed(cli, tmp_path):
     # found by the soak: a WAL damaged between the two CREATE TABLEs of older code (one
     # transaction each) left a store holding only the manifest

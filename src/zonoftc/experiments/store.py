@@ -652,6 +652,12 @@ def check_campaign_complete(out_dir: str | Path) -> tuple[int, int]:
         )
     except IncompleteResultError:
         ok = False
+    if not ok and rows == planned:
+        raise IncompleteResultError(
+            f"{out_dir}: all {planned} planned runs are stored but there is no valid "
+            f"{MARKER_NAME} (an older zonoftc, or the command ended before writing it): run the "
+            "same zonoftc campaign command again (no run is redone), or use --partial"
+        )
     if not ok:
         raise IncompleteResultError(
             f"{out_dir}: the campaign is incomplete ({rows} of {planned} planned runs stored, "
