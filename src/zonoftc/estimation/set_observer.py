@@ -21,41 +21,46 @@ Jacobian of eq. 3) and ``δ(t) = x(t) − x̂``:
 3. the remainder ``R2 = e − D δ``, bounded by the smaller of two valid bounds (elementwise):
    the Lagrange form ``½ Σ_kl H_jkl r̄_k r̄_l`` with ``r̄ = r + T ż`` (r the radius of □X̂) and
    ``H(u) = H0 + |u1| H1 + |u2| H2`` bounding the second derivatives of f over the operating
-   envelope (f is affine in u, so is its Hessian), and the mean-value form
-   ``(M(u) + |D|) r̄`` with ``M(u) = M0 + |u1| M1 + |u2| M2 >= |J − A_ss|`` over the envelope.
-   The first is tight for small sets (encoder pairs), the second caps the quadratic growth for
-   large ones (hall pairs, whose velocity uncertainty is of order 1 rad/s). A box of radii
-   ``T²/2 R2``, ``T R2``.
+   envelope (f is affine in u, so is its Hessian), and the mean-value form. Per row j,
+   ``R2_j = (J_j(ξ) − J_j(x̂)) δ`` for some ξ on the segment, and
+   ``J(ξ) − J(x̂) = (J − A_ss)(ξ) + (A_ss(θ(ξ)) − A_ss(θ̂)) − D``, so
+   ``|R2| <= (M(u) + ΔA + |D|) r̄`` with ``M(u) >= |J − A_ss|`` over the envelope and
+   ``ΔA_jk = min(Σ_l NA_jkl r̄_l, max(A_hi − Â, Â − A_lo)_jk) >= |A_ss(θ(ξ)) − A_ss(θ̂)|_jk``
+   (NA bounds ∂A_ss/∂x, [A_lo, A_hi] the range of A_ss over the envelope). The first is tight
+   for small sets (encoder pairs), the second caps the quadratic growth for large ones (hall
+   pairs, whose velocity uncertainty is of order 1 rad/s). A box of radii ``T²/2 R2``, ``T R2``.
 
-The paper's Ω is left to cover what remains (the plant integrator, the truncated series, the
-propagation of e through A over the sample), orders of magnitude smaller (measured in
-docs/assumptions.md). Without these terms the set observer is not sound: a healthy run leaves X̂
-and raises false alarms.
+ż bounds |ẋ| over the whole sample, not only on X̂ at t_k: with the envelope bound a(u) of the
+accelerations, ``ż⁰ = [|v̂| + r_v + T a(u); a(u)]`` is valid a priori; then
+``a¹ = min(a(u), |â| + |J| r̄⁰ + R2(r̄⁰))``, ``r̄⁰ = r + T ż⁰``, bounds the accelerations along
+the sample and ``ż = [|v̂| + r_v + T a¹; a¹]``.
+
+Propagation over the sample: terms 1-3 are mapped by ``Γ(s) = [(T − s) I; I]``, the
+double-integrator part of the exact kernel ``e^{A(T−s)} E`` (A = A_ss(θ̂), E = [0; I]). The
+difference is bounded with the bound ``ē = |D| r + T |D| ż + R2(r̄)`` of |e(s)| over the sample:
+``|∫ (e^{A(T−s)}E − Γ(s)) e(s) ds| <= P ē``,
+``P = T²/2 |A E − [I; 0]| + T³/6 |A²E| + T⁴/24 |A³E| + a⁴ T⁵/120 e^{aT}``, a = ||A||∞ (the
+exponential series through the third power, its tail by the norm).
+
+All envelope bounds are proven (ball arithmetic over cells, :mod:`zonoftc.estimation.model_bounds`).
+Ω covers what remains: the plant integrator against the exact flow, the truncated ZOH series
+and the rounding of the center (:func:`zonoftc.estimation.model_bounds.model_omega`,
+docs/assumptions.md, "Model-derived Ω"). Without these terms the set observer is not sound: a
+healthy run leaves X̂ and raises false alarms.
 """
 
 from __future__ import annotations
 
-import functools
-import itertools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from zonoftc.errors import ConfigError, DimensionError
+from zonoftc.estimation.model_bounds import DEFAULT_CELLS, envelope_bounds
 from zonoftc.estimation.observer import C_PAIR, ScheduledModel
-from zonoftc.lpv.model import QuasiLPVModel
-from zonoftc.robot.dynamics import joint_to_absolute
 from zonoftc.robot.params import ManipulatorParams
 from zonoftc.sets import REDUCTION_METHODS, Zonotope, reduce_order
-
-#: Relative margin on the gridded suprema of |J - A_ss| and of the second derivatives: covers
-#: their variation
-#: between grid points (checked in tests/estimation/test_set_observer.py on a finer grid).
-HESSIAN_MARGIN = 0.25
-#: Grid points per envelope dimension (relative q1, q2, dq1, dq2) for the Hessian bound.
-HESSIAN_GRID = 7
-#: Step of the central differences of the analytic Jacobian [rad, rad/s].
-_FD_STEP = 1e-5
 
 
 @dataclass(frozen=True)
@@ -103,71 +108,94 @@ class MismatchBound:
 
 
 @dataclass(frozen=True)
+class SchedulingBound:
+    """Range and slope of the velocity rows of ``A_ss(θ(x))`` over the envelope.
+
+    Attributes
+    ----------
+    A_lo, A_hi : ndarray, shape (2, 4)
+        ``A_lo <= A_ss(θ(x))[2:, :] <= A_hi``.
+    NA : ndarray, shape (2, 4, 4)
+        ``|∂A_ss[2 + j, k]/∂x_l| <= NA[j, k, l]``.
+    """
+
+    A_lo: np.ndarray
+    A_hi: np.ndarray
+    NA: np.ndarray
+
+    def deviation(self, A_hat: np.ndarray | None, r: np.ndarray) -> np.ndarray:
+        """Bound (2, 4) of ``|A_ss(θ(ξ)) − A_ss(θ̂)|`` for ``|ξ − x̂| <= r`` (velocity rows);
+        ``A_hat = A_ss(θ̂)[2:, :]`` (None: any θ̂ of the envelope)."""
+        if A_hat is None:
+            rng = self.A_hi - self.A_lo
+        else:
+            rng = np.maximum(np.maximum(self.A_hi - A_hat, A_hat - self.A_lo), 0.0)
+        return np.minimum(self.NA @ r, rng)
+
+
+@dataclass(frozen=True)
+class AccelBound:
+    """``|f(x, u)[2:]| <= F0 + |u1| Ftau[0] + |u2| Ftau[1]`` over the envelope [rad/s²]."""
+
+    F0: np.ndarray
+    Ftau: np.ndarray
+
+    def at(self, u: np.ndarray) -> np.ndarray:
+        """The (2,) bound at torque ``u``."""
+        return self.F0 + abs(u[0]) * self.Ftau[0] + abs(u[1]) * self.Ftau[1]
+
+
+@dataclass(frozen=True)
 class ModelErrorBound:
-    """The two envelope bounds of the scheduling error: |J − A_ss| and the second derivatives."""
+    """The proven envelope bounds of the scheduling error (module docstring)."""
 
     mismatch: MismatchBound
     hessian: HessianBound
+    scheduling: SchedulingBound
+    accel: AccelBound
+    cells: tuple[int, int, int, int] = DEFAULT_CELLS
 
-    def remainder(self, u: np.ndarray, r: np.ndarray, D: np.ndarray) -> np.ndarray:
-        """Bound (2,) of ``|e − D δ|`` for ``|δ| <= r``: min of the Lagrange and mean-value
-        forms."""
+    def remainder(self, u: np.ndarray, r: np.ndarray, D: np.ndarray,
+                  A_hat: np.ndarray | None = None) -> np.ndarray:
+        """Bound (2,) of ``|e − D δ|`` for ``|δ| <= r``: min of the Lagrange and the
+        (completed) mean-value forms; ``A_hat = A_ss(θ̂)[2:, :]`` (None: any θ̂)."""
         lagrange = self.hessian.remainder(u, r)
-        mean_value = (self.mismatch.matrix(u) + np.abs(D)) @ r
+        dA = self.scheduling.deviation(A_hat, r)
+        mean_value = (self.mismatch.matrix(u) + dA + np.abs(D)) @ r
         return np.minimum(lagrange, mean_value)
 
 
-def _envelope_states(params: ManipulatorParams, grid: int):
-    axes = [
-        np.linspace(params.q_min[0], params.q_max[0], grid),
-        np.linspace(params.q_min[1], params.q_max[1], grid),
-        np.linspace(-params.qd_max[0], params.qd_max[0], grid),
-        np.linspace(-params.qd_max[1], params.qd_max[1], grid),
-    ]
-    for q1, q2, v1, v2 in itertools.product(*axes):
-        yield joint_to_absolute(np.array([q1, q2]), np.array([v1, v2]))
+def propagation_matrix(A: np.ndarray, T: float) -> np.ndarray:
+    """``P`` (4, 2) with ``∫_0^T |e^{Aτ}E − [τ I; I]| dτ <= P`` elementwise, E = [0; I].
 
-
-@functools.lru_cache(maxsize=8)
-def model_error_bound(
-    params: ManipulatorParams, grid: int = HESSIAN_GRID, margin: float = HESSIAN_MARGIN
-) -> ModelErrorBound:
-    """Both envelope bounds of the scheduling error (see the module docstring), cached per
-    parameter set.
-
-    Gridded elementwise suprema over the envelope (relative joint ranges and speed limits of
-    `params`, `grid` points per dimension), times ``1 + margin``. |J − A_ss| and the Hessian are
-    affine in the torque, so their torque parts are exact differences at unit torques.
+    ``e^{Aτ}E = E + τ AE + τ²/2 A²E + τ³/6 A³E + R4``, ``||R4||∞ <= (aτ)⁴/24 e^{aτ}``,
+    a = ||A||∞, and ``AE − [I; 0] = [0; A22]`` for the A of eq. (6).
     """
-    lpv = QuasiLPVModel(params)
-    M0 = np.zeros((2, 4))
-    Mtau = np.zeros((2, 2, 4))
-    H0 = np.zeros((2, 4, 4))
-    Htau = np.zeros((2, 2, 4, 4))
-    torques = (np.zeros(2), np.array([1.0, 0.0]), np.array([0.0, 1.0]))
-    h = _FD_STEP
-    for x in _envelope_states(params, grid):
-        A, _ = lpv.matrices(x)
-        Js = [lpv.jacobian(x, u)[2:] for u in torques]
-        np.maximum(M0, np.abs(Js[0] - A[2:]), out=M0)
-        Hs = []
-        for u in torques:
-            H = np.empty((2, 4, 4))
-            for ll in range(4):
-                e = np.zeros(4)
-                e[ll] = h
-                H[:, :, ll] = (lpv.jacobian(x + e, u)[2:] - lpv.jacobian(x - e, u)[2:]) / (2 * h)
-            Hs.append(H)
-        np.maximum(H0, np.abs(Hs[0]), out=H0)
-        for i in range(2):
-            np.maximum(Mtau[i], np.abs(Js[i + 1] - Js[0]), out=Mtau[i])
-            np.maximum(Htau[i], np.abs(Hs[i + 1] - Hs[0]), out=Htau[i])
-    arrays = []
-    for a in (M0, Mtau, H0, Htau):
-        a *= 1.0 + margin
-        a.setflags(write=False)
-        arrays.append(a)
-    return ModelErrorBound(MismatchBound(arrays[0], arrays[1]), HessianBound(arrays[2], arrays[3]))
+    E = np.zeros((4, 2))
+    E[2, 0] = E[3, 1] = 1.0
+    C1 = A @ E
+    C2 = A @ C1
+    C3 = A @ C2
+    C1m = C1.copy()
+    C1m[0, 0] -= 1.0
+    C1m[1, 1] -= 1.0
+    a = float(np.max(np.abs(A).sum(axis=1)))
+    tail = a**4 * T**5 / 120.0 * math.exp(a * T)
+    return ((0.5 * T * T) * np.abs(C1m) + (T**3 / 6.0) * np.abs(C2)
+            + (T**4 / 24.0) * np.abs(C3) + tail)
+
+
+def model_error_bound(
+    params: ManipulatorParams, cells: tuple[int, int, int, int] = DEFAULT_CELLS
+) -> ModelErrorBound:
+    """The proven envelope bounds of the scheduling error (module docstring), computed once
+    by :func:`zonoftc.estimation.model_bounds.envelope_bounds` (ball arithmetic over
+    ``cells``, cached on disk next to the designs)."""
+    eb = envelope_bounds(params, cells)
+    return ModelErrorBound(
+        MismatchBound(eb.M0, eb.Mtau), HessianBound(eb.H0, eb.Htau),
+        SchedulingBound(eb.A_lo, eb.A_hi, eb.NA), AccelBound(eb.F0, eb.Ftau), eb.cells,
+    )
 
 
 @dataclass(frozen=True)
@@ -284,15 +312,24 @@ class SetValuedObserver:
         F = A_d - L @ C_PAIR
         F_lin = F + np.vstack([0.5 * T * T * D, T * D])  # eq. (18) plus Γ D on the generators
         r = X_hat.interval_hull().radius
-        a_hat = A[2:] @ x_hat + B[2:] @ u  # f(x̂, u), accelerations
-        a_bound = np.abs(a_hat) + np.abs(J[2:]) @ r + self.model_error.remainder(u, r, D)
-        z_dot = np.concatenate([np.abs(x_hat[2:]) + r[2:], a_bound])  # bound of |ẋ| on X̂
+        me = self.model_error
+        A_hat = A[2:]
+        a_hat = A_hat @ x_hat + B[2:] @ u  # f(x̂, u), accelerations
+        a_env = me.accel.at(u)
+        v_abs = np.abs(x_hat[2:]) + r[2:]
+        z0 = np.concatenate([v_abs + T * a_env, a_env])  # a priori bound of |ẋ| on the sample
+        rb0 = r + T * z0
+        a1 = np.minimum(a_env, np.abs(a_hat) + np.abs(J[2:]) @ rb0
+                        + me.remainder(u, rb0, D, A_hat))
+        z_dot = np.concatenate([v_abs + T * a1, a1])  # bound of |ẋ| over the sample
         intra = np.abs(D) @ z_dot  # term 2, per unit time
-        rem = self.model_error.remainder(u, r + T * z_dot, D)  # term 3
+        rem = me.remainder(u, r + T * z_dot, D, A_hat)  # term 3
+        e_bar = np.abs(D) @ r + T * intra + rem  # |e(s)| over the sample
+        prop = propagation_matrix(A, T) @ e_bar  # e^{A(T-s)} E against Γ(s)
         delta = np.concatenate([
             (T**3 / 6.0) * intra + 0.5 * T * T * rem,
             0.5 * T * T * intra + T * rem,
-        ])
+        ]) + prop
         # eq. (18): the center by F (D (x̂ − x̂) = 0), the generators by F_lin, then −L V and
         # E Ω ⊕ Δ (two centred boxes add exactly)
         X_next = Zonotope._trusted(

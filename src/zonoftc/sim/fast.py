@@ -422,21 +422,31 @@ def _jacobian(b, x, s, c, t1, t2, J):
 
 @_jit
 def _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu):
-    """``M(u) = M0 + |u1| Mτ1 + |u2| Mτ2`` (2, 4) and H(u) (2, 4, 4) of ``ModelErrorBound``:
-    they depend on the applied torque only, so they are computed once per sample for all pairs."""
+    """The torque-dependent coefficients of ``ModelErrorBound``, once per sample for all pairs.
+
+    Packed by :class:`FastInputs` (so the loop passes the same four arrays): ``M0`` (2, 13) is
+    ``[M0 | A_lo | A_hi | F0]``, ``Mtau`` (2, 2, 5) is ``[Mτ | Fτ]``, ``H0`` (2, 8, 4) is
+    ``[H0; NA]``. Out: ``Mu`` (2, 13) = ``[M(u) | A_lo | A_hi | a(u)]`` and ``Hu`` (2, 8, 4) =
+    ``[H(u); NA]`` (H(u) = H0 + |u1| Hτ1 + |u2| Hτ2, a(u) the envelope bound of |f_v|).
+    """
     a0, a1 = abs(u[0]), abs(u[1])
     for i in range(2):
         for j in range(4):
             Mu[i, j] = M0[i, j] + a0 * Mtau[0, i, j] + a1 * Mtau[1, i, j]
+        for j in range(4, 12):
+            Mu[i, j] = M0[i, j]
+        Mu[i, 12] = M0[i, 12] + a0 * Mtau[0, i, 4] + a1 * Mtau[1, i, 4]
     for i in range(2):
         for j in range(4):
             for k in range(4):
                 Hu[i, j, k] = H0[i, j, k] + a0 * Htau[0, i, j, k] + a1 * Htau[1, i, j, k]
+                Hu[i, 4 + j, k] = H0[i, 4 + j, k]
 
 
 @_jit_inline
-def _remainder(Hu, Mu, absD, r, out):
-    """``min(½ Σ_kl H_jkl r_k r_l, (M + |D|) r)`` (2,): ``ModelErrorBound.remainder``."""
+def _remainder(Hu, Mu, absD, theta, r, out):
+    """``min(½ Σ_kl H_jkl r_k r_l, (M + ΔA + |D|) r)`` (2,): ``ModelErrorBound.remainder``
+    with ``ΔA_jk = min(Σ_l NA_jkl r_l, max(A_hi − Â, Â − A_lo, 0)_jk)``, Â = θ̂[4j + k]."""
     for j in range(2):
         acc = 0.0
         for k in range(4):
@@ -444,8 +454,50 @@ def _remainder(Hu, Mu, absD, r, out):
                 acc += Hu[j, k, l] * r[k] * r[l]
         mv = 0.0
         for k in range(4):
-            mv += (Mu[j, k] + absD[j, k]) * r[k]
+            na = 0.0
+            for l in range(4):
+                na += Hu[j, 4 + k, l] * r[l]
+            ah = theta[4 * j + k]
+            rng = max(max(Mu[j, 8 + k] - ah, ah - Mu[j, 4 + k]), 0.0)
+            mv += ((Mu[j, k] + min(na, rng)) + absD[j, k]) * r[k]
         out[j] = min(0.5 * acc, mv)
+
+
+@_jit_inline
+def _propagation(theta, T, A, C, P):
+    """``P`` (4, 2) of ``propagation_matrix``: ∫|e^{Aτ}E − [τI; I]| dτ with A = A_ss(θ̂);
+    A (4, 4) and C (3, 4, 2) are scratch (C[k] = A^{k+1} E)."""
+    for i in range(4):
+        for j in range(4):
+            A[i, j] = 0.0
+    A[0, 2] = 1.0
+    A[1, 3] = 1.0
+    for j in range(4):
+        A[2, j] = theta[j]
+        A[3, j] = theta[4 + j]
+    for i in range(4):
+        C[0, i, 0] = A[i, 2]
+        C[0, i, 1] = A[i, 3]
+    for k in range(1, 3):
+        for i in range(4):
+            for j in range(2):
+                acc = 0.0
+                for m in range(4):
+                    acc += A[i, m] * C[k - 1, m, j]
+                C[k, i, j] = acc
+    C[0, 0, 0] -= 1.0
+    C[0, 1, 1] -= 1.0
+    a = 0.0
+    for i in range(4):
+        rs = 0.0
+        for j in range(4):
+            rs += abs(A[i, j])
+        a = max(a, rs)
+    tail = a**4 * T**5 / 120.0 * math.exp(a * T)
+    c1, c2, c3 = 0.5 * T * T, T**3 / 6.0, T**4 / 24.0
+    for i in range(4):
+        for j in range(2):
+            P[i, j] = ((c1 * abs(C[0, i, j]) + c2 * abs(C[1, i, j])) + c3 * abs(C[2, i, j])) + tail
 
 
 @_jit_inline
@@ -454,18 +506,24 @@ def _model_error(b, c, sd, cd, u, theta, T, T3, Mu, Hu, r, D, ws2, delta):
 
     The linearisation at x̂ of ``ModelErrorBound`` (:mod:`zonoftc.estimation.set_observer`):
     ``D = J(x̂, u) − A_ss(θ̂)`` (rows 2-3) goes on the generators; the box holds the
-    intra-sample motion ``|D| ż`` and the remainder ``min(Lagrange, mean value)`` at
-    ``r + T ż``, ``ż = [|v̂| + r_v, |â| + |J| r + rem(r)]``. Mu, Hu from
-    :func:`_error_coefficients`; sd, cd = sin, cos of x̂2 − x̂1.
+    intra-sample motion ``|D| ż``, the remainder ``min(Lagrange, mean value)`` at ``r + T ż``
+    and the propagation ``P ē``; ż from the a-priori ``ż⁰`` (envelope accelerations a(u)) and
+    ``a¹ = min(a(u), |â| + |J| r̄⁰ + rem(r̄⁰))``. Mu, Hu from :func:`_error_coefficients`;
+    sd, cd = sin, cos of x̂2 − x̂1.
     """
-    J, absD, zd, rb, rem, intra = ws2
+    J, absD, zd, rb, rem, intra, A4, C3, P = ws2
     hT2 = 0.5 * T * T
     _jacobian(b, c, sd, cd, u[0], u[1], J)
     for i in range(2):
         for j in range(4):
             D[i, j] = J[i, j] - theta[4 * i + j]  # term 1: D = (J − A_ss)[2:, :]
             absD[i, j] = abs(D[i, j])
-    _remainder(Hu, Mu, absD, r, rem)
+    for i in range(2):  # a priori ż⁰ and r̄⁰ = r + T ż⁰
+        zd[i] = (abs(c[2 + i]) + r[2 + i]) + T * Mu[i, 12]
+        zd[2 + i] = Mu[i, 12]
+    for j in range(4):
+        rb[j] = r[j] + T * zd[j]
+    _remainder(Hu, Mu, absD, theta, rb, rem)
     for i in range(2):
         ah = 0.0
         for j in range(4):
@@ -473,9 +531,10 @@ def _model_error(b, c, sd, cd, u, theta, T, T3, Mu, Hu, r, D, ws2, delta):
         ah += theta[8 + 2 * i] * u[0] + theta[9 + 2 * i] * u[1]
         jr = 0.0
         for j in range(4):
-            jr += abs(J[i, j]) * r[j]
-        zd[i] = abs(c[2 + i]) + r[2 + i]
-        zd[2 + i] = abs(ah) + jr + rem[i]  # bound of |ẋ| on X̂
+            jr += abs(J[i, j]) * rb[j]
+        zd[2 + i] = min(Mu[i, 12], (abs(ah) + jr) + rem[i])  # a¹: |ẋ_v| over the sample
+    for i in range(2):
+        zd[i] = (abs(c[2 + i]) + r[2 + i]) + T * zd[2 + i]
     for i in range(2):
         acc = 0.0
         for j in range(4):
@@ -483,10 +542,18 @@ def _model_error(b, c, sd, cd, u, theta, T, T3, Mu, Hu, r, D, ws2, delta):
         intra[i] = acc  # term 2, per unit time
     for j in range(4):
         rb[j] = r[j] + T * zd[j]
-    _remainder(Hu, Mu, absD, rb, rem)  # term 3
+    _remainder(Hu, Mu, absD, theta, rb, rem)  # term 3
+    _propagation(theta, T, A4, C3, P)
+    for i in range(2):
+        acc = 0.0
+        for j in range(4):
+            acc += absD[i, j] * r[j]
+        zd[i] = (acc + T * intra[i]) + rem[i]  # ē, |e(s)| over the sample (zd reused)
     for i in range(2):
         delta[i] = T3 * intra[i] + hT2 * rem[i]
         delta[2 + i] = hT2 * intra[i] + T * rem[i]
+    for i in range(4):
+        delta[i] += P[i, 0] * zd[0] + P[i, 1] * zd[1]
 
 
 @_jit
@@ -584,7 +651,7 @@ def _workspace(nv, r, s):
     """Scratch buffers of :func:`_observer_step`, allocated once per chunk."""
     mmax = s + 6
     ws2 = (np.empty((2, 4)), np.empty((2, 4)), np.empty(4), np.empty(4), np.empty(2),
-           np.empty(2))
+           np.empty(2), np.empty((4, 4)), np.empty((3, 4, 2)), np.empty((4, 2)))
     return (
         np.empty(12), np.empty((4, 4)), np.empty((4, 2)), np.empty((4, 4)),
         np.empty(r), np.empty(nv), np.empty((4, 2)), np.empty((4, 4)), np.empty((4, 4)),
@@ -766,8 +833,8 @@ def _run_chunk(
     rs = np.empty(4)
     u_cmd = np.empty(2)
     u = np.empty(2)
-    Mu = np.empty((2, 4))
-    Hu = np.empty((2, 4, 4))
+    Mu = np.empty(M0.shape)  # packed coefficients, see _error_coefficients
+    Hu = np.empty(H0.shape)
     for k in range(k0, k1):
         tk = t[k]
         for j in range(4):
@@ -898,8 +965,12 @@ class FastInputs:
             return np.ascontiguousarray(np.asarray(a, dtype=dtype))
 
         bound = obs[0].model_error  # ModelErrorBound, shared by the observers
-        M0, Mtau = bound.mismatch.M0, bound.mismatch.Mtau
-        H0, Htau = bound.hessian.H0, bound.hessian.Htau
+        sch, acc = bound.scheduling, bound.accel
+        # packed for _error_coefficients: [M0 | A_lo | A_hi | F0], [Mτ | Fτ], [H0; NA]
+        M0 = np.hstack([bound.mismatch.M0, sch.A_lo, sch.A_hi, acc.F0[:, None]])
+        Mtau = np.concatenate([bound.mismatch.Mtau, acc.Ftau[:, :, None]], axis=2)
+        H0 = np.concatenate([bound.hessian.H0, sch.NA], axis=1)
+        Htau = bound.hessian.Htau
         orders = {o.model.taylor_order for o in obs}
         if len(orders) != 1:
             raise ConfigError(f"observers use different Taylor orders {sorted(orders)}")

@@ -1,0 +1,814 @@
+"""Proven envelope bounds of the scheduling error, by ball arithmetic over cells.
+
+The set observer (:mod:`zonoftc.estimation.set_observer`) needs, over the operating envelope
+(relative joint angles in ``[q_min, q_max]``, relative speeds in ``±qd_max``, the envelope of
+``_envelope_states``), elementwise upper bounds of
+
+- ``|J(x, u) − A_ss(θ(x))|`` (velocity rows; ``M(u) = M0 + |u1| Mτ1 + |u2| Mτ2``),
+- ``|∂²f_j/∂x_k∂x_l|`` (velocity rows j; ``H(u) = H0 + |u1| Hτ1 + |u2| Hτ2``),
+- the range ``[A_lo, A_hi]`` of the velocity rows of ``A_ss(θ(x))`` and ``|∂A_ss/∂x|`` (NA), for
+  the ``|A_ss(θ(ξ)) − A_ss(θ̂)|`` term of the mean-value form,
+- ``|f(x, u)|`` (velocity rows; ``a(u) = F0 + |u1| Fτ1 + |u2| Fτ2``), the a-priori bound of the
+  accelerations inside a sample.
+
+f is affine in the torque (``f_v = D̃⁻¹(u − n(x))``), so each quantity splits into a torque-free
+part and the parts of the columns of ``D̃⁻¹``, bounded separately. Method: the envelope is cut
+into ``cells`` (per relative dimension q1, q2, q̇1, q̇2); on each cell, f and the entries of
+A_ss are evaluated with second-order forward-mode jets (value, gradient, Hessian with respect
+to the absolute state of eq. 2) whose components are python-flint ``arb`` balls (outward-rounded
+midpoint-radius arithmetic with rigorous sin/cos). The upper end of ``|ball|`` is a proven
+bound on that cell; the bound is the maximum over cells, rounded up to the next float. No
+sampling and no margin factor. The Hessian is derived by the jets (exact differentiation rules),
+not by finite differences.
+
+The same jet code evaluated on floats gives the exact derivatives for the adversarial test
+(tests/estimation/test_model_bounds.py).
+
+:func:`model_omega` derives the disturbance box Ω of eq. (17) from the plant: what is left
+after the model-error terms of the set observer (docs/assumptions.md, "Model-derived Ω").
+
+Results are cached on disk next to the designs (``$ZONOFTC_CACHE_DIR``), npz + json, keyed by
+the SHA-256 of the parameters, the envelope, the cell counts and :data:`BOUNDS_CODE_VERSION`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from zonoftc.errors import ConfigError
+from zonoftc.robot.params import ManipulatorParams
+
+__all__ = [
+    "BOUNDS_CODE_VERSION",
+    "DEFAULT_CELLS",
+    "EnvelopeBounds",
+    "OmegaBound",
+    "envelope_bounds",
+    "model_omega",
+]
+
+_log = logging.getLogger(__name__)
+
+#: Bumped whenever the computation of the cached bounds changes (part of the cache key).
+BOUNDS_CODE_VERSION = "1"
+#: Cells per relative envelope dimension (q1, q2, dq1, dq2). Chosen from the measured
+#: shrinkage of the bounds against the cell count (docs/assumptions.md, "Proven envelope
+#: bounds"): 32·64·4·4 = 32768 cells, about 20 s cold on one core.
+DEFAULT_CELLS: tuple[int, int, int, int] = (32, 64, 4, 4)
+
+_PAIRS = tuple((k, m) for k in range(4) for m in range(k, 4))
+_PIDX = {p: i for i, p in enumerate(_PAIRS)}
+
+
+# ------------------------------------------------------------------- numbers (arb or float)
+def _sin(x):
+    return x.sin() if hasattr(x, "sin") else math.sin(x)
+
+
+def _cos(x):
+    return x.cos() if hasattr(x, "cos") else math.cos(x)
+
+
+#: Terms of the sinc series of :func:`_sinc_iv`: for |q| <= 4 the tail after 25 terms is below
+#: 1e-30 (all three derivatives), added as a radius.
+_SINC_TERMS = 25
+
+
+def _sinc_derivs(q: float):
+    """(sinc, sinc', sinc'') at a float q, sinc(q) = sin(q)/q (closed form; series near 0,
+    truncation < 1e-16 there). Interval arguments: :func:`_sinc_iv`."""
+    if abs(q) > 1e-3:
+        s, c = math.sin(q), math.cos(q)
+        return s / q, (q * c - s) / (q * q), -(q * q * s + 2 * q * c - 2 * s) / q**3
+    q2 = q * q
+    return 1 - q2 / 6 + q2 * q2 / 120, -q / 3 + q * q2 / 30, -1 / 3 + q2 / 10
+
+
+# ------------------------------------------------------------------- second-order jets
+class _Jet:
+    """Value, gradient (4) and Hessian (upper triangle, 10) of a scalar function of the
+    absolute state; components are arb balls or floats."""
+
+    __slots__ = ("g", "h", "v")
+
+    def __init__(self, v, g, h):
+        self.v = v
+        self.g = g
+        self.h = h
+
+    @staticmethod
+    def var(v, grad, zero):
+        return _Jet(v, tuple(zero + gi for gi in grad), (zero,) * 10)
+
+    def __add__(self, o):
+        if isinstance(o, _Jet):
+            return _Jet(self.v + o.v, tuple(a + b for a, b in zip(self.g, o.g, strict=True)),
+                        tuple(a + b for a, b in zip(self.h, o.h, strict=True)))
+        return _Jet(self.v + o, self.g, self.h)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return _Jet(-self.v, tuple(-a for a in self.g), tuple(-a for a in self.h))
+
+    def __sub__(self, o):
+        return self + (-o)
+
+    def __rsub__(self, o):
+        return (-self) + o
+
+    def __mul__(self, o):
+        if not isinstance(o, _Jet):
+            return _Jet(self.v * o, tuple(a * o for a in self.g), tuple(a * o for a in self.h))
+        av, ag, ah, bv, bg, bh = self.v, self.g, self.h, o.v, o.g, o.h
+        g = tuple(av * bg[i] + bv * ag[i] for i in range(4))
+        h = tuple(
+            av * bh[i] + bv * ah[i] + ag[k] * bg[m] + ag[m] * bg[k]
+            for i, (k, m) in enumerate(_PAIRS)
+        )
+        return _Jet(av * bv, g, h)
+
+    __rmul__ = __mul__
+
+    def compose(self, f0, f1, f2):
+        """φ(self) given φ, φ', φ'' at the value: chain rule to second order."""
+        g = tuple(f1 * a for a in self.g)
+        h = tuple(f1 * self.h[i] + f2 * self.g[k] * self.g[m] for i, (k, m) in enumerate(_PAIRS))
+        return _Jet(f0, g, h)
+
+    def inv(self):
+        v = 1 / self.v
+        return self.compose(v, -v * v, 2 * v * v * v)
+
+    def sin(self):
+        s, c = _sin(self.v), _cos(self.v)
+        return self.compose(s, c, -s)
+
+    def cos(self):
+        s, c = _sin(self.v), _cos(self.v)
+        return self.compose(c, -s, -c)
+
+    def sinc(self):
+        if isinstance(self.v, _Iv):
+            return self.compose(*_sinc_iv(self.v))
+        return self.compose(*_sinc_derivs(self.v))
+
+    def hess(self, k, m):
+        return self.h[_PIDX[(min(k, m), max(k, m))]]
+
+
+def _model_jets(b, q1, q2, v1, v2, zero):
+    """Jets of f0 (2), of D̃⁻¹ (2, 2) and of the velocity rows of A_ss (2, 4) on one box.
+
+    ``q1, q2, v1, v2``: relative coordinates (arb balls or floats); the jets are taken with
+    respect to the absolute state ``x = [q1, q1 + q2, v1, v1 + v2]`` (eq. 2). The expressions
+    are those of eq. (3)-(4) (``QuasiLPVModel.jacobian``) and of the factorisation of
+    ``QuasiLPVModel._blocks``.
+    """
+    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b
+    one = zero + 1
+    e = [tuple(one if i == j else zero for i in range(4)) for j in range(4)]
+    X0 = _Jet.var(q1, e[0], zero)
+    d = _Jet.var(q2, tuple(e[1][i] - e[0][i] for i in range(4)), zero)  # x1 − x0 = q2
+    X1 = _Jet.var(q1 + q2, e[1], zero)
+    V1 = _Jet.var(v1, e[2], zero)
+    V2 = _Jet.var(v1 + v2, e[3], zero)
+    s, c = d.sin(), d.cos()
+    b3c = c * b3
+    d11, d12, d21 = b3c + b1, b3c + b2, b3c - b8
+    det = d11 * b7 - d12 * d21
+    idet = det.inv()
+    i11, i12, i21, i22 = idet * b7, -(d12 * idet), -(d21 * idet), d11 * idet
+    sx0, sx1 = X0.sin(), X1.sin()
+    bs = s * b3
+    n1 = bs * (V1 * V1 - V2 * V2) - sx1 * b4 - sx0 * b5 + V1 * b6
+    n2 = bs * (V1 * V1) - sx1 * b4 + (V2 - V1) * b9
+    f0 = (-(i11 * n1 + i12 * n2), -(i21 * n1 + i22 * n2))
+    S1, S2 = X0.sinc(), X1.sinc()
+    g11, g12 = S1 * (-b5), S2 * (-b4)
+    g22 = S2 * (-b4)
+    n11, n12, n21 = bs * V1 + b6, -(bs * V2), bs * V1 - b9
+    A = (
+        (-(i11 * g11), -(i11 * g12 + i12 * g22), -(i11 * n11 + i12 * n21), -(i11 * n12 + i12 * b9)),
+        (-(i21 * g11), -(i21 * g12 + i22 * g22), -(i21 * n11 + i22 * n21), -(i21 * n12 + i22 * b9)),
+    )
+    return f0, ((i11, i12), (i21, i22)), A
+
+
+def model_derivatives(b, x_rel) -> dict[str, np.ndarray]:
+    """Float evaluation of the same jets at a relative state (q1, q2, dq1, dq2).
+
+    Returns a dict of arrays: ``f0`` (2,), ``J0`` (2, 4), ``H0`` (2, 4, 4), ``Dinv`` (2, 2),
+    ``Jtau`` (2, 2, 4), ``Htau`` (2, 2, 4, 4), ``A`` (2, 4) (velocity rows of A_ss), ``NA``
+    (2, 4, 4) (its gradient), ``J0mA`` (2, 4) = J0 − A. Exact derivatives in floating point
+    (used by the tests).
+    """
+    q1, q2, v1, v2 = (float(v) for v in x_rel)
+    f0, Dinv, A = _model_jets(tuple(float(v) for v in b), q1, q2, v1, v2, 0.0)
+
+    def hess(jet):
+        return [[jet.hess(k, m) for m in range(4)] for k in range(4)]
+
+    d = {
+        "f0": [j.v for j in f0],
+        "J0": [list(j.g) for j in f0],
+        "H0": [hess(j) for j in f0],
+        "Dinv": [[Dinv[j][i].v for i in range(2)] for j in range(2)],
+        # Jtau[i][j] = d(Dinv[j][i])/dx: column i of D̃⁻¹ multiplies u_i
+        "Jtau": [[list(Dinv[j][i].g) for j in range(2)] for i in range(2)],
+        "Htau": [[hess(Dinv[j][i]) for j in range(2)] for i in range(2)],
+        "A": [[a.v for a in row] for row in A],
+        "NA": [[list(a.g) for a in row] for row in A],
+        "J0mA": [[f0[j].g[k] - A[j][k].v for k in range(4)] for j in range(2)],
+    }
+    return {k: np.array(v, dtype=float) for k, v in d.items()}
+
+
+# ------------------------------------------------------------------- proven bounds
+def _up(x) -> float:
+    """Smallest float found >= every point of the arb ball x (inf if x is not finite)."""
+    from flint import arb
+
+    if not x.is_finite():
+        return math.inf
+    u = x.upper()
+    f = float(u)
+    for _ in range(200):
+        if arb(f) >= u:
+            return f
+        f = math.nextafter(f, math.inf)
+    return math.inf
+
+
+def _abs_up(x) -> float:
+    return _up(abs(x))
+
+
+@dataclass(frozen=True)
+class EnvelopeBounds:
+    """Proven elementwise bounds over the envelope (see the module docstring).
+
+    Attributes
+    ----------
+    M0 (2, 4), Mtau (2, 2, 4) : bounds of |J − A_ss| (velocity rows) [1/s², 1/s; per N m].
+    H0 (2, 4, 4), Htau (2, 2, 4, 4) : bounds of |∂²f_v/∂x∂x|.
+    A_lo, A_hi (2, 4) : range of the velocity rows of A_ss(θ(x)).
+    NA (2, 4, 4) : bounds of |∂A_ss[2+j, k]/∂x_l|.
+    F0 (2,), Ftau (2, 2) : bounds of |f_v(x, 0)| [rad/s²] and of |D̃⁻¹[:, i]| (``Ftau[i]``).
+    cells : cell counts per relative dimension.
+    """
+
+    M0: np.ndarray
+    Mtau: np.ndarray
+    H0: np.ndarray
+    Htau: np.ndarray
+    A_lo: np.ndarray
+    A_hi: np.ndarray
+    NA: np.ndarray
+    F0: np.ndarray
+    Ftau: np.ndarray
+    cells: tuple[int, int, int, int]
+
+    ARRAYS = ("M0", "Mtau", "H0", "Htau", "A_lo", "A_hi", "NA", "F0", "Ftau")
+
+    def __post_init__(self) -> None:
+        for name in self.ARRAYS:
+            a = np.array(getattr(self, name), dtype=float)
+            if not np.all(np.isfinite(a)):
+                raise ConfigError(
+                    f"model-error bound {name} is not finite over the envelope (the inertia "
+                    "matrix may be singular there, or the envelope too large)"
+                )
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    def accel(self, u: np.ndarray) -> np.ndarray:
+        """Bound (2,) of |f_v(x, u)| over the envelope at torque u."""
+        return self.F0 + abs(u[0]) * self.Ftau[0] + abs(u[1]) * self.Ftau[1]
+
+
+def _cell_edges(lo: float, hi: float, n: int) -> list[tuple[float, float]]:
+    e = np.linspace(lo, hi, n + 1)
+    e[0], e[-1] = lo, hi
+    return [(float(e[i]), float(e[i + 1])) for i in range(n)]
+
+
+def _ball(lo: float, hi: float):
+    """An arb ball containing [lo, hi] (midpoint and radius rounded outward by arb)."""
+    from flint import arb
+
+    return arb(lo).union(arb(hi))
+
+
+class _Iv:
+    """Interval arrays [lo, hi] with outward rounding: each IEEE operation is correctly
+    rounded (to nearest), so widening its result by one ulp (``nextafter``) encloses the exact
+    value. Vectorised over the cells. sin and cos are enclosed by arb (:meth:`sin`)."""
+
+    __slots__ = ("hi", "lo")
+    _NI = -np.inf
+    _PI = np.inf
+
+    def __init__(self, lo, hi):
+        self.lo = lo
+        self.hi = hi
+
+    @staticmethod
+    def _dn(x):
+        return np.nextafter(x, -np.inf)
+
+    @staticmethod
+    def _upr(x):
+        return np.nextafter(x, np.inf)
+
+    def __add__(self, o):
+        if isinstance(o, _Iv):
+            return _Iv(self._dn(self.lo + o.lo), self._upr(self.hi + o.hi))
+        if o == 0:
+            return self
+        return _Iv(self._dn(self.lo + o), self._upr(self.hi + o))
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return _Iv(-self.hi, -self.lo)
+
+    def __sub__(self, o):
+        return self + (-o)
+
+    def __rsub__(self, o):
+        return (-self) + o
+
+    def __mul__(self, o):
+        if isinstance(o, _Iv):
+            p = (self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi)
+            lo = np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3]))
+            hi = np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3]))
+            return _Iv(self._dn(lo), self._upr(hi))
+        o = float(o)
+        if o == 1.0:
+            return self
+        a, b = self.lo * o, self.hi * o
+        return _Iv(self._dn(np.minimum(a, b)), self._upr(np.maximum(a, b)))
+
+    __rmul__ = __mul__
+
+    def __rtruediv__(self, o):  # o / self, o a float
+        bad = (self.lo <= 0) & (self.hi >= 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = _Iv(self._dn(np.ones_like(self.lo) / self.hi),
+                    self._upr(np.ones_like(self.lo) / self.lo))
+        r.lo = np.where(bad, -np.inf, r.lo)
+        r.hi = np.where(bad, np.inf, r.hi)
+        return r * o
+
+    def sqr(self):
+        a, b = np.abs(self.lo), np.abs(self.hi)
+        lo = np.where((self.lo <= 0) & (self.hi >= 0), 0.0, self._dn(np.minimum(a, b) ** 2))
+        return _Iv(lo, self._upr(np.maximum(a, b) ** 2))
+
+    def absup(self):
+        return np.maximum(-self.lo, self.hi)
+
+    def _trig(self, name):
+        from flint import arb
+
+        pairs = np.stack([self.lo.ravel(), self.hi.ravel()], axis=1)
+        uniq, inv = np.unique(pairs, axis=0, return_inverse=True)
+        lo = np.empty(len(uniq))
+        hi = np.empty(len(uniq))
+        for i, (a, b) in enumerate(uniq):
+            if not (np.isfinite(a) and np.isfinite(b)):
+                lo[i], hi[i] = -1.0, 1.0
+                continue
+            y = getattr(arb(float(a)).union(arb(float(b))), name)()
+            lo[i], hi[i] = max(-1.0, -_up(-y)), min(1.0, _up(y))
+        inv = inv.ravel()
+        return _Iv(lo[inv].reshape(self.lo.shape), hi[inv].reshape(self.lo.shape))
+
+    def sin(self):
+        return self._trig("sin")
+
+    def cos(self):
+        return self._trig("cos")
+
+
+def _sinc_iv(q: _Iv):
+    """(sinc, sinc', sinc'') enclosures on interval arrays (series + tail, |q| <= 4)."""
+    Q = q.absup()
+    if not np.all(Q <= 4.0):
+        raise ConfigError("model-error bound: sinc argument outside |q| <= 4 over the envelope")
+    K = _SINC_TERMS
+    q2 = q.sqr()
+    zero = _Iv(np.zeros_like(q.lo), np.zeros_like(q.lo))
+    s0, s1, s2 = zero, zero, zero
+    for n in range(K - 1, -1, -1):
+        c = (-1) ** n / math.factorial(2 * n + 1)  # rounded: enclose it by one ulp each way
+        cI = _Iv(np.full_like(q.lo, math.nextafter(c, -math.inf)),
+                 np.full_like(q.lo, math.nextafter(c, math.inf)))
+        s0 = s0 * q2 + cI
+        if n >= 1:
+            s1 = s1 * q2 + cI * float(2 * n)
+            s2 = s2 * q2 + cI * float(2 * n * (2 * n - 1))
+    s1 = s1 * q
+    tail = 2.0 * (2 * K) ** 2 * 4.0 ** (2 * K - 2) / math.factorial(2 * K + 1) * 2.0
+    err = _Iv(np.full_like(q.lo, -tail), np.full_like(q.lo, tail))
+    return s0 + err, s1 + err, s2 + err
+
+
+def _iv_jets(b, lo, hi):
+    """Jets on interval arrays: lo, hi (4, N) relative boxes."""
+    zero = _Iv(np.zeros(lo.shape[1]), np.zeros(lo.shape[1]))
+    q1, q2, v1, v2 = (_Iv(lo[i], hi[i]) for i in range(4))
+    return _model_jets(b, q1, q2, v1, v2, zero)
+
+
+def _compute(params: ManipulatorParams, cells: tuple[int, int, int, int]) -> dict[str, np.ndarray]:
+    b = tuple(float(v) for v in params.b)
+    axes = [
+        np.linspace(params.q_min[0], params.q_max[0], cells[0] + 1),
+        np.linspace(params.q_min[1], params.q_max[1], cells[1] + 1),
+        np.linspace(-params.qd_max[0], params.qd_max[0], cells[2] + 1),
+        np.linspace(-params.qd_max[1], params.qd_max[1], cells[3] + 1),
+    ]
+    for a, (lo0, hi0) in zip(axes, ((params.q_min[0], params.q_max[0]),
+                                     (params.q_min[1], params.q_max[1]),
+                                     (-params.qd_max[0], params.qd_max[0]),
+                                     (-params.qd_max[1], params.qd_max[1])), strict=True):
+        a[0], a[-1] = lo0, hi0  # the cells cover the envelope exactly
+    idx = np.array(np.meshgrid(*[np.arange(c) for c in cells], indexing="ij")).reshape(4, -1)
+    lo_all = np.stack([axes[i][idx[i]] for i in range(4)])
+    hi_all = np.stack([axes[i][idx[i] + 1] for i in range(4)])
+    out = {
+        "M0": np.zeros((2, 4)), "Mtau": np.zeros((2, 2, 4)), "H0": np.zeros((2, 4, 4)),
+        "Htau": np.zeros((2, 2, 4, 4)), "A_lo": np.full((2, 4), np.inf),
+        "A_hi": np.full((2, 4), -np.inf), "NA": np.zeros((2, 4, 4)), "F0": np.zeros(2),
+        "Ftau": np.zeros((2, 2)),
+    }
+    chunk = 8192
+    for s0 in range(0, lo_all.shape[1], chunk):
+        lo, hi = lo_all[:, s0:s0 + chunk], hi_all[:, s0:s0 + chunk]
+        _bound_chunk(b, lo, hi, out)
+    for name in ("H0",):
+        for j in range(2):
+            out[name][j] = np.maximum(out[name][j], out[name][j].T)
+    for i in range(2):
+        for j in range(2):
+            out["Htau"][i, j] = np.maximum(out["Htau"][i, j], out["Htau"][i, j].T)
+    return out
+
+
+def _nan_inf(a: np.ndarray) -> np.ndarray:
+    return np.where(np.isnan(a), np.inf, a)
+
+
+def _bound_chunk(b, lo, hi, out) -> None:
+    """Update the bounds in ``out`` with the cells [lo, hi] (4, N): naive interval
+    enclosure, intersected (for values and first derivatives) with the centred form
+    ``g(mid) + ∇g(cell)·[−w, w]`` (w: half-widths in absolute coordinates)."""
+    mid = 0.5 * (lo + hi)
+    f0, Dinv, A = _iv_jets(b, lo, hi)
+    f0m, Dinvm, Am = _iv_jets(b, mid, mid)
+    # half-widths in absolute coordinates, rounded up: x = [q1, q1 + q2, v1, v1 + v2]
+    wr = np.maximum(mid - lo, hi - mid)
+    w = [wr[0], _Iv._upr(wr[0] + wr[1]), wr[2], _Iv._upr(wr[2] + wr[3])]
+    W = [_Iv(-wi, wi) for wi in w]
+
+    def centred(val_mid: _Iv, grad_cell) -> _Iv:
+        acc = val_mid
+        for m in range(4):
+            acc = acc + grad_cell[m] * W[m]
+        return acc
+
+    def upd(name, index, *ivs):
+        v = _nan_inf(np.min(np.stack([iv.absup() for iv in ivs]), axis=0))
+        out[name][index] = max(out[name][index], float(np.max(v)))
+
+    for j in range(2):
+        upd("F0", j, f0[j].v, centred(f0m[j].v, f0[j].g))
+        for i in range(2):
+            upd("Ftau", (i, j), Dinv[j][i].v, centred(Dinvm[j][i].v, Dinv[j][i].g))
+        for k in range(4):
+            a, am = A[j][k], Am[j][k]
+            grad_diff = [f0[j].hess(k, m) - a.g[m] for m in range(4)]
+            upd("M0", (j, k), f0[j].g[k] - a.v, centred(f0m[j].g[k] - am.v, grad_diff))
+            ac = centred(am.v, a.g)
+            lo_k = np.maximum(a.v.lo, ac.lo)
+            hi_k = np.minimum(a.v.hi, ac.hi)
+            lo_k = np.where(np.isnan(lo_k), -np.inf, lo_k)
+            hi_k = np.where(np.isnan(hi_k), np.inf, hi_k)
+            out["A_lo"][j, k] = min(out["A_lo"][j, k], float(np.min(lo_k)))
+            out["A_hi"][j, k] = max(out["A_hi"][j, k], float(np.max(hi_k)))
+            for m in range(4):
+                upd("NA", (j, k, m), a.g[m], centred(am.g[m], [a.hess(m, n) for n in range(4)]))
+                if m >= k:
+                    upd("H0", (j, k, m), f0[j].hess(k, m))
+            for i in range(2):
+                d, dm = Dinv[j][i], Dinvm[j][i]
+                upd("Mtau", (i, j, k), d.g[k], centred(dm.g[k], [d.hess(k, n) for n in range(4)]))
+                for m in range(k, 4):
+                    upd("Htau", (i, j, k, m), d.hess(k, m))
+
+
+# ------------------------------------------------------------------- the cache
+def _cache_dir() -> Path:
+    from zonoftc.design.gains import default_cache_dir
+
+    return default_cache_dir()
+
+
+def _key(kind: str, inputs: dict[str, Any]) -> str:
+    import flint
+
+    blob = json.dumps({"kind": kind, "code_version": BOUNDS_CODE_VERSION,
+                       "flint": flint.__version__, **inputs}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def _params_inputs(params: ManipulatorParams) -> dict[str, Any]:
+    from zonoftc.design.gains import _jsonable
+
+    return {"params": _jsonable(params), "envelope": {
+        "q_min": list(map(float, params.q_min)), "q_max": list(map(float, params.q_max)),
+        "qd_max": list(map(float, params.qd_max)), "tau_max": list(map(float, params.tau_max))}}
+
+
+def _atomic_write(path: Path, write) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _cache_load(key: str, directory: Path) -> dict[str, np.ndarray] | None:
+    npz, js = directory / f"bounds-{key}.npz", directory / f"bounds-{key}.json"
+    try:
+        meta = json.loads(js.read_text())
+        data = npz.read_bytes()
+        if meta.get("key") != key or meta.get("npz_sha256") != hashlib.sha256(data).hexdigest():
+            _log.info("bounds cache %s: hash mismatch, recomputing", key)
+            return None
+        with np.load(npz, allow_pickle=False) as z:
+            if str(z["key"]) != key:
+                return None
+            return {k: np.array(z[k]) for k in z.files if k != "key"}
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, KeyError, json.JSONDecodeError):
+        _log.info("bounds cache %s: unreadable, recomputing", key)
+        return None
+
+
+def _cache_save(key: str, arrays: dict[str, np.ndarray], meta: dict[str, Any],
+                directory: Path) -> None:
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        npz = directory / f"bounds-{key}.npz"
+
+        def write_npz(p: Path) -> None:
+            with open(p, "wb") as fh:
+                np.savez(fh, allow_pickle=False, key=np.array(key), **arrays)
+
+        _atomic_write(npz, write_npz)
+        meta = {"key": key, "npz_sha256": hashlib.sha256(npz.read_bytes()).hexdigest(), **meta}
+        _atomic_write(directory / f"bounds-{key}.json",
+                      lambda p: p.write_text(json.dumps(meta, indent=1) + "\n"))
+    except OSError as exc:  # a read-only cache costs time, not correctness
+        _log.warning("bounds cache %s not written: %s", key, exc)
+
+
+_MEMO: dict[str, Any] = {}
+
+
+def envelope_bounds(
+    params: ManipulatorParams,
+    cells: tuple[int, int, int, int] = DEFAULT_CELLS,
+    *,
+    cache_dir: str | os.PathLike[str] | None = None,
+) -> EnvelopeBounds:
+    """Proven envelope bounds (see the module docstring), cached on disk and in memory.
+
+    Parameters
+    ----------
+    params : ManipulatorParams
+        Parameters and envelope (q_min, q_max, qd_max).
+    cells : 4 ints
+        Cells per relative dimension (q1, q2, dq1, dq2), each >= 1.
+    cache_dir : path, optional
+        Defaults to the design cache (``$ZONOFTC_CACHE_DIR`` or ``~/.cache/zonoftc/designs``).
+
+    Raises
+    ------
+    ConfigError
+        If a bound is infinite or NaN over the envelope (names the quantity).
+    """
+    cells = tuple(int(c) for c in cells)  # type: ignore[assignment]
+    if len(cells) != 4 or any(c < 1 for c in cells):
+        raise ConfigError(f"cells must be 4 integers >= 1, got {cells}")
+    inputs = {**_params_inputs(params), "cells": list(cells)}
+    key = _key("envelope", inputs)
+    directory = Path(cache_dir) if cache_dir is not None else _cache_dir()
+    memo = _MEMO.get(f"{directory}:{key}")
+    if memo is not None:
+        return memo
+    arrays = _cache_load(key, directory)
+    if arrays is None or set(arrays) != set(EnvelopeBounds.ARRAYS):
+        arrays = _compute(params, cells)
+        EnvelopeBounds(**arrays, cells=cells)  # raises if not finite
+        _cache_save(key, arrays, {"inputs": inputs}, directory)
+    result = EnvelopeBounds(**arrays, cells=cells)
+    _MEMO[f"{directory}:{key}"] = result
+    return result
+
+
+# ------------------------------------------------------------------- model-derived Ω
+@dataclass(frozen=True)
+class OmegaBound:
+    """The model-derived Ω (4,) and its parts (each (4,), see :func:`model_omega`)."""
+
+    omega: np.ndarray
+    integrator: np.ndarray
+    zoh: np.ndarray
+    rounding: np.ndarray
+
+    def as_dict(self) -> dict[str, list[float]]:
+        return {f.name: [float(v) for v in getattr(self, f.name)]
+                for f in dataclasses.fields(self)}
+
+
+def _f_series(b, x, u):
+    """Vector field of eq. (3) on arb_series (or arb) arguments: [v1, v2, a1, a2]."""
+    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b
+    x0, x1, v1, v2 = x
+    d = x1 - x0
+    s, c = d.sin(), d.cos()
+    d11, d12, d21 = b1 + b3 * c, b2 + b3 * c, b3 * c - b8
+    det = d11 * b7 - d12 * d21
+    r1 = u[0] - (b3 * s * (v1 * v1 - v2 * v2) - b4 * x1.sin() - b5 * x0.sin() + b6 * v1)
+    r2 = u[1] - (b3 * s * v1 * v1 - b4 * x1.sin() + b9 * (v2 - v1))
+    a1 = (b7 * r1 - d12 * r2) / det
+    a2 = (d11 * r2 - d21 * r1) / det
+    return [v1, v2, a1, a2]
+
+
+def _rk4_local_bounds(params: ManipulatorParams, h: float, cells: int):
+    """max |y^(5)| and max |k_i^(4)(τ)|, τ ∈ [0, h], over the envelope (componentwise, (4,)).
+
+    Taylor coefficients in time by arb_series: the solution's by Picard iteration (5 rounds
+    give the coefficients through degree 5 exactly), the RK4 stages' by evaluating them with
+    the step as a series around a ball τ0 ∈ [0, h].
+    """
+    from flint import arb, arb_series
+
+    b = tuple(arb(float(v)) for v in params.b)
+    u = [_ball(-params.tau_max[0], params.tau_max[0]), _ball(-params.tau_max[1],
+                                                             params.tau_max[1])]
+    axes = [
+        _cell_edges(params.q_min[0], params.q_max[0], cells),
+        _cell_edges(params.q_min[1], params.q_max[1], cells),
+        _cell_edges(-params.qd_max[0], params.qd_max[0], cells),
+        _cell_edges(-params.qd_max[1], params.qd_max[1], cells),
+    ]
+    n = 6
+    y5 = np.zeros(4)
+    k4 = np.zeros(4)
+    tau0 = _ball(0.0, h)
+    for c1 in axes[0]:
+        for c2 in axes[1]:
+            for c3 in axes[2]:
+                for c4 in axes[3]:
+                    q1, q2, w1, w2 = _ball(*c1), _ball(*c2), _ball(*c3), _ball(*c4)
+                    x0 = [q1, q1 + q2, w1, w1 + w2]
+                    y = [arb_series([xi], prec=n) for xi in x0]
+                    for _ in range(5):  # Picard: y = y0 + ∫ f(y)
+                        fy = _f_series(b, y, u)
+                        y = [arb_series([x0[i]], prec=n) + fy[i].integral() for i in range(4)]
+                    for i in range(4):
+                        c = y[i].coeffs()
+                        v = _abs_up(c[5] * math.factorial(5)) if len(c) > 5 else 0.0
+                        y5[i] = max(y5[i], v)
+                    hs = arb_series([tau0, arb(1)], prec=5)
+                    x0s = [arb_series([xi], prec=5) for xi in x0]
+                    k1 = _f_series(b, x0s, u)
+                    k2 = _f_series(b, [x0s[i] + hs * k1[i] * 0.5 for i in range(4)], u)
+                    k3 = _f_series(b, [x0s[i] + hs * k2[i] * 0.5 for i in range(4)], u)
+                    k4s = _f_series(b, [x0s[i] + hs * k3[i] for i in range(4)], u)
+                    for wgt, k in ((1 / 6, k1), (1 / 3, k2), (1 / 3, k3), (1 / 6, k4s)):
+                        for i in range(4):
+                            c = k[i].coeffs()
+                            v = _abs_up(c[4] * 24) if len(c) > 4 else 0.0
+                            k4[i] = max(k4[i], wgt * v)  # Σ|b_i| max|k_i^(4)| term by term
+    return y5, k4
+
+
+#: Cells per dimension of the a-priori bounds of the integrator error (crude is enough: the
+#: result is ~1e-17, ten orders below the other terms).
+OMEGA_CELLS = 2
+#: Floating-point allowance per component: the observer's arithmetic is not outward-rounded;
+#: ``_ROUND_OPS · u · |x|_max`` with u = 2⁻⁵³ and |x|_max the envelope bound of the state covers
+#: the rounding of the predicted center (a few dozen operations on values of that size). A
+#: documented rounding-up, not a measured factor.
+_ROUND_OPS = 64
+
+
+def model_omega(
+    params: ManipulatorParams,
+    dt: float,
+    substeps: int,
+    taylor_order: int,
+    *,
+    cache_dir: str | os.PathLike[str] | None = None,
+) -> OmegaBound:
+    """Ω derived from the model: what the set observer's model-error terms do not cover.
+
+    The set observer predicts with the truncated ZOH series of A_ss(θ̂) and bounds the
+    scheduling error ``e`` of the exact flow of ``ẋ = f(x, u)`` (terms 1-3 and their propagation
+    over the sample, :mod:`zonoftc.estimation.set_observer`). Ω covers the rest, per component:
+
+    1. ``integrator``: the simulated plant is RK4 with ``substeps`` substeps of h = dt/substeps,
+       not the exact flow. Local error (Hairer, Nørsett & Wanner, Solving ODEs I, Sec. II.3,
+       eq. 3.4): ``h⁵ (max|y⁽⁵⁾|/5! + Σ|b_i| max|k_i⁽⁴⁾|/4!)``, the maxima bounded over the
+       envelope by arb Taylor series; summed over the substeps with the flow's Lipschitz growth
+       ``e^{L dt}``, L = sup ||J||∞.
+    2. ``zoh``: the truncated series of eq. (8) (order p, ``zoh_taylor``):
+       ``||A_d − e^{AT}|| <= (aT)^{p+2}/(p+2)! e^{aT}``, ``||T Ψ − ∫e^{As}|| <= T (aT)^{p+1}/(p+2)!
+       e^{aT}`` with a = sup ||A_ss||∞, times sup |x|∞ and sup |B_ss u|∞ over the envelope.
+    3. ``rounding``: :data:`_ROUND_OPS` · 2⁻⁵³ · sup |x|∞ (documented allowance).
+
+    Ω = the sum, rounded up to two significant digits.
+    """
+    dt = float(dt)
+    substeps = int(substeps)
+    taylor_order = int(taylor_order)
+    if not (math.isfinite(dt) and dt > 0) or substeps < 1 or taylor_order < 1:
+        raise ConfigError(f"model_omega: dt > 0, substeps >= 1, taylor_order >= 1 needed, got "
+                          f"{dt}, {substeps}, {taylor_order}")
+    inputs = {**_params_inputs(params), "dt": dt, "substeps": substeps,
+              "taylor_order": taylor_order, "cells": OMEGA_CELLS, "round_ops": _ROUND_OPS,
+              "envelope_cells": list(DEFAULT_CELLS)}
+    key = _key("omega", inputs)
+    directory = Path(cache_dir) if cache_dir is not None else _cache_dir()
+    memo = _MEMO.get(f"{directory}:{key}")
+    if memo is not None:
+        return memo
+    arrays = _cache_load(key, directory)
+    if arrays is None or set(arrays) != {"omega", "integrator", "zoh", "rounding"}:
+        arrays = _compute_omega(params, dt, substeps, taylor_order, cache_dir)
+        _cache_save(key, arrays, {"inputs": inputs}, directory)
+    result = OmegaBound(**{k: _readonly(v) for k, v in arrays.items()})
+    _MEMO[f"{directory}:{key}"] = result
+    return result
+
+
+def _readonly(a) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def _round_up_2(v: float) -> float:
+    if v <= 0:
+        return 0.0
+    e = math.floor(math.log10(v)) - 1
+    return math.ceil(v / 10.0**e * (1 + 1e-12)) * 10.0**e
+
+
+def _compute_omega(params, dt, substeps, p, cache_dir) -> dict[str, np.ndarray]:
+    env = envelope_bounds(params, cache_dir=cache_dir)
+    h = dt / substeps
+    y5, k4 = _rk4_local_bounds(params, h, OMEGA_CELLS)
+    local = h**5 * (np.max(y5) / 120.0 + np.max(k4) / 24.0)
+    tau = np.abs(params.tau_max)
+    # L = sup ||J||∞ over the envelope and the torque range: rows [0 0 1 0], [0 0 0 1], and
+    # |J_v| <= |A| + |J − A| (ranges of A and M(τ_max))
+    A_abs = np.maximum(np.abs(env.A_lo), np.abs(env.A_hi))
+    M = env.M0 + tau[0] * env.Mtau[0] + tau[1] * env.Mtau[1]
+    L = max(1.0, float(np.max((A_abs + M).sum(axis=1))))
+    integrator = substeps * math.exp(L * dt) * local
+    a = max(1.0, float(np.max(A_abs.sum(axis=1))))
+    aT = a * dt
+    x_max = max(float(np.max(np.abs(params.q_max))), float(np.max(np.abs(params.q_min)))) * 2
+    x_max = max(x_max, 2 * float(np.max(params.qd_max)))  # absolute angles/speeds: sums of two
+    Bu = float(np.max(env.Ftau[0] * tau[0] + env.Ftau[1] * tau[1]))
+    zoh = (aT ** (p + 2) / math.factorial(p + 2) * math.exp(aT) * x_max
+           + dt * aT ** (p + 1) / math.factorial(p + 2) * math.exp(aT) * Bu)
+    rounding = _ROUND_OPS * 2.0**-53 * x_max
+    parts = np.array([integrator, zoh, rounding])
+    omega = np.array([_round_up_2(float(parts.sum()))] * 4)
+    return {"omega": omega, "integrator": np.full(4, integrator), "zoh": np.full(4, zoh),
+            "rounding": np.full(4, rounding)}
