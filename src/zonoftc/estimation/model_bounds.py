@@ -717,8 +717,8 @@ def _rk4_local_bounds(params: ManipulatorParams, h: float, cells: int):
 
 
 #: Cells per dimension of the a-priori bounds of the integrator error (crude is enough: the
-#: result is ~1e-17, ten orders below the other terms).
-OMEGA_CELLS = 2
+#: result is orders of magnitude below the measurement noise).
+OMEGA_CELLS = 4
 #: Floating-point allowance per component: the observer's arithmetic is not outward-rounded;
 #: ``_ROUND_OPS · u · |x|_max`` with u = 2⁻⁵³ and |x|_max the envelope bound of the state covers
 #: the rounding of the predicted center (a few dozen operations on values of that size). A
@@ -792,14 +792,21 @@ def _compute_omega(params, dt, substeps, p, cache_dir) -> dict[str, np.ndarray]:
     env = envelope_bounds(params, cache_dir=cache_dir)
     h = dt / substeps
     y5, k4 = _rk4_local_bounds(params, h, OMEGA_CELLS)
-    local = h**5 * (np.max(y5) / 120.0 + np.max(k4) / 24.0)
+    local = h**5 * (y5 / 120.0 + k4 / 24.0)  # (4,), HNW (3.4) per component
     tau = np.abs(params.tau_max)
-    # L = sup ||J||∞ over the envelope and the torque range: rows [0 0 1 0], [0 0 0 1], and
-    # |J_v| <= |A| + |J − A| (ranges of A and M(τ_max))
+    # Global over the substeps: e_{i+1} <= e^{|J| h} e_i + local (|Φ(t)| <= e^{|J| t} for the
+    # variational equation, |J| the elementwise bound of the Jacobian over the envelope and the
+    # torque range: rows [0 0 1 0], [0 0 0 1] and |J_v| <= |A| + |J − A|).
     A_abs = np.maximum(np.abs(env.A_lo), np.abs(env.A_hi))
     M = env.M0 + tau[0] * env.Mtau[0] + tau[1] * env.Mtau[1]
-    L = max(1.0, float(np.max((A_abs + M).sum(axis=1))))
-    integrator = substeps * math.exp(L * dt) * local
+    Jabs = np.zeros((4, 4))
+    Jabs[0, 2] = Jabs[1, 3] = 1.0
+    Jabs[2:] = A_abs + M
+    G = _expm_nonneg_upper(Jabs * h)
+    integrator = np.zeros(4)
+    for _ in range(substeps):
+        integrator = G @ integrator + local
+    integrator = integrator * (1 + 1e-12)
     a = max(1.0, float(np.max(A_abs.sum(axis=1))))
     aT = a * dt
     x_max = max(float(np.max(np.abs(params.q_max))), float(np.max(np.abs(params.q_min)))) * 2
@@ -808,7 +815,23 @@ def _compute_omega(params, dt, substeps, p, cache_dir) -> dict[str, np.ndarray]:
     zoh = (aT ** (p + 2) / math.factorial(p + 2) * math.exp(aT) * x_max
            + dt * aT ** (p + 1) / math.factorial(p + 2) * math.exp(aT) * Bu)
     rounding = _ROUND_OPS * 2.0**-53 * x_max
-    parts = np.array([integrator, zoh, rounding])
-    omega = np.array([_round_up_2(float(parts.sum()))] * 4)
-    return {"omega": omega, "integrator": np.full(4, integrator), "zoh": np.full(4, zoh),
+    total = integrator + zoh + rounding
+    omega = np.array([_round_up_2(float(v)) for v in total])
+    return {"omega": omega, "integrator": integrator, "zoh": np.full(4, zoh),
             "rounding": np.full(4, rounding)}
+
+
+def _expm_nonneg_upper(X: np.ndarray) -> np.ndarray:
+    """An elementwise upper bound of e^X for X >= 0 with ||X||∞ < 1: the series through
+    X^12 plus the tail ||X||^13/13! · 2 on every entry."""
+    n = X.shape[0]
+    term = np.eye(n)
+    acc = np.eye(n)
+    for k in range(1, 13):
+        term = term @ X / k
+        acc = acc + term
+    x = float(np.max(X.sum(axis=1)))
+    if not x < 1.0:
+        raise ConfigError(f"model_omega: ||J|| h = {x:.3g} >= 1, the integrator bound needs "
+                          "smaller substeps")
+    return acc * (1 + 1e-12) + 2.0 * x**13 / math.factorial(13)

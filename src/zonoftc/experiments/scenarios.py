@@ -25,7 +25,7 @@ disturbance bounds, the safety stop, and the injected sensor faults. Schema::
     [noise]                             # optional table; defaults = [Seed] Sec. 4
     hall_bound = 0.011                  # rad, >= hall resolution
     encoder_bound = 3.2e-5              # rad, >= encoder resolution
-    omega = [4e-5, 4e-5, 7e-5, 7e-5]    # radii of the box Omega (E = I4)
+    omega = "model"                     # "model" (derived, default) or 4 radii > 0 of Omega
     initial_radius = 0.01               # radius of the box X_i(0)
     [controller]                        # optional table
     torque_stop_limit = 0.0             # N m, >= 0; 0 = off
@@ -81,7 +81,12 @@ REDUCTION_METHODS = ("combastel", "girard", "pca")
 MIN_REDUCTION_ORDER = 4
 
 # [Seed] Sec. 4 defaults.
-DEFAULT_OMEGA = (4e-5, 4e-5, 7e-5, 7e-5)  # Omega = diag(4e-5, 4e-5, 7e-5, 7e-5) B^4, E = I4
+PAPER_OMEGA = (4e-5, 4e-5, 7e-5, 7e-5)  # Omega = diag(4e-5, 4e-5, 7e-5, 7e-5) B^4, E = I4
+#: Decision (issue 10, docs/assumptions.md "Model-derived Ω"): the default Ω is derived from the
+#: model (``"model"``: :func:`zonoftc.estimation.model_bounds.model_omega`, what the set
+#: observer's model-error terms leave to cover); the paper presets set PAPER_OMEGA explicitly.
+OMEGA_MODEL = "model"
+DEFAULT_OMEGA: str | tuple[float, ...] = OMEGA_MODEL
 DEFAULT_INITIAL_RADIUS = 0.01  # X_i(0) = 0 (+) 0.01 I4 B^4
 DEFAULT_SUBSTEPS = 4  # same as robot.dynamics.DEFAULT_SUBSTEPS
 DEFAULT_REDUCTION_ORDER = 20  # the paper's s is not printed; 20 generators (order 5 in R^4)
@@ -273,15 +278,18 @@ class NoiseConfig:
     hall_bound, encoder_bound : float
         Bounds of the counters' errors [rad], > 0 (checked against the resolutions by
         :class:`Scenario`). V_i is built by :func:`zonoftc.sensors.noise_bound`.
-    omega : tuple of 4 floats
-        Radii of the disturbance box Omega (E = I4), > 0 [rad, rad, rad/s, rad/s per step].
+    omega : "model" or tuple of 4 floats
+        Radii of the disturbance box Omega (E = I4), > 0 [rad, rad, rad/s, rad/s per step],
+        or ``"model"`` (default): derived from the model for the scenario's dt and substeps
+        (:func:`zonoftc.estimation.model_bounds.model_omega`). The paper's vector is
+        :data:`PAPER_OMEGA`.
     initial_radius : float
         Radius of the box X_i(0) around x_i(0), > 0.
     """
 
     hall_bound: float = 0.011
     encoder_bound: float = 3.2e-5
-    omega: tuple[float, ...] = DEFAULT_OMEGA
+    omega: str | tuple[float, ...] = DEFAULT_OMEGA
     initial_radius: float = DEFAULT_INITIAL_RADIUS
 
     def __post_init__(self) -> None:
@@ -291,6 +299,11 @@ class NoiseConfig:
             if v <= 0.0:
                 raise ConfigError(f"{p}.{name} must be > 0, got {v}")
             object.__setattr__(self, name, v)
+        if isinstance(self.omega, str):
+            if self.omega != OMEGA_MODEL:
+                raise ConfigError(f'{p}.omega must be "{OMEGA_MODEL}" or an array of 4 numbers '
+                                  f"> 0, got {self.omega!r}")
+            return
         omega = _numbers(f"{p}.omega", self.omega, 4)
         for i, v in enumerate(omega):
             if v <= 0.0:
@@ -305,7 +318,8 @@ class NoiseConfig:
     def to_dict(self) -> dict[str, Any]:
         """Canonical mapping."""
         return {"hall_bound": self.hall_bound, "encoder_bound": self.encoder_bound,
-                "omega": list(self.omega), "initial_radius": self.initial_radius}
+                "omega": self.omega if isinstance(self.omega, str) else list(self.omega),
+                "initial_radius": self.initial_radius}
 
     @classmethod
     def from_dict(cls, d: Any) -> NoiseConfig:

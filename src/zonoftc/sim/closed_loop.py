@@ -48,13 +48,15 @@ from zonoftc.diagnosis import (
     joint_consistency,
 )
 from zonoftc.errors import ConfigError
+from zonoftc.estimation.model_bounds import model_omega
 from zonoftc.estimation.observer import ScheduledModel
 from zonoftc.estimation.set_observer import (
     SetObserverOptions,
     SetValuedObserver,
     model_error_bound,
 )
-from zonoftc.experiments.scenarios import Scenario
+from zonoftc.experiments.scenarios import PAPER_OMEGA, Scenario
+from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
 from zonoftc.lpv.model import QuasiLPVModel
 from zonoftc.robot.dynamics import Manipulator, _step
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
@@ -152,6 +154,28 @@ class SimulationSetup:
 HALL_DESIGN_NOISE_SCALE = 100.0
 
 
+def scenario_omega(noise, sim, params: ManipulatorParams) -> np.ndarray:
+    """The Ω (4,) of the set observers: the scenario's vector, or for ``omega = "model"`` the
+    model-derived bound for the scenario's dt and plant substeps
+    (:func:`zonoftc.estimation.model_bounds.model_omega`, cached on disk)."""
+    if isinstance(noise.omega, str):  # "model", validated by NoiseConfig
+        return np.array(model_omega(params, sim.dt, sim.substeps, DEFAULT_TAYLOR_ORDER).omega)
+    return np.asarray(noise.omega, dtype=float)
+
+
+def design_omega(noise) -> tuple[float, ...]:
+    """The Ω that weights the observer design (LMI disturbance).
+
+    Decision (issue 10, docs/assumptions.md "Model-derived Ω"): with ``omega = "model"`` the
+    designs keep the paper's Ω (:data:`PAPER_OMEGA`): the derived Ω bounds a disturbance the
+    set observer must contain, while the design's Ω is a tuning weight of the noise-shaped LMI
+    (its trade-off between model and measurements); a weight of 1e-10 would make the
+    observers trust the model, with hall-level errors through J − A_ss. An explicit vector
+    weights the design as before.
+    """
+    return PAPER_OMEGA if isinstance(noise.omega, str) else tuple(noise.omega)
+
+
 def design_options(
     pairs: tuple[str, ...], bounds: np.ndarray, omega: tuple[float, ...]
 ) -> DesignOptions:
@@ -190,7 +214,9 @@ def prepare(
     noise = scenario.noise
     bounds = pair_noise_bounds(pairs, noise.bounds, params)
     if designs is None:
-        designs = load_or_design(params, sim.dt, pairs, design_options(pairs, bounds, noise.omega))
+        designs = load_or_design(
+            params, sim.dt, pairs, design_options(pairs, bounds, design_omega(noise))
+        )
     missing = [p for p in pairs if p not in designs.observers]
     if missing:
         raise ConfigError(f"estimators.pairs: no observer design for {missing}")
@@ -211,6 +237,7 @@ def prepare(
         x0 = x_ref[0].copy()
 
     model_error = model_error_bound(params)
+    omega = scenario_omega(noise, sim, params)
     options = SetObserverOptions(
         scenario.estimators.reduction_order, scenario.estimators.reduction_method
     )
@@ -219,7 +246,7 @@ def prepare(
             pair=p,
             model=ScheduledModel(lpv, designs.polytope, designs.observers[p], sim.dt),
             v_bound=bounds[i],
-            omega=np.asarray(noise.omega, dtype=float),
+            omega=omega,
             model_error=model_error,
             options=options,
         )
