@@ -61,7 +61,7 @@ __all__ = [
 _log = logging.getLogger(__name__)
 
 #: Bumped whenever the computation of the cached bounds changes (part of the cache key).
-BOUNDS_CODE_VERSION = "1"
+BOUNDS_CODE_VERSION = "2"  # 2: second enclosure of J0 − A_ss (Σ_l ∂A_jl/∂x_k x_l)
 #: Cells per relative envelope dimension (q1, q2, dq1, dq2). Chosen from the measured
 #: shrinkage of the bounds against the cell count (docs/assumptions.md, "Proven envelope
 #: bounds"): 32·64·4·4 = 32768 cells, about 20 s cold on one core.
@@ -73,10 +73,14 @@ _PIDX = {p: i for i, p in enumerate(_PAIRS)}
 
 # ------------------------------------------------------------------- numbers (arb or float)
 def _sin(x):
+    if isinstance(x, np.ndarray):
+        return np.sin(x)
     return x.sin() if hasattr(x, "sin") else math.sin(x)
 
 
 def _cos(x):
+    if isinstance(x, np.ndarray):
+        return np.cos(x)
     return x.cos() if hasattr(x, "cos") else math.cos(x)
 
 
@@ -85,14 +89,20 @@ def _cos(x):
 _SINC_TERMS = 25
 
 
-def _sinc_derivs(q: float):
-    """(sinc, sinc', sinc'') at a float q, sinc(q) = sin(q)/q (closed form; series near 0,
-    truncation < 1e-16 there). Interval arguments: :func:`_sinc_iv`."""
-    if abs(q) > 1e-3:
-        s, c = math.sin(q), math.cos(q)
-        return s / q, (q * c - s) / (q * q), -(q * q * s + 2 * q * c - 2 * s) / q**3
+def _sinc_derivs(q):
+    """(sinc, sinc', sinc'') at float q or a float array, sinc(q) = sin(q)/q (closed form;
+    series near 0, truncation < 1e-16 there). Interval arguments: :func:`_sinc_iv`."""
+    q = np.asarray(q, dtype=float)
+    small = np.abs(q) <= 1e-3
+    qs = np.where(small, 1.0, q)
+    s, c = np.sin(qs), np.cos(qs)
     q2 = q * q
-    return 1 - q2 / 6 + q2 * q2 / 120, -q / 3 + q * q2 / 30, -1 / 3 + q2 / 10
+    f0 = np.where(small, 1 - q2 / 6 + q2 * q2 / 120, s / qs)
+    f1 = np.where(small, -q / 3 + q * q2 / 30, (qs * c - s) / (qs * qs))
+    f2 = np.where(small, -1 / 3 + q2 / 10, -(qs * qs * s + 2 * qs * c - 2 * s) / qs**3)
+    if f0.ndim == 0:
+        return float(f0), float(f1), float(f2)
+    return f0, f1, f2
 
 
 # ------------------------------------------------------------------- second-order jets
@@ -207,15 +217,17 @@ def _model_jets(b, q1, q2, v1, v2, zero):
 
 
 def model_derivatives(b, x_rel) -> dict[str, np.ndarray]:
-    """Float evaluation of the same jets at a relative state (q1, q2, dq1, dq2).
+    """Float evaluation of the same jets at relative states (q1, q2, dq1, dq2).
 
-    Returns a dict of arrays: ``f0`` (2,), ``J0`` (2, 4), ``H0`` (2, 4, 4), ``Dinv`` (2, 2),
-    ``Jtau`` (2, 2, 4), ``Htau`` (2, 2, 4, 4), ``A`` (2, 4) (velocity rows of A_ss), ``NA``
-    (2, 4, 4) (its gradient), ``J0mA`` (2, 4) = J0 − A. Exact derivatives in floating point
-    (used by the tests).
+    ``x_rel`` (4,) or (4, N). Returns a dict of arrays (a trailing axis N for a batch):
+    ``f0`` (2,), ``J0`` (2, 4), ``H0`` (2, 4, 4), ``Dinv`` (2, 2), ``Jtau`` (2, 2, 4),
+    ``Htau`` (2, 2, 4, 4), ``A`` (2, 4) (velocity rows of A_ss), ``NA`` (2, 4, 4) (its
+    gradient), ``J0mA`` (2, 4) = J0 − A. Exact derivatives in floating point (the tests).
     """
-    q1, q2, v1, v2 = (float(v) for v in x_rel)
-    f0, Dinv, A = _model_jets(tuple(float(v) for v in b), q1, q2, v1, v2, 0.0)
+    x = np.asarray(x_rel, dtype=float)
+    zero = np.zeros(x.shape[1:]) if x.ndim == 2 else 0.0
+    q1, q2, v1, v2 = (x[i] if x.ndim == 2 else float(x[i]) for i in range(4))
+    f0, Dinv, A = _model_jets(tuple(float(v) for v in b), q1, q2, v1, v2, zero)
 
     def hess(jet):
         return [[jet.hess(k, m) for m in range(4)] for k in range(4)]
@@ -232,7 +244,14 @@ def model_derivatives(b, x_rel) -> dict[str, np.ndarray]:
         "NA": [[list(a.g) for a in row] for row in A],
         "J0mA": [[f0[j].g[k] - A[j][k].v for k in range(4)] for j in range(2)],
     }
-    return {k: np.array(v, dtype=float) for k, v in d.items()}
+    shape = np.shape(zero)
+    return {k: _stack(v, shape) for k, v in d.items()}
+
+
+def _stack(v, shape) -> np.ndarray:
+    if isinstance(v, list):
+        return np.stack([_stack(w, shape) for w in v])
+    return np.broadcast_to(np.asarray(v, dtype=float), shape).copy()
 
 
 # ------------------------------------------------------------------- proven bounds
@@ -484,6 +503,11 @@ def _bound_chunk(b, lo, hi, out) -> None:
     wr = np.maximum(mid - lo, hi - mid)
     w = [wr[0], _Iv._upr(wr[0] + wr[1]), wr[2], _Iv._upr(wr[2] + wr[3])]
     W = [_Iv(-wi, wi) for wi in w]
+    # absolute coordinates of the cells and of their midpoints, as intervals
+    q1, q2, v1, v2 = (_Iv(lo[i], hi[i]) for i in range(4))
+    X = [q1, q1 + q2, v1, v1 + v2]
+    m1, m2, m3, m4 = (_Iv(mid[i], mid[i]) for i in range(4))
+    Xm = [m1, m1 + m2, m3, m3 + m4]
 
     def centred(val_mid: _Iv, grad_cell) -> _Iv:
         acc = val_mid
@@ -502,7 +526,21 @@ def _bound_chunk(b, lo, hi, out) -> None:
         for k in range(4):
             a, am = A[j][k], Am[j][k]
             grad_diff = [f0[j].hess(k, m) - a.g[m] for m in range(4)]
-            upd("M0", (j, k), f0[j].g[k] - a.v, centred(f0m[j].g[k] - am.v, grad_diff))
+            # J0 − A_ss = Σ_l (∂A_jl/∂x_k) x_l exactly (f_v = A_v(x) x + B_v(x) u): a second
+            # enclosure without the cancellation of the two large terms, and its centred form
+            alt = A[j][0].g[k] * X[0]
+            alt_m = Am[j][0].g[k] * Xm[0]
+            for m in range(1, 4):
+                alt = alt + A[j][m].g[k] * X[m]
+                alt_m = alt_m + Am[j][m].g[k] * Xm[m]
+            alt_grad = []
+            for m in range(4):
+                gm = A[j][m].g[k]
+                for n in range(4):
+                    gm = gm + A[j][n].hess(k, m) * X[n]
+                alt_grad.append(gm)
+            upd("M0", (j, k), f0[j].g[k] - a.v, centred(f0m[j].g[k] - am.v, grad_diff), alt,
+                centred(alt_m, alt_grad))
             ac = centred(am.v, a.g)
             lo_k = np.maximum(a.v.lo, ac.lo)
             hi_k = np.minimum(a.v.hi, ac.hi)
