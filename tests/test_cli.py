@@ -25,6 +25,10 @@ def _bad(tmp_path, old, new):
         ("duration = 20.0", "duration = -1.0", "duration"),
         ('sensor = "S1E"', 'sensor = "S9X"', "sensor"),
         ("seed = 0", "seed = 0\nseeed = 1", "seeed"),
+        ("omega = [4e-5, 4e-5, 7e-5, 7e-5]", "omega = [4e-5, -4e-5, 7e-5, 7e-5]", "omega[1]"),
+        ("omega = [4e-5, 4e-5, 7e-5, 7e-5]", "omega = [4e-5, 4e-5, nan, 7e-5]", "omega[2]"),
+        ("omega = [4e-5, 4e-5, 7e-5, 7e-5]", "omega = [4e-5, 4e-5, 7e-5]", "omega"),
+        ("omega = [4e-5, 4e-5, 7e-5, 7e-5]", 'omega = "derived"', "omega"),
     ],
 )
 def test_bad_scenario_exits_2_with_one_line_naming_the_field(tmp_path, old, new, field):

@@ -200,6 +200,9 @@ def test_wrong_types_name_field_and_expected_type(patch, pattern):
         ({"noise__hall_bound": 0.01}, r"noise\.hall_bound = 0\.01 rad is below"),
         ({"noise__encoder_bound": 3e-5}, r"noise\.encoder_bound = 3e-05 rad is below"),
         ({"noise__omega": [1e-4, 0.0, 1e-4, 1e-4]}, r"noise\.omega\[1\] must be > 0"),
+        ({"noise__omega": [1e-4, -1e-6, 1e-4, 1e-4]}, r"noise\.omega\[1\] must be > 0"),
+        ({"noise__omega": [1e-4, 1e-4, float("nan"), 1e-4]}, r"noise\.omega\[2\] must be finite"),
+        ({"noise__omega": "paper"}, r'noise\.omega must be "model" or an array of 4 numbers'),
         ({"noise__initial_radius": 0.0}, r"noise\.initial_radius must be > 0"),
         ({"controller__torque_stop_limit": -1.0}, r"controller\.torque_stop_limit must be >= 0"),
         ({"faults": [{"sensor": "S3E", "kind": "outage", "time": 1.0}]},
@@ -249,3 +252,13 @@ def test_load_errors_name_the_path(tmp_path):
     wrong.write_text(SIM1.read_text().replace("seed = 0", "seed = -2"))
     with pytest.raises(ConfigError, match=r"wrong\.toml: simulation\.seed must be >= 0"):
         load_scenario(wrong)
+
+
+def test_omega_defaults_to_the_model_derived_bound_and_vectors_still_work():
+    s = Scenario.from_dict(_mini())
+    assert s.noise.omega == "model"
+    assert Scenario.from_dict(s.to_dict()).noise.omega == "model"
+    v = Scenario.from_dict(_mini(noise__omega=[1e-6, 1e-6, 7e-5, 7e-5]))
+    assert v.noise.omega == (1e-6, 1e-6, 7e-5, 7e-5)
+    assert s.with_overrides({"noise.omega": [1e-6, 1e-6, 7e-5, 7e-5]}).noise.omega == v.noise.omega
+    assert v.with_overrides({"noise.omega": "model"}).noise.omega == "model"

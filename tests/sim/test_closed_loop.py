@@ -82,6 +82,17 @@ def test_sim2_detection_is_delayed_near_a_velocity_zero(sim2):
     assert abs(sim2.x[k_f, 2]) < 0.05
 
 
+def test_sim2_with_the_model_derived_omega_detects_within_100_ms():
+    """Issue 10: with Ω derived from the model (designs unchanged) the encoder pair's residual
+    shrinks (docs/assumptions.md, "Model-derived Ω") and the slow-joint outage of sim 2 is
+    detected within 100 ms, still without a false alarm and with x in every healthy hull."""
+    r = simulate(_scenario("paper_sim2", **{"noise.omega": "model"}), engine="fast")
+    det = r.detections()
+    assert det["S1H-S2E"] is None and r.false_alarms() == 0
+    assert det["S1E-S2E"] is not None and 0.0 < det["S1E-S2E"] - 7.855 < 0.1
+    assert r.state_in_hull[r.pair_healthy].all()
+
+
 def test_sim2_abrupt_error_between_fault_and_detection_then_recovery(sim2):
     t, err = sim2.t, np.abs(sim2.tracking_error[:, 0])
     t_f, t_d = 7.855, sim2.detections()["S1E-S2E"]

@@ -493,8 +493,10 @@ def _propagation(theta, T, A, C, P):
         for j in range(4):
             rs += abs(A[i, j])
         a = max(a, rs)
-    tail = a**4 * T**5 / 120.0 * math.exp(a * T)
-    c1, c2, c3 = 0.5 * T * T, T**3 / 6.0, T**4 / 24.0
+    aT = a * T
+    a2T2 = aT * aT
+    tail = a2T2 * a2T2 * T / 120.0 * math.exp(aT)
+    c1, c2, c3 = 0.5 * T * T, T * T * T / 6.0, T * T * T * T / 24.0
     for i in range(4):
         for j in range(2):
             P[i, j] = ((c1 * abs(C[0, i, j]) + c2 * abs(C[1, i, j])) + c3 * abs(C[2, i, j])) + tail
