@@ -47,7 +47,7 @@ def test_mismatch_bound_holds_off_grid(bound):
         gap = np.abs(LPV.jacobian(x, u)[2:] - A[2:])
         M = bound.mismatch.matrix(u)
         worst = max(worst, float(np.max(gap / np.where(M > 0, M, np.inf))))
-    assert worst <= 1.0  # the margin covers the variation between grid points
+    assert worst <= 1.0  # a proven bound (estimation/model_bounds.py)
     assert worst > 0.5  # ... and the bound is not grossly loose
 
 

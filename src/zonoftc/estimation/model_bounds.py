@@ -561,23 +561,22 @@ def _bound_chunk(b, lo, hi, out) -> None:
 
 # ------------------------------------------------------------------- the cache
 def _cache_dir() -> Path:
-    from zonoftc.design.gains import default_cache_dir
-
-    return default_cache_dir()
+    """The design cache directory (the rule of ``design.gains.default_cache_dir``, not imported
+    from there: that module imports cvxpy, ~4 s, which a cached load must not pay)."""
+    env = os.environ.get("ZONOFTC_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "zonoftc" / "designs"
 
 
 def _key(kind: str, inputs: dict[str, Any]) -> str:
-    import flint
-
-    blob = json.dumps({"kind": kind, "code_version": BOUNDS_CODE_VERSION,
-                       "flint": flint.__version__, **inputs}, sort_keys=True)
+    # no library versions: the bounds are proven whatever the version (and importing flint
+    # to ask would cost a cached load ~0.1 s); BOUNDS_CODE_VERSION tracks this code
+    blob = json.dumps({"kind": kind, "code_version": BOUNDS_CODE_VERSION, **inputs},
+                      sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
 def _params_inputs(params: ManipulatorParams) -> dict[str, Any]:
-    from zonoftc.design.gains import _jsonable
-
-    return {"params": _jsonable(params), "envelope": {
+    return {"params": params.to_mapping(), "envelope": {
         "q_min": list(map(float, params.q_min)), "q_max": list(map(float, params.q_max)),
         "qd_max": list(map(float, params.qd_max)), "tau_max": list(map(float, params.tau_max))}}
 
