@@ -32,8 +32,9 @@ Jacobian of eq. 3) and ``δ(t) = x(t) − x̂``:
 
 ż bounds |ẋ| over the whole sample, not only on X̂ at t_k: with the envelope bound a(u) of the
 accelerations, ``ż⁰ = [|v̂| + r_v + T a(u); a(u)]`` is valid a priori; then
-``a¹ = min(a(u), |â| + |J| r̄⁰ + R2(r̄⁰))``, ``r̄⁰ = r + T ż⁰``, bounds the accelerations along
-the sample and ``ż = [|v̂| + r_v + T a¹; a¹]``.
+``a¹ = min(a(u), |â| + J_env(u) r̄⁰)``, ``r̄⁰ = r + T ż⁰``, J_env = max(|A_lo|, |A_hi|) + M(u)
+>= |J| over the envelope, bounds the accelerations along the sample and
+``ż = [|v̂| + r_v + T a¹; a¹]``.
 
 Propagation over the sample: terms 1-3 are mapped by ``Γ(s) = [(T − s) I; I]``, the
 double-integrator part of the exact kernel ``e^{A(T−s)} E`` (A = A_ss(θ̂), E = [0; I]). The
@@ -154,6 +155,11 @@ class ModelErrorBound:
     scheduling: SchedulingBound
     accel: AccelBound
     cells: tuple[int, int, int, int] = DEFAULT_CELLS
+
+    def jacobian_envelope(self, u: np.ndarray) -> np.ndarray:
+        """Bound (2, 4) of |J(x, u)[2:, :]| over the envelope: max(|A_lo|, |A_hi|) + M(u)."""
+        s = self.scheduling
+        return np.maximum(-s.A_lo, s.A_hi) + self.mismatch.matrix(u)
 
     def remainder(self, u: np.ndarray, r: np.ndarray, D: np.ndarray,
                   A_hat: np.ndarray | None = None) -> np.ndarray:
@@ -319,8 +325,8 @@ class SetValuedObserver:
         v_abs = np.abs(x_hat[2:]) + r[2:]
         z0 = np.concatenate([v_abs + T * a_env, a_env])  # a priori bound of |ẋ| on the sample
         rb0 = r + T * z0
-        a1 = np.minimum(a_env, np.abs(a_hat) + np.abs(J[2:]) @ rb0
-                        + me.remainder(u, rb0, D, A_hat))
+        # |f(x(t))| <= |f(x̂)| + sup|J| |x(t) − x̂| over the segment, sup|J| <= J_env(u)
+        a1 = np.minimum(a_env, np.abs(a_hat) + me.jacobian_envelope(u) @ rb0)
         z_dot = np.concatenate([v_abs + T * a1, a1])  # bound of |ẋ| over the sample
         intra = np.abs(D) @ z_dot  # term 2, per unit time
         rem = me.remainder(u, r + T * z_dot, D, A_hat)  # term 3

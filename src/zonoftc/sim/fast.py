@@ -450,8 +450,10 @@ def _remainder(Hu, Mu, absD, theta, r, out):
     for j in range(2):
         acc = 0.0
         for k in range(4):
+            hr = 0.0
             for l in range(4):
-                acc += Hu[j, k, l] * r[k] * r[l]
+                hr += Hu[j, k, l] * r[l]
+            acc += hr * r[k]
         mv = 0.0
         for k in range(4):
             na = 0.0
@@ -464,42 +466,33 @@ def _remainder(Hu, Mu, absD, theta, r, out):
 
 
 @_jit_inline
-def _propagation(theta, T, A, C, P):
-    """``P`` (4, 2) of ``propagation_matrix``: ∫|e^{Aτ}E − [τI; I]| dτ with A = A_ss(θ̂);
-    A (4, 4) and C (3, 4, 2) are scratch (C[k] = A^{k+1} E)."""
-    for i in range(4):
-        for j in range(4):
-            A[i, j] = 0.0
-    A[0, 2] = 1.0
-    A[1, 3] = 1.0
-    for j in range(4):
-        A[2, j] = theta[j]
-        A[3, j] = theta[4 + j]
-    for i in range(4):
-        C[0, i, 0] = A[i, 2]
-        C[0, i, 1] = A[i, 3]
-    for k in range(1, 3):
-        for i in range(4):
-            for j in range(2):
-                acc = 0.0
-                for m in range(4):
-                    acc += A[i, m] * C[k - 1, m, j]
-                C[k, i, j] = acc
-    C[0, 0, 0] -= 1.0
-    C[0, 1, 1] -= 1.0
-    a = 0.0
-    for i in range(4):
-        rs = 0.0
-        for j in range(4):
-            rs += abs(A[i, j])
-        a = max(a, rs)
+def _propagation(theta, T, P):
+    """``P`` (4, 2) of ``propagation_matrix``: ∫|e^{Aτ}E − [τI; I]| dτ with A = A_ss(θ̂),
+    ``A = [[0, I], [θ[0:4]; θ[4:8]]]``, so ``A^k E`` in closed form (scalars)."""
+    t0, t1, t2, t3, t4, t5, t6, t7 = (theta[0], theta[1], theta[2], theta[3], theta[4],
+                                      theta[5], theta[6], theta[7])
+    # C1 = A E = [I; [t2 t3; t6 t7]]; C2 = A C1; C3 = A C2 (rows 0-1 of A C = rows 2-3 of C)
+    c2_20, c2_21 = t0 + t2 * t2 + t3 * t6, t1 + t2 * t3 + t3 * t7
+    c2_30, c2_31 = t4 + t6 * t2 + t7 * t6, t5 + t6 * t3 + t7 * t7
+    c3_20 = t0 * t2 + t1 * t6 + t2 * c2_20 + t3 * c2_30
+    c3_21 = t0 * t3 + t1 * t7 + t2 * c2_21 + t3 * c2_31
+    c3_30 = t4 * t2 + t5 * t6 + t6 * c2_20 + t7 * c2_30
+    c3_31 = t4 * t3 + t5 * t7 + t6 * c2_21 + t7 * c2_31
+    a = max(1.0, max(abs(t0) + abs(t1) + abs(t2) + abs(t3),
+                     abs(t4) + abs(t5) + abs(t6) + abs(t7)))
     aT = a * T
     a2T2 = aT * aT
     tail = a2T2 * a2T2 * T / 120.0 * math.exp(aT)
     c1, c2, c3 = 0.5 * T * T, T * T * T / 6.0, T * T * T * T / 24.0
-    for i in range(4):
-        for j in range(2):
-            P[i, j] = ((c1 * abs(C[0, i, j]) + c2 * abs(C[1, i, j])) + c3 * abs(C[2, i, j])) + tail
+    # rows of |C1 − [I; 0]|, |C2|, |C3|
+    P[0, 0] = ((c2 * abs(t2)) + c3 * abs(c2_20)) + tail
+    P[0, 1] = ((c2 * abs(t3)) + c3 * abs(c2_21)) + tail
+    P[1, 0] = ((c2 * abs(t6)) + c3 * abs(c2_30)) + tail
+    P[1, 1] = ((c2 * abs(t7)) + c3 * abs(c2_31)) + tail
+    P[2, 0] = ((c1 * abs(t2) + c2 * abs(c2_20)) + c3 * abs(c3_20)) + tail
+    P[2, 1] = ((c1 * abs(t3) + c2 * abs(c2_21)) + c3 * abs(c3_21)) + tail
+    P[3, 0] = ((c1 * abs(t6) + c2 * abs(c2_30)) + c3 * abs(c3_30)) + tail
+    P[3, 1] = ((c1 * abs(t7) + c2 * abs(c2_31)) + c3 * abs(c3_31)) + tail
 
 
 @_jit_inline
@@ -510,10 +503,10 @@ def _model_error(b, c, sd, cd, u, theta, T, T3, Mu, Hu, r, D, ws2, delta):
     ``D = J(x̂, u) − A_ss(θ̂)`` (rows 2-3) goes on the generators; the box holds the
     intra-sample motion ``|D| ż``, the remainder ``min(Lagrange, mean value)`` at ``r + T ż``
     and the propagation ``P ē``; ż from the a-priori ``ż⁰`` (envelope accelerations a(u)) and
-    ``a¹ = min(a(u), |â| + |J| r̄⁰ + rem(r̄⁰))``. Mu, Hu from :func:`_error_coefficients`;
-    sd, cd = sin, cos of x̂2 − x̂1.
+    ``a¹ = min(a(u), |â| + J_env(u) r̄⁰)``, J_env = max(|A_lo|, |A_hi|) + M(u) >= |J|.
+    Mu, Hu from :func:`_error_coefficients`; sd, cd = sin, cos of x̂2 − x̂1.
     """
-    J, absD, zd, rb, rem, intra, A4, C3, P = ws2
+    J, absD, zd, rb, rem, intra, P = ws2
     hT2 = 0.5 * T * T
     _jacobian(b, c, sd, cd, u[0], u[1], J)
     for i in range(2):
@@ -525,16 +518,15 @@ def _model_error(b, c, sd, cd, u, theta, T, T3, Mu, Hu, r, D, ws2, delta):
         zd[2 + i] = Mu[i, 12]
     for j in range(4):
         rb[j] = r[j] + T * zd[j]
-    _remainder(Hu, Mu, absD, theta, rb, rem)
     for i in range(2):
         ah = 0.0
         for j in range(4):
             ah += theta[4 * i + j] * c[j]
         ah += theta[8 + 2 * i] * u[0] + theta[9 + 2 * i] * u[1]
         jr = 0.0
-        for j in range(4):
-            jr += abs(J[i, j]) * rb[j]
-        zd[2 + i] = min(Mu[i, 12], (abs(ah) + jr) + rem[i])  # a¹: |ẋ_v| over the sample
+        for j in range(4):  # sup |J| on the envelope: max(|A_lo|, |A_hi|) + M(u)
+            jr += (max(-Mu[i, 4 + j], Mu[i, 8 + j]) + Mu[i, j]) * rb[j]
+        zd[2 + i] = min(Mu[i, 12], abs(ah) + jr)  # a¹: |ẋ_v| over the sample
     for i in range(2):
         zd[i] = (abs(c[2 + i]) + r[2 + i]) + T * zd[2 + i]
     for i in range(2):
@@ -545,7 +537,7 @@ def _model_error(b, c, sd, cd, u, theta, T, T3, Mu, Hu, r, D, ws2, delta):
     for j in range(4):
         rb[j] = r[j] + T * zd[j]
     _remainder(Hu, Mu, absD, theta, rb, rem)  # term 3
-    _propagation(theta, T, A4, C3, P)
+    _propagation(theta, T, P)
     for i in range(2):
         acc = 0.0
         for j in range(4):
@@ -653,7 +645,7 @@ def _workspace(nv, r, s):
     """Scratch buffers of :func:`_observer_step`, allocated once per chunk."""
     mmax = s + 6
     ws2 = (np.empty((2, 4)), np.empty((2, 4)), np.empty(4), np.empty(4), np.empty(2),
-           np.empty(2), np.empty((4, 4)), np.empty((3, 4, 2)), np.empty((4, 2)))
+           np.empty(2), np.empty((4, 2)))
     return (
         np.empty(12), np.empty((4, 4)), np.empty((4, 2)), np.empty((4, 4)),
         np.empty(r), np.empty(nv), np.empty((4, 2)), np.empty((4, 4)), np.empty((4, 4)),
