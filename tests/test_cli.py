@@ -35,6 +35,10 @@ def _bad(tmp_path, old, new):
         ("enabled = false ", "enabled = true\nfollowing_error_after = -1.0 ",
          "safety.following_error_after"),
         ('torque_stop_on = "command"', 'torque_stop_on = "both"', "controller.torque_stop_on"),
+        ("omega = [4e-5, 4e-5, 7e-5, 7e-5]", "omega = [4e-5, -4e-5, 7e-5, 7e-5]", "omega[1]"),
+        ("omega = [4e-5, 4e-5, 7e-5, 7e-5]", "omega = [4e-5, 4e-5, nan, 7e-5]", "omega[2]"),
+        ("omega = [4e-5, 4e-5, 7e-5, 7e-5]", "omega = [4e-5, 4e-5, 7e-5]", "omega"),
+        ("omega = [4e-5, 4e-5, 7e-5, 7e-5]", 'omega = "derived"', "omega"),
     ],
 )
 def test_bad_scenario_exits_2_with_one_line_naming_the_field(tmp_path, old, new, field):
