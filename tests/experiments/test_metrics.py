@@ -36,6 +36,7 @@ def build(
     selected_at_fault: int = 1,
     err: np.ndarray | None = None,
     healthy_alarm_at: int | None = None,
+    stop_time: float | None = None,
 ) -> SimulationResult:
     """q1 = sin(W t), q2 = 0.5 sin(t); an S1E outage at k_f detected by pair 1 at k_d."""
     t = np.arange(N) * DT
@@ -79,6 +80,9 @@ def build(
         state_in_hull=np.ones((N, p), dtype=bool), events=tuple(events), wall_time_s=0.25,
         joint_alarm=np.zeros((N, 2), dtype=bool), joint_R_lower=-np.ones((N, 2)),
         joint_R_upper=np.ones((N, 2)), joint_healthy=np.ones((N, 2), dtype=bool),
+        sensor_alarm=np.zeros((N, 4), dtype=bool), sensor_healthy=np.ones((N, 4), dtype=bool),
+        isolated=np.zeros((N, 4), dtype=bool), available=~alarm,
+        at_limit=np.zeros((N, 2), dtype=bool), stop_time=stop_time,
     )  # fmt: skip
 
 
@@ -89,6 +93,24 @@ def test_keys_are_exactly_the_columns() -> None:
     m = compute_metrics(build(), FAULT)
     assert list(m) == [c for c, _ in metric_columns(PAIRS)]
     assert "det_S1E_S2E" in m and "delay_S1H_S2E" in m
+
+
+def test_safety_metrics_of_a_late_switch() -> None:
+    err = np.zeros((N, 2))
+    err[510:530, 0] = 0.05  # between the fault (500) and the switch (540)
+    m = compute_metrics(build(k_f=500, k_d=540, err=err), FAULT)
+    assert m["max_error_after_fault"] == pytest.approx(0.05)
+    assert m["faulty_in_loop_time"] == pytest.approx(0.040)  # pair 1 in the loop, 500..539
+    assert m["time_to_safe_state"] == pytest.approx(0.040)
+    assert m["available"] == 1 and m["runaway"] == 0 and m["joint_limit_hits"] == 0
+    err[520, 0] = 0.2
+    assert compute_metrics(build(k_f=500, k_d=540, err=err), FAULT)["runaway"] == 1
+    # after a stop the reference moves on: the error there is no runaway
+    err2 = np.zeros((N, 2))
+    err2[700:, 0] = 1.0
+    m2 = compute_metrics(build(k_f=500, k_d=540, err=err2, stop_time=0.6), FAULT)
+    assert m2["max_error_after_fault"] == pytest.approx(0.0) and m2["runaway"] == 0
+    assert m2["available"] == 0
 
 
 def test_detection_delay_displacement_speed_and_pair_in_use() -> None:
