@@ -196,7 +196,14 @@ def reproduce(
     """Reproduce the paper's two simulations (Sec. 4, Figs. 3-12) into OUT/paper_sim{1,2}, then
     run both again with zonoftc's default configuration (the fail-safe layer on) into
     OUT/paper_sim{1,2}_default, and print one table of the four runs."""
-    from zonoftc.experiments.scenarios import SafetyConfig, load_scenario
+    import dataclasses
+
+    from zonoftc.experiments.scenarios import (
+        ControllerConfig,
+        NoiseConfig,
+        SafetyConfig,
+        load_scenario,
+    )
 
     summaries = {}
     with user_errors():
@@ -208,7 +215,11 @@ def reproduce(
             summaries[name] = summary
         for name, _first in PAPER_SCENARIOS:
             base = load_scenario(scenario_dir() / f"{name}.toml")
-            default = base.replace(name=f"{name}_default", safety=SafetyConfig())
+            # what a scenario gets when it does not say otherwise: the fail-safe layer, the
+            # model-derived Omega, the torque stop on the deviation (off)
+            default = base.replace(
+                name=f"{name}_default", safety=SafetyConfig(), controller=ControllerConfig(),
+                noise=dataclasses.replace(base.noise, omega=NoiseConfig().omega))
             summary = _run_one(Path(), out / f"{name}_default", False, engine, quiet,
                                params_path=params, scenario=default)
             summaries[f"{name}_default"] = summary

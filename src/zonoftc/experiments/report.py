@@ -360,7 +360,7 @@ def _plot_safety(out: Path, rows: list[dict[str, Any]]) -> list[str]:
         return []
     fig, ax = plt.subplots(figsize=(6, 4.5))
     for cond, colour, label in (
-        (lambda r: not r["available"], "tab:orange", "stopped safely"),
+        (lambda r: not r["available"] and not r["runaway"], "tab:orange", "stopped safely"),
         (lambda r: r["available"] and not r["runaway"], "tab:blue", "ran to the end"),
         (lambda r: r["runaway"], "tab:red", "runaway"),
     ):
