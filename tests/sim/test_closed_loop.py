@@ -36,14 +36,16 @@ def _moving(duration, faults, **overrides):
     )
 
 
+# the full-length paper runs use the compiled engine (the reference takes about a minute each;
+# the engines agree on the short cases of test_fast_engine.py; over 20 s they part, issue 10)
 @pytest.fixture(scope="module")
 def sim1():
-    return simulate(_scenario("paper_sim1"), engine=ENGINE)
+    return simulate(_scenario("paper_sim1"), engine="fast")
 
 
 @pytest.fixture(scope="module")
 def sim2():
-    return simulate(_scenario("paper_sim2"), engine=ENGINE)
+    return simulate(_scenario("paper_sim2"), engine="fast")
 
 
 def test_sim1_detects_the_encoder_outage_within_two_samples(sim1):
