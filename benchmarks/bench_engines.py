@@ -93,7 +93,7 @@ def _fast_block(n, b, c, G, m, u, y, T, T3, order, tm, ts, W, rlo, rhi, bits, Lv
     """n observer steps from the same set: detection (eqs. 18-19), hull, eq. (18) + reduction
     (with the model-error coefficients M(u), H(u), which the engine shares between pairs)."""
     ws = F._workspace(bits.shape[0], W.shape[1], s)
-    Mu, Hu = np.empty((2, 4)), np.empty((2, 4, 4))
+    Mu, Hu = np.empty(M0.shape), np.empty(H0.shape)  # packed (fast._error_coefficients)
     buf = np.empty(s + 8)
     lo, hi, rs = np.empty(4), np.empty(4), np.empty(4)
     lo2, hi2, rl, ru = np.empty(2), np.empty(2), np.empty(2), np.empty(2)

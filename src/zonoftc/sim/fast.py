@@ -659,17 +659,19 @@ def _workspace(nv, r, s):
 
 # ---------------------------------------------------------------- diagnosis and control
 # the fail-safe layer: the very functions the reference engine calls, compiled
-_update_history = _jit(sv.update_history)
-_shift_history = _jit(sv.shift_history)
-_kinematic_alarms = _jit(sv.kinematic_alarms)
-_commutation_check = _jit(sv.commutation_check)
+# (the per-sample ones inlined: a call passes every array as a struct and reference-counts it;
+# measured on the 20 s paper run with four pairs: 43x -> see README, Performance)
+_update_history = _jit_inline(sv.update_history)
+_shift_history = _jit_inline(sv.shift_history)
+_kinematic_alarms = _jit_inline(sv.kinematic_alarms)
+_commutation_check = _jit_inline(sv.commutation_check)
 _held_value_resolve = _jit(sv.held_value_resolve)
 _isolate_common = _jit(sv.isolate_common)
-_pair_availability = _jit(sv.pair_availability)
-_supervise = _jit(sv.supervise)
+_pair_availability = _jit_inline(sv.pair_availability)
+_supervise = _jit_inline(sv.supervise)
 _stop_reference = _jit(sv.stop_reference)
 _inverse_dynamics = _jit(sv.inverse_dynamics)
-_end_stops = _jit(sv.end_stops)
+_end_stops = _jit_inline(sv.end_stops)
 
 
 @_jit
