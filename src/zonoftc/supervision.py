@@ -45,6 +45,7 @@ __all__ = [
     "STOP_CATEGORY",
     "STOP_CODES",
     "acceleration_bound",
+    "brake_start",
     "commutation_check",
     "end_stops",
     "held_value_resolve",
@@ -363,6 +364,18 @@ def supervise(x_hat, x_ref, y, sensor_ok, joint_of, q_min, q_max, speed_limit, p
             if not (abs(q - qr) <= fe_limit[j]):
                 return STOP_FOLLOWING, j
     return STOP_NONE, -1
+
+
+def brake_start(x_hat, decel, settle, dt, q0, v0):
+    """Start a category-1 brake from the absolute estimate x_hat (4,): the relative (q0, v0)
+    (2,) written in place; returns the brake's length in samples (the slower joint's braking
+    time plus ``settle``, at least 1)."""
+    q0[0] = x_hat[0]
+    q0[1] = x_hat[1] - x_hat[0]
+    v0[0] = x_hat[2]
+    v0[1] = x_hat[3] - x_hat[2]
+    t_end = max(abs(v0[0]) / decel[0], abs(v0[1]) / decel[1]) + settle
+    return max(1, math.ceil(t_end / dt - 1e-9))
 
 
 def stop_reference(q0, v0, decel, tau, x_out, qdd_abs_out):

@@ -386,12 +386,7 @@ JOINT_ENC = np.array([SENSORS.index(e) for _, e in JOINT_TESTS], dtype=np.int64)
 #: The other sensor of the same joint, per sensor.
 PARTNER = np.array([1, 0, 3, 2], dtype=np.int64)
 IS_HALL = np.array([s in HALL_SENSORS for s in SENSORS])
-
-
-def brake_duration(v0: np.ndarray, deceleration: np.ndarray, dt: float) -> int:
-    """Samples of a category-1 stop: the slowest joint's braking time plus the settle time."""
-    t_end = float(np.max(np.abs(v0) / deceleration)) + sv.CAT1_SETTLE_TIME
-    return max(1, math.ceil(t_end / dt - 1e-9))
+JOINT_OF_ARR = np.array(JOINT_OF, dtype=np.int64)
 
 
 def stop_message(code: int, subject: int, pairs: tuple[str, ...]) -> str:
@@ -452,7 +447,6 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     """
     t = setup.t
     n = setup.steps
-    P = len(setup.pairs)
     names = setup.test_names
     per_step: dict[int, list[tuple[int, int, Event]]] = {}
 
@@ -525,7 +519,6 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     events = [Event(f.time, "fault", f.sensor) for f in setup.faults]
     for k in sorted(per_step):
         events.extend(e for *_, e in sorted(per_step[k], key=lambda r: (r[0], r[1])))
-    del P
     return tuple(sorted(events, key=lambda e: e.t))
 
 
@@ -667,7 +660,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                     sensor_ok = ~isolated & ~implicated  # the sensors not under suspicion
                     code, subject = sv.supervise(
                         xh_log[k, sel], setup.x_ref[k], y_all, sensor_ok,
-                        np.array(JOINT_OF), sf.q_min, sf.q_max, sf.speed_limit,
+                        JOINT_OF_ARR, sf.q_min, sf.q_max, sf.speed_limit,
                         sf.position_tolerance, sf.following_error,
                         k >= sf.following_error_from, sf.stop_deceleration)
                 if code == sv.STOP_NONE:
@@ -681,10 +674,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                     if sv.STOP_CATEGORY[code] == 1:
                         mode = MODE_BRAKE
                         brake_pair = sel if code != sv.STOP_SUSPENDED else subject
-                        xb = xh_log[k, brake_pair]
-                        brake_q0 = np.array([xb[0], xb[1] - xb[0]])
-                        brake_v0 = np.array([xb[2], xb[3] - xb[2]])
-                        brake_len = brake_duration(brake_v0, sf.stop_deceleration, dt)
+                        brake_len = sv.brake_start(xh_log[k, brake_pair], sf.stop_deceleration,
+                                                   sv.CAT1_SETTLE_TIME, dt, brake_q0, brake_v0)
                         code = sv.STOP_NONE
                     else:
                         mode = MODE_OFF

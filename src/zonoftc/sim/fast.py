@@ -669,6 +669,7 @@ _held_value_resolve = _jit(sv.held_value_resolve)
 _isolate_common = _jit(sv.isolate_common)
 _pair_availability = _jit_inline(sv.pair_availability)
 _supervise = _jit_inline(sv.supervise)
+_brake_start = _jit(sv.brake_start)
 _stop_reference = _jit(sv.stop_reference)
 _inverse_dynamics = _jit(sv.inverse_dynamics)
 _end_stops = _jit_inline(sv.end_stops)
@@ -935,15 +936,8 @@ def _run_chunk(
                         mode = _MODE_BRAKE
                         bp = sel if code != sv.STOP_SUSPENDED else subject
                         istate[_I_BRAKE_PAIR] = bp
-                        for j in range(4):
-                            xb[j] = xh_log[k, bp, j]
-                        brake_q0[0] = xb[0]
-                        brake_q0[1] = xb[1] - xb[0]
-                        brake_v0[0] = xb[2]
-                        brake_v0[1] = xb[3] - xb[2]
-                        t_end = max(abs(brake_v0[0]) / stop_decel[0],
-                                    abs(brake_v0[1]) / stop_decel[1]) + settle_time
-                        istate[_I_BRAKE_LEN] = max(1, math.ceil(t_end / dt - 1e-9))
+                        istate[_I_BRAKE_LEN] = _brake_start(xh_log[k, bp], stop_decel,
+                                                            settle_time, dt, brake_q0, brake_v0)
                         code = sv.STOP_NONE
                     else:
                         mode = _MODE_OFF
