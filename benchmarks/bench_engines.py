@@ -44,10 +44,11 @@ import scipy
 
 from zonoftc.diagnosis import detect
 from zonoftc.experiments.campaign import load_campaign, run_campaign
-from zonoftc.experiments.scenarios import load_scenario
+from zonoftc.scenario import load_scenario
 from zonoftc.sets import Zonotope
 from zonoftc.sim import fast as F
-from zonoftc.sim.closed_loop import prepare, run_reference
+from zonoftc.sim.closed_loop import run_reference
+from zonoftc.sim.setup import prepare
 
 REPO = Path(__file__).resolve().parents[1]
 SIM1 = REPO / "scenarios" / "paper_sim1.toml"
@@ -209,8 +210,8 @@ def bench_realtime(skip_reference: bool) -> dict[str, dict[str, float | None]]:
 _CHILD = """
 import time
 t0 = time.perf_counter()
-from zonoftc.experiments.scenarios import load_scenario
-from zonoftc.sim.closed_loop import simulate
+from zonoftc.scenario import load_scenario
+from zonoftc.sim.engine import simulate
 sc = load_scenario({path!r}).with_overrides({{"simulation.duration": 0.1, "faults": []}})
 t1 = time.perf_counter()
 simulate(sc, engine={engine!r})

@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from zonoftc.estimation.model_bounds import model_omega
-from zonoftc.experiments.scenarios import PAPER_OMEGA, load_scenario
 from zonoftc.robot.params import CRS_A465
-from zonoftc.sim.closed_loop import simulate
+from zonoftc.scenario import PAPER_OMEGA, load_scenario
+from zonoftc.sim.engine import simulate
 
 PAIRS4 = ["S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E"]
 

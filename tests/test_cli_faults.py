@@ -25,7 +25,7 @@ from zonoftc import atomic
 from zonoftc.atomic import MARKER_NAME, check_complete
 from zonoftc.cli import app
 from zonoftc.errors import IncompleteResultError
-from zonoftc.sim import closed_loop
+from zonoftc.sim import engine
 from zonoftc.sim.results import SimulationResult
 
 REPO = Path(__file__).resolve().parents[1]
@@ -37,20 +37,20 @@ FIGURES = ["fig3_tracking.png", "fig4_residual_R1.png", "fig5_residual_R2.png",
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory) -> tuple[Path, SimulationResult]:
     """The short scenario and its result, simulated once."""
-    from zonoftc.experiments.scenarios import load_scenario
+    from zonoftc.scenario import load_scenario
 
     text = SIM1.read_text().replace("duration = 20.0", "duration = 0.3").replace(
         "time = 9.999", "time = 0.2"
     )
     path = tmp_path_factory.mktemp("scenario") / "short.toml"
     path.write_text(text)
-    return path, closed_loop.simulate(load_scenario(path), engine="reference")
+    return path, engine.simulate(load_scenario(path), engine="reference")
 
 
 @pytest.fixture
 def short(simulated, monkeypatch) -> Path:
     path, result = simulated
-    monkeypatch.setattr(closed_loop, "simulate", lambda *a, **k: result)
+    monkeypatch.setattr(engine, "simulate", lambda *a, **k: result)
     return path
 
 
@@ -84,8 +84,8 @@ def _assert_complete(out: Path, figures: bool = True) -> None:
 _FSIZE_CHILD = """
 import resource, sys
 sys.path.insert(0, {src!r})
-from zonoftc.sim import closed_loop, results
-closed_loop.simulate = lambda *a, **k: results.SimulationResult.load({ref!r})
+from zonoftc.sim import engine, results
+engine.simulate = lambda *a, **k: results.SimulationResult.load({ref!r})
 save = results.SimulationResult.save
 def save_on_a_small_disk(self, *a, **k):
     # the limit starts when the result is written (design and numba caches are read before)
@@ -102,7 +102,7 @@ def test_run_under_a_file_size_limit_exits_1_and_leaves_no_complete_result(short
     assert _run(short, out, "--no-plots").exit_code == 0  # a complete old result
     _assert_complete(out, figures=False)
     ref = tmp_path / "ref"
-    closed_loop.simulate().save(ref)  # what the child's simulate returns
+    engine.simulate().save(ref)  # what the child's simulate returns
     script = textwrap.dedent(_FSIZE_CHILD.format(src=str(REPO / "src"), ref=str(ref)))
     res = subprocess.run(
         [sys.executable, "-c", script, "run", str(short), "--out", str(out), "--engine",

@@ -11,7 +11,7 @@ from zonoftc.errors import ConfigError
 from zonoftc.robot.dynamics import Manipulator
 from zonoftc.robot.params import CRS_A465
 from zonoftc.sensors import SENSORS, SensorArray, SensorFault, sensor_resolutions
-from zonoftc.sim.closed_loop import IS_HALL, JOINT_ENC, JOINT_HALL, PARTNER
+from zonoftc.sim.setup import IS_HALL, JOINT_ENC, JOINT_HALL, PARTNER
 
 SLS = 1.25 * CRS_A465.qd_max
 RES = sensor_resolutions(CRS_A465)

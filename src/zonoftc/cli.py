@@ -127,8 +127,8 @@ def _params(path: Path | None):
 
 def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
              first_figure: int = 3, params_path: Path | None = None, scenario=None) -> dict:
-    from zonoftc.experiments.scenarios import load_scenario
-    from zonoftc.sim.closed_loop import simulate
+    from zonoftc.scenario import load_scenario
+    from zonoftc.sim.engine import simulate
 
     params = _params(params_path)
     if scenario is None:
@@ -198,7 +198,7 @@ def reproduce(
     OUT/paper_sim{1,2}_default, and print one table of the four runs."""
     import dataclasses
 
-    from zonoftc.experiments.scenarios import (
+    from zonoftc.scenario import (
         ControllerConfig,
         NoiseConfig,
         SafetyConfig,

@@ -6,12 +6,12 @@ from numpy.testing import assert_allclose
 
 from zonoftc.estimation.observer import C_PAIR, LPVEstimator
 from zonoftc.estimation.set_observer import model_error_bound
-from zonoftc.experiments.scenarios import load_scenario
 from zonoftc.lpv.model import QuasiLPVModel, sample_envelope
 from zonoftc.robot.dynamics import Manipulator
 from zonoftc.robot.params import CRS_A465
+from zonoftc.scenario import load_scenario
 from zonoftc.sets import Zonotope
-from zonoftc.sim.closed_loop import prepare
+from zonoftc.sim.setup import prepare
 
 PAIRS4 = ["S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E"]
 LPV = QuasiLPVModel(CRS_A465)

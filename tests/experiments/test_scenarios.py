@@ -1,4 +1,4 @@
-"""Tests of zonoftc.experiments.scenarios: schema, validation messages, round trips, presets."""
+"""Tests of zonoftc.scenario: schema, validation messages, round trips, presets."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from zonoftc.errors import ConfigError
-from zonoftc.experiments.scenarios import Scenario, dump_scenario, load_scenario
 from zonoftc.robot.params import CRS_A465
+from zonoftc.scenario import Scenario, dump_scenario, load_scenario
 from zonoftc.sensors import DEFAULT_PAIRS, SensorArray, SensorFault
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from zonoftc.experiments.scenarios import load_scenario
 from zonoftc.robot.params import CRS_A465
-from zonoftc.sim.closed_loop import simulate
+from zonoftc.scenario import load_scenario
+from zonoftc.sim.engine import simulate
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 ALL_PAIRS = ["S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E"]

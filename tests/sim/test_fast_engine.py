@@ -13,9 +13,10 @@ from numpy.testing import assert_allclose, assert_array_equal
 from test_fail_safe import SLOW_FREEZE, SUSPENDED_BRAKE
 
 from zonoftc.errors import ConfigError
-from zonoftc.experiments.scenarios import load_scenario
-from zonoftc.sim.closed_loop import prepare, run_reference
+from zonoftc.scenario import load_scenario
+from zonoftc.sim.closed_loop import run_reference
 from zonoftc.sim.fast import run_fast
+from zonoftc.sim.setup import prepare
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 ALL_PAIRS = ["S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E"]

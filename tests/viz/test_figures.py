@@ -3,8 +3,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from zonoftc.experiments.scenarios import load_scenario
-from zonoftc.sim.closed_loop import simulate
+from zonoftc.scenario import load_scenario
+from zonoftc.sim.engine import simulate
 from zonoftc.viz.figures import figure_residual, figure_switching, save_paper_figures
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"

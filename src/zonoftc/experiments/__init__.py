@@ -1,4 +1,4 @@
-"""Experiments: scenario schema and paper presets (scenarios.py), campaigns, results store.
+"""Experiments: campaigns (planning, execution, store binding), the results store and reports.
 
-Import from the submodules, e.g. ``from zonoftc.experiments.scenarios import load_scenario``.
+The scenario schema they run lives below the simulator, in :mod:`zonoftc.scenario`.
 """

@@ -1,7 +1,7 @@
 """Monte Carlo campaigns: a seeded sample and/or grid of scenarios run over any executor.
 
 A campaign (TOML, :func:`load_campaign`) expands into ``N = runs * grid size`` scenario dicts of
-the scenario schema (:mod:`zonoftc.experiments.scenarios`). Run ``i`` draws everything it needs
+the scenario schema (:mod:`zonoftc.scenario`). Run ``i`` draws everything it needs
 from its own stream ``np.random.default_rng(np.random.SeedSequence(seed).spawn(N)[i])``: first the
 scenario seed, then the fault, then the trajectory (redrawn from the same stream while the
 scenario validation refuses it, at most ``max_redraws`` times). So the plan, and every result, is
@@ -89,7 +89,7 @@ __all__ = [
 SENSORS = ("S1H", "S1E", "S2H", "S2E")
 PAIRS = ("S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E")
 FAULT_KINDS = ("outage", "bias", "drift", "scale", "noise")
-ENGINES = ("reference", "fast")  # zonoftc.sim.closed_loop.ENGINES
+ENGINES = ("reference", "fast")  # zonoftc.sim.setup.ENGINES
 
 TRAJECTORY_FIELDS = ("amplitude", "angular_frequency", "phase", "offset")
 GRID_FIELDS = (*TRAJECTORY_FIELDS, "fault_sensor", "fault_time")
@@ -533,7 +533,7 @@ def validate_scenario(scenario: Mapping[str, Any]) -> dict[str, Any]:
         The scenario breaks the schema or the limits (joint range, speed, acceleration,
         reference torque).
     """
-    from zonoftc.experiments.scenarios import Scenario
+    from zonoftc.scenario import Scenario
 
     return Scenario.from_dict(dict(scenario)).to_dict()
 
@@ -717,8 +717,8 @@ def simulate_scenario(scenario: Mapping[str, Any], engine: str = "fast") -> Any:
     The simulator loads the LPV designs from the on-disk cache (designing them once if absent),
     so a worker process pays that cost on its first run only.
     """
-    from zonoftc.experiments.scenarios import Scenario
-    from zonoftc.sim.closed_loop import simulate
+    from zonoftc.scenario import Scenario
+    from zonoftc.sim.engine import simulate
 
     return simulate(Scenario.from_dict(dict(scenario)), engine=engine)
 

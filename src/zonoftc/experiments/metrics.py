@@ -70,7 +70,7 @@ _SENSOR_JOINT = {"S1H": 0, "S1E": 0, "S2H": 1, "S2E": 1}
 #: [rad] tracking error after a fault above which a run counts as a runaway (issue: 0.1 rad).
 RUNAWAY_ERROR = 0.1
 #: Speed above this multiple of the rated joint speed counts as a runaway: the default
-#: safely-limited speed (zonoftc.experiments.scenarios.DEFAULT_SPEED_LIMIT_FACTOR).
+#: safely-limited speed (zonoftc.scenario.DEFAULT_SPEED_LIMIT_FACTOR).
 RUNAWAY_SPEED_RATIO = 1.25
 
 

@@ -1,6 +1,6 @@
 """The compiled closed-loop engine: the per-step loop of :func:`run_reference` in numba.
 
-Same set-up (:func:`zonoftc.sim.closed_loop.prepare`), same order of operations, same results
+Same set-up (:func:`zonoftc.sim.setup.prepare`), same order of operations, same results
 (to rounding: the kernels sum in a fixed order where numpy's BLAS may use FMA, so states agree
 to about 1e-13; alarms, switches and events are identical, checked by
 tests/sim/test_fast_engine.py). One ``@njit`` function per job, each citing what it implements:
@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 os.environ.setdefault("NUMBA_CACHE_DIR", str(Path.home() / ".cache" / "zonoftc" / "numba"))
@@ -60,6 +59,18 @@ from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
 from zonoftc.sensors import JOINT_OF, TIME_EPS
 from zonoftc.sets.zonotope import BOX_MARGIN_ULPS
 from zonoftc.sim.results import SimulationResult
+from zonoftc.sim.setup import (
+    BRAKE_DECELERATION,
+    IS_HALL,
+    JOINT_ENC,
+    JOINT_HALL,
+    PARTNER,
+    ProgressFn,
+    StopRecord,
+    build_events,
+    stop_extra,
+    stop_message,
+)
 
 __all__ = ["CHUNK", "COMPILED_REDUCTIONS", "MAX_REDUCTION_ORDER", "FastInputs", "run_fast"]
 
@@ -78,7 +89,7 @@ _PI = float(np.pi)
 # integer state carried between chunks
 (_I_PREV_SEL, _I_MODE, _I_STOP_K, _I_STOP_CODE, _I_STOP_SUBJ, _I_ESC_K, _I_ESC_CODE, _I_ESC_SUBJ,
  _I_OFF_K, _I_BRAKE_PAIR, _I_BRAKE_LEN) = range(11)
-_MODE_RUN, _MODE_BRAKE, _MODE_OFF = 0, 1, 2  # closed_loop.MODE_*
+_MODE_RUN, _MODE_BRAKE, _MODE_OFF = 0, 1, 2  # setup.MODE_*
 
 # error_model="numpy": a float division by zero gives inf / nan as in the reference's numpy
 # arrays, without the branch and Python exception path of the default model; that branch kept
@@ -1015,14 +1026,6 @@ class FastInputs:
     """
 
     def __init__(self, setup) -> None:
-        from zonoftc.sim.closed_loop import (
-            BRAKE_DECELERATION,
-            IS_HALL,
-            JOINT_ENC,
-            JOINT_HALL,
-            PARTNER,
-        )
-
         sc = setup.scenario
         method = sc.estimators.reduction_method
         if method not in COMPILED_REDUCTIONS:
@@ -1128,17 +1131,13 @@ class FastInputs:
         _run_chunk(k0, k1, *self.data, *self.state, *self.logs)
 
     def stop_record(self):
-        """The run's :class:`zonoftc.sim.closed_loop.StopRecord` from the integer state."""
-        from zonoftc.sim.closed_loop import StopRecord
-
+        """The run's :class:`zonoftc.sim.setup.StopRecord` from the integer state."""
         st = self.state[8]
         return StopRecord(k=int(st[_I_STOP_K]), code=int(st[_I_STOP_CODE]),
                           subject=int(st[_I_STOP_SUBJ]), escalation_k=int(st[_I_ESC_K]),
                           escalation_code=int(st[_I_ESC_CODE]),
                           escalation_subject=int(st[_I_ESC_SUBJ]), off_k=int(st[_I_OFF_K]))
 
-
-ProgressFn = Callable[[int, int], None]
 
 
 def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -> SimulationResult:
@@ -1147,7 +1146,7 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
     Parameters
     ----------
     setup : SimulationSetup
-        From :func:`zonoftc.sim.closed_loop.prepare`.
+        From :func:`zonoftc.sim.setup.prepare`.
     progress : callable(done, total), optional
         Called after each chunk of ``chunk`` samples.
     chunk : int
@@ -1158,8 +1157,6 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
     ConfigError
         ``reduction_method`` without a compiled kernel ("pca"): use ``engine="reference"``.
     """
-    from zonoftc.sim.closed_loop import build_events, stop_extra, stop_message
-
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
         raise ConfigError(f"chunk must be an integer >= 1, got {chunk!r}")
     start = time.perf_counter()

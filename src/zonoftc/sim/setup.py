@@ -1,0 +1,486 @@
+"""What a run needs, computed once before its per-step loop, and what both engines share
+after it: :func:`prepare` (designs, observers, controller, sensors, safety numbers), the stop
+record and its messages, and :func:`build_events` (the event list from the logged flags).
+
+Both engines (:mod:`zonoftc.sim.closed_loop`, :mod:`zonoftc.sim.fast`) import from here and
+never from each other; :mod:`zonoftc.sim.engine` dispatches between them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from zonoftc import supervision as sv
+from zonoftc.controller.switching import SwitchingController
+from zonoftc.design.gains import DesignOptions, Designs, load_or_design
+from zonoftc.design.lmi import ObserverLMIOptions
+from zonoftc.diagnosis import (
+    JOINT_TESTS,
+    fault_test_sensors,
+)
+from zonoftc.errors import ConfigError
+from zonoftc.estimation.model_bounds import model_omega
+from zonoftc.estimation.observer import ScheduledModel
+from zonoftc.estimation.set_observer import (
+    SetObserverOptions,
+    SetValuedObserver,
+    model_error_bound,
+)
+from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
+from zonoftc.lpv.model import QuasiLPVModel
+from zonoftc.robot.dynamics import Manipulator
+from zonoftc.robot.params import CRS_A465, ManipulatorParams
+from zonoftc.scenario import PAPER_OMEGA, Scenario
+from zonoftc.sensors import (
+    HALL_SENSORS,
+    JOINT_OF,
+    PAIRS,
+    SENSORS,
+    TIME_EPS,
+    SensorArray,
+    SensorFault,
+    pair_noise_bounds,
+    sensor_resolutions,
+)
+from zonoftc.sim.results import JOINT_TEST_NAMES, Event, SimulationResult
+
+#: Joint deceleration of the holding brakes during a category-0 stop [rad/s²]. Gap: the CRS
+#: A465 brake data are not public; we take the arm's acceleration limit (12.566 rad/s²).
+BRAKE_DECELERATION = 12.566
+
+ENGINES = ("fast", "reference")
+
+ProgressFn = Callable[[int, int], None]
+
+#: Names of the kinematic plausibility tests (one per sensor), as in the events.
+KIN_TEST_NAMES = tuple(f"{s}-kin" for s in SENSORS)
+
+#: Controller modes carried through the loop.
+MODE_RUN, MODE_BRAKE, MODE_OFF = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """The resolved numbers of the fail-safe layer of a run (:mod:`zonoftc.supervision`)."""
+
+    enabled: bool
+    speed_limit: np.ndarray  # (2,) rad/s
+    position_tolerance: float  # rad
+    following_error: np.ndarray  # (2,) rad
+    following_error_from: int  # first sample at which the following-error monitor is armed
+    stop_deceleration: np.ndarray  # (2,) rad/s^2
+    hold_samples: int
+    acceleration_bound: np.ndarray  # (2,) rad/s^2, proven (supervision.acceleration_bound)
+    kin_threshold: np.ndarray  # (4,) rad, A_j T^2 + 2 w_s
+    q_min: np.ndarray  # (2,)
+    q_max: np.ndarray  # (2,)
+    resolution: np.ndarray  # (4,) counter widths w_s
+    torque_stop_deviation: bool  # the torque stop tests |u_cmd - u_ref| (else |u_cmd|)
+
+
+@dataclass(frozen=True)
+class SimulationSetup:
+    """Everything a run needs, computed once before the per-step loop (no expm, LMI or large
+    allocation happens inside the loop)."""
+
+    scenario: Scenario
+    params: ManipulatorParams
+    manipulator: Manipulator
+    designs: Designs
+    pairs: tuple[str, ...]
+    observers: tuple[SetValuedObserver, ...]
+    controller: SwitchingController
+    pair_sensor_idx: np.ndarray  # (P, 2) indices into SENSORS
+    test_mask: np.ndarray  # (P + 6, 4) bool: the sensors of each test (pairs, joints, kinematic)
+    t: np.ndarray  # (N,)
+    x_ref: np.ndarray  # (N, 4)
+    u_ref: np.ndarray  # (N, 2)
+    x0: np.ndarray  # (4,)
+    initial_radius: float
+    pair_healthy: np.ndarray  # (N, P) ground truth
+    joint_healthy: np.ndarray  # (N, 2) ground truth of the joint tests
+    sensor_healthy: np.ndarray  # (N, 4) ground truth per sensor
+    safety: SafetyParams
+    faults: tuple[SensorFault, ...]
+    sensor_seed: np.random.SeedSequence
+
+    @property
+    def steps(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def test_names(self) -> tuple[str, ...]:
+        """Names of the tests in the order of :attr:`test_mask` (as in the events)."""
+        return (*self.pairs, *JOINT_TEST_NAMES, *KIN_TEST_NAMES)
+
+    def result(self, *, engine: str, events: tuple[Event, ...], stop_time: float | None,
+               stop_reason: str | None, wall_time_s: float, extra: dict[str, Any] | None = None,
+               **arrays: Any) -> SimulationResult:
+        """The run's :class:`SimulationResult`: the set-up's own fields plus an engine's arrays
+        (x, u_cmd, u, readings, x_hat, X_hat_lower/upper, R_lower/upper, alarm, latched,
+        joint_alarm, joint_R_lower/upper, selected, state_in_hull, sensor_alarm, isolated,
+        available, at_limit)."""
+        return SimulationResult(
+            name=self.scenario.name,
+            pairs=self.pairs,
+            dt=self.scenario.simulation.dt,
+            seed=self.scenario.simulation.seed,
+            scenario=self.scenario.to_dict(),
+            t=self.t,
+            x_ref=self.x_ref,
+            u_ref=self.u_ref,
+            pair_healthy=self.pair_healthy,
+            joint_healthy=self.joint_healthy,
+            sensor_healthy=self.sensor_healthy,
+            events=events,
+            stop_time=stop_time,
+            stop_reason=stop_reason,
+            wall_time_s=wall_time_s,
+            engine=engine,
+            extra=dict(extra or {}),
+            **arrays,
+        )
+
+    def sensors(self) -> SensorArray:
+        """A fresh sensor array with the run's seeded power-on phases and noise keys."""
+        q0 = np.array([self.x0[0], self.x0[1] - self.x0[0]])
+        return SensorArray(
+            self.params, self.faults, np.random.default_rng(self.sensor_seed), q0
+        )
+
+
+#: Disturbance weight of the observer design for pairs with a hall sensor, relative to Ω.
+#: Gap (docs/assumptions.md, "Observer design of hall pairs"): the LMI polytope holds the
+#: quasi-LPV matrices A_ss(θ), but the estimation error of a set observer scheduled on its
+#: estimate evolves with the Jacobian J (see zonoftc.estimation.set_observer); for the coarse
+#: hall pairs the difference J − A_ss (gravity and inertia terms, up to ~50 1/s²) acting on
+#: hall-level errors (~0.01 rad) destabilises the error sets unless the position modes are fast.
+#: Weighting the design's disturbance 100x makes the position correction strong enough
+#: (measured: S1H-S2H sets diverge with 1x, stay at 0.02 rad with 100x). The set observer itself
+#: always uses the scenario's Ω.
+HALL_DESIGN_NOISE_SCALE = 100.0
+
+
+def scenario_omega(noise, sim, params: ManipulatorParams) -> np.ndarray:
+    """The Ω (4,) of the set observers: the scenario's vector, or for ``omega = "model"`` the
+    model-derived bound for the scenario's dt and plant substeps
+    (:func:`zonoftc.estimation.model_bounds.model_omega`, cached on disk)."""
+    if isinstance(noise.omega, str):  # "model", validated by NoiseConfig
+        return np.array(model_omega(params, sim.dt, sim.substeps, DEFAULT_TAYLOR_ORDER).omega)
+    return np.asarray(noise.omega, dtype=float)
+
+
+def design_omega(noise) -> tuple[float, ...]:
+    """The Ω that weights the observer design (LMI disturbance).
+
+    Decision (issue 10, docs/assumptions.md "Model-derived Ω"): with ``omega = "model"`` the
+    designs keep the paper's Ω (:data:`PAPER_OMEGA`): the derived Ω bounds a disturbance the
+    set observer must contain, while the design's Ω is a tuning weight of the noise-shaped LMI
+    (its trade-off between model and measurements); a weight of 1e-10 would make the
+    observers trust the model, with hall-level errors through J − A_ss. An explicit vector
+    weights the design as before.
+    """
+    return PAPER_OMEGA if isinstance(noise.omega, str) else tuple(noise.omega)
+
+
+def design_options(
+    pairs: tuple[str, ...], bounds: np.ndarray, omega: tuple[float, ...]
+) -> DesignOptions:
+    """Design options whose observer of each pair is shaped by that pair's noise bounds."""
+    overrides = []
+    for p, b in zip(pairs, bounds, strict=True):
+        scale = HALL_DESIGN_NOISE_SCALE if any(s in HALL_SENSORS for s in PAIRS[p]) else 1.0
+        w = [scale * float(v) for v in omega]
+        overrides.append((p, ObserverLMIOptions(
+            noise_bound=(float(b[0]), float(b[1])), omega=(w[0], w[1], w[2], w[3])
+        )))
+    return DesignOptions(observer_overrides=tuple(overrides))
+
+
+def safety_params(scenario: Scenario, params: ManipulatorParams) -> SafetyParams:
+    """Resolve the scenario's ``[safety]`` table against the robot (proven bounds included)."""
+    cfg = scenario.safety
+    sls, dec = cfg.resolved(params)
+    speed_limit = np.array(sls)
+    res = sensor_resolutions(params)
+    bound = sv.acceleration_bound(params, speed_limit)
+    dt = scenario.simulation.dt
+    # eq. of supervision.kinematic_alarms: A_j T^2 + 2 w_s, rounded up by a relative 1e-9 (the
+    # float evaluation of the second difference)
+    kin = np.array([(bound[JOINT_OF[s]] * dt * dt + 2.0 * res[s]) * (1.0 + 1e-9)
+                    for s in range(4)])
+    return SafetyParams(
+        enabled=cfg.enabled,
+        speed_limit=speed_limit,
+        position_tolerance=float(cfg.position_tolerance),
+        following_error=np.array(cfg.following_error, dtype=float),
+        following_error_from=math.ceil(cfg.following_error_after / dt - 1e-9),
+        stop_deceleration=np.array(dec),
+        hold_samples=int(cfg.hold_samples),
+        acceleration_bound=bound,
+        kin_threshold=kin,
+        q_min=np.asarray(params.q_min, dtype=float),
+        q_max=np.asarray(params.q_max, dtype=float),
+        resolution=res,
+        torque_stop_deviation=scenario.controller.torque_stop_on == "deviation",
+    )
+
+
+def prepare(
+    scenario: Scenario,
+    *,
+    designs: Designs | None = None,
+    params: ManipulatorParams = CRS_A465,
+) -> SimulationSetup:
+    """Build the run: designs (cached on disk), reference, observers, controller.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Validated scenario.
+    designs : Designs, optional
+        Gains to use; by default loaded from (or solved into) the design cache.
+    params : ManipulatorParams
+        Robot parameters. Default :data:`CRS_A465`.
+    """
+    if params is not CRS_A465:
+        scenario.validate(params)  # the trajectory and noise bounds against this robot's limits
+    sim = scenario.simulation
+    pairs = tuple(scenario.estimators.pairs)
+    noise = scenario.noise
+    bounds = pair_noise_bounds(pairs, noise.bounds, params)
+    if designs is None:
+        designs = load_or_design(
+            params, sim.dt, pairs, design_options(pairs, bounds, design_omega(noise))
+        )
+    missing = [p for p in pairs if p not in designs.observers]
+    if missing:
+        raise ConfigError(f"estimators.pairs: no observer design for {missing}")
+    if abs(designs.polytope.T - sim.dt) > 1e-15:
+        raise ConfigError(
+            f"simulation.dt = {sim.dt} differs from the designs' sampling time {designs.polytope.T}"
+        )
+    manipulator = Manipulator(params)
+    lpv = QuasiLPVModel(params)
+    traj = scenario.trajectory
+    n_steps = sim.n_steps
+    t = np.arange(n_steps) * sim.dt
+    x_ref = traj.reference_states(t)
+    u_ref = traj.reference_inputs(manipulator, t)
+    if sim.initial_state == "rest":
+        x0 = np.array([x_ref[0, 0], x_ref[0, 1], 0.0, 0.0])
+    else:
+        x0 = x_ref[0].copy()
+
+    model_error = model_error_bound(params)
+    omega = scenario_omega(noise, sim, params)
+    options = SetObserverOptions(
+        scenario.estimators.reduction_order, scenario.estimators.reduction_method
+    )
+    observers = tuple(
+        SetValuedObserver(
+            pair=p,
+            model=ScheduledModel(lpv, designs.polytope, designs.observers[p], sim.dt),
+            v_bound=bounds[i],
+            omega=omega,
+            model_error=model_error,
+            options=options,
+        )
+        for i, p in enumerate(pairs)
+    )
+    fb = designs.feedback
+    controller = SwitchingController(
+        K=fb.K, P=fb.P, tau_max=params.tau_max,
+        torque_stop_limit=scenario.controller.torque_stop_limit,
+    )
+    pair_sensor_idx = np.array([[SENSORS.index(s) for s in PAIRS[p]] for p in pairs])
+    tests = fault_test_sensors(pairs, kinematic=True)
+    test_mask = np.array([[s in tst for s in SENSORS] for tst in tests], dtype=bool)
+    faults = tuple(scenario.faults)
+    fault_time = {f.sensor: f.time for f in faults}
+    sensor_healthy = np.ones((n_steps, 4), dtype=bool)
+    for s, sensor in enumerate(SENSORS):
+        if sensor in fault_time:
+            sensor_healthy[t > fault_time[sensor] + TIME_EPS, s] = False
+    test_healthy = np.array([np.all(sensor_healthy[:, test_mask[i]], axis=1)
+                             for i in range(len(tests))]).T.reshape(n_steps, len(tests))
+    P = len(pairs)
+    return SimulationSetup(
+        scenario=scenario,
+        params=params,
+        manipulator=manipulator,
+        designs=designs,
+        pairs=pairs,
+        observers=observers,
+        controller=controller,
+        pair_sensor_idx=pair_sensor_idx,
+        test_mask=test_mask,
+        t=t,
+        x_ref=x_ref,
+        u_ref=u_ref,
+        x0=x0,
+        initial_radius=float(noise.initial_radius),
+        pair_healthy=test_healthy[:, :P],
+        joint_healthy=test_healthy[:, P : P + 2],
+        sensor_healthy=sensor_healthy,
+        safety=safety_params(scenario, params),
+        faults=faults,
+        sensor_seed=np.random.SeedSequence(sim.seed),
+    )
+
+
+#: Joint-side index arrays of the joint tests: hall and encoder sensor of joint j.
+JOINT_HALL = np.array([SENSORS.index(h) for h, _ in JOINT_TESTS], dtype=np.int64)
+JOINT_ENC = np.array([SENSORS.index(e) for _, e in JOINT_TESTS], dtype=np.int64)
+#: The other sensor of the same joint, per sensor.
+PARTNER = np.array([1, 0, 3, 2], dtype=np.int64)
+IS_HALL = np.array([s in HALL_SENSORS for s in SENSORS])
+JOINT_OF_ARR = np.array(JOINT_OF, dtype=np.int64)
+
+
+def stop_message(code: int, subject: int, pairs: tuple[str, ...]) -> str:
+    """The human-readable stop reason of a stop code (both engines)."""
+    joint = f"joint {subject + 1}" if subject >= 0 else ""
+    sensor = SENSORS[subject] if 0 <= subject < 4 else ""
+    if code == sv.STOP_HALL:
+        return f"hall sensor {sensor} isolated: motor commutation lost"
+    if code == sv.STOP_COMMUTATION:
+        h, e = JOINT_TESTS[subject]
+        return f"{h} held while {e} moved more than one hall count: motor driver lost commutation"
+    if code == sv.STOP_NO_PAIR:
+        return "no healthy sensor pair"
+    if code == sv.STOP_TORQUE:
+        return "torque limit exceeded"
+    if code == sv.STOP_SUSPENDED:
+        return f"no unsuspected sensor pair: controlled brake on {pairs[subject]}"
+    if code == sv.STOP_SPEED:
+        return f"safely-limited speed exceeded on {joint}"
+    if code == sv.STOP_POSITION:
+        return f"safely-limited position exceeded on {joint}"
+    if code == sv.STOP_FOLLOWING:
+        return f"following error exceeded on {joint}"
+    if code == sv.STOP_ESCALATED:
+        return f"the braking pair {pairs[subject]} became faulty"
+    raise ValueError(f"unknown stop code {code}")
+
+
+@dataclass(frozen=True)
+class StopRecord:
+    """How a run stopped: the trip, its category, an escalation, the power-off sample."""
+
+    k: int = -1  # trip sample, -1 = never
+    code: int = 0
+    subject: int = -1  # joint, sensor or pair index the reason names
+    escalation_k: int = -1  # a category-1 brake escalated to category 0 at this sample
+    escalation_code: int = 0
+    escalation_subject: int = -1
+    off_k: int = -1  # power removed (brakes) at this sample
+
+    def category(self) -> int | None:
+        if self.k < 0:
+            return None
+        return 0 if self.escalation_k >= 0 else int(sv.STOP_CATEGORY[self.code])
+
+
+def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.ndarray,
+                 sensor_alarm: np.ndarray, isolated: np.ndarray, available: np.ndarray,
+                 selected: np.ndarray, at_limit: np.ndarray, stop: StopRecord
+                 ) -> tuple[Event, ...]:
+    """The events of a run from its logs, for both engines (one implementation).
+
+    Per sample, in this order: joint-test alarms, pair alarms, kinematic-test alarms (first alarm
+    of each test), isolations (sorted by name), suspensions and releases of pairs (pair order),
+    the switch, the stop (and its escalation), joint-limit contacts; the faults first; then a
+    stable sort on time. A suspension is a pair leaving eq. (20) while its own test is silent;
+    its detail names why (the isolated sensor, or the unexplained latched tests implicating it).
+    """
+    t = setup.t
+    n = setup.steps
+    names = setup.test_names
+    per_step: dict[int, list[tuple[int, int, Event]]] = {}
+
+    def add(k: int, rank: int, key: int, ev: Event) -> None:
+        per_step.setdefault(int(k), []).append((rank, key, ev))
+
+    def first(col: np.ndarray) -> int:
+        hit = np.flatnonzero(col)
+        return int(hit[0]) if hit.size else -1
+
+    for j in range(2):
+        k = first(joint_alarm[:, j])
+        if k >= 0:
+            add(k, 0, j, Event(float(t[k]), "alarm", JOINT_TEST_NAMES[j]))
+    for i, pair in enumerate(setup.pairs):
+        k = first(alarm[:, i])
+        if k >= 0:
+            add(k, 1, i, Event(float(t[k]), "alarm", pair))
+    for s in range(4):
+        k = first(sensor_alarm[:, s])
+        if k >= 0:
+            add(k, 2, s, Event(float(t[k]), "alarm", KIN_TEST_NAMES[s]))
+    for s in np.argsort(np.array(SENSORS)):
+        k = first(isolated[:, s])
+        if k >= 0:
+            add(k, 3, int(s), Event(float(t[k]), "isolation", SENSORS[int(s)]))
+    # suspensions: available -> unavailable while the pair's own test is silent
+    latched_pairs = np.maximum.accumulate(alarm, axis=0) if n else alarm
+    latched_tests = np.maximum.accumulate(
+        np.concatenate([alarm, joint_alarm, sensor_alarm], axis=1), axis=0) if n else alarm
+    closed = selected >= 0
+    for i, pair in enumerate(setup.pairs):
+        a = available[:, i]
+        prev = np.concatenate(([True], a[:-1]))
+        for kk in np.flatnonzero(closed & (a != prev)):
+            k = int(kk)
+            if not a[k] and latched_pairs[k, i]:
+                continue  # the pair's own alarm: an "alarm" event, not a suspension
+            if a[k]:
+                add(k, 4, i, Event(float(t[k]), "release", pair))
+                continue
+            ps = setup.pair_sensor_idx[i]
+            iso = [SENSORS[s] for s in ps if isolated[k, s]]
+            if iso:
+                why = "holds isolated " + ", ".join(iso)
+            else:
+                expl = [bool(np.any(setup.test_mask[tt] & isolated[k])) for tt in range(len(names))]
+                imp = [names[tt] for tt in range(len(names))
+                       if latched_tests[k, tt] and not expl[tt]
+                       and np.any(setup.test_mask[tt][ps])]
+                why = "implicated by " + ", ".join(imp)
+            add(k, 4, i, Event(float(t[k]), "suspension", pair, why))
+    ks = np.flatnonzero(selected >= 0)  # a switch: the first sample, or a new pair
+    if ks.size:
+        sel = selected[ks]
+        for k in ks[np.concatenate(([True], sel[1:] != sel[:-1]))]:
+            add(k, 5, 0, Event(float(t[k]), "switch", setup.pairs[int(selected[k])]))
+    if stop.k >= 0:
+        add(stop.k, 6, 0, Event(float(t[stop.k]), "stop",
+                                stop_message(stop.code, stop.subject, setup.pairs)))
+    if stop.escalation_k >= 0:
+        msg = stop_message(stop.escalation_code, stop.escalation_subject, setup.pairs)
+        add(stop.escalation_k, 6, 1, Event(float(t[stop.escalation_k]), "stop",
+                                           "brake escalated to category 0: " + msg))
+    for j in range(2):
+        col = at_limit[:, j]
+        onset = np.flatnonzero(col & ~np.concatenate(([False], col[:-1])))
+        for kk in onset:
+            add(int(kk), 7, j, Event(float(t[kk]), "joint_limit", f"q{j + 1}"))
+    events = [Event(f.time, "fault", f.sensor) for f in setup.faults]
+    for k in sorted(per_step):
+        events.extend(e for *_, e in sorted(per_step[k], key=lambda r: (r[0], r[1])))
+    return tuple(sorted(events, key=lambda e: e.t))
+
+
+def stop_extra(setup: SimulationSetup, stop: StopRecord) -> dict[str, Any]:
+    """Stop fields of the result beyond time and reason: category and power-off time."""
+    t = setup.t
+    return {
+        "stop_category": stop.category(),
+        "power_off_time": float(t[stop.off_k]) if stop.off_k >= 0 else None,
+        "rated_speed": [float(v) for v in setup.params.qd_max],
+    }
