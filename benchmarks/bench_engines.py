@@ -118,7 +118,7 @@ def bench_step(reps: int) -> dict[str, tuple[float, float] | None]:
     setup, fi, k = _state_after(0.5)
     i = 1  # the encoder pair S1E-S2E
     obs = setup.observers[i]
-    Xc, XG, Xm = fi.state[1], fi.state[2], fi.state[3]
+    Xc, XG, Xm = fi.cstate[0], fi.cstate[1], fi.cstate[2]
     m = int(Xm[i])
     X = Zonotope(Xc[i].copy(), XG[i, :, :m].copy())
     u = fi.logs[2][k - 1].copy()
@@ -131,9 +131,8 @@ def bench_step(reps: int) -> dict[str, tuple[float, float] | None]:
 
     out["numpy"] = _percentiles(_time_calls(numpy_step, reps))
 
-    d = fi.data
-    (b, dt, T3, _sub, order, _t, _xr, _ur, tm, ts, W, rlo, rhi, bits, Lv, basis, binv, vb, om,
-     M0, Mt, H0, Ht, s, method) = d[:25]
+    (b, dt, T3, order, tm, ts, W, rlo, rhi, bits, Lv, basis, binv, vb, om, M0, Mt, H0, Ht, s,
+     method) = fi.ctrl[:21]
     args = (b, Xc[i].copy(), XG[i].copy(), m, u, y, dt, T3, order, tm, ts, W, rlo, rhi, bits,
             Lv[i], vb[i], om[i], M0, Mt, H0, Ht, basis[i], binv[i], s, method)
     _fast_block(BLOCK, *args)  # compile / load

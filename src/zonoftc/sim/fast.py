@@ -20,9 +20,14 @@ kernel                            implements
 ``_reduce``                       Property 3 (combastel) and Girard's reduction
 ``_isolate``                      isolation from the latched pattern (:func:`isolate`)
 ``_select``, ``_command``         eqs. (20)-(22), saturation, the conclusion-(3) stop
+``_decide``, ``_observe``         one controller sample from the 4 readings: tests, latching,
+                                  isolation, selection, supervision, stops, command; the
+                                  observer update with the applied torque
+``_control_step``                 ``_decide`` then ``_observe``: what the simulation runs per
+                                  sample and :class:`zonoftc.monitor.Monitor` runs online
 ``_rk4``, ``_brake_step``         the plant (RK4 substeps) and the category-0 stop
-``_run_chunk``                    the loop of :func:`run_reference` over a block of samples,
-                                  with the joint-consistency tests and the commutation stop
+``_run_chunk``                    the loop of :func:`run_reference` over a block of samples:
+                                  measure, ``_control_step``, plant
 ================================  ==============================================================
 
 The loop runs in chunks of :data:`CHUNK` samples with all state in arrays, so ``progress`` is
@@ -783,59 +788,271 @@ def _brake_step(x, dt, deceleration):
     x[0], x[1], x[2], x[3] = q0, q0 + q1, n0, n0 + n1
 
 
-# ---------------------------------------------------------------- the loop
+# ---------------------------------------------------------------- the controller
+# What a real controller does with the four readings of one sample and its own state, apart
+# from the plant so that the simulation (``_run_chunk``) and the online monitor
+# (:class:`zonoftc.monitor.Monitor`) run the same compiled code. The data are packed in tuples
+# (:class:`FastInputs`):
+#
+# ``ctrl``  problem data of the controller (model, designs, bounds, limits; never the plant's
+#           true state nor the fault schedule);
+# ``cst``   its state carried between samples (set estimates, latches, isolation, history, the
+#           integer state ``istate``, the brake's start);
+# ``scr``   scratch buffers (:func:`_control_scratch`); ``ys`` (the pair readings) and ``u``
+#           (the torque) are read by :func:`_observe` after :func:`_decide` wrote them;
+# ``out``   the per-sample outputs, rows ``r`` of arrays (the simulation's logs, r = k; the
+#           monitor's one-row buffers, r = 0). A stopped controller (category 0) repeats row
+#           ``rp`` (the previous sample: k − 1, or 0 for the monitor, where it is a no-op).
 @_jit
-def _run_chunk(
-    k0, k1,
-    # problem data
-    b, dt, T3, substeps, taylor_order, t, x_ref, u_ref,
-    theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices, basis, basis_inv,
-    v_bound, omega, M0, Mtau, H0, Htau, s, method,
-    K, P_w, tau_max, stop_limit, brake_decel, pair_sensor_idx, is_hall, joint_idx, joint_w,
-    res, phase, noise_key, q0_s, joint, kind, ftime, fval,
-    test_mask, safety_on, kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel,
-    hold,
-    q_min, q_max, torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
-    # state carried between chunks
-    x, Xc, XG, Xm, latched, isolated, held, noise_n, istate, y_prev, y_prev2, last_change,
-    partner_at, bad_step, brake_q0, brake_v0,
-    # logs
-    x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log,
-    alarm, latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log,
-):
-    """Samples k0..k1-1 of the loop of :func:`run_reference` (same order of operations).
+def _control_scratch(P, nv, nr, s, M0, H0):
+    """Scratch buffers of :func:`_control_step` for P pairs (allocated once per chunk, or once
+    per monitor); nv polytope vertices, nr PCA directions, reduction order s."""
+    return (
+        _workspace(nv, nr, s), np.empty(s + 8), np.empty(1), np.empty(2), np.empty(2),
+        np.empty((P, 2)), np.empty((P, 4)), np.empty(4), np.empty(2), np.zeros(2),
+        np.empty(M0.shape), np.empty(H0.shape), np.zeros(4, dtype=np.bool_),
+        np.zeros(2, dtype=np.bool_), np.zeros(P, dtype=np.bool_), np.zeros(P, dtype=np.bool_),
+        np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_), np.zeros(4), np.zeros(2),
+        np.zeros(2), np.empty(4),
+    )
 
-    1. sensors at x_k and their history; 2. detection per pair (eqs. 18-19), joint and
-    kinematic tests, latching, isolation, the drive's commutation check; 3. availability,
-    selection (eq. 20), supervision and command (eqs. 21-22), or a stop (category 0, or a
-    category-1 brake); 4. set observers (eq. 18); 5. plant (RK4) or the brakes, end stops.
+
+@_jit_inline
+def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
+    """The decisions of sample k from the readings y_all (4,); True if the controller runs on.
+
+    1. history of the readings; 2. detection per pair (eqs. 18-19), joint and kinematic tests,
+    latching, isolation, the drive's commutation check; 3. availability, selection (eq. 20),
+    supervision and command (eqs. 21-22) with saturation, or a stop (category 0, or a
+    category-1 brake). The reference is row kr of x_ref (N, 4), u_ref (N, 2). Writes the
+    saturated torque into ``scr`` (``u``) and ``out`` row r; the observers are not advanced
+    (:func:`_observe`).
     """
+    (b, dt, T3, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices,
+     basis, basis_inv, v_bound, omega, M0, Mtau, H0, Htau, s, method, K, P_w, tau_max,
+     stop_limit, pair_sensor_idx, is_hall, joint_idx, joint_w, res, test_mask, safety_on,
+     kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
+     torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time) = ctrl
+    (Xc, XG, Xm, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
+     brake_q0, brake_v0) = cst
+    (ws, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, Mu, Hu, kin, comm, available, unlatched,
+     implicated, sensor_ok, xs, qdds, u_ref_s, xb) = scr
+    (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
+     jl_log, ju_log, iso_log, avail_log) = out
     P = Xc.shape[0]
     T_tests = latched.shape[0]
-    ws = _workspace(bits.shape[0], W.shape[1], s)
-    buf = np.empty(s + 8)
+    mode = istate[_I_MODE]
+    if mode != _MODE_OFF:
+        _update_history(k, y_all, y_prev, y_prev2, last_change, partner_at, bad_step, res,
+                        is_hall, partner)
+        new_alarm = False
+        for i in range(P):
+            ys[i, 0] = y_all[pair_sensor_idx[i, 0]]
+            ys[i, 1] = y_all[pair_sensor_idx[i, 1]]
+            m = Xm[i]
+            ok = _detect(Xc[i], XG[i], m, v_bound[i], ys[i], buf, lo2, hi2,
+                         rl_log[r, i], ru_log[r, i])  # eqs. (18)-(19)
+            alarm[r, i] = not ok
+            _hull(Xc[i], XG[i], m, buf, rs, xl_log[r, i], xu_log[r, i])
+            for j in range(4):
+                xh_log[r, i, j] = Xc[i, j]
+        for j in range(2):  # joint-consistency tests: y_H ∈ □({y_E} ⊕ V_H ⊕ V_E)
+            y_h = y_all[joint_idx[j, 0]]
+            y_e = y_all[joint_idx[j, 1]]
+            lo2[0] = y_e - joint_w
+            hi2[0] = y_e + joint_w
+            q1[0] = y_h
+            ok = _contains(lo2[:1], hi2[:1], q1)
+            jl_log[r, j] = y_h - y_e - joint_w
+            ju_log[r, j] = y_h - y_e + joint_w
+            alarm[r, P + j] = not ok
+        if safety_on:
+            _kinematic_alarms(k, y_all, y_prev, y_prev2, kin_threshold, kin)
+            for j in range(4):
+                alarm[r, P + 2 + j] = kin[j]
+        _commutation_check(y_all, last_change, partner_at, res, joint_hall, joint_enc, comm)
+        _shift_history(y_all, y_prev, y_prev2)
+        for i in range(T_tests):
+            if alarm[r, i] and not latched[i]:
+                latched[i] = True
+                new_alarm = True
+        if new_alarm:
+            _isolate_common(latched, test_mask, isolated)
+        if safety_on:  # held-value isolation after a latched joint test
+            for j in range(2):
+                h = joint_hall[j]
+                e = joint_enc[j]
+                if latched[P + j] and not isolated[h] and not isolated[e]:
+                    rr = _held_value_resolve(k, j, last_change, bad_step, joint_hall,
+                                             joint_enc, hold)
+                    if rr >= 0:
+                        isolated[rr] = True
+        for j in range(4):
+            iso_log[r, j] = isolated[j]
+        _pair_availability(latched, test_mask, isolated, pair_sensor_idx, safety_on,
+                           available, unlatched, implicated)
+        for i in range(P):
+            avail_log[r, i] = available[i]
+        code = sv.STOP_NONE
+        subject = -1
+        for j in range(4):
+            if code == sv.STOP_NONE and is_hall[j] and isolated[j]:
+                code = sv.STOP_HALL
+                subject = j
+        for j in range(2):
+            if code == sv.STOP_NONE and comm[j]:
+                code = sv.STOP_COMMUTATION
+                subject = j
+        for i in range(P):
+            for j in range(4):
+                xi[i, j] = xh_log[r, i, j] - x_ref[kr, j]  # eq. (15)
+        u_cmd[0] = 0.0
+        u_cmd[1] = 0.0
+        if mode == _MODE_RUN:
+            sel = _select(xi, P_w, available)  # eq. (20)
+            if code == sv.STOP_NONE and sel < 0:
+                bp = _select(xi, P_w, unlatched)
+                if safety_on and bp >= 0:
+                    code = sv.STOP_SUSPENDED
+                    subject = bp
+                else:
+                    code = sv.STOP_NO_PAIR
+                    subject = -1
+            if code == sv.STOP_NONE and safety_on:
+                for j in range(4):
+                    sensor_ok[j] = not isolated[j] and not implicated[j]
+                code, subject = _supervise(xh_log[r, sel], x_ref[kr], y_all, sensor_ok,
+                                           joint_of, q_min, q_max, speed_limit, pos_tol,
+                                           fe_limit, k >= fe_from, stop_decel)
+            if code == sv.STOP_NONE:
+                _command(u_ref[kr], K, xi[sel], u_cmd)  # eqs. (21)-(22)
+                u_cmd_log[r, 0] = u_cmd[0]
+                u_cmd_log[r, 1] = u_cmd[1]
+                d0 = u_cmd[0] - u_ref[kr, 0] if torque_dev else u_cmd[0]
+                d1 = u_cmd[1] - u_ref[kr, 1] if torque_dev else u_cmd[1]
+                if stop_limit > 0 and (abs(d0) > stop_limit or abs(d1) > stop_limit):
+                    code = sv.STOP_TORQUE
+                    subject = -1
+            if code != sv.STOP_NONE:
+                istate[_I_STOP_K] = k
+                istate[_I_STOP_CODE] = code
+                istate[_I_STOP_SUBJ] = subject
+                if sv.STOP_CATEGORY[code] == 1:
+                    mode = _MODE_BRAKE
+                    bp = sel if code != sv.STOP_SUSPENDED else subject
+                    istate[_I_BRAKE_PAIR] = bp
+                    istate[_I_BRAKE_LEN] = _brake_start(xh_log[r, bp], stop_decel,
+                                                        settle_time, dt, brake_q0, brake_v0)
+                    code = sv.STOP_NONE
+                else:
+                    mode = _MODE_OFF
+                    istate[_I_OFF_K] = k
+            else:
+                istate[_I_PREV_SEL] = sel
+                selected[r] = sel
+        if mode == _MODE_BRAKE:
+            bp = istate[_I_BRAKE_PAIR]
+            if code == sv.STOP_NONE and not unlatched[bp]:
+                code = sv.STOP_ESCALATED
+                subject = bp
+            if code != sv.STOP_NONE:  # a category-0 cause during the brake
+                istate[_I_ESC_K] = k
+                istate[_I_ESC_CODE] = code
+                istate[_I_ESC_SUBJ] = subject
+                istate[_I_OFF_K] = k
+                mode = _MODE_OFF
+            elif k - istate[_I_STOP_K] >= istate[_I_BRAKE_LEN]:
+                istate[_I_OFF_K] = k
+                mode = _MODE_OFF
+            else:
+                _stop_reference(brake_q0, brake_v0, stop_decel, (k - istate[_I_STOP_K]) * dt,
+                                xs, qdds)
+                _inverse_dynamics(b, xs, qdds, u_ref_s)
+                for j in range(4):
+                    xb[j] = xh_log[r, bp, j] - xs[j]
+                _command(u_ref_s, K, xb, u_cmd)  # eqs. (21)-(22)
+                u_cmd_log[r, 0] = u_cmd[0]
+                u_cmd_log[r, 1] = u_cmd[1]
+                selected[r] = bp
+        istate[_I_MODE] = mode
+        if mode != _MODE_OFF:
+            for j in range(2):
+                u[j] = min(max(u_cmd[j], -tau_max[j]), tau_max[j])  # saturation
+                u_log[r, j] = u[j]
+    else:  # stopped (category 0): the outputs hold
+        for j in range(4):
+            iso_log[r, j] = iso_log[rp, j]
+        for i in range(P):
+            for j in range(4):
+                xh_log[r, i, j] = Xc[i, j]
+            _hull(Xc[i], XG[i], Xm[i], buf, rs, xl_log[r, i], xu_log[r, i])
+            for j in range(2):
+                rl_log[r, i, j] = rl_log[rp, i, j]
+                ru_log[r, i, j] = ru_log[rp, i, j]
+        for j in range(2):
+            jl_log[r, j] = jl_log[rp, j]
+            ju_log[r, j] = ju_log[rp, j]
+    for i in range(P):  # the pair tests' latches
+        latched_log[r, i] = latched[i]
+    return istate[_I_MODE] != _MODE_OFF
+
+
+@_jit_inline
+def _observe(ctrl, cst, scr, out, r):
+    """Advance the set observers one sample (eqs. 14, 18) with the torque ``u`` of ``scr``.
+
+    The readings are the pair readings ``ys`` that :func:`_decide` wrote, □X̂ is row r of the
+    outputs (written by :func:`_decide` for the same sample): call it after :func:`_decide`
+    of that sample and before the next one.
+    """
+    (b, dt, T3, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices,
+     basis, basis_inv, v_bound, omega, M0, Mtau, H0, Htau, s, method) = ctrl[:21]
+    Xc, XG, Xm = cst[0], cst[1], cst[2]
+    ws, ys, u, Mu, Hu = scr[0], scr[5], scr[9], scr[10], scr[11]
+    xl_log, xu_log = out[3], out[4]
+    _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu)
+    for i in range(Xc.shape[0]):
+        Xm[i] = _observer_step(
+            b, Xc[i], XG[i], Xm[i], xl_log[r, i], xu_log[r, i], u, ys[i], dt, T3,
+            taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
+            L_vertices[i], v_bound[i], omega[i], Mu, Hu, basis[i], basis_inv[i], s,
+            method, ws, Xc[i], XG[i],
+        )  # eqs. (14), (18), in place
+
+
+@_jit_inline
+def _control_step(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
+    """One controller sample: :func:`_decide` on the readings y_all (4,), then, if it runs on,
+    :func:`_observe` with the saturated torque it applies. Returns True if it runs on (the
+    torque is ``scr[9]`` and row r of ``out[1]``); False once stopped (category 0)."""
+    on = _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp)
+    if on:
+        _observe(ctrl, cst, scr, out, r)
+    return on
+
+
+# ---------------------------------------------------------------- the loop
+@_jit
+def _run_chunk(k0, k1, ctrl, plant, cst, pst, out, sim_logs):
+    """Samples k0..k1-1 of the loop of :func:`run_reference` (same order of operations).
+
+    1. sensors at x_k (eqs. 12-13); 2. the controller (:func:`_control_step`: decisions,
+    command, observers); 3. the metric x_k ∈ □X̂_k; 4. plant (RK4 with the applied torque) or
+    the brakes, end stops. ``plant`` = (b, t, substeps, brake deceleration, the sensor model,
+    q_min, q_max), ``pst`` = (x, outage latch, noise counters), ``sim_logs`` = (x, readings,
+    state-in-hull, at-limit).
+    """
+    (b, t, dt, substeps, brake_decel, res, phase, noise_key, q0_s, joint, kind, ftime, fval,
+     q_min, q_max, x_ref, u_ref) = plant
+    x, held, noise_n = pst
+    x_log, y_log, in_hull, limit_log = sim_logs
+    xl_log, xu_log = out[3], out[4]
+    P = cst[0].shape[0]
+    scr = _control_scratch(P, ctrl[9].shape[0], ctrl[6].shape[1], ctrl[19], ctrl[15], ctrl[17])
+    u = scr[9]
     q = np.empty(2)
-    lo2 = np.empty(2)
-    hi2 = np.empty(2)
     y_all = np.empty(4)
-    ys = np.empty((P, 2))
-    xi = np.empty((P, 4))
-    rs = np.empty(4)
-    u_cmd = np.empty(2)
-    u = np.empty(2)
-    Mu = np.empty(M0.shape)  # packed coefficients, see _error_coefficients
-    Hu = np.empty(H0.shape)
-    kin = np.zeros(4, dtype=np.bool_)
-    comm = np.zeros(2, dtype=np.bool_)
-    available = np.zeros(P, dtype=np.bool_)
-    unlatched = np.zeros(P, dtype=np.bool_)
-    implicated = np.zeros(4, dtype=np.bool_)
-    sensor_ok = np.zeros(4, dtype=np.bool_)
     hit = np.zeros(2, dtype=np.bool_)
-    xs = np.zeros(4)
-    qdds = np.zeros(2)
-    u_ref_s = np.zeros(2)
-    xb = np.empty(4)
     for k in range(k0, k1):
         tk = t[k]
         for j in range(4):
@@ -846,183 +1063,27 @@ def _run_chunk(
                  y_all)  # eqs. (12)-(13)
         for j in range(4):
             y_log[k, j] = y_all[j]
-        mode = istate[_I_MODE]
-        if mode != _MODE_OFF:
-            _update_history(k, y_all, y_prev, y_prev2, last_change, partner_at, bad_step, res,
-                            is_hall, partner)
-            new_alarm = False
-            for i in range(P):
-                ys[i, 0] = y_all[pair_sensor_idx[i, 0]]
-                ys[i, 1] = y_all[pair_sensor_idx[i, 1]]
-                m = Xm[i]
-                ok = _detect(Xc[i], XG[i], m, v_bound[i], ys[i], buf, lo2, hi2,
-                             rl_log[k, i], ru_log[k, i])  # eqs. (18)-(19)
-                alarm[k, i] = not ok
-                _hull(Xc[i], XG[i], m, buf, rs, xl_log[k, i], xu_log[k, i])
-                for j in range(4):
-                    xh_log[k, i, j] = Xc[i, j]
-                in_hull[k, i] = _contains(xl_log[k, i], xu_log[k, i], x)
-            for j in range(2):  # joint-consistency tests: y_H ∈ □({y_E} ⊕ V_H ⊕ V_E)
-                y_h = y_all[joint_idx[j, 0]]
-                y_e = y_all[joint_idx[j, 1]]
-                lo2[0] = y_e - joint_w
-                hi2[0] = y_e + joint_w
-                q[0] = y_h
-                ok = _contains(lo2[:1], hi2[:1], q[:1])
-                jl_log[k, j] = y_h - y_e - joint_w
-                ju_log[k, j] = y_h - y_e + joint_w
-                alarm[k, P + j] = not ok
-            if safety_on:
-                _kinematic_alarms(k, y_all, y_prev, y_prev2, kin_threshold, kin)
-                for j in range(4):
-                    alarm[k, P + 2 + j] = kin[j]
-            _commutation_check(y_all, last_change, partner_at, res, joint_hall, joint_enc, comm)
-            _shift_history(y_all, y_prev, y_prev2)
-            for i in range(T_tests):
-                if alarm[k, i] and not latched[i]:
-                    latched[i] = True
-                    new_alarm = True
-            if new_alarm:
-                _isolate_common(latched, test_mask, isolated)
-            if safety_on:  # held-value isolation after a latched joint test
-                for j in range(2):
-                    h = joint_hall[j]
-                    e = joint_enc[j]
-                    if latched[P + j] and not isolated[h] and not isolated[e]:
-                        r = _held_value_resolve(k, j, last_change, bad_step, joint_hall,
-                                                joint_enc, hold)
-                        if r >= 0:
-                            isolated[r] = True
-            for j in range(4):
-                iso_log[k, j] = isolated[j]
-            _pair_availability(latched, test_mask, isolated, pair_sensor_idx, safety_on,
-                               available, unlatched, implicated)
-            for i in range(P):
-                avail_log[k, i] = available[i]
-            code = sv.STOP_NONE
-            subject = -1
-            for j in range(4):
-                if code == sv.STOP_NONE and is_hall[j] and isolated[j]:
-                    code = sv.STOP_HALL
-                    subject = j
-            for j in range(2):
-                if code == sv.STOP_NONE and comm[j]:
-                    code = sv.STOP_COMMUTATION
-                    subject = j
-            for i in range(P):
-                for j in range(4):
-                    xi[i, j] = xh_log[k, i, j] - x_ref[k, j]  # eq. (15)
-            u_cmd[0] = 0.0
-            u_cmd[1] = 0.0
-            if mode == _MODE_RUN:
-                sel = _select(xi, P_w, available)  # eq. (20)
-                if code == sv.STOP_NONE and sel < 0:
-                    bp = _select(xi, P_w, unlatched)
-                    if safety_on and bp >= 0:
-                        code = sv.STOP_SUSPENDED
-                        subject = bp
-                    else:
-                        code = sv.STOP_NO_PAIR
-                        subject = -1
-                if code == sv.STOP_NONE and safety_on:
-                    for j in range(4):
-                        sensor_ok[j] = not isolated[j] and not implicated[j]
-                    code, subject = _supervise(xh_log[k, sel], x_ref[k], y_all, sensor_ok,
-                                               joint_of, q_min, q_max, speed_limit, pos_tol,
-                                               fe_limit, k >= fe_from, stop_decel)
-                if code == sv.STOP_NONE:
-                    _command(u_ref[k], K, xi[sel], u_cmd)  # eqs. (21)-(22)
-                    u_cmd_log[k, 0] = u_cmd[0]
-                    u_cmd_log[k, 1] = u_cmd[1]
-                    d0 = u_cmd[0] - u_ref[k, 0] if torque_dev else u_cmd[0]
-                    d1 = u_cmd[1] - u_ref[k, 1] if torque_dev else u_cmd[1]
-                    if stop_limit > 0 and (abs(d0) > stop_limit or abs(d1) > stop_limit):
-                        code = sv.STOP_TORQUE
-                        subject = -1
-                if code != sv.STOP_NONE:
-                    istate[_I_STOP_K] = k
-                    istate[_I_STOP_CODE] = code
-                    istate[_I_STOP_SUBJ] = subject
-                    if sv.STOP_CATEGORY[code] == 1:
-                        mode = _MODE_BRAKE
-                        bp = sel if code != sv.STOP_SUSPENDED else subject
-                        istate[_I_BRAKE_PAIR] = bp
-                        istate[_I_BRAKE_LEN] = _brake_start(xh_log[k, bp], stop_decel,
-                                                            settle_time, dt, brake_q0, brake_v0)
-                        code = sv.STOP_NONE
-                    else:
-                        mode = _MODE_OFF
-                        istate[_I_OFF_K] = k
-                else:
-                    istate[_I_PREV_SEL] = sel
-                    selected[k] = sel
-            if mode == _MODE_BRAKE:
-                bp = istate[_I_BRAKE_PAIR]
-                if code == sv.STOP_NONE and not unlatched[bp]:
-                    code = sv.STOP_ESCALATED
-                    subject = bp
-                if code != sv.STOP_NONE:  # a category-0 cause during the brake
-                    istate[_I_ESC_K] = k
-                    istate[_I_ESC_CODE] = code
-                    istate[_I_ESC_SUBJ] = subject
-                    istate[_I_OFF_K] = k
-                    mode = _MODE_OFF
-                elif k - istate[_I_STOP_K] >= istate[_I_BRAKE_LEN]:
-                    istate[_I_OFF_K] = k
-                    mode = _MODE_OFF
-                else:
-                    _stop_reference(brake_q0, brake_v0, stop_decel, (k - istate[_I_STOP_K]) * dt,
-                                    xs, qdds)
-                    _inverse_dynamics(b, xs, qdds, u_ref_s)
-                    for j in range(4):
-                        xb[j] = xh_log[k, bp, j] - xs[j]
-                    _command(u_ref_s, K, xb, u_cmd)  # eqs. (21)-(22)
-                    u_cmd_log[k, 0] = u_cmd[0]
-                    u_cmd_log[k, 1] = u_cmd[1]
-                    selected[k] = bp
-            istate[_I_MODE] = mode
-            if mode != _MODE_OFF:
-                for j in range(2):
-                    u[j] = min(max(u_cmd[j], -tau_max[j]), tau_max[j])  # saturation
-                    u_log[k, j] = u[j]
-                _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu)
-                for i in range(P):
-                    Xm[i] = _observer_step(
-                        b, Xc[i], XG[i], Xm[i], xl_log[k, i], xu_log[k, i], u, ys[i], dt, T3,
-                        taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
-                        L_vertices[i], v_bound[i], omega[i], Mu, Hu, basis[i], basis_inv[i], s,
-                        method, ws, Xc[i], XG[i],
-                    )  # eqs. (14), (18), in place
-                _rk4(b, x, u[0], u[1], dt, substeps)
+        on = _control_step(k, y_all, k, x_ref, u_ref, ctrl, cst, scr, out, k, k - 1)
+        for i in range(P):  # a metric (the true state): never used by a decision
+            in_hull[k, i] = _contains(xl_log[k, i], xu_log[k, i], x)
+        if on:
+            _rk4(b, x, u[0], u[1], dt, substeps)
         else:
-            for j in range(4):
-                iso_log[k, j] = iso_log[k - 1, j]
-            for i in range(P):
-                for j in range(4):
-                    xh_log[k, i, j] = Xc[i, j]
-                _hull(Xc[i], XG[i], Xm[i], buf, rs, xl_log[k, i], xu_log[k, i])
-                in_hull[k, i] = _contains(xl_log[k, i], xu_log[k, i], x)
-                for j in range(2):
-                    rl_log[k, i, j] = rl_log[k - 1, i, j]
-                    ru_log[k, i, j] = ru_log[k - 1, i, j]
-            for j in range(2):
-                jl_log[k, j] = jl_log[k - 1, j]
-                ju_log[k, j] = ju_log[k - 1, j]
-        if istate[_I_MODE] == _MODE_OFF:
             _brake_step(x, dt, brake_decel)
         _end_stops(x, q_min, q_max, hit)
         limit_log[k, 0] = hit[0]
         limit_log[k, 1] = hit[1]
-        for i in range(P):
-            latched_log[k, i] = latched[i]
 
 
 # ---------------------------------------------------------------- Python side
 class FastInputs:
     """The numbers of a :class:`SimulationSetup` as contiguous arrays for :func:`_run_chunk`.
 
-    Attributes hold the problem data (``data``, a tuple in the kernel's argument order) and the
-    state carried between chunks; built by :meth:`from_setup`.
+    Attributes (tuples in the kernels' unpacking order): ``ctrl`` the controller's problem data,
+    ``plant`` the plant's, the sensor model's and the reference, ``cstate`` and ``pstate`` the
+    controller's and the plant's state carried between chunks, ``out`` the controller's
+    per-sample outputs and ``sim_logs`` the simulator's own (both views of ``logs``, the order
+    :func:`run_fast` unpacks); built by :meth:`from_setup`.
     """
 
     def __init__(self, setup) -> None:
@@ -1062,12 +1123,12 @@ class FastInputs:
                 "run this scenario with engine='reference'"
             )
         i64 = np.int64
-        self.data = (
-            arr(setup.manipulator.b_tuple), float(sc.simulation.dt),
-            float(sc.simulation.dt) ** 3 / 6.0,  # T³/6 as the reference computes it (C pow)
-            int(sc.simulation.substeps),
-            int(orders.pop() if orders else DEFAULT_TAYLOR_ORDER), arr(setup.t), arr(setup.x_ref),
-            arr(setup.u_ref),
+        dt = float(sc.simulation.dt)
+        # the controller's data, in the order _decide unpacks them
+        self.ctrl = (
+            arr(setup.manipulator.b_tuple), dt,
+            dt ** 3 / 6.0,  # T³/6 as the reference computes it (C pow)
+            int(orders.pop() if orders else DEFAULT_TAYLOR_ORDER),
             arr(poly.theta_mean), arr(poly.theta_scale), arr(poly.W), arr(poly.rho_lo),
             arr(poly.rho_hi), arr(poly._bits, np.bool_),
             arr(np.stack([o.model.design.L_vertices for o in obs])),
@@ -1075,18 +1136,24 @@ class FastInputs:
             arr(np.stack([o.v_bound for o in obs])), arr(np.stack([o.omega for o in obs])),
             arr(M0), arr(Mtau), arr(H0), arr(Htau), self.s, COMPILED_REDUCTIONS.index(method),
             arr(ctrl.K), arr(ctrl.P), arr(ctrl.tau_max), float(ctrl.torque_stop_limit),
-            float(BRAKE_DECELERATION), arr(setup.pair_sensor_idx, i64),
+            arr(setup.pair_sensor_idx, i64),
             arr(IS_HALL, np.bool_), arr(np.stack([JOINT_HALL, JOINT_ENC], axis=1), i64),
-            float(sc.noise.bounds.hall + sc.noise.bounds.encoder),
-            arr(sensors.resolution), arr(sensors.phase), arr(sensors.noise_key, np.uint64),
-            arr(sensors.q0[[0, 0, 1, 1]]), np.array([0, 0, 1, 1], dtype=i64),
-            arr(sensors.fault_kind, i64), arr(sensors.fault_time), arr(sensors.fault_value),
+            float(sc.noise.bounds.hall + sc.noise.bounds.encoder), arr(sensors.resolution),
             arr(setup.test_mask, np.bool_), bool(sf.enabled), arr(sf.kin_threshold),
             arr(sf.speed_limit), float(sf.position_tolerance), arr(sf.following_error),
             int(sf.following_error_from), arr(sf.stop_deceleration), int(sf.hold_samples),
             arr(sf.q_min), arr(sf.q_max),
             bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
             arr(PARTNER, i64), arr(JOINT_OF, i64), float(sv.CAT1_SETTLE_TIME),
+        )
+        # the plant, the sensor model (with its fault schedule) and the reference
+        self.plant = (
+            arr(setup.manipulator.b_tuple), arr(setup.t), dt, int(sc.simulation.substeps),
+            float(BRAKE_DECELERATION),
+            arr(sensors.resolution), arr(sensors.phase), arr(sensors.noise_key, np.uint64),
+            arr(sensors.q0[[0, 0, 1, 1]]), np.array([0, 0, 1, 1], dtype=i64),
+            arr(sensors.fault_kind, i64), arr(sensors.fault_time), arr(sensors.fault_value),
+            arr(sf.q_min), arr(sf.q_max), arr(setup.x_ref), arr(setup.u_ref),
         )
         n, P, s = self.steps, self.P, self.s
         T_tests = setup.test_mask.shape[0]
@@ -1105,13 +1172,15 @@ class FastInputs:
         istate[_I_STOP_CODE] = 0
         istate[_I_ESC_CODE] = 0
         istate[_I_BRAKE_LEN] = 0
-        self.state = (
-            arr(setup.x0).copy(), arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm,
-            np.zeros(T_tests, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
-            arr(sensors.q0[[0, 0, 1, 1]]).copy(), np.zeros(4, dtype=i64), istate,
+        # the controller's state (_decide), the plant's (x, outage latch, noise counters)
+        self.cstate = (
+            arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm,
+            np.zeros(T_tests, dtype=np.bool_), np.zeros(4, dtype=np.bool_), istate,
             np.zeros(4), np.zeros(4), np.zeros(4, dtype=i64), np.zeros(4),
             np.zeros(4, dtype=np.bool_), np.zeros(2), np.zeros(2),
         )
+        self.pstate = (arr(setup.x0).copy(), arr(sensors.q0[[0, 0, 1, 1]]).copy(),
+                       np.zeros(4, dtype=i64))
         self.logs = (
             np.empty((n, 4)), np.zeros((n, 2)), np.zeros((n, 2)), np.empty((n, 4)),
             np.empty((n, P, 4)), np.empty((n, P, 4)), np.empty((n, P, 4)), np.empty((n, P, 2)),
@@ -1121,6 +1190,13 @@ class FastInputs:
             np.zeros((n, 4), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
             np.zeros((n, 2), dtype=np.bool_),
         )
+        (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm,
+         latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log,
+         limit_log) = self.logs
+        # the controller's outputs (rows of _decide) and the simulator's own logs
+        self.out = (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm,
+                    latched_log, selected, jl_log, ju_log, iso_log, avail_log)
+        self.sim_logs = (x_log, y_log, in_hull, limit_log)
 
     @classmethod
     def from_setup(cls, setup) -> FastInputs:
@@ -1128,11 +1204,12 @@ class FastInputs:
 
     def run(self, k0: int, k1: int) -> None:
         """Advance the loop over samples k0..k1-1."""
-        _run_chunk(k0, k1, *self.data, *self.state, *self.logs)
+        _run_chunk(k0, k1, self.ctrl, self.plant, self.cstate, self.pstate, self.out,
+                   self.sim_logs)
 
     def stop_record(self):
         """The run's :class:`zonoftc.sim.setup.StopRecord` from the integer state."""
-        st = self.state[8]
+        st = self.cstate[5]
         return StopRecord(k=int(st[_I_STOP_K]), code=int(st[_I_STOP_CODE]),
                           subject=int(st[_I_STOP_SUBJ]), escalation_k=int(st[_I_ESC_K]),
                           escalation_code=int(st[_I_ESC_CODE]),
