@@ -237,3 +237,45 @@ def test_end_stops_hold_the_joint_at_its_limit():
     before = y.copy()
     sv.end_stops(y, CRS_A465.q_min, CRS_A465.q_max, hit)
     assert not hit.any() and np.array_equal(y, before)
+
+
+# ----------------------------------------------------------------------------- run-time guard
+def _rel_hull_by_vertices(c, G):
+    """The relative-coordinate hull of <c, G> by enumerating the vertices (small m only)."""
+    import itertools
+
+    T = np.array([[1, 0, 0, 0], [-1, 1, 0, 0], [0, 0, 1, 0], [0, 0, -1, 1]], dtype=float)
+    pts = np.array([T @ (c + G @ np.array(s)) for s in itertools.product((-1, 1),
+                                                                         repeat=G.shape[1])])
+    return pts.min(axis=0), pts.max(axis=0)
+
+
+def test_the_guard_uses_the_exact_relative_hull_of_the_set():
+    rng = np.random.default_rng(20261216)
+    lower, upper = -np.ones(4), np.ones(4)
+    for _ in range(200):
+        c = rng.uniform(-0.6, 0.6, 4)
+        G = rng.normal(scale=0.15, size=(4, 5))
+        lo, hi = _rel_hull_by_vertices(c, G)
+        inside = bool(np.all(lo >= lower) and np.all(hi <= upper))
+        assert sv.guard_violation(c, G, 5, lower, upper) == (not inside)
+        # generators beyond m are ignored
+        G_pad = np.hstack([G, np.full((4, 3), 1e3)])
+        assert sv.guard_violation(c, G_pad, 5, lower, upper) == (not inside)
+
+
+def test_the_guard_trips_on_a_set_just_outside_and_on_nan_or_inf():
+    c = np.zeros(4)
+    G = np.diag([0.5, 0.0, 0.25, 0.0])
+    lower, upper = -np.ones(4), np.ones(4)
+    assert not sv.guard_violation(c, G, 4, lower, upper)
+    # relative q2 = x1 - x0 spans ±0.5 from x0's generator; push x1's centre to 0.6
+    assert sv.guard_violation(np.array([0.0, 0.6, 0.0, 0.0]), G, 4, lower, upper)
+    assert not sv.guard_violation(np.array([0.0, 0.49, 0.0, 0.0]), G, 4, lower, upper)
+    for bad in (np.nan, np.inf, -np.inf):
+        Gb = G.copy()
+        Gb[2, 1] = bad
+        assert sv.guard_violation(c, Gb, 4, lower, upper)
+        cb = c.copy()
+        cb[3] = bad
+        assert sv.guard_violation(cb, G, 4, lower, upper)

@@ -48,6 +48,7 @@ __all__ = [
     "brake_start",
     "commutation_check",
     "end_stops",
+    "guard_violation",
     "held_value_resolve",
     "inverse_dynamics",
     "kinematic_alarms",
@@ -171,6 +172,42 @@ def acceleration_bound(
 # ----------------------------------------------------------------------------- kernels
 # Every kernel below is numba-compatible (scalars, numpy arrays, math): zonoftc.sim.fast compiles
 # these very functions.
+
+def guard_violation(c, G, m, lower, upper):
+    """The run-time guard of a set observer: True when the set X̂ = ⟨c, G[:, :m]⟩ is not
+    certified to lie in the box ``[lower, upper]`` its model-error bounds hold on.
+
+    The box is in relative coordinates ``[q1, q2, q̇1, q̇2]`` (x → [x0, x1 − x0, x2, x3 − x2],
+    eq. 2), so the test uses the exact interval hull of the set mapped to them (center and
+    absolute row sums of the mapped generators), not a box of the absolute hull. A NaN or an
+    infinite center or radius is a violation (every comparison is written so that NaN fails it),
+    and containment caps each radius at the box's half-width: a diverged set can never read
+    healthy (issue 10, item 3; docs/assumptions.md, "Envelope of the bounds and run-time guard").
+
+    Parameters
+    ----------
+    c : ndarray, shape (4,)
+    G : ndarray, shape (4, >= m)
+    m : int
+        Generators in use.
+    lower, upper : ndarray, shape (4,)
+    """
+    for r in range(4):
+        if r == 1 or r == 3:
+            cr = c[r] - c[r - 1]
+        else:
+            cr = c[r]
+        rad = 0.0
+        for i in range(m):
+            if r == 1 or r == 3:
+                rad += abs(G[r, i] - G[r - 1, i])
+            else:
+                rad += abs(G[r, i])
+        rad = rad * (1.0 + 1e-12)  # covers the rounding of the sums (m * 2^-53 << 1e-12)
+        if not (cr - rad >= lower[r] and cr + rad <= upper[r]):
+            return True
+    return False
+
 
 def update_history(k, y, y_prev, y_prev2, last_change, partner_at_change, bad_step, res,
                    is_hall, partner):

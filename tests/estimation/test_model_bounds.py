@@ -20,8 +20,7 @@ from zonoftc.robot.dynamics import joint_to_absolute
 from zonoftc.robot.params import CRS_A465
 
 P = CRS_A465
-LO = np.array([P.q_min[0], P.q_min[1], -P.qd_max[0], -P.qd_max[1]])
-HI = np.array([P.q_max[0], P.q_max[1], P.qd_max[0], P.qd_max[1]])
+LO, HI = mb.bounds_envelope(P)  # the widened envelope the bounds hold on
 
 
 @pytest.fixture(scope="module")
@@ -163,11 +162,11 @@ def test_a_non_finite_bound_names_the_quantity():
                                       ("Ftau", (2, 2)))}
     ok["H0"] = ok["H0"] + np.inf
     with pytest.raises(ConfigError, match="H0"):
-        mb.EnvelopeBounds(**ok, cells=(1, 1, 1, 1))
+        mb.EnvelopeBounds(**ok, cells=(1, 1, 1, 1), lower=-np.ones(4), upper=np.ones(4))
     ok["H0"] = np.zeros((2, 4, 4))
     ok["NA"] = ok["NA"] + np.nan
     with pytest.raises(ConfigError, match="NA"):
-        mb.EnvelopeBounds(**ok, cells=(1, 1, 1, 1))
+        mb.EnvelopeBounds(**ok, cells=(1, 1, 1, 1), lower=-np.ones(4), upper=np.ones(4))
 
 
 def test_envelope_too_large_for_the_bounds_is_a_config_error(tmp_path):
@@ -235,3 +234,16 @@ def test_model_omega_is_cached_and_validated(tmp_path):
     assert np.all(np.isfinite(a.omega)) and np.all(a.omega > 0)
     with pytest.raises(ConfigError, match="substeps"):
         mb.model_omega(P, 1e-3, 0, 6)
+
+
+def test_the_envelope_of_the_bounds_contains_the_arm_envelope_with_the_stated_margins():
+    lo, hi = mb.bounds_envelope(P)
+    m, k = mb.ENVELOPE_ANGLE_MARGIN, mb.ENVELOPE_SPEED_FACTOR
+    np.testing.assert_allclose(lo, [P.q_min[0] - m, P.q_min[1] - m, -k * P.qd_max[0],
+                                    -k * P.qd_max[1]])
+    np.testing.assert_allclose(hi, [P.q_max[0] + m, P.q_max[1] + m, k * P.qd_max[0],
+                                    k * P.qd_max[1]])
+    eb = mb.envelope_bounds(P)
+    np.testing.assert_array_equal(eb.lower, lo)
+    np.testing.assert_array_equal(eb.upper, hi)
+    assert np.all(model_error_bound(P).lower == lo) and np.all(model_error_bound(P).upper == hi)

@@ -125,7 +125,7 @@ def fake_run(s: dict[str, Any]) -> SimulationResult:
         joint_R_upper=np.ones((n, 2)), joint_healthy=np.ones((n, 2), dtype=bool),
         sensor_alarm=np.zeros((n, 4), dtype=bool), sensor_healthy=np.ones((n, 4), dtype=bool),
         isolated=np.zeros((n, 4), dtype=bool), available=~alarm,
-        at_limit=np.zeros((n, 2), dtype=bool),
+        at_limit=np.zeros((n, 2), dtype=bool), guard=np.zeros((n, p), dtype=bool),
     )  # fmt: skip
 
 

@@ -82,7 +82,8 @@ def build(
         joint_R_upper=np.ones((N, 2)), joint_healthy=np.ones((N, 2), dtype=bool),
         sensor_alarm=np.zeros((N, 4), dtype=bool), sensor_healthy=np.ones((N, 4), dtype=bool),
         isolated=np.zeros((N, 4), dtype=bool), available=~alarm,
-        at_limit=np.zeros((N, 2), dtype=bool), stop_time=stop_time,
+        at_limit=np.zeros((N, 2), dtype=bool), guard=np.zeros((N, p), dtype=bool),
+        stop_time=stop_time,
     )  # fmt: skip
 
 

@@ -178,3 +178,44 @@ def test_a_hall_outage_is_seen_by_the_drive_not_by_the_fault_schedule():
     k_h = int(np.flatnonzero(np.diff(hall[: k + 1]))[-1]) + 1  # the hall's last change
     w = float(CRS_A465.hall_resolution[1] + CRS_A465.encoder_resolution[1])
     assert abs(enc[k] - enc[k_h]) > w and abs(enc[k - 1] - enc[k_h]) <= w * (1 + 1e-9)
+
+
+def test_the_guard_takes_a_pair_whose_set_leaves_its_bounds_envelope_out_of_the_loop():
+    """A set observer whose set leaves the box its model-error bounds hold on is indeterminate:
+    a ``guard`` event, an alarm, the pair leaves eq. (20); both engines agree. The box is
+    shrunk for one pair (joint-1 speed within ±0.05 rad/s) so that the healthy set leaves it as
+    the arm speeds up."""
+    import dataclasses
+
+    from numpy.testing import assert_array_equal
+
+    from zonoftc.sim.closed_loop import run_reference
+    from zonoftc.sim.fast import run_fast
+    from zonoftc.sim.setup import prepare
+
+    sc = _scenario(**{"simulation.duration": 1.0, "simulation.initial_state": "rest",
+                      "estimators.pairs": ALL_PAIRS, "faults": []})
+    setup = prepare(sc)
+    tripped = ALL_PAIRS.index("S1E-S2E")
+    obs = list(setup.observers)
+    me = obs[tripped].model_error
+    upper = np.array(me.upper)
+    lower = np.array(me.lower)
+    upper[2], lower[2] = 0.05, -0.05
+    obs[tripped] = dataclasses.replace(
+        obs[tripped], model_error=dataclasses.replace(me, lower=lower, upper=upper))
+    setup = dataclasses.replace(setup, observers=tuple(obs))
+    ref, fast = run_reference(setup), run_fast(setup)
+    for r in (ref, fast):
+        guards = r.events_of("guard")
+        assert [e.subject for e in guards] == ["S1E-S2E"]
+        k = int(np.flatnonzero(r.guard[:, tripped])[0])
+        assert r.alarm[k, tripped] and r.latched[k, tripped] and not r.available[k, tripped]
+        assert np.all(r.selected[k:] != tripped)
+        # the trip comes when the joint-1 speed hull leaves ±0.05 rad/s, not before
+        assert r.X_hat_upper[k, tripped, 2] > 0.05 or r.X_hat_lower[k, tripped, 2] < -0.05
+        assert np.all(np.abs(r.X_hat_upper[:k, tripped, 2]) <= 0.05)
+        assert not r.guard[:, [i for i in range(4) if i != tripped]].any()
+        assert r.summary()["guard_trips"] == [["S1E-S2E", float(r.t[k])]]
+    assert_array_equal(ref.guard, fast.guard)
+    assert_array_equal(ref.selected, fast.selected)

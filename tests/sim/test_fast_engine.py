@@ -53,7 +53,8 @@ CASES = {
 }
 
 EXACT = ("alarm", "latched", "selected", "state_in_hull", "pair_healthy", "joint_alarm",
-         "joint_healthy", "readings", "t", "sensor_alarm", "isolated", "available", "at_limit")
+         "joint_healthy", "readings", "t", "sensor_alarm", "isolated", "available", "at_limit",
+         "guard")
 CLOSE = ("x", "x_hat", "X_hat_lower", "X_hat_upper", "R_lower", "R_upper", "u", "u_cmd",
          "joint_R_lower", "joint_R_upper")
 

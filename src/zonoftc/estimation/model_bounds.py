@@ -1,8 +1,9 @@
 """Proven envelope bounds of the scheduling error, by ball arithmetic over cells.
 
-The set observer (:mod:`zonoftc.estimation.set_observer`) needs, over the operating envelope
-(relative joint angles in ``[q_min, q_max]``, relative speeds in ``±qd_max``, the envelope of
-``_envelope_states``), elementwise upper bounds of
+The set observer (:mod:`zonoftc.estimation.set_observer`) needs, over the envelope of
+:func:`bounds_envelope` (relative joint angles in ``[q_min, q_max]`` widened by
+:data:`ENVELOPE_ANGLE_MARGIN`, relative speeds in ``± ENVELOPE_SPEED_FACTOR · qd_max``: the
+observer sets, not only the true state, must lie in it), elementwise upper bounds of
 
 - ``|J(x, u) − A_ss(θ(x))|`` (velocity rows; ``M(u) = M0 + |u1| Mτ1 + |u2| Mτ2``),
 - ``|∂²f_j/∂x_k∂x_l|`` (velocity rows j; ``H(u) = H0 + |u1| Hτ1 + |u2| Hτ2``),
@@ -52,8 +53,11 @@ from zonoftc.robot.params import ManipulatorParams
 __all__ = [
     "BOUNDS_CODE_VERSION",
     "DEFAULT_CELLS",
+    "ENVELOPE_ANGLE_MARGIN",
+    "ENVELOPE_SPEED_FACTOR",
     "EnvelopeBounds",
     "OmegaBound",
+    "bounds_envelope",
     "envelope_bounds",
     "model_omega",
 ]
@@ -61,7 +65,16 @@ __all__ = [
 _log = logging.getLogger(__name__)
 
 #: Bumped whenever the computation of the cached bounds changes (part of the cache key).
-BOUNDS_CODE_VERSION = "2"  # 2: second enclosure of J0 − A_ss (Σ_l ∂A_jl/∂x_k x_l)
+BOUNDS_CODE_VERSION = "3"  # 2: second enclosure of J0 − A_ss; 3: the widened envelope
+#: How far the envelope of the bounds reaches beyond the arm's limits (relative coordinates):
+#: the bounds must hold on the whole hull of every healthy observer set, not only at the true
+#: state, and the run-time guard (:func:`zonoftc.supervision.guard_violation`) checks each
+#: step that they do. Measured on 80 healthy runs (healthy.toml, healthy_rest.toml, all four
+#: pairs): hulls reach 0.010 rad beyond the joint limits and 2.28 rad/s beyond qd_max (the
+#: relative-speed hull of the hall pair; a box bound, the exact hull is smaller). Chosen with
+#: room: 0.2 rad, 2·qd_max (docs/assumptions.md, "Envelope of the bounds and run-time guard").
+ENVELOPE_ANGLE_MARGIN = 0.2
+ENVELOPE_SPEED_FACTOR = 2.0
 #: Cells per relative envelope dimension (q1, q2, dq1, dq2). Chosen from the measured
 #: shrinkage of the bounds against the cell count (docs/assumptions.md, "Proven envelope
 #: bounds"): 32·64·4·4 = 32768 cells, about 20 s cold on one core.
@@ -286,6 +299,7 @@ class EnvelopeBounds:
     NA (2, 4, 4) : bounds of |∂A_ss[2+j, k]/∂x_l|.
     F0 (2,), Ftau (2, 2) : bounds of |f_v(x, 0)| [rad/s²] and of |D̃⁻¹[:, i]| (``Ftau[i]``).
     cells : cell counts per relative dimension.
+    lower, upper (4,) : the box they hold on, relative coordinates (:func:`bounds_envelope`).
     """
 
     M0: np.ndarray
@@ -298,6 +312,8 @@ class EnvelopeBounds:
     F0: np.ndarray
     Ftau: np.ndarray
     cells: tuple[int, int, int, int]
+    lower: np.ndarray
+    upper: np.ndarray
 
     ARRAYS = ("M0", "Mtau", "H0", "Htau", "A_lo", "A_hi", "NA", "F0", "Ftau")
 
@@ -309,6 +325,10 @@ class EnvelopeBounds:
                     f"model-error bound {name} is not finite over the envelope (the inertia "
                     "matrix may be singular there, or the envelope too large)"
                 )
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+        for name in ("lower", "upper"):
+            a = np.array(getattr(self, name), dtype=float)
             a.setflags(write=False)
             object.__setattr__(self, name, a)
 
@@ -453,19 +473,30 @@ def _iv_jets(b, lo, hi):
     return _model_jets(b, q1, q2, v1, v2, zero)
 
 
+def bounds_envelope(params: ManipulatorParams) -> tuple[np.ndarray, np.ndarray]:
+    """The box the bounds hold on, in relative coordinates ``[q1, q2, q̇1, q̇2]``.
+
+    The joint ranges widened by :data:`ENVELOPE_ANGLE_MARGIN` on each side and the speeds
+    ``± ENVELOPE_SPEED_FACTOR · qd_max``.
+
+    Returns
+    -------
+    lower, upper : ndarray, shape (4,)
+    """
+    m, k = ENVELOPE_ANGLE_MARGIN, ENVELOPE_SPEED_FACTOR
+    lower = np.array([params.q_min[0] - m, params.q_min[1] - m,
+                      -k * params.qd_max[0], -k * params.qd_max[1]], dtype=float)
+    upper = np.array([params.q_max[0] + m, params.q_max[1] + m,
+                      k * params.qd_max[0], k * params.qd_max[1]], dtype=float)
+    return lower, upper
+
+
 def _compute(params: ManipulatorParams, cells: tuple[int, int, int, int]) -> dict[str, np.ndarray]:
     b = tuple(float(v) for v in params.b)
-    axes = [
-        np.linspace(params.q_min[0], params.q_max[0], cells[0] + 1),
-        np.linspace(params.q_min[1], params.q_max[1], cells[1] + 1),
-        np.linspace(-params.qd_max[0], params.qd_max[0], cells[2] + 1),
-        np.linspace(-params.qd_max[1], params.qd_max[1], cells[3] + 1),
-    ]
-    for a, (lo0, hi0) in zip(axes, ((params.q_min[0], params.q_max[0]),
-                                     (params.q_min[1], params.q_max[1]),
-                                     (-params.qd_max[0], params.qd_max[0]),
-                                     (-params.qd_max[1], params.qd_max[1])), strict=True):
-        a[0], a[-1] = lo0, hi0  # the cells cover the envelope exactly
+    env_lo, env_hi = bounds_envelope(params)
+    axes = [np.linspace(env_lo[i], env_hi[i], cells[i] + 1) for i in range(4)]
+    for i, a in enumerate(axes):
+        a[0], a[-1] = env_lo[i], env_hi[i]  # the cells cover the envelope exactly
     idx = np.array(np.meshgrid(*[np.arange(c) for c in cells], indexing="ij")).reshape(4, -1)
     lo_all = np.stack([axes[i][idx[i]] for i in range(4)])
     hi_all = np.stack([axes[i][idx[i] + 1] for i in range(4)])
@@ -578,7 +609,8 @@ def _key(kind: str, inputs: dict[str, Any]) -> str:
 def _params_inputs(params: ManipulatorParams) -> dict[str, Any]:
     return {"params": params.to_mapping(), "envelope": {
         "q_min": list(map(float, params.q_min)), "q_max": list(map(float, params.q_max)),
-        "qd_max": list(map(float, params.qd_max)), "tau_max": list(map(float, params.tau_max))}}
+        "qd_max": list(map(float, params.qd_max)), "tau_max": list(map(float, params.tau_max)),
+        "angle_margin": ENVELOPE_ANGLE_MARGIN, "speed_factor": ENVELOPE_SPEED_FACTOR}}
 
 
 def _atomic_write(path: Path, write) -> None:
@@ -659,6 +691,7 @@ def envelope_bounds(
         raise ConfigError(f"cells must be 4 integers >= 1, got {cells}")
     inputs = {**_params_inputs(params), "cells": list(cells)}
     key = _key("envelope", inputs)
+    env_lo, env_hi = bounds_envelope(params)
     directory = Path(cache_dir) if cache_dir is not None else _cache_dir()
     memo = _MEMO.get(f"{directory}:{key}")
     if memo is not None:
@@ -666,9 +699,9 @@ def envelope_bounds(
     arrays = _cache_load(key, directory)
     if arrays is None or set(arrays) != set(EnvelopeBounds.ARRAYS):
         arrays = _compute(params, cells)
-        EnvelopeBounds(**arrays, cells=cells)  # raises if not finite
+        EnvelopeBounds(**arrays, cells=cells, lower=env_lo, upper=env_hi)  # raises if not finite
         _cache_save(key, arrays, {"inputs": inputs}, directory)
-    result = EnvelopeBounds(**arrays, cells=cells)
+    result = EnvelopeBounds(**arrays, cells=cells, lower=env_lo, upper=env_hi)
     _MEMO[f"{directory}:{key}"] = result
     return result
 
@@ -715,12 +748,8 @@ def _rk4_local_bounds(params: ManipulatorParams, h: float, cells: int):
     b = tuple(arb(float(v)) for v in params.b)
     u = [_ball(-params.tau_max[0], params.tau_max[0]), _ball(-params.tau_max[1],
                                                              params.tau_max[1])]
-    axes = [
-        _cell_edges(params.q_min[0], params.q_max[0], cells),
-        _cell_edges(params.q_min[1], params.q_max[1], cells),
-        _cell_edges(-params.qd_max[0], params.qd_max[0], cells),
-        _cell_edges(-params.qd_max[1], params.qd_max[1], cells),
-    ]
+    env_lo, env_hi = bounds_envelope(params)
+    axes = [_cell_edges(env_lo[i], env_hi[i], cells) for i in range(4)]
     n = 6
     y5 = np.zeros(4)
     k4 = np.zeros(4)
@@ -846,8 +875,8 @@ def _compute_omega(params, dt, substeps, p, cache_dir) -> dict[str, np.ndarray]:
     integrator = integrator * (1 + 1e-12)
     a = max(1.0, float(np.max(A_abs.sum(axis=1))))
     aT = a * dt
-    x_max = max(float(np.max(np.abs(params.q_max))), float(np.max(np.abs(params.q_min)))) * 2
-    x_max = max(x_max, 2 * float(np.max(params.qd_max)))  # absolute angles/speeds: sums of two
+    env_lo, env_hi = bounds_envelope(params)
+    x_max = 2 * float(np.max(np.maximum(np.abs(env_lo), np.abs(env_hi))))  # absolute: sums of two
     Bu = float(np.max(env.Ftau[0] * tau[0] + env.Ftau[1] * tau[1]))
     zoh = (aT ** (p + 2) / math.factorial(p + 2) * math.exp(aT) * x_max
            + dt * aT ** (p + 1) / math.factorial(p + 2) * math.exp(aT) * Bu)

@@ -155,6 +155,11 @@ class ModelErrorBound:
     scheduling: SchedulingBound
     accel: AccelBound
     cells: tuple[int, int, int, int] = DEFAULT_CELLS
+    #: The box the bounds hold on, relative coordinates [q1, q2, q̇1, q̇2]
+    #: (:func:`zonoftc.estimation.model_bounds.bounds_envelope`); the run-time guard keeps
+    #: every set inside it.
+    lower: np.ndarray = field(default_factory=lambda: np.full(4, -np.inf))
+    upper: np.ndarray = field(default_factory=lambda: np.full(4, np.inf))
 
     def jacobian_envelope(self, u: np.ndarray) -> np.ndarray:
         """Bound (2, 4) of |J(x, u)[2:, :]| over the envelope: max(|A_lo|, |A_hi|) + M(u)."""
@@ -201,6 +206,7 @@ def model_error_bound(
     return ModelErrorBound(
         MismatchBound(eb.M0, eb.Mtau), HessianBound(eb.H0, eb.Htau),
         SchedulingBound(eb.A_lo, eb.A_hi, eb.NA), AccelBound(eb.F0, eb.Ftau), eb.cells,
+        eb.lower, eb.upper,
     )
 
 

@@ -162,6 +162,8 @@ def metric_columns(pairs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
         ("time_to_safe_state", "REAL"),
         ("faulty_in_loop_time", "REAL"),
         ("runaway", "INTEGER"),
+        # the run-time guard of the set observers (issue 10, item 3)
+        ("guard_trips", "INTEGER"),
     ]
     return tuple(cols)
 
@@ -375,6 +377,7 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
         out["faulty_in_loop_time"] = float(np.count_nonzero(bad) * r.dt)
     else:
         out["faulty_in_loop_time"] = None
+    out["guard_trips"] = len(r.events_of("guard"))
     out["runaway"] = int(
         (out["max_error_after_fault"] is not None and out["max_error_after_fault"] > RUNAWAY_ERROR)
         or out["joint_limit_hits"] > 0

@@ -114,6 +114,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     rl_log = np.empty((n, P, 2))
     ru_log = np.empty((n, P, 2))
     alarm = np.zeros((n, T_tests), dtype=bool)  # pairs, joint tests, kinematic tests
+    guard = np.zeros((n, P), dtype=bool)  # run-time guard of each set observer
     latched = np.zeros((n, P), dtype=bool)
     jl_log = np.zeros((n, 2))
     ju_log = np.zeros((n, 2))
@@ -163,7 +164,10 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 y_i = y_all[setup.pair_sensor_idx[i]]
                 ys.append(y_i)
                 ok, box = detect(y_i, obs.output_set(X[i]))  # eqs. (18)-(19)
-                alarm[k, i] = not ok
+                me = obs.model_error
+                guard[k, i] = sv.guard_violation(X[i].center, X[i].generators,
+                                                 X[i].generators.shape[1], me.lower, me.upper)
+                alarm[k, i] = not ok or guard[k, i]  # an indeterminate test is an alarm
                 rl_log[k, i], ru_log[k, i] = box.lower, box.upper
                 hull = X[i].interval_hull()
                 xl_log[k, i], xu_log[k, i] = hull.lower, hull.upper
@@ -280,7 +284,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
 
     arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
-                  selected=selected, at_limit=limit_log)
+                  selected=selected, at_limit=limit_log, guard=guard)
     events = build_events(setup, stop=stop, **arrays)
     wall = time.perf_counter() - start
     return setup.result(

@@ -689,6 +689,7 @@ _brake_start = _jit(sv.brake_start)
 _stop_reference = _jit(sv.stop_reference)
 _inverse_dynamics = _jit(sv.inverse_dynamics)
 _end_stops = _jit_inline(sv.end_stops)
+_guard_violation = _jit_inline(sv.guard_violation)
 
 
 @_jit
@@ -832,13 +833,13 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
      basis, basis_inv, v_bound, omega, M0, Mtau, H0, Htau, s, method, K, P_w, tau_max,
      stop_limit, pair_sensor_idx, is_hall, joint_idx, joint_w, res, test_mask, safety_on,
      kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
-     torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time) = ctrl
+     torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time, env_lo, env_hi) = ctrl
     (Xc, XG, Xm, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
      brake_q0, brake_v0) = cst
     (ws, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, Mu, Hu, kin, comm, available, unlatched,
      implicated, sensor_ok, xs, qdds, u_ref_s, xb) = scr
     (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
-     jl_log, ju_log, iso_log, avail_log) = out
+     jl_log, ju_log, iso_log, avail_log, guard_log) = out
     P = Xc.shape[0]
     T_tests = latched.shape[0]
     mode = istate[_I_MODE]
@@ -852,7 +853,9 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
             m = Xm[i]
             ok = _detect(Xc[i], XG[i], m, v_bound[i], ys[i], buf, lo2, hi2,
                          rl_log[r, i], ru_log[r, i])  # eqs. (18)-(19)
-            alarm[r, i] = not ok
+            g = _guard_violation(Xc[i], XG[i], m, env_lo[i], env_hi[i])
+            guard_log[r, i] = g
+            alarm[r, i] = not ok or g  # an indeterminate test is an alarm
             _hull(Xc[i], XG[i], m, buf, rs, xl_log[r, i], xu_log[r, i])
             for j in range(4):
                 xh_log[r, i, j] = Xc[i, j]
@@ -1145,6 +1148,8 @@ class FastInputs:
             arr(sf.q_min), arr(sf.q_max),
             bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
             arr(PARTNER, i64), arr(JOINT_OF, i64), float(sv.CAT1_SETTLE_TIME),
+            arr(np.stack([o.model_error.lower for o in obs])),  # the guard's box per pair
+            arr(np.stack([o.model_error.upper for o in obs])),
         )
         # the plant, the sensor model (with its fault schedule) and the reference
         self.plant = (
@@ -1188,14 +1193,14 @@ class FastInputs:
             np.zeros((n, P), dtype=np.bool_), np.full(n, -1, dtype=i64),
             np.zeros((n, P), dtype=np.bool_), np.zeros((n, 2)), np.zeros((n, 2)),
             np.zeros((n, 4), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
-            np.zeros((n, 2), dtype=np.bool_),
+            np.zeros((n, 2), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
         )
         (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm,
          latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log,
-         limit_log) = self.logs
+         limit_log, guard_log) = self.logs
         # the controller's outputs (rows of _decide) and the simulator's own logs
         self.out = (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm,
-                    latched_log, selected, jl_log, ju_log, iso_log, avail_log)
+                    latched_log, selected, jl_log, ju_log, iso_log, avail_log, guard_log)
         self.sim_logs = (x_log, y_log, in_hull, limit_log)
 
     @classmethod
@@ -1245,12 +1250,12 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         if progress is not None:
             progress(k1, n)
     (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
-     selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log) = fi.logs
+     selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, guard_log) = fi.logs
     P = fi.P
     stop = fi.stop_record()
     arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
-                  selected=selected, at_limit=limit_log)
+                  selected=selected, at_limit=limit_log, guard=guard_log)
     events = build_events(setup, stop=stop, **arrays)
     wall = time.perf_counter() - start
     return setup.result(

@@ -25,7 +25,7 @@ from zonoftc.atomic import (
 from zonoftc.errors import DimensionError
 
 #: Event kinds recorded by the simulator.
-EVENT_KINDS = ("fault", "alarm", "isolation", "suspension", "release", "switch", "stop",
+EVENT_KINDS = ("fault", "alarm", "guard", "isolation", "suspension", "release", "switch", "stop",
                "joint_limit")
 
 _ARRAY_FIELDS = (
@@ -55,6 +55,7 @@ _ARRAY_FIELDS = (
     "isolated",
     "available",
     "at_limit",
+    "guard",
 )
 
 #: Files of a saved result (the completion marker lists at least these).
@@ -123,7 +124,10 @@ class SimulationResult:
     (:func:`zonoftc.supervision.kinematic_alarms`); ``sensor_healthy`` (N, 4) bool, ground
     truth; ``isolated`` (N, 4) bool, the sensor is isolated; ``available`` (N, P) bool, the pair
     may be chosen by eq. (20) (not latched, not suspended); ``at_limit`` (N, 2) bool, the joint
-    is on its end stop after the sample.
+    is on its end stop after the sample; ``guard`` (N, P) bool, the run-time guard of the
+    pair's set observer tripped (:func:`zonoftc.supervision.guard_violation`: the set is not
+    finite or not inside the envelope its model-error bounds hold on; the test is then
+    indeterminate and counts as an alarm).
     """
 
     name: str
@@ -157,6 +161,7 @@ class SimulationResult:
     isolated: np.ndarray
     available: np.ndarray
     at_limit: np.ndarray
+    guard: np.ndarray
     events: tuple[Event, ...] = ()
     stop_time: float | None = None
     stop_reason: str | None = None
@@ -193,6 +198,7 @@ class SimulationResult:
             "isolated": (n, 4),
             "available": (n, p),
             "at_limit": (n, 2),
+            "guard": (n, p),
         }
         for name, shape in expected.items():
             arr = np.asarray(getattr(self, name))
@@ -366,6 +372,7 @@ class SimulationResult:
             "state_in_hull_fraction": in_hull,
             "max_abs_tracking_error_after_fault": self.max_error_after_fault(),
             "joint_limit_hits": len(self.events_of("joint_limit")),
+            "guard_trips": [[e.subject, e.t] for e in self.events_of("guard")],
             "max_abs_velocity": np.max(np.abs(self.joint_speed), axis=0).tolist(),
             "suspensions": self.suspensions(),
             "time_to_safe_state": self.time_to_safe_state(),
@@ -461,6 +468,7 @@ _SUMMARY_KEYS = (
     "state_in_hull_fraction",
     "max_abs_tracking_error_after_fault",
     "joint_limit_hits",
+    "guard_trips",
     "max_abs_velocity",
     "suspensions",
     "time_to_safe_state",

@@ -389,11 +389,12 @@ class StopRecord:
 
 def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.ndarray,
                  sensor_alarm: np.ndarray, isolated: np.ndarray, available: np.ndarray,
-                 selected: np.ndarray, at_limit: np.ndarray, stop: StopRecord
-                 ) -> tuple[Event, ...]:
+                 selected: np.ndarray, at_limit: np.ndarray, guard: np.ndarray,
+                 stop: StopRecord) -> tuple[Event, ...]:
     """The events of a run from its logs, for both engines (one implementation).
 
-    Per sample, in this order: joint-test alarms, pair alarms, kinematic-test alarms (first alarm
+    Per sample, in this order: joint-test alarms, pair alarms (each followed by its ``guard``
+    event when the run-time guard made the test indeterminate), kinematic-test alarms (first alarm
     of each test), isolations (sorted by name), suspensions and releases of pairs (pair order),
     the switch, the stop (and its escalation), joint-limit contacts; the faults first; then a
     stable sort on time. A suspension is a pair leaving eq. (20) while its own test is silent;
@@ -418,7 +419,11 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     for i, pair in enumerate(setup.pairs):
         k = first(alarm[:, i])
         if k >= 0:
-            add(k, 1, i, Event(float(t[k]), "alarm", pair))
+            add(k, 1, 2 * i, Event(float(t[k]), "alarm", pair))
+        k = first(guard[:, i])
+        if k >= 0:
+            add(k, 1, 2 * i + 1, Event(float(t[k]), "guard", pair,
+                                       "set not finite or outside the envelope of its bounds"))
     for s in range(4):
         k = first(sensor_alarm[:, s])
         if k >= 0:
