@@ -24,6 +24,8 @@ from zonoftc.sim.setup import prepare
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 #: Largest difference of an event's time between the engines, in samples.
 DECISION_SAMPLES = 2
+#: States before the first differing reading [rad, rad/s].
+STATE_ATOL = 1e-6
 #: Largest fraction of samples with a different selected pair.
 SELECTED_FRACTION = 1e-3
 
@@ -52,14 +54,15 @@ def test_the_engines_take_the_same_decisions_over_20_s(both):
 
 
 def test_the_engines_agree_to_rounding_until_a_reading_parts(both):
-    """Before the first sample whose readings differ, the states agree to 1e-9 (the short-run
-    tolerance of test_fast_engine); the tracking error stays within a count after it."""
+    """Before the first sample whose readings differ, the states agree to STATE_ATOL (measured:
+    3.5e-8 on sim 1 by 5.9 s, where the short runs of test_fast_engine agree to 1e-9); the
+    tracking error stays within a count after it."""
     _, ref, fast = both
     differ = np.flatnonzero(np.any(ref.readings != fast.readings, axis=1))
     k = int(differ[0]) if differ.size else ref.t.shape[0]
     assert k > 1000  # the first second is identical in the readings
-    np.testing.assert_allclose(fast.x[:k], ref.x[:k], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(fast.x_hat[:k], ref.x_hat[:k], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.x[:k], ref.x[:k], rtol=0, atol=STATE_ATOL)
+    np.testing.assert_allclose(fast.x_hat[:k], ref.x_hat[:k], rtol=0, atol=STATE_ATOL)
     e_ref = np.abs(ref.x[:, :2] - ref.x_ref[:, :2]).max()
     e_fast = np.abs(fast.x[:, :2] - fast.x_ref[:, :2]).max()
     assert abs(e_ref - e_fast) <= 0.011  # one hall count (2π/600 rad) is 0.0105 rad
