@@ -179,3 +179,36 @@ def test_bad_T(tmp_path) -> None:
 def test_options_are_frozen() -> None:
     with pytest.raises(dataclasses.FrozenInstanceError):
         DesignOptions().observer = ObserverLMIOptions()  # type: ignore[misc]
+
+
+def test_key_versions_are_the_solver_packages_own() -> None:
+    """The cache key reads the solver versions from the installed metadata (cvxpy is imported
+    only to solve); they must be the strings the packages report, or every cached design would
+    be keyed differently from the one that solved it."""
+    import clarabel
+    import cvxpy
+
+    inputs = gains._inputs(CRS_A465, 1e-3, ("S1E-S2E",), gains.DesignOptions())
+    assert inputs["cvxpy_version"] == cvxpy.__version__
+    assert inputs["clarabel_version"] == clarabel.__version__
+
+
+def test_a_cached_run_imports_no_solver_or_plotting_library(tmp_path) -> None:
+    """Start-up (issue 13): a run from cached designs imports neither cvxpy nor matplotlib,
+    dask, scipy.optimize, scipy.linalg nor scipy.stats (each would cost 0.1-4 s per process)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "import zonoftc.cli, zonoftc.sim.engine, zonoftc.sim.fast, zonoftc.experiments.campaign\n"
+        "from zonoftc.scenario import load_scenario\n"
+        "from zonoftc.sim.setup import prepare\n"
+        "heavy = ('cvxpy', 'clarabel', 'matplotlib', 'dask', 'scipy.optimize', 'scipy.linalg',\n"
+        "         'scipy.stats', 'pandas', 'pyarrow')\n"
+        "print(sorted(m for m in heavy if m in sys.modules))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(Path(gains.__file__).resolve().parents[2])}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         check=True, cwd=tmp_path)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr

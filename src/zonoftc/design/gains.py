@@ -25,8 +25,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-import clarabel
-import cvxpy as cp
+from importlib.metadata import version as _dist_version
+
 import numpy as np
 
 from zonoftc import __version__
@@ -166,8 +166,11 @@ def _inputs(
         "design_code_version": DESIGN_CODE_VERSION,
         "zonoftc_version": __version__,
         "solver": SOLVER,
-        "cvxpy_version": cp.__version__,
-        "clarabel_version": clarabel.__version__,
+        # from the installed metadata, not cvxpy.__version__: importing cvxpy costs 1-4 s that
+        # a cached load must not pay (the same strings: cvxpy and clarabel set __version__ from
+        # their metadata; tests/design/test_gains.py checks it)
+        "cvxpy_version": _dist_version("cvxpy"),
+        "clarabel_version": _dist_version("clarabel"),
         "numpy_version": np.__version__,
     }
 

@@ -25,8 +25,8 @@ import itertools
 import math
 import warnings
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
 
 from zonoftc.errors import ConfigError, DesignInfeasibleError, DimensionError, NonFiniteError
@@ -34,6 +34,9 @@ from zonoftc.lpv.discretize import zoh_batch
 from zonoftc.lpv.model import QuasiLPVModel
 from zonoftc.lpv.polytope import PolytopicModel, envelope_grid
 from zonoftc.robot.params import ManipulatorParams
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 __all__ = [
     "SOLVER",
@@ -311,6 +314,8 @@ class FeedbackDesign:
 
 def _solve(problem: cp.Problem, what: str) -> str:
     """Solve with Clarabel (SCS only if Clarabel raises); return the cvxpy status string."""
+    import cvxpy as cp
+
     with warnings.catch_warnings():
         # cvxpy warns on inaccurate solutions; the status is checked explicitly below.
         warnings.simplefilter("ignore", UserWarning)
@@ -392,6 +397,8 @@ def design_observer(
         If the LMI is infeasible or not solved to status ``optimal``, or any check fails; the
         ``status`` names the solver status or the failed check.
     """
+    import cvxpy as cp  # ~1-4 s to import: only when a design is solved, never on a cached load
+
     opts = ObserverLMIOptions() if options is None else options
     C = _check_C(C)
     v = np.array(opts.noise_bound)
@@ -536,6 +543,8 @@ def design_feedback(
     DesignInfeasibleError
         As for :func:`design_observer`.
     """
+    import cvxpy as cp  # only when a design is solved (see design_observer)
+
     opts = FeedbackLMIOptions() if options is None else options
     S = np.diag(opts.error_box)
     Si = np.diag([1.0 / v for v in opts.error_box])

@@ -13,7 +13,6 @@ import math
 from numbers import Integral
 
 import numpy as np
-import scipy.linalg
 
 from zonoftc.errors import DimensionError, NonFiniteError
 
@@ -89,6 +88,8 @@ def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A * T
     M[:n, n:] = B * T
+    import scipy.linalg  # set-up only; a run from cached designs never imports scipy
+
     E = scipy.linalg.expm(M)  # eq. (8), exact ZOH
     return E[:n, :n].copy(), E[:n, n:].copy()
 
@@ -114,6 +115,8 @@ def zoh_batch(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.nd
     M = np.zeros((nv, n + m, n + m))
     M[:, :n, :n] = A * T
     M[:, :n, n:] = B * T
+    import scipy.linalg
+
     E = scipy.linalg.expm(M)  # eq. (8); scipy's expm accepts stacks (..., k, k)
     return E[:, :n, :n].copy(), E[:, :n, n:].copy()
 

@@ -32,7 +32,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import linprog
 
 from zonoftc.errors import DimensionError, NonFiniteError
 
@@ -576,6 +575,8 @@ class Zonotope:
                           -np.vstack((ones, ones))))
         A_eq = np.hstack((A, np.eye(rank), np.zeros((rank, 1))))
         bounds = ([(None, None)] * m + [(-sk, sk) for sk in slack.tolist()] + [(0.0, None)])
+        from scipy.optimize import linprog  # only for containment LPs (scipy.optimize: ~0.3 s)
+
         res = linprog(cost, A_ub=A_ub, b_ub=np.zeros(2 * m), A_eq=A_eq, b_eq=rhs, bounds=bounds,
                       method="highs",
                       options={"primal_feasibility_tolerance": _LP_FEAS_TOL,
