@@ -49,10 +49,38 @@ def test_acceleration_bound_holds_on_samples_and_is_not_vacuous():
     assert np.all(acc >= 0.5 * bound)
 
 
-def test_a_bound_that_is_not_finite_is_a_config_error(monkeypatch):
+def test_a_bound_that_is_not_finite_is_a_config_error(monkeypatch, tmp_path):
+    monkeypatch.setenv("ZONOFTC_CACHE_DIR", str(tmp_path))  # no stored bound to read
+    sv._acceleration_bound_stored.cache_clear()
     monkeypatch.setattr(sv, "_acceleration_bound_cached", lambda key, cells: (np.inf, 1.0))
-    with pytest.raises(ConfigError, match="acceleration bound"):
-        sv.acceleration_bound(CRS_A465, SLS)
+    try:
+        with pytest.raises(ConfigError, match="acceleration bound"):
+            sv.acceleration_bound(CRS_A465, SLS)
+        assert not list(tmp_path.glob("bounds-*"))  # nothing stored
+    finally:
+        sv._acceleration_bound_stored.cache_clear()
+
+
+def test_the_stored_bound_is_the_computed_one_and_is_read_back(monkeypatch, tmp_path):
+    """Start-up (issue 13): the bound is stored next to the designs, bit for bit, and a new
+    process (an empty in-process cache) reads it instead of evaluating the intervals again."""
+    monkeypatch.setenv("ZONOFTC_CACHE_DIR", str(tmp_path))
+    sv._acceleration_bound_stored.cache_clear()
+    try:
+        first = sv.acceleration_bound(CRS_A465, SLS)
+        assert len(list(tmp_path.glob("bounds-*.npz"))) == 1
+        key = (*map(float, CRS_A465.b), *map(float, CRS_A465.q_min),
+               *map(float, CRS_A465.q_max), *map(float, SLS), *map(float, CRS_A465.tau_max))
+        assert tuple(first) == sv._acceleration_bound_cached(key, 8)  # exactly the computed
+        sv._acceleration_bound_stored.cache_clear()
+
+        def fail(key, cells):
+            raise AssertionError("recomputed although stored")
+
+        monkeypatch.setattr(sv, "_acceleration_bound_cached", fail)
+        assert np.array_equal(sv.acceleration_bound(CRS_A465, SLS), first)
+    finally:
+        sv._acceleration_bound_stored.cache_clear()
 
 
 def _counter_run(fault=None, omega=(1.0, 0.7), amp=(1.0, 0.8), n=3000, seed=3):

@@ -143,6 +143,26 @@ def _acceleration_bound_cached(key: tuple[float, ...], cells: int) -> tuple[floa
     return best[0], best[1]
 
 
+@functools.lru_cache(maxsize=8)
+def _acceleration_bound_stored(key: tuple[float, ...], cells: int) -> tuple[float, float]:
+    """:func:`_acceleration_bound_cached` through the on-disk cache of the proven bounds
+    (:func:`zonoftc.estimation.model_bounds.cached_arrays`, next to the designs): the interval
+    evaluation (~0.2-0.5 s with mpmath) runs once per parameter set, not once per process
+    (issue 13, start-up). The stored floats are the computed ones (an npz, bit for bit)."""
+    from zonoftc.estimation.model_bounds import cached_arrays
+
+    def compute() -> dict[str, np.ndarray]:
+        out = np.array(_acceleration_bound_cached(key, cells))
+        if not np.all(np.isfinite(out)):  # raised before anything is stored
+            raise ConfigError(f"joint acceleration bound over the envelope is not finite: {out}")
+        return {"bound": out}
+
+    arrays = cached_arrays("acceleration", {"values": list(key), "cells": cells},
+                           frozenset({"bound"}), compute)
+    a1, a2 = (float(v) for v in arrays["bound"])
+    return a1, a2
+
+
 def acceleration_bound(
     params: ManipulatorParams, speed_limit: np.ndarray, cells: int = 8
 ) -> np.ndarray:
@@ -152,7 +172,7 @@ def acceleration_bound(
     Interval arithmetic (``mpmath.iv``, outward rounded) on eq. (3) over ``cells x 2 cells``
     boxes of (q1, q2) with the full speed and torque intervals: the maximum over the boxes of
     the interval's magnitude is a bound for every state of the envelope, not a sample. Cached
-    per parameter set in the process (about 0.2 s cold).
+    per parameter set on disk next to the designs and in the process (about 0.2 s cold).
 
     Raises
     ------
@@ -162,7 +182,7 @@ def acceleration_bound(
     v = np.asarray(speed_limit, dtype=float)
     key = (*map(float, params.b), *map(float, params.q_min), *map(float, params.q_max),
            *map(float, v), *map(float, params.tau_max))
-    out = np.array(_acceleration_bound_cached(key, int(cells)))
+    out = np.array(_acceleration_bound_stored(key, int(cells)))
     if not np.all(np.isfinite(out)):
         raise ConfigError(f"joint acceleration bound over the envelope is not finite: {out}")
     return out

@@ -84,7 +84,9 @@ def test_fast_engine_equals_reference(runs, case):
     assert fast.events == ref.events
     assert fast.stop_time == ref.stop_time
     assert fast.stop_reason == ref.stop_reason
-    assert fast.extra == ref.extra  # stop category and power-off time
+    timing = {"setup_s"}  # wall time before the loop: measured, not computed
+    assert ({k: v for k, v in fast.extra.items() if k not in timing}
+            == {k: v for k, v in ref.extra.items() if k not in timing})  # stop category, power off
 
 
 def test_cases_exercise_what_they_name(runs):

@@ -60,3 +60,31 @@ def test_switching_figure_labels_the_pairs(result):
     labels = [t.get_text() for t in fig.axes[0].get_yticklabels()]
     assert labels == [f"$\\hat\\xi_{i + 1}$ ({p})" for i, p in enumerate(result.pairs)]
     plt.close(fig)
+
+
+def test_decimated_series_keep_every_extreme_and_cover_every_sample():
+    """The figures draw long runs through per-bin extremes (issue 13, start-up): the line keeps
+    each bin's first, lowest, highest and last sample, the band covers every sample's interval."""
+    from zonoftc.viz import figures as F
+
+    rng = np.random.default_rng(5)
+    n = 20_003  # not a multiple of the bin size
+    t = np.arange(n) * 1e-3
+    y = np.cumsum(rng.normal(size=n))
+    td, yd = F._line_points(t, y)
+    assert td.shape[0] < n / 2
+    assert np.all(np.diff(td) > 0)  # in time order, no repeats
+    assert (td[0], td[-1]) == (t[0], t[-1])
+    assert yd.min() == y.min() and yd.max() == y.max()
+    assert set(td.tolist()) <= set(t.tolist())  # samples, not interpolations
+    lo = y - rng.uniform(0.0, 1.0, n)
+    hi = y + rng.uniform(0.0, 1.0, n)
+    tb, lb, hb = F._band_points(t, lo, hi)
+    # step="post": sample k lies in the bin that starts at the last band time <= t_k
+    j = np.searchsorted(tb[:-1], t, side="right") - 1
+    assert np.all(lb[j] <= lo) and np.all(hb[j] >= hi)
+    hit = rng.uniform(size=n) < 0.01
+    tm = F._marker_points(t, hit)
+    assert 0 < tm.shape[0] <= hit.sum() and set(tm.tolist()) <= set(t[hit].tolist())
+    short = np.arange(100.0)
+    assert F._line_points(short, short)[0] is short  # short runs are drawn as they are

@@ -14,6 +14,7 @@ full) is logged as a warning: the cache only saves time, the designs are used al
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import logging
@@ -21,11 +22,10 @@ import os
 import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from importlib.metadata import version as _dist_version
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
-
-from importlib.metadata import version as _dist_version
 
 import numpy as np
 
@@ -154,9 +154,16 @@ def _check_pairs(pairs: Sequence[str]) -> tuple[str, ...]:
     return out
 
 
+@functools.cache
+def _solver_versions() -> tuple[str, str]:
+    """cvxpy's and clarabel's versions, from the installed metadata (~10 ms a lookup: once)."""
+    return _dist_version("cvxpy"), _dist_version("clarabel")
+
+
 def _inputs(
     params: ManipulatorParams, T: float, pairs: tuple[str, ...], options: DesignOptions
 ) -> dict[str, Any]:
+    cvxpy_version, clarabel_version = _solver_versions()
     return {
         "params": _jsonable(params),
         "T": float(T),
@@ -169,8 +176,8 @@ def _inputs(
         # from the installed metadata, not cvxpy.__version__: importing cvxpy costs 1-4 s that
         # a cached load must not pay (the same strings: cvxpy and clarabel set __version__ from
         # their metadata; tests/design/test_gains.py checks it)
-        "cvxpy_version": _dist_version("cvxpy"),
-        "clarabel_version": _dist_version("clarabel"),
+        "cvxpy_version": cvxpy_version,
+        "clarabel_version": clarabel_version,
         "numpy_version": np.__version__,
     }
 

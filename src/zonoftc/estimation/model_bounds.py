@@ -40,6 +40,7 @@ import logging
 import math
 import os
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -54,6 +55,7 @@ __all__ = [
     "DEFAULT_CELLS",
     "EnvelopeBounds",
     "OmegaBound",
+    "cached_arrays",
     "envelope_bounds",
     "model_omega",
 ]
@@ -630,6 +632,31 @@ def _cache_save(key: str, arrays: dict[str, np.ndarray], meta: dict[str, Any],
 
 
 _MEMO: dict[str, Any] = {}
+
+
+def cached_arrays(
+    kind: str,
+    inputs: dict[str, Any],
+    names: frozenset[str],
+    compute: Callable[[], dict[str, np.ndarray]],
+    *,
+    cache_dir: str | os.PathLike[str] | None = None,
+) -> dict[str, np.ndarray]:
+    """The arrays of a proven bound from the on-disk cache, or ``compute()`` stored there.
+
+    For bounds of other modules that must not be recomputed in every process (issue 13:
+    :func:`zonoftc.supervision.acceleration_bound`): the same entry format, key rule (SHA-256
+    of ``kind``, ``inputs`` and :data:`BOUNDS_CODE_VERSION`) and failure handling as
+    :func:`envelope_bounds` (an entry that does not load is recomputed, a cache that cannot be
+    written is a warning). ``names`` are the array names an entry must hold.
+    """
+    key = _key(kind, inputs)
+    directory = Path(cache_dir) if cache_dir is not None else _cache_dir()
+    arrays = _cache_load(key, directory)
+    if arrays is None or set(arrays) != set(names):
+        arrays = compute()
+        _cache_save(key, arrays, {"kind": kind, "inputs": inputs}, directory)
+    return arrays
 
 
 def envelope_bounds(

@@ -149,6 +149,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     brake_len = 0
     report_every = max(n // 100, 1)
 
+    loop_start = time.perf_counter()  # wall_time_s: the loop alone; setup_s: all before it
     for k in range(n):
         tk = float(setup.t[k])
         x_log[k] = x
@@ -278,18 +279,18 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
         if progress is not None and (k % report_every == 0 or k == n - 1):
             progress(k + 1, n)
 
+    wall = time.perf_counter() - loop_start
     arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
                   selected=selected, at_limit=limit_log)
     events = build_events(setup, stop=stop, **arrays)
-    wall = time.perf_counter() - start
     return setup.result(
         engine="reference",
         events=events,
         stop_time=float(setup.t[stop.k]) if stop.k >= 0 else None,
         stop_reason=stop_message(stop.code, stop.subject, setup.pairs) if stop.k >= 0 else None,
         wall_time_s=wall,
-        extra=stop_extra(setup, stop),
+        extra=stop_extra(setup, stop, setup_s=setup.prepare_s + loop_start - start),
         x=x_log,
         u_cmd=u_cmd_log,
         u=u_log,

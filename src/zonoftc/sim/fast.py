@@ -1126,6 +1126,16 @@ class FastInputs:
     def from_setup(cls, setup) -> FastInputs:
         return cls(setup)
 
+    def warm(self) -> None:
+        """Type the loop's arguments and load its machine code (numba's on-disk cache, or a
+        compile), without running a sample: what the first :meth:`run` would pay, paid before
+        the loop's timer starts (issue 13: ``realtime_factor`` is the loop alone). Once per
+        process: later runs (a campaign worker's) find the loaded code and skip the typing."""
+        if _run_chunk.signatures:
+            return
+        args = (0, 0, *self.data, *self.state, *self.logs)
+        _run_chunk.compile(tuple(numba.typeof(a) for a in args))
+
     def run(self, k0: int, k1: int) -> None:
         """Advance the loop over samples k0..k1-1."""
         _run_chunk(k0, k1, *self.data, *self.state, *self.logs)
@@ -1161,12 +1171,15 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         raise ConfigError(f"chunk must be an integer >= 1, got {chunk!r}")
     start = time.perf_counter()
     fi = FastInputs(setup)
+    fi.warm()  # numba dispatch and cache load: set-up, not loop
     n = fi.steps
+    loop_start = time.perf_counter()
     for k0 in range(0, n, chunk):
         k1 = min(k0 + chunk, n)
         fi.run(k0, k1)
         if progress is not None:
             progress(k1, n)
+    wall = time.perf_counter() - loop_start
     (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
      selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log) = fi.logs
     P = fi.P
@@ -1175,14 +1188,13 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
                   selected=selected, at_limit=limit_log)
     events = build_events(setup, stop=stop, **arrays)
-    wall = time.perf_counter() - start
     return setup.result(
         engine="fast",
         events=events,
         stop_time=float(setup.t[stop.k]) if stop.k >= 0 else None,
         stop_reason=stop_message(stop.code, stop.subject, setup.pairs) if stop.k >= 0 else None,
         wall_time_s=wall,
-        extra=stop_extra(setup, stop),
+        extra=stop_extra(setup, stop, setup_s=setup.prepare_s + loop_start - start),
         x=x_log,
         u_cmd=u_cmd_log,
         u=u_log,

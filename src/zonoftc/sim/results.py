@@ -392,7 +392,9 @@ class SimulationResult:
         d = make_dir(directory)
         clear_marker(d)
         arrays = {name: getattr(self, name) for name in _ARRAY_FIELDS}
-        atomic_write(d / "timeseries.npz", lambda fh: np.savez_compressed(fh, **arrays))
+        # uncompressed (issue 13, start-up): deflate took ~1 s of a 20 s four-pair run to save
+        # 15 MB as 12 MB (the float logs barely compress); np.load reads either form
+        atomic_write(d / "timeseries.npz", lambda fh: np.savez(fh, **arrays))
         meta = self.summary()
         meta["scenario"] = self.scenario
         meta["pairs"] = list(self.pairs)

@@ -9,6 +9,7 @@ never from each other; :mod:`zonoftc.sim.engine` dispatches between them.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -108,6 +109,9 @@ class SimulationSetup:
     safety: SafetyParams
     faults: tuple[SensorFault, ...]
     sensor_seed: np.random.SeedSequence
+    #: Wall time of :func:`prepare` [s] (designs and bounds loaded, reference, observers); the
+    #: engines add their own set-up to it for the result's ``setup_s``.
+    prepare_s: float = 0.0
 
     @property
     def steps(self) -> int:
@@ -202,6 +206,19 @@ def design_options(
     return DesignOptions(observer_overrides=tuple(overrides))
 
 
+def design_request(
+    scenario: Scenario, params: ManipulatorParams
+) -> tuple[float, tuple[str, ...], DesignOptions]:
+    """The gains a scenario needs, as the arguments ``(T, pairs, options)`` of
+    :func:`zonoftc.design.gains.load_or_design` (with ``params``); :func:`prepare` loads them,
+    a campaign worker keys its in-process copy on them
+    (:mod:`zonoftc.experiments.campaign_exec`)."""
+    pairs = tuple(scenario.estimators.pairs)
+    bounds = pair_noise_bounds(pairs, scenario.noise.bounds, params)
+    return (scenario.simulation.dt, pairs,
+            design_options(pairs, bounds, design_omega(scenario.noise)))
+
+
 def safety_params(scenario: Scenario, params: ManipulatorParams) -> SafetyParams:
     """Resolve the scenario's ``[safety]`` table against the robot (proven bounds included)."""
     cfg = scenario.safety
@@ -248,6 +265,7 @@ def prepare(
     params : ManipulatorParams
         Robot parameters. Default :data:`CRS_A465`.
     """
+    start = time.perf_counter()
     if params is not CRS_A465:
         scenario.validate(params)  # the trajectory and noise bounds against this robot's limits
     sim = scenario.simulation
@@ -255,9 +273,7 @@ def prepare(
     noise = scenario.noise
     bounds = pair_noise_bounds(pairs, noise.bounds, params)
     if designs is None:
-        designs = load_or_design(
-            params, sim.dt, pairs, design_options(pairs, bounds, design_omega(noise))
-        )
+        designs = load_or_design(params, *design_request(scenario, params))
     missing = [p for p in pairs if p not in designs.observers]
     if missing:
         raise ConfigError(f"estimators.pairs: no observer design for {missing}")
@@ -331,6 +347,7 @@ def prepare(
         safety=safety_params(scenario, params),
         faults=faults,
         sensor_seed=np.random.SeedSequence(sim.seed),
+        prepare_s=time.perf_counter() - start,
     )
 
 
@@ -476,10 +493,13 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     return tuple(sorted(events, key=lambda e: e.t))
 
 
-def stop_extra(setup: SimulationSetup, stop: StopRecord) -> dict[str, Any]:
-    """Stop fields of the result beyond time and reason: category and power-off time."""
+def stop_extra(setup: SimulationSetup, stop: StopRecord, *, setup_s: float) -> dict[str, Any]:
+    """Fields of the result beyond the stop time and reason: stop category, power-off time,
+    and ``setup_s``, the wall time before the loop [s] (:func:`prepare` plus the engine's own
+    set-up; the result's ``wall_time_s`` is the loop alone, the basis of its realtime factor)."""
     t = setup.t
     return {
+        "setup_s": float(setup_s),
         "stop_category": stop.category(),
         "power_off_time": float(t[stop.off_k]) if stop.off_k >= 0 else None,
         "rated_speed": [float(v) for v in setup.params.qd_max],

@@ -25,6 +25,71 @@ _FAULT = dict(color="0.3", ls=":", lw=1.2)
 _DETECT = dict(color="tab:purple", ls="-.", lw=1.2)
 
 
+#: Bins per panel above which a series is drawn through its per-bin extremes (issue 13: a 20 s
+#: run has 20 000 samples for panels 400-900 px wide at 120 dpi). Decision: 2000 bins, at least
+#: two per pixel column, so the decimated drawing rasterises like the full one: lines through
+#: each bin's first, lowest, highest and last sample (M4 aggregation, Jugel et al., VLDB 2014),
+#: bands (the interval hull of R) through each bin's lowest lower and highest upper bound (the
+#: union, never less), alarm markers one per bin. Shorter series are drawn as they are.
+FIGURE_BINS = 2000
+
+#: Fixed margins [fraction of the figure] instead of matplotlib's constrained layout, which
+#: measured more than half of the drawing time (each figure's text extents computed twice).
+_MARGINS = dict(left=0.1, right=0.98, top=0.9, bottom=0.11, hspace=0.3, wspace=0.22)
+
+
+def _bin_size(n: int) -> int:
+    return 1 if n <= 4 * FIGURE_BINS else -(-n // FIGURE_BINS)
+
+
+def _line_points(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) reduced to the first, lowest, highest and last sample of each bin (M4)."""
+    n = t.shape[0]
+    b = _bin_size(n)
+    if b == 1:
+        return t, y
+    nb = -(-n // b)
+    pad = np.full(nb * b, y[-1], dtype=float)
+    pad[:n] = y
+    rows = pad.reshape(nb, b)
+    base = np.arange(nb) * b
+    idx = np.concatenate((base, base + np.argmin(rows, axis=1), base + np.argmax(rows, axis=1),
+                          np.minimum(base + b - 1, n - 1)))
+    idx = np.unique(np.minimum(idx, n - 1))
+    return t[idx], y[idx]
+
+
+def _step_points(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The path of a step plot (``where="post"``) as a line, reduced like :func:`_line_points`."""
+    if t.shape[0] < 2:
+        return t, y
+    ts = np.repeat(t, 2)[1:]
+    ys = np.repeat(y, 2)[:-1]
+    return _line_points(ts, ys)
+
+
+def _band_points(t: np.ndarray, lo: np.ndarray, hi: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A step band (``step="post"``) reduced to each bin's start, lowest ``lo``, highest ``hi``
+    (the last sample kept), so the drawn band covers every sample's interval."""
+    n = t.shape[0]
+    b = _bin_size(n)
+    if b == 1:
+        return t, lo, hi
+    starts = np.arange(0, n, b)
+    return (np.append(t[starts], t[-1]), np.append(np.minimum.reduceat(lo, starts), lo[-1]),
+            np.append(np.maximum.reduceat(hi, starts), hi[-1]))
+
+
+def _marker_points(t: np.ndarray, hit: np.ndarray) -> np.ndarray:
+    """Times of the samples where ``hit``, one per bin (markers a few pixels wide overlap)."""
+    k = np.flatnonzero(hit)
+    b = _bin_size(t.shape[0])
+    if b > 1 and k.size:
+        k = k[np.concatenate(([True], np.diff(k // b) > 0))]
+    return t[k]
+
+
 def _plt():
     import matplotlib
 
@@ -47,11 +112,12 @@ def _mark_events(ax, result: SimulationResult, legend: bool = False) -> None:
 def figure_tracking(result: SimulationResult) -> Figure:
     """Reference (solid blue) and tracking (dashed red) in joint space (paper Figs. 3 and 8)."""
     plt = _plt()
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, layout="constrained")
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    fig.subplots_adjust(**{**_MARGINS, "hspace": 0.12})
     q, qr = result.q, result.q_ref
     for j, ax in enumerate(axes):
-        ax.plot(result.t, qr[:, j], **_REF)
-        ax.plot(result.t, q[:, j], **_TRK)
+        ax.plot(*_line_points(result.t, qr[:, j]), **_REF)
+        ax.plot(*_line_points(result.t, q[:, j]), **_TRK)
         _mark_events(ax, result, legend=(j == 0))
         ax.set_ylabel(f"$q_{j + 1}$ [rad]")
         ax.grid(alpha=0.3)
@@ -82,9 +148,8 @@ def figure_residual(result: SimulationResult, i: int) -> Figure:
     pair = result.pairs[i]
     zoom = _zoom_window(result, i)
     ncols = 2 if zoom is not None else 1
-    fig, axes = plt.subplots(
-        2, ncols, figsize=(11 if zoom else 8, 5.5), squeeze=False, layout="constrained"
-    )
+    fig, axes = plt.subplots(2, ncols, figsize=(11 if zoom else 8, 5.5), squeeze=False)
+    fig.subplots_adjust(**{**_MARGINS, "left": 0.095 if zoom else 0.12, "bottom": 0.16})
     lo, hi = result.R_lower[:, i, :], result.R_upper[:, i, :]
     for c in range(ncols):
         for j in range(2):
@@ -94,12 +159,13 @@ def figure_residual(result: SimulationResult, i: int) -> Figure:
             else:
                 sel = (result.t >= zoom[0]) & (result.t <= zoom[1])
             t = result.t[sel]
-            ax.fill_between(t, lo[sel, j], hi[sel, j], color="tab:green", alpha=0.35, step="post",
-                            label="□R (interval hull)")
+            ax.fill_between(*_band_points(t, lo[sel, j], hi[sel, j]), color="tab:green",
+                            alpha=0.35, step="post", label="□R (interval hull)")
             ax.axhline(0.0, color="k", lw=1.0, label="zero")
             a = result.alarm[sel, i] & ((lo[sel, j] > 0.0) | (hi[sel, j] < 0.0))  # this component
             if np.any(a):
-                ax.plot(t[a], np.zeros(np.count_nonzero(a)), "x", color="tab:red", ms=4,
+                ta = _marker_points(t, a)
+                ax.plot(ta, np.zeros(ta.shape[0]), "x", color="tab:red", ms=4,
                         label="0 ∉ □R (alarm)")
             _mark_events(ax, result, legend=(j == 0 and c == 0))
             ax.grid(alpha=0.3)
@@ -114,7 +180,7 @@ def figure_residual(result: SimulationResult, i: int) -> Figure:
             if j == 1:
                 ax.set_xlabel("time [s]")
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8)
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
     if zoom is not None:
         axes[0, 1].set_title("zoom: fault to detection", fontsize=9)
     fig.suptitle(f"{result.name}: residual bounding set of R{i + 1} (pair {pair})")
@@ -124,10 +190,11 @@ def figure_residual(result: SimulationResult, i: int) -> Figure:
 def figure_switching(result: SimulationResult) -> Figure:
     """The pair the controller closes the loop through, over time (Figs. 6 and 11)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 3.2), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    fig.subplots_adjust(**{**_MARGINS, "left": 0.19, "top": 0.86, "bottom": 0.16})
     sel = result.selected.astype(float)
     sel[result.selected < 0] = np.nan
-    ax.step(result.t, sel + 1, where="post", color="tab:blue", lw=1.2)
+    ax.plot(*_step_points(result.t, sel + 1), color="tab:blue", lw=1.2)  # a step, where="post"
     ax.set_yticks(range(1, len(result.pairs) + 1),
                   [f"$\\hat\\xi_{i + 1}$ ({p})" for i, p in enumerate(result.pairs)])
     ax.set_ylim(0.5, len(result.pairs) + 0.5)
@@ -143,10 +210,11 @@ def figure_switching(result: SimulationResult) -> Figure:
 def figure_tracking_error(result: SimulationResult) -> Figure:
     """Joint-space tracking error q − q_ref (Figs. 7 and 12)."""
     plt = _plt()
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, layout="constrained")
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    fig.subplots_adjust(**{**_MARGINS, "left": 0.12, "hspace": 0.12})
     err = result.tracking_error
     for j, ax in enumerate(axes):
-        ax.plot(result.t, err[:, j], color="tab:red", lw=1.0)
+        ax.plot(*_line_points(result.t, err[:, j]), color="tab:red", lw=1.0)
         _mark_events(ax, result, legend=(j == 0))
         ax.set_ylabel(f"$q_{j + 1} - q_{{{j + 1},ref}}$ [rad]")
         ax.grid(alpha=0.3)

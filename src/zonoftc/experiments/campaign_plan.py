@@ -1,0 +1,738 @@
+"""Campaign planning: the schema, :class:`CampaignConfig`, and the seeded expansion into runs.
+
+A campaign (TOML, :func:`load_campaign`) expands into ``N = runs * grid size`` scenario dicts of
+the scenario schema (:mod:`zonoftc.scenario`). Run ``i`` draws everything it needs
+from its own stream ``np.random.default_rng(np.random.SeedSequence(seed).spawn(N)[i])``: first the
+scenario seed, then the fault, then the trajectory (redrawn from the same stream while the
+scenario validation refuses it, at most ``max_redraws`` times). So the plan, and every result, is
+independent of the worker count and of the completion order.
+
+Campaign schema (all keys other than these are errors, named by their dotted key)::
+
+    name = "smoke"
+    runs = 12                  # samples (per grid point)
+    seed = 5
+    duration = 3.0             # s
+    dt = 0.001                 # s, optional
+    engine = "fast"            # optional: simulator engine, "fast" (default) | "reference"
+    max_redraws = 100          # optional
+    [sample]                   # uniform [[lo1, hi1], [lo2, hi2]] per joint; offset optional (0)
+    amplitude = [[0.2, 1.4], [0.2, 1.7]]
+    angular_frequency = [[0.3, 2.0], [0.3, 2.0]]
+    phase = [[0.0, 6.2832], [0.0, 6.2832]]
+    [grid]                     # optional: lists of values, crossed (outer product) with the sample
+    amplitude = [[0.5, 0.5], [1.0, 1.0]]   # a field in [grid] is not sampled
+    fault_sensor = ["S1E", "S2E"]
+    fault_time = [1.0, 2.0]
+    [fault]
+    sensors = ["S1E", "S2E"]   # one drawn per run; "none" = healthy run
+    kind = "outage"            # outage | bias | drift | scale | noise
+    time = [0.5, 2.5]          # uniform, s (rounded to the dt grid)
+    value = [0.01, 0.05]       # uniform, only for the non-outage kinds
+    max_speed = 0.1            # optional, rad/s: t_f only where the faulty joint's reference
+                               # speed is at most this (uniform over those samples of `time`)
+    [estimators]
+    pairs = ["S1H-S2E", "S1E-S2E"]
+    reduction_order = 20       # optional, passed to the scenario
+    reduction_method = "combastel"
+    [scenario]                 # optional: tables copied into every scenario
+    controller = { torque_stop_limit = [60.0, 35.0] }
+    safety = { enabled = false }   # the paper's scheme (or `zonoftc campaign --no-safety`)
+"""
+
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from zonoftc.errors import ConfigError
+from zonoftc.experiments.metrics import FaultSpec
+
+__all__ = [
+    "FAULT_KINDS",
+    "PAIRS",
+    "SENSORS",
+    "CampaignConfig",
+    "PlannedRun",
+    "grid_point",
+    "load_campaign",
+    "plan_run",
+    "plan_runs",
+    "run_seed",
+    "validate_scenario",
+]
+
+
+# Names of issue #4 (zonoftc.sensors owns them; repeated here so that the campaign schema can be
+# validated without importing the simulator stack).
+SENSORS = ("S1H", "S1E", "S2H", "S2E")
+PAIRS = ("S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E")
+FAULT_KINDS = ("outage", "bias", "drift", "scale", "noise")
+ENGINES = ("reference", "fast")  # zonoftc.sim.setup.ENGINES
+
+TRAJECTORY_FIELDS = ("amplitude", "angular_frequency", "phase", "offset")
+GRID_FIELDS = (*TRAJECTORY_FIELDS, "fault_sensor", "fault_time")
+_TOP_KEYS = (
+    "name",
+    "description",
+    "runs",
+    "seed",
+    "duration",
+    "dt",
+    "engine",
+    "max_redraws",
+    "sample",
+    "grid",
+    "fault",
+    "estimators",
+    "scenario",
+)
+_FAULT_KEYS = ("sensors", "kind", "time", "value", "max_speed")
+_ESTIMATOR_KEYS = ("pairs", "reduction_order", "reduction_method")
+# Tables of the scenario schema a campaign may fix for all its runs; the campaign owns the rest.
+_SCENARIO_TABLES = ("simulation", "noise", "controller", "safety")
+_CAMPAIGN_OWNED_SIMULATION_KEYS = ("duration", "dt", "seed")
+
+#: Default bound on deterministic redraws of a trajectory that breaks the limits.
+DEFAULT_MAX_REDRAWS = 100
+
+
+# ===================================================================== schema helpers
+def _number(key: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ConfigError(f"{key} must be a number, got {v!r}")
+    f = float(v)
+    if not math.isfinite(f):
+        raise ConfigError(f"{key} must be finite, got {v!r}")
+    return f
+
+
+def _int(key: str, v: Any, minimum: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ConfigError(f"{key} must be an integer, got {v!r}")
+    if v < minimum:
+        raise ConfigError(f"{key} must be >= {minimum}, got {v}")
+    return int(v)
+
+
+def _range(key: str, v: Any) -> tuple[float, float]:
+    if not isinstance(v, list | tuple) or len(v) != 2:
+        raise ConfigError(f"{key} must be a range [lo, hi], got {v!r}")
+    lo, hi = _number(f"{key}[0]", v[0]), _number(f"{key}[1]", v[1])
+    if lo > hi:
+        raise ConfigError(f"{key} must have lo <= hi, got [{lo}, {hi}]")
+    return (lo, hi)
+
+
+def _joint_ranges(key: str, v: Any) -> tuple[tuple[float, float], tuple[float, float]]:
+    if not isinstance(v, list | tuple) or len(v) != 2:
+        raise ConfigError(
+            f"{key} must be [[lo1, hi1], [lo2, hi2]] (one range per joint), got {v!r}"
+        )
+    return (_range(f"{key}[0]", v[0]), _range(f"{key}[1]", v[1]))
+
+
+def _pair_value(key: str, v: Any) -> tuple[float, float]:
+    if not isinstance(v, list | tuple) or len(v) != 2:
+        raise ConfigError(f"{key} must be [joint1, joint2], got {v!r}")
+    return (_number(f"{key}[0]", v[0]), _number(f"{key}[1]", v[1]))
+
+
+def _table(key: str, v: Any) -> Mapping[str, Any]:
+    if not isinstance(v, Mapping):
+        raise ConfigError(f"{key} must be a table, got {v!r}")
+    return v
+
+
+def _check_keys(prefix: str, d: Mapping[str, Any], allowed: Sequence[str]) -> None:
+    for k in d:
+        if k not in allowed:
+            dotted = f"{prefix}.{k}" if prefix else k
+            raise ConfigError(f"unknown key {dotted!r} (allowed: {', '.join(allowed)})")
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, Mapping):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    return v
+
+
+# ===================================================================== config
+@dataclass(frozen=True)
+class CampaignConfig:
+    """A validated campaign (problem data only; how it is executed is an argument of
+    :func:`run_campaign`).
+
+    Build it with :meth:`from_dict` or :func:`load_campaign`; the fields mirror the TOML schema of
+    the module docstring. ``sample`` maps a trajectory field to its per-joint ranges, ``grid`` is a
+    tuple of ``(field, values)`` in :data:`GRID_FIELDS` order, ``scenario`` holds the extra
+    scenario tables as canonical JSON text (so the value stays immutable).
+    """
+
+    name: str
+    runs: int
+    seed: int
+    duration: float
+    dt: float
+    max_redraws: int
+    sample: tuple[tuple[str, tuple[tuple[float, float], tuple[float, float]]], ...]
+    grid: tuple[tuple[str, tuple[Any, ...]], ...]
+    fault_sensors: tuple[str, ...]
+    fault_kind: str
+    fault_time: tuple[float, float] | None
+    fault_value: tuple[float, float] | None
+    pairs: tuple[str, ...]
+    reduction_order: int | None
+    reduction_method: str | None
+    engine: str = "fast"
+    scenario_json: str = "{}"
+    description: str = ""
+    fault_max_speed: float | None = None
+
+    # ----------------------------------------------------------------- construction
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> CampaignConfig:
+        """Validate a campaign mapping (as read from TOML).
+
+        Raises
+        ------
+        ConfigError
+            Unknown key, missing field, wrong type or inconsistent values; the message names the
+            dotted key.
+        """
+        d = _table("campaign", d)
+        _check_keys("", d, _TOP_KEYS)
+        for req in ("name", "runs", "seed", "duration", "fault", "estimators"):
+            if req not in d:
+                raise ConfigError(f"missing required key {req!r}")
+        name = d["name"]
+        if not isinstance(name, str) or not name:
+            raise ConfigError(f"name must be a non-empty string, got {name!r}")
+        description = d.get("description", "")
+        if not isinstance(description, str):
+            raise ConfigError(f"description must be a string, got {description!r}")
+        runs = _int("runs", d["runs"], 1)
+        seed = _int("seed", d["seed"], 0)
+        duration = _number("duration", d["duration"])
+        if duration <= 0:
+            raise ConfigError(f"duration must be > 0, got {duration}")
+        dt = _number("dt", d.get("dt", 0.001))
+        if dt <= 0 or dt > duration:
+            raise ConfigError(f"dt must be in (0, duration], got {dt}")
+        max_redraws = _int("max_redraws", d.get("max_redraws", DEFAULT_MAX_REDRAWS), 0)
+        engine = d.get("engine", "fast")
+        if engine not in ENGINES:
+            raise ConfigError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+
+        # ------------------------------------------------------------- grid
+        grid_d = _table("grid", d.get("grid", {}))
+        _check_keys("grid", grid_d, GRID_FIELDS)
+        grid: list[tuple[str, tuple[Any, ...]]] = []
+        for f in GRID_FIELDS:
+            if f not in grid_d:
+                continue
+            vals = grid_d[f]
+            if not isinstance(vals, list) or not vals:
+                raise ConfigError(f"grid.{f} must be a non-empty list of values, got {vals!r}")
+            if f in TRAJECTORY_FIELDS:
+                parsed: tuple[Any, ...] = tuple(
+                    _pair_value(f"grid.{f}[{i}]", v) for i, v in enumerate(vals)
+                )
+            elif f == "fault_sensor":
+                parsed = tuple(
+                    _sensor_name(f"grid.fault_sensor[{i}]", v) for i, v in enumerate(vals)
+                )
+            else:
+                parsed = tuple(_number(f"grid.fault_time[{i}]", v) for i, v in enumerate(vals))
+                for i, v in enumerate(parsed):
+                    if not 0 <= v < duration:
+                        raise ConfigError(f"grid.fault_time[{i}] must be in [0, duration), got {v}")
+            grid.append((f, parsed))
+        in_grid = {f for f, _ in grid}
+
+        # ------------------------------------------------------------- sample
+        sample_d = _table("sample", d.get("sample", {}))
+        _check_keys("sample", sample_d, TRAJECTORY_FIELDS)
+        sample = []
+        for f in TRAJECTORY_FIELDS:
+            if f in sample_d:
+                if f in in_grid:
+                    raise ConfigError(
+                        f"sample.{f} and grid.{f} both given; a field is sampled or gridded"
+                    )
+                sample.append((f, _joint_ranges(f"sample.{f}", sample_d[f])))
+            elif f == "offset":
+                if f not in in_grid:
+                    sample.append((f, ((0.0, 0.0), (0.0, 0.0))))
+            elif f not in in_grid:
+                raise ConfigError(f"missing sample.{f} (or grid.{f})")
+
+        # ------------------------------------------------------------- fault
+        fault_d = _table("fault", d["fault"])
+        _check_keys("fault", fault_d, _FAULT_KEYS)
+        if "sensors" not in fault_d and "fault_sensor" not in in_grid:
+            raise ConfigError("missing fault.sensors (or grid.fault_sensor)")
+        raw_sensors = fault_d.get("sensors", [])
+        if not isinstance(raw_sensors, list):
+            raise ConfigError(f"fault.sensors must be a list, got {raw_sensors!r}")
+        if "sensors" in fault_d and not raw_sensors:
+            raise ConfigError('fault.sensors must not be empty (use ["none"] for healthy runs)')
+        sensors = tuple(_sensor_name(f"fault.sensors[{i}]", s) for i, s in enumerate(raw_sensors))
+        if "fault_sensor" in in_grid and "sensors" in fault_d:
+            raise ConfigError("fault.sensors and grid.fault_sensor both given")
+        kind = fault_d.get("kind", "outage")
+        if kind not in FAULT_KINDS:
+            raise ConfigError(f"fault.kind must be one of {', '.join(FAULT_KINDS)}, got {kind!r}")
+        all_sensors = sensors or dict(grid)["fault_sensor"]
+        any_fault = any(s != "none" for s in all_sensors)
+        fault_time = None
+        if "time" in fault_d:
+            if "fault_time" in in_grid:
+                raise ConfigError("fault.time and grid.fault_time both given")
+            fault_time = _range("fault.time", fault_d["time"])
+            if fault_time[0] < 0 or fault_time[1] >= duration:
+                raise ConfigError(
+                    f"fault.time must lie in [0, duration={duration}), got {list(fault_time)}"
+                )
+        elif any_fault and "fault_time" not in in_grid:
+            raise ConfigError("missing fault.time (or grid.fault_time)")
+        fault_value = None
+        if "value" in fault_d:
+            if kind == "outage":
+                raise ConfigError("fault.value is not used by kind 'outage'")
+            fault_value = _range("fault.value", fault_d["value"])
+        elif kind != "outage" and any_fault:
+            raise ConfigError(f"missing fault.value (needed by kind {kind!r})")
+        fault_max_speed = None
+        if "max_speed" in fault_d:
+            fault_max_speed = _number("fault.max_speed", fault_d["max_speed"])
+            if fault_max_speed <= 0:
+                raise ConfigError(f"fault.max_speed must be > 0 rad/s, got {fault_max_speed}")
+            if fault_time is None:
+                raise ConfigError("fault.max_speed needs fault.time (the window to draw from)")
+
+        # ------------------------------------------------------------- estimators
+        est = _table("estimators", d["estimators"])
+        _check_keys("estimators", est, _ESTIMATOR_KEYS)
+        if "pairs" not in est:
+            raise ConfigError("missing estimators.pairs")
+        raw_pairs = est["pairs"]
+        if not isinstance(raw_pairs, list) or not raw_pairs:
+            raise ConfigError(f"estimators.pairs must be a non-empty list, got {raw_pairs!r}")
+        for i, p in enumerate(raw_pairs):
+            if p not in PAIRS:
+                raise ConfigError(
+                    f"estimators.pairs[{i}] must be one of {', '.join(PAIRS)}, got {p!r}"
+                )
+        if len(set(raw_pairs)) != len(raw_pairs):
+            raise ConfigError(f"estimators.pairs has duplicates: {raw_pairs}")
+        order = est.get("reduction_order")
+        if order is not None:
+            order = _int("estimators.reduction_order", order, 1)
+        method = est.get("reduction_method")
+        if method is not None and not isinstance(method, str):
+            raise ConfigError(f"estimators.reduction_method must be a string, got {method!r}")
+
+        # ------------------------------------------------------------- extra scenario tables
+        scen = _table("scenario", d.get("scenario", {}))
+        _check_keys("scenario", scen, _SCENARIO_TABLES)
+        for k, v in scen.items():
+            _table(f"scenario.{k}", v)
+        for k in _CAMPAIGN_OWNED_SIMULATION_KEYS:
+            if k in scen.get("simulation", {}):
+                raise ConfigError(f"scenario.simulation.{k} is set by the campaign; remove it")
+
+        return cls(
+            name=name,
+            runs=runs,
+            seed=seed,
+            duration=duration,
+            dt=dt,
+            max_redraws=max_redraws,
+            sample=tuple(sample),
+            grid=tuple(grid),
+            fault_sensors=sensors,
+            fault_kind=kind,
+            fault_time=fault_time,
+            fault_value=fault_value,
+            pairs=tuple(raw_pairs),
+            reduction_order=order,
+            reduction_method=method,
+            engine=engine,
+            scenario_json=json.dumps(_jsonable(scen), sort_keys=True),
+            description=description,
+            fault_max_speed=fault_max_speed,
+        )
+
+    # ----------------------------------------------------------------- canonical form
+    def to_dict(self) -> dict[str, Any]:
+        """Canonical mapping (all defaults filled in); ``from_dict(c.to_dict()) == c``."""
+        d: dict[str, Any] = {
+            "name": self.name,
+            "runs": self.runs,
+            "seed": self.seed,
+            "duration": self.duration,
+            "dt": self.dt,
+            "max_redraws": self.max_redraws,
+            "engine": self.engine,
+            "sample": {f: [list(r) for r in rr] for f, rr in self.sample},
+            "fault": {"kind": self.fault_kind},
+            "estimators": {"pairs": list(self.pairs)},
+        }
+        if self.description:
+            d["description"] = self.description
+        if self.grid:
+            d["grid"] = {
+                f: [list(v) if isinstance(v, tuple) else v for v in vals] for f, vals in self.grid
+            }
+        if self.fault_sensors:
+            d["fault"]["sensors"] = list(self.fault_sensors)
+        if self.fault_time is not None:
+            d["fault"]["time"] = list(self.fault_time)
+        if self.fault_value is not None:
+            d["fault"]["value"] = list(self.fault_value)
+        if self.fault_max_speed is not None:
+            d["fault"]["max_speed"] = self.fault_max_speed
+        if self.reduction_order is not None:
+            d["estimators"]["reduction_order"] = self.reduction_order
+        if self.reduction_method is not None:
+            d["estimators"]["reduction_method"] = self.reduction_method
+        scen = json.loads(self.scenario_json)
+        if scen:
+            d["scenario"] = scen
+        return d
+
+    def canonical_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+
+    def with_safety(self, enabled: bool) -> CampaignConfig:
+        """The same campaign with the fail-safe layer on or off (``[scenario.safety] enabled``):
+        another campaign (its identity changes), for side-by-side studies."""
+        scen = json.loads(self.scenario_json)
+        scen.setdefault("safety", {})["enabled"] = bool(enabled)
+        return dataclasses.replace(self, scenario_json=json.dumps(_jsonable(scen),
+                                                                  sort_keys=True))
+
+    def with_engine(self, engine: str) -> CampaignConfig:
+        """The same campaign run by another engine (the engines give the same results)."""
+        if engine not in ENGINES:
+            raise ConfigError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+        return dataclasses.replace(self, engine=engine)
+
+    @property
+    def sha256(self) -> str:
+        """sha256 of the canonical JSON without the engine: the identity of the campaign in its
+        store. The engine is how the runs are computed, not what (the engines agree to 1e-9,
+        tests/sim/test_fast_engine.py), so a campaign may be resumed with the other engine."""
+        d = self.to_dict()
+        d.pop("engine", None)
+        canonical = json.dumps(d, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode()).hexdigest()
+
+    @property
+    def grid_size(self) -> int:
+        return math.prod(len(v) for _, v in self.grid) if self.grid else 1
+
+    @property
+    def planned_runs(self) -> int:
+        """Total runs: ``runs`` samples per grid point."""
+        return self.runs * self.grid_size
+
+
+def _sensor_name(key: str, v: Any) -> str:
+    if v not in (*SENSORS, "none"):
+        raise ConfigError(f"{key} must be one of {', '.join(SENSORS)} or 'none', got {v!r}")
+    return str(v)
+
+
+def load_campaign(path: str | Path) -> CampaignConfig:
+    """Read and validate a campaign TOML file.
+
+    Raises
+    ------
+    ConfigError
+        The file is missing, not valid TOML, or breaks the schema (message names the key).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read campaign file {p}: {exc.strerror}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: invalid TOML: {exc}") from exc
+    return CampaignConfig.from_dict(data)
+
+
+# ===================================================================== expansion
+@dataclass(frozen=True)
+class PlannedRun:
+    """One run of the plan.
+
+    Attributes
+    ----------
+    run_id : int
+        0..N-1.
+    status : str
+        ``"planned"``, or ``"rejected"`` when no trajectory within ``max_redraws`` redraws
+        passed the scenario validation (then ``error`` holds the last validation message).
+    inputs : tuple of (column, value)
+        The store's input columns (seed, redraws, fault, trajectory values, grid index).
+    scenario_json : str or None
+        Canonical scenario JSON (None when rejected).
+    """
+
+    run_id: int
+    status: str
+    inputs: tuple[tuple[str, Any], ...]
+    scenario_json: str | None
+    fault: FaultSpec = field(default_factory=FaultSpec)
+    error: str | None = None
+
+    @property
+    def scenario(self) -> dict[str, Any]:
+        if self.scenario_json is None:
+            raise ConfigError(f"run {self.run_id} was rejected: {self.error}")
+        return json.loads(self.scenario_json)
+
+    def row(self) -> dict[str, Any]:
+        """The input part of this run's store row."""
+        return {"run_id": self.run_id, **dict(self.inputs), "scenario_json": self.scenario_json}
+
+
+def validate_scenario(scenario: Mapping[str, Any]) -> dict[str, Any]:
+    """Validate a scenario dict with the scenario schema and return its canonical dict.
+
+    Raises
+    ------
+    ConfigError
+        The scenario breaks the schema or the limits (joint range, speed, acceleration,
+        reference torque).
+    """
+    from zonoftc.scenario import Scenario
+
+    return Scenario.from_dict(dict(scenario)).to_dict()
+
+
+def _deep_merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in extra.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = _deep_merge(dict(out[k]), v)
+        else:
+            out[k] = v
+    return out
+
+
+def _draw_run(
+    config: CampaignConfig,
+    run_id: int,
+    child: np.random.SeedSequence,
+    grid_point: Mapping[str, Any],
+    grid_index: int,
+    validate: Callable[[Mapping[str, Any]], Mapping[str, Any]],
+) -> PlannedRun:
+    rng = np.random.default_rng(child)
+    # 1. the scenario seed comes first from the run's stream (recorded in the row)
+    scenario_seed = int(rng.integers(0, 2**31 - 1))
+    # 2. the fault
+    if "fault_sensor" in grid_point:
+        sensor = grid_point["fault_sensor"]
+    else:
+        sensor = config.fault_sensors[int(rng.integers(len(config.fault_sensors)))]
+    if "fault_time" in grid_point:
+        t_f = float(grid_point["fault_time"])
+    elif config.fault_time is not None:
+        t_f = float(rng.uniform(*config.fault_time))
+    else:
+        t_f = None
+    if t_f is not None:
+        # on the sample grid, so that "the fault time" is one sample (ASSUMPTION, documented)
+        t_f = round(round(t_f / config.dt) * config.dt, 12)
+    value = float(rng.uniform(*config.fault_value)) if config.fault_value is not None else None
+    healthy = sensor == "none"
+    faults: list[dict[str, Any]] = []
+    if not healthy:
+        f: dict[str, Any] = {"sensor": sensor, "kind": config.fault_kind, "time": t_f}
+        if value is not None:
+            f["value"] = value
+        faults.append(f)
+    estimators: dict[str, Any] = {"pairs": list(config.pairs)}
+    if config.reduction_order is not None:
+        estimators["reduction_order"] = config.reduction_order
+    if config.reduction_method is not None:
+        estimators["reduction_method"] = config.reduction_method
+    extra = json.loads(config.scenario_json)
+
+    # 3. the trajectory, redrawn from the same stream while validation refuses it
+    sampled = dict(config.sample)
+    redraws = 0
+    last_error = ""
+    canonical: Mapping[str, Any] | None = None
+    traj: dict[str, list[float]] = {}
+    for _attempt in range(config.max_redraws + 1):
+        traj = {}
+        for fname in TRAJECTORY_FIELDS:
+            if fname in grid_point:
+                traj[fname] = [float(v) for v in grid_point[fname]]
+            else:
+                traj[fname] = [float(rng.uniform(lo, hi)) for lo, hi in sampled[fname]]
+        if config.fault_max_speed is not None and not healthy and config.fault_time is not None:
+            slow = _slow_times(traj, _SENSOR_JOINT[sensor], config.fault_time, config.dt,
+                               config.fault_max_speed)
+            if slow.size == 0:
+                last_error = (f"the reference of joint {_SENSOR_JOINT[sensor] + 1} is never "
+                              f"slower than fault.max_speed in fault.time")
+                if _attempt < config.max_redraws:
+                    redraws += 1
+                continue
+            t_f = round(float(slow[int(rng.integers(slow.size))]), 12)
+            faults[0]["time"] = t_f
+        scenario = {
+            "name": f"{config.name}-{run_id:05d}",
+            "simulation": {"duration": config.duration, "dt": config.dt, "seed": scenario_seed},
+            "trajectory": {"kind": "sine", **traj},
+            "estimators": estimators,
+            "faults": faults,
+        }
+        scenario = _deep_merge(scenario, extra)
+        try:
+            canonical = validate(scenario)
+            break
+        except ConfigError as exc:
+            last_error = str(exc)
+            if all(f in grid_point for f in TRAJECTORY_FIELDS):
+                break  # nothing is random: a redraw cannot help
+            if _attempt < config.max_redraws:
+                redraws += 1
+    inputs = {
+        "seed": scenario_seed,
+        "redraws": redraws,
+        "grid_index": grid_index,
+        "fault_sensor": sensor,
+        "fault_kind": None if healthy else config.fault_kind,
+        "fault_time": None if healthy else t_f,
+        "fault_value": None if healthy else value,
+    }
+    for fname in TRAJECTORY_FIELDS:
+        inputs[f"{fname}_q1"], inputs[f"{fname}_q2"] = traj[fname]
+    fault = FaultSpec() if healthy else FaultSpec(sensor, config.fault_kind, t_f)
+    if canonical is None:
+        return PlannedRun(
+            run_id,
+            "rejected",
+            tuple(inputs.items()),
+            None,
+            fault,
+            error=f"no valid trajectory after {redraws} redraws: {last_error}",
+        )
+    text = json.dumps(_jsonable(canonical), sort_keys=True, separators=(",", ":"))
+    return PlannedRun(run_id, "planned", tuple(inputs.items()), text, fault)
+
+
+_SENSOR_JOINT = {"S1H": 0, "S1E": 0, "S2H": 1, "S2E": 1}
+
+
+def _slow_times(traj: Mapping[str, list[float]], joint: int, window: tuple[float, float],
+                dt: float, max_speed: float) -> np.ndarray:
+    """Sample times in ``window`` at which the sine reference of ``joint`` moves at most
+    ``max_speed``: ``|A ω cos(ω t + φ)| <= max_speed`` (the campaign's slow-fault instants)."""
+    k0 = math.ceil(window[0] / dt - 1e-9)
+    k1 = math.floor(window[1] / dt + 1e-9)
+    t = np.arange(k0, k1 + 1) * dt
+    a = traj["amplitude"][joint]
+    w = traj["angular_frequency"][joint]
+    ph = traj["phase"][joint]
+    speed = np.abs(a * w * np.cos(w * t + ph))
+    return np.round(t[speed <= max_speed], 12)
+
+
+def plan_runs(
+    config: CampaignConfig,
+    *,
+    validate: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None = None,
+    only: Sequence[int] | None = None,
+) -> list[PlannedRun]:
+    """Expand a campaign into its runs (deterministic, independent of any executor).
+
+    Parameters
+    ----------
+    config : CampaignConfig
+    validate : callable, optional
+        ``scenario dict -> canonical scenario dict``, raising ConfigError for a scenario that
+        breaks the limits. Default :func:`validate_scenario` (the scenario schema).
+    only : sequence of int, optional
+        Expand only these run_ids (others are not drawn at all; each run has its own stream).
+
+    Returns
+    -------
+    list of PlannedRun
+        In run_id order. Run ``i = g * runs + s`` is sample ``s`` of grid point ``g`` (grid points
+        in :func:`itertools.product` order of :data:`GRID_FIELDS`).
+    """
+    validate = validate_scenario if validate is None else validate
+    n = config.planned_runs
+    children = np.random.SeedSequence(config.seed).spawn(n)
+    names = [f for f, _ in config.grid]
+    points = list(itertools.product(*(v for _, v in config.grid))) if config.grid else [()]
+    ids = range(n) if only is None else sorted(set(only))
+    out = []
+    for i in ids:
+        if not 0 <= i < n:
+            raise ConfigError(f"run_id {i} outside 0..{n - 1}")
+        g = i // config.runs
+        point = dict(zip(names, points[g], strict=True))
+        out.append(_draw_run(config, i, children[i], point, g, validate))
+    return out
+
+
+def run_seed(config: CampaignConfig, run_id: int) -> np.random.SeedSequence:
+    """The stream of run ``run_id``: ``SeedSequence(seed).spawn(N)[run_id]``, built directly
+    (``spawn_key = (run_id,)``, what ``spawn`` gives its i-th child) without spawning all N."""
+    return np.random.SeedSequence(config.seed, spawn_key=(int(run_id),))
+
+
+def grid_point(config: CampaignConfig, run_id: int) -> tuple[int, dict[str, Any]]:
+    """Grid index ``g = run_id // runs`` and the grid values of run ``run_id``."""
+    g = int(run_id) // config.runs
+    sizes = [len(v) for _, v in config.grid]
+    point: dict[str, Any] = {}
+    rest = g
+    for (name, values), size in zip(reversed(config.grid), reversed(sizes), strict=True):
+        point[name] = values[rest % size]  # itertools.product order: the last field fastest
+        rest //= size
+    return g, {name: point[name] for name, _ in config.grid}
+
+
+def plan_run(
+    config: CampaignConfig,
+    run_id: int,
+    *,
+    validate: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None = None,
+) -> PlannedRun:
+    """Plan one run: the same :class:`PlannedRun` as ``plan_runs(config, only=[run_id])[0]``,
+    in O(1) of the campaign size, so that a worker can plan its own runs (issue 13: the
+    validation of the drawn trajectories, ~5 ms a run, is then spread over the workers instead
+    of run serially by the parent before the first submission)."""
+    n = config.planned_runs
+    if not 0 <= run_id < n:
+        raise ConfigError(f"run_id {run_id} outside 0..{n - 1}")
+    validate = validate_scenario if validate is None else validate
+    g, point = grid_point(config, run_id)
+    return _draw_run(config, run_id, run_seed(config, run_id), point, g, validate)
+
+

@@ -1,0 +1,26 @@
+"""Planning one run in a worker (issue 13) gives exactly the plan of the whole campaign."""
+
+from __future__ import annotations
+
+import numpy as np
+from test_campaign import cfg, kinematic_validate
+
+from zonoftc.experiments.campaign_plan import grid_point, plan_run, plan_runs, run_seed
+
+
+def test_run_seed_is_the_spawned_child():
+    c = cfg()
+    children = np.random.SeedSequence(c.seed).spawn(c.planned_runs)
+    for i in (0, 1, c.planned_runs - 1):
+        assert np.array_equal(run_seed(c, i).generate_state(8), children[i].generate_state(8))
+
+
+def test_one_run_planned_alone_equals_its_row_of_the_plan():
+    c = cfg(grid={"amplitude": [[0.5, 0.5], [1.0, 0.8]],
+                  "phase": [[0.0, 0.0], [1.0, 2.0], [2.0, 1.0]]}, runs=2,
+            sample={"angular_frequency": [[0.3, 2.0], [0.3, 2.0]]})
+    full = plan_runs(c, validate=kinematic_validate)
+    assert len(full) == 12
+    assert [plan_run(c, i, validate=kinematic_validate) for i in range(12)] == full
+    seen = {tuple(sorted(grid_point(c, i)[1].items())) for i in range(0, 12, 2)}
+    assert len(seen) == 6  # every grid point once per sample
