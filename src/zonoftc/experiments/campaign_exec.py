@@ -6,8 +6,9 @@ draw and the scenario validation), simulates it and computes its metrics
 run_campaign`). Everything here is top level, hence picklable for process pools and Dask.
 
 Per-process cache (issue 13, campaign throughput): the LPV designs a scenario needs are kept in
-the worker, keyed by the design cache key (:func:`zonoftc.design.gains.design_key`: every input of
-the designs), so that only a worker's first run reads them from the on-disk cache. The designs are
+the worker, keyed by what :func:`zonoftc.sim.setup.design_request` reads (parameters, dt, pairs,
+noise bounds, the design's Ω), so that only a worker's first run reads them from the on-disk
+cache. The designs are
 immutable values, so a kept copy is the loaded one; results do not depend on it.
 """
 
@@ -29,24 +30,26 @@ __all__ = [
     "worker_designs",
 ]
 
-#: Designs kept per worker process, by design key (a campaign uses one or a few).
-_DESIGNS: dict[str, Any] = {}
+#: Designs kept per worker process, by the inputs of their request (a campaign uses one or few).
+_DESIGNS: dict[tuple[Any, ...], Any] = {}
 _DESIGNS_MAX = 8
 
 
 def worker_designs(scenario: Any, params: Any) -> Any:
     """The :class:`~zonoftc.design.gains.Designs` of ``scenario`` from this process's copy, or
     loaded (on-disk cache, designed once if absent) and kept."""
-    from zonoftc.design.gains import design_key, load_or_design
-    from zonoftc.sim.setup import design_request
+    from zonoftc.design.gains import load_or_design
+    from zonoftc.sim.setup import design_omega, design_request
 
-    T, pairs, options = design_request(scenario, params)
-    key = design_key(params, T, pairs, options)
+    # what design_request reads, and nothing else: the same key gives the same request
+    noise = scenario.noise
+    key = (params, scenario.simulation.dt, tuple(scenario.estimators.pairs), noise.bounds,
+           design_omega(noise))
     designs = _DESIGNS.get(key)
     if designs is None:
         if len(_DESIGNS) >= _DESIGNS_MAX:
             _DESIGNS.clear()
-        designs = _DESIGNS[key] = load_or_design(params, T, pairs, options)
+        designs = _DESIGNS[key] = load_or_design(params, *design_request(scenario, params))
     return designs
 
 

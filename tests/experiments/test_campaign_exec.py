@@ -1,0 +1,28 @@
+"""A campaign worker's copy of the designs (issue 13): the designs ``prepare`` would load, read
+from the on-disk cache once per worker and kept by what their request reads."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from zonoftc.design.gains import load_or_design
+from zonoftc.experiments import campaign_exec
+from zonoftc.robot.params import CRS_A465
+from zonoftc.scenario import load_scenario
+from zonoftc.sim.setup import design_request
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+
+
+def test_a_worker_keeps_the_designs_its_runs_request(monkeypatch):
+    monkeypatch.setattr(campaign_exec, "_DESIGNS", {})
+    base = load_scenario(SCENARIOS / "paper_sim2.toml")
+    other_run = base.with_overrides({"trajectory.amplitude": [0.5, 0.4], "simulation.seed": 7})
+    other_pairs = base.with_overrides({"estimators.pairs": ["S1H-S2E"]})
+    first = campaign_exec.worker_designs(base, CRS_A465)
+    assert first.key == load_or_design(CRS_A465, *design_request(base, CRS_A465)).key
+    assert campaign_exec.worker_designs(other_run, CRS_A465) is first  # kept, not reloaded
+    again = campaign_exec.worker_designs(other_pairs, CRS_A465)
+    assert again is not first
+    assert again.key == load_or_design(CRS_A465, *design_request(other_pairs, CRS_A465)).key
+    assert len(campaign_exec._DESIGNS) == 2
