@@ -12,6 +12,7 @@ disturbance bounds, the safety stop, and the injected sensor faults. Schema::
     seed = 0                            # required, int >= 0
     substeps = 4                        # optional, int >= 1 (plant RK4 substeps per dt)
     initial_state = "rest"              # optional: "rest" | "reference"
+    plant = "model"                     # optional: "model" (eq. 3, zonoftc's RK4) | "mujoco"
     [trajectory]
     kind = "sine"                       # required, only "sine"
     amplitude = [1.0, 1.0]              # required, rad (relative joint angles q1, q2)
@@ -73,6 +74,7 @@ from zonoftc.sensors import PAIRS, SENSORS, NoiseBounds, SensorFault
 
 __all__ = [
     "INITIAL_STATES",
+    "PLANTS",
     "REDUCTION_METHODS",
     "TORQUE_STOP_ON",
     "ControllerConfig",
@@ -86,6 +88,9 @@ __all__ = [
 ]
 
 INITIAL_STATES = ("rest", "reference")
+#: The simulated truth: zonoftc's RK4 of eq. (3) (zonoftc.robot.dynamics) or the same arm in
+#: MuJoCo (zonoftc.robot.mujoco_plant, optional extra ``zonoftc[mujoco]``).
+PLANTS = ("model", "mujoco")
 TORQUE_STOP_ON = ("deviation", "command")
 REDUCTION_METHODS = ("combastel", "girard", "pca")
 
@@ -172,10 +177,15 @@ class SimulationConfig:
     seed : int
         Root seed (>= 0) of the run's random numbers.
     substeps : int
-        Plant RK4 substeps per dt, >= 1.
+        Plant RK4 substeps per dt, >= 1 (for ``plant = "mujoco"``: MuJoCo's RK4 timestep is
+        dt / substeps).
     initial_state : str
         ``"rest"``: the reference's initial pose with zero velocity ([Seed] Sec. 4: x(0) = 0 for
         a reference starting at 0); ``"reference"``: on the reference, with its velocity.
+    plant : str
+        The simulated truth, one of :data:`PLANTS`: ``"model"`` (default, eq. (3) by zonoftc's
+        RK4) or ``"mujoco"`` (the same arm written as MJCF and integrated by MuJoCo,
+        :class:`zonoftc.robot.mujoco_plant.MujocoPlant`; needs the extra ``zonoftc[mujoco]``).
     """
 
     duration: float
@@ -183,6 +193,7 @@ class SimulationConfig:
     seed: int
     substeps: int = DEFAULT_SUBSTEPS
     initial_state: str = "rest"
+    plant: str = "model"
 
     def __post_init__(self) -> None:
         p = "simulation"
@@ -204,6 +215,9 @@ class SimulationConfig:
         if init not in INITIAL_STATES:
             raise ConfigError(f"{p}.initial_state must be one of {list(INITIAL_STATES)}, "
                               f"got {init!r}")
+        plant = _string(f"{p}.plant", self.plant)
+        if plant not in PLANTS:
+            raise ConfigError(f"{p}.plant must be one of {list(PLANTS)}, got {plant!r}")
         for k, v in (("duration", duration), ("dt", dt), ("seed", seed), ("substeps", substeps)):
             object.__setattr__(self, k, v)
 
@@ -215,7 +229,8 @@ class SimulationConfig:
     def to_dict(self) -> dict[str, Any]:
         """Canonical mapping."""
         return {"duration": self.duration, "dt": self.dt, "seed": self.seed,
-                "substeps": self.substeps, "initial_state": self.initial_state}
+                "substeps": self.substeps, "initial_state": self.initial_state,
+                "plant": self.plant}
 
     @classmethod
     def from_dict(cls, d: Any) -> SimulationConfig:

@@ -69,7 +69,7 @@ def test_dict_round_trip_and_canonical_defaults():
     assert list(d) == ["name", "description", "simulation", "trajectory", "estimators", "noise",
                        "controller", "safety", "faults"]
     assert d["simulation"] == {"duration": 2.0, "dt": 0.001, "seed": 1, "substeps": 4,
-                               "initial_state": "rest"}
+                               "initial_state": "rest", "plant": "model"}
     assert d["trajectory"]["phase"] == [0.0, 0.0] and d["trajectory"]["offset"] == [0.0, 0.0]
     assert d["estimators"]["reduction_order"] == 20
     assert d["estimators"]["reduction_method"] == "combastel"

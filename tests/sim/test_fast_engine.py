@@ -50,6 +50,12 @@ CASES = {
                               "safety.enabled": True, "safety.following_error": [1e-5, 1e-5],
                               "safety.following_error_after": 0.5, "faults": []},
     "suspended_brake": {**SUSPENDED_BRAKE, "simulation.duration": 0.6},
+    # the MuJoCo plant (issue 10, item 4): stepped from Python around the compiled control step,
+    # healthy with four pairs, and through a category-0 stop (the compiled brakes after power-off)
+    "mujoco_four_pairs": {"simulation.duration": 0.5, "simulation.plant": "mujoco",
+                          "simulation.substeps": 10, "estimators.pairs": ALL_PAIRS, "faults": []},
+    "mujoco_hall_outage_stop": {"simulation.duration": 0.6, "simulation.plant": "mujoco",
+                                "faults": [{"sensor": "S1H", "kind": "outage", "time": 0.3}]},
 }
 
 EXACT = ("alarm", "latched", "selected", "state_in_hull", "pair_healthy", "joint_alarm",
@@ -104,6 +110,8 @@ def test_cases_exercise_what_they_name(runs):
     assert "joint_limit" in kinds("runaway_end_stop")
     assert runs["following_error_brake"][1].extra["stop_category"] == 1
     assert "controlled brake" in runs["suspended_brake"][1].stop_reason
+    assert "alarm" not in kinds("mujoco_four_pairs")
+    assert runs["mujoco_hall_outage_stop"][1].extra["power_off_time"] is not None
 
 
 def test_chunk_size_does_not_change_the_result(runs):

@@ -20,8 +20,8 @@ Order of operations at sample k (t_k = k T):
    reference on a pair's estimate, then power off) for a supervision trip or when only suspended
    pairs are left;
 4. estimators and set observers advance with the applied torque (eqs. 14, 18);
-5. the plant is integrated over [t_k, t_k + T] with the torque held (RK4 substeps), or braked
-   after power-off, and held at its end stops (:func:`zonoftc.supervision.end_stops`).
+5. the plant (``[simulation] plant``: zonoftc's RK4 of eq. (3), or MuJoCo) is integrated over
+   [t_k, t_k + T] with the torque held, or braked after power-off, and held at its end stops (:func:`zonoftc.supervision.end_stops`).
 
 Safe stop (a gap of [Seed]; docs/assumptions.md, "Safe stop" and "Fail-safe layer"): the
 category-0 brakes are modelled kinematically: each relative joint speed falls at
@@ -47,7 +47,6 @@ from zonoftc.diagnosis import (
     fault_test_sensors,
     joint_consistency,
 )
-from zonoftc.robot.dynamics import _step
 from zonoftc.sensors import (
     SENSORS,
 )
@@ -92,7 +91,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     start = time.perf_counter()
     n, P = setup.steps, len(setup.pairs)
     dt = setup.scenario.simulation.dt
-    substeps = setup.scenario.simulation.substeps
+    plant = setup.plant
     b = setup.manipulator.b_tuple
     b_arr = np.array(b)
     ctrl = setup.controller
@@ -260,7 +259,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 u_log[k] = u
                 for i, obs in enumerate(setup.observers):
                     X[i] = obs.step(X[i], u, ys[i])  # eqs. (14), (18)
-                x = _step(b, x, u, dt, substeps)
+                x = plant.step(x, u)  # model RK4 or MuJoCo, torque held over dt
         else:
             iso_log[k] = iso_log[k - 1]
             for i in range(P):

@@ -37,6 +37,11 @@ recompile. Recursive kernels are avoided: numba 0.68 segfaults loading them from
 
 ``reduction_method = "pca"`` is not compiled: :func:`run_fast` raises :class:`ConfigError`
 naming the reference engine.
+
+``[simulation] plant = "mujoco"``: MuJoCo cannot run inside the numba loop, so the kernel runs one
+sample per call and :meth:`FastInputs.run_with_plant` replaces the sample's compiled RK4 step by
+``setup.plant.step`` from Python (then the end stops again), when the power is on; the brakes
+after power-off stay compiled. Same inputs, same order, so the same results as the reference.
 """
 
 from __future__ import annotations
@@ -1088,6 +1093,7 @@ class FastInputs:
             bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
             arr(PARTNER, i64), arr(JOINT_OF, i64), float(sv.CAT1_SETTLE_TIME),
         )
+        self.q_range = (arr(sf.q_min), arr(sf.q_max))  # end stops, for run_with_plant
         n, P, s = self.steps, self.P, self.s
         T_tests = setup.test_mask.shape[0]
         X0 = [o.initial_set(setup.x0, setup.initial_radius) for o in obs]
@@ -1130,6 +1136,25 @@ class FastInputs:
         """Advance the loop over samples k0..k1-1."""
         _run_chunk(k0, k1, *self.data, *self.state, *self.logs)
 
+    def run_with_plant(self, k0: int, k1: int, plant) -> None:
+        """Advance over samples k0..k1-1 with an external plant (``plant.step(x, u) -> x+``).
+
+        The kernel runs one sample at a time; while the power is on (the mode after the
+        sample's control is not off, exactly when the kernel integrated its RK4), the state is
+        replaced by ``plant.step(x_k, u_k)`` held at the end stops, and the sample's end-stop
+        flags are recomputed. After power-off the compiled brakes act, as in the reference.
+        """
+        x, istate = self.state[0], self.state[8]
+        x_log, u_log, limit_log = self.logs[0], self.logs[2], self.logs[17]
+        q_min, q_max = self.q_range
+        hit = np.zeros(2, dtype=bool)
+        for k in range(k0, k1):
+            _run_chunk(k, k + 1, *self.data, *self.state, *self.logs)
+            if istate[_I_MODE] != _MODE_OFF:
+                x[:] = plant.step(x_log[k], u_log[k])  # the kernel's own RK4 step is discarded
+                sv.end_stops(x, q_min, q_max, hit)
+                limit_log[k] = hit
+
     def stop_record(self):
         """The run's :class:`zonoftc.sim.setup.StopRecord` from the integer state."""
         st = self.state[8]
@@ -1162,9 +1187,13 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
     start = time.perf_counter()
     fi = FastInputs(setup)
     n = fi.steps
+    plant = None if setup.plant.name == "model" else setup.plant  # model: the compiled RK4
     for k0 in range(0, n, chunk):
         k1 = min(k0 + chunk, n)
-        fi.run(k0, k1)
+        if plant is None:
+            fi.run(k0, k1)
+        else:
+            fi.run_with_plant(k0, k1, plant)
         if progress is not None:
             progress(k1, n)
     (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,

@@ -33,7 +33,7 @@ from zonoftc.estimation.set_observer import (
 )
 from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
 from zonoftc.lpv.model import QuasiLPVModel
-from zonoftc.robot.dynamics import Manipulator
+from zonoftc.robot.dynamics import Manipulator, _step
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.scenario import PAPER_OMEGA, Scenario
 from zonoftc.sensors import (
@@ -84,6 +84,40 @@ class SafetyParams:
 
 
 @dataclass(frozen=True)
+class ModelPlant:
+    """zonoftc's own plant: eq. (3) integrated by fixed-step RK4 with the torque held over dt
+    (:func:`zonoftc.robot.dynamics._step`). The fast engine compiles the same integrator."""
+
+    b: tuple[float, ...]
+    dt: float
+    substeps: int
+    name = "model"
+
+    def step(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """One sample: x (4,) absolute, tau (2,) held -> x+ (4,)."""
+        return _step(self.b, x, tau, self.dt, self.substeps)
+
+
+Plant = Any  # ModelPlant | zonoftc.robot.mujoco_plant.MujocoPlant: .name, .step(x, tau) -> x+
+
+
+def make_plant(scenario: Scenario, manipulator: Manipulator) -> Plant:
+    """The simulated truth of ``[simulation] plant``: :class:`ModelPlant` or the MuJoCo arm.
+
+    Raises
+    ------
+    ConfigError
+        ``plant = "mujoco"`` without the optional package ``mujoco``.
+    """
+    sim = scenario.simulation
+    if sim.plant == "mujoco":
+        from zonoftc.robot.mujoco_plant import MujocoPlant  # optional extra, imported lazily
+
+        return MujocoPlant(manipulator.params, sim.dt, sim.substeps)
+    return ModelPlant(manipulator.b_tuple, sim.dt, sim.substeps)
+
+
+@dataclass(frozen=True)
 class SimulationSetup:
     """Everything a run needs, computed once before the per-step loop (no expm, LMI or large
     allocation happens inside the loop)."""
@@ -91,6 +125,7 @@ class SimulationSetup:
     scenario: Scenario
     params: ManipulatorParams
     manipulator: Manipulator
+    plant: Plant  # the simulated truth (make_plant): ModelPlant or MujocoPlant
     designs: Designs
     pairs: tuple[str, ...]
     observers: tuple[SetValuedObserver, ...]
@@ -266,6 +301,7 @@ def prepare(
             f"simulation.dt = {sim.dt} differs from the designs' sampling time {designs.polytope.T}"
         )
     manipulator = Manipulator(params)
+    plant = make_plant(scenario, manipulator)
     lpv = QuasiLPVModel(params)
     traj = scenario.trajectory
     n_steps = sim.n_steps
@@ -314,6 +350,7 @@ def prepare(
         scenario=scenario,
         params=params,
         manipulator=manipulator,
+        plant=plant,
         designs=designs,
         pairs=pairs,
         observers=observers,
