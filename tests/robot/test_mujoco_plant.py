@@ -206,7 +206,7 @@ def healthy_mujoco_run():
 
 
 def test_closed_loop_on_mujoco_is_healthy(healthy_mujoco_run):
-    sc, r = healthy_mujoco_run
+    _, r = healthy_mujoco_run
     assert r.scenario["simulation"]["plant"] == "mujoco"
     assert not r.alarm.any() and not r.joint_alarm.any() and not r.sensor_alarm.any()
     assert r.false_alarms() == 0

@@ -216,8 +216,9 @@ class MujocoPlant:
         before = self._warnings()
         self._mj.mj_step(self.model, d, nstep=self.substeps)
         if self._warnings() != before:
-            raise NonFiniteError(f"MuJoCo plant diverged (NaN, Inf or huge qpos / qvel / qacc) "
-                                 f"from x = {[float(v) for v in x]}, tau = {[float(v) for v in tau]}")
+            raise NonFiniteError(
+                f"MuJoCo plant diverged (NaN, Inf or huge qpos / qvel / qacc) from "
+                f"x = {[float(v) for v in x]}, tau = {[float(v) for v in tau]}")
         return self._state()
 
     def _warnings(self) -> int:

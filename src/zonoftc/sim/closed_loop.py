@@ -21,7 +21,8 @@ Order of operations at sample k (t_k = k T):
    pairs are left;
 4. estimators and set observers advance with the applied torque (eqs. 14, 18);
 5. the plant (``[simulation] plant``: zonoftc's RK4 of eq. (3), or MuJoCo) is integrated over
-   [t_k, t_k + T] with the torque held, or braked after power-off, and held at its end stops (:func:`zonoftc.supervision.end_stops`).
+   [t_k, t_k + T] with the torque held, or braked after power-off, and held at its end stops
+   (:func:`zonoftc.supervision.end_stops`).
 
 Safe stop (a gap of [Seed]; docs/assumptions.md, "Safe stop" and "Fail-safe layer"): the
 category-0 brakes are modelled kinematically: each relative joint speed falls at
