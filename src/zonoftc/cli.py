@@ -154,7 +154,8 @@ def _print_summary(summary: dict, out: Path) -> None:
         f"{summary['name']}: detections {det}; false alarms {summary['false_alarms']}; "
         f"stopped {summary['stopped']}; tracking RMSE "
         f"{[round(v, 5) for v in summary['tracking_rmse']]} rad; "
-        f"{summary['realtime_factor']:.1f}x real time -> {out}"
+        f"loop {summary['realtime_factor']:.1f}x real time, set-up {summary['setup_s']:.2f} s "
+        f"-> {out}"
     )
 
 

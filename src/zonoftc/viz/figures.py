@@ -82,9 +82,10 @@ def _band_points(t: np.ndarray, lo: np.ndarray, hi: np.ndarray
 
 
 def _marker_points(t: np.ndarray, hit: np.ndarray) -> np.ndarray:
-    """Times of the samples where ``hit``, one per bin (markers a few pixels wide overlap)."""
+    """Times of the samples where ``hit``, one per four bins (a 4 pt marker is ~7 px wide at
+    120 dpi: they overlap at that spacing as they did at every sample)."""
     k = np.flatnonzero(hit)
-    b = _bin_size(t.shape[0])
+    b = 4 * _bin_size(t.shape[0]) if t.shape[0] > 4 * FIGURE_BINS else 1
     if b > 1 and k.size:
         k = k[np.concatenate(([True], np.diff(k // b) > 0))]
     return t[k]
@@ -244,7 +245,9 @@ def save_paper_figures(
     for n, (name, fig) in enumerate(figs, start=first_figure):
         path = out / f"fig{n}_{name}.png"
         try:
-            save_figure(fig, path, dpi=dpi)  # atomic: a crash never leaves half a PNG
+            # atomic: a crash never leaves half a PNG; zlib level 1: the encoder took ~20 % of
+            # the drawing time at the default level, for files ~25 % smaller
+            save_figure(fig, path, dpi=dpi, pil_kwargs={"compress_level": 1})
         finally:
             plt.close(fig)
         paths.append(path)
