@@ -144,7 +144,8 @@ def test_step_holds_the_torque_and_leaves_the_caller_state_alone(plant):
     assert np.array_equal(plant.step(np.zeros(4), np.zeros(2)), np.zeros(4))  # upright rest
 
 
-def test_divergence_is_an_error_not_a_silent_reset(plant):
+def test_divergence_is_an_error_not_a_silent_reset(plant, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo's default warning handler appends to ./MUJOCO_LOG.TXT
     with pytest.raises(NonFiniteError, match="diverged"):
         plant.step(np.array([0.0, 0.0, 1e200, 0.0]), np.array([1e300, 0.0]))
 
