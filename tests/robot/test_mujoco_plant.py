@@ -234,3 +234,18 @@ def test_campaign_passes_the_plant_through():
             sim = p.scenario["simulation"]
             assert (sim["plant"], sim["substeps"], sim["initial_state"]) == ("mujoco", 10, start)
         assert cfg.planned_runs == 500
+
+
+def test_cli_exits_2_with_one_line_naming_the_plant(tmp_path):
+    from typer.testing import CliRunner
+
+    from zonoftc.cli import app
+
+    text = (SCENARIOS / "paper_sim1.toml").read_text().replace(
+        "[simulation]", '[simulation]\nplant = "bullet"', 1)
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    result = CliRunner().invoke(app, ["run", str(path), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2
+    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "simulation.plant" in lines[0]
