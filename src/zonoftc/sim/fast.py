@@ -1165,7 +1165,6 @@ class FastInputs:
             arr(sensors.fault_kind, i64), arr(sensors.fault_time), arr(sensors.fault_value),
             arr(sf.q_min), arr(sf.q_max), arr(setup.x_ref), arr(setup.u_ref),
         )
-        self.q_range = (arr(sf.q_min), arr(sf.q_max))  # end stops, for run_with_plant
         n, P, s = self.steps, self.P, self.s
         T_tests = setup.test_mask.shape[0]
         X0 = [o.initial_set(setup.x0, setup.initial_radius) for o in obs]
@@ -1231,15 +1230,15 @@ class FastInputs:
     def run_with_plant(self, k0: int, k1: int, plant) -> None:
         """Advance over samples k0..k1-1 with an external plant (``plant.step(x, u) -> x+``).
 
-        The kernel runs one sample at a time; while the power is on (the mode after the
-        sample's control is not off, exactly when the kernel integrated its RK4), the state is
-        replaced by ``plant.step(x_k, u_k)`` held at the end stops, and the sample's end-stop
-        flags are recomputed. After power-off the compiled brakes act, as in the reference.
+        The kernel runs one sample at a time; while the power is on after the sample's control
+        (exactly when the kernel integrated its RK4), the state is replaced by
+        ``plant.step(x_k, u_k)`` held at the end stops, and the sample's end-stop flags are
+        recomputed. After power-off the compiled brakes act, as in the reference engine.
         """
         x, istate = self.pstate[0], self.cstate[5]
         x_log, limit_log = self.sim_logs[0], self.sim_logs[3]
         u_log = self.out[1]
-        q_min, q_max = self.q_range
+        q_min, q_max = self.plant[13], self.plant[14]  # sf.q_min, sf.q_max
         hit = np.zeros(2, dtype=bool)
         for k in range(k0, k1):
             self.run(k, k + 1)
