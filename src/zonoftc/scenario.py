@@ -30,6 +30,13 @@ disturbance bounds, the safety stop, and the injected sensor faults. Schema::
     [controller]                        # optional table
     torque_stop_limit = 0.0             # N m, >= 0; 0 = off
     torque_stop_on = "deviation"        # "deviation" |u_cmd - u_ref| (default) | "command" |u_cmd|
+    switching = "hysteresis"            # "argmin" (eq. 20) | "hysteresis" | "dwell"
+    hysteresis = 0.5                    # h in (0, 1): switch when a cost < (1 - h) x the current
+    dwell = 0.05                        # s, T_d >= 0: least time on a pair (policy "dwell")
+    blend = 0.02                        # s, >= 0: bumpless transfer after a switch; default 0
+                                        # for argmin (eq. 21 as printed), 0.02 s otherwise
+    [diagnosis]                         # optional table
+    readmit = false                     # true: a sensor comes back after N_r passing samples
     [safety]                            # optional table: the fail-safe layer (zonoftc.supervision)
     enabled = true                      # false: the paper's scheme as printed
     speed_limit = [3.927, 3.927]        # rad/s, SLS; default 1.25 x the rated joint speeds
@@ -40,9 +47,15 @@ disturbance bounds, the safety stop, and the injected sensor faults. Schema::
     hold_samples = 5                    # held-value isolation: samples a counter must hold
     [[faults]]                          # zero or more, at most one per sensor
     sensor = "S1E"
-    kind = "outage"                     # outage | bias | drift | scale | noise
-    time = 9.999                        # s, 0 <= time < duration
-    value = 0.0                         # required for bias / drift / scale / noise, absent else
+    kind = "outage"                     # outage | bias | drift | scale | noise | intermittent |
+                                        # stuck | spike | dropout | hall_invalid
+    time = 9.999                        # s, 0 <= time < duration (optional with windows / times)
+    value = 0.0                         # required for bias / drift / scale / noise / stuck
+    windows = [[1.0, 1.2], [2.0, 2.1]]  # intermittent / dropout: ordered, disjoint (start, end]
+    period = 0.5                        # intermittent instead of windows: a window of duty x
+    duty = 0.2                          #   period every period from time on
+    times = [1.0, 2.5]                  # spike: increasing times inside the run
+    size = 3                            # spike: miscount in counts (non-zero whole number)
 
 Unknown keys are errors naming the full dotted key; wrong types name the field and the expected
 type. Cross-field limits (trajectory against the CRS A465 limits over the simulated duration,
@@ -74,8 +87,10 @@ from zonoftc.sensors import PAIRS, SENSORS, NoiseBounds, SensorFault
 __all__ = [
     "INITIAL_STATES",
     "REDUCTION_METHODS",
+    "SWITCHING_POLICIES",
     "TORQUE_STOP_ON",
     "ControllerConfig",
+    "DiagnosisConfig",
     "EstimatorConfig",
     "NoiseConfig",
     "SafetyConfig",
@@ -86,6 +101,16 @@ __all__ = [
 ]
 
 INITIAL_STATES = ("rest", "reference")
+#: Switching policies of [controller] switching (zonoftc.controller.switching).
+SWITCHING_POLICIES = ("argmin", "hysteresis", "dwell")
+#: Decision (issue 12, measured: README "Switching policies", docs/assumptions.md): the default.
+DEFAULT_SWITCHING = "hysteresis"
+#: Default hysteresis h: switch only to a pair whose cost is below half the current one.
+DEFAULT_HYSTERESIS = 0.5
+#: Default dwell time T_d [s] of the policy "dwell".
+DEFAULT_DWELL = 0.05
+#: Default bumpless-transfer time [s] of the hysteresis and dwell policies (argmin: 0).
+DEFAULT_BLEND = 0.02
 TORQUE_STOP_ON = ("deviation", "command")
 REDUCTION_METHODS = ("combastel", "girard", "pca")
 
@@ -355,10 +380,27 @@ class ControllerConfig:
         What the stop tests: ``"deviation"`` (default) ``|u_cmd − u_ref|``, the correction the
         feedback adds to the feed-forward torque (the abrupt change the paper speaks of, without
         gravity), or ``"command"`` ``|u_cmd|`` (the earlier behaviour).
+    switching : str
+        ``"argmin"`` (eq. 20 as printed: the least cost every sample), ``"hysteresis"`` (switch
+        only to a pair whose cost is below ``(1 − hysteresis)`` times the current pair's) or
+        ``"dwell"`` (hold a pair at least ``dwell`` seconds); a pair that leaves eq. (20) is
+        always left at once (:func:`zonoftc.controller.switching.policy_select`).
+    hysteresis : float
+        h in (0, 1) of the policy ``"hysteresis"``.
+    dwell : float
+        T_d [s], >= 0, of the policy ``"dwell"``.
+    blend : float or None
+        Bumpless-transfer time [s], >= 0: after a switch between two available pairs the
+        estimate in eq. (21) goes from the old to the new one linearly over this time. None:
+        0 for argmin, :data:`DEFAULT_BLEND` for the other policies.
     """
 
     torque_stop_limit: float = 0.0
     torque_stop_on: str = "deviation"
+    switching: str = DEFAULT_SWITCHING
+    hysteresis: float = DEFAULT_HYSTERESIS
+    dwell: float = DEFAULT_DWELL
+    blend: float | None = None
 
     def __post_init__(self) -> None:
         v = _number("controller.torque_stop_limit", self.torque_stop_limit)
@@ -369,22 +411,83 @@ class ControllerConfig:
             raise ConfigError(f"controller.torque_stop_on must be one of {list(TORQUE_STOP_ON)}, "
                               f"got {on!r}")
         object.__setattr__(self, "torque_stop_limit", v)
+        pol = _string("controller.switching", self.switching)
+        if pol not in SWITCHING_POLICIES:
+            raise ConfigError(f"controller.switching must be one of {list(SWITCHING_POLICIES)}, "
+                              f"got {pol!r}")
+        h = _number("controller.hysteresis", self.hysteresis)
+        if not 0.0 < h < 1.0:
+            raise ConfigError(f"controller.hysteresis must be in (0, 1), got {h}")
+        object.__setattr__(self, "hysteresis", h)
+        td = _number("controller.dwell", self.dwell)
+        if td < 0.0:
+            raise ConfigError(f"controller.dwell must be >= 0 s, got {td}")
+        object.__setattr__(self, "dwell", td)
+        if self.blend is not None:
+            b = _number("controller.blend", self.blend)
+            if b < 0.0:
+                raise ConfigError(f"controller.blend must be >= 0 s, got {b}")
+            object.__setattr__(self, "blend", b)
 
     @property
     def torque_stop_enabled(self) -> bool:
         """Whether the safety stop is on (limit > 0)."""
         return self.torque_stop_limit > 0.0
 
+    @property
+    def blend_time(self) -> float:
+        """The bumpless-transfer time [s] with the policy's default filled in."""
+        if self.blend is not None:
+            return float(self.blend)
+        return 0.0 if self.switching == "argmin" else DEFAULT_BLEND
+
     def to_dict(self) -> dict[str, Any]:
-        """Canonical mapping."""
-        return {"torque_stop_limit": self.torque_stop_limit,
-                "torque_stop_on": self.torque_stop_on}
+        """Canonical mapping (``blend`` only when set)."""
+        d: dict[str, Any] = {"torque_stop_limit": self.torque_stop_limit,
+                             "torque_stop_on": self.torque_stop_on,
+                             "switching": self.switching, "hysteresis": self.hysteresis,
+                             "dwell": self.dwell}
+        if self.blend is not None:
+            d["blend"] = self.blend
+        return d
 
     @classmethod
     def from_dict(cls, d: Any) -> ControllerConfig:
         """Build from the ``[controller]`` table; unknown keys raise ConfigError."""
         d = _table("controller", d)
-        _check_keys("controller", d, ("torque_stop_limit", "torque_stop_on"))
+        _check_keys("controller", d, tuple(f.name for f in dataclasses.fields(cls)))
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class DiagnosisConfig:
+    """Diagnosis options.
+
+    Parameters
+    ----------
+    readmit : bool
+        False (default, the paper): an alarm latches for the rest of the run. True: a latched
+        test that has passed for N_r consecutive samples is released and a sensor whose tests
+        are all released comes back (re-admission, Seron, De Doná & Olaru 2012; N_r from the
+        observers' contraction, :func:`zonoftc.sim.setup.readmission_samples`).
+    """
+
+    readmit: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.readmit, bool):
+            raise ConfigError(f"diagnosis.readmit must be true or false, got "
+                              f"{type(self.readmit).__name__} {self.readmit!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Canonical mapping."""
+        return {"readmit": self.readmit}
+
+    @classmethod
+    def from_dict(cls, d: Any) -> DiagnosisConfig:
+        """Build from the ``[diagnosis]`` table; unknown keys raise ConfigError."""
+        d = _table("diagnosis", d)
+        _check_keys("diagnosis", d, tuple(f.name for f in dataclasses.fields(cls)))
         return cls(**d)
 
 
@@ -504,9 +607,9 @@ class SafetyConfig:
 
 
 _TRAJECTORY_KEYS = ("kind", "amplitude", "angular_frequency", "phase", "offset")
-_FAULT_KEYS = ("sensor", "kind", "time", "value")
+_FAULT_KEYS = ("sensor", "kind", "time", "value", "windows", "period", "duty", "times", "size")
 _TOP_KEYS = ("name", "description", "simulation", "trajectory", "estimators", "noise",
-             "controller", "safety", "faults")
+             "controller", "diagnosis", "safety", "faults")
 
 
 def _trajectory_from_dict(d: Any) -> SineTrajectory:
@@ -522,13 +625,16 @@ def _trajectory_from_dict(d: Any) -> SineTrajectory:
 def _fault_from_dict(i: int, d: Any) -> SensorFault:
     key = f"faults[{i}]"
     d = _table(key, d)
-    _check_keys(key, d, _FAULT_KEYS, ("sensor", "kind", "time"))
+    _check_keys(key, d, _FAULT_KEYS, ("sensor", "kind"))
     sensor = _string(f"{key}.sensor", d["sensor"])
     kind = _string(f"{key}.kind", d["kind"])
-    time = _number(f"{key}.time", d["time"])
+    if "time" not in d and "windows" not in d and "times" not in d:
+        raise ConfigError(f"missing required key '{key}.time'")
+    time = _number(f"{key}.time", d["time"]) if "time" in d else None
     value = _number(f"{key}.value", d["value"]) if "value" in d else None
+    extra = {k: d[k] for k in ("windows", "period", "duty", "times", "size") if k in d}
     try:
-        return SensorFault(sensor, kind, time, value)
+        return SensorFault(sensor, kind, time, value, **extra)
     except ConfigError as exc:
         raise ConfigError(str(exc).replace("fault.", f"{key}.")) from exc
 
@@ -573,6 +679,7 @@ class Scenario:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     faults: tuple[SensorFault, ...] = ()
+    diagnosis: DiagnosisConfig = field(default_factory=DiagnosisConfig)
 
     def __post_init__(self) -> None:
         name = _string("name", self.name)
@@ -581,7 +688,8 @@ class Scenario:
         _string("description", self.description)
         for fname, typ in (("simulation", SimulationConfig), ("trajectory", SineTrajectory),
                            ("estimators", EstimatorConfig), ("noise", NoiseConfig),
-                           ("controller", ControllerConfig), ("safety", SafetyConfig)):
+                           ("controller", ControllerConfig), ("safety", SafetyConfig),
+                           ("diagnosis", DiagnosisConfig)):
             v = getattr(self, fname)
             if not isinstance(v, typ):
                 raise ConfigError(f"{fname} must be {typ.__name__}, got {type(v).__name__}")
@@ -599,8 +707,16 @@ class Scenario:
             if f.time >= self.simulation.duration:
                 raise ConfigError(f"faults[{i}].time = {f.time} s must be < simulation.duration "
                                   f"= {self.simulation.duration} s")
+        expanded = []
+        for i, f in enumerate(faults):
+            try:
+                g = f.expanded(self.simulation.duration)
+                g.check_horizon(self.simulation.duration, self.simulation.dt, f"faults[{i}]")
+            except ConfigError as exc:
+                raise ConfigError(str(exc).replace("fault.", f"faults[{i}].")) from exc
+            expanded.append(g)
         object.__setattr__(self, "faults",
-                           tuple(sorted(faults, key=lambda f: SENSORS.index(f.sensor))))
+                           tuple(sorted(expanded, key=lambda f: SENSORS.index(f.sensor))))
         self.validate(CRS_A465)
 
     def validate(self, params: ManipulatorParams) -> None:
@@ -657,6 +773,8 @@ class Scenario:
             kwargs["controller"] = ControllerConfig.from_dict(d["controller"])
         if "safety" in d:
             kwargs["safety"] = SafetyConfig.from_dict(d["safety"])
+        if "diagnosis" in d:
+            kwargs["diagnosis"] = DiagnosisConfig.from_dict(d["diagnosis"])
         return cls(**kwargs)
 
     def to_dict(self) -> dict[str, Any]:
@@ -673,6 +791,7 @@ class Scenario:
             "noise": self.noise.to_dict(),
             "controller": self.controller.to_dict(),
             "safety": self.safety.to_dict(),
+            "diagnosis": self.diagnosis.to_dict(),
             "faults": [f.to_dict() for f in self.faults],
         }
 

@@ -26,6 +26,18 @@ With ``y_h`` the healthy reading, ``v = value[s]`` and ``tf = time[s]``::
     drift  (3): y = y_h + v * (t - tf)
     scale  (4): y = q0[j] + (1 + v) * (res[s] * c)
     noise  (5): y = y_h + v * (2 u - 1),  u = splitmix64 uniform of (noise_key[s], n)
+    intermittent (6): inside a window (a, b] (t > a + TIME_EPS and t <= b + TIME_EPS) the reading
+                  is held at the healthy reading of the last sample with t <= a + TIME_EPS; healthy
+                  outside the windows (the counter kept counting; its interface froze)
+    stuck  (7): y = v (the counter reports the value v [rad])
+    spike  (8): y = y_h + v * res[s] on the first sample with t > t_i + TIME_EPS of each spike
+                  time t_i (v: the size in counts, a miscount of v pulses for one sample)
+    dropout (9): inside a window (as intermittent), or from tf on without windows: y = NaN (the
+                  driver reports no reading)
+    hall_invalid (10): y = +inf (the hall returns an invalid code: no count, commutation lost)
+
+Intermittent faults given by ``period`` and ``duty`` are expanded into windows
+``(tf + n period, tf + (n + duty) period]`` over the run (:meth:`SensorFault.expanded`).
 
 where n = 0, 1, ... counts the faulty samples of that sensor, and the uniform ``u`` in [0, 1) is
 ``(splitmix64(noise_key[s] + (n + 1) * 0x9E3779B97F4A7C15 mod 2**64) >> 11) * 2**-53`` (see
@@ -53,7 +65,9 @@ __all__ = [
     "PAIRS",
     "PHASE_MARGIN",
     "SENSORS",
+    "MAX_WINDOWS",
     "TIME_EPS",
+    "WINDOW_KINDS",
     "NoiseBounds",
     "SensorArray",
     "SensorFault",
@@ -86,12 +100,18 @@ PAIRS: Mapping[str, tuple[str, str]] = {
 DEFAULT_PAIRS: tuple[str, ...] = ("S1H-S2E", "S1E-S2E")
 """The paper's outputs y1 = [S1H, S2E] and y2 = [S1E, S2E] (Sec. 3.1)."""
 
-FAULT_KINDS: tuple[str, ...] = ("outage", "bias", "drift", "scale", "noise")
+FAULT_KINDS: tuple[str, ...] = ("outage", "bias", "drift", "scale", "noise", "intermittent",
+                                 "stuck", "spike", "dropout", "hall_invalid")
 FAULT_CODES: Mapping[str, int] = {"none": 0, "outage": 1, "bias": 2, "drift": 3, "scale": 4,
-                                  "noise": 5}
+                                  "noise": 5, "intermittent": 6, "stuck": 7, "spike": 8,
+                                  "dropout": 9, "hall_invalid": 10}
 """Integer code of each fault kind in :attr:`SensorArray.fault_kind` (0 = healthy)."""
 
-_NEEDS_VALUE = frozenset({"bias", "drift", "scale", "noise"})
+_NEEDS_VALUE = frozenset({"bias", "drift", "scale", "noise", "stuck"})
+#: Kinds whose faulty samples are windows (intermittent, dropout) or single samples (spike).
+WINDOW_KINDS = frozenset({"intermittent", "dropout"})
+#: Largest number of windows (or spikes) of one fault: the fixed width of the compiled arrays.
+MAX_WINDOWS = 4096
 
 # Decision (gap: the paper does not say how a sampled fault instant is compared with the sample
 # times): samples with t <= t_f + TIME_EPS are healthy, later ones faulty. TIME_EPS absorbs the
@@ -282,9 +302,18 @@ def pair_noise_bounds(
     return out
 
 
+def _fault_number(name: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
+        raise ConfigError(f"{name} must be a number, got {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise ConfigError(f"{name} must be finite, got {v}")
+    return v
+
+
 @dataclass(frozen=True)
 class SensorFault:
-    """A fault on one sensor from time ``time`` on.
+    """A fault on one sensor from time ``time`` on (or in windows, or at single samples).
 
     Parameters
     ----------
@@ -293,13 +322,28 @@ class SensorFault:
     kind : str
         ``"outage"`` (counter frozen, eq. 13), ``"bias"`` (constant offset ``value`` [rad]),
         ``"drift"`` (offset growing at ``value`` [rad/s]), ``"scale"`` (counted displacement
-        scaled by ``1 + value`` [-]) or ``"noise"`` (uniform noise of amplitude ``value`` [rad]).
+        scaled by ``1 + value`` [-]), ``"noise"`` (uniform noise of amplitude ``value`` [rad]),
+        ``"intermittent"`` (reading held inside each window, healthy outside), ``"stuck"``
+        (reading stuck at ``value`` [rad]), ``"spike"`` (a miscount of ``size`` pulses for one
+        sample at each of ``times``), ``"dropout"`` (no reading, NaN, inside each window or from
+        ``time`` on) or ``"hall_invalid"`` (invalid hall code from ``time`` on: +inf, commutation
+        lost; hall sensors only).
     time : float
         Fault instant t_f [s], finite and >= 0. Samples at t <= t_f are healthy (see the module
-        docstring and :data:`TIME_EPS`).
+        docstring and :data:`TIME_EPS`). For windows and spikes: the first window's start or the
+        first spike time (set from them when given as None).
     value : float or None
-        Required for bias, drift, scale and noise; must be None for outage. Noise amplitude must
-        be >= 0; scale must be > -1 (a non-positive gain is not a configuration slip).
+        Required for bias, drift, scale, noise and stuck; must be None for the other kinds.
+        Noise amplitude must be >= 0; scale must be > -1.
+    windows : tuple of (start, end) or None
+        Intermittent and dropout: ordered, non-overlapping windows (start < end) [s].
+    period, duty : float or None
+        Intermittent only, instead of windows: a window of ``duty * period`` every ``period``
+        from ``time`` on (0 < duty < 1); :meth:`expanded` turns them into windows.
+    times : tuple of float or None
+        Spike only: the spike times, strictly increasing [s].
+    size : float or None
+        Spike only: the miscount in pulses (counts), a non-zero whole number.
 
     Raises
     ------
@@ -309,47 +353,201 @@ class SensorFault:
 
     sensor: str
     kind: str
-    time: float
+    time: float | None
     value: float | None = None
+    windows: tuple[tuple[float, float], ...] | None = None
+    period: float | None = None
+    duty: float | None = None
+    times: tuple[float, ...] | None = None
+    size: float | None = None
 
     def __post_init__(self) -> None:
         _check_sensor("fault.sensor", self.sensor)
         if not isinstance(self.kind, str) or self.kind not in FAULT_KINDS:
             raise ConfigError(f"fault.kind must be one of {list(FAULT_KINDS)}, got {self.kind!r}")
+        kind = self.kind
+        for name in ("windows", "period", "duty", "times", "size"):
+            allowed = {"windows": WINDOW_KINDS, "period": {"intermittent"},
+                       "duty": {"intermittent"}, "times": {"spike"}, "size": {"spike"}}[name]
+            if getattr(self, name) is not None and kind not in allowed:
+                raise ConfigError(f"fault.{name} is not used by a {kind!r} fault")
+        if kind == "hall_invalid" and self.sensor not in HALL_SENSORS:
+            raise ConfigError(f"fault.sensor: a 'hall_invalid' fault needs a hall sensor "
+                              f"{list(HALL_SENSORS)}, got {self.sensor!r}")
+        if self.windows is not None:
+            object.__setattr__(self, "windows", _check_windows(self.windows))
+        if kind == "intermittent":
+            if (self.windows is None) == (self.period is None and self.duty is None):
+                raise ConfigError("fault.windows: an 'intermittent' fault needs windows, or "
+                                  "period and duty (not both)")
+            if self.windows is None:
+                if self.period is None or self.duty is None:
+                    raise ConfigError("fault.period and fault.duty must be given together")
+                per = _fault_number("fault.period", self.period)
+                duty = _fault_number("fault.duty", self.duty)
+                if per <= 0.0:
+                    raise ConfigError(f"fault.period must be > 0 s, got {per}")
+                if not 0.0 < duty < 1.0:
+                    raise ConfigError(f"fault.duty must be in (0, 1), got {duty}")
+                object.__setattr__(self, "period", per)
+                object.__setattr__(self, "duty", duty)
+                if self.time is None:
+                    raise ConfigError("fault.time (the first window's start) is required with "
+                                      "period and duty")
+        if kind == "spike":
+            if self.times is None or self.size is None:
+                raise ConfigError("fault.times and fault.size are required for a 'spike' fault")
+            raw = self.times
+            if isinstance(raw, (str, bytes)) or not isinstance(raw, (list, tuple)) or not raw:
+                raise ConfigError(f"fault.times must be a non-empty array of numbers, got {raw!r}")
+            times = tuple(_fault_number(f"fault.times[{i}]", v) for i, v in enumerate(raw))
+            for i, v in enumerate(times):
+                if v < 0.0:
+                    raise ConfigError(f"fault.times[{i}] must be >= 0 s, got {v}")
+                if i and v <= times[i - 1]:
+                    raise ConfigError(f"fault.times[{i}] = {v} must be > fault.times[{i - 1}] = "
+                                      f"{times[i - 1]} (increasing)")
+            if len(times) > MAX_WINDOWS:
+                raise ConfigError(f"fault.times: at most {MAX_WINDOWS} spikes, got {len(times)}")
+            size = _fault_number("fault.size", self.size)
+            if size == 0.0 or size != round(size):
+                raise ConfigError(f"fault.size must be a non-zero whole number of counts, "
+                                  f"got {size}")
+            object.__setattr__(self, "times", times)
+            object.__setattr__(self, "size", size)
         t = self.time
-        if isinstance(t, bool) or not isinstance(t, (int, float, np.floating, np.integer)):
-            raise ConfigError(f"fault.time must be a number, got {t!r}")
-        t = float(t)
-        if not math.isfinite(t) or t < 0.0:
+        if t is None:
+            if self.windows is not None:
+                t = self.windows[0][0]
+            elif self.times is not None:
+                t = self.times[0]
+            else:
+                raise ConfigError(f"fault.time is required for a {kind!r} fault")
+        t = _fault_number("fault.time", t)
+        if t < 0.0:
             raise ConfigError(f"fault.time must be finite and >= 0, got {t}")
+        if self.windows is not None and t != self.windows[0][0]:
+            raise ConfigError(f"fault.time = {t} must equal the first window's start "
+                              f"{self.windows[0][0]} (or be left out)")
+        if self.times is not None and t != self.times[0]:
+            raise ConfigError(f"fault.time = {t} must equal the first spike time "
+                              f"{self.times[0]} (or be left out)")
         object.__setattr__(self, "time", t)
         v = self.value
-        if self.kind in _NEEDS_VALUE:
+        if kind in _NEEDS_VALUE:
             if v is None:
-                raise ConfigError(f"fault.value is required for a {self.kind!r} fault")
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
-                raise ConfigError(f"fault.value must be a number, got {v!r}")
-            v = float(v)
-            if not math.isfinite(v):
-                raise ConfigError(f"fault.value must be finite, got {v}")
-            if self.kind == "noise" and v < 0.0:
+                raise ConfigError(f"fault.value is required for a {kind!r} fault")
+            v = _fault_number("fault.value", v)
+            if kind == "noise" and v < 0.0:
                 raise ConfigError(f"fault.value (noise amplitude) must be >= 0, got {v}")
-            if self.kind == "scale" and v <= -1.0:
+            if kind == "scale" and v <= -1.0:
                 raise ConfigError(f"fault.value (scale error) must be > -1, got {v}")
             object.__setattr__(self, "value", v)
         elif v is not None:
-            raise ConfigError(f"fault.value must be absent for an {self.kind!r} fault, got {v!r}")
+            raise ConfigError(f"fault.value must be absent for an {kind!r} fault, got {v!r}")
+
+    def expanded(self, horizon: float) -> SensorFault:
+        """An intermittent fault given by period and duty as explicit windows up to ``horizon``
+        [s] (the last window cut at the horizon); any other fault unchanged."""
+        if self.kind != "intermittent" or self.windows is not None:
+            return self
+        assert self.period is not None and self.duty is not None  # checked on construction
+        wins = []
+        n = 0
+        while True:
+            a = self.time + n * self.period
+            if a >= horizon - TIME_EPS:
+                break
+            wins.append((a, min(a + self.duty * self.period, horizon)))
+            n += 1
+            if n > MAX_WINDOWS:
+                raise ConfigError(f"fault.period: more than {MAX_WINDOWS} windows in the run")
+        if not wins:
+            raise ConfigError(f"fault.time = {self.time} s: no window inside the run")
+        return SensorFault(self.sensor, "intermittent", self.time, windows=tuple(wins))
+
+    def check_horizon(self, duration: float, dt: float, key: str = "fault") -> None:
+        """Raise ConfigError (naming ``key``) when a window or spike lies outside a run of
+        ``duration`` [s] sampled at ``dt`` (a spike needs a sample after its time)."""
+        last = (round(duration / dt) - 1) * dt
+        if self.windows is not None:
+            for i, (a, b) in enumerate(self.windows):
+                if a >= last - TIME_EPS or b > duration + TIME_EPS:
+                    raise ConfigError(f"{key}.windows[{i}] = [{a}, {b}] must lie inside the run "
+                                      f"[0, {duration}] s")
+        if self.times is not None:
+            for i, v in enumerate(self.times):
+                if v >= last - TIME_EPS:
+                    raise ConfigError(f"{key}.times[{i}] = {v} s is outside the run (the last "
+                                      f"sample is at {last:.6g} s)")
 
     def active(self, t: float) -> bool:
-        """Whether the fault affects the sample at time ``t`` [s] (``t > time + TIME_EPS``)."""
+        """Whether the fault affects the sample at time ``t`` [s].
+
+        ``t > time + TIME_EPS`` for the permanent kinds; inside a window for the windowed
+        ones. A spike affects one sample, which depends on the sampling: use
+        :meth:`active_mask`."""
+        if self.kind == "spike":
+            raise ConfigError("a spike fault affects single samples: use active_mask(t)")
+        return bool(self.active_mask(np.array([float(t)]))[0])
+
+    def active_mask(self, t: np.ndarray) -> np.ndarray:
+        """Which samples of the increasing sample times ``t`` (N,) the fault affects (N,) bool
+        (the ground truth of the readings of :class:`SensorArray`)."""
+        t = np.asarray(t, dtype=float)
+        if self.kind == "spike":
+            out = np.zeros(t.shape[0], dtype=bool)
+            assert self.times is not None
+            for ts in self.times:
+                k = int(np.searchsorted(t, ts + TIME_EPS, side="right"))
+                if k < t.shape[0]:
+                    out[k] = True
+            return out
+        if self.windows is not None:
+            out = np.zeros(t.shape[0], dtype=bool)
+            for a, b in self.windows:
+                out |= (t > a + TIME_EPS) & (t <= b + TIME_EPS)
+            return out
+        if self.kind == "intermittent":
+            raise ConfigError("an intermittent fault by period and duty: call expanded() first")
         return t > self.time + TIME_EPS
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain mapping (``value`` omitted for an outage)."""
+        """Plain mapping (fields that do not apply omitted)."""
         d: dict[str, Any] = {"sensor": self.sensor, "kind": self.kind, "time": self.time}
         if self.value is not None:
             d["value"] = self.value
+        if self.windows is not None:
+            d["windows"] = [list(w) for w in self.windows]
+        for name in ("period", "duty", "size"):
+            if getattr(self, name) is not None:
+                d[name] = getattr(self, name)
+        if self.times is not None:
+            d["times"] = list(self.times)
         return d
+
+
+def _check_windows(raw: Any) -> tuple[tuple[float, float], ...]:
+    if isinstance(raw, (str, bytes)) or not isinstance(raw, (list, tuple)) or not raw:
+        raise ConfigError(f"fault.windows must be a non-empty array of [start, end], got {raw!r}")
+    if len(raw) > MAX_WINDOWS:
+        raise ConfigError(f"fault.windows: at most {MAX_WINDOWS} windows, got {len(raw)}")
+    out: list[tuple[float, float]] = []
+    for i, w in enumerate(raw):
+        if isinstance(w, (str, bytes)) or not isinstance(w, (list, tuple)) or len(w) != 2:
+            raise ConfigError(f"fault.windows[{i}] must be [start, end], got {w!r}")
+        a = _fault_number(f"fault.windows[{i}][0]", w[0])
+        b = _fault_number(f"fault.windows[{i}][1]", w[1])
+        if a < 0.0:
+            raise ConfigError(f"fault.windows[{i}] start must be >= 0 s, got {a}")
+        if not b > a:
+            raise ConfigError(f"fault.windows[{i}] = [{a}, {b}]: end must be after start")
+        if out and a <= out[-1][1]:
+            raise ConfigError(f"fault.windows[{i}] = [{a}, {b}] overlaps or precedes "
+                              f"fault.windows[{i - 1}] = [{out[-1][0]}, {out[-1][1]}] "
+                              "(windows must be ordered and disjoint)")
+        out.append((a, b))
+    return tuple(out)
 
 
 class SensorArray:
@@ -418,14 +616,32 @@ class SensorArray:
         kind = np.zeros(4, dtype=np.int64)
         ftime = np.full(4, np.inf)
         fval = np.zeros(4)
+        n_win = np.zeros(4, dtype=np.int64)
+        wmax = 1
+        for f in self._faults:
+            if f.kind == "intermittent" and f.windows is None:
+                raise ConfigError(f"faults: the intermittent fault of {f.sensor} is given by "
+                                  "period and duty; pass SensorFault.expanded(duration)")
+            wmax = max(wmax, len(f.windows or f.times or ()))
+        windows = np.full((4, wmax, 2), np.inf)
         for f in self._faults:
             s = SENSORS.index(f.sensor)
             kind[s] = FAULT_CODES[f.kind]
             ftime[s] = f.time
             fval[s] = 0.0 if f.value is None else f.value
+            if f.kind == "spike":
+                fval[s] = float(f.size)
+                windows[s, : len(f.times), 0] = f.times
+                windows[s, : len(f.times), 1] = f.times
+                n_win[s] = len(f.times)
+            elif f.windows is not None:
+                windows[s, : len(f.windows)] = np.array(f.windows)
+                n_win[s] = len(f.windows)
         self._kind = _readonly(kind)
         self._ftime = _readonly(ftime)
         self._fval = _readonly(fval)
+        self._windows = _readonly(windows)
+        self._n_win = _readonly(n_win)
         self._joint = np.array(JOINT_OF, dtype=np.intp)
         self._faulty_idx = tuple(SENSORS.index(f.sensor) for f in self._faults)
         self._keys = tuple(int(k) for k in self._noise_key)
@@ -472,6 +688,17 @@ class SensorArray:
         return self._fval
 
     @property
+    def fault_windows(self) -> np.ndarray:
+        """Fault windows per sensor, shape (4, W, 2) [s]: (start, end] of each window of an
+        intermittent or windowed dropout fault, (t_i, t_i) of each spike; padded with inf."""
+        return self._windows
+
+    @property
+    def fault_window_count(self) -> np.ndarray:
+        """Number of windows (or spikes) per sensor, shape (4,) int64 (0: no windows)."""
+        return self._n_win
+
+    @property
     def faults(self) -> tuple[SensorFault, ...]:
         """The faults, in :data:`SENSORS` order."""
         return self._faults
@@ -479,9 +706,13 @@ class SensorArray:
     # -- fault status -------------------------------------------------------------------------
 
     def fault_active(self, sensor: str, t: float) -> bool:
-        """Whether ``sensor``'s reading at time ``t`` [s] is faulty (``t > t_f + TIME_EPS``)."""
+        """Whether ``sensor``'s reading at time ``t`` [s] is faulty (``t > t_f + TIME_EPS``, or
+        inside a window; a spike: see :meth:`SensorFault.active_mask`)."""
         s = _check_sensor("sensor", sensor)
-        return bool(t > self._ftime[s] + TIME_EPS)
+        for f in self._faults:
+            if f.sensor == SENSORS[s]:
+                return f.active(t)
+        return False
 
     def faulty_sensors(self, t: float) -> frozenset[str]:
         """The sensors whose readings at time ``t`` [s] are faulty."""
@@ -499,6 +730,7 @@ class SensorArray:
         """Return to the power-on state (outage latches at q0, noise counters at 0)."""
         self._held = self._q0_s.copy()
         self._noise_n = [0, 0, 0, 0]
+        self._win_i = [0, 0, 0, 0]  # the current or next window (spike) of each sensor
         self._last_t = -math.inf
 
     def healthy(self, q: np.ndarray) -> np.ndarray:
@@ -525,7 +757,8 @@ class SensorArray:
         """Read the four counters at sample time ``t`` for relative joint angles ``q``.
 
         Implements eq. (12) (healthy: ``y = C x + eta`` with ``|eta| < res``) and eq. (13) (an
-        outage freezes the counter at the value it held at t_f).
+        outage freezes the counter at the value it held at t_f). A dropout returns NaN (no
+        reading) and an invalid hall code +inf: the boundary a controller must handle.
 
         Parameters
         ----------
@@ -561,6 +794,30 @@ class SensorArray:
         for s in self._faulty_idx:
             tf = self._ftime[s]
             code = self._kind[s]
+            if code in (6, 8, 9) and self._n_win[s] > 0:  # windows / spikes
+                w = self._windows[s]
+                i = self._win_i[s]
+                if code == 8:  # spike: the first sample after each spike time
+                    hit = False
+                    while i < self._n_win[s] and t > w[i, 0] + TIME_EPS:
+                        hit = True
+                        i += 1
+                    self._win_i[s] = i
+                    if hit:
+                        out[s] = out[s] + self._fval[s] * self._res[s]
+                    continue
+                while i < self._n_win[s] and t > w[i, 1] + TIME_EPS:
+                    i += 1
+                self._win_i[s] = i
+                if i >= self._n_win[s]:
+                    continue
+                if t <= w[i, 0] + TIME_EPS:
+                    self._held[s] = out[s]  # latch: the value at the window's start
+                elif code == 6:
+                    out[s] = self._held[s]  # intermittent: held inside the window
+                else:
+                    out[s] = math.nan  # dropout: no reading
+                continue
             if t <= tf + TIME_EPS:
                 if code == 1:
                     self._held[s] = out[s]  # latch: the value the counter holds at t_f
@@ -573,10 +830,16 @@ class SensorArray:
                 out[s] = out[s] + self._fval[s] * (t - tf)
             elif code == 4:  # scale: res * c is the counted displacement
                 out[s] = self._q0_s[s] + (1.0 + self._fval[s]) * (self._res[s] * self._c[s])
-            else:  # noise
+            elif code == 5:  # noise
                 u = splitmix64_uniform(self._keys[s], self._noise_n[s])
                 self._noise_n[s] += 1
                 out[s] = out[s] + self._fval[s] * (2.0 * u - 1.0)
+            elif code == 7:  # stuck at a value
+                out[s] = self._fval[s]
+            elif code == 9:  # dropout from tf on
+                out[s] = math.nan
+            else:  # 10: invalid hall code
+                out[s] = math.inf
         return out
 
 

@@ -23,6 +23,11 @@ meanwhile. This module holds what the controller adds so that it fails safe
 - **Category-1 stop** (:func:`stop_reference`): a controlled brake along a decelerating reference
   on a pair's estimate, then power off; :func:`inverse_dynamics` gives its feed-forward torque.
 - **End stops** (:func:`end_stops`): the plant's hard stops at the joint range.
+- **Missing readings** (:func:`gate_readings`, :func:`mask_unread`, :func:`exclude_unread`,
+  :func:`commutation_gate`): a dropout (NaN) or an invalid hall code (inf) is a fault of that
+  sensor at that sample and never reaches an estimator, the controller or the plant.
+- **Re-admission** (:func:`latch_tests`, :func:`readmission_step`): with ``[diagnosis] readmit``
+  a latched test is released after N_r passing samples and a sensor comes back.
 
 Every kernel is plain Python on scalars and numpy arrays, written once: the reference engine calls
 it as it is, the compiled engine compiles the same function with numba (``zonoftc.sim.fast``), so
@@ -41,17 +46,25 @@ from zonoftc.robot.params import ManipulatorParams
 
 __all__ = [
     "CAT1_SETTLE_TIME",
+    "KIN_VALID_RUN",
     "N_TESTS_EXTRA",
     "STOP_CATEGORY",
     "STOP_CODES",
     "acceleration_bound",
     "brake_start",
     "commutation_check",
+    "commutation_gate",
     "end_stops",
+    "exclude_unread",
+    "gate_readings",
     "held_value_resolve",
     "inverse_dynamics",
     "kinematic_alarms",
+    "latch_tests",
+    "mask_unread",
+    "out_of_loop",
     "pair_availability",
+    "readmission_step",
     "stop_reference",
     "supervise",
     "update_history",
@@ -454,3 +467,156 @@ def end_stops(x, q_min, q_max, hit):
         x[1] = q0 + q1
         x[2] = v0
         x[3] = v0 + v1
+
+
+# ----------------------------------------------------------------------------- readings, readmission
+#: A sensor's kinematic test is decided once it has this many valid readings in a row (the
+#: second difference needs three readings that are its own, not substitutes).
+KIN_VALID_RUN = 3
+
+
+def gate_readings(y_raw, y_last, valid_run, missing, invalid, y):
+    """The driver boundary: readings y_raw (4,) as reported, the readings y (4,) the controller
+    works with.
+
+    A NaN (the driver reports no reading: a dropout) or an infinite reading (a hall's invalid
+    code) never goes further: y takes the sensor's last valid reading ``y_last`` and
+    ``missing`` (NaN) or ``invalid`` (inf) is set, so no estimator, test, command or plant sees a
+    non-finite number. ``valid_run[s]``: valid readings in a row (0 after a missing one).
+    Returns the number of sensors without a valid reading.
+    """
+    n = 0
+    for s in range(4):
+        v = y_raw[s]
+        if math.isnan(v) or math.isinf(v):
+            missing[s] = math.isnan(v)
+            invalid[s] = not math.isnan(v)
+            y[s] = y_last[s]
+            valid_run[s] = 0
+            n += 1
+        else:
+            missing[s] = False
+            invalid[s] = False
+            y[s] = v
+            y_last[s] = v
+            valid_run[s] += 1
+    return n
+
+
+def mask_unread(alarm, test_mask, unread, valid_run, kin_first):
+    """No reading, no decision: the alarm of every test (alarm (T,), test_mask (T, 4)) that
+    holds a sensor without a valid reading this sample (``unread`` (4,)) is withdrawn, and the
+    kinematic test of sensor s (index ``kin_first + s``, -1: none) until s has
+    :data:`KIN_VALID_RUN` valid readings in a row (its history holds substitutes). The sensor
+    itself is excluded from the loop (:func:`exclude_unread`)."""
+    T = alarm.shape[0]
+    for t in range(T):
+        for s in range(4):
+            if test_mask[t, s] and unread[s]:
+                alarm[t] = False
+    if kin_first >= 0:
+        for s in range(4):
+            if valid_run[s] < KIN_VALID_RUN:
+                alarm[kin_first + s] = False
+
+
+def exclude_unread(unread, excluded, since, k):
+    """A sensor without a valid reading is a faulty sensor for that sample: it is excluded from
+    eq. (20) (``excluded`` (4,), latched like an alarm; ``since[s]``: the sample it was last
+    excluded). Unlike an isolation it stops nothing: the reading is missing between the drive
+    and the controller, the drive's own commutation is not lost (docs/assumptions.md)."""
+    for s in range(4):
+        if unread[s]:
+            excluded[s] = True
+            since[s] = k
+
+
+def out_of_loop(isolated, excluded, out):
+    """``isolated | excluded`` (4,) into out: the sensors eq. (20) must not use, and that
+    explain a latched test (:func:`pair_availability`)."""
+    for s in range(4):
+        out[s] = isolated[s] or excluded[s]
+
+
+def readmission_step(k, alarm, latched, pass_run, latch_k, test_mask, n_r, last_change,
+                     isolated, excluded, since, valid_run, bad_step, released, readmitted):
+    """Faulty-to-healthy transitions (Seron, De Doná & Olaru, IEEE TAC 2012), from readings only.
+
+    1. Every latched test counts its passing samples in a row (``pass_run``, reset by an alarm).
+    2. A latched test is released when it has passed ``n_r`` samples in a row AND each of its
+       sensors has changed its reading since the test latched (``latch_k``): a counter that
+       holds its value may still be frozen (a frozen counter on a joint at rest passes every
+       test), so it must show that it counts before anything it took part in is trusted again.
+    3. A sensor that is isolated or excluded comes back (``readmitted[s]``) when no latched test
+       holds it, it has ``n_r`` valid readings in a row and it changed its reading since it came
+       under fault (``since``); its implausible-step latch is cleared.
+
+    ``n_r`` is the contraction time of the observers (:func:`zonoftc.sim.setup.readmission_samples`):
+    the observers of a latched pair keep running on the sensor's readings, and a test that has
+    held that long is decided on an error set that has contracted into its healthy size.
+    ``released`` (T,) and ``readmitted`` (4,) receive this sample's transitions. Returns the
+    number of readmitted sensors.
+    """
+    T = latched.shape[0]
+    for t in range(T):
+        released[t] = False
+        if not latched[t]:
+            continue
+        if alarm[t]:
+            pass_run[t] = 0
+            continue
+        pass_run[t] += 1
+        if pass_run[t] < n_r:
+            continue
+        counted = True
+        for s in range(4):
+            if test_mask[t, s] and not (last_change[s] > latch_k[t]):
+                counted = False
+        if counted:
+            latched[t] = False
+            pass_run[t] = 0
+            released[t] = True
+    n = 0
+    for s in range(4):
+        readmitted[s] = False
+        if not (isolated[s] or excluded[s]):
+            continue
+        held = False
+        for t in range(T):
+            if latched[t] and test_mask[t, s]:
+                held = True
+        if held or valid_run[s] < n_r or not (last_change[s] > since[s]):
+            continue
+        isolated[s] = False
+        excluded[s] = False
+        bad_step[s] = False
+        readmitted[s] = True
+        n += 1
+    return n
+
+
+def latch_tests(k, alarm, latched, latch_k, pass_run):
+    """Latch new alarms (alarm (T,) into latched (T,)); ``latch_k[t]`` the sample test t last
+    latched. Returns True when a test latched this sample."""
+    new = False
+    for t in range(latched.shape[0]):
+        if alarm[t] and not latched[t]:
+            latched[t] = True
+            latch_k[t] = k
+            pass_run[t] = 0
+            new = True
+    return new
+
+
+def commutation_gate(comm, invalid, excluded, joint_hall, joint_enc):
+    """The drive's commutation status per joint (2,), in place on the check's result ``comm``:
+    an invalid hall code is a lost commutation at once (the drive reports it); the held-value
+    comparison of :func:`commutation_check` is not decided while the hall or the encoder of
+    the joint is excluded for missing readings (it would compare substitutes)."""
+    for j in range(2):
+        h = joint_hall[j]
+        e = joint_enc[j]
+        if invalid[h]:
+            comm[j] = True
+        elif excluded[h] or excluded[e]:
+            comm[j] = False

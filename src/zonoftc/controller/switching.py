@@ -98,3 +98,99 @@ class SwitchingController:
     def exceeds_stop_limit(self, u_cmd: np.ndarray) -> bool:
         """True when the conclusion-(3) safety stop must trigger."""
         return self.torque_stop_limit > 0 and bool(np.any(np.abs(u_cmd) > self.torque_stop_limit))
+
+
+# ----------------------------------------------------------------------------- policies
+# Per-sample kernels (numba-compatible: scalars, numpy arrays): the reference engine calls them as
+# Python, zonoftc.sim.fast compiles these very functions.
+
+#: Policy codes of [controller] switching.
+POLICY_ARGMIN, POLICY_HYSTERESIS, POLICY_DWELL = 0, 1, 2
+POLICY_CODES = {"argmin": POLICY_ARGMIN, "hysteresis": POLICY_HYSTERESIS, "dwell": POLICY_DWELL}
+
+
+def pair_cost(xi, P_w, p):
+    """``ξ̂_pᵀ P ξ̂_p`` of pair p (eq. 20), summed in a fixed order (both engines)."""
+    cost = 0.0
+    for i in range(4):
+        for j in range(4):
+            cost += xi[p, i] * P_w[i, j] * xi[p, j]  # eq. (20)
+    return cost
+
+
+def argmin_select(xi, P_w, mask):
+    """The pair of ``mask`` minimising ξ̂ᵀPξ̂ (eq. 20), ties (:data:`SELECT_TIE_RTOL`,
+    :data:`SELECT_TIE_ATOL`) to the lower index; -1 if none."""
+    best = -1
+    best_cost = np.inf
+    for p in range(xi.shape[0]):
+        if not mask[p]:
+            continue
+        cost = pair_cost(xi, P_w, p)
+        if best < 0 or cost < best_cost * (1.0 - SELECT_TIE_RTOL) - SELECT_TIE_ATOL:  # ties
+            best = p
+            best_cost = cost
+    return best
+
+
+def policy_select(xi, P_w, mask, policy, h, dwell_n, prev, since):
+    """The pair the switching policy puts in the loop, or -1 when ``mask`` holds none.
+
+    ``argmin``: eq. (20) every sample. When the pair in the loop ``prev`` is still in ``mask``:
+    ``hysteresis`` keeps it unless the best pair's cost is below ``(1 − h)`` times its cost;
+    ``dwell`` keeps it until it has been in the loop ``dwell_n`` samples (``since``: samples
+    since it was switched in). A pair that left ``mask`` (an alarm, an isolation, a
+    suspension) is left at once under every policy: the policies only delay switches between
+    healthy pairs, never the exit of a faulty one.
+    """
+    best = argmin_select(xi, P_w, mask)
+    if best < 0 or policy == POLICY_ARGMIN or prev < 0 or prev == best or not mask[prev]:
+        return best
+    if policy == POLICY_HYSTERESIS:
+        if pair_cost(xi, P_w, best) < (1.0 - h) * pair_cost(xi, P_w, prev):
+            return best
+        return prev
+    if since < dwell_n:  # POLICY_DWELL
+        return prev
+    return best
+
+
+def bumpless_estimate(xi, sel, prev, prev_ok, blend_n, offset, state, xi_star):
+    """The estimated tracking error used in eq. (21), with bumpless transfer; ``xi_star`` (4,).
+
+    At a switch from pair ``prev`` (still healthy: ``prev_ok``) to ``sel`` the estimate in the
+    loop would jump by ξ̂_sel − ξ̂_prev, and the torque by K times that (measured up to 2.2 N m in
+    one sample). Instead ``offset`` (4,) takes the difference between the estimate the loop used
+    (the old pair's, with its own blend) and the new one, and ξ* = ξ̂_sel + w offset with w =
+    1, (n−1)/n, ..., 1/n over ``blend_n`` samples, then 0: the command is continuous at the switch
+    and the new estimate is fully in the loop after ``blend_n`` samples. A switch away from a pair
+    that left eq. (20) (``prev_ok`` False) is hard: a faulty estimate leaves the loop at once.
+    ``state`` (2,) int: [samples left in the blend, the pair the blend came from]. Returns
+    nothing; writes ``offset``, ``state`` and ``xi_star``.
+    """
+    left = state[0]
+    if sel != prev and prev >= 0:
+        if prev_ok and blend_n > 0:
+            w = left / blend_n if left > 0 else 0.0
+            for j in range(4):
+                offset[j] = (xi[prev, j] + w * offset[j]) - xi[sel, j]
+            left = blend_n
+            state[1] = prev
+        else:
+            left = 0
+    if left > 0:
+        w = left / blend_n
+        for j in range(4):
+            xi_star[j] = xi[sel, j] + w * offset[j]
+        left -= 1
+    else:
+        for j in range(4):
+            xi_star[j] = xi[sel, j]
+    state[0] = left
+
+
+def cancel_blend(state, available):
+    """End a blend at once when the pair it came from leaves eq. (20) (its estimate is no longer
+    trusted): ``state`` of :func:`bumpless_estimate`."""
+    if state[0] > 0 and state[1] >= 0 and not available[state[1]]:
+        state[0] = 0

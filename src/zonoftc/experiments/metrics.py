@@ -24,6 +24,10 @@ Definitions (the issue leaves them open; see docs/assumptions.md):
   :data:`RUNAWAY_SPEED_RATIO` x qd_max; ``available``: ran to the end without a stop;
   ``suspended``: suspension events; ``faulty_in_loop_time``: time a pair with a faulty sensor
   closed the loop after t_f; ``time_to_safe_state`` as :meth:`SimulationResult.time_to_safe_state`.
+- Switching and re-admission (issue 12): :meth:`SimulationResult.switching_metrics` (switches
+  per second, torque total variation and largest jump per joint, time on each pair,
+  re-admissions and those while the fault was active, time with a faulty sensor in the loop,
+  fault windows detected and re-admitted, non-finite values and missing readings in the loop).
 - Normalised slack of the FD test for a residual box [lo, hi] (per sample, healthy pairs only):
   ``min_i min(-lo_i, hi_i) / ((hi_i - lo_i) / 2)``: 1 = zero at the centre, 0 = on the boundary,
   negative = alarm.
@@ -162,7 +166,22 @@ def metric_columns(pairs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
         ("time_to_safe_state", "REAL"),
         ("faulty_in_loop_time", "REAL"),
         ("runaway", "INTEGER"),
+        # switching, torque smoothness, re-admission (issue 12: SimulationResult.switching_metrics)
+        ("switches_per_s", "REAL"),
+        ("torque_tv_q1", "REAL"),
+        ("torque_tv_q2", "REAL"),
+        ("torque_jump_max_q1", "REAL"),
+        ("torque_jump_max_q2", "REAL"),
+        ("readmissions", "INTEGER"),
+        ("readmissions_while_faulty", "INTEGER"),
+        ("faulty_sensor_in_loop_time", "REAL"),
+        ("fault_windows", "INTEGER"),
+        ("fault_windows_detected", "INTEGER"),
+        ("fault_windows_readmitted", "INTEGER"),
+        ("nonfinite_in_loop", "INTEGER"),
+        ("unread_in_loop", "INTEGER"),
     ]
+    cols += [(f"time_on_{pair_column(p)}", "REAL") for p in pairs]
     return tuple(cols)
 
 
@@ -380,4 +399,16 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
         or out["joint_limit_hits"] > 0
         or (out["max_speed_ratio"] is not None and out["max_speed_ratio"] > RUNAWAY_SPEED_RATIO)
     )
+    sm = r.switching_metrics()
+    out["switches_per_s"] = _f(sm["switches_per_s"])
+    for jj, name in enumerate(_JOINTS):
+        out[f"torque_tv_{name}"] = _f(sm["torque_tv"][jj])
+        out[f"torque_jump_max_{name}"] = _f(sm["torque_jump_max"][jj])
+    for key in ("readmissions", "readmissions_while_faulty", "fault_windows",
+                "fault_windows_detected", "fault_windows_readmitted", "nonfinite_in_loop",
+                "unread_in_loop"):
+        out[key] = int(sm[key])
+    out["faulty_sensor_in_loop_time"] = _f(sm["faulty_sensor_in_loop_time"])
+    for p in pairs:
+        out[f"time_on_{pair_column(p)}"] = _f(sm["time_on_pair"][p])
     return {c: out[c] for c, _ in metric_columns(pairs)}  # column order

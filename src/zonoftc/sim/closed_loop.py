@@ -40,11 +40,10 @@ import time
 import numpy as np
 
 from zonoftc import supervision as sv
+from zonoftc.controller import switching as sw
 from zonoftc.diagnosis import (
     JOINT_TESTS,
-    FaultDiagnoser,
     detect,
-    fault_test_sensors,
     joint_consistency,
 )
 from zonoftc.robot.dynamics import _step
@@ -98,7 +97,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     ctrl = setup.controller
     sf = setup.safety
     sensors = setup.sensors()
-    diag = FaultDiagnoser(fault_test_sensors(setup.pairs, kinematic=True))
+    swp = setup.switching
+    test_mask = setup.test_mask
     joint_idx = [(SENSORS.index(h), SENSORS.index(e)) for h, e in JOINT_TESTS]
     bounds = setup.scenario.noise.bounds
     v_hall, v_enc = bounds.hall, bounds.encoder
@@ -138,6 +138,30 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     xs = np.zeros(4)
     qdds = np.zeros(2)
     u_ref_s = np.zeros(2)
+    # the driver boundary (supervision.gate_readings) and the diagnosis state
+    y_all = np.zeros(4)
+    y_last = sensors.q0[[0, 0, 1, 1]].copy()  # the counters start at the power-on pose
+    valid_run = np.zeros(4, dtype=np.int64)
+    missing = np.zeros(4, dtype=bool)
+    invalid = np.zeros(4, dtype=bool)
+    unread = np.zeros(4, dtype=bool)
+    latched_t = np.zeros(T_tests, dtype=bool)
+    latch_k = np.zeros(T_tests, dtype=np.int64)
+    pass_run = np.zeros(T_tests, dtype=np.int64)
+    released = np.zeros(T_tests, dtype=bool)
+    isolated = np.zeros(4, dtype=bool)
+    excluded = np.zeros(4, dtype=bool)
+    since = np.zeros(4, dtype=np.int64)
+    readmitted = np.zeros(4, dtype=bool)
+    oo = np.zeros(4, dtype=bool)
+    excl_log = np.zeros((n, 4), dtype=bool)
+    tl_log = np.zeros((n, T_tests), dtype=bool)
+    # the switching policy and the bumpless transfer (controller.switching)
+    prev_sel = -1
+    since_switch = 0
+    blend_off = np.zeros(4)
+    blend_state = np.array([0, -1], dtype=np.int64)
+    xi_star = np.zeros(4)
 
     x = setup.x0.copy()
     X = [obs.initial_set(setup.x0, setup.initial_radius) for obs in setup.observers]
@@ -153,9 +177,11 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
         tk = float(setup.t[k])
         x_log[k] = x
         q = np.array([x[0], x[1] - x[0]])
-        y_all = sensors.measure(tk, q)
-        y_log[k] = y_all
+        y_raw = sensors.measure(tk, q)
+        y_log[k] = y_raw  # the sensor boundary: NaN = no reading, inf = invalid hall code
         if mode != MODE_OFF:
+            sv.gate_readings(y_raw, y_last, valid_run, missing, invalid, y_all)
+            unread[:] = missing | invalid
             sv.update_history(k, y_all, y_prev, y_prev2, last_change, partner_at, bad_step,
                               sf.resolution, IS_HALL, PARTNER)
             ys = []
@@ -179,23 +205,38 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             sv.commutation_check(y_all, last_change, partner_at, sf.resolution, JOINT_HALL,
                                  JOINT_ENC, comm)
             sv.shift_history(y_all, y_prev, y_prev2)
-            diag.update(alarm[k])
+            sv.mask_unread(alarm[k], test_mask, unread, valid_run, P + 2 if sf.enabled else -1)
+            sv.exclude_unread(unread, excluded, since, k)
+            sv.commutation_gate(comm, invalid, excluded, JOINT_HALL, JOINT_ENC)
+            if sv.latch_tests(k, alarm[k], latched_t, latch_k, pass_run):
+                sv.out_of_loop(isolated, excluded, oo)
+                r = sv.isolate_common(latched_t, test_mask, oo)
+                if r >= 0:
+                    isolated[r] = True
+                    since[r] = k
             if sf.enabled:  # held-value isolation after a latched joint test
                 for j in range(2):
                     h, e = int(JOINT_HALL[j]), int(JOINT_ENC[j])
-                    if diag.latched[P + j] and SENSORS[h] not in diag.isolated \
-                            and SENSORS[e] not in diag.isolated:
+                    if latched_t[P + j] and not (isolated[h] or excluded[h]) \
+                            and not (isolated[e] or excluded[e]):
                         r = sv.held_value_resolve(k, j, last_change, bad_step, JOINT_HALL,
                                                   JOINT_ENC, sf.hold_samples)
                         if r >= 0:
-                            diag.isolated.add(SENSORS[r])
-            isolated = np.array([s in diag.isolated for s in SENSORS])
+                            isolated[r] = True
+                            since[r] = k
+            if swp.readmit:
+                sv.readmission_step(k, alarm[k], latched_t, pass_run, latch_k, test_mask,
+                                    swp.readmit_samples, last_change, isolated, excluded,
+                                    since, valid_run, bad_step, released, readmitted)
             iso_log[k] = isolated
-            sv.pair_availability(diag.latched, setup.test_mask, isolated, setup.pair_sensor_idx,
+            excl_log[k] = excluded
+            tl_log[k] = latched_t
+            sv.out_of_loop(isolated, excluded, oo)
+            sv.pair_availability(latched_t, test_mask, oo, setup.pair_sensor_idx,
                                  sf.enabled, available, unlatched, implicated)
             avail_log[k] = available
             code, subject = sv.STOP_NONE, -1
-            hall = [s for s in range(4) if IS_HALL[s] and isolated[s]]
+            hall = [s for s in range(4) if IS_HALL[s] and isolated[s]]  # not a missing reading
             if hall:
                 code, subject = sv.STOP_HALL, hall[0]
             for j in range(2):
@@ -204,22 +245,27 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             xi = xh_log[k] - setup.x_ref[k]  # eq. (15)
             u_cmd = np.zeros(2)
             if mode == MODE_RUN:
-                sel = ctrl.select(xi, available)  # eq. (20)
+                sel = sw.policy_select(xi, ctrl.P, available, swp.policy, swp.hysteresis,
+                                       swp.dwell_samples, prev_sel, since_switch)  # eq. (20)
                 if code == sv.STOP_NONE and sel < 0:
-                    bp = ctrl.select(xi, unlatched)
+                    bp = sw.argmin_select(xi, ctrl.P, unlatched)
                     if sf.enabled and bp >= 0:
                         code, subject = sv.STOP_SUSPENDED, bp
                     else:
                         code, subject = sv.STOP_NO_PAIR, -1
                 if code == sv.STOP_NONE and sf.enabled:
-                    sensor_ok = ~isolated & ~implicated  # the sensors not under suspicion
+                    sensor_ok = ~oo & ~implicated  # the sensors not under suspicion
                     code, subject = sv.supervise(
                         xh_log[k, sel], setup.x_ref[k], y_all, sensor_ok,
                         JOINT_OF_ARR, sf.q_min, sf.q_max, sf.speed_limit,
                         sf.position_tolerance, sf.following_error,
                         k >= sf.following_error_from, sf.stop_deceleration)
                 if code == sv.STOP_NONE:
-                    u_cmd = ctrl.command(setup.u_ref[k], xi[sel])  # eqs. (21)-(22)
+                    sw.cancel_blend(blend_state, available)
+                    prev_ok = prev_sel >= 0 and bool(available[prev_sel])
+                    sw.bumpless_estimate(xi, sel, prev_sel, prev_ok, swp.blend_samples,
+                                         blend_off, blend_state, xi_star)
+                    u_cmd = ctrl.command(setup.u_ref[k], xi_star)  # eqs. (21)-(22)
                     u_cmd_log[k] = u_cmd
                     tested = u_cmd - setup.u_ref[k] if sf.torque_stop_deviation else u_cmd
                     if ctrl.exceeds_stop_limit(tested):
@@ -237,6 +283,10 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                         stop = StopRecord(k=k, code=code, subject=subject, off_k=k)
                 else:
                     selected[k] = sel
+                    if sel != prev_sel:
+                        since_switch = 0
+                    since_switch += 1
+                    prev_sel = sel
             if mode == MODE_BRAKE:
                 if code == sv.STOP_NONE and not unlatched[brake_pair]:
                     code, subject = sv.STOP_ESCALATED, brake_pair
@@ -263,6 +313,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 x = _step(b, x, u, dt, substeps)
         else:
             iso_log[k] = iso_log[k - 1]
+            excl_log[k] = excl_log[k - 1]
+            tl_log[k] = tl_log[k - 1]
             for i in range(P):
                 xh_log[k, i] = X[i].center
                 hull = X[i].interval_hull()
@@ -274,14 +326,14 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             x = brake_step(x, dt)
         sv.end_stops(x, sf.q_min, sf.q_max, hit)
         limit_log[k] = hit
-        latched[k] = diag.latched[:P]
+        latched[k] = latched_t[:P]
         if progress is not None and (k % report_every == 0 or k == n - 1):
             progress(k + 1, n)
 
     arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
                   selected=selected, at_limit=limit_log)
-    events = build_events(setup, stop=stop, **arrays)
+    events = build_events(setup, stop=stop, excluded=excl_log, latched=tl_log, **arrays)
     wall = time.perf_counter() - start
     return setup.result(
         engine="reference",

@@ -25,8 +25,8 @@ from zonoftc.atomic import (
 from zonoftc.errors import DimensionError
 
 #: Event kinds recorded by the simulator.
-EVENT_KINDS = ("fault", "alarm", "isolation", "suspension", "release", "switch", "stop",
-               "joint_limit")
+EVENT_KINDS = ("fault", "alarm", "isolation", "readmission", "suspension", "release", "switch",
+               "stop", "joint_limit")
 
 _ARRAY_FIELDS = (
     "t",
@@ -76,6 +76,7 @@ class Event:
         One of :data:`EVENT_KINDS`.
     subject : str
         The sensor (fault, isolation), the test (alarm), the pair (switch, suspension, release),
+        the sensor or pair that came back (readmission),
         the stop reason (stop) or the joint ``"q1"``/``"q2"`` (joint_limit).
     detail : str
         Why, where the kind has a reason (a suspension: the isolated sensor or the latched tests
@@ -307,8 +308,99 @@ class SimulationResult:
     def fault_times(self) -> list[float]:
         return [e.t for e in self.events_of("fault")]
 
+    def fault_windows(self) -> list[tuple[int, int, int]]:
+        """(sensor index, first faulty sample, last faulty sample) of every run of faulty
+        samples of each sensor (ground truth; a spike is a window of one sample)."""
+        out = []
+        for s in range(4):
+            bad = ~self.sensor_healthy[:, s]
+            if not np.any(bad):
+                continue
+            edges = np.diff(np.concatenate(([0], bad.astype(np.int8), [0])))
+            starts = np.flatnonzero(edges == 1)
+            ends = np.flatnonzero(edges == -1) - 1
+            out += [(s, int(a), int(b)) for a, b in zip(starts, ends, strict=True)]
+        return sorted(out, key=lambda w: (w[1], w[0]))
+
+    def switching_metrics(self) -> dict[str, Any]:
+        """Switching, torque-smoothness and re-admission metrics (issue 12).
+
+        ``switches_per_s``: switch events (a new pair in the loop, the first one excluded) per
+        simulated second; ``torque_tv`` and ``torque_jump_max`` per joint: the total variation
+        and the largest |u_k − u_{k−1}| of the applied torque over consecutive closed-loop
+        samples [N m]; ``time_on_pair`` [s] per pair; ``readmissions`` (events) and
+        ``readmissions_while_faulty`` (a sensor, or a pair, re-admitted at a sample where its
+        fault is active: ground truth); ``faulty_sensor_in_loop_time`` [s]: samples whose pair
+        in the loop holds a faulty sensor; ``fault_windows``, ``fault_windows_detected`` (a test
+        holding the sensor alarmed, or its reading was missing, in the window) and
+        ``fault_windows_readmitted`` (the sensor re-admitted after the window, before the next
+        one of that sensor); ``nonfinite_in_loop``: samples with a non-finite torque or
+        estimate; ``unread_in_loop``: samples whose pair in the loop holds a sensor without a
+        valid reading (both must be 0).
+        """
+        sel = self.selected
+        closed = sel >= 0
+        both = closed[1:] & closed[:-1]
+        du = np.abs(np.diff(self.u, axis=0))[both] if self.steps > 1 else np.zeros((0, 2))
+        tv = du.sum(axis=0) if du.size else np.zeros(2)
+        jump = du.max(axis=0) if du.size else np.zeros(2)
+        n_switch = max(len(self.events_of("switch")) - 1, 0)
+        time_on = {p: float(np.count_nonzero(sel == i) * self.dt)
+                   for i, p in enumerate(self.pairs)}
+        idx = np.flatnonzero(closed)
+        bad_loop = int(np.count_nonzero(~self.pair_healthy[idx, sel[idx]]))
+        readm = self.events_of("readmission")
+        k_of = {e.t: round(e.t / self.dt) for e in readm}
+        names = {s: i for i, s in enumerate(("S1H", "S1E", "S2H", "S2E"))}
+        while_faulty = 0
+        for e in readm:
+            k = min(max(k_of[e.t], 0), self.steps - 1)
+            if e.subject in names:
+                while_faulty += int(not self.sensor_healthy[k, names[e.subject]])
+            elif e.subject in self.pairs:
+                while_faulty += int(not self.pair_healthy[k, self.pairs.index(e.subject)])
+        windows = self.fault_windows()
+        pair_sensors = [set(p.split("-")) for p in self.pairs]
+        sensor_names = ("S1H", "S1E", "S2H", "S2E")
+        detected = 0
+        readmitted = 0
+        for s, a, b in windows:
+            name = sensor_names[s]
+            j = 0 if s < 2 else 1
+            hit = bool(np.any(self.sensor_alarm[a : b + 1, s]) or np.any(
+                self.joint_alarm[a : b + 1, j]) or np.any(~np.isfinite(self.readings[a : b + 1, s])))
+            for i, ps in enumerate(pair_sensors):
+                if name in ps and np.any(self.alarm[a : b + 1, i]):
+                    hit = True
+            detected += int(hit)
+            nxt = [w[1] for w in windows if w[0] == s and w[1] > b]
+            end = min(nxt) if nxt else self.steps
+            back = [e for e in readm if e.subject == name and b < k_of[e.t] < end]
+            readmitted += int(bool(back))
+        finite = (np.all(np.isfinite(self.u), axis=1) & np.all(np.isfinite(self.u_cmd), axis=1)
+                  & np.all(np.isfinite(self.x_hat.reshape(self.steps, -1)), axis=1))
+        unread = ~np.isfinite(self.readings)
+        in_loop_unread = 0
+        for i, p in enumerate(self.pairs):
+            cols = [sensor_names.index(x) for x in p.split("-")]
+            in_loop_unread += int(np.count_nonzero((sel == i) & np.any(unread[:, cols], axis=1)))
+        return {
+            "switches_per_s": n_switch / self.duration if self.duration > 0 else 0.0,
+            "torque_tv": [float(v) for v in tv],
+            "torque_jump_max": [float(v) for v in jump],
+            "time_on_pair": time_on,
+            "readmissions": len(readm),
+            "readmissions_while_faulty": while_faulty,
+            "faulty_sensor_in_loop_time": bad_loop * self.dt,
+            "fault_windows": len(windows),
+            "fault_windows_detected": detected,
+            "fault_windows_readmitted": readmitted,
+            "nonfinite_in_loop": int(np.count_nonzero(~finite)),
+            "unread_in_loop": in_loop_unread,
+        }
+
     def summary(self) -> dict[str, Any]:
-        """The ``summary.json`` content (issue #4 schema)."""
+        """The ``summary.json`` content (issue #4 schema; issue 12: :meth:`switching_metrics`)."""
         faults = self.scenario.get("faults", [])
         fault_times = self.fault_times()
         t_first_fault = min(fault_times) if fault_times else None
@@ -369,6 +461,7 @@ class SimulationResult:
             "max_abs_velocity": np.max(np.abs(self.joint_speed), axis=0).tolist(),
             "suspensions": self.suspensions(),
             "time_to_safe_state": self.time_to_safe_state(),
+            **self.switching_metrics(),
             "events": [e.to_list() for e in self.events],
             "wall_time_s": self.wall_time_s,
             "realtime_factor": self.realtime_factor,
@@ -464,6 +557,18 @@ _SUMMARY_KEYS = (
     "max_abs_velocity",
     "suspensions",
     "time_to_safe_state",
+    "switches_per_s",
+    "torque_tv",
+    "torque_jump_max",
+    "time_on_pair",
+    "readmissions",
+    "readmissions_while_faulty",
+    "faulty_sensor_in_loop_time",
+    "fault_windows",
+    "fault_windows_detected",
+    "fault_windows_readmitted",
+    "nonfinite_in_loop",
+    "unread_in_loop",
     "events",
     "wall_time_s",
     "realtime_factor",

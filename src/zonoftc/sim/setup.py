@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from zonoftc import supervision as sv
-from zonoftc.controller.switching import SwitchingController
+from zonoftc.controller.switching import POLICY_CODES, SwitchingController
 from zonoftc.design.gains import DesignOptions, Designs, load_or_design
 from zonoftc.design.lmi import ObserverLMIOptions
 from zonoftc.diagnosis import (
@@ -41,7 +41,6 @@ from zonoftc.sensors import (
     JOINT_OF,
     PAIRS,
     SENSORS,
-    TIME_EPS,
     SensorArray,
     SensorFault,
     pair_noise_bounds,
@@ -84,6 +83,18 @@ class SafetyParams:
 
 
 @dataclass(frozen=True)
+class SwitchingParams:
+    """The resolved switching policy of a run (:func:`zonoftc.controller.switching.policy_select`)."""
+
+    policy: int  # POLICY_CODES
+    hysteresis: float  # h
+    dwell_samples: int  # ceil(T_d / dt)
+    blend_samples: int  # round(blend / dt), bumpless transfer
+    readmit: bool  # [diagnosis] readmit
+    readmit_samples: int  # N_r (readmission_samples)
+
+
+@dataclass(frozen=True)
 class SimulationSetup:
     """Everything a run needs, computed once before the per-step loop (no expm, LMI or large
     allocation happens inside the loop)."""
@@ -108,6 +119,7 @@ class SimulationSetup:
     safety: SafetyParams
     faults: tuple[SensorFault, ...]
     sensor_seed: np.random.SeedSequence
+    switching: SwitchingParams
 
     @property
     def steps(self) -> int:
@@ -302,11 +314,9 @@ def prepare(
     tests = fault_test_sensors(pairs, kinematic=True)
     test_mask = np.array([[s in tst for s in SENSORS] for tst in tests], dtype=bool)
     faults = tuple(scenario.faults)
-    fault_time = {f.sensor: f.time for f in faults}
     sensor_healthy = np.ones((n_steps, 4), dtype=bool)
-    for s, sensor in enumerate(SENSORS):
-        if sensor in fault_time:
-            sensor_healthy[t > fault_time[sensor] + TIME_EPS, s] = False
+    for f in faults:
+        sensor_healthy[f.active_mask(t), SENSORS.index(f.sensor)] = False
     test_healthy = np.array([np.all(sensor_healthy[:, test_mask[i]], axis=1)
                              for i in range(len(tests))]).T.reshape(n_steps, len(tests))
     P = len(pairs)
@@ -331,6 +341,50 @@ def prepare(
         safety=safety_params(scenario, params),
         faults=faults,
         sensor_seed=np.random.SeedSequence(sim.seed),
+        switching=switching_params(scenario, designs, pairs, bounds),
+    )
+
+
+#: The error a fault can leave in a pair's estimate before it is contracted, relative to the
+#: pair's healthy noise bound: the joint test (hall vs encoder) alarms on any reading that
+#: parts from its partner by more than v_H + v_E, so an error the tests have let pass is at most
+#: that wide; the healthy output error of a pair is within its noise bound v_i.
+def readmission_samples(designs: Designs, pairs: tuple[str, ...], bounds: np.ndarray,
+                        joint_width: float) -> int:
+    """N_r: samples for the error set at a fault to contract into the healthy set.
+
+    Derivation (docs/assumptions.md, "Re-admission"): the observer of pair i is certified with
+    ``V(e) = eᵀ P_i e`` decreasing by ``λ_i²`` per step on the polytope (``ObserverDesign.rate``),
+    so ``|e_k|_2 <= sqrt(κ(P_i)) λ_i^k |e_0|_2`` (κ the condition number of P_i). An error at
+    the fault of size ``ρ_i`` times the healthy one (ρ_i = (v_H + v_E) / min v_i, the widest
+    error the joint test lets pass over the pair's tightest noise bound) is inside the healthy
+    size after ``k >= (ln ρ_i + ½ ln κ(P_i)) / ln(1 / λ_i)`` samples. N_r is the largest over the
+    run's pairs, rounded up.
+    """
+    n = 1
+    for i, p in enumerate(pairs):
+        d = designs.observers[p]
+        ev = np.linalg.eigvalsh(0.5 * (d.P + d.P.T))
+        kappa = float(ev[-1] / ev[0])
+        rho = max(joint_width / float(np.min(bounds[i])), 1.0)
+        k = (math.log(rho) + 0.5 * math.log(kappa)) / math.log(1.0 / float(d.rate))
+        n = max(n, math.ceil(k - 1e-9))
+    return n
+
+
+def switching_params(scenario: Scenario, designs: Designs, pairs: tuple[str, ...],
+                     bounds: np.ndarray) -> SwitchingParams:
+    """Resolve ``[controller] switching`` and ``[diagnosis] readmit`` for the run."""
+    c = scenario.controller
+    dt = scenario.simulation.dt
+    width = scenario.noise.hall_bound + scenario.noise.encoder_bound
+    return SwitchingParams(
+        policy=POLICY_CODES[c.switching],
+        hysteresis=float(c.hysteresis),
+        dwell_samples=math.ceil(c.dwell / dt - 1e-9),
+        blend_samples=round(c.blend_time / dt),
+        readmit=bool(scenario.diagnosis.readmit),
+        readmit_samples=readmission_samples(designs, pairs, bounds, width),
     )
 
 
@@ -389,14 +443,18 @@ class StopRecord:
 
 def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.ndarray,
                  sensor_alarm: np.ndarray, isolated: np.ndarray, available: np.ndarray,
-                 selected: np.ndarray, at_limit: np.ndarray, stop: StopRecord
+                 selected: np.ndarray, at_limit: np.ndarray, stop: StopRecord,
+                 excluded: np.ndarray | None = None, latched: np.ndarray | None = None
                  ) -> tuple[Event, ...]:
     """The events of a run from its logs, for both engines (one implementation).
 
     Per sample, in this order: joint-test alarms, pair alarms, kinematic-test alarms (first alarm
-    of each test), isolations (sorted by name), suspensions and releases of pairs (pair order),
-    the switch, the stop (and its escalation), joint-limit contacts; the faults first; then a
-    stable sort on time. A suspension is a pair leaving eq. (20) while its own test is silent;
+    of each test), isolations (sorted by name), re-admissions (sensors leaving isolation or
+    exclusion, sorted by name, then pairs whose latched test was released, pair order),
+    suspensions and releases of pairs (pair order), the switch, the stop (and its escalation),
+    joint-limit contacts; the faults first; then a stable sort on time. With re-admission an
+    "alarm" event is the first alarm of each latch (a test that is released and alarms again
+    gets a new one), an "isolation" each time a sensor is isolated. A suspension is a pair leaving eq. (20) while its own test is silent;
     its detail names why (the isolated sensor, or the unexplained latched tests implicating it).
     """
     t = setup.t
@@ -411,26 +469,61 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
         hit = np.flatnonzero(col)
         return int(hit[0]) if hit.size else -1
 
+    readmit = setup.switching.readmit
+    excl = np.zeros_like(isolated) if excluded is None else excluded
+
+    def onsets(col: np.ndarray) -> np.ndarray:
+        """Rising edges of a flag (the first True of each run of Trues)."""
+        return np.flatnonzero(col & ~np.concatenate(([False], col[:-1])))
+
+    def alarm_samples(col: np.ndarray, latch_col: np.ndarray | None) -> list[int]:
+        """The first alarm, or with re-admission the first alarm of each latch period."""
+        if not readmit:
+            k = first(col)
+            return [k] if k >= 0 else []
+        if latch_col is None:  # latched state not logged: an alarm after a silent sample
+            return [int(k) for k in onsets(col)]
+        prev = np.concatenate(([False], latch_col[:-1]))
+        return [int(k) for k in np.flatnonzero(col & ~prev)]
+
+    jl = pl = sl = None
+    if latched is not None and latched.shape[1] == len(names):
+        P = len(setup.pairs)
+        pl, jl, sl = latched[:, :P], latched[:, P : P + 2], latched[:, P + 2 :]
     for j in range(2):
-        k = first(joint_alarm[:, j])
-        if k >= 0:
+        for k in alarm_samples(joint_alarm[:, j], None if jl is None else jl[:, j]):
             add(k, 0, j, Event(float(t[k]), "alarm", JOINT_TEST_NAMES[j]))
     for i, pair in enumerate(setup.pairs):
-        k = first(alarm[:, i])
-        if k >= 0:
+        for k in alarm_samples(alarm[:, i], None if pl is None else pl[:, i]):
             add(k, 1, i, Event(float(t[k]), "alarm", pair))
     for s in range(4):
-        k = first(sensor_alarm[:, s])
-        if k >= 0:
+        for k in alarm_samples(sensor_alarm[:, s], None if sl is None else sl[:, s]):
             add(k, 2, s, Event(float(t[k]), "alarm", KIN_TEST_NAMES[s]))
     for s in np.argsort(np.array(SENSORS)):
-        k = first(isolated[:, s])
-        if k >= 0:
-            add(k, 3, int(s), Event(float(t[k]), "isolation", SENSORS[int(s)]))
+        ks = [int(k) for k in onsets(isolated[:, s])] if readmit else [first(isolated[:, s])]
+        for k in ks:
+            if k >= 0:
+                add(k, 3, int(s), Event(float(t[k]), "isolation", SENSORS[int(s)]))
+    if readmit:
+        out = isolated | excl
+        for s in np.argsort(np.array(SENSORS)):
+            col = out[:, s]
+            back = np.flatnonzero(~col[1:] & col[:-1]) + 1
+            for k in back:
+                add(int(k), 3, 10 + int(s), Event(float(t[k]), "readmission",
+                                                  SENSORS[int(s)]))
+        if pl is not None:
+            for i, pair in enumerate(setup.pairs):
+                col = pl[:, i]
+                for k in np.flatnonzero(~col[1:] & col[:-1]) + 1:
+                    add(int(k), 3, 20 + i, Event(float(t[k]), "readmission", pair))
     # suspensions: available -> unavailable while the pair's own test is silent
-    latched_pairs = np.maximum.accumulate(alarm, axis=0) if n else alarm
-    latched_tests = np.maximum.accumulate(
-        np.concatenate([alarm, joint_alarm, sensor_alarm], axis=1), axis=0) if n else alarm
+    if pl is not None and latched is not None:
+        latched_pairs, latched_tests = pl, latched
+    else:
+        latched_pairs = np.maximum.accumulate(alarm, axis=0) if n else alarm
+        latched_tests = np.maximum.accumulate(
+            np.concatenate([alarm, joint_alarm, sensor_alarm], axis=1), axis=0) if n else alarm
     closed = selected >= 0
     for i, pair in enumerate(setup.pairs):
         a = available[:, i]
@@ -444,10 +537,12 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
                 continue
             ps = setup.pair_sensor_idx[i]
             iso = [SENSORS[s] for s in ps if isolated[k, s]]
+            iso += [f"{SENSORS[s]} (no reading)" for s in ps if excl[k, s] and not isolated[k, s]]
             if iso:
                 why = "holds isolated " + ", ".join(iso)
             else:
-                expl = [bool(np.any(setup.test_mask[tt] & isolated[k])) for tt in range(len(names))]
+                expl = [bool(np.any(setup.test_mask[tt] & (isolated[k] | excl[k])))
+                        for tt in range(len(names))]
                 imp = [names[tt] for tt in range(len(names))
                        if latched_tests[k, tt] and not expl[tt]
                        and np.any(setup.test_mask[tt][ps])]
