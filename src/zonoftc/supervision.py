@@ -608,15 +608,22 @@ def latch_tests(k, alarm, latched, latch_k, pass_run):
     return new
 
 
-def commutation_gate(comm, invalid, excluded, joint_hall, joint_enc):
+def commutation_gate(comm, invalid, excluded, isolated, y, partner_at_change, joint_hall,
+                     joint_enc):
     """The drive's commutation status per joint (2,), in place on the check's result ``comm``:
-    an invalid hall code is a lost commutation at once (the drive reports it); the held-value
-    comparison of :func:`commutation_check` is not decided while the hall or the encoder of
-    the joint is excluded for missing readings (it would compare substitutes)."""
+    an invalid hall code is a lost commutation at once (the drive reports it); the comparison of
+    :func:`commutation_check`, sound only while the encoder is healthy, is not decided while the
+    hall or the encoder of the joint is out of the loop (excluded for missing readings, or the
+    encoder isolated: it would compare substitutes or a faulty encoder), and while the encoder
+    is out its reference restarts at every sample (``partner_at_change`` of the hall, from the
+    readings y (4,)), so that the check resumes from the encoder's return, not from a value it
+    held while faulty."""
     for j in range(2):
         h = joint_hall[j]
         e = joint_enc[j]
+        if excluded[e] or isolated[e]:
+            partner_at_change[h] = y[e]
         if invalid[h]:
             comm[j] = True
-        elif excluded[h] or excluded[e]:
+        elif excluded[h] or excluded[e] or isolated[e]:
             comm[j] = False

@@ -109,45 +109,64 @@ POLICY_ARGMIN, POLICY_HYSTERESIS, POLICY_DWELL = 0, 1, 2
 POLICY_CODES = {"argmin": POLICY_ARGMIN, "hysteresis": POLICY_HYSTERESIS, "dwell": POLICY_DWELL}
 
 
-def pair_cost(xi, P_w, p):
-    """``ξ̂_pᵀ P ξ̂_p`` of pair p (eq. 20), summed in a fixed order (both engines)."""
-    cost = 0.0
-    for i in range(4):
-        for j in range(4):
-            cost += xi[p, i] * P_w[i, j] * xi[p, j]  # eq. (20)
-    return cost
+def policy_select(xi, xi_lo, xi_hi, P_w, mask, policy, h, dwell_n, prev, since, rank):
+    """The pair the switching policy puts in the loop, or -1 when ``mask`` holds none.
 
+    ``argmin`` (``POLICY_ARGMIN``): the pair of ``mask`` minimising ξ̂ᵀPξ̂, eq. (20), ties
+    (:data:`SELECT_TIE_RTOL`, :data:`SELECT_TIE_ATOL`) to the lower index.
 
-def argmin_select(xi, P_w, mask):
-    """The pair of ``mask`` minimising ξ̂ᵀPξ̂ (eq. 20), ties (:data:`SELECT_TIE_RTOL`,
-    :data:`SELECT_TIE_ATOL`) to the lower index; -1 if none."""
+    ``dwell``: the argmin pair, but the pair in the loop ``prev`` is kept until it has been in
+    the loop ``dwell_n`` samples (``since``: samples since it was switched in).
+
+    ``hysteresis``: the cost of a pair is its guaranteed (worst-case) cost over its estimate's
+    interval hull, ``max ξᵀPξ`` over the box [xi_lo_p, xi_hi_p] (P, 4) (a convex function: the
+    maximum is at one of the 16 vertices, enumerated exactly); ``prev`` is kept unless the best
+    pair's cost is below ``(1 − h)`` times its own. Decision (docs/assumptions.md, "Switching
+    policies"): with the point cost of eq. (20) a coarse hall estimate that happens to claim a
+    small error wins over a precise encoder estimate (measured: loops on a hall pair for 50 ms
+    at a time, with 1 N m torque steps at each hall count); the guaranteed cost prefers the
+    estimate that is certainly good.
+
+    Under every policy a pair that left ``mask`` (an alarm, an isolation, a suspension) is left
+    at once: the policies only delay switches between healthy pairs, never the exit of a faulty
+    one. Under hysteresis and dwell, ties go to the lower ``rank`` (P,) (the more precise pair,
+    :func:`precision_rank`; at power-on every estimate is the same); argmin keeps the paper's
+    rule (the lower index). One self-contained loop (numba compiles it as it is).
+    """
     best = -1
     best_cost = np.inf
+    prev_cost = np.inf
     for p in range(xi.shape[0]):
         if not mask[p]:
             continue
-        cost = pair_cost(xi, P_w, p)
+        cost = 0.0
+        if policy == POLICY_HYSTERESIS:
+            for v in range(16):  # the vertices of the box
+                c = 0.0
+                for i in range(4):
+                    a = xi_hi[p, i] if (v >> i) & 1 else xi_lo[p, i]
+                    for j in range(4):
+                        b = xi_hi[p, j] if (v >> j) & 1 else xi_lo[p, j]
+                        c += a * P_w[i, j] * b
+                if c > cost:
+                    cost = c
+        else:
+            for i in range(4):
+                for j in range(4):
+                    cost += xi[p, i] * P_w[i, j] * xi[p, j]  # eq. (20)
+        if p == prev:
+            prev_cost = cost
         if best < 0 or cost < best_cost * (1.0 - SELECT_TIE_RTOL) - SELECT_TIE_ATOL:  # ties
             best = p
             best_cost = cost
-    return best
-
-
-def policy_select(xi, P_w, mask, policy, h, dwell_n, prev, since):
-    """The pair the switching policy puts in the loop, or -1 when ``mask`` holds none.
-
-    ``argmin``: eq. (20) every sample. When the pair in the loop ``prev`` is still in ``mask``:
-    ``hysteresis`` keeps it unless the best pair's cost is below ``(1 − h)`` times its cost;
-    ``dwell`` keeps it until it has been in the loop ``dwell_n`` samples (``since``: samples
-    since it was switched in). A pair that left ``mask`` (an alarm, an isolation, a
-    suspension) is left at once under every policy: the policies only delay switches between
-    healthy pairs, never the exit of a faulty one.
-    """
-    best = argmin_select(xi, P_w, mask)
+        elif (policy != POLICY_ARGMIN and rank[p] < rank[best]
+              and cost <= best_cost * (1.0 + SELECT_TIE_RTOL) + SELECT_TIE_ATOL):
+            best = p
+            best_cost = cost
     if best < 0 or policy == POLICY_ARGMIN or prev < 0 or prev == best or not mask[prev]:
         return best
     if policy == POLICY_HYSTERESIS:
-        if pair_cost(xi, P_w, best) < (1.0 - h) * pair_cost(xi, P_w, prev):
+        if best_cost < (1.0 - h) * prev_cost:
             return best
         return prev
     if since < dwell_n:  # POLICY_DWELL
@@ -194,3 +213,13 @@ def cancel_blend(state, available):
     trusted): ``state`` of :func:`bumpless_estimate`."""
     if state[0] > 0 and state[1] >= 0 and not available[state[1]]:
         state[0] = 0
+
+
+def precision_rank(bounds: np.ndarray) -> np.ndarray:
+    """Rank (P,) int64 of the pairs by precision: the sum of their noise bounds (P, 2), smallest
+    first (ties to the lower index); the tie-break of :func:`policy_select`."""
+    b = np.asarray(bounds, dtype=float)
+    order = np.argsort(b.sum(axis=1), kind="stable")
+    rank = np.empty(b.shape[0], dtype=np.int64)
+    rank[order] = np.arange(b.shape[0])
+    return rank

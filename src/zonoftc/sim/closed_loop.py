@@ -207,7 +207,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             sv.shift_history(y_all, y_prev, y_prev2)
             sv.mask_unread(alarm[k], test_mask, unread, valid_run, P + 2 if sf.enabled else -1)
             sv.exclude_unread(unread, excluded, since, k)
-            sv.commutation_gate(comm, invalid, excluded, JOINT_HALL, JOINT_ENC)
+            sv.commutation_gate(comm, invalid, excluded, isolated, y_all, partner_at, JOINT_HALL,
+                                JOINT_ENC)
             if sv.latch_tests(k, alarm[k], latched_t, latch_k, pass_run):
                 sv.out_of_loop(isolated, excluded, oo)
                 r = sv.isolate_common(latched_t, test_mask, oo)
@@ -245,10 +246,14 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             xi = xh_log[k] - setup.x_ref[k]  # eq. (15)
             u_cmd = np.zeros(2)
             if mode == MODE_RUN:
-                sel = sw.policy_select(xi, ctrl.P, available, swp.policy, swp.hysteresis,
-                                       swp.dwell_samples, prev_sel, since_switch)  # eq. (20)
+                xi_lo = xl_log[k] - setup.x_ref[k]
+                xi_hi = xu_log[k] - setup.x_ref[k]
+                sel = sw.policy_select(xi, xi_lo, xi_hi, ctrl.P, available, swp.policy, swp.hysteresis,
+                                       swp.dwell_samples, prev_sel, since_switch,
+                                       swp.rank)  # eq. (20)
                 if code == sv.STOP_NONE and sel < 0:
-                    bp = sw.argmin_select(xi, ctrl.P, unlatched)
+                    bp = sw.policy_select(xi, xi_lo, xi_hi, ctrl.P, unlatched, sw.POLICY_ARGMIN, 0.0, 0, -1, 0,
+                                          swp.rank)
                     if sf.enabled and bp >= 0:
                         code, subject = sv.STOP_SUSPENDED, bp
                     else:

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from zonoftc import supervision as sv
-from zonoftc.controller.switching import POLICY_CODES, SwitchingController
+from zonoftc.controller.switching import POLICY_CODES, SwitchingController, precision_rank
 from zonoftc.design.gains import DesignOptions, Designs, load_or_design
 from zonoftc.design.lmi import ObserverLMIOptions
 from zonoftc.diagnosis import (
@@ -92,6 +92,7 @@ class SwitchingParams:
     blend_samples: int  # round(blend / dt), bumpless transfer
     readmit: bool  # [diagnosis] readmit
     readmit_samples: int  # N_r (readmission_samples)
+    rank: np.ndarray  # (P,) precision rank of the pairs, the policies' tie-break
 
 
 @dataclass(frozen=True)
@@ -385,6 +386,7 @@ def switching_params(scenario: Scenario, designs: Designs, pairs: tuple[str, ...
         blend_samples=round(c.blend_time / dt),
         readmit=bool(scenario.diagnosis.readmit),
         readmit_samples=readmission_samples(designs, pairs, bounds, width),
+        rank=precision_rank(bounds),
     )
 
 
