@@ -19,7 +19,9 @@ kernel                            implements
 ``_observer_step``                X̂⁺ of eq. (18), whitened reduction (``SetValuedObserver.step``)
 ``_reduce``                       Property 3 (combastel) and Girard's reduction
 ``_isolate``                      isolation from the latched pattern (:func:`isolate`)
-``_select``, ``_command``         eqs. (20)-(22), saturation, the conclusion-(3) stop
+``_policy_select``, ``_command``  eqs. (20)-(22) with the switching policy
+                                  (``controller.switching.policy_select``), saturation, the
+                                  conclusion-(3) stop; ``_bumpless_estimate`` the transfer
 ``_decide``, ``_observe``         one controller sample from the 4 readings: tests, latching,
                                   isolation, selection, supervision, stops, command; the
                                   observer update with the applied torque
@@ -58,7 +60,7 @@ import numba
 import numpy as np
 
 from zonoftc import supervision as sv
-from zonoftc.controller.switching import SELECT_TIE_ATOL, SELECT_TIE_RTOL
+from zonoftc.controller import switching as sw
 from zonoftc.errors import ConfigError
 from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
 from zonoftc.sensors import JOINT_OF, TIME_EPS
@@ -93,7 +95,7 @@ _PI = float(np.pi)
 
 # integer state carried between chunks
 (_I_PREV_SEL, _I_MODE, _I_STOP_K, _I_STOP_CODE, _I_STOP_SUBJ, _I_ESC_K, _I_ESC_CODE, _I_ESC_SUBJ,
- _I_OFF_K, _I_BRAKE_PAIR, _I_BRAKE_LEN) = range(11)
+ _I_OFF_K, _I_BRAKE_PAIR, _I_BRAKE_LEN, _I_SINCE_SWITCH) = range(12)
 _MODE_RUN, _MODE_BRAKE, _MODE_OFF = 0, 1, 2  # setup.MODE_*
 
 # error_model="numpy": a float division by zero gives inf / nan as in the reference's numpy
@@ -120,11 +122,13 @@ def _splitmix64_uniform(key: np.uint64, n: np.int64) -> float:
 
 
 @_jit
-def _measure(t, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, held, noise_n, out):
+def _measure(t, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, windows, n_win, held,
+             noise_n, win_i, out):
     """Read the four counters at time t for relative angles q (2,) into out (4,).
 
     Implements eqs. (12)-(13): the exact formula of the :mod:`zonoftc.sensors` docstring, with
-    the outage latch ``held`` and the noise counters ``noise_n`` updated in place.
+    the outage latch ``held``, the noise counters ``noise_n`` and the window pointers ``win_i``
+    updated in place (``SensorArray.measure``, statement for statement).
     """
     for s in range(4):
         d = q[joint[s]] - q0_s[s]
@@ -133,7 +137,28 @@ def _measure(t, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, held, 
         code = kind[s]
         if code != 0:
             tf = ftime[s]
-            if t <= tf + TIME_EPS:
+            if (code == 6 or code == 8 or code == 9) and n_win[s] > 0:  # windows / spikes
+                i = win_i[s]
+                if code == 8:  # spike: the first sample after each spike time
+                    hit = False
+                    while i < n_win[s] and t > windows[s, i, 0] + TIME_EPS:
+                        hit = True
+                        i += 1
+                    win_i[s] = i
+                    if hit:
+                        y = y + fval[s] * res[s]
+                else:
+                    while i < n_win[s] and t > windows[s, i, 1] + TIME_EPS:
+                        i += 1
+                    win_i[s] = i
+                    if i < n_win[s]:
+                        if t <= windows[s, i, 0] + TIME_EPS:
+                            held[s] = y  # latch: the value at the window's start
+                        elif code == 6:
+                            y = held[s]  # intermittent: held inside the window
+                        else:
+                            y = np.nan  # dropout: no reading
+            elif t <= tf + TIME_EPS:
                 if code == 1:
                     held[s] = y  # latch: the value the counter holds at t_f
             elif code == 1:  # outage, eq. (13)
@@ -144,10 +169,16 @@ def _measure(t, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, held, 
                 y = y + fval[s] * (t - tf)
             elif code == 4:  # scale: res * c is the counted displacement
                 y = q0_s[s] + (1.0 + fval[s]) * (res[s] * c)
-            else:  # noise
+            elif code == 5:  # noise
                 u = _splitmix64_uniform(noise_key[s], noise_n[s])
                 noise_n[s] += 1
                 y = y + fval[s] * (2.0 * u - 1.0)
+            elif code == 7:  # stuck at a value
+                y = fval[s]
+            elif code == 9:  # dropout from tf on
+                y = np.nan
+            else:  # 10: invalid hall code
+                y = np.inf
         out[s] = y
 
 
@@ -689,25 +720,17 @@ _brake_start = _jit(sv.brake_start)
 _stop_reference = _jit(sv.stop_reference)
 _inverse_dynamics = _jit(sv.inverse_dynamics)
 _end_stops = _jit_inline(sv.end_stops)
-
-
-@_jit
-def _select(xi, P_w, mask):
-    """The pair of ``mask`` minimising ξ̂ᵀPξ̂ (eq. 20), ties to the lower index; -1 if none
-    (``SwitchingController.select``)."""
-    best = -1
-    best_cost = np.inf
-    for p in range(xi.shape[0]):
-        if not mask[p]:
-            continue
-        cost = 0.0
-        for i in range(4):
-            for j in range(4):
-                cost += xi[p, i] * P_w[i, j] * xi[p, j]  # eq. (20)
-        if best < 0 or cost < best_cost * (1.0 - SELECT_TIE_RTOL) - SELECT_TIE_ATOL:  # ties
-            best = p
-            best_cost = cost
-    return best
+_gate_readings = _jit_inline(sv.gate_readings)
+_mask_unread = _jit_inline(sv.mask_unread)
+_exclude_unread = _jit_inline(sv.exclude_unread)
+_commutation_gate = _jit_inline(sv.commutation_gate)
+_out_of_loop = _jit_inline(sv.out_of_loop)
+_latch_tests = _jit_inline(sv.latch_tests)
+_readmission_step = _jit(sv.readmission_step)
+# the switching policies and the bumpless transfer (controller.switching), compiled
+_policy_select = _jit(sw.policy_select)
+_bumpless_estimate = _jit(sw.bumpless_estimate)
+_cancel_blend = _jit(sw.cancel_blend)
 
 
 @_jit
@@ -804,9 +827,9 @@ def _brake_step(x, dt, deceleration):
 #           monitor's one-row buffers, r = 0). A stopped controller (category 0) repeats row
 #           ``rp`` (the previous sample: k − 1, or 0 for the monitor, where it is a no-op).
 @_jit
-def _control_scratch(P, nv, nr, s, M0, H0):
-    """Scratch buffers of :func:`_control_step` for P pairs (allocated once per chunk, or once
-    per monitor); nv polytope vertices, nr PCA directions, reduction order s."""
+def _control_scratch(P, T, nv, nr, s, M0, H0):
+    """Scratch buffers of :func:`_control_step` for P pairs and T tests (allocated once per
+    chunk, or once per monitor); nv polytope vertices, nr PCA directions, reduction order s."""
     return (
         _workspace(nv, nr, s), np.empty(s + 8), np.empty(1), np.empty(2), np.empty(2),
         np.empty((P, 2)), np.empty((P, 4)), np.empty(4), np.empty(2), np.zeros(2),
@@ -814,6 +837,11 @@ def _control_scratch(P, nv, nr, s, M0, H0):
         np.zeros(2, dtype=np.bool_), np.zeros(P, dtype=np.bool_), np.zeros(P, dtype=np.bool_),
         np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_), np.zeros(4), np.zeros(2),
         np.zeros(2), np.empty(4),
+        # issue 12: gated readings, missing / invalid / unread, released tests, readmitted
+        # sensors, out of loop, the estimate of eq. (21), the hull of ξ̂ per pair
+        np.zeros(4), np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
+        np.zeros(4, dtype=np.bool_), np.zeros(T, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
+        np.zeros(4, dtype=np.bool_), np.empty(4), np.empty((P, 4)), np.empty((P, 4)),
     )
 
 
@@ -832,17 +860,25 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
      basis, basis_inv, v_bound, omega, M0, Mtau, H0, Htau, s, method, K, P_w, tau_max,
      stop_limit, pair_sensor_idx, is_hall, joint_idx, joint_w, res, test_mask, safety_on,
      kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
-     torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time) = ctrl
+     torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
+     policy, hyst, dwell_n, blend_n, readmit, n_r, rank) = ctrl
     (Xc, XG, Xm, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
-     brake_q0, brake_v0) = cst
+     brake_q0, brake_v0, y_last, valid_run, latch_k, pass_run, excluded, since, blend_off,
+     blend_state) = cst
     (ws, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, Mu, Hu, kin, comm, available, unlatched,
-     implicated, sensor_ok, xs, qdds, u_ref_s, xb) = scr
+     implicated, sensor_ok, xs, qdds, u_ref_s, xb, y_g, missing, invalid, unread, released,
+     readmitted, oo, xi_star, xi_lo, xi_hi) = scr
     (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
-     jl_log, ju_log, iso_log, avail_log) = out
+     jl_log, ju_log, iso_log, avail_log, excl_log, tl_log) = out
     P = Xc.shape[0]
     T_tests = latched.shape[0]
     mode = istate[_I_MODE]
     if mode != _MODE_OFF:
+        # the driver boundary: a NaN (no reading) or inf (invalid hall code) goes no further
+        _gate_readings(y_all, y_last, valid_run, missing, invalid, y_g)
+        for j in range(4):
+            unread[j] = missing[j] or invalid[j]
+        y_all = y_g
         _update_history(k, y_all, y_prev, y_prev2, last_change, partner_at, bad_step, res,
                         is_hall, partner)
         new_alarm = False
@@ -872,24 +908,39 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                 alarm[r, P + 2 + j] = kin[j]
         _commutation_check(y_all, last_change, partner_at, res, joint_hall, joint_enc, comm)
         _shift_history(y_all, y_prev, y_prev2)
-        for i in range(T_tests):
-            if alarm[r, i] and not latched[i]:
-                latched[i] = True
-                new_alarm = True
+        _mask_unread(alarm[r], test_mask, unread, valid_run, P + 2 if safety_on else -1)
+        _exclude_unread(unread, excluded, since, k)
+        _commutation_gate(comm, invalid, excluded, isolated, y_all, partner_at, joint_hall,
+                          joint_enc)
+        new_alarm = _latch_tests(k, alarm[r], latched, latch_k, pass_run)
         if new_alarm:
-            _isolate_common(latched, test_mask, isolated)
+            _out_of_loop(isolated, excluded, oo)
+            rr = _isolate_common(latched, test_mask, oo)
+            if rr >= 0:
+                isolated[rr] = True
+                since[rr] = k
         if safety_on:  # held-value isolation after a latched joint test
             for j in range(2):
                 h = joint_hall[j]
                 e = joint_enc[j]
-                if latched[P + j] and not isolated[h] and not isolated[e]:
+                if (latched[P + j] and not (isolated[h] or excluded[h])
+                        and not (isolated[e] or excluded[e])):
                     rr = _held_value_resolve(k, j, last_change, bad_step, joint_hall,
                                              joint_enc, hold)
                     if rr >= 0:
                         isolated[rr] = True
+                        since[rr] = k
+        if readmit:
+            _readmission_step(k, alarm[r], latched, pass_run, latch_k, test_mask, n_r,
+                              last_change, isolated, excluded, since, valid_run, bad_step,
+                              released, readmitted)
         for j in range(4):
             iso_log[r, j] = isolated[j]
-        _pair_availability(latched, test_mask, isolated, pair_sensor_idx, safety_on,
+            excl_log[r, j] = excluded[j]
+        for i in range(T_tests):
+            tl_log[r, i] = latched[i]
+        _out_of_loop(isolated, excluded, oo)
+        _pair_availability(latched, test_mask, oo, pair_sensor_idx, safety_on,
                            available, unlatched, implicated)
         for i in range(P):
             avail_log[r, i] = available[i]
@@ -906,12 +957,16 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
         for i in range(P):
             for j in range(4):
                 xi[i, j] = xh_log[r, i, j] - x_ref[kr, j]  # eq. (15)
+                xi_lo[i, j] = xl_log[r, i, j] - x_ref[kr, j]
+                xi_hi[i, j] = xu_log[r, i, j] - x_ref[kr, j]
         u_cmd[0] = 0.0
         u_cmd[1] = 0.0
         if mode == _MODE_RUN:
-            sel = _select(xi, P_w, available)  # eq. (20)
+            sel = _policy_select(xi, xi_lo, xi_hi, P_w, available, policy, hyst, dwell_n,
+                                 istate[_I_PREV_SEL], istate[_I_SINCE_SWITCH], rank)  # eq. (20)
             if code == sv.STOP_NONE and sel < 0:
-                bp = _select(xi, P_w, unlatched)
+                bp = _policy_select(xi, xi_lo, xi_hi, P_w, unlatched, sw.POLICY_ARGMIN, 0.0, 0,
+                                    -1, 0, rank)
                 if safety_on and bp >= 0:
                     code = sv.STOP_SUSPENDED
                     subject = bp
@@ -920,12 +975,16 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                     subject = -1
             if code == sv.STOP_NONE and safety_on:
                 for j in range(4):
-                    sensor_ok[j] = not isolated[j] and not implicated[j]
+                    sensor_ok[j] = not oo[j] and not implicated[j]
                 code, subject = _supervise(xh_log[r, sel], x_ref[kr], y_all, sensor_ok,
                                            joint_of, q_min, q_max, speed_limit, pos_tol,
                                            fe_limit, k >= fe_from, stop_decel)
             if code == sv.STOP_NONE:
-                _command(u_ref[kr], K, xi[sel], u_cmd)  # eqs. (21)-(22)
+                prev = istate[_I_PREV_SEL]
+                _cancel_blend(blend_state, available)
+                _bumpless_estimate(xi, sel, prev, prev >= 0 and available[prev], blend_n,
+                                   blend_off, blend_state, xi_star)
+                _command(u_ref[kr], K, xi_star, u_cmd)  # eqs. (21)-(22)
                 u_cmd_log[r, 0] = u_cmd[0]
                 u_cmd_log[r, 1] = u_cmd[1]
                 d0 = u_cmd[0] - u_ref[kr, 0] if torque_dev else u_cmd[0]
@@ -948,6 +1007,9 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                     mode = _MODE_OFF
                     istate[_I_OFF_K] = k
             else:
+                if sel != istate[_I_PREV_SEL]:
+                    istate[_I_SINCE_SWITCH] = 0
+                istate[_I_SINCE_SWITCH] += 1
                 istate[_I_PREV_SEL] = sel
                 selected[r] = sel
         if mode == _MODE_BRAKE:
@@ -982,6 +1044,9 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     else:  # stopped (category 0): the outputs hold
         for j in range(4):
             iso_log[r, j] = iso_log[rp, j]
+            excl_log[r, j] = excl_log[rp, j]
+        for i in range(T_tests):
+            tl_log[r, i] = tl_log[rp, i]
         for i in range(P):
             for j in range(4):
                 xh_log[r, i, j] = Xc[i, j]
@@ -1043,12 +1108,13 @@ def _run_chunk(k0, k1, ctrl, plant, cst, pst, out, sim_logs):
     state-in-hull, at-limit).
     """
     (b, t, dt, substeps, brake_decel, res, phase, noise_key, q0_s, joint, kind, ftime, fval,
-     q_min, q_max, x_ref, u_ref) = plant
-    x, held, noise_n = pst
+     q_min, q_max, x_ref, u_ref, windows, n_win) = plant
+    x, held, noise_n, win_i = pst
     x_log, y_log, in_hull, limit_log = sim_logs
     xl_log, xu_log = out[3], out[4]
     P = cst[0].shape[0]
-    scr = _control_scratch(P, ctrl[9].shape[0], ctrl[6].shape[1], ctrl[19], ctrl[15], ctrl[17])
+    scr = _control_scratch(P, cst[3].shape[0], ctrl[9].shape[0], ctrl[6].shape[1], ctrl[19],
+                           ctrl[15], ctrl[17])
     u = scr[9]
     q = np.empty(2)
     y_all = np.empty(4)
@@ -1059,10 +1125,10 @@ def _run_chunk(k0, k1, ctrl, plant, cst, pst, out, sim_logs):
             x_log[k, j] = x[j]
         q[0] = x[0]
         q[1] = x[1] - x[0]
-        _measure(tk, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, held, noise_n,
-                 y_all)  # eqs. (12)-(13)
+        _measure(tk, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, windows, n_win,
+                 held, noise_n, win_i, y_all)  # eqs. (12)-(13)
         for j in range(4):
-            y_log[k, j] = y_all[j]
+            y_log[k, j] = y_all[j]  # the sensor boundary: NaN = no reading, inf = invalid code
         on = _control_step(k, y_all, k, x_ref, u_ref, ctrl, cst, scr, out, k, k - 1)
         for i in range(P):  # a metric (the true state): never used by a decision
             in_hull[k, i] = _contains(xl_log[k, i], xu_log[k, i], x)
@@ -1099,6 +1165,7 @@ class FastInputs:
         sensors = setup.sensors()
         ctrl = setup.controller
         sf = setup.safety
+        swp = setup.switching
         f64 = np.float64
 
         def arr(a, dtype=f64):
@@ -1145,6 +1212,10 @@ class FastInputs:
             arr(sf.q_min), arr(sf.q_max),
             bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
             arr(PARTNER, i64), arr(JOINT_OF, i64), float(sv.CAT1_SETTLE_TIME),
+            # issue 12: switching policy, bumpless transfer, re-admission
+            int(swp.policy), float(swp.hysteresis), int(swp.dwell_samples),
+            int(swp.blend_samples), bool(swp.readmit), int(swp.readmit_samples),
+            arr(swp.rank, i64),
         )
         # the plant, the sensor model (with its fault schedule) and the reference
         self.plant = (
@@ -1154,6 +1225,7 @@ class FastInputs:
             arr(sensors.q0[[0, 0, 1, 1]]), np.array([0, 0, 1, 1], dtype=i64),
             arr(sensors.fault_kind, i64), arr(sensors.fault_time), arr(sensors.fault_value),
             arr(sf.q_min), arr(sf.q_max), arr(setup.x_ref), arr(setup.u_ref),
+            arr(sensors.fault_windows), arr(sensors.fault_window_count, i64),
         )
         n, P, s = self.steps, self.P, self.s
         T_tests = setup.test_mask.shape[0]
@@ -1166,21 +1238,28 @@ class FastInputs:
                 raise ConfigError(f"initial set has {m} generators > reduction order {s}")
             XG[i, :, :m] = Z.generators
             Xm[i] = m
-        istate = np.full(11, -1, dtype=i64)
+        istate = np.full(12, -1, dtype=i64)
         istate[_I_PREV_SEL] = -2
         istate[_I_MODE] = _MODE_RUN
         istate[_I_STOP_CODE] = 0
         istate[_I_ESC_CODE] = 0
         istate[_I_BRAKE_LEN] = 0
+        istate[_I_SINCE_SWITCH] = 0
         # the controller's state (_decide), the plant's (x, outage latch, noise counters)
         self.cstate = (
             arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm,
             np.zeros(T_tests, dtype=np.bool_), np.zeros(4, dtype=np.bool_), istate,
             np.zeros(4), np.zeros(4), np.zeros(4, dtype=i64), np.zeros(4),
             np.zeros(4, dtype=np.bool_), np.zeros(2), np.zeros(2),
+            # issue 12: last valid readings (the power-on pose), valid runs, latch samples,
+            # passing runs, excluded sensors, their fault samples, the blend (offset, state)
+            arr(sensors.q0[[0, 0, 1, 1]]).copy(), np.zeros(4, dtype=i64),
+            np.zeros(T_tests, dtype=i64), np.zeros(T_tests, dtype=i64),
+            np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=i64), np.zeros(4),
+            np.array([0, -1], dtype=i64),
         )
         self.pstate = (arr(setup.x0).copy(), arr(sensors.q0[[0, 0, 1, 1]]).copy(),
-                       np.zeros(4, dtype=i64))
+                       np.zeros(4, dtype=i64), np.zeros(4, dtype=i64))
         self.logs = (
             np.empty((n, 4)), np.zeros((n, 2)), np.zeros((n, 2)), np.empty((n, 4)),
             np.empty((n, P, 4)), np.empty((n, P, 4)), np.empty((n, P, 4)), np.empty((n, P, 2)),
@@ -1188,14 +1267,16 @@ class FastInputs:
             np.zeros((n, P), dtype=np.bool_), np.full(n, -1, dtype=i64),
             np.zeros((n, P), dtype=np.bool_), np.zeros((n, 2)), np.zeros((n, 2)),
             np.zeros((n, 4), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
-            np.zeros((n, 2), dtype=np.bool_),
+            np.zeros((n, 2), dtype=np.bool_), np.zeros((n, 4), dtype=np.bool_),
+            np.zeros((n, T_tests), dtype=np.bool_),
         )
         (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm,
          latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log,
-         limit_log) = self.logs
+         limit_log, excl_log, tl_log) = self.logs
         # the controller's outputs (rows of _decide) and the simulator's own logs
         self.out = (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm,
-                    latched_log, selected, jl_log, ju_log, iso_log, avail_log)
+                    latched_log, selected, jl_log, ju_log, iso_log, avail_log, excl_log,
+                    tl_log)
         self.sim_logs = (x_log, y_log, in_hull, limit_log)
 
     @classmethod
@@ -1245,13 +1326,14 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         if progress is not None:
             progress(k1, n)
     (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
-     selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log) = fi.logs
+     selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, excl_log,
+     tl_log) = fi.logs
     P = fi.P
     stop = fi.stop_record()
     arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
                   selected=selected, at_limit=limit_log)
-    events = build_events(setup, stop=stop, **arrays)
+    events = build_events(setup, stop=stop, excluded=excl_log, latched=tl_log, **arrays)
     wall = time.perf_counter() - start
     return setup.result(
         engine="fast",
