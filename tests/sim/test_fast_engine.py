@@ -50,6 +50,29 @@ CASES = {
                               "safety.enabled": True, "safety.following_error": [1e-5, 1e-5],
                               "safety.following_error_after": 0.5, "faults": []},
     "suspended_brake": {**SUSPENDED_BRAKE, "simulation.duration": 0.6},
+    # issue 12: switching policies, bumpless transfer, re-admission, the fault library
+    "hysteresis_four_pairs": {"simulation.duration": 0.6, "estimators.pairs": ALL_PAIRS,
+                              "controller.switching": "hysteresis", "faults": []},
+    "dwell_blend_outage": {"simulation.duration": 0.8, "estimators.pairs": ALL_PAIRS,
+                           "controller.switching": "dwell", "controller.blend": 0.01,
+                           "faults": [{"sensor": "S2E", "kind": "outage", "time": 0.4}]},
+    "intermittent_readmit": {"simulation.duration": 1.3, "estimators.pairs": ALL_PAIRS,
+                             "safety.enabled": True, "diagnosis.readmit": True,
+                             "controller.switching": "hysteresis",
+                             "faults": [{"sensor": "S1E", "kind": "intermittent",
+                                         "windows": [[0.2, 0.3]]}]},
+    "spike_stuck": {"simulation.duration": 0.8, "estimators.pairs": ALL_PAIRS,
+                    "safety.enabled": True,
+                    "faults": [{"sensor": "S2E", "kind": "spike", "times": [0.3], "size": 10},
+                               {"sensor": "S1E", "kind": "stuck", "time": 0.5, "value": 0.0}]},
+    "hall_dropout_readmit": {"simulation.duration": 0.8, "estimators.pairs": ALL_PAIRS,
+                             "safety.enabled": True, "diagnosis.readmit": True,
+                             "faults": [{"sensor": "S1H", "kind": "dropout",
+                                         "windows": [[0.3, 0.35]]},
+                                        {"sensor": "S2E", "kind": "dropout",
+                                         "windows": [[0.5, 0.502]]}]},
+    "hall_invalid": {"simulation.duration": 0.5,
+                     "faults": [{"sensor": "S1H", "kind": "hall_invalid", "time": 0.3}]},
 }
 
 EXACT = ("alarm", "latched", "selected", "state_in_hull", "pair_healthy", "joint_alarm",
@@ -104,6 +127,28 @@ def test_cases_exercise_what_they_name(runs):
     assert "joint_limit" in kinds("runaway_end_stop")
     assert runs["following_error_brake"][1].extra["stop_category"] == 1
     assert "controlled brake" in runs["suspended_brake"][1].stop_reason
+    assert "readmission" in kinds("intermittent_readmit")
+    assert "alarm" in kinds("spike_stuck")
+    assert "commutation" in runs["hall_invalid"][1].stop_reason
+    assert runs["hall_invalid"][1].stop_time == pytest.approx(0.301)
+    dwell = runs["dwell_blend_outage"][1]
+    assert "isolation" in kinds("dwell_blend_outage") and dwell.stop_time is None
+
+
+@pytest.mark.parametrize("case", ["hall_dropout_readmit", "intermittent_readmit"])
+def test_missing_readings_never_reach_the_loop(runs, case):
+    """A dropout is NaN at the sensor boundary only: no estimate, command or torque is ever
+    non-finite, and the pair in the loop never holds a sensor without a reading (both engines)."""
+    for res in runs[case][1:]:
+        sm = res.switching_metrics()
+        assert sm["nonfinite_in_loop"] == 0 and sm["unread_in_loop"] == 0
+        assert np.all(np.isfinite(res.u)) and np.all(np.isfinite(res.x_hat))
+    ref = runs["hall_dropout_readmit"][1]
+    assert np.isnan(ref.readings[:, 0]).sum() == 50 and np.isnan(ref.readings[:, 3]).sum() == 2
+    assert ref.stop_time is None  # a missing hall reading is not a lost commutation
+    sel = ref.selected
+    holds_s1h = np.isin(sel, [0, 1])  # S1H-S2H, S1H-S2E
+    assert not np.any(holds_s1h & np.isnan(ref.readings[:, 0]))
 
 
 def test_chunk_size_does_not_change_the_result(runs):

@@ -111,7 +111,7 @@ _TOP_KEYS = (
 _FAULT_KEYS = ("sensors", "kind", "time", "value", "max_speed")
 _ESTIMATOR_KEYS = ("pairs", "reduction_order", "reduction_method")
 # Tables of the scenario schema a campaign may fix for all its runs; the campaign owns the rest.
-_SCENARIO_TABLES = ("simulation", "noise", "controller", "safety")
+_SCENARIO_TABLES = ("simulation", "noise", "controller", "safety", "diagnosis", "faults")
 _CAMPAIGN_OWNED_SIMULATION_KEYS = ("duration", "dt", "seed")
 
 #: Default bound on deterministic redraws of a trajectory that breaks the limits.
@@ -360,6 +360,15 @@ class CampaignConfig:
         scen = _table("scenario", d.get("scenario", {}))
         _check_keys("scenario", scen, _SCENARIO_TABLES)
         for k, v in scen.items():
+            if k == "faults":  # a fixed fault schedule for every run (issue 12)
+                if not isinstance(v, list):
+                    raise ConfigError(f"scenario.faults must be an array of tables, got {v!r}")
+                for i, f in enumerate(v):
+                    _table(f"scenario.faults[{i}]", f)
+                if any(x != "none" for x in sensors):
+                    raise ConfigError('scenario.faults needs fault.sensors = ["none"] (the '
+                                      "campaign's own fault would be replaced)")
+                continue
             _table(f"scenario.{k}", v)
         for k in _CAMPAIGN_OWNED_SIMULATION_KEYS:
             if k in scen.get("simulation", {}):
