@@ -39,6 +39,21 @@ def _bad(tmp_path, old, new):
         ("omega = [4e-5, 4e-5, 7e-5, 7e-5]", "omega = [4e-5, 4e-5, nan, 7e-5]", "omega[2]"),
         ("omega = [4e-5, 4e-5, 7e-5, 7e-5]", "omega = [4e-5, 4e-5, 7e-5]", "omega"),
         ("omega = [4e-5, 4e-5, 7e-5, 7e-5]", 'omega = "derived"', "omega"),
+        # issue 12: switching policies, re-admission, the fault library
+        ('switching = "argmin"', 'switching = "hysteresis"\nhysteresis = 1.2',
+         "controller.hysteresis"),
+        ('switching = "argmin"', 'switching = "hysteresis"\nhysteresis = 0.0',
+         "controller.hysteresis"),
+        ('switching = "argmin"', 'switching = "dwell"\ndwell = -0.1', "controller.dwell"),
+        ("readmit = false", "readmit = 2", "diagnosis.readmit"),
+        ('kind = "outage"\ntime = 9.999',
+         'kind = "intermittent"\nwindows = [[1.0, 2.0], [1.5, 3.0]]',
+         "faults[0].windows[1]"),
+        ('kind = "outage"\ntime = 9.999',
+         'kind = "intermittent"\nwindows = [[3.0, 4.0], [1.0, 2.0]]',
+         "faults[0].windows[1]"),
+        ('kind = "outage"\ntime = 9.999', 'kind = "spike"\ntimes = [1.0, 25.0]\nsize = 2',
+         "faults[0].times[1]"),
     ],
 )
 def test_bad_scenario_exits_2_with_one_line_naming_the_field(tmp_path, old, new, field):

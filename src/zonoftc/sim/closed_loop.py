@@ -248,12 +248,12 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             if mode == MODE_RUN:
                 xi_lo = xl_log[k] - setup.x_ref[k]
                 xi_hi = xu_log[k] - setup.x_ref[k]
-                sel = sw.policy_select(xi, xi_lo, xi_hi, ctrl.P, available, swp.policy, swp.hysteresis,
-                                       swp.dwell_samples, prev_sel, since_switch,
-                                       swp.rank)  # eq. (20)
+                sel = sw.policy_select(xi, xi_lo, xi_hi, ctrl.P, available, swp.policy,
+                                       swp.hysteresis, swp.dwell_samples, prev_sel,
+                                       since_switch, swp.rank)  # eq. (20)
                 if code == sv.STOP_NONE and sel < 0:
-                    bp = sw.policy_select(xi, xi_lo, xi_hi, ctrl.P, unlatched, sw.POLICY_ARGMIN, 0.0, 0, -1, 0,
-                                          swp.rank)
+                    bp = sw.policy_select(xi, xi_lo, xi_hi, ctrl.P, unlatched, sw.POLICY_ARGMIN,
+                                          0.0, 0, -1, 0, swp.rank)
                     if sf.enabled and bp >= 0:
                         code, subject = sv.STOP_SUSPENDED, bp
                     else:

@@ -367,8 +367,9 @@ class SimulationResult:
         for s, a, b in windows:
             name = sensor_names[s]
             j = 0 if s < 2 else 1
-            hit = bool(np.any(self.sensor_alarm[a : b + 1, s]) or np.any(
-                self.joint_alarm[a : b + 1, j]) or np.any(~np.isfinite(self.readings[a : b + 1, s])))
+            hit = bool(np.any(self.sensor_alarm[a : b + 1, s])
+                       or np.any(self.joint_alarm[a : b + 1, j])
+                       or np.any(~np.isfinite(self.readings[a : b + 1, s])))
             for i, ps in enumerate(pair_sensors):
                 if name in ps and np.any(self.alarm[a : b + 1, i]):
                     hit = True

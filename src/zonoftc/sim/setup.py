@@ -84,7 +84,9 @@ class SafetyParams:
 
 @dataclass(frozen=True)
 class SwitchingParams:
-    """The resolved switching policy of a run (:func:`zonoftc.controller.switching.policy_select`)."""
+    """The resolved switching policy and re-admission of a run
+    (:func:`zonoftc.controller.switching.policy_select`,
+    :func:`zonoftc.supervision.readmission_step`)."""
 
     policy: int  # POLICY_CODES
     hysteresis: float  # h
@@ -456,8 +458,9 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     suspensions and releases of pairs (pair order), the switch, the stop (and its escalation),
     joint-limit contacts; the faults first; then a stable sort on time. With re-admission an
     "alarm" event is the first alarm of each latch (a test that is released and alarms again
-    gets a new one), an "isolation" each time a sensor is isolated. A suspension is a pair leaving eq. (20) while its own test is silent;
-    its detail names why (the isolated sensor, or the unexplained latched tests implicating it).
+    gets a new one), an "isolation" each time a sensor is isolated. A suspension is a pair
+    leaving eq. (20) while its own test is silent; its detail names why (the isolated sensor, or
+    the unexplained latched tests implicating it).
     """
     t = setup.t
     n = setup.steps
@@ -539,7 +542,8 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
                 continue
             ps = setup.pair_sensor_idx[i]
             iso = [SENSORS[s] for s in ps if isolated[k, s]]
-            iso += [f"{SENSORS[s]} (no reading)" for s in ps if excl[k, s] and not isolated[k, s]]
+            iso += [f"{SENSORS[s]} (no reading)" for s in ps
+                    if excl[k, s] and not isolated[k, s]]
             if iso:
                 why = "holds isolated " + ", ".join(iso)
             else:
