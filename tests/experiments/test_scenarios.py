@@ -67,13 +67,15 @@ def test_dict_round_trip_and_canonical_defaults():
     s = Scenario.from_dict(MINIMAL)
     d = s.to_dict()
     assert list(d) == ["name", "description", "simulation", "trajectory", "estimators", "noise",
-                       "controller", "safety", "faults"]
+                       "controller", "safety", "diagnosis", "faults"]
     assert d["simulation"] == {"duration": 2.0, "dt": 0.001, "seed": 1, "substeps": 4,
                                "initial_state": "rest"}
     assert d["trajectory"]["phase"] == [0.0, 0.0] and d["trajectory"]["offset"] == [0.0, 0.0]
     assert d["estimators"]["reduction_order"] == 20
     assert d["estimators"]["reduction_method"] == "combastel"
-    assert d["controller"] == {"torque_stop_limit": 0.0, "torque_stop_on": "deviation"}
+    assert d["controller"] == {"torque_stop_limit": 0.0, "torque_stop_on": "deviation",
+                               "switching": "hysteresis", "hysteresis": 0.5, "dwell": 0.05}
+    assert d["diagnosis"] == {"readmit": False}
     # the fail-safe layer is on by default; the robot-dependent limits stay unset
     assert d["safety"] == {"enabled": True, "position_tolerance": 0.05,
                            "following_error": [0.1, 0.1], "following_error_after": 0.5,
