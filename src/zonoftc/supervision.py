@@ -469,7 +469,7 @@ def end_stops(x, q_min, q_max, hit):
         x[3] = v0 + v1
 
 
-# ----------------------------------------------------------------------------- readings, readmission
+# ------------------------------------------------------------------- readings, re-admission
 #: A sensor's kinematic test is decided once it has this many valid readings in a row (the
 #: second difference needs three readings that are its own, not substitutes).
 KIN_VALID_RUN = 3
@@ -551,9 +551,10 @@ def readmission_step(k, alarm, latched, pass_run, latch_k, test_mask, n_r, last_
        holds it, it has ``n_r`` valid readings in a row and it changed its reading since it came
        under fault (``since``); its implausible-step latch is cleared.
 
-    ``n_r`` is the contraction time of the observers (:func:`zonoftc.sim.setup.readmission_samples`):
-    the observers of a latched pair keep running on the sensor's readings, and a test that has
-    held that long is decided on an error set that has contracted into its healthy size.
+    ``n_r`` is the contraction time of the observers
+    (:func:`zonoftc.sim.setup.readmission_samples`): the observers of a latched pair keep
+    running on the sensor's readings, and a test that has held that long is decided on an
+    error set that has contracted into its healthy size.
     ``released`` (T,) and ``readmitted`` (4,) receive this sample's transitions. Returns the
     number of readmitted sensors.
     """
