@@ -24,7 +24,8 @@ def _step(st, k, alarm, n_r):
     sv.latch_tests(k, alarm, st["latched"], st["latch_k"], st["pass_run"])
     sv.readmission_step(k, alarm, st["latched"], st["pass_run"], st["latch_k"], MASK, n_r,
                         st["last_change"], st["isolated"], st["excluded"], st["since"],
-                        st["valid_run"], st["bad_step"], released, readmitted)
+                        st["valid_run"], st["bad_step"], np.zeros(4, dtype=bool), released,
+                        readmitted)
     return released.copy(), readmitted.copy()
 
 

@@ -539,10 +539,13 @@ def out_of_loop(isolated, excluded, out):
 
 
 def readmission_step(k, alarm, latched, pass_run, latch_k, test_mask, n_r, last_change,
-                     isolated, excluded, since, valid_run, bad_step, released, readmitted):
+                     isolated, excluded, since, valid_run, bad_step, unread, released,
+                     readmitted):
     """Faulty-to-healthy transitions (Seron, De Doná & Olaru, IEEE TAC 2012), from readings only.
 
-    1. Every latched test counts its passing samples in a row (``pass_run``, reset by an alarm).
+    1. Every latched test counts its passing samples in a row (``pass_run``, reset by an alarm,
+       and by a sample at which one of its sensors has no reading, ``unread`` (4,): a test that
+       was not decided has not passed).
     2. A latched test is released when it has passed ``n_r`` samples in a row AND each of its
        sensors has changed its reading since the test latched (``latch_k``): a counter that
        holds its value may still be frozen (a frozen counter on a joint at rest passes every
@@ -563,7 +566,11 @@ def readmission_step(k, alarm, latched, pass_run, latch_k, test_mask, n_r, last_
         released[t] = False
         if not latched[t]:
             continue
-        if alarm[t]:
+        skipped = False
+        for s in range(4):
+            if test_mask[t, s] and unread[s]:
+                skipped = True
+        if alarm[t] or skipped:
             pass_run[t] = 0
             continue
         pass_run[t] += 1

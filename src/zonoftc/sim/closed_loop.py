@@ -228,7 +228,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             if swp.readmit:
                 sv.readmission_step(k, alarm[k], latched_t, pass_run, latch_k, test_mask,
                                     swp.readmit_samples, last_change, isolated, excluded,
-                                    since, valid_run, bad_step, released, readmitted)
+                                    since, valid_run, bad_step, unread, released, readmitted)
             iso_log[k] = isolated
             excl_log[k] = excluded
             tl_log[k] = latched_t

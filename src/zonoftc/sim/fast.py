@@ -933,7 +933,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
         if readmit:
             _readmission_step(k, alarm[r], latched, pass_run, latch_k, test_mask, n_r,
                               last_change, isolated, excluded, since, valid_run, bad_step,
-                              released, readmitted)
+                              unread, released, readmitted)
         for j in range(4):
             iso_log[r, j] = isolated[j]
             excl_log[r, j] = excluded[j]
