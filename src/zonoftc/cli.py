@@ -22,6 +22,7 @@ import typer
 
 from zonoftc import __version__
 from zonoftc.cli_campaign import register as register_campaign_commands
+from zonoftc.cli_diagnose import register as register_diagnose_command
 from zonoftc.errors import ZonoftcError
 
 app = typer.Typer(
@@ -126,7 +127,8 @@ def _params(path: Path | None):
 
 
 def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
-             first_figure: int = 3, params_path: Path | None = None, scenario=None) -> dict:
+             first_figure: int = 3, params_path: Path | None = None, scenario=None,
+             export_log: Path | None = None) -> dict:
     from zonoftc.scenario import load_scenario
     from zonoftc.sim.engine import simulate
 
@@ -145,6 +147,10 @@ def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
 
         files += [p.name for p in save_paper_figures(result, out, first_figure=first_figure)]
     write_marker(out, files, kind="run")  # last: the directory is complete
+    if export_log is not None:
+        from zonoftc.cli_diagnose import export_log as write_export
+
+        write_export(result, export_log)
     return result.summary()
 
 
@@ -178,10 +184,16 @@ def run(
     engine: EngineOpt = "fast",
     quiet: QuietOpt = False,
     params: ParamsOpt = None,
+    export_log: Annotated[
+        Path | None,
+        typer.Option("--export-log", help="Also write the run's log (readings, applied torques, "
+                     "reference) for `zonoftc diagnose`: CSV, or Parquet for a .parquet name."),
+    ] = None,
 ) -> None:
     """Run one scenario: timeseries.npz, summary.json and the paper's figures into OUT."""
     with user_errors():
-        summary = _run_one(scenario, out, not no_plots, engine, quiet, params_path=params)
+        summary = _run_one(scenario, out, not no_plots, engine, quiet, params_path=params,
+                           export_log=export_log)
     _print_summary(summary, out)
 
 
@@ -264,3 +276,4 @@ def _comparison_table(summaries: dict) -> str:
 
 
 register_campaign_commands(app)
+register_diagnose_command(app)

@@ -817,7 +817,7 @@ def _control_scratch(P, nv, nr, s, M0, H0):
     )
 
 
-@_jit_inline
+@_jit
 def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     """The decisions of sample k from the readings y_all (4,); True if the controller runs on.
 
@@ -997,7 +997,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     return istate[_I_MODE] != _MODE_OFF
 
 
-@_jit_inline
+@_jit
 def _observe(ctrl, cst, scr, out, r):
     """Advance the set observers one sample (eqs. 14, 18) with the torque ``u`` of ``scr``.
 
@@ -1029,6 +1029,58 @@ def _control_step(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     if on:
         _observe(ctrl, cst, scr, out, r)
     return on
+
+
+@_jit
+def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y, y_hold,
+                  dropout):
+    """One sample of the online monitor (:meth:`zonoftc.monitor.Monitor.step`), rows 0 of out.
+
+    The simulation's sample k is ``_decide(k)`` then ``_observe(u_k)``; online, the torque
+    applied over sample k − 1 is known only at sample k, so this runs ``_observe(torque)`` of
+    sample k − 1 (unless k = 0 or the controller is off), then ``_decide(k)``: the same kernels
+    in the same order, so a replay with the applied torques reproduces the simulation.
+
+    A non-finite reading is a dropout: that sensor is isolated (latched, as every isolation)
+    and the reading is replaced by its last finite value (``y_hold``, from the initial state
+    before the first), so no NaN reaches the tests, the history or the observers; ``dropout``
+    (4,) flags the sensors of this sample. Returns 1 if the torque is not finite (nothing is
+    changed), else 0.
+    """
+    for j in range(2):
+        if not math.isfinite(torque[j]):
+            return 1
+    istate = cst[5]
+    if k > 0 and istate[_I_MODE] != _MODE_OFF:
+        u = scr[9]
+        u[0] = torque[0]
+        u[1] = torque[1]
+        _observe(ctrl, cst, scr, out, 0)  # X̂_k from X̂_{k−1}, y_{k−1} and the applied u_{k−1}
+    isolated = cst[4]
+    for s in range(4):
+        v = readings[s]
+        if math.isfinite(v):
+            y[s] = v
+            y_hold[s] = v
+            dropout[s] = False
+        else:
+            y[s] = y_hold[s]
+            dropout[s] = True
+            if istate[_I_MODE] != _MODE_OFF:
+                isolated[s] = True
+    (u_cmd_log, u_log, _xh, _xl, _xu, _rl, _ru, alarm, _lat, selected, _jl, _ju, _iso,
+     avail_log) = out
+    # the rows _decide writes only in some branches: their initial values (controller_outputs)
+    for j in range(2):
+        u_cmd_log[0, j] = 0.0
+        u_log[0, j] = 0.0
+    for i in range(alarm.shape[1]):
+        alarm[0, i] = False
+    for i in range(avail_log.shape[1]):
+        avail_log[0, i] = False
+    selected[0] = -1
+    _decide(k, y, kr, x_ref, u_ref, ctrl, cst, scr, out, 0, 0)
+    return 0
 
 
 # ---------------------------------------------------------------- the loop
@@ -1076,127 +1128,166 @@ def _run_chunk(k0, k1, ctrl, plant, cst, pst, out, sim_logs):
 
 
 # ---------------------------------------------------------------- Python side
+def _arr(a, dtype=np.float64):
+    return np.ascontiguousarray(np.asarray(a, dtype=dtype))
+
+
+def controller_data(setup) -> tuple:
+    """The controller's problem data ``ctrl`` of a :class:`SimulationSetup` (the tuple
+    :func:`_decide` and :func:`_observe` unpack): model, designs, noise bounds, model-error
+    coefficients, gains, limits, the fail-safe numbers, the sensor resolutions. Nothing of the
+    plant's true state nor of the fault schedule.
+
+    Raises
+    ------
+    ConfigError
+        A reduction without a compiled kernel ("pca"), a reduction order above
+        :data:`MAX_REDUCTION_ORDER`, observers with different Taylor orders.
+    """
+    sc = setup.scenario
+    method = sc.estimators.reduction_method
+    if method not in COMPILED_REDUCTIONS:
+        raise ConfigError(
+            f"engine 'fast' compiles the reductions {COMPILED_REDUCTIONS}, not {method!r}; "
+            "run this scenario with engine='reference'"
+        )
+    s = int(sc.estimators.reduction_order)
+    if s > MAX_REDUCTION_ORDER:
+        raise ConfigError(
+            f"engine 'fast' supports reduction_order <= {MAX_REDUCTION_ORDER}, got {s}; "
+            "run this scenario with engine='reference'"
+        )
+    obs = setup.observers
+    poly = setup.designs.polytope
+    ctrl = setup.controller
+    sf = setup.safety
+    arr = _arr
+    bound = obs[0].model_error  # ModelErrorBound, shared by the observers
+    sch, acc = bound.scheduling, bound.accel
+    # packed for _error_coefficients: [M0 | A_lo | A_hi | F0], [Mτ | Fτ], [H0; NA]
+    M0 = np.hstack([bound.mismatch.M0, sch.A_lo, sch.A_hi, acc.F0[:, None]])
+    Mtau = np.concatenate([bound.mismatch.Mtau, acc.Ftau[:, :, None]], axis=2)
+    H0 = np.concatenate([bound.hessian.H0, sch.NA], axis=1)
+    Htau = bound.hessian.Htau
+    orders = {o.model.taylor_order for o in obs}
+    if len(orders) != 1:
+        raise ConfigError(f"observers use different Taylor orders {sorted(orders)}")
+    i64 = np.int64
+    dt = float(sc.simulation.dt)
+    return (
+        arr(setup.manipulator.b_tuple), dt,
+        dt ** 3 / 6.0,  # T³/6 as the reference computes it (C pow)
+        int(orders.pop() if orders else DEFAULT_TAYLOR_ORDER),
+        arr(poly.theta_mean), arr(poly.theta_scale), arr(poly.W), arr(poly.rho_lo),
+        arr(poly.rho_hi), arr(poly._bits, np.bool_),
+        arr(np.stack([o.model.design.L_vertices for o in obs])),
+        arr(np.stack([o.basis for o in obs])), arr(np.stack([o.basis_inv for o in obs])),
+        arr(np.stack([o.v_bound for o in obs])), arr(np.stack([o.omega for o in obs])),
+        arr(M0), arr(Mtau), arr(H0), arr(Htau), s, COMPILED_REDUCTIONS.index(method),
+        arr(ctrl.K), arr(ctrl.P), arr(ctrl.tau_max), float(ctrl.torque_stop_limit),
+        arr(setup.pair_sensor_idx, i64),
+        arr(IS_HALL, np.bool_), arr(np.stack([JOINT_HALL, JOINT_ENC], axis=1), i64),
+        float(sc.noise.bounds.hall + sc.noise.bounds.encoder),
+        arr(setup.safety.resolution),
+        arr(setup.test_mask, np.bool_), bool(sf.enabled), arr(sf.kin_threshold),
+        arr(sf.speed_limit), float(sf.position_tolerance), arr(sf.following_error),
+        int(sf.following_error_from), arr(sf.stop_deceleration), int(sf.hold_samples),
+        arr(sf.q_min), arr(sf.q_max),
+        bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
+        arr(PARTNER, i64), arr(JOINT_OF, i64), float(sv.CAT1_SETTLE_TIME),
+    )
+
+
+def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
+    """The controller's initial state ``cstate`` (the tuple :func:`_decide` unpacks): the
+    initial sets X̂_i(0) = x0 ⊕ r I₄ B⁴ (x0 of the scenario unless given, r its
+    ``initial_radius``), nothing latched or isolated, an empty history, running."""
+    obs = setup.observers
+    P = len(obs)
+    s = int(setup.scenario.estimators.reduction_order)
+    x0 = setup.x0 if x0 is None else x0
+    X0 = [o.initial_set(x0, setup.initial_radius) for o in obs]
+    XG = np.zeros((P, 4, s))
+    Xm = np.zeros(P, dtype=np.int64)
+    for i, Z in enumerate(X0):
+        m = Z.num_generators
+        if m > s:
+            raise ConfigError(f"initial set has {m} generators > reduction order {s}")
+        XG[i, :, :m] = Z.generators
+        Xm[i] = m
+    istate = np.full(11, -1, dtype=np.int64)
+    istate[_I_PREV_SEL] = -2
+    istate[_I_MODE] = _MODE_RUN
+    istate[_I_STOP_CODE] = 0
+    istate[_I_ESC_CODE] = 0
+    istate[_I_BRAKE_LEN] = 0
+    T_tests = setup.test_mask.shape[0]
+    return (
+        _arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm,
+        np.zeros(T_tests, dtype=np.bool_), np.zeros(4, dtype=np.bool_), istate,
+        np.zeros(4), np.zeros(4), np.zeros(4, dtype=np.int64), np.zeros(4),
+        np.zeros(4, dtype=np.bool_), np.zeros(2), np.zeros(2),
+    )
+
+
+def controller_outputs(n: int, P: int, T_tests: int) -> tuple:
+    """The controller's per-sample outputs ``out`` for n samples (rows), P pairs, T_tests tests
+    (the order :func:`_decide` unpacks); the initial values are those of a sample whose branch
+    does not write them (no command: 0, no pair: -1, no alarm, no pair available)."""
+    i64 = np.int64
+    return (
+        np.zeros((n, 2)), np.zeros((n, 2)), np.empty((n, P, 4)), np.empty((n, P, 4)),
+        np.empty((n, P, 4)), np.empty((n, P, 2)), np.empty((n, P, 2)),
+        np.zeros((n, T_tests), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
+        np.full(n, -1, dtype=i64), np.zeros((n, 2)), np.zeros((n, 2)),
+        np.zeros((n, 4), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
+    )
+
+
 class FastInputs:
     """The numbers of a :class:`SimulationSetup` as contiguous arrays for :func:`_run_chunk`.
 
-    Attributes (tuples in the kernels' unpacking order): ``ctrl`` the controller's problem data,
-    ``plant`` the plant's, the sensor model's and the reference, ``cstate`` and ``pstate`` the
-    controller's and the plant's state carried between chunks, ``out`` the controller's
-    per-sample outputs and ``sim_logs`` the simulator's own (both views of ``logs``, the order
-    :func:`run_fast` unpacks); built by :meth:`from_setup`.
+    Attributes (tuples in the kernels' unpacking order): ``ctrl`` the controller's problem data
+    (:func:`controller_data`), ``plant`` the plant's, the sensor model's and the reference,
+    ``cstate`` (:func:`controller_state`) and ``pstate`` the controller's and the plant's state
+    carried between chunks, ``out`` the controller's per-sample outputs
+    (:func:`controller_outputs`) and ``sim_logs`` the simulator's own; ``logs`` all of them in
+    the order :func:`run_fast` unpacks. Built by :meth:`from_setup`.
     """
 
     def __init__(self, setup) -> None:
+        self.ctrl = controller_data(setup)
         sc = setup.scenario
-        method = sc.estimators.reduction_method
-        if method not in COMPILED_REDUCTIONS:
-            raise ConfigError(
-                f"engine 'fast' compiles the reductions {COMPILED_REDUCTIONS}, not {method!r}; "
-                "run this scenario with engine='reference'"
-            )
-        obs = setup.observers
-        poly = setup.designs.polytope
         sensors = setup.sensors()
-        ctrl = setup.controller
         sf = setup.safety
-        f64 = np.float64
-
-        def arr(a, dtype=f64):
-            return np.ascontiguousarray(np.asarray(a, dtype=dtype))
-
-        bound = obs[0].model_error  # ModelErrorBound, shared by the observers
-        sch, acc = bound.scheduling, bound.accel
-        # packed for _error_coefficients: [M0 | A_lo | A_hi | F0], [Mτ | Fτ], [H0; NA]
-        M0 = np.hstack([bound.mismatch.M0, sch.A_lo, sch.A_hi, acc.F0[:, None]])
-        Mtau = np.concatenate([bound.mismatch.Mtau, acc.Ftau[:, :, None]], axis=2)
-        H0 = np.concatenate([bound.hessian.H0, sch.NA], axis=1)
-        Htau = bound.hessian.Htau
-        orders = {o.model.taylor_order for o in obs}
-        if len(orders) != 1:
-            raise ConfigError(f"observers use different Taylor orders {sorted(orders)}")
-        self.steps = setup.steps
-        self.P = len(obs)
-        self.s = int(sc.estimators.reduction_order)
-        if self.s > MAX_REDUCTION_ORDER:
-            raise ConfigError(
-                f"engine 'fast' supports reduction_order <= {MAX_REDUCTION_ORDER}, got {self.s}; "
-                "run this scenario with engine='reference'"
-            )
+        arr = _arr
         i64 = np.int64
-        dt = float(sc.simulation.dt)
-        # the controller's data, in the order _decide unpacks them
-        self.ctrl = (
-            arr(setup.manipulator.b_tuple), dt,
-            dt ** 3 / 6.0,  # T³/6 as the reference computes it (C pow)
-            int(orders.pop() if orders else DEFAULT_TAYLOR_ORDER),
-            arr(poly.theta_mean), arr(poly.theta_scale), arr(poly.W), arr(poly.rho_lo),
-            arr(poly.rho_hi), arr(poly._bits, np.bool_),
-            arr(np.stack([o.model.design.L_vertices for o in obs])),
-            arr(np.stack([o.basis for o in obs])), arr(np.stack([o.basis_inv for o in obs])),
-            arr(np.stack([o.v_bound for o in obs])), arr(np.stack([o.omega for o in obs])),
-            arr(M0), arr(Mtau), arr(H0), arr(Htau), self.s, COMPILED_REDUCTIONS.index(method),
-            arr(ctrl.K), arr(ctrl.P), arr(ctrl.tau_max), float(ctrl.torque_stop_limit),
-            arr(setup.pair_sensor_idx, i64),
-            arr(IS_HALL, np.bool_), arr(np.stack([JOINT_HALL, JOINT_ENC], axis=1), i64),
-            float(sc.noise.bounds.hall + sc.noise.bounds.encoder), arr(sensors.resolution),
-            arr(setup.test_mask, np.bool_), bool(sf.enabled), arr(sf.kin_threshold),
-            arr(sf.speed_limit), float(sf.position_tolerance), arr(sf.following_error),
-            int(sf.following_error_from), arr(sf.stop_deceleration), int(sf.hold_samples),
-            arr(sf.q_min), arr(sf.q_max),
-            bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
-            arr(PARTNER, i64), arr(JOINT_OF, i64), float(sv.CAT1_SETTLE_TIME),
-        )
+        self.steps = setup.steps
+        self.P = len(setup.observers)
+        self.s = int(sc.estimators.reduction_order)
         # the plant, the sensor model (with its fault schedule) and the reference
         self.plant = (
-            arr(setup.manipulator.b_tuple), arr(setup.t), dt, int(sc.simulation.substeps),
-            float(BRAKE_DECELERATION),
+            arr(setup.manipulator.b_tuple), arr(setup.t), float(sc.simulation.dt),
+            int(sc.simulation.substeps), float(BRAKE_DECELERATION),
             arr(sensors.resolution), arr(sensors.phase), arr(sensors.noise_key, np.uint64),
             arr(sensors.q0[[0, 0, 1, 1]]), np.array([0, 0, 1, 1], dtype=i64),
             arr(sensors.fault_kind, i64), arr(sensors.fault_time), arr(sensors.fault_value),
             arr(sf.q_min), arr(sf.q_max), arr(setup.x_ref), arr(setup.u_ref),
         )
-        n, P, s = self.steps, self.P, self.s
+        n, P = self.steps, self.P
         T_tests = setup.test_mask.shape[0]
-        X0 = [o.initial_set(setup.x0, setup.initial_radius) for o in obs]
-        XG = np.zeros((P, 4, s))
-        Xm = np.zeros(P, dtype=i64)
-        for i, Z in enumerate(X0):
-            m = Z.num_generators
-            if m > s:
-                raise ConfigError(f"initial set has {m} generators > reduction order {s}")
-            XG[i, :, :m] = Z.generators
-            Xm[i] = m
-        istate = np.full(11, -1, dtype=i64)
-        istate[_I_PREV_SEL] = -2
-        istate[_I_MODE] = _MODE_RUN
-        istate[_I_STOP_CODE] = 0
-        istate[_I_ESC_CODE] = 0
-        istate[_I_BRAKE_LEN] = 0
-        # the controller's state (_decide), the plant's (x, outage latch, noise counters)
-        self.cstate = (
-            arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm,
-            np.zeros(T_tests, dtype=np.bool_), np.zeros(4, dtype=np.bool_), istate,
-            np.zeros(4), np.zeros(4), np.zeros(4, dtype=i64), np.zeros(4),
-            np.zeros(4, dtype=np.bool_), np.zeros(2), np.zeros(2),
-        )
+        self.cstate = controller_state(setup)
         self.pstate = (arr(setup.x0).copy(), arr(sensors.q0[[0, 0, 1, 1]]).copy(),
                        np.zeros(4, dtype=i64))
-        self.logs = (
-            np.empty((n, 4)), np.zeros((n, 2)), np.zeros((n, 2)), np.empty((n, 4)),
-            np.empty((n, P, 4)), np.empty((n, P, 4)), np.empty((n, P, 4)), np.empty((n, P, 2)),
-            np.empty((n, P, 2)), np.zeros((n, T_tests), dtype=np.bool_),
-            np.zeros((n, P), dtype=np.bool_), np.full(n, -1, dtype=i64),
-            np.zeros((n, P), dtype=np.bool_), np.zeros((n, 2)), np.zeros((n, 2)),
-            np.zeros((n, 4), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
-            np.zeros((n, 2), dtype=np.bool_),
-        )
-        (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm,
-         latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log,
-         limit_log) = self.logs
-        # the controller's outputs (rows of _decide) and the simulator's own logs
-        self.out = (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm,
-                    latched_log, selected, jl_log, ju_log, iso_log, avail_log)
-        self.sim_logs = (x_log, y_log, in_hull, limit_log)
+        self.out = controller_outputs(n, P, T_tests)
+        self.sim_logs = (np.empty((n, 4)), np.empty((n, 4)), np.zeros((n, P), dtype=np.bool_),
+                         np.zeros((n, 2), dtype=np.bool_))
+        (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
+         jl_log, ju_log, iso_log, avail_log) = self.out
+        x_log, y_log, in_hull, limit_log = self.sim_logs
+        self.logs = (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log,
+                     alarm, latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log,
+                     limit_log)
 
     @classmethod
     def from_setup(cls, setup) -> FastInputs:
