@@ -81,8 +81,10 @@ def test_replay_reproduces_alarms_isolations_switches_and_stop(exported):
     assert s["stop_time"] == sim.stop_time and s["stop_reason"] == sim.stop_reason
     assert s["stop_category"] == sim.extra["stop_category"]
     ref = sim.summary()
-    assert s["isolated_sensors"] == ref["isolated_sensors"] and s["isolated_sensors"]
+    assert s["isolated_sensors"] == ref["isolated_sensors"]
     assert s["switches"] == ref["switches"]
+    # not vacuous: the cases isolate and switch, or stop
+    assert (len(s["isolated_sensors"]) >= 1 and len(s["switches"]) >= 2) or s["stopped"]
     assert s["detections"] == ref["detections"]
     # every event but the simulator's own (faults, end stops): the same, in the same order
     sim_events = [e.to_list() for e in sim.events if e.kind not in ("fault", "joint_limit")]

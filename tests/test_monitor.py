@@ -14,7 +14,7 @@ from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
 from zonoftc.monitor import Decision, Monitor, replay
 from zonoftc.scenario import load_scenario
 from zonoftc.sim.fast import run_fast
-from zonoftc.sim.setup import prepare
+from zonoftc.sim.setup import prepare, stop_message
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 ALL_PAIRS = ["S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E"]
@@ -71,7 +71,8 @@ def test_replay_of_a_simulation_takes_its_decisions_exactly(runs, case):
     assert (rep.stop.k >= 0) == (sim.stop_time is not None)
     if sim.stop_time is not None:
         assert sim.t[rep.stop.k] == sim.stop_time
-        assert mon.step(sim.readings[-1], sim.u[-1]).stop == sim.stop_reason
+        assert stop_message(rep.stop.code, rep.stop.subject, setup.pairs) == sim.stop_reason
+        assert rep.stop.category() == sim.extra["stop_category"]
 
 
 def test_the_cases_exercise_switches_isolation_and_both_stop_categories(runs):
@@ -99,6 +100,27 @@ def test_decision_fields_follow_the_outputs(runs):
     assert len(d.alarm) == len(mon.test_names) == len(setup.pairs) + 6
     with pytest.raises(AttributeError):
         d.selected = 0  # frozen
+
+
+@pytest.mark.parametrize("case", ["bias_four_pairs", "following_error_brake"])
+def test_decision_mode_and_stop_follow_the_trip(runs, case):
+    setup, sim = runs[case]
+    mon = Monitor(setup)
+    tau = np.zeros(2)
+    modes = []
+    for k in range(sim.steps):
+        d = mon.step(sim.readings[k], tau)
+        tau = sim.u[k]
+        modes.append(d.mode)
+        assert (d.stop is None) == (sim.stop_time is None or sim.t[k] < sim.stop_time)
+    assert d.stop == sim.stop_reason
+    k_stop = int(np.flatnonzero(sim.t == sim.stop_time)[0])
+    assert set(modes[:k_stop]) == {"run"}
+    assert modes[k_stop] == ("brake" if sim.extra["stop_category"] == 1 else "off")
+    if modes[-1] == "off":
+        assert d.command == (0.0, 0.0) and d.selected == -1 and d.estimate is None
+    else:  # still braking on a pair
+        assert d.selected >= 0 and d.command == tuple(sim.u[-1])
 
 
 def test_step_does_not_touch_its_arguments(runs):

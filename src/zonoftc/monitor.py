@@ -165,6 +165,7 @@ class Monitor:
         self._y_in = np.zeros(4)
         self._tau_in = np.zeros(2)
         self.reset()
+        self._st = self._struct(self._cst, self._scr, self._out, self._y_hold)
 
     @classmethod
     def from_scenario(
@@ -255,7 +256,12 @@ class Monitor:
     # ------------------------------------------------------------------ the loop
     def reset(self) -> None:
         """Back to sample 0: the initial sets, nothing latched or isolated, running."""
-        self._cst = F.controller_state(self._setup, self._x0)
+        fresh = F.controller_state(self._setup, self._x0)
+        if not hasattr(self, "_cst"):
+            self._cst = fresh
+        else:  # in place: the compiled struct holds these very arrays
+            for a, b in zip(self._cst, fresh, strict=True):
+                a[...] = b
         q = (self._x0[0], self._x0[1] - self._x0[0])  # relative angles of x0 (eq. 12)
         for s, j in enumerate((0, 0, 1, 1)):
             self._y_hold[s] = q[j]  # the stand-in of a dropout before any finite reading
@@ -266,11 +272,10 @@ class Monitor:
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the step kernel, on throwaway buffers: the
         monitor's state is not touched."""
-        scr, out = self._buffers()
-        y = self._y_hold.copy()
-        F._monitor_step(0, y, np.zeros(2), 0, self._x_ref, self._u_ref, self._ctrl,
-                        F.controller_state(self._setup, self._x0), scr, out, np.zeros(4),
-                        y.copy(), np.zeros(4, dtype=np.bool_))
+        st = self._struct(F.controller_state(self._setup, self._x0), *self._buffers(),
+                          self._y_hold.copy())
+        F._monitor_sample(0, False, st)
+        F._monitor_sample(0, True, st)
 
     def _buffers(self) -> tuple[tuple, tuple]:
         """Scratch and one-row outputs of the step kernel (allocated once per monitor)."""
@@ -279,6 +284,13 @@ class Monitor:
         s = int(self._setup.scenario.estimators.reduction_order)
         scr = F._control_scratch(P, ctrl[9].shape[0], ctrl[6].shape[1], s, ctrl[15], ctrl[17])
         return scr, F.controller_outputs(1, P, len(self._test_names))
+
+    def _struct(self, cst, scr, out, y_hold) -> F.MonitorBuffers:
+        """The compiled struct of the step kernel over these buffers (fields in
+        :data:`zonoftc.sim.fast.MONITOR_FIELDS` order)."""
+        return F.MonitorBuffers(self._ctrl, cst, scr, out, self._x_ref, self._u_ref,
+                                self._ref_x, self._ref_u, self._y_in, self._tau_in, self._y,
+                                y_hold, self._dropout)
 
     def step(self, readings, torque, x_ref=None, u_ref=None) -> Decision:
         """Decide one sample: advance the observers with the applied torque, then the tests,
@@ -324,22 +336,24 @@ class Monitor:
         except (ValueError, TypeError):
             raise DimensionError(f"torque must be 2 numbers, got {np.shape(torque)}") from None
         k = self._k
-        if x_ref is None and u_ref is None:
+        use_ref = not (x_ref is None and u_ref is None)
+        if not use_ref:
             if k >= self._x_ref.shape[0]:
                 raise ConfigError(
                     f"sample {k} is past the scenario's reference ({self._x_ref.shape[0]} "
                     "samples): pass x_ref and u_ref to step()")
-            kr, xr, ur = k, self._x_ref, self._u_ref
         else:
             if x_ref is None or u_ref is None:
                 raise ConfigError("step(): give both x_ref and u_ref, or neither")
-            self._ref_x[0] = x_ref  # raises on a wrong shape
-            self._ref_u[0] = u_ref
+            try:
+                self._ref_x[0] = x_ref
+                self._ref_u[0] = u_ref
+            except (ValueError, TypeError):
+                raise DimensionError(f"x_ref must be (4,) and u_ref (2,), got "
+                                     f"{np.shape(x_ref)} and {np.shape(u_ref)}") from None
             if not (np.all(np.isfinite(self._ref_x)) and np.all(np.isfinite(self._ref_u))):
                 raise NonFiniteError("x_ref and u_ref must be finite")
-            kr, xr, ur = 0, self._ref_x, self._ref_u
-        if F._monitor_step(k, y, tau, kr, xr, ur, self._ctrl, self._cst, self._scr,
-                           self._out, self._y, self._y_hold, self._dropout):
+        if F._monitor_sample(k, use_ref, self._st):
             raise NonFiniteError(f"torque must be finite, got {tau.tolist()}")
         self._k = k + 1
         return self._decision(k)

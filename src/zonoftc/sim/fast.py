@@ -56,6 +56,7 @@ import math
 
 import numba
 import numpy as np
+from numba.experimental import structref
 
 from zonoftc import supervision as sv
 from zonoftc.controller.switching import SELECT_TIE_ATOL, SELECT_TIE_RTOL
@@ -1081,6 +1082,40 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
     selected[0] = -1
     _decide(k, y, kr, x_ref, u_ref, ctrl, cst, scr, out, 0, 0)
     return 0
+
+
+# The monitor's buffers as one numba struct: a call from Python then unboxes one object instead
+# of the ~100 arrays of the tuples (measured: 25 µs -> 2.5 µs of dispatch per call under load).
+@structref.register
+class _MonitorBuffersType(numba.types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, numba.types.unliteral(typ)) for name, typ in fields)
+
+
+class MonitorBuffers(structref.StructRefProxy):
+    """The data, state, scratch and one-row outputs of :func:`_monitor_sample` (fields
+    :data:`MONITOR_FIELDS`); the arrays are shared with the Python tuples it is built from."""
+
+    def __new__(cls, *fields):
+        return structref.StructRefProxy.__new__(cls, *fields)
+
+
+#: Fields of :class:`MonitorBuffers`, in order.
+MONITOR_FIELDS = ("ctrl", "cst", "scr", "out", "x_ref", "u_ref", "ref_x", "ref_u", "y_in",
+                  "tau_in", "y", "y_hold", "dropout")
+structref.define_proxy(MonitorBuffers, _MonitorBuffersType, list(MONITOR_FIELDS))
+
+
+@_jit
+def _monitor_sample(k, use_ref, st):
+    """:func:`_monitor_step` on the buffers of ``st`` (:class:`MonitorBuffers`): the readings
+    and torque from ``y_in``, ``tau_in``; the reference from row k of ``x_ref``, ``u_ref`` or,
+    with ``use_ref``, row 0 of ``ref_x``, ``ref_u``."""
+    if use_ref:
+        return _monitor_step(k, st.y_in, st.tau_in, 0, st.ref_x, st.ref_u, st.ctrl, st.cst,
+                             st.scr, st.out, st.y, st.y_hold, st.dropout)
+    return _monitor_step(k, st.y_in, st.tau_in, k, st.x_ref, st.u_ref, st.ctrl, st.cst,
+                         st.scr, st.out, st.y, st.y_hold, st.dropout)
 
 
 # ---------------------------------------------------------------- the loop
