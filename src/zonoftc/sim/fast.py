@@ -19,7 +19,9 @@ kernel                            implements
 ``_observer_step``                X̂⁺ of eq. (18), whitened reduction (``SetValuedObserver.step``)
 ``_reduce``                       Property 3 (combastel) and Girard's reduction
 ``_isolate``                      isolation from the latched pattern (:func:`isolate`)
-``_select``, ``_command``         eqs. (20)-(22), saturation, the conclusion-(3) stop
+``_policy_select``, ``_command``  eqs. (20)-(22) with the switching policy
+                                  (``controller.switching.policy_select``), saturation, the
+                                  conclusion-(3) stop; ``_bumpless_estimate`` the transfer
 ``_decide``, ``_observe``         one controller sample from the 4 readings: tests, latching,
                                   isolation, selection, supervision, stops, command; the
                                   observer update with the applied torque
@@ -35,10 +37,11 @@ called between chunks. The events, stop time and reason are rebuilt in Python fr
 arrays (latch and isolation steps, the selected pair, a stop code).
 
 numba cache: compiled kernels are cached on disk (``cache=True``) in ``$NUMBA_CACHE_DIR``,
-which this module sets, if unset, to ``~/.cache/zonoftc/numba`` before importing numba. The
-first run after an install compiles (about 14 s on a 2-core Xeon); later runs, in new processes
-too, load the machine code from the cache (about 0.3 s). Delete that directory to force a
-recompile. Recursive kernels are avoided: numba 0.68 segfaults loading them from its cache.
+which this module sets, if unset, to ``~/.cache/zonoftc/numba/<digest>`` before importing
+numba, the digest covering the source of every kernel it compiles
+(:func:`_kernel_sources_digest`). The first run after an install or a change compiles (minutes
+on a loaded 2-core Xeon); later runs, in new processes too, load the machine code from the cache
+(about 0.3 s). Delete ``~/.cache/zonoftc/numba`` to remove old caches. Recursive kernels are avoided: numba 0.68 segfaults loading them from its cache.
 
 ``reduction_method = "pca"`` is not compiled: :func:`run_fast` raises :class:`ConfigError`
 naming the reference engine.
@@ -51,19 +54,40 @@ after power-off stay compiled. Same inputs, same order, so the same results as t
 
 from __future__ import annotations
 
+import hashlib
 import os
 import time
 from pathlib import Path
 
-os.environ.setdefault("NUMBA_CACHE_DIR", str(Path.home() / ".cache" / "zonoftc" / "numba"))
+
+def _kernel_sources_digest() -> str:
+    """SHA-256 (16 hex digits) of the files whose functions this module compiles.
+
+    numba's cache checks only the source file of the function it compiles (this module): a
+    kernel of supervision.py or controller/switching.py inlined into ``_run_chunk`` and changed
+    since would otherwise load stale machine code. The cache directory is keyed by this digest,
+    so a changed kernel anywhere recompiles (an old directory is simply no longer used).
+    """
+    pkg = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for rel in ("sim/fast.py", "supervision.py", "controller/switching.py"):
+        h.update((pkg / rel).read_bytes())
+    return h.hexdigest()[:16]
+
+
+os.environ.setdefault(
+    "NUMBA_CACHE_DIR",
+    str(Path.home() / ".cache" / "zonoftc" / "numba" / _kernel_sources_digest()),
+)
 
 import math
 
 import numba
 import numpy as np
+from numba.experimental import structref
 
 from zonoftc import supervision as sv
-from zonoftc.controller.switching import SELECT_TIE_ATOL, SELECT_TIE_RTOL
+from zonoftc.controller import switching as sw
 from zonoftc.errors import ConfigError
 from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
 from zonoftc.sensors import JOINT_OF, TIME_EPS
@@ -98,7 +122,7 @@ _PI = float(np.pi)
 
 # integer state carried between chunks
 (_I_PREV_SEL, _I_MODE, _I_STOP_K, _I_STOP_CODE, _I_STOP_SUBJ, _I_ESC_K, _I_ESC_CODE, _I_ESC_SUBJ,
- _I_OFF_K, _I_BRAKE_PAIR, _I_BRAKE_LEN) = range(11)
+ _I_OFF_K, _I_BRAKE_PAIR, _I_BRAKE_LEN, _I_SINCE_SWITCH) = range(12)
 _MODE_RUN, _MODE_BRAKE, _MODE_OFF = 0, 1, 2  # setup.MODE_*
 
 # error_model="numpy": a float division by zero gives inf / nan as in the reference's numpy
@@ -125,11 +149,13 @@ def _splitmix64_uniform(key: np.uint64, n: np.int64) -> float:
 
 
 @_jit
-def _measure(t, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, held, noise_n, out):
+def _measure(t, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, windows, n_win, held,
+             noise_n, win_i, out):
     """Read the four counters at time t for relative angles q (2,) into out (4,).
 
     Implements eqs. (12)-(13): the exact formula of the :mod:`zonoftc.sensors` docstring, with
-    the outage latch ``held`` and the noise counters ``noise_n`` updated in place.
+    the outage latch ``held``, the noise counters ``noise_n`` and the window pointers ``win_i``
+    updated in place (``SensorArray.measure``, statement for statement).
     """
     for s in range(4):
         d = q[joint[s]] - q0_s[s]
@@ -138,7 +164,28 @@ def _measure(t, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, held, 
         code = kind[s]
         if code != 0:
             tf = ftime[s]
-            if t <= tf + TIME_EPS:
+            if (code == 6 or code == 8 or code == 9) and n_win[s] > 0:  # windows / spikes
+                i = win_i[s]
+                if code == 8:  # spike: the first sample after each spike time
+                    hit = False
+                    while i < n_win[s] and t > windows[s, i, 0] + TIME_EPS:
+                        hit = True
+                        i += 1
+                    win_i[s] = i
+                    if hit:
+                        y = y + fval[s] * res[s]
+                else:
+                    while i < n_win[s] and t > windows[s, i, 1] + TIME_EPS:
+                        i += 1
+                    win_i[s] = i
+                    if i < n_win[s]:
+                        if t <= windows[s, i, 0] + TIME_EPS:
+                            held[s] = y  # latch: the value at the window's start
+                        elif code == 6:
+                            y = held[s]  # intermittent: held inside the window
+                        else:
+                            y = np.nan  # dropout: no reading
+            elif t <= tf + TIME_EPS:
                 if code == 1:
                     held[s] = y  # latch: the value the counter holds at t_f
             elif code == 1:  # outage, eq. (13)
@@ -149,10 +196,16 @@ def _measure(t, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, held, 
                 y = y + fval[s] * (t - tf)
             elif code == 4:  # scale: res * c is the counted displacement
                 y = q0_s[s] + (1.0 + fval[s]) * (res[s] * c)
-            else:  # noise
+            elif code == 5:  # noise
                 u = _splitmix64_uniform(noise_key[s], noise_n[s])
                 noise_n[s] += 1
                 y = y + fval[s] * (2.0 * u - 1.0)
+            elif code == 7:  # stuck at a value
+                y = fval[s]
+            elif code == 9:  # dropout from tf on
+                y = np.nan
+            else:  # 10: invalid hall code
+                y = np.inf
         out[s] = y
 
 
@@ -695,25 +748,17 @@ _stop_reference = _jit(sv.stop_reference)
 _inverse_dynamics = _jit(sv.inverse_dynamics)
 _end_stops = _jit_inline(sv.end_stops)
 _guard_violation = _jit_inline(sv.guard_violation)
-
-
-@_jit
-def _select(xi, P_w, mask):
-    """The pair of ``mask`` minimising ξ̂ᵀPξ̂ (eq. 20), ties to the lower index; -1 if none
-    (``SwitchingController.select``)."""
-    best = -1
-    best_cost = np.inf
-    for p in range(xi.shape[0]):
-        if not mask[p]:
-            continue
-        cost = 0.0
-        for i in range(4):
-            for j in range(4):
-                cost += xi[p, i] * P_w[i, j] * xi[p, j]  # eq. (20)
-        if best < 0 or cost < best_cost * (1.0 - SELECT_TIE_RTOL) - SELECT_TIE_ATOL:  # ties
-            best = p
-            best_cost = cost
-    return best
+_gate_readings = _jit_inline(sv.gate_readings)
+_mask_unread = _jit_inline(sv.mask_unread)
+_exclude_unread = _jit_inline(sv.exclude_unread)
+_commutation_gate = _jit_inline(sv.commutation_gate)
+_out_of_loop = _jit_inline(sv.out_of_loop)
+_latch_tests = _jit_inline(sv.latch_tests)
+_readmission_step = _jit(sv.readmission_step)
+# the switching policies and the bumpless transfer (controller.switching), compiled
+_policy_select = _jit(sw.policy_select)
+_bumpless_estimate = _jit(sw.bumpless_estimate)
+_cancel_blend = _jit(sw.cancel_blend)
 
 
 @_jit
@@ -810,9 +855,9 @@ def _brake_step(x, dt, deceleration):
 #           monitor's one-row buffers, r = 0). A stopped controller (category 0) repeats row
 #           ``rp`` (the previous sample: k − 1, or 0 for the monitor, where it is a no-op).
 @_jit
-def _control_scratch(P, nv, nr, s, M0, H0):
-    """Scratch buffers of :func:`_control_step` for P pairs (allocated once per chunk, or once
-    per monitor); nv polytope vertices, nr PCA directions, reduction order s."""
+def _control_scratch(P, T, nv, nr, s, M0, H0):
+    """Scratch buffers of :func:`_control_step` for P pairs and T tests (allocated once per
+    chunk, or once per monitor); nv polytope vertices, nr PCA directions, reduction order s."""
     return (
         _workspace(nv, nr, s), np.empty(s + 8), np.empty(1), np.empty(2), np.empty(2),
         np.empty((P, 2)), np.empty((P, 4)), np.empty(4), np.empty(2), np.zeros(2),
@@ -820,10 +865,15 @@ def _control_scratch(P, nv, nr, s, M0, H0):
         np.zeros(2, dtype=np.bool_), np.zeros(P, dtype=np.bool_), np.zeros(P, dtype=np.bool_),
         np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_), np.zeros(4), np.zeros(2),
         np.zeros(2), np.empty(4),
+        # issue 12: gated readings, missing / invalid / unread, released tests, readmitted
+        # sensors, out of loop, the estimate of eq. (21), the hull of ξ̂ per pair
+        np.zeros(4), np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
+        np.zeros(4, dtype=np.bool_), np.zeros(T, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
+        np.zeros(4, dtype=np.bool_), np.empty(4), np.empty((P, 4)), np.empty((P, 4)),
     )
 
 
-@_jit_inline
+@_jit
 def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     """The decisions of sample k from the readings y_all (4,); True if the controller runs on.
 
@@ -838,17 +888,25 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
      basis, basis_inv, v_bound, omega, M0, Mtau, H0, Htau, s, method, K, P_w, tau_max,
      stop_limit, pair_sensor_idx, is_hall, joint_idx, joint_w, res, test_mask, safety_on,
      kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
-     torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time, env_lo, env_hi) = ctrl
+     torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
+     policy, hyst, dwell_n, blend_n, readmit, n_r, rank, env_lo, env_hi) = ctrl
     (Xc, XG, Xm, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
-     brake_q0, brake_v0) = cst
+     brake_q0, brake_v0, y_last, valid_run, latch_k, pass_run, excluded, since, blend_off,
+     blend_state) = cst
     (ws, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, Mu, Hu, kin, comm, available, unlatched,
-     implicated, sensor_ok, xs, qdds, u_ref_s, xb) = scr
+     implicated, sensor_ok, xs, qdds, u_ref_s, xb, y_g, missing, invalid, unread, released,
+     readmitted, oo, xi_star, xi_lo, xi_hi) = scr
     (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
-     jl_log, ju_log, iso_log, avail_log, guard_log) = out
+     jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log) = out
     P = Xc.shape[0]
     T_tests = latched.shape[0]
     mode = istate[_I_MODE]
     if mode != _MODE_OFF:
+        # the driver boundary: a NaN (no reading) or inf (invalid hall code) goes no further
+        _gate_readings(y_all, y_last, valid_run, missing, invalid, y_g)
+        for j in range(4):
+            unread[j] = missing[j] or invalid[j]
+        y_all = y_g
         _update_history(k, y_all, y_prev, y_prev2, last_change, partner_at, bad_step, res,
                         is_hall, partner)
         new_alarm = False
@@ -880,24 +938,39 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                 alarm[r, P + 2 + j] = kin[j]
         _commutation_check(y_all, last_change, partner_at, res, joint_hall, joint_enc, comm)
         _shift_history(y_all, y_prev, y_prev2)
-        for i in range(T_tests):
-            if alarm[r, i] and not latched[i]:
-                latched[i] = True
-                new_alarm = True
+        _mask_unread(alarm[r], test_mask, unread, valid_run, P + 2 if safety_on else -1)
+        _exclude_unread(unread, excluded, since, k)
+        _commutation_gate(comm, invalid, excluded, isolated, y_all, partner_at, joint_hall,
+                          joint_enc)
+        new_alarm = _latch_tests(k, alarm[r], latched, latch_k, pass_run)
         if new_alarm:
-            _isolate_common(latched, test_mask, isolated)
+            _out_of_loop(isolated, excluded, oo)
+            rr = _isolate_common(latched, test_mask, oo)
+            if rr >= 0:
+                isolated[rr] = True
+                since[rr] = k
         if safety_on:  # held-value isolation after a latched joint test
             for j in range(2):
                 h = joint_hall[j]
                 e = joint_enc[j]
-                if latched[P + j] and not isolated[h] and not isolated[e]:
+                if (latched[P + j] and not (isolated[h] or excluded[h])
+                        and not (isolated[e] or excluded[e])):
                     rr = _held_value_resolve(k, j, last_change, bad_step, joint_hall,
                                              joint_enc, hold)
                     if rr >= 0:
                         isolated[rr] = True
+                        since[rr] = k
+        if readmit:
+            _readmission_step(k, alarm[r], latched, pass_run, latch_k, test_mask, n_r,
+                              last_change, isolated, excluded, since, valid_run, bad_step,
+                              unread, released, readmitted)
         for j in range(4):
             iso_log[r, j] = isolated[j]
-        _pair_availability(latched, test_mask, isolated, pair_sensor_idx, safety_on,
+            excl_log[r, j] = excluded[j]
+        for i in range(T_tests):
+            tl_log[r, i] = latched[i]
+        _out_of_loop(isolated, excluded, oo)
+        _pair_availability(latched, test_mask, oo, pair_sensor_idx, safety_on,
                            available, unlatched, implicated)
         for i in range(P):
             avail_log[r, i] = available[i]
@@ -914,12 +987,16 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
         for i in range(P):
             for j in range(4):
                 xi[i, j] = xh_log[r, i, j] - x_ref[kr, j]  # eq. (15)
+                xi_lo[i, j] = xl_log[r, i, j] - x_ref[kr, j]
+                xi_hi[i, j] = xu_log[r, i, j] - x_ref[kr, j]
         u_cmd[0] = 0.0
         u_cmd[1] = 0.0
         if mode == _MODE_RUN:
-            sel = _select(xi, P_w, available)  # eq. (20)
+            sel = _policy_select(xi, xi_lo, xi_hi, P_w, available, policy, hyst, dwell_n,
+                                 istate[_I_PREV_SEL], istate[_I_SINCE_SWITCH], rank)  # eq. (20)
             if code == sv.STOP_NONE and sel < 0:
-                bp = _select(xi, P_w, unlatched)
+                bp = _policy_select(xi, xi_lo, xi_hi, P_w, unlatched, sw.POLICY_ARGMIN, 0.0, 0,
+                                    -1, 0, rank)
                 if safety_on and bp >= 0:
                     code = sv.STOP_SUSPENDED
                     subject = bp
@@ -928,12 +1005,16 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                     subject = -1
             if code == sv.STOP_NONE and safety_on:
                 for j in range(4):
-                    sensor_ok[j] = not isolated[j] and not implicated[j]
+                    sensor_ok[j] = not oo[j] and not implicated[j]
                 code, subject = _supervise(xh_log[r, sel], x_ref[kr], y_all, sensor_ok,
                                            joint_of, q_min, q_max, speed_limit, pos_tol,
                                            fe_limit, k >= fe_from, stop_decel)
             if code == sv.STOP_NONE:
-                _command(u_ref[kr], K, xi[sel], u_cmd)  # eqs. (21)-(22)
+                prev = istate[_I_PREV_SEL]
+                _cancel_blend(blend_state, available)
+                _bumpless_estimate(xi, sel, prev, prev >= 0 and available[prev], blend_n,
+                                   blend_off, blend_state, xi_star)
+                _command(u_ref[kr], K, xi_star, u_cmd)  # eqs. (21)-(22)
                 u_cmd_log[r, 0] = u_cmd[0]
                 u_cmd_log[r, 1] = u_cmd[1]
                 d0 = u_cmd[0] - u_ref[kr, 0] if torque_dev else u_cmd[0]
@@ -956,6 +1037,9 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                     mode = _MODE_OFF
                     istate[_I_OFF_K] = k
             else:
+                if sel != istate[_I_PREV_SEL]:
+                    istate[_I_SINCE_SWITCH] = 0
+                istate[_I_SINCE_SWITCH] += 1
                 istate[_I_PREV_SEL] = sel
                 selected[r] = sel
         if mode == _MODE_BRAKE:
@@ -990,6 +1074,9 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     else:  # stopped (category 0): the outputs hold
         for j in range(4):
             iso_log[r, j] = iso_log[rp, j]
+            excl_log[r, j] = excl_log[rp, j]
+        for i in range(T_tests):
+            tl_log[r, i] = tl_log[rp, i]
         for i in range(P):
             for j in range(4):
                 xh_log[r, i, j] = Xc[i, j]
@@ -1005,7 +1092,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     return istate[_I_MODE] != _MODE_OFF
 
 
-@_jit_inline
+@_jit
 def _observe(ctrl, cst, scr, out, r):
     """Advance the set observers one sample (eqs. 14, 18) with the torque ``u`` of ``scr``.
 
@@ -1039,6 +1126,92 @@ def _control_step(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     return on
 
 
+@_jit
+def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y, y_hold,
+                  dropout):
+    """One sample of the online monitor (:meth:`zonoftc.monitor.Monitor.step`), rows 0 of out.
+
+    The simulation's sample k is ``_decide(k)`` then ``_observe(u_k)``; online, the torque
+    applied over sample k − 1 is known only at sample k, so this runs ``_observe(torque)`` of
+    sample k − 1 (unless k = 0 or the controller is off), then ``_decide(k)``: the same kernels
+    in the same order, so a replay with the applied torques reproduces the simulation.
+
+    A non-finite reading is a dropout (NaN) or an invalid hall code (inf): the readings go to
+    :func:`_decide` as they are, whose driver boundary (``supervision.gate_readings``, issue 12)
+    replaces them by the sensor's last valid reading and excludes the sensor from eq. (20)
+    (the same rule as the simulation), so no NaN reaches the tests, the history or the
+    observers; ``y`` and ``y_hold`` keep the readings with the last finite value substituted
+    and ``dropout`` (4,) flags the sensors of this sample. Returns 1 if the torque is not finite
+    (nothing is changed), else 0.
+    """
+    for j in range(2):
+        if not math.isfinite(torque[j]):
+            return 1
+    istate = cst[5]
+    if k > 0 and istate[_I_MODE] != _MODE_OFF:
+        u = scr[9]
+        u[0] = torque[0]
+        u[1] = torque[1]
+        _observe(ctrl, cst, scr, out, 0)  # X̂_k from X̂_{k−1}, y_{k−1} and the applied u_{k−1}
+    for s in range(4):
+        v = readings[s]
+        if math.isfinite(v):
+            y[s] = v
+            y_hold[s] = v
+            dropout[s] = False
+        else:
+            y[s] = y_hold[s]
+            dropout[s] = True
+    (u_cmd_log, u_log, _xh, _xl, _xu, _rl, _ru, alarm, _lat, selected, _jl, _ju, _iso,
+     avail_log, _ex, _tl, guard_log) = out
+    # the rows _decide writes only in some branches: their initial values (controller_outputs)
+    for j in range(2):
+        u_cmd_log[0, j] = 0.0
+        u_log[0, j] = 0.0
+    for i in range(alarm.shape[1]):
+        alarm[0, i] = False
+    for i in range(avail_log.shape[1]):
+        avail_log[0, i] = False
+        guard_log[0, i] = False
+    selected[0] = -1
+    _decide(k, readings, kr, x_ref, u_ref, ctrl, cst, scr, out, 0, 0)
+    return 0
+
+
+# The monitor's buffers as one numba struct: a call from Python then unboxes one object instead
+# of the ~100 arrays of the tuples (measured: 25 µs -> 2.5 µs of dispatch per call under load).
+@structref.register
+class _MonitorBuffersType(numba.types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, numba.types.unliteral(typ)) for name, typ in fields)
+
+
+class MonitorBuffers(structref.StructRefProxy):
+    """The data, state, scratch and one-row outputs of :func:`_monitor_sample` (fields
+    :data:`MONITOR_FIELDS`); the arrays are shared with the Python tuples it is built from."""
+
+    def __new__(cls, *fields):
+        return structref.StructRefProxy.__new__(cls, *fields)
+
+
+#: Fields of :class:`MonitorBuffers`, in order.
+MONITOR_FIELDS = ("ctrl", "cst", "scr", "out", "x_ref", "u_ref", "ref_x", "ref_u", "y_in",
+                  "tau_in", "y", "y_hold", "dropout")
+structref.define_proxy(MonitorBuffers, _MonitorBuffersType, list(MONITOR_FIELDS))
+
+
+@_jit
+def _monitor_sample(k, use_ref, st):
+    """:func:`_monitor_step` on the buffers of ``st`` (:class:`MonitorBuffers`): the readings
+    and torque from ``y_in``, ``tau_in``; the reference from row k of ``x_ref``, ``u_ref`` or,
+    with ``use_ref``, row 0 of ``ref_x``, ``ref_u``."""
+    if use_ref:
+        return _monitor_step(k, st.y_in, st.tau_in, 0, st.ref_x, st.ref_u, st.ctrl, st.cst,
+                             st.scr, st.out, st.y, st.y_hold, st.dropout)
+    return _monitor_step(k, st.y_in, st.tau_in, k, st.x_ref, st.u_ref, st.ctrl, st.cst,
+                         st.scr, st.out, st.y, st.y_hold, st.dropout)
+
+
 # ---------------------------------------------------------------- the loop
 @_jit
 def _run_chunk(k0, k1, ctrl, plant, cst, pst, out, sim_logs):
@@ -1051,12 +1224,13 @@ def _run_chunk(k0, k1, ctrl, plant, cst, pst, out, sim_logs):
     state-in-hull, at-limit).
     """
     (b, t, dt, substeps, brake_decel, res, phase, noise_key, q0_s, joint, kind, ftime, fval,
-     q_min, q_max, x_ref, u_ref) = plant
-    x, held, noise_n = pst
+     q_min, q_max, x_ref, u_ref, windows, n_win) = plant
+    x, held, noise_n, win_i = pst
     x_log, y_log, in_hull, limit_log = sim_logs
     xl_log, xu_log = out[3], out[4]
     P = cst[0].shape[0]
-    scr = _control_scratch(P, ctrl[9].shape[0], ctrl[6].shape[1], ctrl[19], ctrl[15], ctrl[17])
+    scr = _control_scratch(P, cst[3].shape[0], ctrl[9].shape[0], ctrl[6].shape[1], ctrl[19],
+                           ctrl[15], ctrl[17])
     u = scr[9]
     q = np.empty(2)
     y_all = np.empty(4)
@@ -1067,10 +1241,10 @@ def _run_chunk(k0, k1, ctrl, plant, cst, pst, out, sim_logs):
             x_log[k, j] = x[j]
         q[0] = x[0]
         q[1] = x[1] - x[0]
-        _measure(tk, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, held, noise_n,
-                 y_all)  # eqs. (12)-(13)
+        _measure(tk, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, windows, n_win,
+                 held, noise_n, win_i, y_all)  # eqs. (12)-(13)
         for j in range(4):
-            y_log[k, j] = y_all[j]
+            y_log[k, j] = y_all[j]  # the sensor boundary: NaN = no reading, inf = invalid code
         on = _control_step(k, y_all, k, x_ref, u_ref, ctrl, cst, scr, out, k, k - 1)
         for i in range(P):  # a metric (the true state): never used by a decision
             in_hull[k, i] = _contains(xl_log[k, i], xu_log[k, i], x)
@@ -1084,129 +1258,188 @@ def _run_chunk(k0, k1, ctrl, plant, cst, pst, out, sim_logs):
 
 
 # ---------------------------------------------------------------- Python side
+def _arr(a, dtype=np.float64):
+    return np.ascontiguousarray(np.asarray(a, dtype=dtype))
+
+
+def controller_data(setup) -> tuple:
+    """The controller's problem data ``ctrl`` of a :class:`SimulationSetup` (the tuple
+    :func:`_decide` and :func:`_observe` unpack): model, designs, noise bounds, model-error
+    coefficients, gains, limits, the fail-safe numbers, the sensor resolutions. Nothing of the
+    plant's true state nor of the fault schedule.
+
+    Raises
+    ------
+    ConfigError
+        A reduction without a compiled kernel ("pca"), a reduction order above
+        :data:`MAX_REDUCTION_ORDER`, observers with different Taylor orders.
+    """
+    sc = setup.scenario
+    method = sc.estimators.reduction_method
+    if method not in COMPILED_REDUCTIONS:
+        raise ConfigError(
+            f"engine 'fast' compiles the reductions {COMPILED_REDUCTIONS}, not {method!r}; "
+            "run this scenario with engine='reference'"
+        )
+    s = int(sc.estimators.reduction_order)
+    if s > MAX_REDUCTION_ORDER:
+        raise ConfigError(
+            f"engine 'fast' supports reduction_order <= {MAX_REDUCTION_ORDER}, got {s}; "
+            "run this scenario with engine='reference'"
+        )
+    obs = setup.observers
+    poly = setup.designs.polytope
+    ctrl = setup.controller
+    sf = setup.safety
+    swp = setup.switching
+    arr = _arr
+    bound = obs[0].model_error  # ModelErrorBound, shared by the observers
+    sch, acc = bound.scheduling, bound.accel
+    # packed for _error_coefficients: [M0 | A_lo | A_hi | F0], [Mτ | Fτ], [H0; NA]
+    M0 = np.hstack([bound.mismatch.M0, sch.A_lo, sch.A_hi, acc.F0[:, None]])
+    Mtau = np.concatenate([bound.mismatch.Mtau, acc.Ftau[:, :, None]], axis=2)
+    H0 = np.concatenate([bound.hessian.H0, sch.NA], axis=1)
+    Htau = bound.hessian.Htau
+    orders = {o.model.taylor_order for o in obs}
+    if len(orders) != 1:
+        raise ConfigError(f"observers use different Taylor orders {sorted(orders)}")
+    i64 = np.int64
+    dt = float(sc.simulation.dt)
+    return (
+        arr(setup.manipulator.b_tuple), dt,
+        dt ** 3 / 6.0,  # T³/6 as the reference computes it (C pow)
+        int(orders.pop() if orders else DEFAULT_TAYLOR_ORDER),
+        arr(poly.theta_mean), arr(poly.theta_scale), arr(poly.W), arr(poly.rho_lo),
+        arr(poly.rho_hi), arr(poly._bits, np.bool_),
+        arr(np.stack([o.model.design.L_vertices for o in obs])),
+        arr(np.stack([o.basis for o in obs])), arr(np.stack([o.basis_inv for o in obs])),
+        arr(np.stack([o.v_bound for o in obs])), arr(np.stack([o.omega for o in obs])),
+        arr(M0), arr(Mtau), arr(H0), arr(Htau), s, COMPILED_REDUCTIONS.index(method),
+        arr(ctrl.K), arr(ctrl.P), arr(ctrl.tau_max), float(ctrl.torque_stop_limit),
+        arr(setup.pair_sensor_idx, i64),
+        arr(IS_HALL, np.bool_), arr(np.stack([JOINT_HALL, JOINT_ENC], axis=1), i64),
+        float(sc.noise.bounds.hall + sc.noise.bounds.encoder),
+        arr(setup.safety.resolution),
+        arr(setup.test_mask, np.bool_), bool(sf.enabled), arr(sf.kin_threshold),
+        arr(sf.speed_limit), float(sf.position_tolerance), arr(sf.following_error),
+        int(sf.following_error_from), arr(sf.stop_deceleration), int(sf.hold_samples),
+        arr(sf.q_min), arr(sf.q_max),
+        bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
+        arr(PARTNER, i64), arr(JOINT_OF, i64), float(sv.CAT1_SETTLE_TIME),
+        # issue 12: switching policy, bumpless transfer, re-admission
+        int(swp.policy), float(swp.hysteresis), int(swp.dwell_samples),
+        int(swp.blend_samples), bool(swp.readmit), int(swp.readmit_samples),
+        arr(swp.rank, i64),
+        # issue 10: the run-time guard's box per pair (the envelope of its model-error bounds)
+        arr(np.stack([o.model_error.lower for o in obs])),
+        arr(np.stack([o.model_error.upper for o in obs])),
+    )
+
+
+def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
+    """The controller's initial state ``cstate`` (the tuple :func:`_decide` unpacks): the
+    initial sets X̂_i(0) = x0 ⊕ r I₄ B⁴ (x0 of the scenario unless given, r its
+    ``initial_radius``), nothing latched or isolated, an empty history, running."""
+    obs = setup.observers
+    P = len(obs)
+    s = int(setup.scenario.estimators.reduction_order)
+    x0 = setup.x0 if x0 is None else x0
+    X0 = [o.initial_set(x0, setup.initial_radius) for o in obs]
+    XG = np.zeros((P, 4, s))
+    Xm = np.zeros(P, dtype=np.int64)
+    for i, Z in enumerate(X0):
+        m = Z.num_generators
+        if m > s:
+            raise ConfigError(f"initial set has {m} generators > reduction order {s}")
+        XG[i, :, :m] = Z.generators
+        Xm[i] = m
+    istate = np.full(12, -1, dtype=np.int64)
+    istate[_I_PREV_SEL] = -2
+    istate[_I_MODE] = _MODE_RUN
+    istate[_I_STOP_CODE] = 0
+    istate[_I_ESC_CODE] = 0
+    istate[_I_BRAKE_LEN] = 0
+    istate[_I_SINCE_SWITCH] = 0
+    T_tests = setup.test_mask.shape[0]
+    i64 = np.int64
+    q0 = np.array([x0[0], x0[1] - x0[0]])  # the counters start at the power-on pose
+    return (
+        _arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm,
+        np.zeros(T_tests, dtype=np.bool_), np.zeros(4, dtype=np.bool_), istate,
+        np.zeros(4), np.zeros(4), np.zeros(4, dtype=np.int64), np.zeros(4),
+        np.zeros(4, dtype=np.bool_), np.zeros(2), np.zeros(2),
+        # issue 12: last valid readings, valid runs, latch samples, passing runs, excluded
+        # sensors, their fault samples, the blend (offset, state)
+        _arr(q0[[0, 0, 1, 1]]).copy(), np.zeros(4, dtype=i64),
+        np.zeros(T_tests, dtype=i64), np.zeros(T_tests, dtype=i64),
+        np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=i64), np.zeros(4),
+        np.array([0, -1], dtype=i64),
+    )
+
+
+def controller_outputs(n: int, P: int, T_tests: int) -> tuple:
+    """The controller's per-sample outputs ``out`` for n samples (rows), P pairs, T_tests tests
+    (the order :func:`_decide` unpacks); the initial values are those of a sample whose branch
+    does not write them (no command: 0, no pair: -1, no alarm, no pair available)."""
+    i64 = np.int64
+    return (
+        np.zeros((n, 2)), np.zeros((n, 2)), np.empty((n, P, 4)), np.empty((n, P, 4)),
+        np.empty((n, P, 4)), np.empty((n, P, 2)), np.empty((n, P, 2)),
+        np.zeros((n, T_tests), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
+        np.full(n, -1, dtype=i64), np.zeros((n, 2)), np.zeros((n, 2)),
+        np.zeros((n, 4), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
+        # issue 12: excluded sensors, every test's latch
+        np.zeros((n, 4), dtype=np.bool_), np.zeros((n, T_tests), dtype=np.bool_),
+        # issue 10: the run-time guard of each set observer
+        np.zeros((n, P), dtype=np.bool_),
+    )
+
+
 class FastInputs:
     """The numbers of a :class:`SimulationSetup` as contiguous arrays for :func:`_run_chunk`.
 
-    Attributes (tuples in the kernels' unpacking order): ``ctrl`` the controller's problem data,
-    ``plant`` the plant's, the sensor model's and the reference, ``cstate`` and ``pstate`` the
-    controller's and the plant's state carried between chunks, ``out`` the controller's
-    per-sample outputs and ``sim_logs`` the simulator's own (both views of ``logs``, the order
-    :func:`run_fast` unpacks); built by :meth:`from_setup`.
+    Attributes (tuples in the kernels' unpacking order): ``ctrl`` the controller's problem data
+    (:func:`controller_data`), ``plant`` the plant's, the sensor model's and the reference,
+    ``cstate`` (:func:`controller_state`) and ``pstate`` the controller's and the plant's state
+    carried between chunks, ``out`` the controller's per-sample outputs
+    (:func:`controller_outputs`) and ``sim_logs`` the simulator's own; ``logs`` all of them in
+    the order :func:`run_fast` unpacks. Built by :meth:`from_setup`.
     """
 
     def __init__(self, setup) -> None:
+        self.ctrl = controller_data(setup)
         sc = setup.scenario
-        method = sc.estimators.reduction_method
-        if method not in COMPILED_REDUCTIONS:
-            raise ConfigError(
-                f"engine 'fast' compiles the reductions {COMPILED_REDUCTIONS}, not {method!r}; "
-                "run this scenario with engine='reference'"
-            )
-        obs = setup.observers
-        poly = setup.designs.polytope
         sensors = setup.sensors()
-        ctrl = setup.controller
         sf = setup.safety
-        f64 = np.float64
-
-        def arr(a, dtype=f64):
-            return np.ascontiguousarray(np.asarray(a, dtype=dtype))
-
-        bound = obs[0].model_error  # ModelErrorBound, shared by the observers
-        sch, acc = bound.scheduling, bound.accel
-        # packed for _error_coefficients: [M0 | A_lo | A_hi | F0], [Mτ | Fτ], [H0; NA]
-        M0 = np.hstack([bound.mismatch.M0, sch.A_lo, sch.A_hi, acc.F0[:, None]])
-        Mtau = np.concatenate([bound.mismatch.Mtau, acc.Ftau[:, :, None]], axis=2)
-        H0 = np.concatenate([bound.hessian.H0, sch.NA], axis=1)
-        Htau = bound.hessian.Htau
-        orders = {o.model.taylor_order for o in obs}
-        if len(orders) != 1:
-            raise ConfigError(f"observers use different Taylor orders {sorted(orders)}")
-        self.steps = setup.steps
-        self.P = len(obs)
-        self.s = int(sc.estimators.reduction_order)
-        if self.s > MAX_REDUCTION_ORDER:
-            raise ConfigError(
-                f"engine 'fast' supports reduction_order <= {MAX_REDUCTION_ORDER}, got {self.s}; "
-                "run this scenario with engine='reference'"
-            )
+        arr = _arr
         i64 = np.int64
-        dt = float(sc.simulation.dt)
-        # the controller's data, in the order _decide unpacks them
-        self.ctrl = (
-            arr(setup.manipulator.b_tuple), dt,
-            dt ** 3 / 6.0,  # T³/6 as the reference computes it (C pow)
-            int(orders.pop() if orders else DEFAULT_TAYLOR_ORDER),
-            arr(poly.theta_mean), arr(poly.theta_scale), arr(poly.W), arr(poly.rho_lo),
-            arr(poly.rho_hi), arr(poly._bits, np.bool_),
-            arr(np.stack([o.model.design.L_vertices for o in obs])),
-            arr(np.stack([o.basis for o in obs])), arr(np.stack([o.basis_inv for o in obs])),
-            arr(np.stack([o.v_bound for o in obs])), arr(np.stack([o.omega for o in obs])),
-            arr(M0), arr(Mtau), arr(H0), arr(Htau), self.s, COMPILED_REDUCTIONS.index(method),
-            arr(ctrl.K), arr(ctrl.P), arr(ctrl.tau_max), float(ctrl.torque_stop_limit),
-            arr(setup.pair_sensor_idx, i64),
-            arr(IS_HALL, np.bool_), arr(np.stack([JOINT_HALL, JOINT_ENC], axis=1), i64),
-            float(sc.noise.bounds.hall + sc.noise.bounds.encoder), arr(sensors.resolution),
-            arr(setup.test_mask, np.bool_), bool(sf.enabled), arr(sf.kin_threshold),
-            arr(sf.speed_limit), float(sf.position_tolerance), arr(sf.following_error),
-            int(sf.following_error_from), arr(sf.stop_deceleration), int(sf.hold_samples),
-            arr(sf.q_min), arr(sf.q_max),
-            bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
-            arr(PARTNER, i64), arr(JOINT_OF, i64), float(sv.CAT1_SETTLE_TIME),
-            arr(np.stack([o.model_error.lower for o in obs])),  # the guard's box per pair
-            arr(np.stack([o.model_error.upper for o in obs])),
-        )
+        self.steps = setup.steps
+        self.P = len(setup.observers)
+        self.s = int(sc.estimators.reduction_order)
         # the plant, the sensor model (with its fault schedule) and the reference
         self.plant = (
-            arr(setup.manipulator.b_tuple), arr(setup.t), dt, int(sc.simulation.substeps),
-            float(BRAKE_DECELERATION),
+            arr(setup.manipulator.b_tuple), arr(setup.t), float(sc.simulation.dt),
+            int(sc.simulation.substeps), float(BRAKE_DECELERATION),
             arr(sensors.resolution), arr(sensors.phase), arr(sensors.noise_key, np.uint64),
             arr(sensors.q0[[0, 0, 1, 1]]), np.array([0, 0, 1, 1], dtype=i64),
             arr(sensors.fault_kind, i64), arr(sensors.fault_time), arr(sensors.fault_value),
             arr(sf.q_min), arr(sf.q_max), arr(setup.x_ref), arr(setup.u_ref),
+            arr(sensors.fault_windows), arr(sensors.fault_window_count, i64),
         )
-        n, P, s = self.steps, self.P, self.s
+        n, P = self.steps, self.P
         T_tests = setup.test_mask.shape[0]
-        X0 = [o.initial_set(setup.x0, setup.initial_radius) for o in obs]
-        XG = np.zeros((P, 4, s))
-        Xm = np.zeros(P, dtype=i64)
-        for i, Z in enumerate(X0):
-            m = Z.num_generators
-            if m > s:
-                raise ConfigError(f"initial set has {m} generators > reduction order {s}")
-            XG[i, :, :m] = Z.generators
-            Xm[i] = m
-        istate = np.full(11, -1, dtype=i64)
-        istate[_I_PREV_SEL] = -2
-        istate[_I_MODE] = _MODE_RUN
-        istate[_I_STOP_CODE] = 0
-        istate[_I_ESC_CODE] = 0
-        istate[_I_BRAKE_LEN] = 0
-        # the controller's state (_decide), the plant's (x, outage latch, noise counters)
-        self.cstate = (
-            arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm,
-            np.zeros(T_tests, dtype=np.bool_), np.zeros(4, dtype=np.bool_), istate,
-            np.zeros(4), np.zeros(4), np.zeros(4, dtype=i64), np.zeros(4),
-            np.zeros(4, dtype=np.bool_), np.zeros(2), np.zeros(2),
-        )
+        self.cstate = controller_state(setup)
         self.pstate = (arr(setup.x0).copy(), arr(sensors.q0[[0, 0, 1, 1]]).copy(),
-                       np.zeros(4, dtype=i64))
-        self.logs = (
-            np.empty((n, 4)), np.zeros((n, 2)), np.zeros((n, 2)), np.empty((n, 4)),
-            np.empty((n, P, 4)), np.empty((n, P, 4)), np.empty((n, P, 4)), np.empty((n, P, 2)),
-            np.empty((n, P, 2)), np.zeros((n, T_tests), dtype=np.bool_),
-            np.zeros((n, P), dtype=np.bool_), np.full(n, -1, dtype=i64),
-            np.zeros((n, P), dtype=np.bool_), np.zeros((n, 2)), np.zeros((n, 2)),
-            np.zeros((n, 4), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
-            np.zeros((n, 2), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
-        )
-        (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm,
-         latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log,
-         limit_log, guard_log) = self.logs
-        # the controller's outputs (rows of _decide) and the simulator's own logs
-        self.out = (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm,
-                    latched_log, selected, jl_log, ju_log, iso_log, avail_log, guard_log)
-        self.sim_logs = (x_log, y_log, in_hull, limit_log)
+                       np.zeros(4, dtype=i64), np.zeros(4, dtype=i64))
+        self.out = controller_outputs(n, P, T_tests)
+        self.sim_logs = (np.empty((n, 4)), np.empty((n, 4)), np.zeros((n, P), dtype=np.bool_),
+                         np.zeros((n, 2), dtype=np.bool_))
+        (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
+         jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log) = self.out
+        x_log, y_log, in_hull, limit_log = self.sim_logs
+        self.logs = (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log,
+                     alarm, latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log,
+                     limit_log, excl_log, tl_log, guard_log)
 
     @classmethod
     def from_setup(cls, setup) -> FastInputs:
@@ -1292,13 +1525,14 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
             progress(k1, n)
     wall = time.perf_counter() - loop_start
     (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
-     selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, guard_log) = fi.logs
+     selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, excl_log,
+     tl_log, guard_log) = fi.logs
     P = fi.P
     stop = fi.stop_record()
     arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
                   selected=selected, at_limit=limit_log, guard=guard_log)
-    events = build_events(setup, stop=stop, **arrays)
+    events = build_events(setup, stop=stop, excluded=excl_log, latched=tl_log, **arrays)
     return setup.result(
         engine="fast",
         events=events,
