@@ -1021,14 +1021,23 @@ def _observe(ctrl, cst, scr, out, r):
         )  # eqs. (14), (18), in place
 
 
+# The simulation's loop inlines the two (numba IR level; measured side by side under a load of
+# 7-9 on 2 CPUs, realtime factor of the 20 s paper run in CPU time, 2 pairs: 31x called, 39-49x
+# inlined, 52-60x for the code before the extraction; 4 pairs: 22-28x, 26-33x, 31-37x); the
+# monitor calls the compiled functions (its kernel then compiles in seconds, not minutes).
+# The same source: two dispatchers of one function.
+_decide_inlined = _jit_inline(_decide.py_func)
+_observe_inlined = _jit_inline(_observe.py_func)
+
+
 @_jit_inline
 def _control_step(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     """One controller sample: :func:`_decide` on the readings y_all (4,), then, if it runs on,
     :func:`_observe` with the saturated torque it applies. Returns True if it runs on (the
     torque is ``scr[9]`` and row r of ``out[1]``); False once stopped (category 0)."""
-    on = _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp)
+    on = _decide_inlined(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp)
     if on:
-        _observe(ctrl, cst, scr, out, r)
+        _observe_inlined(ctrl, cst, scr, out, r)
     return on
 
 
