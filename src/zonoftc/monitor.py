@@ -49,6 +49,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -66,9 +67,10 @@ __all__ = ["MODES", "Decision", "Monitor", "Replay", "replay"]
 MODES = ("run", "brake", "off")
 
 
-@dataclass(frozen=True, slots=True)
-class Decision:
+class Decision(NamedTuple):
     """What the monitor decided at one sample (immutable, Python scalars only).
+
+    A named tuple (built in about a microsecond; a frozen dataclass took several per call).
 
     Attributes
     ----------
@@ -359,11 +361,10 @@ class Monitor:
         return self._decision(k)
 
     def _decision(self, k: int) -> Decision:
-        (u_cmd, u, xh, _xl, _xu, _rl, _ru, alarm, _lat, selected, _jl, _ju, iso,
+        (_u_cmd, u, xh, _xl, _xu, _rl, _ru, alarm, _lat, selected, _jl, _ju, iso,
          avail) = self._out
-        istate = self._cst[5]
-        mode = int(istate[F._I_MODE])
-        seen = (int(istate[F._I_STOP_K]), int(istate[F._I_ESC_K]))
+        istate = self._cst[5].tolist()
+        seen = (istate[F._I_STOP_K], istate[F._I_ESC_K])
         if seen != self._stop_seen:
             # the stop message, built once per trip (and once more on an escalation)
             rec = self.stop_record()
@@ -375,19 +376,18 @@ class Monitor:
             self._stop_seen = seen
         sel = int(selected[0])
         return Decision(
-            k=k,
-            alarm=tuple(alarm[0].tolist()),
-            latched=tuple(self._cst[3].tolist()),
-            isolated=tuple(iso[0].tolist()),
-            dropout=tuple(self._dropout.tolist()),
-            available=tuple(avail[0].tolist()),
-            selected=sel,
-            estimate=tuple(xh[0, sel].tolist()) if sel >= 0 else None,
-            command=(float(u[0, 0]), float(u[0, 1])),
-            mode=MODES[mode],
-            stop=self._stop,
+            k,
+            tuple(alarm[0].tolist()),
+            tuple(self._cst[3].tolist()),
+            tuple(iso[0].tolist()),
+            tuple(self._dropout.tolist()),
+            tuple(avail[0].tolist()),
+            sel,
+            tuple(xh[0, sel].tolist()) if sel >= 0 else None,
+            tuple(u[0].tolist()),
+            MODES[istate[F._I_MODE]],
+            self._stop,
         )
-
 
 @dataclass(frozen=True)
 class Replay:
