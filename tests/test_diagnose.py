@@ -162,7 +162,7 @@ def test_an_empty_cell_is_a_dropout(tmp_path):
 
 def test_a_log_at_another_rate_is_refused_by_the_reader(tmp_path):
     p = _log(tmp_path, HEADER + ROW.format(t=0.0) + ROW.format(t=0.001))
-    with pytest.raises(ConfigError, match="not the model's dt = 0.002"):
+    with pytest.raises(ConfigError, match=r"not the model's dt = 0\.002"):
         read_log(p, 0.002)
 
 

@@ -150,7 +150,7 @@ def test_an_encoder_dropout_isolates_it_and_no_nan_reaches_the_estimates(runs, s
     assert not rep.isolated[:k_drop].any()
     assert rep.dropout[k_drop, sensor] and rep.dropout.sum() == 1
     assert rep.isolated[k_drop:, sensor].all()  # latched
-    holding = [i for i, p in enumerate(setup.pairs) if setup.pair_sensor_idx[i].tolist().count(sensor)]
+    holding = [i for i in range(len(setup.pairs)) if sensor in setup.pair_sensor_idx[i]]
     assert holding
     assert not rep.available[k_drop:, holding].any()
     assert not np.isin(rep.selected[k_drop:], holding).any()
@@ -231,5 +231,5 @@ def test_from_scenario_ignores_the_faults_and_overrides_pairs_and_bounds():
     mon = Monitor.from_scenario(sc, pairs=("S1E-S2E",), noise_bounds=(0.012, 4e-5))
     assert mon.pairs == ("S1E-S2E",) and mon.setup.faults == ()
     assert mon.setup.scenario.noise.hall_bound == 0.012
-    with pytest.raises(ConfigError, match="estimators.pairs"):
+    with pytest.raises(ConfigError, match=r"estimators\.pairs"):
         Monitor.from_scenario(sc, pairs=("S1E-S9E",))

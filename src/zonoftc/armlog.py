@@ -271,21 +271,21 @@ def read_log(path: str | Path, dt: float) -> ArmLog:
         bad = np.flatnonzero(~np.isfinite(cols[c]))
         if bad.size:
             i = int(bad[0])
-            raise ConfigError(f"{_where(p, i, not parquet)}, column {c}: {float(cols[c][i])!r} is not "
-                              "a finite number")
+            raise ConfigError(f"{_where(p, i, not parquet)}, column {c}: "
+                              f"{float(cols[c][i])!r} is not a finite number")
     t = cols["t"]
     if n > 1:
         step = np.diff(t)
         back = np.flatnonzero(step <= 0.0)
         if back.size:
             i = int(back[0]) + 1
-            raise ConfigError(f"{_where(p, i, not parquet)}, column t: time {float(t[i])!r} s does not "
-                              f"increase (previous {float(t[i - 1])!r} s)")
+            raise ConfigError(f"{_where(p, i, not parquet)}, column t: time {float(t[i])!r} s "
+                              f"does not increase (previous {float(t[i - 1])!r} s)")
         off = np.flatnonzero(np.abs(step - dt) > DT_RTOL * dt)
         if off.size:
             i = int(off[0]) + 1
-            raise ConfigError(f"{_where(p, i, not parquet)}, column t: step {float(step[i - 1])!r} s "
-                              f"is not the model's dt = {float(dt)!r} s")
+            raise ConfigError(f"{_where(p, i, not parquet)}, column t: step "
+                              f"{float(step[i - 1])!r} s is not the model's dt = {float(dt)!r} s")
     return ArmLog(
         t=t,
         readings=np.column_stack([cols[c] for c in READING_COLUMNS]),
