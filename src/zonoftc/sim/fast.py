@@ -829,14 +829,14 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     saturated torque into ``scr`` (``u``) and ``out`` row r; the observers are not advanced
     (:func:`_observe`).
     """
-    (b, dt, T3, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices,
-     basis, basis_inv, v_bound, omega, M0, Mtau, H0, Htau, s, method, K, P_w, tau_max,
+    (b, dt, _T3, _taylor_order, _theta_mean, _theta_scale, _W, _rho_lo, _rho_hi, _bits, _L_vertices,
+     _basis, _basis_inv, v_bound, _omega, _M0, _Mtau, _H0, _Htau, _s, _method, K, P_w, tau_max,
      stop_limit, pair_sensor_idx, is_hall, joint_idx, joint_w, res, test_mask, safety_on,
      kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
      torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time) = ctrl
     (Xc, XG, Xm, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
      brake_q0, brake_v0) = cst
-    (ws, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, Mu, Hu, kin, comm, available, unlatched,
+    (_ws, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, _Mu, _Hu, kin, comm, available, unlatched,
      implicated, sensor_ok, xs, qdds, u_ref_s, xb) = scr
     (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
      jl_log, ju_log, iso_log, avail_log) = out
