@@ -234,5 +234,5 @@ def test_from_scenario_ignores_the_faults_and_overrides_pairs_and_bounds():
     mon = Monitor.from_scenario(sc, pairs=("S1E-S2E",), noise_bounds=(0.012, 4e-5))
     assert mon.pairs == ("S1E-S2E",) and mon.setup.faults == ()
     assert mon.setup.scenario.noise.hall_bound == 0.012
-    with pytest.raises(ConfigError, match="estimators.pairs"):
+    with pytest.raises(ConfigError, match=r"estimators\.pairs"):
         Monitor.from_scenario(sc, pairs=("S1E-S9E",))

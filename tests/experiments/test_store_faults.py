@@ -240,7 +240,9 @@ def test_a_second_campaign_is_refused_at_once_and_kill_9_leaves_no_stale_lock(cl
     assert check_campaign_complete(out) == (20, 20)
 
 
-def _hold(seconds: float) -> None:
+def _hold(seconds: float, started=None) -> None:
+    if started is not None:
+        started.set()  # the child runs: its at-fork handlers (the lock's close) have run
     time.sleep(seconds)
 
 
@@ -249,8 +251,13 @@ def test_a_forked_child_does_not_keep_the_directory_locked(tmp_path):
     store = ResultStore(tmp_path, **kw)
     with pytest.raises(StoreBusyError, match="in use by another zonoftc campaign"):
         ResultStore(tmp_path, **kw)  # also within one process: a second open is refused
-    child = multiprocessing.get_context("fork").Process(target=_hold, args=(30,))
+    ctx = multiprocessing.get_context("fork")
+    started = ctx.Event()
+    child = ctx.Process(target=_hold, args=(30, started))
     child.start()  # inherits the lock's descriptor, as a pool worker does
+    # fork returns in the parent before the child has run its at-fork handlers: wait for it
+    # (on a loaded machine the parent otherwise closes first and the child still holds a copy)
+    assert started.wait(60)
     try:
         store.close()
         ResultStore(tmp_path, **kw).close()  # the child's copy was closed at fork

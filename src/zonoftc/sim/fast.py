@@ -884,8 +884,8 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     saturated torque into ``scr`` (``u``) and ``out`` row r; the observers are not advanced
     (:func:`_observe`).
     """
-    (b, dt, T3, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices,
-     basis, basis_inv, v_bound, omega, M0, Mtau, H0, Htau, s, method, K, P_w, tau_max,
+    (b, dt, _T3, _taylor_order, _theta_mean, _theta_scale, _W, _rho_lo, _rho_hi, _bits, _L_vertices,
+     _basis, _basis_inv, v_bound, _omega, _M0, _Mtau, _H0, _Htau, _s, _method, K, P_w, tau_max,
      stop_limit, pair_sensor_idx, is_hall, joint_idx, joint_w, res, test_mask, safety_on,
      kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
      torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
@@ -1115,14 +1115,23 @@ def _observe(ctrl, cst, scr, out, r):
         )  # eqs. (14), (18), in place
 
 
+# The simulation's loop inlines the two (numba IR level; measured side by side under a load of
+# 7-9 on 2 CPUs, realtime factor of the 20 s paper run in CPU time, 2 pairs: 31x called, 39-49x
+# inlined, 52-60x for the code before the extraction; 4 pairs: 22-28x, 26-33x, 31-37x); the
+# monitor calls the compiled functions (its kernel then compiles in seconds, not minutes).
+# The same source: two dispatchers of one function.
+_decide_inlined = _jit_inline(_decide.py_func)
+_observe_inlined = _jit_inline(_observe.py_func)
+
+
 @_jit_inline
 def _control_step(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     """One controller sample: :func:`_decide` on the readings y_all (4,), then, if it runs on,
     :func:`_observe` with the saturated torque it applies. Returns True if it runs on (the
     torque is ``scr[9]`` and row r of ``out[1]``); False once stopped (category 0)."""
-    on = _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp)
+    on = _decide_inlined(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp)
     if on:
-        _observe(ctrl, cst, scr, out, r)
+        _observe_inlined(ctrl, cst, scr, out, r)
     return on
 
 
