@@ -40,7 +40,8 @@ from typing import Any
 
 import numpy as np
 
-from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
+from zonoftc.errors import ConfigError, NonFiniteError
+from zonoftc.robot.dynamics import _vector
 from zonoftc.robot.params import ManipulatorParams
 
 __all__ = ["MujocoPlant", "import_mujoco", "mjcf"]
@@ -119,15 +120,6 @@ def mjcf(params: ManipulatorParams, timestep: float) -> str:
   </worldbody>
 </mujoco>
 """
-
-
-def _vector(name: str, value: object, n: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (n,):
-        raise DimensionError(f"{name} must be ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise NonFiniteError(f"{name} must be finite, got {arr.tolist()}")
-    return arr
 
 
 class MujocoPlant:
