@@ -213,6 +213,7 @@ def reproduce(
 
     from zonoftc.scenario import (
         ControllerConfig,
+        DiagnosisConfig,
         NoiseConfig,
         SafetyConfig,
         load_scenario,
@@ -229,10 +230,11 @@ def reproduce(
         for name, _first in PAPER_SCENARIOS:
             base = load_scenario(scenario_dir() / f"{name}.toml")
             # what a scenario gets when it does not say otherwise: the fail-safe layer, the
-            # model-derived Omega, the torque stop on the deviation (off)
+            # model-derived Omega, the torque stop on the deviation (off), the horizon test
             default = base.replace(
                 name=f"{name}_default", safety=SafetyConfig(), controller=ControllerConfig(),
-                noise=dataclasses.replace(base.noise, omega=NoiseConfig().omega))
+                noise=dataclasses.replace(base.noise, omega=NoiseConfig().omega),
+                diagnosis=DiagnosisConfig())
             summary = _run_one(Path(), out / f"{name}_default", False, engine, quiet,
                                params_path=params, scenario=default)
             summaries[f"{name}_default"] = summary

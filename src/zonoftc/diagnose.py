@@ -118,7 +118,8 @@ class Diagnosis:
             joint_R_lower=r.joint_R_lower, joint_R_upper=r.joint_R_upper,
             joint_healthy=ones((n, 2), bool), sensor_alarm=r.alarm[:, P + 2:],
             sensor_healthy=ones((n, 4), bool), isolated=r.isolated, available=r.available,
-            at_limit=np.zeros((n, 2), bool), guard=r.guard, events=self.events,
+            at_limit=np.zeros((n, 2), bool), guard=r.guard, horizon=r.horizon,
+            events=self.events,
             stop_time=float(self.log.t[r.stop.k]) if r.stop.k >= 0 else None,
             stop_reason=(stop_message(r.stop.code, r.stop.subject, r.pairs)
                          if r.stop.k >= 0 else None),
@@ -191,7 +192,7 @@ def diagnose_log(log: ArmLog, scenario: Scenario, *, params: ManipulatorParams =
                           sensor_alarm=rep.alarm[:, P + 2:], isolated=rep.isolated,
                           available=rep.available, selected=rep.selected,
                           at_limit=np.zeros((n, 2), dtype=bool), guard=rep.guard,
-                          stop=rep.stop)
+                          horizon=rep.horizon, stop=rep.stop)
     return Diagnosis(scenario=sc, log=log, replay=rep, events=events, source=source)
 
 

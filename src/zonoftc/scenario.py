@@ -38,6 +38,8 @@ disturbance bounds, the safety stop, and the injected sensor faults. Schema::
                                         # for argmin (eq. 21 as printed), 0.02 s otherwise
     [diagnosis]                         # optional table
     readmit = false                     # true: a sensor comes back after N_r passing samples
+    detectors = ["residual", "horizon"] # pair tests: eq. (19), + the open-loop horizon test
+    horizon = 40                        # samples between the horizon predictor's restarts
     [safety]                            # optional table: the fail-safe layer (zonoftc.supervision)
     enabled = true                      # false: the paper's scheme as printed
     speed_limit = [3.927, 3.927]        # rad/s, SLS; default 1.25 x the rated joint speeds
@@ -133,6 +135,16 @@ DEFAULT_OMEGA: str | tuple[float, ...] = OMEGA_MODEL
 DEFAULT_INITIAL_RADIUS = 0.01  # X_i(0) = 0 (+) 0.01 I4 B^4
 DEFAULT_SUBSTEPS = 4  # same as robot.dynamics.DEFAULT_SUBSTEPS
 DEFAULT_REDUCTION_ORDER = 20  # the paper's s is not printed; 20 generators (order 5 in R^4)
+#: The pair tests of ``[diagnosis] detectors`` (issue 11): eq. (19) on the set observer, and the
+#: open-loop horizon test (:meth:`zonoftc.estimation.set_observer.SetValuedObserver.predict`).
+DETECTORS: tuple[str, ...] = ("residual", "horizon")
+#: Default restart period of the horizon predictor [samples]. Decision (docs/assumptions.md,
+#: "Horizon test"): measured on sim 2 and the mixed-pair outages, 20-100 samples detect at the
+#: same samples; 40 keeps the predicted sets small (the hall pairs' grow ~1 rad/s x age).
+DEFAULT_HORIZON = 40
+#: Upper limit of ``[diagnosis] horizon``: an open-loop prediction of 1 s has long left every
+#: useful size (and, on the hall pairs, the envelope of the bounds).
+MAX_HORIZON = 1000
 
 
 # -- typed field readers ----------------------------------------------------------------------
@@ -485,24 +497,64 @@ class DiagnosisConfig:
         test that has passed for N_r consecutive samples is released and a sensor whose tests
         are all released comes back (re-admission, Seron, De Doná & Olaru 2012; N_r from the
         observers' contraction, :func:`zonoftc.sim.setup.readmission_samples`).
+    detectors : tuple of str
+        The pair tests, a subset of :data:`DETECTORS` that holds "residual": "residual" is
+        eq. (19) on the set observer (the paper's, alone in the paper presets); "horizon" adds
+        the open-loop horizon test of each pair
+        (:meth:`zonoftc.estimation.set_observer.SetValuedObserver.predict`), which a frozen
+        or offset reading cannot pull along. Default both (issue 11).
+    horizon : int
+        Samples between the restarts of the horizon predictor from X̂ (its longest
+        prediction), >= 2. Default :data:`DEFAULT_HORIZON`.
     """
 
     readmit: bool = False
+    detectors: tuple[str, ...] = ("residual", "horizon")
+    horizon: int = 0  # 0: DEFAULT_HORIZON
 
     def __post_init__(self) -> None:
         if not isinstance(self.readmit, bool):
             raise ConfigError(f"diagnosis.readmit must be true or false, got "
                               f"{type(self.readmit).__name__} {self.readmit!r}")
+        d = self.detectors
+        if isinstance(d, (str, bytes)) or not isinstance(d, (list, tuple)):
+            raise ConfigError(f"diagnosis.detectors must be an array of strings from "
+                              f"{list(DETECTORS)}, got {type(d).__name__} {d!r}")
+        for i, x in enumerate(d):
+            if _string(f"diagnosis.detectors[{i}]", x) not in DETECTORS:
+                raise ConfigError(f"diagnosis.detectors[{i}] must be one of {list(DETECTORS)}, "
+                                  f"got {x!r}")
+        if len(set(d)) != len(d):
+            raise ConfigError(f"diagnosis.detectors lists a detector twice: {list(d)}")
+        if "residual" not in d:
+            raise ConfigError("diagnosis.detectors must hold \"residual\" (eq. 19: the horizon "
+                              f"test restarts from the set observer's X̂), got {list(d)}")
+        object.__setattr__(self, "detectors", tuple(x for x in DETECTORS if x in d))
+        h = _integer("diagnosis.horizon", self.horizon)
+        if h == 0:
+            h = DEFAULT_HORIZON
+        if not 2 <= h <= MAX_HORIZON:
+            raise ConfigError(f"diagnosis.horizon must be an integer in [2, {MAX_HORIZON}] "
+                              f"samples, got {self.horizon}")
+        object.__setattr__(self, "horizon", h)
+
+    @property
+    def horizon_on(self) -> bool:
+        """True when the horizon test runs."""
+        return "horizon" in self.detectors
 
     def to_dict(self) -> dict[str, Any]:
         """Canonical mapping."""
-        return {"readmit": self.readmit}
+        return {"readmit": self.readmit, "detectors": list(self.detectors),
+                "horizon": self.horizon}
 
     @classmethod
     def from_dict(cls, d: Any) -> DiagnosisConfig:
         """Build from the ``[diagnosis]`` table; unknown keys raise ConfigError."""
-        d = _table("diagnosis", d)
+        d = dict(_table("diagnosis", d))
         _check_keys("diagnosis", d, tuple(f.name for f in dataclasses.fields(cls)))
+        if "detectors" in d and isinstance(d["detectors"], list):
+            d["detectors"] = tuple(d["detectors"])
         return cls(**d)
 
 

@@ -316,8 +316,29 @@ class SetValuedObserver:
         y : ndarray, shape (2,)
             Measurement of the pair [rad].
         """
+        return self._advance(X_hat, u, y, open_loop=False)
+
+    def predict(self, X_bar: Zonotope, u: np.ndarray) -> Zonotope:
+        """One step of the open-loop predictor of the horizon test: :meth:`step` with L = 0.
+
+        ``X̄⁺ = A_d X̄ ⊕ {B_d u} ⊕ E Ω ⊕ (model-error terms)``, reduced as in :meth:`step`
+        (issue 11). Sound for the same reason as eq. (18): the model-error terms bound the
+        one-sample flow of the true arm from any state of X̄ for any gain, L = 0 included, so
+        X̄ started at X̂_{k0} ∋ x_{k0} holds x_k for every k >= k0 under the applied torques.
+        It reads no measurement after k0: a fault that starts after k0 cannot enter it,
+        whereas the gain L of eq. (18) pulls X̂ after a frozen or offset reading (the
+        absorption of issue 11). The test is eq. (19) on X̄: y ∈ □(C X̄ ⊕ V).
+        """
+        return self._advance(X_bar, u, None, open_loop=True)
+
+    def _advance(self, X_hat: Zonotope, u: np.ndarray, y: np.ndarray | None, *,
+                 open_loop: bool) -> Zonotope:
+        """eq. (18) with gain L (``open_loop``: L = 0 and no measurement)."""
         x_hat = X_hat.center
         A, B, A_d, B_d, L = self.model.at(x_hat)
+        if open_loop:  # the −L V columns stay (zero): the fast engine's layout
+            L = np.zeros_like(L)
+            y = np.zeros(2)
         T = self.model.T
         J = self.model.lpv.jacobian(x_hat, u)
         D = J[2:] - A[2:]  # (2, 4): first-order scheduling error, term 1

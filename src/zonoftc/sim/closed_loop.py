@@ -115,6 +115,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     ru_log = np.empty((n, P, 2))
     alarm = np.zeros((n, T_tests), dtype=bool)  # pairs, joint tests, kinematic tests
     guard = np.zeros((n, P), dtype=bool)  # run-time guard of each set observer
+    horizon = np.zeros((n, P), dtype=bool)  # the horizon test alarmed (issue 11)
     latched = np.zeros((n, P), dtype=bool)
     jl_log = np.zeros((n, 2))
     ju_log = np.zeros((n, 2))
@@ -166,6 +167,12 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
 
     x = setup.x0.copy()
     X = [obs.initial_set(setup.x0, setup.initial_radius) for obs in setup.observers]
+    # the horizon test (issue 11): an open-loop predictor per pair, restarted from X̂ every
+    # N_h samples; live while its set stays inside the envelope of the bounds
+    N_h = setup.horizon_samples
+    H = list(X)
+    h_age = np.zeros(P, dtype=np.int64)
+    h_live = np.ones(P, dtype=bool)
     mode = MODE_RUN
     stop = StopRecord()
     brake_pair = -1
@@ -194,7 +201,15 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 me = obs.model_error
                 guard[k, i] = sv.guard_violation(X[i].center, X[i].generators,
                                                  X[i].generators.shape[1], me.lower, me.upper)
-                alarm[k, i] = not ok or guard[k, i]  # an indeterminate test is an alarm
+                h_alarm = False
+                if N_h and h_live[i] and h_age[i] >= 1:  # age 0 is X̂ itself: tested above
+                    Hc, HG = H[i].center, H[i].generators
+                    if sv.guard_violation(Hc, HG, HG.shape[1], me.lower, me.upper):
+                        h_live[i] = False  # no verdict until its restart (X̂ still decides)
+                    else:
+                        h_alarm = not detect(y_i, obs.output_set(H[i]))[0]  # eq. (19) on X̄
+                horizon[k, i] = h_alarm
+                alarm[k, i] = not ok or guard[k, i] or h_alarm  # indeterminate: an alarm
                 rl_log[k, i], ru_log[k, i] = box.lower, box.upper
                 hull = X[i].interval_hull()
                 xl_log[k, i], xu_log[k, i] = hull.lower, hull.upper
@@ -319,7 +334,14 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 u = ctrl.saturate(u_cmd)
                 u_log[k] = u
                 for i, obs in enumerate(setup.observers):
+                    if N_h and h_live[i]:
+                        H[i] = obs.predict(H[i], u)  # eq. (18) with L = 0
+                        h_age[i] += 1
                     X[i] = obs.step(X[i], u, ys[i])  # eqs. (14), (18)
+                    if N_h and (k + 1) % N_h == 0:  # restart from X̂_{k+1}
+                        H[i] = X[i]
+                        h_age[i] = 0
+                        h_live[i] = True
                 x = plant.step(x, u)  # model RK4 or MuJoCo, torque held over dt
         else:
             iso_log[k] = iso_log[k - 1]
@@ -344,7 +366,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
                   selected=selected, at_limit=limit_log, guard=guard)
-    events = build_events(setup, stop=stop, excluded=excl_log, latched=tl_log, **arrays)
+    events = build_events(setup, stop=stop, excluded=excl_log, latched=tl_log,
+                          horizon=horizon, **arrays)
     return setup.result(
         engine="reference",
         events=events,
@@ -365,6 +388,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
         joint_R_lower=jl_log,
         joint_R_upper=ju_log,
         state_in_hull=in_hull,
+        horizon=horizon,
         **arrays,
     )
 

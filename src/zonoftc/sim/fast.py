@@ -870,6 +870,8 @@ def _control_scratch(P, T, nv, nr, s, M0, H0):
         np.zeros(4), np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
         np.zeros(4, dtype=np.bool_), np.zeros(T, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
         np.zeros(4, dtype=np.bool_), np.empty(4), np.empty((P, 4)), np.empty((P, 4)),
+        # issue 11: □X̄ of each horizon predictor
+        np.empty((P, 4)), np.empty((P, 4)),
     )
 
 
@@ -889,15 +891,15 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
      stop_limit, pair_sensor_idx, is_hall, joint_idx, joint_w, res, test_mask, safety_on,
      kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
      torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
-     policy, hyst, dwell_n, blend_n, readmit, n_r, rank, env_lo, env_hi) = ctrl
+     policy, hyst, dwell_n, blend_n, readmit, n_r, rank, env_lo, env_hi, n_h, _L_zero) = ctrl
     (Xc, XG, Xm, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
      brake_q0, brake_v0, y_last, valid_run, latch_k, pass_run, excluded, since, blend_off,
-     blend_state) = cst
+     blend_state, Hc, HG, Hm, h_age, h_live, _h_clock) = cst
     (ws, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, Mu, Hu, kin, comm, available, unlatched,
      implicated, sensor_ok, xs, qdds, u_ref_s, xb, y_g, missing, invalid, unread, released,
-     readmitted, oo, xi_star, xi_lo, xi_hi) = scr
+     readmitted, oo, xi_star, xi_lo, xi_hi, h_lo, h_hi) = scr
     (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
-     jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log) = out
+     jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log) = out
     P = Xc.shape[0]
     T_tests = latched.shape[0]
     mode = istate[_I_MODE]
@@ -918,7 +920,17 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                          rl_log[r, i], ru_log[r, i])  # eqs. (18)-(19)
             g = _guard_violation(Xc[i], XG[i], m, env_lo[i], env_hi[i])
             guard_log[r, i] = g
-            alarm[r, i] = not ok or g  # an indeterminate test is an alarm
+            h_alarm = False
+            if n_h > 0 and h_live[i]:  # the horizon test (SetValuedObserver.predict)
+                _hull(Hc[i], HG[i], Hm[i], buf, rs, h_lo[i], h_hi[i])  # for _observe
+                if h_age[i] >= 1:  # age 0 is X̂ itself: tested above
+                    if _guard_violation(Hc[i], HG[i], Hm[i], env_lo[i], env_hi[i]):
+                        h_live[i] = False  # no verdict until its restart (X̂ still decides)
+                    else:  # eq. (19) on X̄; the residual box goes to scratch, not the log
+                        h_alarm = not _detect(Hc[i], HG[i], Hm[i], v_bound[i], ys[i], buf,
+                                              lo2, hi2, xs[:2], xs[2:])
+            horizon_log[r, i] = h_alarm
+            alarm[r, i] = not ok or g or h_alarm  # an indeterminate test is an alarm
             _hull(Xc[i], XG[i], m, buf, rs, xl_log[r, i], xu_log[r, i])
             for j in range(4):
                 xh_log[r, i, j] = Xc[i, j]
@@ -1102,17 +1114,39 @@ def _observe(ctrl, cst, scr, out, r):
     """
     (b, dt, T3, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices,
      basis, basis_inv, v_bound, omega, M0, Mtau, H0, Htau, s, method) = ctrl[:21]
+    n_h, L_zero = ctrl[-2], ctrl[-1]
     Xc, XG, Xm = cst[0], cst[1], cst[2]
+    Hc, HG, Hm, h_age, h_live, h_clock = cst[-6:]
     ws, ys, u, Mu, Hu = scr[0], scr[5], scr[9], scr[10], scr[11]
+    h_lo, h_hi = scr[-2], scr[-1]
     xl_log, xu_log = out[3], out[4]
     _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu)
+    h_clock[0] += 1
+    restart = n_h > 0 and h_clock[0] % n_h == 0
     for i in range(Xc.shape[0]):
+        if n_h > 0 and h_live[i]:  # the horizon predictor: eq. (18) with L = 0
+            Hm[i] = _observer_step(
+                b, Hc[i], HG[i], Hm[i], h_lo[i], h_hi[i], u, ys[i], dt, T3,
+                taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
+                L_zero, v_bound[i], omega[i], Mu, Hu, basis[i], basis_inv[i], s,
+                method, ws, Hc[i], HG[i],
+            )
+            h_age[i] += 1
         Xm[i] = _observer_step(
             b, Xc[i], XG[i], Xm[i], xl_log[r, i], xu_log[r, i], u, ys[i], dt, T3,
             taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
             L_vertices[i], v_bound[i], omega[i], Mu, Hu, basis[i], basis_inv[i], s,
             method, ws, Xc[i], XG[i],
         )  # eqs. (14), (18), in place
+        if restart:  # restart from X̂_{k+1}
+            m = Xm[i]
+            for j in range(4):
+                Hc[i, j] = Xc[i, j]
+                for q in range(m):
+                    HG[i, j, q] = XG[i, j, q]
+            Hm[i] = m
+            h_age[i] = 0
+            h_live[i] = True
 
 
 # The simulation's loop inlines the two (numba IR level; measured side by side under a load of
@@ -1172,7 +1206,7 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
             y[s] = y_hold[s]
             dropout[s] = True
     (u_cmd_log, u_log, _xh, _xl, _xu, _rl, _ru, alarm, _lat, selected, _jl, _ju, _iso,
-     avail_log, _ex, _tl, guard_log) = out
+     avail_log, _ex, _tl, guard_log, horizon_log) = out
     # the rows _decide writes only in some branches: their initial values (controller_outputs)
     for j in range(2):
         u_cmd_log[0, j] = 0.0
@@ -1182,6 +1216,7 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
     for i in range(avail_log.shape[1]):
         avail_log[0, i] = False
         guard_log[0, i] = False
+        horizon_log[0, i] = False
     selected[0] = -1
     _decide(k, readings, kr, x_ref, u_ref, ctrl, cst, scr, out, 0, 0)
     return 0
@@ -1342,6 +1377,9 @@ def controller_data(setup) -> tuple:
         # issue 10: the run-time guard's box per pair (the envelope of its model-error bounds)
         arr(np.stack([o.model_error.lower for o in obs])),
         arr(np.stack([o.model_error.upper for o in obs])),
+        # issue 11: the horizon test's restart period (0: off) and the zero gain of its
+        # open-loop predictors (eq. 18 with L = 0, SetValuedObserver.predict)
+        int(setup.horizon_samples), np.zeros_like(arr(obs[0].model.design.L_vertices)),
     )
 
 
@@ -1383,6 +1421,10 @@ def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
         np.zeros(T_tests, dtype=i64), np.zeros(T_tests, dtype=i64),
         np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=i64), np.zeros(4),
         np.array([0, -1], dtype=i64),
+        # issue 11: the horizon predictors X̄ (start as X̂(0)), their ages, live flags, and
+        # the number of observer steps so far (the restart clock)
+        _arr(np.stack([Z.center for Z in X0])).copy(), XG.copy(), Xm.copy(),
+        np.zeros(P, dtype=i64), np.ones(P, dtype=np.bool_), np.zeros(1, dtype=i64),
     )
 
 
@@ -1400,6 +1442,8 @@ def controller_outputs(n: int, P: int, T_tests: int) -> tuple:
         # issue 12: excluded sensors, every test's latch
         np.zeros((n, 4), dtype=np.bool_), np.zeros((n, T_tests), dtype=np.bool_),
         # issue 10: the run-time guard of each set observer
+        np.zeros((n, P), dtype=np.bool_),
+        # issue 11: the horizon test alarmed
         np.zeros((n, P), dtype=np.bool_),
     )
 
@@ -1444,11 +1488,11 @@ class FastInputs:
         self.sim_logs = (np.empty((n, 4)), np.empty((n, 4)), np.zeros((n, P), dtype=np.bool_),
                          np.zeros((n, 2), dtype=np.bool_))
         (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
-         jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log) = self.out
+         jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log) = self.out
         x_log, y_log, in_hull, limit_log = self.sim_logs
         self.logs = (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log,
                      alarm, latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log,
-                     limit_log, excl_log, tl_log, guard_log)
+                     limit_log, excl_log, tl_log, guard_log, horizon_log)
 
     @classmethod
     def from_setup(cls, setup) -> FastInputs:
@@ -1535,13 +1579,14 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
     wall = time.perf_counter() - loop_start
     (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
      selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, excl_log,
-     tl_log, guard_log) = fi.logs
+     tl_log, guard_log, horizon_log) = fi.logs
     P = fi.P
     stop = fi.stop_record()
     arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
                   selected=selected, at_limit=limit_log, guard=guard_log)
-    events = build_events(setup, stop=stop, excluded=excl_log, latched=tl_log, **arrays)
+    events = build_events(setup, stop=stop, excluded=excl_log, latched=tl_log,
+                          horizon=horizon_log, **arrays)
     return setup.result(
         engine="fast",
         events=events,
@@ -1562,5 +1607,6 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         joint_R_lower=jl_log,
         joint_R_upper=ju_log,
         state_in_hull=in_hull,
+        horizon=horizon_log,
         **arrays,
     )

@@ -56,6 +56,7 @@ _ARRAY_FIELDS = (
     "available",
     "at_limit",
     "guard",
+    "horizon",
 )
 
 #: Files of a saved result (the completion marker lists at least these).
@@ -128,7 +129,10 @@ class SimulationResult:
     is on its end stop after the sample; ``guard`` (N, P) bool, the run-time guard of the
     pair's set observer tripped (:func:`zonoftc.supervision.guard_violation`: the set is not
     finite or not inside the envelope its model-error bounds hold on; the test is then
-    indeterminate and counts as an alarm).
+    indeterminate and counts as an alarm); ``horizon`` (N, P) bool, the pair's horizon test
+    (issue 11, :meth:`zonoftc.estimation.set_observer.SetValuedObserver.predict`) alarmed at
+    the sample (its alarm is part of ``alarm``; all False when the test is off, and in results
+    saved before it existed).
     """
 
     name: str
@@ -169,10 +173,13 @@ class SimulationResult:
     wall_time_s: float = float("nan")
     engine: str = "reference"
     extra: dict[str, Any] = field(default_factory=dict)
+    horizon: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = self.t.shape[0]
         p = len(self.pairs)
+        if self.horizon is None:
+            object.__setattr__(self, "horizon", np.zeros((n, p), dtype=bool))
         expected = {
             "x": (n, 4),
             "x_ref": (n, 4),
@@ -200,6 +207,7 @@ class SimulationResult:
             "available": (n, p),
             "at_limit": (n, 2),
             "guard": (n, p),
+            "horizon": (n, p),
         }
         for name, shape in expected.items():
             arr = np.asarray(getattr(self, name))
@@ -518,7 +526,8 @@ class SimulationResult:
         check_complete(d)
         meta = json.loads((d / "summary.json").read_text())
         with np.load(d / "timeseries.npz", allow_pickle=False) as data:
-            arrays = {name: data[name] for name in _ARRAY_FIELDS}
+            arrays = {name: data[name] for name in _ARRAY_FIELDS if name in data.files}
+        arrays.setdefault("horizon", None)  # saved before the horizon test (issue 11)
         events = tuple(Event(float(e[0]), str(e[1]), str(e[2]), str(e[3]) if len(e) > 3 else "")
                        for e in meta["events"])
         known = set(_SUMMARY_KEYS) | {"scenario", "pairs"}

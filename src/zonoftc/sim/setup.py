@@ -168,6 +168,12 @@ class SimulationSetup:
         return int(self.t.shape[0])
 
     @property
+    def horizon_samples(self) -> int:
+        """Restart period N of the horizon predictors [samples]; 0 when the test is off."""
+        d = self.scenario.diagnosis
+        return int(d.horizon) if d.horizon_on else 0
+
+    @property
     def test_names(self) -> tuple[str, ...]:
         """Names of the tests in the order of :attr:`test_mask` (as in the events)."""
         return (*self.pairs, *JOINT_TEST_NAMES, *KIN_TEST_NAMES)
@@ -503,7 +509,8 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
                  sensor_alarm: np.ndarray, isolated: np.ndarray, available: np.ndarray,
                  selected: np.ndarray, at_limit: np.ndarray, guard: np.ndarray,
                  stop: StopRecord, excluded: np.ndarray | None = None,
-                 latched: np.ndarray | None = None) -> tuple[Event, ...]:
+                 latched: np.ndarray | None = None,
+                 horizon: np.ndarray | None = None) -> tuple[Event, ...]:
     """The events of a run from its logs, for both engines (one implementation).
 
     Per sample, in this order: joint-test alarms, pair alarms (each followed by its ``guard``
@@ -515,7 +522,8 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     "alarm" event is the first alarm of each latch (a test that is released and alarms again
     gets a new one), an "isolation" each time a sensor is isolated. A suspension is a pair
     leaving eq. (20) while its own test is silent; its detail names why (the isolated sensor, or
-    the unexplained latched tests implicating it).
+    the unexplained latched tests implicating it). A pair alarm raised with the horizon test
+    (``horizon``, issue 11) says so in its detail ("horizon test").
     """
     t = setup.t
     n = setup.steps
@@ -555,7 +563,8 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
             add(k, 0, j, Event(float(t[k]), "alarm", JOINT_TEST_NAMES[j]))
     for i, pair in enumerate(setup.pairs):
         for k in alarm_samples(alarm[:, i], None if pl is None else pl[:, i]):
-            add(k, 1, 2 * i, Event(float(t[k]), "alarm", pair))
+            why = "horizon test" if horizon is not None and horizon[k, i] else ""
+            add(k, 1, 2 * i, Event(float(t[k]), "alarm", pair, why))
         k = first(guard[:, i])
         if k >= 0:
             add(k, 1, 2 * i + 1, Event(float(t[k]), "guard", pair,
