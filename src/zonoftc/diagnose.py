@@ -119,6 +119,7 @@ class Diagnosis:
             joint_healthy=ones((n, 2), bool), sensor_alarm=r.alarm[:, P + 2:],
             sensor_healthy=ones((n, 4), bool), isolated=r.isolated, available=r.available,
             at_limit=np.zeros((n, 2), bool), guard=r.guard, horizon=r.horizon,
+            horizon_radius=r.horizon_radius, horizon_age=r.horizon_age,
             events=self.events,
             stop_time=float(self.log.t[r.stop.k]) if r.stop.k >= 0 else None,
             stop_reason=(stop_message(r.stop.code, r.stop.subject, r.pairs)

@@ -9,7 +9,12 @@ Definitions (the issue leaves them open; see docs/assumptions.md):
 - ``t_f``: the configured fault time (the campaign puts it on the sample grid); ``k_f`` its sample.
 - Detection of a pair: its first alarm (0 not in box(R), eq. 19) at or after ``t_f``; in a healthy
   run its first alarm at all (which is a false alarm). The run's detection time ``t_detect`` is
-  the earliest detection among the pairs that contain the faulty sensor.
+  the earliest detection among the pairs that contain the faulty sensor; ``detected_by_horizon``
+  says whether that alarm came from the horizon test (issue 11) of such a pair.
+  ``guarantee_delay``: from t_f to the first sample at which some faulty pair's alarm is
+  guaranteed (:func:`zonoftc.experiments.detectability.guarantee`; None: the fault stayed below
+  every guarantee); ``missed_guarantee`` 1 if a faulty pair had not alarmed by its guaranteed
+  sample (must never happen: the guarantee follows from soundness).
 - Windows of the tracking error ``e = q - q_ref``: *pre* = [T_TRANSIENT, t_f) (the initial
   transient is excluded), *undetected* = [t_f, t_detect) (to the end when not detected), *post* =
   [t_detect, end].
@@ -42,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from zonoftc.errors import ConfigError
+from zonoftc.experiments.detectability import guarantee
 from zonoftc.robot.params import CRS_A465
 from zonoftc.sim.results import SimulationResult
 
@@ -127,6 +133,9 @@ def metric_columns(pairs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
     cols += [
         ("detected", "INTEGER"),
         ("t_detect", "REAL"),
+        ("detected_by_horizon", "INTEGER"),
+        ("guarantee_delay", "REAL"),
+        ("missed_guarantee", "INTEGER"),
         ("delay", "REAL"),
         ("detect_displacement", "REAL"),
         ("speed_at_fault", "REAL"),
@@ -289,6 +298,18 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     k_d = min(ks) if ks else None  # type: ignore[type-var]
     out["detected"] = None if k_f >= n else int(k_d is not None)
     out["t_detect"] = None if k_d is None else float(t[k_d])
+    # issue 11: the detecting alarm came from the horizon test (of a faulty pair, at k_d)
+    out["detected_by_horizon"] = None if k_d is None else int(any(
+        det_k[p] == k_d and bool(r.horizon[k_d, pairs.index(p)]) for p in faulty_pairs))
+    # issue 11: the guaranteed detection of each faulty pair (experiments.detectability); a
+    # guaranteed alarm that did not come by its sample is a soundness bug, never a statistic
+    out["guarantee_delay"] = out["missed_guarantee"] = None
+    if k_f < n and fault.sensor is not None:
+        gs = [g for g in guarantee(r, fault.sensor, k_f) if g.k is not None]
+        if gs:
+            out["guarantee_delay"] = float(t[min(g.k for g in gs)] - t[k_f])
+            out["missed_guarantee"] = int(any(det_k[g.pair] is None or det_k[g.pair] > g.k
+                                              for g in gs))
     out["delay"] = None if (k_d is None or k_f >= n) else float(t[k_d] - t[k_f])
     j = fault.joint
     if k_f < n and j is not None:

@@ -116,6 +116,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     alarm = np.zeros((n, T_tests), dtype=bool)  # pairs, joint tests, kinematic tests
     guard = np.zeros((n, P), dtype=bool)  # run-time guard of each set observer
     horizon = np.zeros((n, P), dtype=bool)  # the horizon test alarmed (issue 11)
+    hr_log = np.full((n, P, 2), np.nan)  # radii of its □(C X̄ ⊕ V); NaN: no verdict
+    ha_log = np.full((n, P), -1, dtype=np.int64)  # its predictor's age; -1: off or not live
     latched = np.zeros((n, P), dtype=bool)
     jl_log = np.zeros((n, 2))
     ju_log = np.zeros((n, 2))
@@ -207,7 +209,11 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                     if sv.guard_violation(Hc, HG, HG.shape[1], me.lower, me.upper):
                         h_live[i] = False  # no verdict until its restart (X̂ still decides)
                     else:
-                        h_alarm = not detect(y_i, obs.output_set(H[i]))[0]  # eq. (19) on X̄
+                        h_ok, h_box = detect(y_i, obs.output_set(H[i]))  # eq. (19) on X̄
+                        h_alarm = not h_ok
+                        hr_log[k, i] = 0.5 * (h_box.upper - h_box.lower)
+                if N_h and h_live[i]:
+                    ha_log[k, i] = h_age[i]
                 horizon[k, i] = h_alarm
                 alarm[k, i] = not ok or guard[k, i] or h_alarm  # indeterminate: an alarm
                 rl_log[k, i], ru_log[k, i] = box.lower, box.upper
@@ -389,6 +395,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
         joint_R_upper=ju_log,
         state_in_hull=in_hull,
         horizon=horizon,
+        horizon_radius=hr_log,
+        horizon_age=ha_log,
         **arrays,
     )
 

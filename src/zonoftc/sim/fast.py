@@ -899,7 +899,8 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
      implicated, sensor_ok, xs, qdds, u_ref_s, xb, y_g, missing, invalid, unread, released,
      readmitted, oo, xi_star, xi_lo, xi_hi, h_lo, h_hi) = scr
     (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
-     jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log) = out
+     jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log, hr_log,
+     ha_log) = out
     P = Xc.shape[0]
     T_tests = latched.shape[0]
     mode = istate[_I_MODE]
@@ -921,14 +922,21 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
             g = _guard_violation(Xc[i], XG[i], m, env_lo[i], env_hi[i])
             guard_log[r, i] = g
             h_alarm = False
+            hr_log[r, i, 0] = np.nan
+            hr_log[r, i, 1] = np.nan
+            ha_log[r, i] = -1
             if n_h > 0 and h_live[i]:  # the horizon test (SetValuedObserver.predict)
                 _hull(Hc[i], HG[i], Hm[i], buf, rs, h_lo[i], h_hi[i])  # for _observe
                 if h_age[i] >= 1:  # age 0 is X̂ itself: tested above
                     if _guard_violation(Hc[i], HG[i], Hm[i], env_lo[i], env_hi[i]):
                         h_live[i] = False  # no verdict until its restart (X̂ still decides)
-                    else:  # eq. (19) on X̄; the residual box goes to scratch, not the log
+                    else:  # eq. (19) on X̄; its residual box □R̄ in scratch, its radii logged
                         h_alarm = not _detect(Hc[i], HG[i], Hm[i], v_bound[i], ys[i], buf,
                                               lo2, hi2, xs[:2], xs[2:])
+                        hr_log[r, i, 0] = 0.5 * (xs[2] - xs[0])
+                        hr_log[r, i, 1] = 0.5 * (xs[3] - xs[1])
+                if h_live[i]:
+                    ha_log[r, i] = h_age[i]
             horizon_log[r, i] = h_alarm
             alarm[r, i] = not ok or g or h_alarm  # an indeterminate test is an alarm
             _hull(Xc[i], XG[i], m, buf, rs, xl_log[r, i], xu_log[r, i])
@@ -1206,7 +1214,7 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
             y[s] = y_hold[s]
             dropout[s] = True
     (u_cmd_log, u_log, _xh, _xl, _xu, _rl, _ru, alarm, _lat, selected, _jl, _ju, _iso,
-     avail_log, _ex, _tl, guard_log, horizon_log) = out
+     avail_log, _ex, _tl, guard_log, horizon_log, hr_log, ha_log) = out
     # the rows _decide writes only in some branches: their initial values (controller_outputs)
     for j in range(2):
         u_cmd_log[0, j] = 0.0
@@ -1217,6 +1225,9 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
         avail_log[0, i] = False
         guard_log[0, i] = False
         horizon_log[0, i] = False
+        hr_log[0, i, 0] = np.nan
+        hr_log[0, i, 1] = np.nan
+        ha_log[0, i] = -1
     selected[0] = -1
     _decide(k, readings, kr, x_ref, u_ref, ctrl, cst, scr, out, 0, 0)
     return 0
@@ -1443,8 +1454,9 @@ def controller_outputs(n: int, P: int, T_tests: int) -> tuple:
         np.zeros((n, 4), dtype=np.bool_), np.zeros((n, T_tests), dtype=np.bool_),
         # issue 10: the run-time guard of each set observer
         np.zeros((n, P), dtype=np.bool_),
-        # issue 11: the horizon test alarmed
-        np.zeros((n, P), dtype=np.bool_),
+        # issue 11: the horizon test alarmed, the radii of its □(C X̄ ⊕ V) (NaN: no verdict),
+        # its predictor's age (-1: off or not live)
+        np.zeros((n, P), dtype=np.bool_), np.full((n, P, 2), np.nan), np.full((n, P), -1, dtype=i64),
     )
 
 
@@ -1488,11 +1500,12 @@ class FastInputs:
         self.sim_logs = (np.empty((n, 4)), np.empty((n, 4)), np.zeros((n, P), dtype=np.bool_),
                          np.zeros((n, 2), dtype=np.bool_))
         (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
-         jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log) = self.out
+         jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log, hr_log,
+         ha_log) = self.out
         x_log, y_log, in_hull, limit_log = self.sim_logs
         self.logs = (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log,
                      alarm, latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log,
-                     limit_log, excl_log, tl_log, guard_log, horizon_log)
+                     limit_log, excl_log, tl_log, guard_log, horizon_log, hr_log, ha_log)
 
     @classmethod
     def from_setup(cls, setup) -> FastInputs:
@@ -1579,7 +1592,7 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
     wall = time.perf_counter() - loop_start
     (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
      selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, excl_log,
-     tl_log, guard_log, horizon_log) = fi.logs
+     tl_log, guard_log, horizon_log, hr_log, ha_log) = fi.logs
     P = fi.P
     stop = fi.stop_record()
     arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
@@ -1608,5 +1621,7 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         joint_R_upper=ju_log,
         state_in_hull=in_hull,
         horizon=horizon_log,
+        horizon_radius=hr_log,
+        horizon_age=ha_log,
         **arrays,
     )

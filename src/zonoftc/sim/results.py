@@ -57,6 +57,8 @@ _ARRAY_FIELDS = (
     "at_limit",
     "guard",
     "horizon",
+    "horizon_radius",
+    "horizon_age",
 )
 
 #: Files of a saved result (the completion marker lists at least these).
@@ -132,7 +134,10 @@ class SimulationResult:
     indeterminate and counts as an alarm); ``horizon`` (N, P) bool, the pair's horizon test
     (issue 11, :meth:`zonoftc.estimation.set_observer.SetValuedObserver.predict`) alarmed at
     the sample (its alarm is part of ``alarm``; all False when the test is off, and in results
-    saved before it existed).
+    saved before it existed); ``horizon_radius`` (N, P, 2) the radii of its residual box
+    □({y} ⊕ −(C X̄ ⊕ V)) [rad] (NaN when it gave no verdict); ``horizon_age`` (N, P) the age
+    of its predictor in samples (X̄ = the prediction from X̂ of sample k − age; -1 when off or
+    not live). The guarantees of :mod:`zonoftc.experiments.detectability` rest on these.
     """
 
     name: str
@@ -174,12 +179,17 @@ class SimulationResult:
     engine: str = "reference"
     extra: dict[str, Any] = field(default_factory=dict)
     horizon: np.ndarray | None = None
+    horizon_radius: np.ndarray | None = None
+    horizon_age: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = self.t.shape[0]
         p = len(self.pairs)
-        if self.horizon is None:
-            object.__setattr__(self, "horizon", np.zeros((n, p), dtype=bool))
+        for name, default in (("horizon", np.zeros((n, p), dtype=bool)),
+                              ("horizon_radius", np.full((n, p, 2), np.nan)),
+                              ("horizon_age", np.full((n, p), -1, dtype=np.int64))):
+            if getattr(self, name) is None:  # the test off, or saved before it existed
+                object.__setattr__(self, name, default)
         expected = {
             "x": (n, 4),
             "x_ref": (n, 4),
@@ -208,6 +218,8 @@ class SimulationResult:
             "at_limit": (n, 2),
             "guard": (n, p),
             "horizon": (n, p),
+            "horizon_radius": (n, p, 2),
+            "horizon_age": (n, p),
         }
         for name, shape in expected.items():
             arr = np.asarray(getattr(self, name))
@@ -527,7 +539,8 @@ class SimulationResult:
         meta = json.loads((d / "summary.json").read_text())
         with np.load(d / "timeseries.npz", allow_pickle=False) as data:
             arrays = {name: data[name] for name in _ARRAY_FIELDS if name in data.files}
-        arrays.setdefault("horizon", None)  # saved before the horizon test (issue 11)
+        for name in ("horizon", "horizon_radius", "horizon_age"):
+            arrays.setdefault(name, None)  # saved before the horizon test (issue 11)
         events = tuple(Event(float(e[0]), str(e[1]), str(e[2]), str(e[3]) if len(e) > 3 else "")
                        for e in meta["events"])
         known = set(_SUMMARY_KEYS) | {"scenario", "pairs"}
