@@ -24,16 +24,14 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 #: Simulation 2's trajectory and fault situation in 1.2 s: the S1E outage at the turning point of
 #: joint 1 (sin(1.79975 t) turns at 0.8728 s), all four pairs, the default configuration.
-TURN = {
-    "name": "s1e_turn",
-    "simulation": {"duration": 1.2},
-    "faults": [{"sensor": "S1E", "kind": "outage", "time": 0.873}],
-}
+TURN_FAULT = [{"sensor": "S1E", "kind": "outage", "time": 0.873}]
 
 
-def _scenario(detectors=("residual", "horizon"), **extra):
-    sc = load_scenario(SCENARIOS / "sim2_four_pairs.toml").with_overrides(TURN)
-    return sc.with_overrides({"diagnosis": {"detectors": list(detectors)}, **extra})
+def _scenario(detectors=("residual", "horizon"), duration=1.2, faults=TURN_FAULT):
+    sc = load_scenario(SCENARIOS / "sim2_four_pairs.toml")
+    sim = {**sc.to_dict()["simulation"], "duration": duration}
+    return sc.with_overrides({"name": "s1e_turn", "simulation": sim, "faults": faults,
+                              "diagnosis": {"detectors": list(detectors)}})
 
 
 def _first_alarm(r, pair):
@@ -92,7 +90,7 @@ def test_predictor_holds_the_true_state_of_a_healthy_run():
     """Soundness over the whole horizon: from X̂ at several restarts, the open-loop sets hold
     the true state at every sample of the next N (default 40), for every pair. The engine's
     readings and torques are replayed through the observers in Python (deterministic)."""
-    sc = _scenario().with_overrides({"faults": [], "simulation": {"duration": 0.6}})
+    sc = _scenario(faults=[], duration=0.6)
     setup = prepare(sc)
     r = simulate(sc, engine="fast")
     assert not r.alarm.any() and not r.horizon.any()

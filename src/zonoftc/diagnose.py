@@ -119,7 +119,7 @@ class Diagnosis:
             joint_healthy=ones((n, 2), bool), sensor_alarm=r.alarm[:, P + 2:],
             sensor_healthy=ones((n, 4), bool), isolated=r.isolated, available=r.available,
             at_limit=np.zeros((n, 2), bool), guard=r.guard, horizon=r.horizon,
-            horizon_radius=r.horizon_radius, horizon_age=r.horizon_age,
+            horizon_radius=r.horizon_radius, horizon_age=r.horizon_age, accel=r.accel,
             events=self.events,
             stop_time=float(self.log.t[r.stop.k]) if r.stop.k >= 0 else None,
             stop_reason=(stop_message(r.stop.code, r.stop.subject, r.pairs)
@@ -193,7 +193,7 @@ def diagnose_log(log: ArmLog, scenario: Scenario, *, params: ManipulatorParams =
                           sensor_alarm=rep.alarm[:, P + 2:], isolated=rep.isolated,
                           available=rep.available, selected=rep.selected,
                           at_limit=np.zeros((n, 2), dtype=bool), guard=rep.guard,
-                          horizon=rep.horizon, stop=rep.stop)
+                          horizon=rep.horizon, accel=rep.accel, stop=rep.stop)
     return Diagnosis(scenario=sc, log=log, replay=rep, events=events, source=source)
 
 

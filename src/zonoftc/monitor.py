@@ -365,7 +365,7 @@ class Monitor:
 
     def _decision(self, k: int) -> Decision:
         (_u_cmd, u, xh, _xl, _xu, _rl, _ru, alarm, _lat, selected, _jl, _ju, iso,
-         avail, _excl, _tl, _guard, _horizon, _hr, _ha) = self._out
+         avail, _excl, _tl, _guard, _horizon, _hr, _ha, _acc) = self._out
         istate = self._cst[5].tolist()
         seen = (istate[F._I_STOP_K], istate[F._I_ESC_K])
         if seen != self._stop_seen:
@@ -405,7 +405,8 @@ class Replay:
     ``u_cmd``, ``command`` (N, 2) the command before and after saturation; ``guard`` (N, P) the
     run-time guard of each set observer tripped; ``horizon`` (N, P) the horizon test alarmed
     (issue 11), ``horizon_radius`` (N, P, 2) and ``horizon_age`` (N, P) its residual radii and
-    predictor age (:class:`zonoftc.sim.results.SimulationResult`); ``stop`` the trip record;
+    predictor age, ``accel`` (N, P) the acceleration test alarmed
+    (:class:`zonoftc.sim.results.SimulationResult`); ``stop`` the trip record;
     ``wall_time_s`` the replay's wall time.
     """
 
@@ -431,6 +432,7 @@ class Replay:
     horizon: np.ndarray
     horizon_radius: np.ndarray
     horizon_age: np.ndarray
+    accel: np.ndarray
     stop: StopRecord
     wall_time_s: float
 
@@ -496,10 +498,10 @@ def replay(monitor: Monitor, t, readings, torque, x_ref=None, u_ref=None) -> Rep
         drop[k] = monitor._dropout
     wall = time.perf_counter() - start
     (u_cmd, u, xh, xl, xu, rl, ru, alarm, _lat, selected, jl, ju, iso, avail, _excl,
-     _tl, guard, horizon, horizon_radius, horizon_age) = logs
+     _tl, guard, horizon, horizon_radius, horizon_age, accel) = logs
     return Replay(pairs=monitor.pairs, test_names=monitor.test_names, t=t, alarm=alarm,
                   latched=lat, isolated=iso, dropout=drop, available=avail, selected=selected,
                   x_hat=xh, X_hat_lower=xl, X_hat_upper=xu, R_lower=rl, R_upper=ru,
                   joint_R_lower=jl, joint_R_upper=ju, u_cmd=u_cmd, command=u, guard=guard,
                   horizon=horizon, horizon_radius=horizon_radius, horizon_age=horizon_age,
-                  stop=monitor.stop_record(), wall_time_s=wall)
+                  accel=accel, stop=monitor.stop_record(), wall_time_s=wall)

@@ -38,7 +38,8 @@ disturbance bounds, the safety stop, and the injected sensor faults. Schema::
                                         # for argmin (eq. 21 as printed), 0.02 s otherwise
     [diagnosis]                         # optional table
     readmit = false                     # true: a sensor comes back after N_r passing samples
-    detectors = ["residual", "horizon"] # pair tests: eq. (19), + the open-loop horizon test
+    detectors = ["residual", "horizon", "acceleration"]  # pair tests: eq. (19), the open-loop
+                                        # horizon test, the acceleration test of the readings
     horizon = 40                        # samples between the horizon predictor's restarts
     [safety]                            # optional table: the fail-safe layer (zonoftc.supervision)
     enabled = true                      # false: the paper's scheme as printed
@@ -135,9 +136,10 @@ DEFAULT_OMEGA: str | tuple[float, ...] = OMEGA_MODEL
 DEFAULT_INITIAL_RADIUS = 0.01  # X_i(0) = 0 (+) 0.01 I4 B^4
 DEFAULT_SUBSTEPS = 4  # same as robot.dynamics.DEFAULT_SUBSTEPS
 DEFAULT_REDUCTION_ORDER = 20  # the paper's s is not printed; 20 generators (order 5 in R^4)
-#: The pair tests of ``[diagnosis] detectors`` (issue 11): eq. (19) on the set observer, and the
-#: open-loop horizon test (:meth:`zonoftc.estimation.set_observer.SetValuedObserver.predict`).
-DETECTORS: tuple[str, ...] = ("residual", "horizon")
+#: The pair tests of ``[diagnosis] detectors`` (issue 11): eq. (19) on the set observer, the
+#: open-loop horizon test (:meth:`zonoftc.estimation.set_observer.SetValuedObserver.predict`) and
+#: the acceleration test of the readings (:mod:`zonoftc.accel_test`).
+DETECTORS: tuple[str, ...] = ("residual", "horizon", "acceleration")
 #: Default restart period of the horizon predictor [samples]. Decision (docs/assumptions.md,
 #: "Horizon test"): measured on sim 2 and the mixed-pair outages, 20-100 samples detect at the
 #: same samples; 40 keeps the predicted sets small (the hall pairs' grow ~1 rad/s x age).
@@ -502,14 +504,16 @@ class DiagnosisConfig:
         eq. (19) on the set observer (the paper's, alone in the paper presets); "horizon" adds
         the open-loop horizon test of each pair
         (:meth:`zonoftc.estimation.set_observer.SetValuedObserver.predict`), which a frozen
-        or offset reading cannot pull along. Default both (issue 11).
+        or offset reading cannot pull along; "acceleration" the test of the second differences
+        of each channel's readings against the accelerations the pair's set allows
+        (:mod:`zonoftc.accel_test`). Default all three (issue 11).
     horizon : int
         Samples between the restarts of the horizon predictor from X̂ (its longest
         prediction), >= 2. Default :data:`DEFAULT_HORIZON`.
     """
 
     readmit: bool = False
-    detectors: tuple[str, ...] = ("residual", "horizon")
+    detectors: tuple[str, ...] = DETECTORS
     horizon: int = 0  # 0: DEFAULT_HORIZON
 
     def __post_init__(self) -> None:
@@ -542,6 +546,11 @@ class DiagnosisConfig:
     def horizon_on(self) -> bool:
         """True when the horizon test runs."""
         return "horizon" in self.detectors
+
+    @property
+    def acceleration_on(self) -> bool:
+        """True when the acceleration test runs."""
+        return "acceleration" in self.detectors
 
     def to_dict(self) -> dict[str, Any]:
         """Canonical mapping."""

@@ -9,8 +9,9 @@ Definitions (the issue leaves them open; see docs/assumptions.md):
 - ``t_f``: the configured fault time (the campaign puts it on the sample grid); ``k_f`` its sample.
 - Detection of a pair: its first alarm (0 not in box(R), eq. 19) at or after ``t_f``; in a healthy
   run its first alarm at all (which is a false alarm). The run's detection time ``t_detect`` is
-  the earliest detection among the pairs that contain the faulty sensor; ``detected_by_horizon``
-  says whether that alarm came from the horizon test (issue 11) of such a pair.
+  the earliest detection among the pairs that contain the faulty sensor; ``detected_by`` which
+  test of such a pair alarmed then (issue 11: "horizon", "acceleration", both joined by "+", or
+  "residual" when neither, i.e. eq. (19) or its guard).
   ``guarantee_delay``: from t_f to the first sample at which some faulty pair's alarm is
   guaranteed (:func:`zonoftc.experiments.detectability.guarantee`; None: the fault stayed below
   every guarantee); ``missed_guarantee`` 1 if a faulty pair had not alarmed by its guaranteed
@@ -133,7 +134,7 @@ def metric_columns(pairs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
     cols += [
         ("detected", "INTEGER"),
         ("t_detect", "REAL"),
-        ("detected_by_horizon", "INTEGER"),
+        ("detected_by", "TEXT"),
         ("guarantee_delay", "REAL"),
         ("missed_guarantee", "INTEGER"),
         ("delay", "REAL"),
@@ -298,9 +299,14 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     k_d = min(ks) if ks else None  # type: ignore[type-var]
     out["detected"] = None if k_f >= n else int(k_d is not None)
     out["t_detect"] = None if k_d is None else float(t[k_d])
-    # issue 11: the detecting alarm came from the horizon test (of a faulty pair, at k_d)
-    out["detected_by_horizon"] = None if k_d is None else int(any(
-        det_k[p] == k_d and bool(r.horizon[k_d, pairs.index(p)]) for p in faulty_pairs))
+    # issue 11: which test of a faulty pair alarmed at k_d ("residual": neither new test did,
+    # so eq. (19) or its guard)
+    out["detected_by"] = None
+    if k_d is not None:
+        at_kd = [pairs.index(p) for p in faulty_pairs if det_k[p] == k_d]
+        by = [name for name, col in (("horizon", r.horizon), ("acceleration", r.accel))
+              if any(col[k_d, i] for i in at_kd)]
+        out["detected_by"] = "+".join(by) if by else "residual"
     # issue 11: the guaranteed detection of each faulty pair (experiments.detectability); a
     # guaranteed alarm that did not come by its sample is a soundness bug, never a statistic
     out["guarantee_delay"] = out["missed_guarantee"] = None

@@ -40,6 +40,7 @@ import time
 
 import numpy as np
 
+from zonoftc import accel_test as at
 from zonoftc import supervision as sv
 from zonoftc.controller import switching as sw
 from zonoftc.diagnosis import (
@@ -118,6 +119,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     horizon = np.zeros((n, P), dtype=bool)  # the horizon test alarmed (issue 11)
     hr_log = np.full((n, P, 2), np.nan)  # radii of its □(C X̄ ⊕ V); NaN: no verdict
     ha_log = np.full((n, P), -1, dtype=np.int64)  # its predictor's age; -1: off or not live
+    acc_log = np.zeros((n, P), dtype=bool)  # the acceleration test alarmed (issue 11)
     latched = np.zeros((n, P), dtype=bool)
     jl_log = np.zeros((n, 2))
     ju_log = np.zeros((n, 2))
@@ -175,6 +177,15 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     H = list(X)
     h_age = np.zeros(P, dtype=np.int64)
     h_live = np.ones(P, dtype=bool)
+    # the acceleration test (issue 11, accel_test): rings of the gated readings and of the
+    # bounds of q̈ per pair and channel over each sample
+    acc_on = setup.scenario.diagnosis.acceleration_on
+    y_ring = np.zeros((4, at.RING))
+    a_lo = np.full((P, 2, at.RING), np.nan)
+    a_hi = np.full((P, 2, at.RING), np.nan)
+    bx = np.empty((4, 4))
+    aout = np.empty((2, 2))
+    n_obs = 0  # observer steps so far (samples whose bounds are stored)
     mode = MODE_RUN
     stop = StopRecord()
     brake_pair = -1
@@ -192,6 +203,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
         y_log[k] = y_raw  # the sensor boundary: NaN = no reading, inf = invalid hall code
         if mode != MODE_OFF:
             sv.gate_readings(y_raw, y_last, valid_run, missing, invalid, y_all)
+            y_ring[:, k % at.RING] = y_all  # the acceleration test's readings
             unread[:] = missing | invalid
             sv.update_history(k, y_all, y_prev, y_prev2, last_change, partner_at, bad_step,
                               sf.resolution, IS_HALL, PARTNER)
@@ -215,7 +227,18 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 if N_h and h_live[i]:
                     ha_log[k, i] = h_age[i]
                 horizon[k, i] = h_alarm
-                alarm[k, i] = not ok or guard[k, i] or h_alarm  # indeterminate: an alarm
+                a_alarm = False
+                if acc_on:  # both channels (accel_test.window_test)
+                    om = obs.omega
+                    for c in range(2):
+                        s_ = setup.pair_sensor_idx[i, c]
+                        om_p = om[0] if c == 0 else om[0] + om[1]
+                        om_v = om[2] if c == 0 else om[2] + om[3]
+                        if at.window_test(k, y_ring[s_], a_lo[i, c], a_hi[i, c], valid_run[s_],
+                                          n_obs, dt, obs.v_bound[c], om_p, om_v, at.WINDOWS):
+                            a_alarm = True
+                acc_log[k, i] = a_alarm
+                alarm[k, i] = not ok or guard[k, i] or h_alarm or a_alarm  # indeterminate: alarm
                 rl_log[k, i], ru_log[k, i] = box.lower, box.upper
                 hull = X[i].interval_hull()
                 xl_log[k, i], xu_log[k, i] = hull.lower, hull.upper
@@ -339,6 +362,16 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             if mode != MODE_OFF:
                 u = ctrl.saturate(u_cmd)
                 u_log[k] = u
+                n_obs += 1
+                if acc_on:  # the bounds of q̈ over this sample, from X̂_k
+                    acc = setup.observers[0].model_error.accel.at(u)
+                    jr = k % at.RING
+                    for i in range(P):
+                        at.sample_box(X[i].center, X[i].generators, X[i].generators.shape[1],
+                                      dt, acc, bx[0], bx[1], bx[2], bx[3])
+                        at.accel_bounds(b_arr, bx[0], bx[1], bx[2], bx[3], u[0], u[1], aout)
+                        a_lo[i, :, jr] = aout[:, 0]
+                        a_hi[i, :, jr] = aout[:, 1]
                 for i, obs in enumerate(setup.observers):
                     if N_h and h_live[i]:
                         H[i] = obs.predict(H[i], u)  # eq. (18) with L = 0
@@ -373,7 +406,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
                   selected=selected, at_limit=limit_log, guard=guard)
     events = build_events(setup, stop=stop, excluded=excl_log, latched=tl_log,
-                          horizon=horizon, **arrays)
+                          horizon=horizon, accel=acc_log, **arrays)
     return setup.result(
         engine="reference",
         events=events,
@@ -397,6 +430,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
         horizon=horizon,
         horizon_radius=hr_log,
         horizon_age=ha_log,
+        accel=acc_log,
         **arrays,
     )
 

@@ -64,13 +64,14 @@ def _kernel_sources_digest() -> str:
     """SHA-256 (16 hex digits) of the files whose functions this module compiles.
 
     numba's cache checks only the source file of the function it compiles (this module): a
-    kernel of supervision.py or controller/switching.py inlined into ``_run_chunk`` and changed
+    kernel of supervision.py, controller/switching.py or accel_test.py inlined into
+    ``_run_chunk`` and changed
     since would otherwise load stale machine code. The cache directory is keyed by this digest,
     so a changed kernel anywhere recompiles (an old directory is simply no longer used).
     """
     pkg = Path(__file__).resolve().parents[1]
     h = hashlib.sha256()
-    for rel in ("sim/fast.py", "supervision.py", "controller/switching.py"):
+    for rel in ("sim/fast.py", "supervision.py", "controller/switching.py", "accel_test.py"):
         h.update((pkg / rel).read_bytes())
     return h.hexdigest()[:16]
 
@@ -86,6 +87,7 @@ import numba
 import numpy as np
 from numba.experimental import structref
 
+from zonoftc import accel_test as at
 from zonoftc import supervision as sv
 from zonoftc.controller import switching as sw
 from zonoftc.errors import ConfigError
@@ -870,8 +872,9 @@ def _control_scratch(P, T, nv, nr, s, M0, H0):
         np.zeros(4), np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
         np.zeros(4, dtype=np.bool_), np.zeros(T, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
         np.zeros(4, dtype=np.bool_), np.empty(4), np.empty((P, 4)), np.empty((P, 4)),
-        # issue 11: □X̄ of each horizon predictor
-        np.empty((P, 4)), np.empty((P, 4)),
+        # issue 11: □X̄ of each horizon predictor; the acceleration test's sample boxes
+        # (absolute lo, hi, relative lo, hi), a(u), the q̈ bounds
+        np.empty((P, 4)), np.empty((P, 4)), np.empty((4, 4)), np.empty(2), np.empty((2, 2)),
     )
 
 
@@ -887,20 +890,21 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     (:func:`_observe`).
     """
     (b, dt, _T3, _taylor_order, _theta_mean, _theta_scale, _W, _rho_lo, _rho_hi, _bits, _L_vertices,
-     _basis, _basis_inv, v_bound, _omega, _M0, _Mtau, _H0, _Htau, _s, _method, K, P_w, tau_max,
+     _basis, _basis_inv, v_bound, omega, _M0, _Mtau, _H0, _Htau, _s, _method, K, P_w, tau_max,
      stop_limit, pair_sensor_idx, is_hall, joint_idx, joint_w, res, test_mask, safety_on,
      kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
      torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
-     policy, hyst, dwell_n, blend_n, readmit, n_r, rank, env_lo, env_hi, n_h, _L_zero) = ctrl
+     policy, hyst, dwell_n, blend_n, readmit, n_r, rank, env_lo, env_hi, n_h, _L_zero, acc_on,
+     windows, _F0a, _Ftau_a) = ctrl
     (Xc, XG, Xm, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
      brake_q0, brake_v0, y_last, valid_run, latch_k, pass_run, excluded, since, blend_off,
-     blend_state, Hc, HG, Hm, h_age, h_live, _h_clock) = cst
+     blend_state, Hc, HG, Hm, h_age, h_live, h_clock, y_ring, a_lo, a_hi) = cst
     (ws, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, Mu, Hu, kin, comm, available, unlatched,
      implicated, sensor_ok, xs, qdds, u_ref_s, xb, y_g, missing, invalid, unread, released,
-     readmitted, oo, xi_star, xi_lo, xi_hi, h_lo, h_hi) = scr
+     readmitted, oo, xi_star, xi_lo, xi_hi, h_lo, h_hi, _bx, _acc2, _aout) = scr
     (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
      jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log, hr_log,
-     ha_log) = out
+     ha_log, acc_log) = out
     P = Xc.shape[0]
     T_tests = latched.shape[0]
     mode = istate[_I_MODE]
@@ -910,6 +914,9 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
         for j in range(4):
             unread[j] = missing[j] or invalid[j]
         y_all = y_g
+        ring = y_ring.shape[1]
+        for j in range(4):  # the acceleration test's readings (gated: never a NaN)
+            y_ring[j, k % ring] = y_all[j]
         _update_history(k, y_all, y_prev, y_prev2, last_change, partner_at, bad_step, res,
                         is_hall, partner)
         new_alarm = False
@@ -938,7 +945,17 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                 if h_live[i]:
                     ha_log[r, i] = h_age[i]
             horizon_log[r, i] = h_alarm
-            alarm[r, i] = not ok or g or h_alarm  # an indeterminate test is an alarm
+            a_alarm = False
+            if acc_on:  # the acceleration test of both channels (accel_test.window_test)
+                for c in range(2):
+                    sc_ = pair_sensor_idx[i, c]
+                    om_p = omega[i, 0] if c == 0 else omega[i, 0] + omega[i, 1]
+                    om_v = omega[i, 2] if c == 0 else omega[i, 2] + omega[i, 3]
+                    if at.window_test(k, y_ring[sc_], a_lo[i, c], a_hi[i, c], valid_run[sc_],
+                                      h_clock[0], dt, v_bound[i, c], om_p, om_v, windows):
+                        a_alarm = True
+            acc_log[r, i] = a_alarm
+            alarm[r, i] = not ok or g or h_alarm or a_alarm  # indeterminate: an alarm
             _hull(Xc[i], XG[i], m, buf, rs, xl_log[r, i], xu_log[r, i])
             for j in range(4):
                 xh_log[r, i, j] = Xc[i, j]
@@ -1122,15 +1139,26 @@ def _observe(ctrl, cst, scr, out, r):
     """
     (b, dt, T3, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices,
      basis, basis_inv, v_bound, omega, M0, Mtau, H0, Htau, s, method) = ctrl[:21]
-    n_h, L_zero = ctrl[-2], ctrl[-1]
+    n_h, L_zero, acc_on, _windows, F0a, Ftau_a = ctrl[-6:]
     Xc, XG, Xm = cst[0], cst[1], cst[2]
-    Hc, HG, Hm, h_age, h_live, h_clock = cst[-6:]
+    Hc, HG, Hm, h_age, h_live, h_clock, _y_ring, a_lo, a_hi = cst[-9:]
     ws, ys, u, Mu, Hu = scr[0], scr[5], scr[9], scr[10], scr[11]
-    h_lo, h_hi = scr[-2], scr[-1]
+    h_lo, h_hi, bx, acc2, aout = scr[-5:]
     xl_log, xu_log = out[3], out[4]
     _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu)
     h_clock[0] += 1
     restart = n_h > 0 and h_clock[0] % n_h == 0
+    if acc_on:  # the bounds of q̈ over this sample (from X̂_k, before it advances)
+        ring = a_lo.shape[2]
+        jr = (h_clock[0] - 1) % ring
+        for j in range(2):
+            acc2[j] = F0a[j] + abs(u[0]) * Ftau_a[0, j] + abs(u[1]) * Ftau_a[1, j]
+        for i in range(Xc.shape[0]):
+            at.sample_box(Xc[i], XG[i], Xm[i], dt, acc2, bx[0], bx[1], bx[2], bx[3])
+            at.accel_bounds(b, bx[0], bx[1], bx[2], bx[3], u[0], u[1], aout)
+            for c in range(2):
+                a_lo[i, c, jr] = aout[c, 0]
+                a_hi[i, c, jr] = aout[c, 1]
     for i in range(Xc.shape[0]):
         if n_h > 0 and h_live[i]:  # the horizon predictor: eq. (18) with L = 0
             Hm[i] = _observer_step(
@@ -1214,7 +1242,7 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
             y[s] = y_hold[s]
             dropout[s] = True
     (u_cmd_log, u_log, _xh, _xl, _xu, _rl, _ru, alarm, _lat, selected, _jl, _ju, _iso,
-     avail_log, _ex, _tl, guard_log, horizon_log, hr_log, ha_log) = out
+     avail_log, _ex, _tl, guard_log, horizon_log, hr_log, ha_log, acc_log) = out
     # the rows _decide writes only in some branches: their initial values (controller_outputs)
     for j in range(2):
         u_cmd_log[0, j] = 0.0
@@ -1228,6 +1256,7 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
         hr_log[0, i, 0] = np.nan
         hr_log[0, i, 1] = np.nan
         ha_log[0, i] = -1
+        acc_log[0, i] = False
     selected[0] = -1
     _decide(k, readings, kr, x_ref, u_ref, ctrl, cst, scr, out, 0, 0)
     return 0
@@ -1391,6 +1420,10 @@ def controller_data(setup) -> tuple:
         # issue 11: the horizon test's restart period (0: off) and the zero gain of its
         # open-loop predictors (eq. 18 with L = 0, SetValuedObserver.predict)
         int(setup.horizon_samples), np.zeros_like(arr(obs[0].model.design.L_vertices)),
+        # issue 11: the acceleration test (accel_test): on, its windows m, the envelope's
+        # acceleration bound a(u) = F0 + |u1| Ftau[0] + |u2| Ftau[1]
+        bool(sc.diagnosis.acceleration_on), arr(at.WINDOWS, i64), arr(acc.F0),
+        arr(acc.Ftau),
     )
 
 
@@ -1436,6 +1469,10 @@ def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
         # the number of observer steps so far (the restart clock)
         _arr(np.stack([Z.center for Z in X0])).copy(), XG.copy(), Xm.copy(),
         np.zeros(P, dtype=i64), np.ones(P, dtype=np.bool_), np.zeros(1, dtype=i64),
+        # issue 11: the acceleration test's rings: the gated readings per sensor, the bounds
+        # of q̈ per pair and channel over each sample (by sample index mod at.RING)
+        np.zeros((4, at.RING)), np.full((P, 2, at.RING), np.nan),
+        np.full((P, 2, at.RING), np.nan),
     )
 
 
@@ -1456,7 +1493,10 @@ def controller_outputs(n: int, P: int, T_tests: int) -> tuple:
         np.zeros((n, P), dtype=np.bool_),
         # issue 11: the horizon test alarmed, the radii of its □(C X̄ ⊕ V) (NaN: no verdict),
         # its predictor's age (-1: off or not live)
-        np.zeros((n, P), dtype=np.bool_), np.full((n, P, 2), np.nan), np.full((n, P), -1, dtype=i64),
+        np.zeros((n, P), dtype=np.bool_), np.full((n, P, 2), np.nan),
+        np.full((n, P), -1, dtype=i64),
+        # issue 11: the acceleration test alarmed
+        np.zeros((n, P), dtype=np.bool_),
     )
 
 
@@ -1501,11 +1541,12 @@ class FastInputs:
                          np.zeros((n, 2), dtype=np.bool_))
         (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
          jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log, hr_log,
-         ha_log) = self.out
+         ha_log, acc_log) = self.out
         x_log, y_log, in_hull, limit_log = self.sim_logs
         self.logs = (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log,
                      alarm, latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log,
-                     limit_log, excl_log, tl_log, guard_log, horizon_log, hr_log, ha_log)
+                     limit_log, excl_log, tl_log, guard_log, horizon_log, hr_log, ha_log,
+                     acc_log)
 
     @classmethod
     def from_setup(cls, setup) -> FastInputs:
@@ -1592,14 +1633,14 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
     wall = time.perf_counter() - loop_start
     (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
      selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, excl_log,
-     tl_log, guard_log, horizon_log, hr_log, ha_log) = fi.logs
+     tl_log, guard_log, horizon_log, hr_log, ha_log, acc_log) = fi.logs
     P = fi.P
     stop = fi.stop_record()
     arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
                   selected=selected, at_limit=limit_log, guard=guard_log)
     events = build_events(setup, stop=stop, excluded=excl_log, latched=tl_log,
-                          horizon=horizon_log, **arrays)
+                          horizon=horizon_log, accel=acc_log, **arrays)
     return setup.result(
         engine="fast",
         events=events,
@@ -1623,5 +1664,6 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         horizon=horizon_log,
         horizon_radius=hr_log,
         horizon_age=ha_log,
+        accel=acc_log,
         **arrays,
     )

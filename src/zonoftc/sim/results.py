@@ -59,6 +59,7 @@ _ARRAY_FIELDS = (
     "horizon",
     "horizon_radius",
     "horizon_age",
+    "accel",
 )
 
 #: Files of a saved result (the completion marker lists at least these).
@@ -138,6 +139,7 @@ class SimulationResult:
     □({y} ⊕ −(C X̄ ⊕ V)) [rad] (NaN when it gave no verdict); ``horizon_age`` (N, P) the age
     of its predictor in samples (X̄ = the prediction from X̂ of sample k − age; -1 when off or
     not live). The guarantees of :mod:`zonoftc.experiments.detectability` rest on these.
+    ``accel`` (N, P) bool: the pair's acceleration test (:mod:`zonoftc.accel_test`) alarmed.
     """
 
     name: str
@@ -181,13 +183,15 @@ class SimulationResult:
     horizon: np.ndarray | None = None
     horizon_radius: np.ndarray | None = None
     horizon_age: np.ndarray | None = None
+    accel: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = self.t.shape[0]
         p = len(self.pairs)
         for name, default in (("horizon", np.zeros((n, p), dtype=bool)),
                               ("horizon_radius", np.full((n, p, 2), np.nan)),
-                              ("horizon_age", np.full((n, p), -1, dtype=np.int64))):
+                              ("horizon_age", np.full((n, p), -1, dtype=np.int64)),
+                              ("accel", np.zeros((n, p), dtype=bool))):
             if getattr(self, name) is None:  # the test off, or saved before it existed
                 object.__setattr__(self, name, default)
         expected = {
@@ -220,6 +224,7 @@ class SimulationResult:
             "horizon": (n, p),
             "horizon_radius": (n, p, 2),
             "horizon_age": (n, p),
+            "accel": (n, p),
         }
         for name, shape in expected.items():
             arr = np.asarray(getattr(self, name))
@@ -539,7 +544,7 @@ class SimulationResult:
         meta = json.loads((d / "summary.json").read_text())
         with np.load(d / "timeseries.npz", allow_pickle=False) as data:
             arrays = {name: data[name] for name in _ARRAY_FIELDS if name in data.files}
-        for name in ("horizon", "horizon_radius", "horizon_age"):
+        for name in ("horizon", "horizon_radius", "horizon_age", "accel"):
             arrays.setdefault(name, None)  # saved before the horizon test (issue 11)
         events = tuple(Event(float(e[0]), str(e[1]), str(e[2]), str(e[3]) if len(e) > 3 else "")
                        for e in meta["events"])

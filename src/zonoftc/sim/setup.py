@@ -510,7 +510,8 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
                  selected: np.ndarray, at_limit: np.ndarray, guard: np.ndarray,
                  stop: StopRecord, excluded: np.ndarray | None = None,
                  latched: np.ndarray | None = None,
-                 horizon: np.ndarray | None = None) -> tuple[Event, ...]:
+                 horizon: np.ndarray | None = None,
+                 accel: np.ndarray | None = None) -> tuple[Event, ...]:
     """The events of a run from its logs, for both engines (one implementation).
 
     Per sample, in this order: joint-test alarms, pair alarms (each followed by its ``guard``
@@ -523,7 +524,7 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     gets a new one), an "isolation" each time a sensor is isolated. A suspension is a pair
     leaving eq. (20) while its own test is silent; its detail names why (the isolated sensor, or
     the unexplained latched tests implicating it). A pair alarm raised with the horizon test
-    (``horizon``, issue 11) says so in its detail ("horizon test").
+    (``horizon``) or the acceleration test (``accel``, issue 11) names them in its detail.
     """
     t = setup.t
     n = setup.steps
@@ -563,7 +564,9 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
             add(k, 0, j, Event(float(t[k]), "alarm", JOINT_TEST_NAMES[j]))
     for i, pair in enumerate(setup.pairs):
         for k in alarm_samples(alarm[:, i], None if pl is None else pl[:, i]):
-            why = "horizon test" if horizon is not None and horizon[k, i] else ""
+            why = ", ".join(name for name, col in (("horizon test", horizon),
+                                                   ("acceleration test", accel))
+                            if col is not None and col[k, i])
             add(k, 1, 2 * i, Event(float(t[k]), "alarm", pair, why))
         k = first(guard[:, i])
         if k >= 0:
