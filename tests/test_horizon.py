@@ -1,11 +1,12 @@
-"""The horizon test of issue 11: an open-loop predictor per pair (eq. 18 with L = 0), restarted
-from the set observer's X̂ every N samples and tested with eq. (19).
+"""The detectors of issue 11 in the closed loop: the horizon test (an open-loop predictor per pair,
+eq. 18 with L = 0, restarted from the set observer's X̂ every N samples and tested with eq. 19)
+and the acceleration test (zonoftc.accel_test; its kernels in tests/test_accel_test.py).
 
 Claims tested here: the predictor is eq. (18) with the gain set to zero and reads no
 measurement; it holds the true state of a healthy run over its whole horizon (soundness); both
-engines take the same decisions with it; it detects a frozen encoder that the paper's residual
-sees late or never (the sim-2 situation: joint 1 at its turning point); the scenario fields are
-validated.
+engines take the same decisions with both tests; they detect a frozen encoder that the paper's
+residual sees late or never (the sim-2 situation: joint 1 at its turning point); the scenario
+fields are validated.
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 TURN_FAULT = [{"sensor": "S1E", "kind": "outage", "time": 0.873}]
 
 
-def _scenario(detectors=("residual", "horizon"), duration=1.2, faults=TURN_FAULT):
+def _scenario(detectors=("residual", "horizon", "acceleration"), duration=1.2,
+              faults=TURN_FAULT):
     sc = load_scenario(SCENARIOS / "sim2_four_pairs.toml")
     sim = {**sc.to_dict()["simulation"], "duration": duration}
     return sc.with_overrides({"name": "s1e_turn", "simulation": sim, "faults": faults,
@@ -58,7 +60,11 @@ def test_bad_diagnosis_fields_name_the_field(bad, field):
 
 def test_defaults_and_paper_presets():
     d = DiagnosisConfig()
-    assert d.detectors == ("residual", "horizon") and d.horizon == DEFAULT_HORIZON
+    assert d.detectors == ("residual", "horizon", "acceleration")
+    assert d.horizon == DEFAULT_HORIZON
+    # the order of the table does not matter
+    assert DiagnosisConfig(detectors=("acceleration", "residual")).detectors == (
+        "residual", "acceleration")
     assert DiagnosisConfig.from_dict({"horizon": 0}).horizon == DEFAULT_HORIZON
     for name in ("paper_sim1", "paper_sim2"):  # the paper: eq. (19) alone
         sc = load_scenario(SCENARIOS / f"{name}.toml")
@@ -93,7 +99,7 @@ def test_predictor_holds_the_true_state_of_a_healthy_run():
     sc = _scenario(faults=[], duration=0.6)
     setup = prepare(sc)
     r = simulate(sc, engine="fast")
-    assert not r.alarm.any() and not r.horizon.any()
+    assert not r.alarm.any() and not r.horizon.any() and not r.accel.any()
     N = setup.horizon_samples
     starts = (1, 137, 400)
     for i, obs in enumerate(setup.observers):
@@ -111,39 +117,50 @@ def test_predictor_holds_the_true_state_of_a_healthy_run():
             X = obs.step(X, r.u[k], r.readings[k, idx])
 
 
+ALL = ("residual", "horizon", "acceleration")
+
+
 @pytest.fixture(scope="module")
 def turn_runs():
-    return {det: {eng: simulate(_scenario(det), engine=eng) for eng in ("fast", "reference")}
-            for det in (("residual",), ("residual", "horizon"))}
+    runs = {det: simulate(_scenario(det), engine="fast")
+            for det in (("residual",), ("residual", "horizon"), ("residual", "acceleration"), ALL)}
+    runs["reference"] = simulate(_scenario(ALL), engine="reference")
+    return runs
 
 
-def test_engines_agree_with_the_horizon_test(turn_runs):
-    for det, runs in turn_runs.items():
-        f, ref = runs["fast"], runs["reference"]
-        assert f.events == ref.events, det
-        np.testing.assert_array_equal(f.alarm, ref.alarm)
-        np.testing.assert_array_equal(f.horizon, ref.horizon)
-        np.testing.assert_array_equal(f.selected, ref.selected)
-        assert np.abs(f.x - ref.x).max() < 1e-9
+def test_engines_agree_with_the_new_detectors(turn_runs):
+    f, ref = turn_runs[ALL], turn_runs["reference"]
+    assert f.events == ref.events
+    for name in ("alarm", "horizon", "accel", "horizon_age", "selected", "isolated"):
+        np.testing.assert_array_equal(getattr(f, name), getattr(ref, name), err_msg=name)
+    # a logged metric (not a decision): the engines round the residual box in another order
+    np.testing.assert_allclose(f.horizon_radius, ref.horizon_radius, rtol=1e-12, atol=1e-14)
+    assert np.abs(f.x - ref.x).max() < 1e-9
 
 
-def test_horizon_test_sees_the_frozen_encoder_at_the_turning_point(turn_runs):
-    """S1E freezes while joint 1 turns (sim 2's situation). Measured: the encoder pair alarms
-    9 ms after the fault with the horizon test (20 ms without), S1E-S2H 80 ms after it (not in
-    the 0.33 s left without); the alarm event says which test fired."""
+def test_new_detectors_see_the_frozen_encoder_at_the_turning_point(turn_runs):
+    """S1E freezes while joint 1 turns (sim 2's situation). Measured (fast engine): eq. (19)
+    alone: S1E-S2E 20 ms after the fault, S1E-S2H not in the 0.33 s left; with the horizon
+    test 9 ms and 80 ms; with the acceleration test 8 ms and 13 ms; each alarm event names
+    the test that fired."""
     t_f = 0.873
-    res = turn_runs[("residual",)]["fast"]
-    hor = turn_runs[("residual", "horizon")]["fast"]
-    assert not res.horizon.any()
-    t_ee = _first_alarm(hor, "S1E-S2E")
-    assert t_ee is not None and t_ee - t_f <= 0.015
-    assert _first_alarm(res, "S1E-S2E") - t_f >= t_ee - t_f + 0.005
-    t_eh = _first_alarm(hor, "S1E-S2H")
-    assert t_eh is not None and t_eh - t_f <= 0.15
-    assert _first_alarm(res, "S1E-S2H") is None
-    alarms = {e.subject: e.detail for e in hor.events if e.kind == "alarm"}
-    assert alarms["S1E-S2H"] == "horizon test"
+    res, hor = turn_runs[("residual",)], turn_runs[("residual", "horizon")]
+    acc, both = turn_runs[("residual", "acceleration")], turn_runs[ALL]
+    assert not res.horizon.any() and not res.accel.any() and not hor.accel.any()
+    assert not acc.horizon.any()
+    d = {name: {p: _first_alarm(r, p) for p in ("S1E-S2E", "S1E-S2H")}
+         for name, r in (("res", res), ("hor", hor), ("acc", acc), ("all", both))}
+    assert 0.015 <= d["res"]["S1E-S2E"] - t_f <= 0.03 and d["res"]["S1E-S2H"] is None
+    assert d["hor"]["S1E-S2E"] - t_f <= 0.015 and d["hor"]["S1E-S2H"] - t_f <= 0.15
+    assert d["acc"]["S1E-S2E"] - t_f <= 0.015 and d["acc"]["S1E-S2H"] - t_f <= 0.02
+    for p in ("S1E-S2E", "S1E-S2H"):
+        assert d["all"][p] == min(d["hor"][p], d["acc"][p])
+    details = {e.subject: e.detail for e in hor.events if e.kind == "alarm"}
+    assert details["S1E-S2H"] == "horizon test"
+    details = {e.subject: e.detail for e in acc.events if e.kind == "alarm"}
+    assert details["S1E-S2H"] == "acceleration test"
     # the pairs without S1E stay silent, and S1E is the sensor isolated
-    for p in ("S1H-S2H", "S1H-S2E"):
-        assert _first_alarm(hor, p) is None
-    assert [e.subject for e in hor.events if e.kind == "isolation"] == ["S1E"]
+    for r in (hor, acc, both):
+        for p in ("S1H-S2H", "S1H-S2E"):
+            assert _first_alarm(r, p) is None
+        assert [e.subject for e in r.events if e.kind == "isolation"] == ["S1E"]
