@@ -22,6 +22,7 @@ import typer
 
 from zonoftc import __version__
 from zonoftc.cli_campaign import register as register_campaign_commands
+from zonoftc.cli_detectability import register as register_detectability_command
 from zonoftc.cli_diagnose import register as register_diagnose_command
 from zonoftc.errors import ZonoftcError
 
@@ -280,3 +281,4 @@ def _comparison_table(summaries: dict) -> str:
 
 register_campaign_commands(app)
 register_diagnose_command(app)
+register_detectability_command(app)

@@ -10,7 +10,8 @@ reading's error against the true joint angle). A test of eq. (19) on a set S ∋
 so the test alarms at such a sample, whatever the fault. Two sets of a run hold the true state
 with certainty (soundness, docs/assumptions.md) while a fault is active:
 
-- X̂_{k_f}, the set observer's set at the fault sample (built from healthy readings only): the
+- X̂_{k_f}, the set observer's set at the first faulty sample k_f (built from healthy readings
+  only; faults act on the samples after t_f, :func:`first_faulty_sample`): the
   residual test (eq. 19) is guaranteed to alarm at k_f when |e_{k_f}| > 2 ρ_{k_f} − v_c;
 - X̄_k of the horizon test (issue 11) while its predictor started at or before k_f
   (``k − horizon_age[k] <= k_f``) and gives a verdict: guaranteed at the first such k with
@@ -32,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from zonoftc.sensors import PAIRS, SENSORS
+from zonoftc.sensors import PAIRS, SENSORS, TIME_EPS
 from zonoftc.sim.results import SimulationResult
 
 #: Absolute margin [rad] of the guarantee: |e| > 2ρ − v + MARGIN. Far above the rounding of the
@@ -54,10 +55,11 @@ def _reading_error(result: SimulationResult, sensor: str) -> np.ndarray:
 
 
 def _running(result: SimulationResult) -> int:
-    """Samples before the stop (the tests decide on every one of them)."""
+    """Samples up to the stop's, included (the tests decide on every one of them: a stop is
+    decided after the sample's tests)."""
     if result.stop_time is None:
         return result.steps
-    return int(np.searchsorted(result.t, result.stop_time - 1e-9 * result.dt, side="left"))
+    return int(np.searchsorted(result.t, result.stop_time + 1e-9 * result.dt, side="right"))
 
 
 @dataclass(frozen=True)
@@ -79,9 +81,16 @@ class Guarantee:
     by: str
 
 
-def guarantee(result: SimulationResult, sensor: str, k_f: int) -> tuple[Guarantee, ...]:
-    """The guaranteed detection sample of each pair holding ``sensor`` for a fault at k_f
-    (module docstring)."""
+def first_faulty_sample(result: SimulationResult, t_f: float) -> int:
+    """k_f of the module docstring: the first sample a fault at t_f acts on (faults act on
+    ``t > t_f + TIME_EPS``, :mod:`zonoftc.sensors`); ``steps`` if none."""
+    return int(np.searchsorted(result.t, t_f + TIME_EPS, side="right"))
+
+
+def guarantee(result: SimulationResult, sensor: str, t_f: float) -> tuple[Guarantee, ...]:
+    """The guaranteed detection sample of each pair holding ``sensor`` for a fault at time
+    t_f (module docstring; k_f = :func:`first_faulty_sample`)."""
+    k_f = first_faulty_sample(result, t_f)
     e = np.abs(_reading_error(result, sensor))
     v = _noise_bound(result, sensor)
     n_run = _running(result)
@@ -154,4 +163,4 @@ def radii_table(result: SimulationResult, *, settle: float = 0.5) -> list[dict[s
     return rows
 
 
-__all__ = ["MARGIN", "Guarantee", "guarantee", "radii_table"]
+__all__ = ["MARGIN", "Guarantee", "first_faulty_sample", "guarantee", "radii_table"]

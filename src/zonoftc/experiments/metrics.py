@@ -311,7 +311,7 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     # guaranteed alarm that did not come by its sample is a soundness bug, never a statistic
     out["guarantee_delay"] = out["missed_guarantee"] = None
     if k_f < n and fault.sensor is not None:
-        gs = [g for g in guarantee(r, fault.sensor, k_f) if g.k is not None]
+        gs = [g for g in guarantee(r, fault.sensor, fault.time) if g.k is not None]
         if gs:
             out["guarantee_delay"] = float(t[min(g.k for g in gs)] - t[k_f])
             out["missed_guarantee"] = int(any(det_k[g.pair] is None or det_k[g.pair] > g.k
