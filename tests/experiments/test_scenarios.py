@@ -75,7 +75,9 @@ def test_dict_round_trip_and_canonical_defaults():
     assert d["estimators"]["reduction_method"] == "combastel"
     assert d["controller"] == {"torque_stop_limit": 0.0, "torque_stop_on": "deviation",
                                "switching": "hysteresis", "hysteresis": 0.5, "dwell": 0.05}
-    assert d["diagnosis"] == {"readmit": False}
+    assert d["diagnosis"] == {"readmit": False,
+                              "detectors": ["residual", "horizon", "acceleration"],
+                              "horizon": 40}
     # the fail-safe layer is on by default; the robot-dependent limits stay unset
     assert d["safety"] == {"enabled": True, "position_tolerance": 0.05,
                            "following_error": [0.1, 0.1], "following_error_after": 0.5,

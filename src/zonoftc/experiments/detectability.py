@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from zonoftc.scenario import NoiseConfig
 from zonoftc.sensors import PAIRS, SENSORS, TIME_EPS
 from zonoftc.sim.results import SimulationResult
 
@@ -42,9 +43,10 @@ MARGIN = 1e-9
 
 
 def _noise_bound(result: SimulationResult, sensor: str) -> float:
-    noise = result.scenario.get("noise", {})
+    """The run's noise bound v of the sensor (the scenario's [noise], else its default)."""
+    noise = result.scenario.get("noise") or {}
     key = "hall_bound" if sensor.endswith("H") else "encoder_bound"
-    return float(noise[key])
+    return float(noise.get(key, getattr(NoiseConfig(), key)))
 
 
 def _reading_error(result: SimulationResult, sensor: str) -> np.ndarray:
