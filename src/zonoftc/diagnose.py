@@ -185,13 +185,13 @@ def diagnose_log(log: ArmLog, scenario: Scenario, *, params: ManipulatorParams =
     monitor = Monitor.from_scenario(sc, params=params)
     monitor.warm_up()  # compile / cache load outside the replay's wall time
     rep = replay(monitor, log.t, log.readings, log.torque, log.x_ref, log.u_ref)
-    setup = dataclasses.replace(monitor.setup, t=log.t, faults=())
+    setup = dataclasses.replace(monitor.setup, faults=())
     P = len(rep.pairs)
     events = build_events(setup, alarm=rep.alarm[:, :P], joint_alarm=rep.alarm[:, P:P + 2],
                           sensor_alarm=rep.alarm[:, P + 2:], isolated=rep.isolated,
                           available=rep.available, selected=rep.selected,
                           at_limit=np.zeros((n, 2), dtype=bool), guard=rep.guard,
-                          stop=rep.stop)
+                          stop=rep.stop, t=log.t)
     return Diagnosis(scenario=sc, log=log, replay=rep, events=events, source=source)
 
 

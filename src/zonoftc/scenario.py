@@ -211,6 +211,9 @@ class SimulationConfig:
         The simulated truth, one of :data:`PLANTS`: ``"model"`` (default, eq. (3) by zonoftc's
         RK4) or ``"mujoco"`` (the same arm written as MJCF and integrated by MuJoCo,
         :class:`zonoftc.robot.mujoco_plant.MujocoPlant`; needs the extra ``zonoftc[mujoco]``).
+    log_every : int
+        Keep every ``log_every``-th sample of the logs, >= 1 (issue 13, long runs; the events
+        and the summary stay at full resolution). Default 1: every sample.
     """
 
     duration: float
@@ -219,6 +222,7 @@ class SimulationConfig:
     substeps: int = DEFAULT_SUBSTEPS
     initial_state: str = "rest"
     plant: str = "model"
+    log_every: int = 1
 
     def __post_init__(self) -> None:
         p = "simulation"
@@ -243,7 +247,11 @@ class SimulationConfig:
         plant = _string(f"{p}.plant", self.plant)
         if plant not in PLANTS:
             raise ConfigError(f"{p}.plant must be one of {list(PLANTS)}, got {plant!r}")
-        for k, v in (("duration", duration), ("dt", dt), ("seed", seed), ("substeps", substeps)):
+        log_every = _integer(f"{p}.log_every", self.log_every)
+        if log_every < 1:
+            raise ConfigError(f"{p}.log_every must be >= 1, got {log_every}")
+        for k, v in (("duration", duration), ("dt", dt), ("seed", seed), ("substeps", substeps),
+                     ("log_every", log_every)):
             object.__setattr__(self, k, v)
 
     @property
@@ -252,10 +260,14 @@ class SimulationConfig:
         return round(self.duration / self.dt)
 
     def to_dict(self) -> dict[str, Any]:
-        """Canonical mapping."""
-        return {"duration": self.duration, "dt": self.dt, "seed": self.seed,
-                "substeps": self.substeps, "initial_state": self.initial_state,
-                "plant": self.plant}
+        """Canonical mapping (``log_every`` only when it is not 1, so the mapping, and the
+        campaign keys hashed from it, of a scenario written before issue 13 do not change)."""
+        d = {"duration": self.duration, "dt": self.dt, "seed": self.seed,
+             "substeps": self.substeps, "initial_state": self.initial_state,
+             "plant": self.plant}
+        if self.log_every != 1:
+            d["log_every"] = self.log_every
+        return d
 
     @classmethod
     def from_dict(cls, d: Any) -> SimulationConfig:

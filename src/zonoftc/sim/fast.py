@@ -1223,7 +1223,7 @@ def _monitor_sample(k, use_ref, st):
 
 # ---------------------------------------------------------------- the loop
 @_jit
-def _run_chunk(k0, k1, ctrl, plant, cst, pst, out, sim_logs):
+def _run_chunk(k0, k1, rb, ctrl, plant, cst, pst, out, sim_logs):
     """Samples k0..k1-1 of the loop of :func:`run_reference` (same order of operations).
 
     1. sensors at x_k (eqs. 12-13); 2. the controller (:func:`_control_step`: decisions,
@@ -1231,6 +1231,11 @@ def _run_chunk(k0, k1, ctrl, plant, cst, pst, out, sim_logs):
     the brakes, end stops. ``plant`` = (b, t, substeps, brake deceleration, the sensor model,
     q_min, q_max), ``pst`` = (x, outage latch, noise counters), ``sim_logs`` = (x, readings,
     state-in-hull, at-limit).
+
+    Sample k is row ``k − rb`` of every time-indexed array: the outputs, ``sim_logs`` and the
+    reference (t, x_ref, u_ref of ``plant``); row ``k − rb − 1`` holds sample k − 1 (read by a
+    stopped controller). ``rb = 0``: full-length arrays; ``rb = k0 − 1``: a chunk buffer whose
+    row 0 carries the previous chunk's last sample (issue 13, long runs).
     """
     (b, t, dt, substeps, brake_decel, res, phase, noise_key, q0_s, joint, kind, ftime, fval,
      q_min, q_max, x_ref, u_ref, windows, n_win) = plant
@@ -1245,25 +1250,26 @@ def _run_chunk(k0, k1, ctrl, plant, cst, pst, out, sim_logs):
     y_all = np.empty(4)
     hit = np.zeros(2, dtype=np.bool_)
     for k in range(k0, k1):
-        tk = t[k]
+        r = k - rb
+        tk = t[r]
         for j in range(4):
-            x_log[k, j] = x[j]
+            x_log[r, j] = x[j]
         q[0] = x[0]
         q[1] = x[1] - x[0]
         _measure(tk, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, windows, n_win,
                  held, noise_n, win_i, y_all)  # eqs. (12)-(13)
         for j in range(4):
-            y_log[k, j] = y_all[j]  # the sensor boundary: NaN = no reading, inf = invalid code
-        on = _control_step(k, y_all, k, x_ref, u_ref, ctrl, cst, scr, out, k, k - 1)
+            y_log[r, j] = y_all[j]  # the sensor boundary: NaN = no reading, inf = invalid code
+        on = _control_step(k, y_all, r, x_ref, u_ref, ctrl, cst, scr, out, r, r - 1)
         for i in range(P):  # a metric (the true state): never used by a decision
-            in_hull[k, i] = _contains(xl_log[k, i], xu_log[k, i], x)
+            in_hull[r, i] = _contains(xl_log[r, i], xu_log[r, i], x)
         if on:
             _rk4(b, x, u[0], u[1], dt, substeps)
         else:
             _brake_step(x, dt, brake_decel)
         _end_stops(x, q_min, q_max, hit)
-        limit_log[k, 0] = hit[0]
-        limit_log[k, 1] = hit[1]
+        limit_log[r, 0] = hit[0]
+        limit_log[r, 1] = hit[1]
 
 
 # ---------------------------------------------------------------- Python side
@@ -1413,9 +1419,15 @@ class FastInputs:
     carried between chunks, ``out`` the controller's per-sample outputs
     (:func:`controller_outputs`) and ``sim_logs`` the simulator's own; ``logs`` all of them in
     the order :func:`run_fast` unpacks. Built by :meth:`from_setup`.
+
+    ``rows=None``: every time-indexed array (the outputs, ``sim_logs`` and the reference t,
+    x_ref, u_ref of ``plant``) has one row per sample (row k = sample k). ``rows=C``: they are
+    buffers of C + 1 rows for chunks of at most C samples (issue 13, long runs): the caller fills
+    the reference rows of each chunk and carries its last row into row 0
+    (:func:`zonoftc.sim.longrun.run_chunked`).
     """
 
-    def __init__(self, setup) -> None:
+    def __init__(self, setup, rows: int | None = None) -> None:
         self.ctrl = controller_data(setup)
         sc = setup.scenario
         sensors = setup.sensors()
@@ -1425,17 +1437,24 @@ class FastInputs:
         self.steps = setup.steps
         self.P = len(setup.observers)
         self.s = int(sc.estimators.reduction_order)
+        self.rows = rows
+        if rows is None:
+            t, x_ref, u_ref = setup.t, setup.x_ref, setup.u_ref
+            n = self.steps
+        else:
+            n = int(rows) + 1
+            t, x_ref, u_ref = np.zeros(n), np.zeros((n, 4)), np.zeros((n, 2))
         # the plant, the sensor model (with its fault schedule) and the reference
         self.plant = (
-            arr(setup.manipulator.b_tuple), arr(setup.t), float(sc.simulation.dt),
+            arr(setup.manipulator.b_tuple), arr(t), float(sc.simulation.dt),
             int(sc.simulation.substeps), float(BRAKE_DECELERATION),
             arr(sensors.resolution), arr(sensors.phase), arr(sensors.noise_key, np.uint64),
             arr(sensors.q0[[0, 0, 1, 1]]), np.array([0, 0, 1, 1], dtype=i64),
             arr(sensors.fault_kind, i64), arr(sensors.fault_time), arr(sensors.fault_value),
-            arr(sf.q_min), arr(sf.q_max), arr(setup.x_ref), arr(setup.u_ref),
+            arr(sf.q_min), arr(sf.q_max), arr(x_ref), arr(u_ref),
             arr(sensors.fault_windows), arr(sensors.fault_window_count, i64),
         )
-        n, P = self.steps, self.P
+        P = self.P
         T_tests = setup.test_mask.shape[0]
         self.cstate = controller_state(setup)
         self.pstate = (arr(setup.x0).copy(), arr(sensors.q0[[0, 0, 1, 1]]).copy(),
@@ -1461,16 +1480,18 @@ class FastInputs:
         process: later runs (a campaign worker's) find the loaded code and skip the typing."""
         if _run_chunk.signatures:
             return
-        args = (0, 0, self.ctrl, self.plant, self.cstate, self.pstate, self.out, self.sim_logs)
+        args = (0, 0, 0, self.ctrl, self.plant, self.cstate, self.pstate, self.out,
+                self.sim_logs)
         _run_chunk.compile(tuple(numba.typeof(a) for a in args))
 
-    def run(self, k0: int, k1: int) -> None:
-        """Advance the loop over samples k0..k1-1."""
-        _run_chunk(k0, k1, self.ctrl, self.plant, self.cstate, self.pstate, self.out,
+    def run(self, k0: int, k1: int, rb: int = 0) -> None:
+        """Advance the loop over samples k0..k1-1, sample k in row k − rb (:func:`_run_chunk`)."""
+        _run_chunk(k0, k1, rb, self.ctrl, self.plant, self.cstate, self.pstate, self.out,
                    self.sim_logs)
 
-    def run_with_plant(self, k0: int, k1: int, plant) -> None:
-        """Advance over samples k0..k1-1 with an external plant (``plant.step(x, u) -> x+``).
+    def run_with_plant(self, k0: int, k1: int, plant, rb: int = 0) -> None:
+        """Advance over samples k0..k1-1 with an external plant (``plant.step(x, u) -> x+``),
+        sample k in row k − rb.
 
         The kernel runs one sample at a time; while the power is on after the sample's control
         (exactly when the kernel integrated its RK4), the state is replaced by
@@ -1483,11 +1504,12 @@ class FastInputs:
         q_min, q_max = self.plant[13], self.plant[14]  # sf.q_min, sf.q_max
         hit = np.zeros(2, dtype=bool)
         for k in range(k0, k1):
-            self.run(k, k + 1)
+            self.run(k, k + 1, rb)
             if istate[_I_MODE] != _MODE_OFF:
-                x[:] = plant.step(x_log[k], u_log[k])  # the kernel's own RK4 step is discarded
+                r = k - rb
+                x[:] = plant.step(x_log[r], u_log[r])  # the kernel's own RK4 step is discarded
                 sv.end_stops(x, q_min, q_max, hit)
-                limit_log[k] = hit
+                limit_log[r] = hit
 
     def stop_record(self):
         """The run's :class:`zonoftc.sim.setup.StopRecord` from the integer state."""
@@ -1499,7 +1521,8 @@ class FastInputs:
 
 
 
-def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -> SimulationResult:
+def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK,
+             stream: Path | None = None) -> SimulationResult:
     """Run the closed loop with the compiled engine; the same result as :func:`run_reference`.
 
     Parameters
@@ -1510,6 +1533,11 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
         Called after each chunk of ``chunk`` samples.
     chunk : int
         Samples per kernel call, >= 1.
+    stream : path, optional
+        Write the logs to this HDF5 file while the run goes (issue 13, long runs).
+
+    With ``[simulation] log_every > 1`` or ``stream``, the loop runs in chunk buffers and keeps
+    every ``log_every``-th sample (:func:`zonoftc.sim.longrun.run_chunked`).
 
     Raises
     ------
@@ -1518,6 +1546,10 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK) -
     """
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
         raise ConfigError(f"chunk must be an integer >= 1, got {chunk!r}")
+    if setup.scenario.simulation.log_every > 1 or stream is not None:
+        from zonoftc.sim.longrun import run_chunked
+
+        return run_chunked(setup, progress, chunk=chunk, stream=stream)
     start = time.perf_counter()
     fi = FastInputs(setup)
     fi.warm()  # numba dispatch and cache load: set-up, not loop

@@ -3,11 +3,19 @@
 A :class:`SimulationResult` holds time-major arrays (``(N, ...)``, sample ``k`` at ``t[k] = k*dt``)
 and the discrete events of the run. It is written as ``timeseries.npz`` (arrays) plus
 ``summary.json`` (the scalar summary of the issue's schema, and the events).
+
+Long runs (issue 13): a result may hold every ``log_every``-th sample only (``t`` and every array
+decimated alike, rows k = 0, L, 2L, ...); its events and ``metrics`` (the summary's entries) are
+then those computed at full resolution while it ran (:class:`DecisionRecord`,
+:class:`FloatStats`, :func:`full_metrics`). The arrays may also be written as
+``timeseries.h5`` (HDF5, one contiguous dataset per array, read back memory-mapped).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,10 +27,11 @@ from zonoftc.atomic import (
     check_complete,
     clear_marker,
     make_dir,
+    output_error,
     write_marker,
     write_text,
 )
-from zonoftc.errors import DimensionError
+from zonoftc.errors import DimensionError, IncompleteResultError
 
 #: Event kinds recorded by the simulator.
 EVENT_KINDS = ("fault", "alarm", "guard", "isolation", "readmission", "suspension", "release",
@@ -60,6 +69,10 @@ _ARRAY_FIELDS = (
 
 #: Files of a saved result (the completion marker lists at least these).
 RESULT_FILES = ("timeseries.npz", "summary.json")
+#: The same with the arrays in HDF5 (``log_format="hdf5"``, a streamed run).
+RESULT_FILES_HDF5 = ("timeseries.h5", "summary.json")
+#: Formats of the arrays file: name -> file.
+LOG_FORMATS = {"npz": "timeseries.npz", "hdf5": "timeseries.h5"}
 
 #: Names of the two joint-consistency tests (hall vs encoder of one joint), as in the events.
 JOINT_TEST_NAMES = ("S1H-S1E", "S2H-S2E")
@@ -97,13 +110,400 @@ class Event:
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
+    """A write-protected copy of ``a``; without a copy when nobody can write it any more: a
+    read-only memory map of a file, or an array that owns its data and is already
+    write-protected (what a long run's sink hands over: no second copy of its logs)."""
+    if isinstance(a, np.memmap) and getattr(a, "mode", None) == "r":
+        return a
+    if isinstance(a, np.ndarray) and type(a) is np.ndarray and a.flags.owndata \
+            and not a.flags.writeable:
+        return a
     a = np.array(a, copy=True)
     a.setflags(write=False)
     return a
 
 
+class DecisionMetrics:
+    """The summary entries computed from the decision arrays (flags, the selected pair, the
+    ground truth) and the events: one implementation for a :class:`SimulationResult` at full
+    resolution and a long run's :class:`DecisionRecord`.
+
+    Needs the attributes ``t`` (N,), ``dt``, ``pairs``, ``alarm``, ``pair_healthy``,
+    ``joint_alarm``, ``joint_healthy``, ``sensor_alarm``, ``sensor_healthy``, ``selected``,
+    ``state_in_hull``, ``unread`` (N, 4) (no valid reading), ``events``, ``stop_time`` and the
+    properties ``steps`` (N) and ``duration``.
+    """
+
+    t: np.ndarray
+    dt: float
+    pairs: tuple[str, ...]
+    alarm: np.ndarray
+    pair_healthy: np.ndarray
+    joint_alarm: np.ndarray
+    joint_healthy: np.ndarray
+    sensor_alarm: np.ndarray
+    sensor_healthy: np.ndarray
+    selected: np.ndarray
+    state_in_hull: np.ndarray
+    events: tuple[Event, ...]
+    stop_time: float | None
+    steps: int
+    duration: float
+    unread: np.ndarray
+
+    def first_time(self, mask: np.ndarray) -> float | None:
+        """Time of the first True sample of a (N,) mask, or None."""
+        idx = np.flatnonzero(mask)
+        return float(self.t[idx[0]]) if idx.size else None
+
+    def detections(self) -> dict[str, float | None]:
+        """Pair -> time of the first ``0 not in box(R)``, or None."""
+        return {p: self.first_time(self.alarm[:, i]) for i, p in enumerate(self.pairs)}
+
+    def joint_detections(self) -> dict[str, float | None]:
+        """Joint test -> time of its first alarm, or None."""
+        return {n: self.first_time(self.joint_alarm[:, j]) for j, n in enumerate(JOINT_TEST_NAMES)}
+
+    def false_alarms(self) -> int:
+        """Samples at which a test (pair, joint or kinematic) whose sensors were all healthy
+        alarmed."""
+        return int(np.count_nonzero(self.alarm & self.pair_healthy)
+                   + np.count_nonzero(self.joint_alarm & self.joint_healthy)
+                   + np.count_nonzero(self.sensor_alarm & self.sensor_healthy))
+
+    def tracking_end(self) -> int:
+        """Samples during which the loop tracks the reference: up to the stop trip (or N)."""
+        if self.stop_time is None:
+            return self.steps
+        return int(np.searchsorted(self.t, self.stop_time - 1e-9 * self.dt, side="left"))
+
+    def time_to_safe_state(self) -> float | None:
+        """From the first fault to the first sample from which on the loop runs only on pairs
+        whose sensors are all healthy, or is open (power off); None without a fault, or when a
+        faulty pair is still in the loop at the last sample."""
+        times = self.fault_times()
+        if not times:
+            return None
+        t_f = min(times)
+        k_f = int(np.searchsorted(self.t, t_f - 1e-9 * self.dt, side="left"))
+        n = self.steps
+        sel = self.selected
+        ok = np.ones(n, dtype=bool)
+        closed = sel >= 0
+        idx = np.flatnonzero(closed)
+        ok[idx] = self.pair_healthy[idx, sel[idx]]
+        bad = np.flatnonzero(~ok[k_f:])
+        if bad.size == 0:
+            return 0.0
+        k_last = k_f + int(bad[-1])
+        if k_last >= n - 1:
+            return None
+        return float(self.t[k_last + 1] - t_f)
+
+    def suspensions(self) -> list[list[Any]]:
+        """[time, pair, reason] of every suspension event."""
+        return [[e.t, e.subject, e.detail] for e in self.events_of("suspension")]
+
+    def events_of(self, kind: str) -> list[Event]:
+        return [e for e in self.events if e.kind == kind]
+
+    def fault_times(self) -> list[float]:
+        return [e.t for e in self.events_of("fault")]
+
+    def fault_windows(self) -> list[tuple[int, int, int]]:
+        """(sensor index, first faulty sample, last faulty sample) of every run of faulty
+        samples of each sensor (ground truth; a spike is a window of one sample)."""
+        out = []
+        for s in range(4):
+            bad = ~self.sensor_healthy[:, s]
+            if not np.any(bad):
+                continue
+            edges = np.diff(np.concatenate(([0], bad.astype(np.int8), [0])))
+            starts = np.flatnonzero(edges == 1)
+            ends = np.flatnonzero(edges == -1) - 1
+            out += [(s, int(a), int(b)) for a, b in zip(starts, ends, strict=True)]
+        return sorted(out, key=lambda w: (w[1], w[0]))
+
+    def decision_switching_metrics(self) -> dict[str, Any]:
+        """The entries of :meth:`SimulationResult.switching_metrics` that the decision arrays
+        give (all but the torque's and the non-finite counts: :class:`FloatStats`)."""
+        sel = self.selected
+        closed = sel >= 0
+        n_switch = max(len(self.events_of("switch")) - 1, 0)
+        time_on = {p: float(np.count_nonzero(sel == i) * self.dt)
+                   for i, p in enumerate(self.pairs)}
+        idx = np.flatnonzero(closed)
+        bad_loop = int(np.count_nonzero(~self.pair_healthy[idx, sel[idx]]))
+        readm = self.events_of("readmission")
+        k_of = {e.t: round(e.t / self.dt) for e in readm}
+        names = {s: i for i, s in enumerate(("S1H", "S1E", "S2H", "S2E"))}
+        while_faulty = 0
+        for e in readm:
+            k = min(max(k_of[e.t], 0), self.steps - 1)
+            if e.subject in names:
+                while_faulty += int(not self.sensor_healthy[k, names[e.subject]])
+            elif e.subject in self.pairs:
+                while_faulty += int(not self.pair_healthy[k, self.pairs.index(e.subject)])
+        windows = self.fault_windows()
+        pair_sensors = [set(p.split("-")) for p in self.pairs]
+        sensor_names = ("S1H", "S1E", "S2H", "S2E")
+        unread = self.unread
+        detected = 0
+        readmitted = 0
+        for s, a, b in windows:
+            name = sensor_names[s]
+            j = 0 if s < 2 else 1
+            hit = bool(np.any(self.sensor_alarm[a : b + 1, s])
+                       or np.any(self.joint_alarm[a : b + 1, j])
+                       or np.any(unread[a : b + 1, s]))
+            for i, ps in enumerate(pair_sensors):
+                if name in ps and np.any(self.alarm[a : b + 1, i]):
+                    hit = True
+            detected += int(hit)
+            nxt = [w[1] for w in windows if w[0] == s and w[1] > b]
+            end = min(nxt) if nxt else self.steps
+            back = [e for e in readm if e.subject == name and b < k_of[e.t] < end]
+            readmitted += int(bool(back))
+        in_loop_unread = 0
+        for i, p in enumerate(self.pairs):
+            cols = [sensor_names.index(x) for x in p.split("-")]
+            in_loop_unread += int(np.count_nonzero((sel == i) & np.any(unread[:, cols], axis=1)))
+        return {
+            "switches_per_s": n_switch / self.duration if self.duration > 0 else 0.0,
+            "time_on_pair": time_on,
+            "readmissions": len(readm),
+            "readmissions_while_faulty": while_faulty,
+            "faulty_sensor_in_loop_time": bad_loop * self.dt,
+            "fault_windows": len(windows),
+            "fault_windows_detected": detected,
+            "fault_windows_readmitted": readmitted,
+            "unread_in_loop": in_loop_unread,
+        }
+
+    def decision_summary(self) -> dict[str, Any]:
+        """The summary entries of the decision arrays and the events (keys of
+        :data:`METRIC_KEYS`, less those of :class:`FloatStats`)."""
+        fault_times = self.fault_times()
+        t_first_fault = min(fault_times) if fault_times else None
+        selected_at_fault = None
+        if t_first_fault is not None:
+            k = round(t_first_fault / self.dt)
+            k = min(max(k, 0), self.steps - 1)
+            s = int(self.selected[k])
+            selected_at_fault = self.pairs[s] if s >= 0 else None
+        alarms = self.events_of("alarm")
+        after = []
+        if alarms:
+            t_last = max(e.t for e in alarms)
+            sel = self.selected[self.t >= t_last]
+            after = sorted({self.pairs[int(s)] for s in np.unique(sel) if s >= 0})
+        in_hull = {}
+        for i, p in enumerate(self.pairs):
+            healthy = self.pair_healthy[:, i]
+            n_healthy = int(np.count_nonzero(healthy))
+            in_hull[p] = (
+                float(np.count_nonzero(self.state_in_hull[:, i] & healthy) / n_healthy)
+                if n_healthy
+                else None
+            )
+        return {
+            "detections": self.detections(),
+            "joint_detections": self.joint_detections(),
+            "false_alarms": self.false_alarms(),
+            "isolated_sensors": [[e.subject, e.t] for e in self.events_of("isolation")],
+            "selected_at_fault": selected_at_fault,
+            "switches": [[e.t, e.subject] for e in self.events_of("switch")],
+            "selected_after_last_detection": after,
+            "stopped": self.stop_time is not None,
+            "stop_time": self.stop_time,
+            "state_in_hull_fraction": in_hull,
+            "joint_limit_hits": len(self.events_of("joint_limit")),
+            "guard_trips": [[e.subject, e.t] for e in self.events_of("guard")],
+            "suspensions": self.suspensions(),
+            "time_to_safe_state": self.time_to_safe_state(),
+            **self.decision_switching_metrics(),
+        }
+
+
+class FloatStats:
+    """The summary entries of the float logs, accumulated chunk by chunk in time order, so a long
+    run gets them at full resolution without keeping its float logs (issue 13).
+
+    ``tracking_rmse``, ``max_abs_tracking_error``, ``max_abs_tracking_error_fault_to_detection``
+    (from the first fault to the first detection at or after it, else the end),
+    ``max_abs_tracking_error_after_fault`` (from the first fault to the stop trip, else the
+    end), ``max_abs_velocity``, ``torque_tv`` and ``torque_jump_max`` (over consecutive
+    closed-loop samples), ``nonfinite_in_loop``. The windows close causally: a detection or
+    the stop trip is known by the time its sample is fed. Maxima are exact; the RMSE's sum of
+    squares adds per chunk (equal to one pass over the whole run to rounding, ~1e-16 relative).
+
+    Parameters
+    ----------
+    dt : float
+    n_pairs : int
+    fault_times : sequence of float
+        Times [s] of the faults (the "fault" events).
+    duration : float
+        Simulated time [s] (the fault-to-detection window's end without a detection).
+    """
+
+    def __init__(self, dt: float, n_pairs: int, fault_times: Any, duration: float) -> None:
+        self.dt = float(dt)
+        self.duration = float(duration)
+        times = [float(v) for v in fault_times]
+        self.t_fault = min(times) if times else None
+        self.n = 0
+        self.sq = np.zeros(2)
+        self.err_max = np.zeros(2)
+        self.v_max = np.zeros(2)
+        self.first_alarm: list[float | None] = [None] * int(n_pairs)
+        self.det_end: float | None = None  # the fault-to-detection window's end, once known
+        self.det_max: np.ndarray | None = None
+        self.after_max: np.ndarray | None = None
+        self.tv = np.zeros(2)
+        self.jump = np.zeros(2)
+        self.any_du = False
+        self.prev_u: np.ndarray | None = None
+        self.prev_closed = False
+        self.nonfinite = 0
+
+    def update(self, *, t: np.ndarray, x: np.ndarray, x_ref: np.ndarray, u: np.ndarray,
+               u_cmd: np.ndarray, x_hat: np.ndarray, alarm: np.ndarray, selected: np.ndarray,
+               stop_time: float | None) -> None:
+        """Feed the next samples (n rows, time-major, at full resolution); ``stop_time`` the
+        stop trip's time if it happened by the last of them, else None."""
+        n = t.shape[0]
+        if n == 0:
+            return
+        q = np.column_stack([x[:, 0], x[:, 1] - x[:, 0]])
+        q_ref = np.column_stack([x_ref[:, 0], x_ref[:, 1] - x_ref[:, 0]])
+        err = q - q_ref
+        aerr = np.abs(err)
+        self.n += n
+        self.sq = self.sq + np.sum(err**2, axis=0)
+        self.err_max = np.maximum(self.err_max, np.max(aerr, axis=0))
+        qd = np.column_stack([x[:, 2], x[:, 3] - x[:, 2]])
+        self.v_max = np.maximum(self.v_max, np.max(np.abs(qd), axis=0))
+        if self.t_fault is not None:
+            tf = self.t_fault
+            if self.det_end is None:  # first alarms of the pairs: the window's end
+                for i in range(alarm.shape[1]):
+                    if self.first_alarm[i] is None:
+                        hit = np.flatnonzero(alarm[:, i])
+                        if hit.size:
+                            self.first_alarm[i] = float(t[hit[0]])
+                cands = [d for d in self.first_alarm if d is not None and d >= tf]
+                end = min(cands) if cands else self.duration
+                if cands:
+                    self.det_end = end
+            else:
+                end = self.det_end
+            window = (t >= tf) & (t <= end)
+            if self.det_end is not None and t[0] > self.det_end:
+                window[:] = False
+            if np.any(window):
+                m = np.max(aerr[window], axis=0)
+                self.det_max = m if self.det_max is None else np.maximum(self.det_max, m)
+            after = t >= tf - 1e-9 * self.dt
+            if stop_time is not None:
+                after &= t < stop_time - 1e-9 * self.dt
+            if np.any(after):
+                m = np.max(aerr[after], axis=0)
+                self.after_max = m if self.after_max is None else np.maximum(self.after_max, m)
+        closed = selected >= 0
+        if self.prev_u is not None:
+            uu = np.concatenate([self.prev_u[None, :], u])
+            cc = np.concatenate([[self.prev_closed], closed])
+        else:
+            uu, cc = u, closed
+        if uu.shape[0] > 1:
+            both = cc[1:] & cc[:-1]
+            du = np.abs(np.diff(uu, axis=0))[both]
+            if du.size:
+                self.tv = self.tv + du.sum(axis=0)
+                self.jump = np.maximum(self.jump, du.max(axis=0)) if self.any_du \
+                    else du.max(axis=0)
+                self.any_du = True
+        self.prev_u = np.array(u[-1], dtype=float)
+        self.prev_closed = bool(closed[-1])
+        finite = (np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(u_cmd), axis=1)
+                  & np.all(np.isfinite(x_hat.reshape(n, -1)), axis=1))
+        self.nonfinite += int(np.count_nonzero(~finite))
+
+    def summary(self) -> dict[str, Any]:
+        """The float entries of the summary (keys of :data:`METRIC_KEYS`)."""
+        if self.t_fault is None:
+            after = None
+        else:
+            after = [0.0, 0.0] if self.after_max is None else self.after_max.tolist()
+        return {
+            "tracking_rmse": np.sqrt(self.sq / self.n).tolist() if self.n else [0.0, 0.0],
+            "max_abs_tracking_error": self.err_max.tolist(),
+            "max_abs_tracking_error_fault_to_detection":
+                None if self.det_max is None else self.det_max.tolist(),
+            "max_abs_tracking_error_after_fault": after,
+            "max_abs_velocity": self.v_max.tolist(),
+            "torque_tv": [float(v) for v in self.tv],
+            "torque_jump_max": [float(v) for v in self.jump],
+            "nonfinite_in_loop": self.nonfinite,
+        }
+
+
+#: The summary's metric entries, in the order of ``summary.json`` (between the run's header and
+#: its events): computed from the arrays (:meth:`SimulationResult.summary`), or at full
+#: resolution while a long run ran (:attr:`SimulationResult.metrics`).
+METRIC_KEYS = (
+    "detections", "joint_detections", "false_alarms", "isolated_sensors", "selected_at_fault",
+    "switches", "selected_after_last_detection", "stopped", "stop_time", "stop_reason",
+    "tracking_rmse", "max_abs_tracking_error", "max_abs_tracking_error_fault_to_detection",
+    "state_in_hull_fraction", "max_abs_tracking_error_after_fault", "joint_limit_hits",
+    "guard_trips", "max_abs_velocity", "suspensions", "time_to_safe_state", "switches_per_s",
+    "torque_tv", "torque_jump_max", "time_on_pair", "readmissions", "readmissions_while_faulty",
+    "faulty_sensor_in_loop_time", "fault_windows", "fault_windows_detected",
+    "fault_windows_readmitted", "nonfinite_in_loop", "unread_in_loop",
+)
+
+
+def full_metrics(decisions: DecisionMetrics, floats: FloatStats,
+                 stop_reason: str | None) -> dict[str, Any]:
+    """The summary's metric entries (:data:`METRIC_KEYS`, in order) from the decision arrays and
+    the float statistics of one run."""
+    m = {**decisions.decision_summary(), **floats.summary(), "stop_reason": stop_reason}
+    return {k: m[k] for k in METRIC_KEYS}
+
+
 @dataclass(frozen=True)
-class SimulationResult:
+class DecisionRecord(DecisionMetrics):
+    """The decision arrays of a run at full resolution (N samples), without its float logs:
+    what a long run keeps whole while it logs every ``log_every``-th sample (issue 13). The
+    attributes are those of :class:`SimulationResult` of the same name, plus ``unread``."""
+
+    t: np.ndarray
+    dt: float
+    pairs: tuple[str, ...]
+    alarm: np.ndarray
+    pair_healthy: np.ndarray
+    joint_alarm: np.ndarray
+    joint_healthy: np.ndarray
+    sensor_alarm: np.ndarray
+    sensor_healthy: np.ndarray
+    selected: np.ndarray
+    state_in_hull: np.ndarray
+    unread: np.ndarray
+    events: tuple[Event, ...]
+    stop_time: float | None
+
+    @property
+    def steps(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def duration(self) -> float:
+        return float(self.steps * self.dt)
+
+
+@dataclass(frozen=True)
+class SimulationResult(DecisionMetrics):
     """Everything one closed-loop run produced.
 
     Arrays (N samples, P pairs), all time-major:
@@ -169,10 +569,32 @@ class SimulationResult:
     wall_time_s: float = float("nan")
     engine: str = "reference"
     extra: dict[str, Any] = field(default_factory=dict)
+    #: Every ``log_every``-th sample is in the arrays (issue 13); ``samples`` were simulated
+    #: (default: the rows); ``metrics`` the summary's metric entries at full resolution
+    #: (:data:`METRIC_KEYS`), required when ``log_every > 1``.
+    log_every: int = 1
+    samples: int | None = None
+    metrics: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         n = self.t.shape[0]
         p = len(self.pairs)
+        every = self.log_every
+        if isinstance(every, bool) or not isinstance(every, int | np.integer) or every < 1:
+            raise ValueError(f"log_every must be an integer >= 1, got {every!r}")
+        samples = n if self.samples is None else int(self.samples)
+        if (samples + every - 1) // every != n:
+            raise DimensionError(f"{n} rows do not hold every {every}-th of {samples} samples")
+        if every > 1 and self.metrics is None:
+            raise ValueError("a decimated result (log_every > 1) needs its full-resolution "
+                             "metrics")
+        if self.metrics is not None:
+            missing = [k for k in METRIC_KEYS if k not in self.metrics]
+            if missing:
+                raise ValueError(f"metrics misses {missing}")
+            object.__setattr__(self, "metrics", {k: self.metrics[k] for k in METRIC_KEYS})
+        object.__setattr__(self, "log_every", int(every))
+        object.__setattr__(self, "samples", samples)
         expected = {
             "x": (n, 4),
             "x_ref": (n, 4),
@@ -211,11 +633,13 @@ class SimulationResult:
     # ----------------------------------------------------------------- derived quantities
     @property
     def steps(self) -> int:
+        """Rows of the arrays (the samples simulated when ``log_every`` is 1)."""
         return int(self.t.shape[0])
 
     @property
     def duration(self) -> float:
-        return float(self.steps * self.dt)
+        """Simulated time [s]: ``samples * dt``."""
+        return float(self.samples * self.dt)
 
     @property
     def realtime_factor(self) -> float:
@@ -237,96 +661,30 @@ class SimulationResult:
         """Joint-space tracking error q - q_ref (N, 2) [rad] (paper Figs. 7 and 12)."""
         return self.q - self.q_ref
 
-    def first_time(self, mask: np.ndarray) -> float | None:
-        """Time of the first True sample of a (N,) mask, or None."""
-        idx = np.flatnonzero(mask)
-        return float(self.t[idx[0]]) if idx.size else None
-
-    def detections(self) -> dict[str, float | None]:
-        """Pair -> time of the first ``0 not in box(R)``, or None."""
-        return {p: self.first_time(self.alarm[:, i]) for i, p in enumerate(self.pairs)}
-
-    def joint_detections(self) -> dict[str, float | None]:
-        """Joint test -> time of its first alarm, or None."""
-        return {n: self.first_time(self.joint_alarm[:, j]) for j, n in enumerate(JOINT_TEST_NAMES)}
-
-    def false_alarms(self) -> int:
-        """Samples at which a test (pair, joint or kinematic) whose sensors were all healthy
-        alarmed."""
-        return int(np.count_nonzero(self.alarm & self.pair_healthy)
-                   + np.count_nonzero(self.joint_alarm & self.joint_healthy)
-                   + np.count_nonzero(self.sensor_alarm & self.sensor_healthy))
-
     @property
     def joint_speed(self) -> np.ndarray:
         """Relative joint speeds (N, 2) of the plant [rad/s]."""
         return np.column_stack([self.x[:, 2], self.x[:, 3] - self.x[:, 2]])
 
-    def tracking_end(self) -> int:
-        """Samples during which the loop tracks the reference: up to the stop trip (or N)."""
-        if self.stop_time is None:
-            return self.steps
-        return int(np.searchsorted(self.t, self.stop_time - 1e-9 * self.dt, side="left"))
-
     def max_error_after_fault(self) -> list[float] | None:
         """Per joint, the largest |q − q_ref| from the first fault to the stop trip (or the end);
         None without a fault. After a stop the arm brakes while the reference moves on, so the
         tracking error is no measure of safety there (joint limits and speeds are)."""
-        times = self.fault_times()
-        if not times:
-            return None
-        k_f = int(np.searchsorted(self.t, min(times) - 1e-9 * self.dt, side="left"))
-        end = self.tracking_end()
-        if k_f >= end:
-            return [0.0, 0.0]
-        return np.max(np.abs(self.tracking_error[k_f:end]), axis=0).tolist()
+        m = self.metrics if self.metrics is not None else self.float_stats().summary()
+        return m["max_abs_tracking_error_after_fault"]
 
-    def time_to_safe_state(self) -> float | None:
-        """From the first fault to the first sample from which on the loop runs only on pairs
-        whose sensors are all healthy, or is open (power off); None without a fault, or when a
-        faulty pair is still in the loop at the last sample."""
-        times = self.fault_times()
-        if not times:
-            return None
-        t_f = min(times)
-        k_f = int(np.searchsorted(self.t, t_f - 1e-9 * self.dt, side="left"))
-        n = self.steps
-        sel = self.selected
-        ok = np.ones(n, dtype=bool)
-        closed = sel >= 0
-        idx = np.flatnonzero(closed)
-        ok[idx] = self.pair_healthy[idx, sel[idx]]
-        bad = np.flatnonzero(~ok[k_f:])
-        if bad.size == 0:
-            return 0.0
-        k_last = k_f + int(bad[-1])
-        if k_last >= n - 1:
-            return None
-        return float(self.t[k_last + 1] - t_f)
+    def float_stats(self) -> FloatStats:
+        """:class:`FloatStats` of this result's float logs (one pass over its rows)."""
+        fs = FloatStats(self.dt, len(self.pairs), self.fault_times(), self.duration)
+        fs.update(t=self.t, x=self.x, x_ref=self.x_ref, u=self.u, u_cmd=self.u_cmd,
+                  x_hat=self.x_hat, alarm=self.alarm, selected=self.selected,
+                  stop_time=self.stop_time)
+        return fs
 
-    def suspensions(self) -> list[list[Any]]:
-        """[time, pair, reason] of every suspension event."""
-        return [[e.t, e.subject, e.detail] for e in self.events_of("suspension")]
-
-    def events_of(self, kind: str) -> list[Event]:
-        return [e for e in self.events if e.kind == kind]
-
-    def fault_times(self) -> list[float]:
-        return [e.t for e in self.events_of("fault")]
-
-    def fault_windows(self) -> list[tuple[int, int, int]]:
-        """(sensor index, first faulty sample, last faulty sample) of every run of faulty
-        samples of each sensor (ground truth; a spike is a window of one sample)."""
-        out = []
-        for s in range(4):
-            bad = ~self.sensor_healthy[:, s]
-            if not np.any(bad):
-                continue
-            edges = np.diff(np.concatenate(([0], bad.astype(np.int8), [0])))
-            starts = np.flatnonzero(edges == 1)
-            ends = np.flatnonzero(edges == -1) - 1
-            out += [(s, int(a), int(b)) for a, b in zip(starts, ends, strict=True)]
-        return sorted(out, key=lambda w: (w[1], w[0]))
+    @property
+    def unread(self) -> np.ndarray:
+        """(N, 4) bool: no valid reading of the sensor (NaN or an invalid hall code)."""
+        return ~np.isfinite(self.readings)
 
     def switching_metrics(self) -> dict[str, Any]:
         """Switching, torque-smoothness and re-admission metrics (issue 12).
@@ -342,134 +700,37 @@ class SimulationResult:
         ``fault_windows_readmitted`` (the sensor re-admitted after the window, before the next
         one of that sensor); ``nonfinite_in_loop``: samples with a non-finite torque or
         estimate; ``unread_in_loop``: samples whose pair in the loop holds a sensor without a
-        valid reading (both must be 0).
+        valid reading (both must be 0). A decimated result (``log_every > 1``) returns the
+        full-resolution values of :attr:`metrics`.
         """
-        sel = self.selected
-        closed = sel >= 0
-        both = closed[1:] & closed[:-1]
-        du = np.abs(np.diff(self.u, axis=0))[both] if self.steps > 1 else np.zeros((0, 2))
-        tv = du.sum(axis=0) if du.size else np.zeros(2)
-        jump = du.max(axis=0) if du.size else np.zeros(2)
-        n_switch = max(len(self.events_of("switch")) - 1, 0)
-        time_on = {p: float(np.count_nonzero(sel == i) * self.dt)
-                   for i, p in enumerate(self.pairs)}
-        idx = np.flatnonzero(closed)
-        bad_loop = int(np.count_nonzero(~self.pair_healthy[idx, sel[idx]]))
-        readm = self.events_of("readmission")
-        k_of = {e.t: round(e.t / self.dt) for e in readm}
-        names = {s: i for i, s in enumerate(("S1H", "S1E", "S2H", "S2E"))}
-        while_faulty = 0
-        for e in readm:
-            k = min(max(k_of[e.t], 0), self.steps - 1)
-            if e.subject in names:
-                while_faulty += int(not self.sensor_healthy[k, names[e.subject]])
-            elif e.subject in self.pairs:
-                while_faulty += int(not self.pair_healthy[k, self.pairs.index(e.subject)])
-        windows = self.fault_windows()
-        pair_sensors = [set(p.split("-")) for p in self.pairs]
-        sensor_names = ("S1H", "S1E", "S2H", "S2E")
-        detected = 0
-        readmitted = 0
-        for s, a, b in windows:
-            name = sensor_names[s]
-            j = 0 if s < 2 else 1
-            hit = bool(np.any(self.sensor_alarm[a : b + 1, s])
-                       or np.any(self.joint_alarm[a : b + 1, j])
-                       or np.any(~np.isfinite(self.readings[a : b + 1, s])))
-            for i, ps in enumerate(pair_sensors):
-                if name in ps and np.any(self.alarm[a : b + 1, i]):
-                    hit = True
-            detected += int(hit)
-            nxt = [w[1] for w in windows if w[0] == s and w[1] > b]
-            end = min(nxt) if nxt else self.steps
-            back = [e for e in readm if e.subject == name and b < k_of[e.t] < end]
-            readmitted += int(bool(back))
-        finite = (np.all(np.isfinite(self.u), axis=1) & np.all(np.isfinite(self.u_cmd), axis=1)
-                  & np.all(np.isfinite(self.x_hat.reshape(self.steps, -1)), axis=1))
-        unread = ~np.isfinite(self.readings)
-        in_loop_unread = 0
-        for i, p in enumerate(self.pairs):
-            cols = [sensor_names.index(x) for x in p.split("-")]
-            in_loop_unread += int(np.count_nonzero((sel == i) & np.any(unread[:, cols], axis=1)))
-        return {
-            "switches_per_s": n_switch / self.duration if self.duration > 0 else 0.0,
-            "torque_tv": [float(v) for v in tv],
-            "torque_jump_max": [float(v) for v in jump],
-            "time_on_pair": time_on,
-            "readmissions": len(readm),
-            "readmissions_while_faulty": while_faulty,
-            "faulty_sensor_in_loop_time": bad_loop * self.dt,
-            "fault_windows": len(windows),
-            "fault_windows_detected": detected,
-            "fault_windows_readmitted": readmitted,
-            "nonfinite_in_loop": int(np.count_nonzero(~finite)),
-            "unread_in_loop": in_loop_unread,
-        }
+        keys = ("switches_per_s", "torque_tv", "torque_jump_max", "time_on_pair",
+                "readmissions", "readmissions_while_faulty", "faulty_sensor_in_loop_time",
+                "fault_windows", "fault_windows_detected", "fault_windows_readmitted",
+                "nonfinite_in_loop", "unread_in_loop")
+        m = self.metrics if self.metrics is not None else {
+            **self.decision_switching_metrics(), **self.float_stats().summary()}
+        return {k: m[k] for k in keys}
 
     def summary(self) -> dict[str, Any]:
-        """The ``summary.json`` content (issue #4 schema; issue 12: :meth:`switching_metrics`)."""
-        faults = self.scenario.get("faults", [])
-        fault_times = self.fault_times()
-        t_first_fault = min(fault_times) if fault_times else None
-        selected_at_fault = None
-        if t_first_fault is not None:
-            k = round(t_first_fault / self.dt)
-            k = min(max(k, 0), self.steps - 1)
-            s = int(self.selected[k])
-            selected_at_fault = self.pairs[s] if s >= 0 else None
-        alarms = self.events_of("alarm")
-        after = []
-        if alarms:
-            t_last = max(e.t for e in alarms)
-            sel = self.selected[self.t >= t_last]
-            after = sorted({self.pairs[int(s)] for s in np.unique(sel) if s >= 0})
-        err = self.tracking_error
-        fault_to_det = None
-        dets = [v for v in self.detections().values() if v is not None]
-        if t_first_fault is not None:
-            t_end = min([d for d in dets if d >= t_first_fault], default=self.duration)
-            window = (self.t >= t_first_fault) & (self.t <= t_end)
-            if np.any(window):
-                fault_to_det = np.max(np.abs(err[window]), axis=0).tolist()
-        in_hull = {}
-        for i, p in enumerate(self.pairs):
-            healthy = self.pair_healthy[:, i]
-            n_healthy = int(np.count_nonzero(healthy))
-            in_hull[p] = (
-                float(np.count_nonzero(self.state_in_hull[:, i] & healthy) / n_healthy)
-                if n_healthy
-                else None
-            )
+        """The ``summary.json`` content (issue #4 schema; issue 12: :meth:`switching_metrics`;
+        issue 13: ``log_every``, and ``steps`` the samples simulated, not the rows logged).
+
+        The metric entries (:data:`METRIC_KEYS`) are computed from the arrays or, for a result
+        that holds them (a long run's, decimated or streamed), taken from :attr:`metrics`.
+        """
+        metrics = self.metrics if self.metrics is not None else full_metrics(
+            self, self.float_stats(), self.stop_reason)
         return {
             "name": self.name,
             "duration": self.duration,
             "dt": self.dt,
-            "steps": self.steps,
+            "steps": self.samples,
+            "log_every": self.log_every,
             "seed": self.seed,
             "engine": self.engine,
             "estimators": list(self.pairs),
-            "faults": faults,
-            "detections": self.detections(),
-            "joint_detections": self.joint_detections(),
-            "false_alarms": self.false_alarms(),
-            "isolated_sensors": [[e.subject, e.t] for e in self.events_of("isolation")],
-            "selected_at_fault": selected_at_fault,
-            "switches": [[e.t, e.subject] for e in self.events_of("switch")],
-            "selected_after_last_detection": after,
-            "stopped": self.stop_time is not None,
-            "stop_time": self.stop_time,
-            "stop_reason": self.stop_reason,
-            "tracking_rmse": np.sqrt(np.mean(err**2, axis=0)).tolist(),
-            "max_abs_tracking_error": np.max(np.abs(err), axis=0).tolist(),
-            "max_abs_tracking_error_fault_to_detection": fault_to_det,
-            "state_in_hull_fraction": in_hull,
-            "max_abs_tracking_error_after_fault": self.max_error_after_fault(),
-            "joint_limit_hits": len(self.events_of("joint_limit")),
-            "guard_trips": [[e.subject, e.t] for e in self.events_of("guard")],
-            "max_abs_velocity": np.max(np.abs(self.joint_speed), axis=0).tolist(),
-            "suspensions": self.suspensions(),
-            "time_to_safe_state": self.time_to_safe_state(),
-            **self.switching_metrics(),
+            "faults": self.scenario.get("faults", []),
+            **metrics,
             "events": [e.to_list() for e in self.events],
             "wall_time_s": self.wall_time_s,
             "realtime_factor": self.realtime_factor,
@@ -477,31 +738,40 @@ class SimulationResult:
         }
 
     # ----------------------------------------------------------------- files
-    def save(self, directory: str | Path, *, mark_complete: bool = True) -> Path:
-        """Write ``timeseries.npz`` and ``summary.json`` into ``directory`` (created).
+    def save(self, directory: str | Path, *, mark_complete: bool = True,
+             log_format: str = "npz") -> Path:
+        """Write ``timeseries.npz`` (or ``timeseries.h5``) and ``summary.json`` into
+        ``directory`` (created).
 
         Each file is written atomically (:mod:`zonoftc.atomic`); the directory's completion
         marker is removed first and, with ``mark_complete``, written last (a caller that adds
         more files, e.g. figures, passes False and writes the marker itself with
-        :func:`zonoftc.atomic.write_marker`).
+        :func:`zonoftc.atomic.write_marker`, listing :func:`result_files`).
+        ``log_format="hdf5"``: the arrays as HDF5 (:func:`write_hdf5`); a streamed result whose
+        arrays are already that file (memory-mapped) is not written again.
 
         Raises
         ------
         OutputError
             A file could not be written (full disk, read-only, ...); no marker is left.
         """
+        if log_format not in LOG_FORMATS:
+            raise ValueError(f"log_format must be one of {list(LOG_FORMATS)}, got {log_format!r}")
         d = make_dir(directory)
         clear_marker(d)
         arrays = {name: getattr(self, name) for name in _ARRAY_FIELDS}
-        # uncompressed (issue 13, start-up): deflate took ~1 s of a 20 s four-pair run to save
-        # 15 MB as 12 MB (the float logs barely compress); np.load reads either form
-        atomic_write(d / "timeseries.npz", lambda fh: np.savez(fh, **arrays))
+        if log_format == "npz":
+            # uncompressed (issue 13, start-up): deflate took ~1 s of a 20 s four-pair run to
+            # save 15 MB as 12 MB (the float logs barely compress); np.load reads either form
+            atomic_write(d / "timeseries.npz", lambda fh: np.savez(fh, **arrays))
+        elif not _mapped_from(arrays, d / "timeseries.h5"):
+            write_hdf5(d / "timeseries.h5", arrays, log_every=self.log_every)
         meta = self.summary()
         meta["scenario"] = self.scenario
         meta["pairs"] = list(self.pairs)
         write_text(d / "summary.json", json.dumps(meta, indent=2, default=_json_default) + "\n")
         if mark_complete:
-            write_marker(d, RESULT_FILES, kind="run")
+            write_marker(d, result_files(log_format), kind="run")
         return d
 
     @classmethod
@@ -515,10 +785,14 @@ class SimulationResult:
             files differ from what the marker recorded.
         """
         d = Path(directory)
-        check_complete(d)
+        marker = check_complete(d)
         meta = json.loads((d / "summary.json").read_text())
-        with np.load(d / "timeseries.npz", allow_pickle=False) as data:
-            arrays = {name: data[name] for name in _ARRAY_FIELDS}
+        if LOG_FORMATS["hdf5"] in marker.get("files", {}):
+            arrays = read_hdf5(d / "timeseries.h5")  # memory-mapped, read-only
+        else:
+            with np.load(d / "timeseries.npz", allow_pickle=False) as data:
+                arrays = {name: data[name] for name in _ARRAY_FIELDS}
+        every = int(meta.get("log_every", 1))
         events = tuple(Event(float(e[0]), str(e[1]), str(e[2]), str(e[3]) if len(e) > 3 else "")
                        for e in meta["events"])
         known = set(_SUMMARY_KEYS) | {"scenario", "pairs"}
@@ -535,8 +809,132 @@ class SimulationResult:
             wall_time_s=float(meta["wall_time_s"]),
             engine=meta.get("engine", "reference"),
             extra=extra,
+            log_every=every,
+            samples=int(meta["steps"]),
+            metrics={k: meta[k] for k in METRIC_KEYS} if every > 1 else None,
             **arrays,
         )
+
+
+def result_files(log_format: str = "npz") -> tuple[str, ...]:
+    """The files of a saved result whose arrays are in ``log_format`` (:data:`LOG_FORMATS`)."""
+    return RESULT_FILES_HDF5 if log_format == "hdf5" else RESULT_FILES
+
+
+#: Version of the layout of ``timeseries.h5`` (its attribute ``zonoftc_log_version``).
+HDF5_LOG_VERSION = 1
+
+
+class HDF5Log:
+    """A ``timeseries.h5`` written block by block while a run goes (issue 13, long runs).
+
+    One dataset per array of :data:`_ARRAY_FIELDS`, each of its final shape (rows known before
+    the run), contiguous and uncompressed so that :func:`read_hdf5` maps it into memory instead
+    of reading it. It is written as ``.timeseries.h5.partial`` next to ``path`` and renamed to
+    ``path`` by :meth:`close` (a run that dies leaves no ``path``; a result directory is complete
+    only with its marker anyway).
+
+    Parameters
+    ----------
+    path : path
+        The file to write (its directory must exist).
+    layout : dict name -> (shape, dtype)
+        Every array of :data:`_ARRAY_FIELDS`.
+    log_every : int
+        Recorded as an attribute.
+    """
+
+    def __init__(self, path: str | Path, layout: dict[str, tuple[tuple[int, ...], Any]], *,
+                 log_every: int = 1) -> None:
+        import h5py  # only for HDF5 logs
+
+        missing = [k for k in _ARRAY_FIELDS if k not in layout]
+        if missing:
+            raise ValueError(f"HDF5 log layout misses {missing}")
+        self.path = Path(path)
+        self.partial = self.path.with_name(f".{self.path.name}.partial")
+        try:
+            self._f = h5py.File(self.partial, "w")
+            self._f.attrs["zonoftc_log_version"] = HDF5_LOG_VERSION
+            self._f.attrs["log_every"] = int(log_every)
+            self._ds = {name: self._f.create_dataset(name, shape=tuple(layout[name][0]),
+                                                     dtype=np.dtype(layout[name][1]))
+                        for name in _ARRAY_FIELDS}
+        except OSError as exc:
+            raise output_error(self.partial, exc) from None
+
+    def write(self, row0: int, arrays: dict[str, np.ndarray]) -> None:
+        """Write rows row0.. of the given arrays (each time-major, the same number of rows)."""
+        try:
+            for name, a in arrays.items():
+                if a.shape[0]:
+                    self._ds[name][row0 : row0 + a.shape[0]] = a
+        except OSError as exc:
+            raise output_error(self.partial, exc) from None
+
+    def close(self) -> Path:
+        """Flush, close and rename the file into place; returns ``path``."""
+        try:
+            self._f.close()
+            os.replace(self.partial, self.path)
+        except OSError as exc:
+            raise output_error(self.path, exc) from None
+        return self.path
+
+    def abort(self) -> None:
+        """Close and remove the partial file (a run that failed)."""
+        with contextlib.suppress(Exception):
+            self._f.close()
+        with contextlib.suppress(OSError):
+            os.unlink(self.partial)
+
+
+def write_hdf5(path: str | Path, arrays: dict[str, np.ndarray], *, log_every: int = 1) -> Path:
+    """Write the arrays of a result as ``timeseries.h5`` in one go (:class:`HDF5Log`)."""
+    log = HDF5Log(path, {k: (a.shape, a.dtype) for k, a in arrays.items()}, log_every=log_every)
+    try:
+        log.write(0, arrays)
+    except BaseException:
+        log.abort()
+        raise
+    return log.close()
+
+
+def read_hdf5(path: str | Path) -> dict[str, np.ndarray]:
+    """The arrays of a ``timeseries.h5``, each a read-only memory map of its dataset (the file
+    is read only where an array is used); an empty or non-contiguous dataset is read.
+
+    Raises
+    ------
+    IncompleteResultError
+        The file is not a zonoftc log (missing datasets).
+    """
+    import h5py  # only for HDF5 logs
+
+    p = Path(path)
+    out: dict[str, np.ndarray] = {}
+    with h5py.File(p, "r") as f:
+        missing = [k for k in _ARRAY_FIELDS if k not in f]
+        if missing:
+            raise IncompleteResultError(f"{p}: no datasets {missing}")
+        for name in _ARRAY_FIELDS:
+            ds = f[name]
+            offset = ds.id.get_offset()
+            if offset is None or ds.size == 0 or ds.chunks is not None:
+                a = ds[()]
+                a.setflags(write=False)
+                out[name] = a
+            else:
+                out[name] = np.memmap(p, dtype=ds.dtype, mode="r", offset=offset,
+                                      shape=ds.shape)
+    return out
+
+
+def _mapped_from(arrays: dict[str, np.ndarray], path: Path) -> bool:
+    """All arrays are memory maps of the file ``path``."""
+    target = path.resolve()
+    return all(isinstance(a, np.memmap) and a.filename is not None
+               and Path(a.filename).resolve() == target for a in arrays.values())
 
 
 _SUMMARY_KEYS = (
@@ -544,6 +942,7 @@ _SUMMARY_KEYS = (
     "duration",
     "dt",
     "steps",
+    "log_every",
     "seed",
     "engine",
     "estimators",

@@ -12,7 +12,8 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from functools import cached_property
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -132,10 +133,27 @@ class SwitchingParams:
     rank: np.ndarray  # (P,) precision rank of the pairs, the policies' tie-break
 
 
+class SampleSeries(NamedTuple):
+    """The per-sample data of samples k0..k1-1 that the set-up knows before the loop
+    (:meth:`SimulationSetup.timeseries`): times, reference, ground truth."""
+
+    t: np.ndarray  # (n,) s, t_k = k dt
+    x_ref: np.ndarray  # (n, 4)
+    u_ref: np.ndarray  # (n, 2)
+    pair_healthy: np.ndarray  # (n, P) ground truth
+    joint_healthy: np.ndarray  # (n, 2) ground truth of the joint tests
+    sensor_healthy: np.ndarray  # (n, 4) ground truth per sensor
+
+
 @dataclass(frozen=True)
 class SimulationSetup:
     """Everything a run needs, computed once before the per-step loop (no expm, LMI or large
-    allocation happens inside the loop)."""
+    allocation happens inside the loop).
+
+    The per-sample arrays (``t``, ``x_ref``, ``u_ref``, the ground truth) are computed on first
+    access, for the whole run; a chunked run (issue 13, long runs) asks
+    :meth:`timeseries` for one chunk at a time instead and never holds them whole.
+    """
 
     scenario: Scenario
     params: ManipulatorParams
@@ -147,14 +165,8 @@ class SimulationSetup:
     controller: SwitchingController
     pair_sensor_idx: np.ndarray  # (P, 2) indices into SENSORS
     test_mask: np.ndarray  # (P + 6, 4) bool: the sensors of each test (pairs, joints, kinematic)
-    t: np.ndarray  # (N,)
-    x_ref: np.ndarray  # (N, 4)
-    u_ref: np.ndarray  # (N, 2)
     x0: np.ndarray  # (4,)
     initial_radius: float
-    pair_healthy: np.ndarray  # (N, P) ground truth
-    joint_healthy: np.ndarray  # (N, 2) ground truth of the joint tests
-    sensor_healthy: np.ndarray  # (N, 4) ground truth per sensor
     safety: SafetyParams
     faults: tuple[SensorFault, ...]
     sensor_seed: np.random.SeedSequence
@@ -165,7 +177,66 @@ class SimulationSetup:
 
     @property
     def steps(self) -> int:
-        return int(self.t.shape[0])
+        return int(self.scenario.simulation.n_steps)
+
+    def timeseries(self, k0: int, k1: int) -> SampleSeries:
+        """Times, reference (eq. 11) and ground truth of samples k0..k1-1 (0 <= k0 <= k1 <= N).
+
+        Element for element the rows k0..k1-1 of the whole run's arrays (the reference is
+        evaluated pointwise; a spike's sample is found with the sample before k0 in view).
+        """
+        if not 0 <= k0 <= k1 <= self.steps:
+            raise ValueError(f"samples {k0}..{k1} outside 0..{self.steps}")
+        dt = self.scenario.simulation.dt
+        t = np.arange(k0, k1) * dt
+        traj = self.scenario.trajectory
+        x_ref = traj.reference_states(t)
+        u_ref = traj.reference_inputs(self.manipulator, t)
+        lead = 1 if k0 > 0 else 0  # the sample before the chunk, for a spike's first sample
+        t_ext = np.arange(k0 - lead, k1) * dt
+        sensor_healthy = np.ones((k1 - k0, 4), dtype=bool)
+        for f in self.faults:
+            sensor_healthy[f.active_mask(t_ext)[lead:], SENSORS.index(f.sensor)] = False
+        n_tests = self.test_mask.shape[0]
+        test_healthy = np.array([np.all(sensor_healthy[:, self.test_mask[i]], axis=1)
+                                 for i in range(n_tests)]).T.reshape(k1 - k0, n_tests)
+        P = len(self.pairs)
+        return SampleSeries(t, x_ref, u_ref, test_healthy[:, :P], test_healthy[:, P : P + 2],
+                            sensor_healthy)
+
+    @cached_property
+    def _series(self) -> SampleSeries:
+        return self.timeseries(0, self.steps)
+
+    @property
+    def t(self) -> np.ndarray:
+        """(N,) sample times [s], ``t_k = k dt``."""
+        return self._series.t
+
+    @property
+    def x_ref(self) -> np.ndarray:
+        """(N, 4) reference states."""
+        return self._series.x_ref
+
+    @property
+    def u_ref(self) -> np.ndarray:
+        """(N, 2) reference torques (eq. 11)."""
+        return self._series.u_ref
+
+    @property
+    def pair_healthy(self) -> np.ndarray:
+        """(N, P) ground truth: all sensors of the pair healthy."""
+        return self._series.pair_healthy
+
+    @property
+    def joint_healthy(self) -> np.ndarray:
+        """(N, 2) ground truth of the joint tests."""
+        return self._series.joint_healthy
+
+    @property
+    def sensor_healthy(self) -> np.ndarray:
+        """(N, 4) ground truth per sensor."""
+        return self._series.sensor_healthy
 
     @property
     def test_names(self) -> tuple[str, ...]:
@@ -335,10 +406,7 @@ def prepare(
     plant = make_plant(scenario, manipulator)
     lpv = QuasiLPVModel(params)
     traj = scenario.trajectory
-    n_steps = sim.n_steps
-    t = np.arange(n_steps) * sim.dt
-    x_ref = traj.reference_states(t)
-    u_ref = traj.reference_inputs(manipulator, t)
+    x_ref = traj.reference_states(np.zeros(1))  # t_0 = 0: the reference's initial state
     if sim.initial_state == "rest":
         x0 = np.array([x_ref[0, 0], x_ref[0, 1], 0.0, 0.0])
     else:
@@ -369,12 +437,6 @@ def prepare(
     tests = fault_test_sensors(pairs, kinematic=True)
     test_mask = np.array([[s in tst for s in SENSORS] for tst in tests], dtype=bool)
     faults = tuple(scenario.faults)
-    sensor_healthy = np.ones((n_steps, 4), dtype=bool)
-    for f in faults:
-        sensor_healthy[f.active_mask(t), SENSORS.index(f.sensor)] = False
-    test_healthy = np.array([np.all(sensor_healthy[:, test_mask[i]], axis=1)
-                             for i in range(len(tests))]).T.reshape(n_steps, len(tests))
-    P = len(pairs)
     return SimulationSetup(
         scenario=scenario,
         params=params,
@@ -386,14 +448,8 @@ def prepare(
         controller=controller,
         pair_sensor_idx=pair_sensor_idx,
         test_mask=test_mask,
-        t=t,
-        x_ref=x_ref,
-        u_ref=u_ref,
         x0=x0,
         initial_radius=float(noise.initial_radius),
-        pair_healthy=test_healthy[:, :P],
-        joint_healthy=test_healthy[:, P : P + 2],
-        sensor_healthy=sensor_healthy,
         safety=safety_params(scenario, params),
         faults=faults,
         sensor_seed=np.random.SeedSequence(sim.seed),
@@ -503,7 +559,8 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
                  sensor_alarm: np.ndarray, isolated: np.ndarray, available: np.ndarray,
                  selected: np.ndarray, at_limit: np.ndarray, guard: np.ndarray,
                  stop: StopRecord, excluded: np.ndarray | None = None,
-                 latched: np.ndarray | None = None) -> tuple[Event, ...]:
+                 latched: np.ndarray | None = None,
+                 t: np.ndarray | None = None) -> tuple[Event, ...]:
     """The events of a run from its logs, for both engines (one implementation).
 
     Per sample, in this order: joint-test alarms, pair alarms (each followed by its ``guard``
@@ -515,10 +572,11 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     "alarm" event is the first alarm of each latch (a test that is released and alarms again
     gets a new one), an "isolation" each time a sensor is isolated. A suspension is a pair
     leaving eq. (20) while its own test is silent; its detail names why (the isolated sensor, or
-    the unexplained latched tests implicating it).
+    the unexplained latched tests implicating it). ``t`` (N,): the times of the rows of the
+    arrays (default the set-up's ``t``).
     """
-    t = setup.t
-    n = setup.steps
+    t = setup.t if t is None else t
+    n = t.shape[0]
     names = setup.test_names
     per_step: dict[int, list[tuple[int, int, Event]]] = {}
 
@@ -636,14 +694,18 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     return tuple(sorted(events, key=lambda e: e.t))
 
 
+def sample_time(setup: SimulationSetup, k: int) -> float:
+    """t_k = k dt [s], the value of ``setup.t[k]`` without the whole array."""
+    return float(np.float64(k) * setup.scenario.simulation.dt)
+
+
 def stop_extra(setup: SimulationSetup, stop: StopRecord, *, setup_s: float) -> dict[str, Any]:
     """Fields of the result beyond the stop time and reason: stop category, power-off time,
     and ``setup_s``, the wall time before the loop [s] (:func:`prepare` plus the engine's own
     set-up; the result's ``wall_time_s`` is the loop alone, the basis of its realtime factor)."""
-    t = setup.t
     return {
         "setup_s": float(setup_s),
         "stop_category": stop.category(),
-        "power_off_time": float(t[stop.off_k]) if stop.off_k >= 0 else None,
+        "power_off_time": sample_time(setup, stop.off_k) if stop.off_k >= 0 else None,
         "rated_speed": [float(v) for v in setup.params.qd_max],
     }
