@@ -47,6 +47,7 @@ from zonoftc.diagnosis import (
     detect,
     joint_consistency,
 )
+from zonoftc.errors import ConfigError
 from zonoftc.sensors import (
     SENSORS,
 )
@@ -87,7 +88,18 @@ def brake_step(x: np.ndarray, dt: float, deceleration: float = BRAKE_DECELERATIO
 
 
 def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) -> SimulationResult:
-    """Run the closed loop with the readable numpy engine (the reference for every other)."""
+    """Run the closed loop with the readable numpy engine (the reference for every other).
+
+    Raises
+    ------
+    ConfigError
+        ``[simulation] log_every > 1``: decimated and streamed logs are the fast engine's
+        (:mod:`zonoftc.sim.longrun`); this engine keeps every sample.
+    """
+    if setup.scenario.simulation.log_every != 1:
+        raise ConfigError(
+            f"simulation.log_every = {setup.scenario.simulation.log_every}: decimated logs "
+            "need engine 'fast'; the reference engine keeps every sample (log_every = 1)")
     start = time.perf_counter()
     n, P = setup.steps, len(setup.pairs)
     dt = setup.scenario.simulation.dt

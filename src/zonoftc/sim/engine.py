@@ -5,12 +5,14 @@ when asked for, so the reference engine never pays for numba)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from zonoftc.design.gains import Designs
 from zonoftc.errors import ConfigError
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.scenario import Scenario
 from zonoftc.sim.results import SimulationResult
-from zonoftc.sim.setup import ENGINES, ProgressFn, prepare
+from zonoftc.sim.setup import ENGINES, ProgressFn, check_memory, prepare
 
 
 def simulate(
@@ -20,6 +22,8 @@ def simulate(
     designs: Designs | None = None,
     params: ManipulatorParams = CRS_A465,
     progress: ProgressFn | None = None,
+    stream: Path | None = None,
+    memory_limit: int | None = None,
 ) -> SimulationResult:
     """Run one scenario.
 
@@ -33,14 +37,29 @@ def simulate(
     params : ManipulatorParams
     progress : callable(done, total), optional
         Called about a hundred times during the run.
+    stream : path, optional
+        Engine "fast": write the logs to this HDF5 file as the run goes
+        (:func:`zonoftc.sim.longrun.run_chunked`).
+    memory_limit : int, optional
+        Bytes the run's arrays may take (default: the available memory); checked before
+        anything is allocated (:func:`zonoftc.sim.setup.check_memory`).
+
+    Raises
+    ------
+    ConfigError
+        A bad engine, ``stream`` with the reference engine, a run whose arrays would exceed the
+        memory limit (one line naming the estimate and ``--log-every`` / ``--stream``).
     """
     if engine not in ENGINES:
         raise ConfigError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if stream is not None and engine != "fast":
+        raise ConfigError("streamed logs (--stream) need engine 'fast'")
+    check_memory(scenario, engine=engine, stream=stream is not None, limit=memory_limit)
     setup = prepare(scenario, designs=designs, params=params)
     if engine == "fast":
         from zonoftc.sim.fast import run_fast  # numba: only when asked for
 
-        return run_fast(setup, progress=progress)
+        return run_fast(setup, progress=progress, stream=stream)
     from zonoftc.sim.closed_loop import run_reference
 
     return run_reference(setup, progress=progress)

@@ -709,3 +709,101 @@ def stop_extra(setup: SimulationSetup, stop: StopRecord, *, setup_s: float) -> d
         "power_off_time": sample_time(setup, stop.off_k) if stop.off_k >= 0 else None,
         "rated_speed": [float(v) for v in setup.params.qd_max],
     }
+
+
+# ---------------------------------------------------------------- memory of a run (issue 13)
+def logged_row_bytes(n_pairs: int) -> int:
+    """Bytes of one logged sample of a :class:`SimulationResult` with P pairs: 23 + 16 P floats
+    (t, x, x_ref, u_ref, u_cmd, u, readings, x_hat, the set and residual hulls, the joint
+    residuals), 6 P + 18 flags and the selected pair (int64). 746 B for four pairs."""
+    P = int(n_pairs)
+    return 8 * (23 + 16 * P) + (6 * P + 18) + 8
+
+
+def decision_row_bytes(n_pairs: int) -> int:
+    """Bytes per sample of what a chunked run keeps at full resolution
+    (:class:`zonoftc.sim.results.DecisionRecord` and the flags of :func:`build_events`): the time,
+    every test's alarm and latch, isolated, excluded, available, the selected pair (int8), the
+    end stops, the guard, state-in-hull, unread, the ground truth. 65 B for four pairs."""
+    P = int(n_pairs)
+    return 8 + 3 * (P + 6) + 4 + 4 + P + 1 + 2 + P + P + 4
+
+
+def estimate_memory(scenario: Scenario, *, engine: str = "fast", stream: bool = False) -> int:
+    """Estimated bytes of the per-sample arrays of a run (not the interpreter and libraries,
+    ~200 MB): the samples N = duration / dt, P pairs, L = ``log_every``.
+
+    - one log per sample in memory (``engine="reference"``, or fast with L = 1 and no
+      stream): the engine's logs, the set-up's reference and ground truth, the result's copy:
+      ``N (2 logged_row_bytes + 4 + P + 6)``;
+    - chunked (fast with L > 1 or ``stream``): ``N decision_row_bytes`` plus, in memory,
+      ``ceil(N / L) logged_row_bytes`` (streamed: written to disk as the run goes).
+    """
+    sim = scenario.simulation
+    n = int(sim.n_steps)
+    P = len(scenario.estimators.pairs)
+    L = int(sim.log_every)
+    if engine == "reference" or (L == 1 and not stream):
+        return n * (2 * logged_row_bytes(P) + 4 + P + 6)
+    logged = 0 if stream else -(-n // L) * logged_row_bytes(P)
+    return n * decision_row_bytes(P) + logged
+
+
+def available_memory() -> int:
+    """Bytes of memory available to a new allocation: ``MemAvailable`` of /proc/meminfo, else
+    the free physical pages (``os.sysconf``)."""
+    import os
+
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+
+
+def format_bytes(b: float) -> str:
+    """``b`` bytes as MB, GB, TB or PB (decimal, three significant digits)."""
+    for unit, f in (("PB", 1e15), ("TB", 1e12), ("GB", 1e9)):
+        if b >= f:
+            return f"{b / f:.3g} {unit}"
+    return f"{b / 1e6:.3g} MB"
+
+
+def check_memory(scenario: Scenario, *, engine: str = "fast", stream: bool = False,
+                 limit: int | None = None) -> int:
+    """Refuse a run whose arrays would not fit, before anything is allocated; return the
+    estimate [bytes] (:func:`estimate_memory`).
+
+    Parameters
+    ----------
+    limit : int, optional
+        Bytes allowed; default :func:`available_memory`.
+
+    Raises
+    ------
+    ConfigError
+        The estimate exceeds the limit: one line naming the estimate, the limit and the
+        options that lower it (``--log-every``, ``--stream``), or, when even a streamed run
+        would not fit, that the duration must be shorter.
+    """
+    est = estimate_memory(scenario, engine=engine, stream=stream)
+    source = "limit (--memory-limit)" if limit is not None else "available memory"
+    lim = available_memory() if limit is None else int(limit)
+    if est <= lim:
+        return est
+    sim = scenario.simulation
+    n = int(sim.n_steps)
+    head = (f"simulation.duration = {sim.duration:g} s at dt = {sim.dt:g} s is {n:,} samples; "
+            f"engine {engine!r} with log_every = {sim.log_every}"
+            f"{' streamed' if stream else ''} needs an estimated {format_bytes(est)} for its "
+            f"logs, above the {format_bytes(lim)} of {source}")
+    floor = n * decision_row_bytes(len(scenario.estimators.pairs))
+    if floor > lim:
+        raise ConfigError(f"{head}; even streamed (--stream) with any --log-every N it needs "
+                          f"{format_bytes(floor)}: shorten simulation.duration")
+    raise ConfigError(f"{head}; log fewer samples with --log-every N ([simulation] log_every), "
+                      "stream them to disk with --stream (engine 'fast'), or shorten "
+                      "simulation.duration")
