@@ -128,20 +128,32 @@ def _params(path: Path | None):
 
 def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
              first_figure: int = 3, params_path: Path | None = None, scenario=None,
-             export_log: Path | None = None) -> dict:
+             export_log: Path | None = None, log_every: int | None = None,
+             stream: bool = False, memory_limit_mb: float | None = None) -> dict:
     from zonoftc.scenario import load_scenario
     from zonoftc.sim.engine import simulate
+    from zonoftc.sim.setup import check_memory
 
     params = _params(params_path)
     if scenario is None:
         scenario = load_scenario(path)
-    with progress_bar(scenario.name, quiet) as prog:
-        result = simulate(scenario, engine=engine, params=params, progress=prog)
-    from zonoftc.atomic import write_marker
-    from zonoftc.sim.results import RESULT_FILES
+    if log_every is not None:
+        scenario = scenario.with_overrides({"simulation.log_every": log_every})
+    limit = None if memory_limit_mb is None else int(memory_limit_mb * 1e6)
+    check_memory(scenario, engine=engine, stream=stream, limit=limit)  # before the directory
+    from zonoftc.atomic import clear_marker, make_dir, write_marker
+    from zonoftc.sim.results import LOG_FORMATS, result_files
 
-    result.save(out, mark_complete=False)  # removes an old marker first
-    files = list(RESULT_FILES)
+    log_format = "hdf5" if stream else "npz"
+    stream_to = None
+    if stream:  # the logs go into OUT while the run goes: the directory is incomplete till then
+        clear_marker(make_dir(out))
+        stream_to = out / LOG_FORMATS["hdf5"]
+    with progress_bar(scenario.name, quiet) as prog:
+        result = simulate(scenario, engine=engine, params=params, progress=prog,
+                          stream=stream_to, memory_limit=limit)
+    result.save(out, mark_complete=False, log_format=log_format)  # removes an old marker first
+    files = list(result_files(log_format))
     if plots:
         from zonoftc.viz.figures import save_paper_figures
 
@@ -190,11 +202,29 @@ def run(
         typer.Option("--export-log", help="Also write the run's log (readings, applied torques, "
                      "reference) for `zonoftc diagnose`: CSV, or Parquet for a .parquet name."),
     ] = None,
+    log_every: Annotated[
+        int | None,
+        typer.Option("--log-every", help="Keep every N-th sample of the logs (default: the "
+                     "scenario's [simulation] log_every, 1); events and summary stay at full "
+                     "resolution. Engine fast."),
+    ] = None,
+    stream: Annotated[
+        bool,
+        typer.Option("--stream", help="Write the logs to OUT/timeseries.h5 (HDF5) while the "
+                     "run goes instead of keeping them in memory. Engine fast."),
+    ] = False,
+    memory_limit: Annotated[
+        float | None,
+        typer.Option("--memory-limit", help="MB the run's arrays may take (default: the "
+                     "available memory); a longer run is refused before it starts."),
+    ] = None,
 ) -> None:
-    """Run one scenario: timeseries.npz, summary.json and the paper's figures into OUT."""
+    """Run one scenario: timeseries.npz (or timeseries.h5 with --stream), summary.json and the
+    paper's figures into OUT."""
     with user_errors():
         summary = _run_one(scenario, out, not no_plots, engine, quiet, params_path=params,
-                           export_log=export_log)
+                           export_log=export_log, log_every=log_every, stream=stream,
+                           memory_limit_mb=memory_limit)
     _print_summary(summary, out)
 
 

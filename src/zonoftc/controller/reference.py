@@ -32,6 +32,12 @@ __all__ = ["TORQUE_CHECK_STEP", "SineTrajectory", "reference_inputs"]
 # exceed the sampled maximum by at most h^2/8 max|u''| (~1e-4 N m for the paper-sized sines),
 # negligible against tau_max (39.5 and 66.08 N m).
 TORQUE_CHECK_STEP = 1e-3
+# The sampled check runs in blocks of TORQUE_CHECK_BLOCK samples (issue 13: an hour is 3.6e6
+# samples, ~400 MB if evaluated at once); beyond TORQUE_CHECK_MAX_DURATION seconds it is
+# replaced by the check over every phase combination (below), which holds for any duration
+# (it bounds every time a sine pair can reach; a run of 1e9 s would take hours to sample).
+TORQUE_CHECK_BLOCK = 1 << 17
+TORQUE_CHECK_MAX_DURATION = 7200.0
 
 # Decision: with duration=None the torque check covers the whole torus of the two joints' sine
 # phases (every (psi1, psi2) combination, on a TORUS_GRID x TORUS_GRID grid), which bounds u_ref
@@ -239,6 +245,8 @@ class SineTrajectory:
             duration = float(duration)
             if not math.isfinite(duration) or duration <= 0.0:
                 raise ConfigError(f"duration must be finite and > 0, got {duration}")
+        if duration is not None and duration > TORQUE_CHECK_MAX_DURATION:
+            duration = None  # any duration: the bound over all phase combinations
         where = ("over all phase combinations" if duration is None
                  else f"within {duration:.6g} s")
         peak, t_peak = _torque_peak(self, params, duration)
@@ -265,10 +273,26 @@ def _torque_peak(
         psi = np.stack([p1.ravel(), p2.ravel()], axis=1)
         s, c = np.sin(psi), np.cos(psi)
         q, qd, qdd = o + A * s, (A * w) * c, -(A * w * w) * s
-        t = None
-    else:
-        t = np.linspace(0.0, duration, math.ceil(duration / TORQUE_CHECK_STEP) + 1)
+        return _peak_of(ref, params, q, qd, qdd, None)
+    n = math.ceil(duration / TORQUE_CHECK_STEP) + 1
+    best: list[tuple[float, float]] = [(-1.0, 0.0), (-1.0, 0.0)]
+    for i0 in range(0, n, TORQUE_CHECK_BLOCK):  # np.linspace(0, duration, n), block by block
+        i = np.arange(i0, min(i0 + TORQUE_CHECK_BLOCK, n))
+        t = i * (duration / (n - 1)) if n > 1 else np.zeros(1)
+        if i[-1] == n - 1:
+            t[-1] = duration  # linspace's last point is exact
         q, qd, qdd = ref.evaluate(t)
+        peak, at = _peak_of(ref, params, q, qd, qdd, t)
+        for j in range(2):
+            if peak[j] > best[j][0]:
+                best[j] = (peak[j], at[j] if at is not None else 0.0)
+    return (best[0][0], best[1][0]), (best[0][1], best[1][1])
+
+
+def _peak_of(ref: SineTrajectory, params: ManipulatorParams, q: np.ndarray, qd: np.ndarray,
+             qdd: np.ndarray, t: np.ndarray | None
+             ) -> tuple[tuple[float, float], tuple[float, float] | None]:
+    """Peak |u_ref_j| over the given states and the times where it occurs."""
     x = ref._absolute(q, qd)
     a_abs = np.stack([qdd[:, 0], qdd[:, 0] + qdd[:, 1]], axis=1)
     u = np.abs(_inverse_dynamics(Manipulator(params), x, a_abs))

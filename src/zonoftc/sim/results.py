@@ -661,6 +661,31 @@ class SimulationResult(DecisionMetrics):
         """Joint-space tracking error q - q_ref (N, 2) [rad] (paper Figs. 7 and 12)."""
         return self.q - self.q_ref
 
+    # a decimated result: the full-resolution values, not those of its logged rows
+    def detections(self) -> dict[str, float | None]:
+        """Pair -> time of the first ``0 not in box(R)``, or None (full resolution)."""
+        if self.metrics is not None:
+            return dict(self.metrics["detections"])
+        return super().detections()
+
+    def joint_detections(self) -> dict[str, float | None]:
+        """Joint test -> time of its first alarm, or None (full resolution)."""
+        if self.metrics is not None:
+            return dict(self.metrics["joint_detections"])
+        return super().joint_detections()
+
+    def false_alarms(self) -> int:
+        """Samples at which a test whose sensors were all healthy alarmed (full resolution)."""
+        if self.metrics is not None:
+            return int(self.metrics["false_alarms"])
+        return super().false_alarms()
+
+    def time_to_safe_state(self) -> float | None:
+        """See :meth:`DecisionMetrics.time_to_safe_state` (full resolution)."""
+        if self.metrics is not None:
+            return self.metrics["time_to_safe_state"]
+        return super().time_to_safe_state()
+
     @property
     def joint_speed(self) -> np.ndarray:
         """Relative joint speeds (N, 2) of the plant [rad/s]."""

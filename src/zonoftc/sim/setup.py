@@ -790,8 +790,9 @@ def check_memory(scenario: Scenario, *, engine: str = "fast", stream: bool = Fal
         would not fit, that the duration must be shorter.
     """
     est = estimate_memory(scenario, engine=engine, stream=stream)
-    source = "limit (--memory-limit)" if limit is not None else "available memory"
     lim = available_memory() if limit is None else int(limit)
+    source = (f"the limit of {format_bytes(lim)} (--memory-limit)" if limit is not None
+              else f"the {format_bytes(lim)} of available memory")
     if est <= lim:
         return est
     sim = scenario.simulation
@@ -799,7 +800,7 @@ def check_memory(scenario: Scenario, *, engine: str = "fast", stream: bool = Fal
     head = (f"simulation.duration = {sim.duration:g} s at dt = {sim.dt:g} s is {n:,} samples; "
             f"engine {engine!r} with log_every = {sim.log_every}"
             f"{' streamed' if stream else ''} needs an estimated {format_bytes(est)} for its "
-            f"logs, above the {format_bytes(lim)} of {source}")
+            f"logs, above {source}")
     floor = n * decision_row_bytes(len(scenario.estimators.pairs))
     if floor > lim:
         raise ConfigError(f"{head}; even streamed (--stream) with any --log-every N it needs "
