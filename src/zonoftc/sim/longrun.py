@@ -25,6 +25,7 @@ logged row equals the full run's row of the same sample bit for bit
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 from typing import Any
@@ -108,6 +109,90 @@ class _StreamSink:
         self.log.abort()
 
 
+class _Record:
+    """The decision arrays of a run at full resolution, compressed to the samples where any
+    changes (:class:`zonoftc.sim.results.DecisionRecord`), built chunk by chunk.
+
+    Columns of ``flags``: every test's alarm and latch (T each), isolated, excluded (4 each),
+    available (P), end stops (2), guard (P), unread (4), the ground truth (P, 2, 4); the selected
+    pair apart. Besides the changes, sample 0, the first sample at or after each ``anchors``
+    time (the fault times, less 1e-9 dt: where :meth:`DecisionMetrics.time_to_safe_state` starts)
+    and the stop samples are rows.
+    """
+
+    def __init__(self, n_pairs: int, n_tests: int, anchors: list[float]) -> None:
+        self.P, self.T = n_pairs, n_tests
+        self.anchors = anchors
+        self.rows: list[np.ndarray] = []
+        self.t: list[np.ndarray] = []
+        self.flags: list[np.ndarray] = []
+        self.sel: list[np.ndarray] = []
+        self.prev: tuple[np.ndarray, int, float] | None = None
+        self.in_hull = np.zeros(n_pairs, dtype=np.int64)
+        self.healthy = np.zeros(n_pairs, dtype=np.int64)
+
+    def add(self, k0: int, ser: Any, selected: np.ndarray, in_hull: np.ndarray,
+            flags: np.ndarray, stops: tuple[int, ...]) -> None:
+        """Samples k0.. (the chunk's series, selected pair, state-in-hull and flags)."""
+        m = flags.shape[0]
+        sel = selected.astype(np.int8)
+        t = ser.t
+        if self.prev is None:
+            keep = np.ones(m, dtype=bool)
+            keep[1:] = np.any(flags[1:] != flags[:-1], axis=1) | (sel[1:] != sel[:-1])
+            t_prev = np.concatenate(([-np.inf], t[:-1]))
+        else:
+            pf, ps, pt = self.prev
+            keep = (np.any(flags != np.vstack([pf[None, :], flags[:-1]]), axis=1)
+                    | (sel != np.concatenate(([ps], sel[:-1]))))
+            t_prev = np.concatenate(([pt], t[:-1]))
+        for v in self.anchors:
+            keep |= (t >= v) & (t_prev < v)
+        for k in stops:
+            if k0 <= k < k0 + m:
+                keep[k - k0] = True
+        idx = np.flatnonzero(keep)
+        self.rows.append(k0 + idx)
+        self.t.append(t[idx])
+        self.flags.append(flags[idx])
+        self.sel.append(sel[idx])
+        self.prev = (flags[-1].copy(), int(sel[-1]), float(t[-1]))
+        ph = ser.pair_healthy
+        self.in_hull += np.count_nonzero(in_hull & ph, axis=0)
+        self.healthy += np.count_nonzero(ph, axis=0)
+
+    def finish(self, setup: SimulationSetup, stop: Any, stop_time: float | None,
+               n: int) -> tuple[tuple, DecisionRecord]:
+        """The run's events (:func:`build_events` on the rows) and its record."""
+        P, T = self.P, self.T
+        rows = np.concatenate(self.rows)
+        t = np.concatenate(self.t)
+        f = np.concatenate(self.flags)
+        sel = np.concatenate(self.sel)
+        c = np.cumsum([0, T, T, 4, 4, P, 2, P, 4, P, 2, 4])
+        (alarm, latched, isolated, excluded, available, at_limit, guard, unread, ph, jh,
+         sh) = (f[:, c[i] : c[i + 1]] for i in range(len(c) - 1))
+
+        def row(k: int) -> int:  # a stop sample is a row
+            return int(np.searchsorted(rows, k)) if k >= 0 else -1
+
+        stop_rows = dataclasses.replace(stop, k=row(stop.k), escalation_k=row(stop.escalation_k),
+                                        off_k=row(stop.off_k))
+        events = build_events(setup, t=t, alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
+                              sensor_alarm=alarm[:, P + 2 :], isolated=isolated,
+                              available=available, selected=sel, at_limit=at_limit, guard=guard,
+                              stop=stop_rows, excluded=excluded, latched=latched)
+        in_hull = {p: (float(self.in_hull[i] / self.healthy[i]) if self.healthy[i] else None)
+                   for i, p in enumerate(setup.pairs)}
+        record = DecisionRecord(
+            t=t, dt=float(setup.scenario.simulation.dt), pairs=setup.pairs,
+            alarm=alarm[:, :P], pair_healthy=ph, joint_alarm=alarm[:, P : P + 2],
+            joint_healthy=jh, sensor_alarm=alarm[:, P + 2 :], sensor_healthy=sh, selected=sel,
+            unread=unread, events=events, stop_time=stop_time, samples=n, in_hull=in_hull,
+            row_samples=rows)
+        return events, record
+
+
 def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
                 chunk: int = CHUNK, stream: Path | None = None) -> SimulationResult:
     """Run the compiled loop chunk by chunk, keeping every ``log_every``-th sample.
@@ -145,18 +230,7 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
      selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, excl_log,
      tl_log, guard_log) = fi.logs
     buffers = (*fi.out, *fi.sim_logs)
-    # the decision arrays at full resolution (DecisionRecord, build_events)
-    rec_t = np.empty(n)
-    rec = {
-        "alarm": np.zeros((n, T), dtype=bool), "latched": np.zeros((n, T), dtype=bool),
-        "isolated": np.zeros((n, 4), dtype=bool), "excluded": np.zeros((n, 4), dtype=bool),
-        "available": np.zeros((n, P), dtype=bool), "selected": np.zeros(n, dtype=np.int8),
-        "at_limit": np.zeros((n, 2), dtype=bool), "guard": np.zeros((n, P), dtype=bool),
-        "state_in_hull": np.zeros((n, P), dtype=bool), "unread": np.zeros((n, 4), dtype=bool),
-        "pair_healthy": np.zeros((n, P), dtype=bool),
-        "joint_healthy": np.zeros((n, 2), dtype=bool),
-        "sensor_healthy": np.zeros((n, 4), dtype=bool),
-    }
+    rec = _Record(P, T, [f.time - 1e-9 * dt for f in setup.faults])
     fault_times = [f.time for f in setup.faults]
     stats = FloatStats(dt, P, fault_times, n * dt)
     n_rows = -(-n // L)
@@ -184,22 +258,13 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
                 fi.run(k0, k1, k0 - 1)
             else:
                 fi.run_with_plant(k0, k1, plant, k0 - 1)
-            ks = slice(k0, k1)
-            rec_t[ks] = ser.t
-            rec["alarm"][ks] = alarm[rows]
-            rec["latched"][ks] = tl_log[rows]
-            rec["isolated"][ks] = iso_log[rows]
-            rec["excluded"][ks] = excl_log[rows]
-            rec["available"][ks] = avail_log[rows]
-            rec["selected"][ks] = selected[rows]
-            rec["at_limit"][ks] = limit_log[rows]
-            rec["guard"][ks] = guard_log[rows]
-            rec["state_in_hull"][ks] = in_hull[rows]
-            rec["unread"][ks] = ~np.isfinite(y_log[rows])
-            rec["pair_healthy"][ks] = ser.pair_healthy
-            rec["joint_healthy"][ks] = ser.joint_healthy
-            rec["sensor_healthy"][ks] = ser.sensor_healthy
-            k_stop = fi.stop_record().k
+            st = fi.stop_record()
+            rec.add(k0, ser, selected[rows], in_hull[rows], np.concatenate(
+                [alarm[rows], tl_log[rows], iso_log[rows], excl_log[rows], avail_log[rows],
+                 limit_log[rows], guard_log[rows], ~np.isfinite(y_log[rows]), ser.pair_healthy,
+                 ser.joint_healthy, ser.sensor_healthy], axis=1),
+                (st.k, st.escalation_k, st.off_k))
+            k_stop = st.k
             stats.update(t=ser.t, x=x_log[rows], x_ref=ser.x_ref, u=u_log[rows],
                          u_cmd=u_cmd_log[rows], x_hat=xh_log[rows], alarm=alarm[rows, :P],
                          selected=selected[rows],
@@ -227,22 +292,11 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
                 progress(k1, n)
         wall = time.perf_counter() - loop_start
         stop = fi.stop_record()
-        ra = rec["alarm"]
-        events = build_events(setup, t=rec_t, alarm=ra[:, :P], joint_alarm=ra[:, P : P + 2],
-                              sensor_alarm=ra[:, P + 2 :], isolated=rec["isolated"],
-                              available=rec["available"], selected=rec["selected"],
-                              at_limit=rec["at_limit"], guard=rec["guard"], stop=stop,
-                              excluded=rec.pop("excluded"), latched=rec.pop("latched"))
         stop_time = sample_time(setup, stop.k) if stop.k >= 0 else None
         stop_reason = stop_message(stop.code, stop.subject, setup.pairs) if stop.k >= 0 else None
-        decisions = DecisionRecord(
-            t=rec_t, dt=dt, pairs=setup.pairs, alarm=ra[:, :P], pair_healthy=rec["pair_healthy"],
-            joint_alarm=ra[:, P : P + 2], joint_healthy=rec["joint_healthy"],
-            sensor_alarm=ra[:, P + 2 :], sensor_healthy=rec["sensor_healthy"],
-            selected=rec["selected"], state_in_hull=rec["state_in_hull"], unread=rec["unread"],
-            events=events, stop_time=stop_time)
+        events, decisions = rec.finish(setup, stop, stop_time, n)
         metrics = full_metrics(decisions, stats, stop_reason)
-        del decisions, rec, rec_t, ra, buffers
+        del decisions, rec, buffers
         arrays = sink.finish()
     except BaseException:
         sink.abort()

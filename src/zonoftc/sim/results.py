@@ -128,11 +128,16 @@ class DecisionMetrics:
     ground truth) and the events: one implementation for a :class:`SimulationResult` at full
     resolution and a long run's :class:`DecisionRecord`.
 
-    Needs the attributes ``t`` (N,), ``dt``, ``pairs``, ``alarm``, ``pair_healthy``,
+    Needs the attributes ``t`` (rows,), ``dt``, ``pairs``, ``alarm``, ``pair_healthy``,
     ``joint_alarm``, ``joint_healthy``, ``sensor_alarm``, ``sensor_healthy``, ``selected``,
-    ``state_in_hull``, ``unread`` (N, 4) (no valid reading), ``events``, ``stop_time`` and the
-    properties ``steps`` (N) and ``duration``.
+    ``state_in_hull``, ``unread`` (rows, 4) (no valid reading), ``events``, ``stop_time``, the
+    properties ``steps`` (rows) and ``duration``, and ``row_samples``: None when row k is
+    sample k, else the sample of each row (rows, ) of a record that keeps only the samples
+    where a decision array changes (:class:`DecisionRecord`; a row then stands for its sample
+    and the unchanged ones up to the next row: counts are weighted by those runs).
     """
+
+    row_samples: np.ndarray | None = None
 
     t: np.ndarray
     dt: float
@@ -151,6 +156,35 @@ class DecisionMetrics:
     duration: float
     unread: np.ndarray
 
+    @property
+    def n_samples(self) -> int:
+        """Samples the rows stand for (N)."""
+        return self.steps
+
+    def _weights(self) -> np.ndarray | None:
+        """Samples each row stands for, or None (one each)."""
+        rs = self.row_samples
+        if rs is None:
+            return None
+        return np.diff(np.append(rs, self.n_samples))
+
+    def _count(self, mask: np.ndarray) -> int:
+        """Samples where ``mask`` (rows, ...) is True (each column counted)."""
+        w = self._weights()
+        if w is None:
+            return int(np.count_nonzero(mask))
+        m = mask.reshape(mask.shape[0], -1)
+        return int(w @ np.count_nonzero(m, axis=1))
+
+    def _row(self, k: int) -> int:
+        """The row that holds sample k."""
+        rs = self.row_samples
+        return int(k) if rs is None else int(np.searchsorted(rs, k, side="right") - 1)
+
+    def _sample(self, row: int) -> int:
+        rs = self.row_samples
+        return int(row) if rs is None else int(rs[row])
+
     def first_time(self, mask: np.ndarray) -> float | None:
         """Time of the first True sample of a (N,) mask, or None."""
         idx = np.flatnonzero(mask)
@@ -167,9 +201,9 @@ class DecisionMetrics:
     def false_alarms(self) -> int:
         """Samples at which a test (pair, joint or kinematic) whose sensors were all healthy
         alarmed."""
-        return int(np.count_nonzero(self.alarm & self.pair_healthy)
-                   + np.count_nonzero(self.joint_alarm & self.joint_healthy)
-                   + np.count_nonzero(self.sensor_alarm & self.sensor_healthy))
+        return (self._count(self.alarm & self.pair_healthy)
+                + self._count(self.joint_alarm & self.joint_healthy)
+                + self._count(self.sensor_alarm & self.sensor_healthy))
 
     def tracking_end(self) -> int:
         """Samples during which the loop tracks the reference: up to the stop trip (or N)."""
@@ -214,6 +248,7 @@ class DecisionMetrics:
         """(sensor index, first faulty sample, last faulty sample) of every run of faulty
         samples of each sensor (ground truth; a spike is a window of one sample)."""
         out = []
+        nrows = self.steps
         for s in range(4):
             bad = ~self.sensor_healthy[:, s]
             if not np.any(bad):
@@ -221,7 +256,9 @@ class DecisionMetrics:
             edges = np.diff(np.concatenate(([0], bad.astype(np.int8), [0])))
             starts = np.flatnonzero(edges == 1)
             ends = np.flatnonzero(edges == -1) - 1
-            out += [(s, int(a), int(b)) for a, b in zip(starts, ends, strict=True)]
+            for a, b in zip(starts, ends, strict=True):  # rows -> samples
+                last = self._sample(b + 1) - 1 if b + 1 < nrows else self.n_samples - 1
+                out.append((s, self._sample(a), int(last)))
         return sorted(out, key=lambda w: (w[1], w[0]))
 
     def decision_switching_metrics(self) -> dict[str, Any]:
@@ -230,16 +267,18 @@ class DecisionMetrics:
         sel = self.selected
         closed = sel >= 0
         n_switch = max(len(self.events_of("switch")) - 1, 0)
-        time_on = {p: float(np.count_nonzero(sel == i) * self.dt)
+        time_on = {p: float(self._count(sel == i) * self.dt)
                    for i, p in enumerate(self.pairs)}
         idx = np.flatnonzero(closed)
-        bad_loop = int(np.count_nonzero(~self.pair_healthy[idx, sel[idx]]))
+        in_loop_bad = np.zeros(self.steps, dtype=bool)
+        in_loop_bad[idx] = ~self.pair_healthy[idx, sel[idx]]
+        bad_loop = self._count(in_loop_bad)
         readm = self.events_of("readmission")
         k_of = {e.t: round(e.t / self.dt) for e in readm}
         names = {s: i for i, s in enumerate(("S1H", "S1E", "S2H", "S2E"))}
         while_faulty = 0
         for e in readm:
-            k = min(max(k_of[e.t], 0), self.steps - 1)
+            k = self._row(min(max(k_of[e.t], 0), self.n_samples - 1))
             if e.subject in names:
                 while_faulty += int(not self.sensor_healthy[k, names[e.subject]])
             elif e.subject in self.pairs:
@@ -253,21 +292,22 @@ class DecisionMetrics:
         for s, a, b in windows:
             name = sensor_names[s]
             j = 0 if s < 2 else 1
-            hit = bool(np.any(self.sensor_alarm[a : b + 1, s])
-                       or np.any(self.joint_alarm[a : b + 1, j])
-                       or np.any(unread[a : b + 1, s]))
+            ra, rb = self._row(a), self._row(b)  # the rows of the window's samples
+            hit = bool(np.any(self.sensor_alarm[ra : rb + 1, s])
+                       or np.any(self.joint_alarm[ra : rb + 1, j])
+                       or np.any(unread[ra : rb + 1, s]))
             for i, ps in enumerate(pair_sensors):
-                if name in ps and np.any(self.alarm[a : b + 1, i]):
+                if name in ps and np.any(self.alarm[ra : rb + 1, i]):
                     hit = True
             detected += int(hit)
             nxt = [w[1] for w in windows if w[0] == s and w[1] > b]
-            end = min(nxt) if nxt else self.steps
+            end = min(nxt) if nxt else self.n_samples
             back = [e for e in readm if e.subject == name and b < k_of[e.t] < end]
             readmitted += int(bool(back))
         in_loop_unread = 0
         for i, p in enumerate(self.pairs):
             cols = [sensor_names.index(x) for x in p.split("-")]
-            in_loop_unread += int(np.count_nonzero((sel == i) & np.any(unread[:, cols], axis=1)))
+            in_loop_unread += self._count((sel == i) & np.any(unread[:, cols], axis=1))
         return {
             "switches_per_s": n_switch / self.duration if self.duration > 0 else 0.0,
             "time_on_pair": time_on,
@@ -280,6 +320,16 @@ class DecisionMetrics:
             "unread_in_loop": in_loop_unread,
         }
 
+    def state_in_hull_fraction(self) -> dict[str, float | None]:
+        """Pair -> fraction of its healthy samples whose true state is in □X̂ (None: none)."""
+        in_hull: dict[str, float | None] = {}
+        for i, p in enumerate(self.pairs):
+            healthy = self.pair_healthy[:, i]
+            n_healthy = self._count(healthy)
+            in_hull[p] = (float(self._count(self.state_in_hull[:, i] & healthy) / n_healthy)
+                          if n_healthy else None)
+        return in_hull
+
     def decision_summary(self) -> dict[str, Any]:
         """The summary entries of the decision arrays and the events (keys of
         :data:`METRIC_KEYS`, less those of :class:`FloatStats`)."""
@@ -288,7 +338,7 @@ class DecisionMetrics:
         selected_at_fault = None
         if t_first_fault is not None:
             k = round(t_first_fault / self.dt)
-            k = min(max(k, 0), self.steps - 1)
+            k = self._row(min(max(k, 0), self.n_samples - 1))
             s = int(self.selected[k])
             selected_at_fault = self.pairs[s] if s >= 0 else None
         alarms = self.events_of("alarm")
@@ -297,15 +347,6 @@ class DecisionMetrics:
             t_last = max(e.t for e in alarms)
             sel = self.selected[self.t >= t_last]
             after = sorted({self.pairs[int(s)] for s in np.unique(sel) if s >= 0})
-        in_hull = {}
-        for i, p in enumerate(self.pairs):
-            healthy = self.pair_healthy[:, i]
-            n_healthy = int(np.count_nonzero(healthy))
-            in_hull[p] = (
-                float(np.count_nonzero(self.state_in_hull[:, i] & healthy) / n_healthy)
-                if n_healthy
-                else None
-            )
         return {
             "detections": self.detections(),
             "joint_detections": self.joint_detections(),
@@ -316,7 +357,7 @@ class DecisionMetrics:
             "selected_after_last_detection": after,
             "stopped": self.stop_time is not None,
             "stop_time": self.stop_time,
-            "state_in_hull_fraction": in_hull,
+            "state_in_hull_fraction": self.state_in_hull_fraction(),
             "joint_limit_hits": len(self.events_of("joint_limit")),
             "guard_trips": [[e.subject, e.t] for e in self.events_of("guard")],
             "suspensions": self.suspensions(),
@@ -474,9 +515,19 @@ def full_metrics(decisions: DecisionMetrics, floats: FloatStats,
 
 @dataclass(frozen=True)
 class DecisionRecord(DecisionMetrics):
-    """The decision arrays of a run at full resolution (N samples), without its float logs:
-    what a long run keeps whole while it logs every ``log_every``-th sample (issue 13). The
-    attributes are those of :class:`SimulationResult` of the same name, plus ``unread``."""
+    """The decision arrays of a run without its float logs, at full resolution in compressed
+    form: what a long run keeps while it logs every ``log_every``-th sample (issue 13).
+
+    Row i is sample ``row_samples[i]``; a sample is a row when any decision array (every test's
+    alarm and latch, isolated, excluded, available, the selected pair, the end stops, the guard,
+    unread readings, the ground truth) differs from the sample before, and sample 0, the
+    first sample at or after each fault time and the stop samples are rows; every other sample
+    equals the row before it. So the onsets and ends that the events and the metrics look for
+    are rows, and a count over samples is a count over rows weighted by the runs they stand
+    for (:class:`DecisionMetrics`). ``in_hull`` is the state-in-hull fraction per pair, counted
+    sample by sample while the run went (a metric that may change at every sample). The
+    attributes are those of :class:`SimulationResult` of the same name, plus ``unread``.
+    """
 
     t: np.ndarray
     dt: float
@@ -488,18 +539,27 @@ class DecisionRecord(DecisionMetrics):
     sensor_alarm: np.ndarray
     sensor_healthy: np.ndarray
     selected: np.ndarray
-    state_in_hull: np.ndarray
     unread: np.ndarray
     events: tuple[Event, ...]
     stop_time: float | None
+    samples: int
+    in_hull: dict[str, float | None]
+    row_samples: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
         return int(self.t.shape[0])
 
     @property
+    def n_samples(self) -> int:
+        return int(self.samples)
+
+    @property
     def duration(self) -> float:
-        return float(self.steps * self.dt)
+        return float(self.samples * self.dt)
+
+    def state_in_hull_fraction(self) -> dict[str, float | None]:
+        return dict(self.in_hull)
 
 
 @dataclass(frozen=True)
@@ -624,7 +684,8 @@ class SimulationResult(DecisionMetrics):
             "guard": (n, p),
         }
         for name, shape in expected.items():
-            arr = np.asarray(getattr(self, name))
+            raw = getattr(self, name)
+            arr = raw if isinstance(raw, np.ndarray) else np.asarray(raw)  # a memmap stays one
             if arr.shape != shape:
                 raise DimensionError(f"{name} must be {shape}, got {arr.shape}")
             object.__setattr__(self, name, _frozen(arr))
