@@ -140,7 +140,8 @@ def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
     if log_every is not None:
         scenario = scenario.with_overrides({"simulation.log_every": log_every})
     limit = None if memory_limit_mb is None else int(memory_limit_mb * 1e6)
-    check_memory(scenario, engine=engine, stream=stream, limit=limit)  # before the directory
+    check_memory(scenario, engine=engine, stream=stream, limit=limit,
+                 disk_dir=out)  # before the directory
     from zonoftc.atomic import clear_marker, make_dir, write_marker
     from zonoftc.sim.results import LOG_FORMATS, result_files
 

@@ -24,7 +24,7 @@ from zonoftc.sim.longrun import log_layout
 from zonoftc.sim.results import _ARRAY_FIELDS, METRIC_KEYS, SimulationResult
 from zonoftc.sim.setup import (
     check_memory,
-    decision_row_bytes,
+    estimate_disk,
     estimate_memory,
     logged_row_bytes,
     prepare,
@@ -76,7 +76,7 @@ def test_decimated_run_holds_every_lth_row_of_the_full_run(full_runs, case):
         assert_array_equal(getattr(dec, name), getattr(full, name)[::L], err_msg=name)
     assert dec.events == full.events  # built from the decisions at full resolution
     assert (dec.stop_time, dec.stop_reason) == (full.stop_time, full.stop_reason)
-    timing = {"setup_s"}
+    timing = {"setup_s", "decision_rows"}  # measured; the size of the compressed decisions
     assert ({k: v for k, v in dec.extra.items() if k not in timing}
             == {k: v for k, v in full.extra.items() if k not in timing})
     _assert_same_metrics(dec.summary(), full.summary())
@@ -164,21 +164,33 @@ def test_logged_row_bytes_is_what_a_result_holds(full_runs):
     layout = log_layout(1, 4)
     assert sum(int(np.prod(s)) * np.dtype(d).itemsize for s, d in layout.values()) \
         == logged_row_bytes(4)
-    assert decision_row_bytes(4) < logged_row_bytes(4) / 10  # what --log-every 10 buys
 
 
-def test_memory_check_refuses_with_the_estimate_and_the_options():
+def test_decisions_are_kept_compressed(full_runs):
+    """The full-resolution decisions of a chunked run are the samples where one changes: a few
+    rows per event, not one per sample."""
+    dec = _decimated("encoder_outage")
+    full = full_runs["encoder_outage"]
+    rec = dec.extra["decision_rows"]
+    assert 0 < rec < full.steps / 10
+
+
+def test_memory_check_refuses_with_the_estimate_and_the_options(tmp_path):
     sc = _scenario(CASES["encoder_outage"]).with_overrides({"simulation.log_every": 10})
     est = estimate_memory(sc)
+    assert est == -(-sc.simulation.n_steps // 10) * logged_row_bytes(len(sc.estimators.pairs))
     assert check_memory(sc, limit=est) == est
     with pytest.raises(ConfigError, match="--log-every") as exc:
         check_memory(sc, limit=est - 1)
     msg = str(exc.value)
     assert "\n" not in msg and "--stream" in msg and "MB" in msg
-    assert estimate_memory(sc, stream=True) < est < estimate_memory(sc.with_overrides(
-        {"simulation.log_every": 1}))
-    with pytest.raises(ConfigError, match="shorten simulation.duration"):
-        check_memory(sc, limit=estimate_memory(sc, stream=True) - 1)
+    assert estimate_memory(sc, stream=True) == 0
+    assert est < estimate_memory(sc.with_overrides({"simulation.log_every": 1}))
+    huge = sc.with_overrides({"simulation.duration": 1e12})
+    with pytest.raises(ConfigError, match="on disk") as exc:
+        check_memory(huge, stream=True, disk_dir=tmp_path / "not" / "yet")
+    assert "--log-every" in str(exc.value) and "\n" not in str(exc.value)
+    assert estimate_disk(sc) == est
 
 
 def test_a_billion_seconds_exits_2_with_one_line(tmp_path):
@@ -226,7 +238,8 @@ def test_log_every_one_keeps_the_canonical_mapping():
 
 
 def test_reference_engine_refuses_decimation():
-    setup = prepare(_scenario({"simulation.duration": 0.1, "simulation.log_every": 2}))
+    setup = prepare(_scenario({"simulation.duration": 0.1, "simulation.log_every": 2,
+                               "faults": []}))
     with pytest.raises(ConfigError, match="engine 'fast'"):
         run_reference(setup)
 

@@ -54,7 +54,8 @@ def simulate(
         raise ConfigError(f"engine must be one of {ENGINES}, got {engine!r}")
     if stream is not None and engine != "fast":
         raise ConfigError("streamed logs (--stream) need engine 'fast'")
-    check_memory(scenario, engine=engine, stream=stream is not None, limit=memory_limit)
+    check_memory(scenario, engine=engine, stream=stream is not None, limit=memory_limit,
+                 disk_dir=None if stream is None else Path(stream).parent)
     setup = prepare(scenario, designs=designs, params=params)
     if engine == "fast":
         from zonoftc.sim.fast import run_fast  # numba: only when asked for

@@ -9,10 +9,11 @@ the reference and the ground truth of each chunk come from
 After each chunk:
 
 - the decision arrays (alarms, latches, isolation, exclusion, availability, the selected pair,
-  guard, end stops, state-in-hull, unread readings, ground truth; ~65 B per sample with four
-  pairs) are kept at full resolution, so the events (:func:`zonoftc.sim.setup.build_events`)
-  and every decision metric of the summary (:class:`zonoftc.sim.results.DecisionRecord`) are
-  those of the full run;
+  guard, end stops, unread readings, ground truth) are kept at full resolution, compressed to
+  the samples where one of them changes (:class:`zonoftc.sim.results.DecisionRecord`; a
+  healthy hour is a handful of rows), so the events (:func:`zonoftc.sim.setup.build_events`
+  on those rows) and every decision metric of the summary are those of the full run; the
+  state-in-hull fraction is counted sample by sample;
 - the float logs feed :class:`zonoftc.sim.results.FloatStats` (RMSE, maxima, torque variation,
   non-finite counts: full resolution, the RMSE's sum added per chunk);
 - the rows of the samples k = 0, L, 2L, ... go to the sink: arrays of ceil(N / L) rows in
@@ -296,12 +297,14 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
         stop_reason = stop_message(stop.code, stop.subject, setup.pairs) if stop.k >= 0 else None
         events, decisions = rec.finish(setup, stop, stop_time, n)
         metrics = full_metrics(decisions, stats, stop_reason)
+        decision_rows = decisions.steps
         del decisions, rec, buffers
         arrays = sink.finish()
     except BaseException:
         sink.abort()
         raise
     extra = stop_extra(setup, stop, setup_s=setup.prepare_s + loop_start - start)
+    extra["decision_rows"] = decision_rows  # samples kept of the decisions (where one changes)
     if stream is not None:
         extra["log_file"] = Path(stream).name
     return SimulationResult(

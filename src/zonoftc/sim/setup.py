@@ -720,33 +720,33 @@ def logged_row_bytes(n_pairs: int) -> int:
     return 8 * (23 + 16 * P) + (6 * P + 18) + 8
 
 
-def decision_row_bytes(n_pairs: int) -> int:
-    """Bytes per sample of what a chunked run keeps at full resolution
-    (:class:`zonoftc.sim.results.DecisionRecord` and the flags of :func:`build_events`): the time,
-    every test's alarm and latch, isolated, excluded, available, the selected pair (int8), the
-    end stops, the guard, state-in-hull, unread, the ground truth. 65 B for four pairs."""
-    P = int(n_pairs)
-    return 8 + 3 * (P + 6) + 4 + 4 + P + 1 + 2 + P + P + 4
-
-
 def estimate_memory(scenario: Scenario, *, engine: str = "fast", stream: bool = False) -> int:
-    """Estimated bytes of the per-sample arrays of a run (not the interpreter and libraries,
-    ~200 MB): the samples N = duration / dt, P pairs, L = ``log_every``.
+    """Estimated bytes of the per-sample arrays of a run in memory (not the interpreter and
+    libraries, ~200 MB), for N = duration / dt samples, P pairs, L = ``log_every``:
 
-    - one log per sample in memory (``engine="reference"``, or fast with L = 1 and no
-      stream): the engine's logs, the set-up's reference and ground truth, the result's copy:
-      ``N (2 logged_row_bytes + 4 + P + 6)``;
-    - chunked (fast with L > 1 or ``stream``): ``N decision_row_bytes`` plus, in memory,
-      ``ceil(N / L) logged_row_bytes`` (streamed: written to disk as the run goes).
+    - one row per sample (``engine="reference"``, or fast with L = 1 and no stream): the
+      engine's logs, the set-up's reference and ground truth, the result's copy:
+      ``N (2 logged_row_bytes + P + 10)``;
+    - chunked (fast with L > 1 or ``stream``): ``ceil(N / L) logged_row_bytes`` in memory, 0
+      streamed (the rows go to disk: :func:`estimate_disk`). The chunk buffers (about 1 MB)
+      and the decisions kept at full resolution, compressed to the samples where they change
+      (:class:`zonoftc.sim.results.DecisionRecord`: ~60 B per change, a few per fault), are
+      not counted.
     """
     sim = scenario.simulation
     n = int(sim.n_steps)
     P = len(scenario.estimators.pairs)
     L = int(sim.log_every)
     if engine == "reference" or (L == 1 and not stream):
-        return n * (2 * logged_row_bytes(P) + 4 + P + 6)
-    logged = 0 if stream else -(-n // L) * logged_row_bytes(P)
-    return n * decision_row_bytes(P) + logged
+        return n * (2 * logged_row_bytes(P) + P + 10)
+    return 0 if stream else -(-n // L) * logged_row_bytes(P)
+
+
+def estimate_disk(scenario: Scenario) -> int:
+    """Bytes of the logs of a run on disk (``timeseries.h5`` or ``.npz``): ceil(N / L) rows."""
+    sim = scenario.simulation
+    return -(-int(sim.n_steps) // int(sim.log_every)) * logged_row_bytes(
+        len(scenario.estimators.pairs))
 
 
 def available_memory() -> int:
@@ -773,38 +773,50 @@ def format_bytes(b: float) -> str:
 
 
 def check_memory(scenario: Scenario, *, engine: str = "fast", stream: bool = False,
-                 limit: int | None = None) -> int:
-    """Refuse a run whose arrays would not fit, before anything is allocated; return the
+                 limit: int | None = None, disk_dir: Any = None) -> int:
+    """Refuse a run whose logs would not fit, before anything is allocated; return the memory
     estimate [bytes] (:func:`estimate_memory`).
 
     Parameters
     ----------
     limit : int, optional
-        Bytes allowed; default :func:`available_memory`.
+        Bytes of memory allowed; default :func:`available_memory`.
+    disk_dir : path, optional
+        Where streamed logs go (``stream``): their size (:func:`estimate_disk`) must fit in the
+        free space of its file system (the nearest existing directory).
 
     Raises
     ------
     ConfigError
-        The estimate exceeds the limit: one line naming the estimate, the limit and the
-        options that lower it (``--log-every``, ``--stream``), or, when even a streamed run
-        would not fit, that the duration must be shorter.
+        An estimate exceeds its limit: one line naming the estimate, the limit and the options
+        that lower it (``--log-every``, ``--stream``).
     """
-    est = estimate_memory(scenario, engine=engine, stream=stream)
-    lim = available_memory() if limit is None else int(limit)
-    source = (f"the limit of {format_bytes(lim)} (--memory-limit)" if limit is not None
-              else f"the {format_bytes(lim)} of available memory")
-    if est <= lim:
-        return est
+    import shutil
+    from pathlib import Path
+
     sim = scenario.simulation
     n = int(sim.n_steps)
     head = (f"simulation.duration = {sim.duration:g} s at dt = {sim.dt:g} s is {n:,} samples; "
             f"engine {engine!r} with log_every = {sim.log_every}"
-            f"{' streamed' if stream else ''} needs an estimated {format_bytes(est)} for its "
-            f"logs, above {source}")
-    floor = n * decision_row_bytes(len(scenario.estimators.pairs))
-    if floor > lim:
-        raise ConfigError(f"{head}; even streamed (--stream) with any --log-every N it needs "
-                          f"{format_bytes(floor)}: shorten simulation.duration")
-    raise ConfigError(f"{head}; log fewer samples with --log-every N ([simulation] log_every), "
-                      "stream them to disk with --stream (engine 'fast'), or shorten "
-                      "simulation.duration")
+            f"{' streamed' if stream else ''} needs an estimated")
+    est = estimate_memory(scenario, engine=engine, stream=stream)
+    lim = available_memory() if limit is None else int(limit)
+    if est > lim:
+        source = (f"the limit of {format_bytes(lim)} (--memory-limit)" if limit is not None
+                  else f"the {format_bytes(lim)} of available memory")
+        raise ConfigError(f"{head} {format_bytes(est)} of memory for its logs, above {source}; "
+                          "log fewer samples with --log-every N ([simulation] log_every), "
+                          "stream them to disk with --stream (engine 'fast'), or shorten "
+                          "simulation.duration")
+    if stream and disk_dir is not None:
+        d = Path(disk_dir).absolute()
+        while not d.exists() and d != d.parent:
+            d = d.parent
+        free = shutil.disk_usage(d).free
+        need = estimate_disk(scenario)
+        if need > free:
+            raise ConfigError(f"{head} {format_bytes(need)} on disk for its streamed logs, above "
+                              f"the {format_bytes(free)} free in {d}; log fewer samples with "
+                              "--log-every N ([simulation] log_every), or shorten "
+                              "simulation.duration")
+    return est
