@@ -139,6 +139,12 @@ def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
         scenario = load_scenario(path)
     if log_every is not None:
         scenario = scenario.with_overrides({"simulation.log_every": log_every})
+    if export_log is not None and scenario.simulation.log_every != 1:
+        from zonoftc.errors import ConfigError
+
+        raise ConfigError(f"--export-log writes every sample for `zonoftc diagnose`; "
+                          f"simulation.log_every = {scenario.simulation.log_every} keeps every "
+                          f"{scenario.simulation.log_every}-th only (use log_every = 1)")
     limit = None if memory_limit_mb is None else int(memory_limit_mb * 1e6)
     check_memory(scenario, engine=engine, stream=stream, limit=limit,
                  disk_dir=out)  # before the directory

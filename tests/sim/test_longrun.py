@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
-from typer.testing import CliRunner
 
 # tests/sim is on sys.path (rootdir import mode)
 from test_fast_engine import CASES, _scenario
+from typer.testing import CliRunner
 
 from zonoftc.cli import app
 from zonoftc.controller import reference as ref_mod
@@ -227,7 +227,7 @@ def test_cli_streams_into_the_result_directory(tmp_path):
 
 @pytest.mark.parametrize("value", [0, -1, 1.5, True, "2"])
 def test_log_every_must_be_an_integer_of_at_least_one(value):
-    with pytest.raises(ConfigError, match="simulation.log_every"):
+    with pytest.raises(ConfigError, match=r"simulation\.log_every"):
         _scenario({"simulation.log_every": value})
 
 
@@ -255,3 +255,12 @@ def test_torque_check_in_blocks_equals_one_pass(monkeypatch):
     q, qd, qdd = traj.evaluate(t)
     want, want_at = ref_mod._peak_of(traj, CRS_A465, q, qd, qdd, t)
     assert peak == want and at == want_at
+
+
+def test_export_log_needs_every_sample(tmp_path):
+    path = tmp_path / "s.toml"
+    dump_scenario(_scenario({**CASES["torque_stop"], "simulation.log_every": 2}), path)
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "o"), "--no-plots",
+                                 "-q", "--export-log", str(tmp_path / "log.csv")])
+    assert result.exit_code == 2
+    assert "--export-log" in result.stderr and "log_every" in result.stderr
