@@ -42,7 +42,12 @@ L = 3
 #: row across chunk boundaries), a category-1 brake, re-admission, spikes (a one-sample fault
 #: window), the MuJoCo plant stepped from Python, the torque stop.
 LONG_CASES = ("encoder_outage", "hall_outage_stop", "following_error_brake",
-              "intermittent_readmit", "spike_stuck", "mujoco_hall_outage_stop", "torque_stop")
+              "intermittent_readmit", "spike_stuck", "mujoco_hall_outage_stop", "torque_stop",
+              "all_detectors")
+#: ... and the horizon and acceleration tests of issue 11 (off in the paper presets)
+CASES = {**CASES, "all_detectors": {
+    **CASES["encoder_outage"], "estimators.pairs": ["S1H-S2E", "S1E-S2E", "S1E-S2H"],
+    "diagnosis.detectors": ["residual", "horizon", "acceleration"]}}
 
 runner = CliRunner()
 
@@ -95,6 +100,8 @@ def test_the_cases_decimate_what_matters(full_runs):
     assert spike and spike[0][1] % L != 0
     assert windows == _decimated("spike_stuck").summary()["fault_windows"]
     assert full_runs["hall_outage_stop"].extra["power_off_time"] is not None
+    both = full_runs["all_detectors"]
+    assert np.any(both.horizon) and np.any(both.horizon_age > 0)
 
 
 def test_streamed_run_equals_the_full_run_and_is_memory_mapped(full_runs, tmp_path):

@@ -40,6 +40,7 @@ import time
 
 import numpy as np
 
+from zonoftc import accel_test as at
 from zonoftc import supervision as sv
 from zonoftc.controller import switching as sw
 from zonoftc.diagnosis import (
@@ -127,6 +128,10 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     ru_log = np.empty((n, P, 2))
     alarm = np.zeros((n, T_tests), dtype=bool)  # pairs, joint tests, kinematic tests
     guard = np.zeros((n, P), dtype=bool)  # run-time guard of each set observer
+    horizon = np.zeros((n, P), dtype=bool)  # the horizon test alarmed (issue 11)
+    hr_log = np.full((n, P, 2), np.nan)  # radii of its □(C X̄ ⊕ V); NaN: no verdict
+    ha_log = np.full((n, P), -1, dtype=np.int64)  # its predictor's age; -1: off or not live
+    acc_log = np.zeros((n, P), dtype=bool)  # the acceleration test alarmed (issue 11)
     latched = np.zeros((n, P), dtype=bool)
     jl_log = np.zeros((n, 2))
     ju_log = np.zeros((n, 2))
@@ -178,6 +183,21 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
 
     x = setup.x0.copy()
     X = [obs.initial_set(setup.x0, setup.initial_radius) for obs in setup.observers]
+    # the horizon test (issue 11): an open-loop predictor per pair, restarted from X̂ every
+    # N_h samples; live while its set stays inside the envelope of the bounds
+    N_h = setup.horizon_samples
+    H = list(X)
+    h_age = np.zeros(P, dtype=np.int64)
+    h_live = np.ones(P, dtype=bool)
+    # the acceleration test (issue 11, accel_test): rings of the gated readings and of the
+    # bounds of q̈ per pair and channel over each sample
+    acc_on = setup.scenario.diagnosis.acceleration_on
+    y_ring = np.zeros((4, at.RING))
+    a_lo = np.full((P, 2, at.RING), np.nan)
+    a_hi = np.full((P, 2, at.RING), np.nan)
+    bx = np.empty((4, 4))
+    aout = np.empty((2, 2))
+    n_obs = 0  # observer steps so far (samples whose bounds are stored)
     mode = MODE_RUN
     stop = StopRecord()
     brake_pair = -1
@@ -195,6 +215,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
         y_log[k] = y_raw  # the sensor boundary: NaN = no reading, inf = invalid hall code
         if mode != MODE_OFF:
             sv.gate_readings(y_raw, y_last, valid_run, missing, invalid, y_all)
+            y_ring[:, k % at.RING] = y_all  # the acceleration test's readings
             unread[:] = missing | invalid
             sv.update_history(k, y_all, y_prev, y_prev2, last_change, partner_at, bad_step,
                               sf.resolution, IS_HALL, PARTNER)
@@ -206,7 +227,30 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 me = obs.model_error
                 guard[k, i] = sv.guard_violation(X[i].center, X[i].generators,
                                                  X[i].generators.shape[1], me.lower, me.upper)
-                alarm[k, i] = not ok or guard[k, i]  # an indeterminate test is an alarm
+                h_alarm = False
+                if N_h and h_live[i] and h_age[i] >= 1:  # age 0 is X̂ itself: tested above
+                    Hc, HG = H[i].center, H[i].generators
+                    if sv.guard_violation(Hc, HG, HG.shape[1], me.lower, me.upper):
+                        h_live[i] = False  # no verdict until its restart (X̂ still decides)
+                    else:
+                        h_ok, h_box = detect(y_i, obs.output_set(H[i]))  # eq. (19) on X̄
+                        h_alarm = not h_ok
+                        hr_log[k, i] = 0.5 * (h_box.upper - h_box.lower)
+                if N_h and h_live[i]:
+                    ha_log[k, i] = h_age[i]
+                horizon[k, i] = h_alarm
+                a_alarm = False
+                if acc_on:  # both channels (accel_test.window_test)
+                    om = obs.omega
+                    for c in range(2):
+                        s_ = setup.pair_sensor_idx[i, c]
+                        om_p = om[0] if c == 0 else om[0] + om[1]
+                        om_v = om[2] if c == 0 else om[2] + om[3]
+                        if at.window_test(k, y_ring[s_], a_lo[i, c], a_hi[i, c], valid_run[s_],
+                                          n_obs, dt, obs.v_bound[c], om_p, om_v, at.WINDOWS):
+                            a_alarm = True
+                acc_log[k, i] = a_alarm
+                alarm[k, i] = not ok or guard[k, i] or h_alarm or a_alarm  # indeterminate: alarm
                 rl_log[k, i], ru_log[k, i] = box.lower, box.upper
                 hull = X[i].interval_hull()
                 xl_log[k, i], xu_log[k, i] = hull.lower, hull.upper
@@ -330,8 +374,25 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             if mode != MODE_OFF:
                 u = ctrl.saturate(u_cmd)
                 u_log[k] = u
+                n_obs += 1
+                if acc_on:  # the bounds of q̈ over this sample, from X̂_k
+                    acc = setup.observers[0].model_error.accel.at(u)
+                    jr = k % at.RING
+                    for i in range(P):
+                        at.sample_box(X[i].center, X[i].generators, X[i].generators.shape[1],
+                                      dt, acc, bx[0], bx[1], bx[2], bx[3])
+                        at.accel_bounds(b_arr, bx[0], bx[1], bx[2], bx[3], u[0], u[1], aout)
+                        a_lo[i, :, jr] = aout[:, 0]
+                        a_hi[i, :, jr] = aout[:, 1]
                 for i, obs in enumerate(setup.observers):
+                    if N_h and h_live[i]:
+                        H[i] = obs.predict(H[i], u)  # eq. (18) with L = 0
+                        h_age[i] += 1
                     X[i] = obs.step(X[i], u, ys[i])  # eqs. (14), (18)
+                    if N_h and (k + 1) % N_h == 0:  # restart from X̂_{k+1}
+                        H[i] = X[i]
+                        h_age[i] = 0
+                        h_live[i] = True
                 x = plant.step(x, u)  # model RK4 or MuJoCo, torque held over dt
         else:
             iso_log[k] = iso_log[k - 1]
@@ -356,7 +417,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
                   selected=selected, at_limit=limit_log, guard=guard)
-    events = build_events(setup, stop=stop, excluded=excl_log, latched=tl_log, **arrays)
+    events = build_events(setup, stop=stop, excluded=excl_log, latched=tl_log,
+                          horizon=horizon, accel=acc_log, **arrays)
     return setup.result(
         engine="reference",
         events=events,
@@ -377,6 +439,10 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
         joint_R_lower=jl_log,
         joint_R_upper=ju_log,
         state_in_hull=in_hull,
+        horizon=horizon,
+        horizon_radius=hr_log,
+        horizon_age=ha_log,
+        accel=acc_log,
         **arrays,
     )
 

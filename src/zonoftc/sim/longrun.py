@@ -69,7 +69,9 @@ def log_layout(n_rows: int, n_pairs: int) -> dict[str, tuple[tuple[int, ...], An
         "joint_R_lower": ((n, 2), f), "joint_R_upper": ((n, 2), f),
         "joint_healthy": ((n, 2), b), "sensor_alarm": ((n, 4), b),
         "sensor_healthy": ((n, 4), b), "isolated": ((n, 4), b), "available": ((n, P), b),
-        "at_limit": ((n, 2), b), "guard": ((n, P), b),
+        "at_limit": ((n, 2), b), "guard": ((n, P), b), "horizon": ((n, P), b),
+        "horizon_radius": ((n, P, 2), f), "horizon_age": ((n, P), np.int64),
+        "accel": ((n, P), b),
     }
     return {k: shapes[k] for k in _ARRAY_FIELDS}
 
@@ -115,8 +117,8 @@ class _Record:
     changes (:class:`zonoftc.sim.results.DecisionRecord`), built chunk by chunk.
 
     Columns of ``flags``: every test's alarm and latch (T each), isolated, excluded (4 each),
-    available (P), end stops (2), guard (P), unread (4), the ground truth (P, 2, 4); the selected
-    pair apart. Besides the changes, sample 0, the first sample at or after each ``anchors``
+    available (P), end stops (2), guard (P), unread (4), the ground truth (P, 2, 4), the horizon
+    and acceleration tests' alarms (P each, issue 11); the selected pair apart. Besides the changes, sample 0, the first sample at or after each ``anchors``
     time (the fault times, less 1e-9 dt: where :meth:`DecisionMetrics.time_to_safe_state` starts)
     and the stop samples are rows.
     """
@@ -170,9 +172,9 @@ class _Record:
         t = np.concatenate(self.t)
         f = np.concatenate(self.flags)
         sel = np.concatenate(self.sel)
-        c = np.cumsum([0, T, T, 4, 4, P, 2, P, 4, P, 2, 4])
+        c = np.cumsum([0, T, T, 4, 4, P, 2, P, 4, P, 2, 4, P, P])
         (alarm, latched, isolated, excluded, available, at_limit, guard, unread, ph, jh,
-         sh) = (f[:, c[i] : c[i + 1]] for i in range(len(c) - 1))
+         sh, horizon, accel) = (f[:, c[i] : c[i + 1]] for i in range(len(c) - 1))
 
         def row(k: int) -> int:  # a stop sample is a row
             return int(np.searchsorted(rows, k)) if k >= 0 else -1
@@ -182,7 +184,8 @@ class _Record:
         events = build_events(setup, t=t, alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
                               sensor_alarm=alarm[:, P + 2 :], isolated=isolated,
                               available=available, selected=sel, at_limit=at_limit, guard=guard,
-                              stop=stop_rows, excluded=excluded, latched=latched)
+                              stop=stop_rows, excluded=excluded, latched=latched,
+                              horizon=horizon, accel=accel)
         in_hull = {p: (float(self.in_hull[i] / self.healthy[i]) if self.healthy[i] else None)
                    for i, p in enumerate(setup.pairs)}
         record = DecisionRecord(
@@ -229,7 +232,7 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
     t_buf, xr_buf, ur_buf = fi.plant[1], fi.plant[15], fi.plant[16]
     (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
      selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, excl_log,
-     tl_log, guard_log) = fi.logs
+     tl_log, guard_log, horizon_log, hr_log, ha_log, acc_log) = fi.logs
     buffers = (*fi.out, *fi.sim_logs)
     rec = _Record(P, T, [f.time - 1e-9 * dt for f in setup.faults])
     fault_times = [f.time for f in setup.faults]
@@ -255,6 +258,10 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
             selected[rows] = -1
             avail_log[rows] = False
             guard_log[rows] = False
+            horizon_log[rows] = False
+            hr_log[rows] = np.nan
+            ha_log[rows] = -1
+            acc_log[rows] = False
             if plant is None:
                 fi.run(k0, k1, k0 - 1)
             else:
@@ -263,7 +270,8 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
             rec.add(k0, ser, selected[rows], in_hull[rows], np.concatenate(
                 [alarm[rows], tl_log[rows], iso_log[rows], excl_log[rows], avail_log[rows],
                  limit_log[rows], guard_log[rows], ~np.isfinite(y_log[rows]), ser.pair_healthy,
-                 ser.joint_healthy, ser.sensor_healthy], axis=1),
+                 ser.joint_healthy, ser.sensor_healthy, horizon_log[rows], acc_log[rows]],
+                axis=1),
                 (st.k, st.escalation_k, st.off_k))
             k_stop = st.k
             stats.update(t=ser.t, x=x_log[rows], x_ref=ser.x_ref, u=u_log[rows],
@@ -285,7 +293,8 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
                     "joint_R_upper": ju_log[b], "joint_healthy": ser.joint_healthy[j],
                     "sensor_alarm": alarm[b, P + 2 :], "sensor_healthy": ser.sensor_healthy[j],
                     "isolated": iso_log[b], "available": avail_log[b], "at_limit": limit_log[b],
-                    "guard": guard_log[b],
+                    "guard": guard_log[b], "horizon": horizon_log[b], "horizon_radius": hr_log[b],
+                    "horizon_age": ha_log[b], "accel": acc_log[b],
                 })
             for a in buffers:  # carry the chunk's last sample into row 0
                 a[0] = a[m]

@@ -65,6 +65,10 @@ _ARRAY_FIELDS = (
     "available",
     "at_limit",
     "guard",
+    "horizon",
+    "horizon_radius",
+    "horizon_age",
+    "accel",
 )
 
 #: Files of a saved result (the completion marker lists at least these).
@@ -588,7 +592,14 @@ class SimulationResult(DecisionMetrics):
     is on its end stop after the sample; ``guard`` (N, P) bool, the run-time guard of the
     pair's set observer tripped (:func:`zonoftc.supervision.guard_violation`: the set is not
     finite or not inside the envelope its model-error bounds hold on; the test is then
-    indeterminate and counts as an alarm).
+    indeterminate and counts as an alarm); ``horizon`` (N, P) bool, the pair's horizon test
+    (issue 11, :meth:`zonoftc.estimation.set_observer.SetValuedObserver.predict`) alarmed at
+    the sample (its alarm is part of ``alarm``; all False when the test is off, and in results
+    saved before it existed); ``horizon_radius`` (N, P, 2) the radii of its residual box
+    □({y} ⊕ −(C X̄ ⊕ V)) [rad] (NaN when it gave no verdict); ``horizon_age`` (N, P) the age
+    of its predictor in samples (X̄ = the prediction from X̂ of sample k − age; -1 when off or
+    not live). The guarantees of :mod:`zonoftc.experiments.detectability` rest on these.
+    ``accel`` (N, P) bool: the pair's acceleration test (:mod:`zonoftc.accel_test`) alarmed.
     """
 
     name: str
@@ -629,6 +640,10 @@ class SimulationResult(DecisionMetrics):
     wall_time_s: float = float("nan")
     engine: str = "reference"
     extra: dict[str, Any] = field(default_factory=dict)
+    horizon: np.ndarray | None = None
+    horizon_radius: np.ndarray | None = None
+    horizon_age: np.ndarray | None = None
+    accel: np.ndarray | None = None
     #: Every ``log_every``-th sample is in the arrays (issue 13); ``samples`` were simulated
     #: (default: the rows); ``metrics`` the summary's metric entries at full resolution
     #: (:data:`METRIC_KEYS`), required when ``log_every > 1``.
@@ -639,6 +654,12 @@ class SimulationResult(DecisionMetrics):
     def __post_init__(self) -> None:
         n = self.t.shape[0]
         p = len(self.pairs)
+        for name, default in (("horizon", np.zeros((n, p), dtype=bool)),
+                              ("horizon_radius", np.full((n, p, 2), np.nan)),
+                              ("horizon_age", np.full((n, p), -1, dtype=np.int64)),
+                              ("accel", np.zeros((n, p), dtype=bool))):
+            if getattr(self, name) is None:  # the test off, or saved before it existed
+                object.__setattr__(self, name, default)
         every = self.log_every
         if isinstance(every, bool) or not isinstance(every, int | np.integer) or every < 1:
             raise ValueError(f"log_every must be an integer >= 1, got {every!r}")
@@ -682,6 +703,10 @@ class SimulationResult(DecisionMetrics):
             "available": (n, p),
             "at_limit": (n, 2),
             "guard": (n, p),
+            "horizon": (n, p),
+            "horizon_radius": (n, p, 2),
+            "horizon_age": (n, p),
+            "accel": (n, p),
         }
         for name, shape in expected.items():
             raw = getattr(self, name)
@@ -877,7 +902,9 @@ class SimulationResult(DecisionMetrics):
             arrays = read_hdf5(d / "timeseries.h5")  # memory-mapped, read-only
         else:
             with np.load(d / "timeseries.npz", allow_pickle=False) as data:
-                arrays = {name: data[name] for name in _ARRAY_FIELDS}
+                arrays = {name: data[name] for name in _ARRAY_FIELDS if name in data.files}
+        for name in ("horizon", "horizon_radius", "horizon_age", "accel"):
+            arrays.setdefault(name, None)  # saved before the horizon test (issue 11)
         every = int(meta.get("log_every", 1))
         events = tuple(Event(float(e[0]), str(e[1]), str(e[2]), str(e[3]) if len(e) > 3 else "")
                        for e in meta["events"])

@@ -239,6 +239,12 @@ class SimulationSetup:
         return self._series.sensor_healthy
 
     @property
+    def horizon_samples(self) -> int:
+        """Restart period N of the horizon predictors [samples]; 0 when the test is off."""
+        d = self.scenario.diagnosis
+        return int(d.horizon) if d.horizon_on else 0
+
+    @property
     def test_names(self) -> tuple[str, ...]:
         """Names of the tests in the order of :attr:`test_mask` (as in the events)."""
         return (*self.pairs, *JOINT_TEST_NAMES, *KIN_TEST_NAMES)
@@ -560,6 +566,8 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
                  selected: np.ndarray, at_limit: np.ndarray, guard: np.ndarray,
                  stop: StopRecord, excluded: np.ndarray | None = None,
                  latched: np.ndarray | None = None,
+                 horizon: np.ndarray | None = None,
+                 accel: np.ndarray | None = None,
                  t: np.ndarray | None = None) -> tuple[Event, ...]:
     """The events of a run from its logs, for both engines (one implementation).
 
@@ -572,8 +580,9 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     "alarm" event is the first alarm of each latch (a test that is released and alarms again
     gets a new one), an "isolation" each time a sensor is isolated. A suspension is a pair
     leaving eq. (20) while its own test is silent; its detail names why (the isolated sensor, or
-    the unexplained latched tests implicating it). ``t`` (N,): the times of the rows of the
-    arrays (default the set-up's ``t``).
+    the unexplained latched tests implicating it). A pair alarm raised with the horizon test
+    (``horizon``) or the acceleration test (``accel``, issue 11) names them in its detail.
+    ``t`` (N,): the times of the rows of the arrays (default the set-up's ``t``).
     """
     t = setup.t if t is None else t
     n = t.shape[0]
@@ -613,7 +622,10 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
             add(k, 0, j, Event(float(t[k]), "alarm", JOINT_TEST_NAMES[j]))
     for i, pair in enumerate(setup.pairs):
         for k in alarm_samples(alarm[:, i], None if pl is None else pl[:, i]):
-            add(k, 1, 2 * i, Event(float(t[k]), "alarm", pair))
+            why = ", ".join(name for name, col in (("horizon test", horizon),
+                                                   ("acceleration test", accel))
+                            if col is not None and col[k, i])
+            add(k, 1, 2 * i, Event(float(t[k]), "alarm", pair, why))
         k = first(guard[:, i])
         if k >= 0:
             add(k, 1, 2 * i + 1, Event(float(t[k]), "guard", pair,
@@ -713,11 +725,12 @@ def stop_extra(setup: SimulationSetup, stop: StopRecord, *, setup_s: float) -> d
 
 # ---------------------------------------------------------------- memory of a run (issue 13)
 def logged_row_bytes(n_pairs: int) -> int:
-    """Bytes of one logged sample of a :class:`SimulationResult` with P pairs: 23 + 16 P floats
+    """Bytes of one logged sample of a :class:`SimulationResult` with P pairs: 23 + 18 P floats
     (t, x, x_ref, u_ref, u_cmd, u, readings, x_hat, the set and residual hulls, the joint
-    residuals), 6 P + 18 flags and the selected pair (int64). 746 B for four pairs."""
+    residuals, the horizon test's radii), 8 P + 18 flags, the selected pair and the horizon
+    predictors' ages (int64, 1 + P). 850 B for four pairs."""
     P = int(n_pairs)
-    return 8 * (23 + 16 * P) + (6 * P + 18) + 8
+    return 8 * (23 + 18 * P) + (8 * P + 18) + 8 * (1 + P)
 
 
 def estimate_memory(scenario: Scenario, *, engine: str = "fast", stream: bool = False) -> int:
