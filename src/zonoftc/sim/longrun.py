@@ -118,9 +118,10 @@ class _Record:
 
     Columns of ``flags``: every test's alarm and latch (T each), isolated, excluded (4 each),
     available (P), end stops (2), guard (P), unread (4), the ground truth (P, 2, 4), the horizon
-    and acceleration tests' alarms (P each, issue 11); the selected pair apart. Besides the changes, sample 0, the first sample at or after each ``anchors``
-    time (the fault times, less 1e-9 dt: where :meth:`DecisionMetrics.time_to_safe_state` starts)
-    and the stop samples are rows.
+    and acceleration tests' alarms (P each, issue 11); the selected pair apart. Besides the
+    changes, sample 0, the first sample at or after each ``anchors`` time (the fault times,
+    less 1e-9 dt: where :meth:`DecisionMetrics.time_to_safe_state` starts) and the stop
+    samples are rows.
     """
 
     def __init__(self, n_pairs: int, n_tests: int, anchors: list[float]) -> None:
