@@ -145,6 +145,10 @@ def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
         raise ConfigError(f"--export-log writes every sample for `zonoftc diagnose`; "
                           f"simulation.log_every = {scenario.simulation.log_every} keeps every "
                           f"{scenario.simulation.log_every}-th only (use log_every = 1)")
+    if stream and engine != "fast":
+        from zonoftc.errors import ConfigError
+
+        raise ConfigError("streamed logs (--stream) need engine 'fast'")
     limit = None if memory_limit_mb is None else int(memory_limit_mb * 1e6)
     check_memory(scenario, engine=engine, stream=stream, limit=limit,
                  disk_dir=out)  # before the directory

@@ -271,3 +271,14 @@ def test_export_log_needs_every_sample(tmp_path):
                                  "-q", "--export-log", str(tmp_path / "log.csv")])
     assert result.exit_code == 2
     assert "--export-log" in result.stderr and "log_every" in result.stderr
+
+
+def test_stream_with_the_reference_engine_is_refused_before_the_directory(tmp_path):
+    path = tmp_path / "s.toml"
+    dump_scenario(_scenario(CASES["torque_stop"]), path)
+    out = tmp_path / "o"
+    result = runner.invoke(app, ["run", str(path), "--out", str(out), "--no-plots", "-q",
+                                 "--stream", "--engine", "reference"])
+    assert result.exit_code == 2
+    assert "engine 'fast'" in result.stderr
+    assert not out.exists()
