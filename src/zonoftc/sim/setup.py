@@ -12,7 +12,8 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from functools import cached_property
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -132,10 +133,27 @@ class SwitchingParams:
     rank: np.ndarray  # (P,) precision rank of the pairs, the policies' tie-break
 
 
+class SampleSeries(NamedTuple):
+    """The per-sample data of samples k0..k1-1 that the set-up knows before the loop
+    (:meth:`SimulationSetup.timeseries`): times, reference, ground truth."""
+
+    t: np.ndarray  # (n,) s, t_k = k dt
+    x_ref: np.ndarray  # (n, 4)
+    u_ref: np.ndarray  # (n, 2)
+    pair_healthy: np.ndarray  # (n, P) ground truth
+    joint_healthy: np.ndarray  # (n, 2) ground truth of the joint tests
+    sensor_healthy: np.ndarray  # (n, 4) ground truth per sensor
+
+
 @dataclass(frozen=True)
 class SimulationSetup:
     """Everything a run needs, computed once before the per-step loop (no expm, LMI or large
-    allocation happens inside the loop)."""
+    allocation happens inside the loop).
+
+    The per-sample arrays (``t``, ``x_ref``, ``u_ref``, the ground truth) are computed on first
+    access, for the whole run; a chunked run (issue 13, long runs) asks
+    :meth:`timeseries` for one chunk at a time instead and never holds them whole.
+    """
 
     scenario: Scenario
     params: ManipulatorParams
@@ -147,14 +165,8 @@ class SimulationSetup:
     controller: SwitchingController
     pair_sensor_idx: np.ndarray  # (P, 2) indices into SENSORS
     test_mask: np.ndarray  # (P + 6, 4) bool: the sensors of each test (pairs, joints, kinematic)
-    t: np.ndarray  # (N,)
-    x_ref: np.ndarray  # (N, 4)
-    u_ref: np.ndarray  # (N, 2)
     x0: np.ndarray  # (4,)
     initial_radius: float
-    pair_healthy: np.ndarray  # (N, P) ground truth
-    joint_healthy: np.ndarray  # (N, 2) ground truth of the joint tests
-    sensor_healthy: np.ndarray  # (N, 4) ground truth per sensor
     safety: SafetyParams
     faults: tuple[SensorFault, ...]
     sensor_seed: np.random.SeedSequence
@@ -165,7 +177,66 @@ class SimulationSetup:
 
     @property
     def steps(self) -> int:
-        return int(self.t.shape[0])
+        return int(self.scenario.simulation.n_steps)
+
+    def timeseries(self, k0: int, k1: int) -> SampleSeries:
+        """Times, reference (eq. 11) and ground truth of samples k0..k1-1 (0 <= k0 <= k1 <= N).
+
+        Element for element the rows k0..k1-1 of the whole run's arrays (the reference is
+        evaluated pointwise; a spike's sample is found with the sample before k0 in view).
+        """
+        if not 0 <= k0 <= k1 <= self.steps:
+            raise ValueError(f"samples {k0}..{k1} outside 0..{self.steps}")
+        dt = self.scenario.simulation.dt
+        t = np.arange(k0, k1) * dt
+        traj = self.scenario.trajectory
+        x_ref = traj.reference_states(t)
+        u_ref = traj.reference_inputs(self.manipulator, t)
+        lead = 1 if k0 > 0 else 0  # the sample before the chunk, for a spike's first sample
+        t_ext = np.arange(k0 - lead, k1) * dt
+        sensor_healthy = np.ones((k1 - k0, 4), dtype=bool)
+        for f in self.faults:
+            sensor_healthy[f.active_mask(t_ext)[lead:], SENSORS.index(f.sensor)] = False
+        n_tests = self.test_mask.shape[0]
+        test_healthy = np.array([np.all(sensor_healthy[:, self.test_mask[i]], axis=1)
+                                 for i in range(n_tests)]).T.reshape(k1 - k0, n_tests)
+        P = len(self.pairs)
+        return SampleSeries(t, x_ref, u_ref, test_healthy[:, :P], test_healthy[:, P : P + 2],
+                            sensor_healthy)
+
+    @cached_property
+    def _series(self) -> SampleSeries:
+        return self.timeseries(0, self.steps)
+
+    @property
+    def t(self) -> np.ndarray:
+        """(N,) sample times [s], ``t_k = k dt``."""
+        return self._series.t
+
+    @property
+    def x_ref(self) -> np.ndarray:
+        """(N, 4) reference states."""
+        return self._series.x_ref
+
+    @property
+    def u_ref(self) -> np.ndarray:
+        """(N, 2) reference torques (eq. 11)."""
+        return self._series.u_ref
+
+    @property
+    def pair_healthy(self) -> np.ndarray:
+        """(N, P) ground truth: all sensors of the pair healthy."""
+        return self._series.pair_healthy
+
+    @property
+    def joint_healthy(self) -> np.ndarray:
+        """(N, 2) ground truth of the joint tests."""
+        return self._series.joint_healthy
+
+    @property
+    def sensor_healthy(self) -> np.ndarray:
+        """(N, 4) ground truth per sensor."""
+        return self._series.sensor_healthy
 
     @property
     def horizon_samples(self) -> int:
@@ -341,10 +412,7 @@ def prepare(
     plant = make_plant(scenario, manipulator)
     lpv = QuasiLPVModel(params)
     traj = scenario.trajectory
-    n_steps = sim.n_steps
-    t = np.arange(n_steps) * sim.dt
-    x_ref = traj.reference_states(t)
-    u_ref = traj.reference_inputs(manipulator, t)
+    x_ref = traj.reference_states(np.zeros(1))  # t_0 = 0: the reference's initial state
     if sim.initial_state == "rest":
         x0 = np.array([x_ref[0, 0], x_ref[0, 1], 0.0, 0.0])
     else:
@@ -375,12 +443,6 @@ def prepare(
     tests = fault_test_sensors(pairs, kinematic=True)
     test_mask = np.array([[s in tst for s in SENSORS] for tst in tests], dtype=bool)
     faults = tuple(scenario.faults)
-    sensor_healthy = np.ones((n_steps, 4), dtype=bool)
-    for f in faults:
-        sensor_healthy[f.active_mask(t), SENSORS.index(f.sensor)] = False
-    test_healthy = np.array([np.all(sensor_healthy[:, test_mask[i]], axis=1)
-                             for i in range(len(tests))]).T.reshape(n_steps, len(tests))
-    P = len(pairs)
     return SimulationSetup(
         scenario=scenario,
         params=params,
@@ -392,14 +454,8 @@ def prepare(
         controller=controller,
         pair_sensor_idx=pair_sensor_idx,
         test_mask=test_mask,
-        t=t,
-        x_ref=x_ref,
-        u_ref=u_ref,
         x0=x0,
         initial_radius=float(noise.initial_radius),
-        pair_healthy=test_healthy[:, :P],
-        joint_healthy=test_healthy[:, P : P + 2],
-        sensor_healthy=sensor_healthy,
         safety=safety_params(scenario, params),
         faults=faults,
         sensor_seed=np.random.SeedSequence(sim.seed),
@@ -511,7 +567,8 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
                  stop: StopRecord, excluded: np.ndarray | None = None,
                  latched: np.ndarray | None = None,
                  horizon: np.ndarray | None = None,
-                 accel: np.ndarray | None = None) -> tuple[Event, ...]:
+                 accel: np.ndarray | None = None,
+                 t: np.ndarray | None = None) -> tuple[Event, ...]:
     """The events of a run from its logs, for both engines (one implementation).
 
     Per sample, in this order: joint-test alarms, pair alarms (each followed by its ``guard``
@@ -525,9 +582,10 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     leaving eq. (20) while its own test is silent; its detail names why (the isolated sensor, or
     the unexplained latched tests implicating it). A pair alarm raised with the horizon test
     (``horizon``) or the acceleration test (``accel``, issue 11) names them in its detail.
+    ``t`` (N,): the times of the rows of the arrays (default the set-up's ``t``).
     """
-    t = setup.t
-    n = setup.steps
+    t = setup.t if t is None else t
+    n = t.shape[0]
     names = setup.test_names
     per_step: dict[int, list[tuple[int, int, Event]]] = {}
 
@@ -648,14 +706,130 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     return tuple(sorted(events, key=lambda e: e.t))
 
 
+def sample_time(setup: SimulationSetup, k: int) -> float:
+    """t_k = k dt [s], the value of ``setup.t[k]`` without the whole array."""
+    return float(np.float64(k) * setup.scenario.simulation.dt)
+
+
 def stop_extra(setup: SimulationSetup, stop: StopRecord, *, setup_s: float) -> dict[str, Any]:
     """Fields of the result beyond the stop time and reason: stop category, power-off time,
     and ``setup_s``, the wall time before the loop [s] (:func:`prepare` plus the engine's own
     set-up; the result's ``wall_time_s`` is the loop alone, the basis of its realtime factor)."""
-    t = setup.t
     return {
         "setup_s": float(setup_s),
         "stop_category": stop.category(),
-        "power_off_time": float(t[stop.off_k]) if stop.off_k >= 0 else None,
+        "power_off_time": sample_time(setup, stop.off_k) if stop.off_k >= 0 else None,
         "rated_speed": [float(v) for v in setup.params.qd_max],
     }
+
+
+# ---------------------------------------------------------------- memory of a run (issue 13)
+def logged_row_bytes(n_pairs: int) -> int:
+    """Bytes of one logged sample of a :class:`SimulationResult` with P pairs: 23 + 18 P floats
+    (t, x, x_ref, u_ref, u_cmd, u, readings, x_hat, the set and residual hulls, the joint
+    residuals, the horizon test's radii), 8 P + 18 flags, the selected pair and the horizon
+    predictors' ages (int64, 1 + P). 850 B for four pairs."""
+    P = int(n_pairs)
+    return 8 * (23 + 18 * P) + (8 * P + 18) + 8 * (1 + P)
+
+
+def estimate_memory(scenario: Scenario, *, engine: str = "fast", stream: bool = False) -> int:
+    """Estimated bytes of the per-sample arrays of a run in memory (not the interpreter and
+    libraries, ~200 MB), for N = duration / dt samples, P pairs, L = ``log_every``:
+
+    - one row per sample (``engine="reference"``, or fast with L = 1 and no stream): the
+      engine's logs, the set-up's reference and ground truth, the result's copy:
+      ``N (2 logged_row_bytes + P + 10)``;
+    - chunked (fast with L > 1 or ``stream``): ``ceil(N / L) logged_row_bytes`` in memory, 0
+      streamed (the rows go to disk: :func:`estimate_disk`). The chunk buffers (about 1 MB)
+      and the decisions kept at full resolution, compressed to the samples where they change
+      (:class:`zonoftc.sim.results.DecisionRecord`: ~60 B per change, a few per fault), are
+      not counted.
+    """
+    sim = scenario.simulation
+    n = int(sim.n_steps)
+    P = len(scenario.estimators.pairs)
+    L = int(sim.log_every)
+    if engine == "reference" or (L == 1 and not stream):
+        return n * (2 * logged_row_bytes(P) + P + 10)
+    return 0 if stream else -(-n // L) * logged_row_bytes(P)
+
+
+def estimate_disk(scenario: Scenario) -> int:
+    """Bytes of the logs of a run on disk (``timeseries.h5`` or ``.npz``): ceil(N / L) rows."""
+    sim = scenario.simulation
+    return -(-int(sim.n_steps) // int(sim.log_every)) * logged_row_bytes(
+        len(scenario.estimators.pairs))
+
+
+def available_memory() -> int:
+    """Bytes of memory available to a new allocation: ``MemAvailable`` of /proc/meminfo, else
+    the free physical pages (``os.sysconf``)."""
+    import os
+
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+
+
+def format_bytes(b: float) -> str:
+    """``b`` bytes as MB, GB, TB or PB (decimal, three significant digits)."""
+    for unit, f in (("PB", 1e15), ("TB", 1e12), ("GB", 1e9)):
+        if b >= f:
+            return f"{b / f:.3g} {unit}"
+    return f"{b / 1e6:.3g} MB"
+
+
+def check_memory(scenario: Scenario, *, engine: str = "fast", stream: bool = False,
+                 limit: int | None = None, disk_dir: Any = None) -> int:
+    """Refuse a run whose logs would not fit, before anything is allocated; return the memory
+    estimate [bytes] (:func:`estimate_memory`).
+
+    Parameters
+    ----------
+    limit : int, optional
+        Bytes of memory allowed; default :func:`available_memory`.
+    disk_dir : path, optional
+        Where streamed logs go (``stream``): their size (:func:`estimate_disk`) must fit in the
+        free space of its file system (the nearest existing directory).
+
+    Raises
+    ------
+    ConfigError
+        An estimate exceeds its limit: one line naming the estimate, the limit and the options
+        that lower it (``--log-every``, ``--stream``).
+    """
+    import shutil
+    from pathlib import Path
+
+    sim = scenario.simulation
+    n = int(sim.n_steps)
+    head = (f"simulation.duration = {sim.duration:g} s at dt = {sim.dt:g} s is {n:,} samples; "
+            f"engine {engine!r} with log_every = {sim.log_every}"
+            f"{' streamed' if stream else ''} needs an estimated")
+    est = estimate_memory(scenario, engine=engine, stream=stream)
+    lim = available_memory() if limit is None else int(limit)
+    if est > lim:
+        source = (f"the limit of {format_bytes(lim)} (--memory-limit)" if limit is not None
+                  else f"the {format_bytes(lim)} of available memory")
+        raise ConfigError(f"{head} {format_bytes(est)} of memory for its logs, above {source}; "
+                          "log fewer samples with --log-every N ([simulation] log_every), "
+                          "stream them to disk with --stream (engine 'fast'), or shorten "
+                          "simulation.duration")
+    if stream and disk_dir is not None:
+        d = Path(disk_dir).absolute()
+        while not d.exists() and d != d.parent:
+            d = d.parent
+        free = shutil.disk_usage(d).free
+        need = estimate_disk(scenario)
+        if need > free:
+            raise ConfigError(f"{head} {format_bytes(need)} on disk for its streamed logs, above "
+                              f"the {format_bytes(free)} free in {d}; log fewer samples with "
+                              "--log-every N ([simulation] log_every), or shorten "
+                              "simulation.duration")
+    return est

@@ -1,0 +1,325 @@
+"""Long runs in bounded memory (issue 13): the compiled loop in chunk buffers, every
+``log_every``-th sample kept, in memory or streamed to ``timeseries.h5``.
+
+:func:`run_chunked` runs :func:`zonoftc.sim.fast._run_chunk` chunk by chunk on buffers of
+``chunk + 1`` rows (:class:`zonoftc.sim.fast.FastInputs` with ``rows``): row 0 carries the last
+sample of the previous chunk (a stopped controller repeats it), rows 1.. the chunk's samples;
+the reference and the ground truth of each chunk come from
+:meth:`zonoftc.sim.setup.SimulationSetup.timeseries`, so the whole run's are never held.
+After each chunk:
+
+- the decision arrays (alarms, latches, isolation, exclusion, availability, the selected pair,
+  guard, end stops, unread readings, ground truth) are kept at full resolution, compressed to
+  the samples where one of them changes (:class:`zonoftc.sim.results.DecisionRecord`; a
+  healthy hour is a handful of rows), so the events (:func:`zonoftc.sim.setup.build_events`
+  on those rows) and every decision metric of the summary are those of the full run; the
+  state-in-hull fraction is counted sample by sample;
+- the float logs feed :class:`zonoftc.sim.results.FloatStats` (RMSE, maxima, torque variation,
+  non-finite counts: full resolution, the RMSE's sum added per chunk);
+- the rows of the samples k = 0, L, 2L, ... go to the sink: arrays of ceil(N / L) rows in
+  memory, or :class:`zonoftc.sim.results.HDF5Log` (read back memory-mapped at the end).
+
+The samples, their order of operations and the kernels are those of :func:`run_fast`, so a
+logged row equals the full run's row of the same sample bit for bit
+(tests/sim/test_longrun.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from zonoftc.sim.fast import CHUNK, FastInputs
+from zonoftc.sim.results import (
+    _ARRAY_FIELDS,
+    DecisionRecord,
+    FloatStats,
+    HDF5Log,
+    SimulationResult,
+    full_metrics,
+    read_hdf5,
+)
+from zonoftc.sim.setup import (
+    ProgressFn,
+    SimulationSetup,
+    build_events,
+    sample_time,
+    stop_extra,
+    stop_message,
+)
+
+__all__ = ["log_layout", "run_chunked"]
+
+
+def log_layout(n_rows: int, n_pairs: int) -> dict[str, tuple[tuple[int, ...], Any]]:
+    """Shape and dtype of every array of a result with ``n_rows`` logged rows and P pairs."""
+    n, P = int(n_rows), int(n_pairs)
+    f, b = np.float64, np.bool_
+    shapes = {
+        "t": ((n,), f), "x": ((n, 4), f), "x_ref": ((n, 4), f), "u_ref": ((n, 2), f),
+        "u_cmd": ((n, 2), f), "u": ((n, 2), f), "readings": ((n, 4), f),
+        "x_hat": ((n, P, 4), f), "X_hat_lower": ((n, P, 4), f), "X_hat_upper": ((n, P, 4), f),
+        "R_lower": ((n, P, 2), f), "R_upper": ((n, P, 2), f), "alarm": ((n, P), b),
+        "latched": ((n, P), b), "pair_healthy": ((n, P), b), "selected": ((n,), np.int64),
+        "state_in_hull": ((n, P), b), "joint_alarm": ((n, 2), b),
+        "joint_R_lower": ((n, 2), f), "joint_R_upper": ((n, 2), f),
+        "joint_healthy": ((n, 2), b), "sensor_alarm": ((n, 4), b),
+        "sensor_healthy": ((n, 4), b), "isolated": ((n, 4), b), "available": ((n, P), b),
+        "at_limit": ((n, 2), b), "guard": ((n, P), b), "horizon": ((n, P), b),
+        "horizon_radius": ((n, P, 2), f), "horizon_age": ((n, P), np.int64),
+        "accel": ((n, P), b),
+    }
+    return {k: shapes[k] for k in _ARRAY_FIELDS}
+
+
+class _MemorySink:
+    """Logged rows into arrays of their final size."""
+
+    def __init__(self, layout: dict[str, tuple[tuple[int, ...], Any]]) -> None:
+        self.arrays = {k: np.empty(shape, dtype=dt) for k, (shape, dt) in layout.items()}
+
+    def write(self, row0: int, block: dict[str, np.ndarray]) -> None:
+        for k, a in block.items():
+            self.arrays[k][row0 : row0 + a.shape[0]] = a
+
+    def finish(self) -> dict[str, np.ndarray]:
+        for a in self.arrays.values():
+            a.setflags(write=False)  # handed over to the result without a copy
+        return self.arrays
+
+    def abort(self) -> None:
+        self.arrays = {}
+
+
+class _StreamSink:
+    """Logged rows into ``timeseries.h5`` as the run goes."""
+
+    def __init__(self, path: Path, layout: dict[str, tuple[tuple[int, ...], Any]],
+                 log_every: int) -> None:
+        self.log = HDF5Log(path, layout, log_every=log_every)
+
+    def write(self, row0: int, block: dict[str, np.ndarray]) -> None:
+        self.log.write(row0, block)
+
+    def finish(self) -> dict[str, np.ndarray]:
+        return read_hdf5(self.log.close())
+
+    def abort(self) -> None:
+        self.log.abort()
+
+
+class _Record:
+    """The decision arrays of a run at full resolution, compressed to the samples where any
+    changes (:class:`zonoftc.sim.results.DecisionRecord`), built chunk by chunk.
+
+    Columns of ``flags``: every test's alarm and latch (T each), isolated, excluded (4 each),
+    available (P), end stops (2), guard (P), unread (4), the ground truth (P, 2, 4), the horizon
+    and acceleration tests' alarms (P each, issue 11); the selected pair apart. Besides the
+    changes, sample 0, the first sample at or after each ``anchors`` time (the fault times,
+    less 1e-9 dt: where :meth:`DecisionMetrics.time_to_safe_state` starts) and the stop
+    samples are rows.
+    """
+
+    def __init__(self, n_pairs: int, n_tests: int, anchors: list[float]) -> None:
+        self.P, self.T = n_pairs, n_tests
+        self.anchors = anchors
+        self.rows: list[np.ndarray] = []
+        self.t: list[np.ndarray] = []
+        self.flags: list[np.ndarray] = []
+        self.sel: list[np.ndarray] = []
+        self.prev: tuple[np.ndarray, int, float] | None = None
+        self.in_hull = np.zeros(n_pairs, dtype=np.int64)
+        self.healthy = np.zeros(n_pairs, dtype=np.int64)
+
+    def add(self, k0: int, ser: Any, selected: np.ndarray, in_hull: np.ndarray,
+            flags: np.ndarray, stops: tuple[int, ...]) -> None:
+        """Samples k0.. (the chunk's series, selected pair, state-in-hull and flags)."""
+        m = flags.shape[0]
+        sel = selected.astype(np.int8)
+        t = ser.t
+        if self.prev is None:
+            keep = np.ones(m, dtype=bool)
+            keep[1:] = np.any(flags[1:] != flags[:-1], axis=1) | (sel[1:] != sel[:-1])
+            t_prev = np.concatenate(([-np.inf], t[:-1]))
+        else:
+            pf, ps, pt = self.prev
+            keep = (np.any(flags != np.vstack([pf[None, :], flags[:-1]]), axis=1)
+                    | (sel != np.concatenate(([ps], sel[:-1]))))
+            t_prev = np.concatenate(([pt], t[:-1]))
+        for v in self.anchors:
+            keep |= (t >= v) & (t_prev < v)
+        for k in stops:
+            if k0 <= k < k0 + m:
+                keep[k - k0] = True
+        idx = np.flatnonzero(keep)
+        self.rows.append(k0 + idx)
+        self.t.append(t[idx])
+        self.flags.append(flags[idx])
+        self.sel.append(sel[idx])
+        self.prev = (flags[-1].copy(), int(sel[-1]), float(t[-1]))
+        ph = ser.pair_healthy
+        self.in_hull += np.count_nonzero(in_hull & ph, axis=0)
+        self.healthy += np.count_nonzero(ph, axis=0)
+
+    def finish(self, setup: SimulationSetup, stop: Any, stop_time: float | None,
+               n: int) -> tuple[tuple, DecisionRecord]:
+        """The run's events (:func:`build_events` on the rows) and its record."""
+        P, T = self.P, self.T
+        rows = np.concatenate(self.rows)
+        t = np.concatenate(self.t)
+        f = np.concatenate(self.flags)
+        sel = np.concatenate(self.sel)
+        c = np.cumsum([0, T, T, 4, 4, P, 2, P, 4, P, 2, 4, P, P])
+        (alarm, latched, isolated, excluded, available, at_limit, guard, unread, ph, jh,
+         sh, horizon, accel) = (f[:, c[i] : c[i + 1]] for i in range(len(c) - 1))
+
+        def row(k: int) -> int:  # a stop sample is a row
+            return int(np.searchsorted(rows, k)) if k >= 0 else -1
+
+        stop_rows = dataclasses.replace(stop, k=row(stop.k), escalation_k=row(stop.escalation_k),
+                                        off_k=row(stop.off_k))
+        events = build_events(setup, t=t, alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
+                              sensor_alarm=alarm[:, P + 2 :], isolated=isolated,
+                              available=available, selected=sel, at_limit=at_limit, guard=guard,
+                              stop=stop_rows, excluded=excluded, latched=latched,
+                              horizon=horizon, accel=accel)
+        in_hull = {p: (float(self.in_hull[i] / self.healthy[i]) if self.healthy[i] else None)
+                   for i, p in enumerate(setup.pairs)}
+        record = DecisionRecord(
+            t=t, dt=float(setup.scenario.simulation.dt), pairs=setup.pairs,
+            alarm=alarm[:, :P], pair_healthy=ph, joint_alarm=alarm[:, P : P + 2],
+            joint_healthy=jh, sensor_alarm=alarm[:, P + 2 :], sensor_healthy=sh, selected=sel,
+            unread=unread, events=events, stop_time=stop_time, samples=n, in_hull=in_hull,
+            row_samples=rows)
+        return events, record
+
+
+def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
+                chunk: int = CHUNK, stream: Path | None = None) -> SimulationResult:
+    """Run the compiled loop chunk by chunk, keeping every ``log_every``-th sample.
+
+    Parameters
+    ----------
+    setup : SimulationSetup
+        From :func:`zonoftc.sim.setup.prepare`; ``[simulation] log_every`` is L.
+    progress : callable(done, total), optional
+        Called after each chunk.
+    chunk : int
+        Samples per kernel call (and rows of the buffers, + 1).
+    stream : path, optional
+        Write the logged rows to this HDF5 file (``timeseries.h5`` of a result directory) as the
+        run goes; the result's arrays are then read-only memory maps of it.
+
+    Returns
+    -------
+    SimulationResult
+        Rows k = 0, L, 2L, ... (``log_every = L``, ``samples = N``); events and ``metrics`` at
+        full resolution.
+    """
+    start = time.perf_counter()
+    sc = setup.scenario
+    L = int(sc.simulation.log_every)
+    n = setup.steps
+    P = len(setup.pairs)
+    T = setup.test_mask.shape[0]
+    dt = float(sc.simulation.dt)
+    fi = FastInputs(setup, rows=chunk)
+    fi.warm()
+    plant = None if setup.plant.name == "model" else setup.plant  # model: the compiled RK4
+    t_buf, xr_buf, ur_buf = fi.plant[1], fi.plant[15], fi.plant[16]
+    (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
+     selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, excl_log,
+     tl_log, guard_log, horizon_log, hr_log, ha_log, acc_log) = fi.logs
+    buffers = (*fi.out, *fi.sim_logs)
+    rec = _Record(P, T, [f.time - 1e-9 * dt for f in setup.faults])
+    fault_times = [f.time for f in setup.faults]
+    stats = FloatStats(dt, P, fault_times, n * dt)
+    n_rows = -(-n // L)
+    layout = log_layout(n_rows, P)
+    sink = _MemorySink(layout) if stream is None else _StreamSink(Path(stream), layout, L)
+    loop_start = time.perf_counter()
+    try:
+        for k0 in range(0, n, chunk):
+            k1 = min(k0 + chunk, n)
+            m = k1 - k0
+            rows = slice(1, m + 1)
+            ser = setup.timeseries(k0, k1)
+            t_buf[rows] = ser.t
+            xr_buf[rows] = ser.x_ref
+            ur_buf[rows] = ser.u_ref
+            # the outputs _decide writes only in some branches: their initial values
+            # (controller_outputs), as in a full-length array
+            u_cmd_log[rows] = 0.0
+            u_log[rows] = 0.0
+            alarm[rows] = False
+            selected[rows] = -1
+            avail_log[rows] = False
+            guard_log[rows] = False
+            horizon_log[rows] = False
+            hr_log[rows] = np.nan
+            ha_log[rows] = -1
+            acc_log[rows] = False
+            if plant is None:
+                fi.run(k0, k1, k0 - 1)
+            else:
+                fi.run_with_plant(k0, k1, plant, k0 - 1)
+            st = fi.stop_record()
+            rec.add(k0, ser, selected[rows], in_hull[rows], np.concatenate(
+                [alarm[rows], tl_log[rows], iso_log[rows], excl_log[rows], avail_log[rows],
+                 limit_log[rows], guard_log[rows], ~np.isfinite(y_log[rows]), ser.pair_healthy,
+                 ser.joint_healthy, ser.sensor_healthy, horizon_log[rows], acc_log[rows]],
+                axis=1),
+                (st.k, st.escalation_k, st.off_k))
+            k_stop = st.k
+            stats.update(t=ser.t, x=x_log[rows], x_ref=ser.x_ref, u=u_log[rows],
+                         u_cmd=u_cmd_log[rows], x_hat=xh_log[rows], alarm=alarm[rows, :P],
+                         selected=selected[rows],
+                         stop_time=sample_time(setup, k_stop) if k_stop >= 0 else None)
+            first = -(-k0 // L) * L  # the first logged sample of the chunk
+            if first < k1:
+                b = slice(first - k0 + 1, m + 1, L)  # its buffer rows
+                j = slice(first - k0, m, L)  # its rows of the chunk's series
+                sink.write(first // L, {
+                    "t": ser.t[j], "x": x_log[b], "x_ref": ser.x_ref[j], "u_ref": ser.u_ref[j],
+                    "u_cmd": u_cmd_log[b], "u": u_log[b], "readings": y_log[b],
+                    "x_hat": xh_log[b], "X_hat_lower": xl_log[b], "X_hat_upper": xu_log[b],
+                    "R_lower": rl_log[b], "R_upper": ru_log[b], "alarm": alarm[b, :P],
+                    "latched": latched[b], "pair_healthy": ser.pair_healthy[j],
+                    "selected": selected[b], "state_in_hull": in_hull[b],
+                    "joint_alarm": alarm[b, P : P + 2], "joint_R_lower": jl_log[b],
+                    "joint_R_upper": ju_log[b], "joint_healthy": ser.joint_healthy[j],
+                    "sensor_alarm": alarm[b, P + 2 :], "sensor_healthy": ser.sensor_healthy[j],
+                    "isolated": iso_log[b], "available": avail_log[b], "at_limit": limit_log[b],
+                    "guard": guard_log[b], "horizon": horizon_log[b], "horizon_radius": hr_log[b],
+                    "horizon_age": ha_log[b], "accel": acc_log[b],
+                })
+            for a in buffers:  # carry the chunk's last sample into row 0
+                a[0] = a[m]
+            if progress is not None:
+                progress(k1, n)
+        wall = time.perf_counter() - loop_start
+        stop = fi.stop_record()
+        stop_time = sample_time(setup, stop.k) if stop.k >= 0 else None
+        stop_reason = stop_message(stop.code, stop.subject, setup.pairs) if stop.k >= 0 else None
+        events, decisions = rec.finish(setup, stop, stop_time, n)
+        metrics = full_metrics(decisions, stats, stop_reason)
+        decision_rows = decisions.steps
+        del decisions, rec, buffers
+        arrays = sink.finish()
+    except BaseException:
+        sink.abort()
+        raise
+    extra = stop_extra(setup, stop, setup_s=setup.prepare_s + loop_start - start)
+    extra["decision_rows"] = decision_rows  # samples kept of the decisions (where one changes)
+    if stream is not None:
+        extra["log_file"] = Path(stream).name
+    return SimulationResult(
+        name=sc.name, pairs=setup.pairs, dt=dt, seed=sc.simulation.seed,
+        scenario=sc.to_dict(), events=events, stop_time=stop_time, stop_reason=stop_reason,
+        wall_time_s=wall, engine="fast", extra=extra, log_every=L, samples=n,
+        metrics=metrics, **arrays,
+    )
