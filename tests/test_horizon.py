@@ -49,6 +49,7 @@ def _first_alarm(r, pair):
     ({"detectors": ["residual", "residual"]}, "diagnosis.detectors"),
     ({"detectors": "residual"}, "diagnosis.detectors"),
     ({"horizon": 1}, "diagnosis.horizon"),
+    ({"horizon": 0}, "diagnosis.horizon"),
     ({"horizon": 5000}, "diagnosis.horizon"),
     ({"horizon": 4.5}, "diagnosis.horizon"),
 ])
@@ -65,7 +66,6 @@ def test_defaults_and_paper_presets():
     # the order of the table does not matter
     assert DiagnosisConfig(detectors=("acceleration", "residual")).detectors == (
         "residual", "acceleration")
-    assert DiagnosisConfig.from_dict({"horizon": 0}).horizon == DEFAULT_HORIZON
     for name in ("paper_sim1", "paper_sim2"):  # the paper: eq. (19) alone
         sc = load_scenario(SCENARIOS / f"{name}.toml")
         assert sc.diagnosis.detectors == ("residual",)

@@ -254,8 +254,7 @@ def window_test(k, y_ring, a_lo, a_hi, valid, n_bounds, T, v, om_p, om_v, window
     j_done = 0  # the bounds of samples k−1 .. k−j_done are in lo, hi
     for w in range(windows.shape[0]):
         m = windows[w]
-        if 2 * m + 1 > valid or 2 * m > k or k - 2 * m < 0 or 2 * m > n_bounds \
-                or 2 * m >= W:
+        if 2 * m + 1 > valid or 2 * m > k or 2 * m > n_bounds or 2 * m >= W:
             break
         while j_done < 2 * m:
             j_done += 1

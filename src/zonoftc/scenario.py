@@ -526,7 +526,7 @@ class DiagnosisConfig:
 
     readmit: bool = False
     detectors: tuple[str, ...] = DETECTORS
-    horizon: int = 0  # 0: DEFAULT_HORIZON
+    horizon: int = DEFAULT_HORIZON
 
     def __post_init__(self) -> None:
         if not isinstance(self.readmit, bool):
@@ -547,8 +547,6 @@ class DiagnosisConfig:
                               f"test restarts from the set observer's X̂), got {list(d)}")
         object.__setattr__(self, "detectors", tuple(x for x in DETECTORS if x in d))
         h = _integer("diagnosis.horizon", self.horizon)
-        if h == 0:
-            h = DEFAULT_HORIZON
         if not 2 <= h <= MAX_HORIZON:
             raise ConfigError(f"diagnosis.horizon must be an integer in [2, {MAX_HORIZON}] "
                               f"samples, got {self.horizon}")
