@@ -20,11 +20,14 @@ _CAMPAIGN_HELP = """Run a Monte Carlo campaign, or export its results.
   zonoftc campaign CAMPAIGN.toml --out DIR [--workers N] [--scheduler ADDRESS] [--quiet]
                    [--no-safety]
   zonoftc campaign export DIR [--format csv|parquet]
+  zonoftc campaign thresholds DIR --out FILE
 
 The first form runs (or resumes: completed runs are skipped) the campaign into
 DIR/results.sqlite on a local process pool (N defaults to the CPU count) or on the Dask
 cluster at ADDRESS (tcp://host:port, needs zonoftc[dask]). The second writes DIR/runs.csv
-or DIR/runs.parquet (parquet needs pyarrow). --no-safety runs the same study with the
+or DIR/runs.parquet (parquet needs pyarrow). The third writes the fixed thresholds of the
+classical baseline (issue 11) from a healthy calibration campaign with a [classical] table, the
+JSON file that [classical] thresholds names. --no-safety runs the same study with the
 fail-safe layer off (the paper's scheme as printed; another campaign, use another DIR).
 A bad campaign file, or a DIR whose store is damaged, not a database or of a newer zonoftc,
 exits with code 2. A second campaign on a DIR that one is running into, or a write that fails
@@ -56,13 +59,16 @@ def register(app: typer.Typer) -> None:
     @app.command("campaign", help=_CAMPAIGN_HELP, no_args_is_help=True)
     def campaign(
         target: Annotated[
-            str, typer.Argument(metavar="CAMPAIGN.toml|export", help="Campaign file, or 'export'.")
+            str, typer.Argument(metavar="CAMPAIGN.toml|export|thresholds",
+                                help="Campaign file, or 'export' or 'thresholds'.")
         ],
         directory: Annotated[
-            Path | None, typer.Argument(metavar="[DIR]", help="With 'export': campaign directory.")
+            Path | None, typer.Argument(metavar="[DIR]",
+                                        help="With 'export' or 'thresholds': campaign directory.")
         ] = None,
         out: Annotated[
-            Path | None, typer.Option("--out", help="Campaign output directory.")
+            Path | None, typer.Option("--out", help="Campaign output directory (with "
+                                      "'thresholds': the JSON file).")
         ] = None,
         workers: Annotated[
             int | None, typer.Option("--workers", help="Local worker processes (default: CPUs).")
@@ -92,6 +98,14 @@ def register(app: typer.Typer) -> None:
                 path = export(directory, fmt)
                 typer.echo(str(path))
                 return
+            if target == "thresholds":
+                from zonoftc.experiments.detection_study import write_thresholds
+
+                if directory is None or out is None:
+                    raise ConfigError("campaign thresholds needs the calibration campaign's "
+                                      "directory and --out FILE: thresholds DIR --out FILE")
+                typer.echo(str(write_thresholds(directory, out)))
+                return
             if directory is not None:
                 raise ConfigError(f"unexpected argument {str(directory)!r}; use --out DIR")
             if out is None:
@@ -119,6 +133,34 @@ def register(app: typer.Typer) -> None:
             f"({summary.skipped} already done, {summary.executed} run now, "
             f"{summary.redraws} redraws) in {summary.wall_time_s:.1f} s -> {summary.db_path}"
         )
+
+    @app.command("detection-report")
+    def detection_report_cmd(
+        directory: Annotated[
+            Path, typer.Argument(metavar="DIR", help="The detection campaign's directory.")
+        ],
+        out: Annotated[Path, typer.Option("--out", help="Report directory.")],
+        residual: Annotated[
+            Path | None,
+            typer.Option("--residual", help="The same study with eq. (19) alone."),
+        ] = None,
+        healthy: Annotated[
+            Path | None,
+            typer.Option("--healthy", help="A healthy campaign with [classical] thresholds "
+                         "(the false alarms of every method)."),
+        ] = None,
+    ) -> None:
+        """Write the detection study's report (issue 11): delay heat maps, detection rate
+        against magnitude with the guaranteed floor, and the set-based and classical tests
+        side by side (scenarios/detection.toml, detection_residual.toml,
+        classical_healthy.toml)."""
+        from zonoftc.experiments.detection_study import detection_report
+
+        try:
+            path = detection_report(directory, out, residual_dir=residual, healthy_dir=healthy)
+        except (ZonoftcError, OSError) as exc:
+            raise _error_exit(exc) from None
+        typer.echo(str(path))
 
     @app.command("report")
     def report_cmd(

@@ -47,7 +47,7 @@ from zonoftc.experiments.campaign_plan import (
     plan_runs,
     validate_scenario,
 )
-from zonoftc.experiments.metrics import metric_columns
+from zonoftc.experiments.metrics import classical_columns, metric_columns
 from zonoftc.experiments.store import ResultStore, mark_campaign_complete, utc_now
 
 __all__ = [
@@ -56,6 +56,7 @@ __all__ = [
     "SENSORS",
     "CampaignConfig",
     "CampaignSummary",
+    "campaign_columns",
     "PlannedRun",
     "execute_run",
     "load_campaign",
@@ -147,6 +148,13 @@ class _Progress:
             self._bar.stop()
 
 
+def campaign_columns(config: CampaignConfig) -> tuple[tuple[str, str], ...]:
+    """The metric columns of a campaign's store: :func:`metric_columns` of its pairs, and the
+    :func:`classical_columns` when it has a ``[classical]`` table."""
+    cols = metric_columns(config.pairs)
+    return cols + classical_columns(config.pairs) if config.classical else cols
+
+
 def run_campaign(
     config: CampaignConfig,
     out_dir: str | Path,
@@ -224,7 +232,7 @@ def run_campaign(
         out,
         config_json=config.canonical_json(),
         config_sha256=config.sha256,
-        metric_columns=metric_columns(config.pairs),
+        metric_columns=campaign_columns(config),
         planned_runs=config.planned_runs,
     ) as store:
         done_ids = store.completed_ids()

@@ -20,7 +20,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from zonoftc.experiments.campaign_plan import CampaignConfig, PlannedRun, plan_run
-from zonoftc.experiments.metrics import FaultSpec, compute_metrics
+from zonoftc.experiments.metrics import FaultSpec, classical_metrics, compute_metrics
 
 __all__ = [
     "dask_executor",
@@ -72,8 +72,11 @@ def execute_run(
     run_id: int,
     scenario_json: str,
     fault: FaultSpec,
+    classical: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Worker entry point (top level, picklable): run one scenario and compute its metrics.
+    """Worker entry point (top level, picklable): run one scenario and compute its metrics
+    (with ``classical``, the campaign's ``[classical]`` table, also
+    :func:`~zonoftc.experiments.metrics.classical_metrics`).
 
     Any exception of the run or of the metrics becomes ``status="error"`` with the message, so a
     failing run never stops a campaign. ``KeyboardInterrupt``/``SystemExit`` are not caught.
@@ -87,6 +90,10 @@ def execute_run(
     try:
         result = run_fn(json.loads(scenario_json))
         metrics = compute_metrics(result, fault)
+        if classical is not None:
+            metrics.update(classical_metrics(result, fault, classical.get("thresholds"),
+                                             float(classical["alpha"]),
+                                             float(classical["q_scale"])))
         status, error = "ok", None
     except Exception as exc:
         metrics, status, error = {}, "error", f"{type(exc).__name__}: {exc}"
@@ -118,7 +125,8 @@ def plan_and_execute(
     plan: PlannedRun = plan_run(config, run_id, validate=validate)
     if plan.status != "planned" or plan.scenario_json is None:
         return {"plan": plan}
-    return {"plan": plan, **execute_run(run_fn, run_id, plan.scenario_json, plan.fault)}
+    return {"plan": plan, **execute_run(run_fn, run_id, plan.scenario_json, plan.fault,
+                                        config.classical)}
 
 
 def dask_executor(address: str) -> tuple[Any, Any]:

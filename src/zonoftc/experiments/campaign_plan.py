@@ -24,6 +24,10 @@ Campaign schema (all keys other than these are errors, named by their dotted key
     amplitude = [[0.5, 0.5], [1.0, 1.0]]   # a field in [grid] is not sampled
     fault_sensor = ["S1E", "S2E"]
     fault_time = [1.0, 2.0]
+    fault = [{ kind = "outage" }, { kind = "bias", value = 0.01 }]   # kind and value (then
+                               # [fault] has no kind / value)
+    fault_speed = [[0.0, 0.1], [0.5, 2.0]]   # rad/s: t_f drawn where the faulty joint's
+                               # reference speed is in the band (needs fault.time)
     [fault]
     sensors = ["S1E", "S2E"]   # one drawn per run; "none" = healthy run
     kind = "outage"            # outage | bias | drift | scale | noise
@@ -38,6 +42,12 @@ Campaign schema (all keys other than these are errors, named by their dotted key
     [scenario]                 # optional: tables copied into every scenario
     controller = { torque_stop_limit = [60.0, 35.0] }
     safety = { enabled = false }   # the paper's scheme (or `zonoftc campaign --no-safety`)
+    [classical]                # optional: the classical baselines of issue 11 as metric columns
+    alpha = 1e-6               # nominal false-alarm rate per sample of the Kalman χ² test
+    q_scale = 500.0            # the Kalman filter's process noise box is q_scale * Ω
+    thresholds = "thr.json"    # fixed thresholds per pair and channel, a JSON file relative to
+                               # the campaign file (`zonoftc campaign thresholds DIR --out FILE`);
+                               # without it only the calibration columns are computed
 """
 
 
@@ -82,7 +92,7 @@ FAULT_KINDS = ("outage", "bias", "drift", "scale", "noise")
 ENGINES = ("reference", "fast")  # zonoftc.sim.setup.ENGINES
 
 TRAJECTORY_FIELDS = ("amplitude", "angular_frequency", "phase", "offset")
-GRID_FIELDS = (*TRAJECTORY_FIELDS, "fault_sensor", "fault_time")
+GRID_FIELDS = (*TRAJECTORY_FIELDS, "fault_sensor", "fault_time", "fault", "fault_speed")
 _TOP_KEYS = (
     "name",
     "description",
@@ -97,7 +107,9 @@ _TOP_KEYS = (
     "fault",
     "estimators",
     "scenario",
+    "classical",
 )
+_CLASSICAL_KEYS = ("alpha", "q_scale", "thresholds")
 _FAULT_KEYS = ("sensors", "kind", "time", "value", "max_speed")
 _ESTIMATOR_KEYS = ("pairs", "reduction_order", "reduction_method")
 # Tables of the scenario schema a campaign may fix for all its runs; the campaign owns the rest.
@@ -201,6 +213,7 @@ class CampaignConfig:
     scenario_json: str = "{}"
     description: str = ""
     fault_max_speed: float | None = None
+    classical_json: str = ""
 
     # ----------------------------------------------------------------- construction
     @classmethod
@@ -255,6 +268,11 @@ class CampaignConfig:
                 parsed = tuple(
                     _sensor_name(f"grid.fault_sensor[{i}]", v) for i, v in enumerate(vals)
                 )
+            elif f == "fault":
+                parsed = tuple(_grid_fault(f"grid.fault[{i}]", v) for i, v in enumerate(vals))
+            elif f == "fault_speed":
+                parsed = tuple(_speed_band(f"grid.fault_speed[{i}]", v)
+                               for i, v in enumerate(vals))
             else:
                 parsed = tuple(_number(f"grid.fault_time[{i}]", v) for i, v in enumerate(vals))
                 for i, v in enumerate(parsed):
@@ -293,6 +311,12 @@ class CampaignConfig:
         sensors = tuple(_sensor_name(f"fault.sensors[{i}]", s) for i, s in enumerate(raw_sensors))
         if "fault_sensor" in in_grid and "sensors" in fault_d:
             raise ConfigError("fault.sensors and grid.fault_sensor both given")
+        if "fault" in in_grid:
+            for k in ("kind", "value", "max_speed"):
+                if k in fault_d:
+                    raise ConfigError(f"fault.{k} and grid.fault both given")
+        if "fault_speed" in in_grid and "max_speed" in fault_d:
+            raise ConfigError("fault.max_speed and grid.fault_speed both given")
         kind = fault_d.get("kind", "outage")
         if kind not in FAULT_KINDS:
             raise ConfigError(f"fault.kind must be one of {', '.join(FAULT_KINDS)}, got {kind!r}")
@@ -314,7 +338,7 @@ class CampaignConfig:
             if kind == "outage":
                 raise ConfigError("fault.value is not used by kind 'outage'")
             fault_value = _range("fault.value", fault_d["value"])
-        elif kind != "outage" and any_fault:
+        elif kind != "outage" and any_fault and "fault" not in in_grid:
             raise ConfigError(f"missing fault.value (needed by kind {kind!r})")
         fault_max_speed = None
         if "max_speed" in fault_d:
@@ -323,6 +347,8 @@ class CampaignConfig:
                 raise ConfigError(f"fault.max_speed must be > 0 rad/s, got {fault_max_speed}")
             if fault_time is None:
                 raise ConfigError("fault.max_speed needs fault.time (the window to draw from)")
+        if "fault_speed" in in_grid and fault_time is None:
+            raise ConfigError("grid.fault_speed needs fault.time (the window to draw from)")
 
         # ------------------------------------------------------------- estimators
         est = _table("estimators", d["estimators"])
@@ -363,6 +389,10 @@ class CampaignConfig:
         for k in _CAMPAIGN_OWNED_SIMULATION_KEYS:
             if k in scen.get("simulation", {}):
                 raise ConfigError(f"scenario.simulation.{k} is set by the campaign; remove it")
+        classical_json = ""
+        if "classical" in d:
+            classical_json = json.dumps(_classical(d["classical"], tuple(raw_pairs)),
+                                        sort_keys=True)
 
         return cls(
             name=name,
@@ -384,6 +414,7 @@ class CampaignConfig:
             scenario_json=json.dumps(_jsonable(scen), sort_keys=True),
             description=description,
             fault_max_speed=fault_max_speed,
+            classical_json=classical_json,
         )
 
     # ----------------------------------------------------------------- canonical form
@@ -398,14 +429,16 @@ class CampaignConfig:
             "max_redraws": self.max_redraws,
             "engine": self.engine,
             "sample": {f: [list(r) for r in rr] for f, rr in self.sample},
-            "fault": {"kind": self.fault_kind},
+            "fault": {} if "fault" in dict(self.grid) else {"kind": self.fault_kind},
             "estimators": {"pairs": list(self.pairs)},
         }
         if self.description:
             d["description"] = self.description
         if self.grid:
             d["grid"] = {
-                f: [list(v) if isinstance(v, tuple) else v for v in vals] for f, vals in self.grid
+                f: [_grid_fault_dict(v) if f == "fault" else
+                    list(v) if isinstance(v, tuple) else v for v in vals]
+                for f, vals in self.grid
             }
         if self.fault_sensors:
             d["fault"]["sensors"] = list(self.fault_sensors)
@@ -422,7 +455,14 @@ class CampaignConfig:
         scen = json.loads(self.scenario_json)
         if scen:
             d["scenario"] = scen
+        if self.classical_json:
+            d["classical"] = json.loads(self.classical_json)
         return d
+
+    @property
+    def classical(self) -> dict[str, Any] | None:
+        """The ``[classical]`` table (``alpha``, ``thresholds``: pair -> [τ1, τ2]) or None."""
+        return json.loads(self.classical_json) if self.classical_json else None
 
     def canonical_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
@@ -461,6 +501,60 @@ class CampaignConfig:
         return self.runs * self.grid_size
 
 
+def _grid_fault(key: str, v: Any) -> tuple[str, float | None]:
+    """A ``grid.fault`` entry ``{kind = ..., value = ...}`` as ``(kind, value or None)``."""
+    t = _table(key, v)
+    _check_keys(key, t, ("kind", "value"))
+    kind = t.get("kind")
+    if kind not in FAULT_KINDS:
+        raise ConfigError(f"{key}.kind must be one of {', '.join(FAULT_KINDS)}, got {kind!r}")
+    if kind == "outage":
+        if "value" in t:
+            raise ConfigError(f"{key}.value is not used by kind 'outage'")
+        return (kind, None)
+    if "value" not in t:
+        raise ConfigError(f"missing {key}.value (needed by kind {kind!r})")
+    return (kind, _number(f"{key}.value", t["value"]))
+
+
+def _grid_fault_dict(v: tuple[str, float | None]) -> dict[str, Any]:
+    return {"kind": v[0]} if v[1] is None else {"kind": v[0], "value": v[1]}
+
+
+def _speed_band(key: str, v: Any) -> tuple[float, float]:
+    lo, hi = _range(key, v)
+    if lo < 0 or lo >= hi:
+        raise ConfigError(f"{key} must be a band [lo, hi] with 0 <= lo < hi rad/s, got {v!r}")
+    return lo, hi
+
+
+def _classical(v: Any, pairs: tuple[str, ...]) -> dict[str, Any]:
+    """The validated ``[classical]`` table (thresholds already read from their file)."""
+    from zonoftc.estimation.classical import DEFAULT_ALPHA, DEFAULT_Q_SCALE, chi2_threshold
+
+    t = _table("classical", v)
+    _check_keys("classical", t, _CLASSICAL_KEYS)
+    alpha = _number("classical.alpha", t.get("alpha", DEFAULT_ALPHA))
+    chi2_threshold(alpha)  # (0, 1), else the ConfigError naming classical.alpha
+    q_scale = _number("classical.q_scale", t.get("q_scale", DEFAULT_Q_SCALE))
+    if q_scale <= 0:
+        raise ConfigError(f"classical.q_scale must be > 0, got {q_scale}")
+    out: dict[str, Any] = {"alpha": alpha, "q_scale": q_scale}
+    if "thresholds" in t:
+        thr = _table("classical.thresholds", t["thresholds"])
+        for p in pairs:
+            if p not in thr:
+                raise ConfigError(f"classical.thresholds has no entry for pair {p}")
+        for p, tau in thr.items():
+            if p not in pairs:
+                raise ConfigError(f"classical.thresholds.{p}: not a pair of the campaign")
+            a, b = _pair_value(f"classical.thresholds.{p}", tau)
+            if not (a > 0 and b > 0):
+                raise ConfigError(f"classical.thresholds.{p} must be > 0, got {tau!r}")
+        out["thresholds"] = {p: list(_pair_value(p, thr[p])) for p in pairs}
+    return out
+
+
 def _sensor_name(key: str, v: Any) -> str:
     if v not in (*SENSORS, "none"):
         raise ConfigError(f"{key} must be one of {', '.join(SENSORS)} or 'none', got {v!r}")
@@ -484,6 +578,17 @@ def load_campaign(path: str | Path) -> CampaignConfig:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from exc
+    cl = data.get("classical")
+    if isinstance(cl, dict) and isinstance(cl.get("thresholds"), str):
+        thr_path = p.parent / cl["thresholds"]
+        try:
+            cl = {**cl, "thresholds": json.loads(thr_path.read_text())}
+        except OSError as exc:
+            raise ConfigError(f"classical.thresholds: cannot read {thr_path}: {exc.strerror}"
+                              ) from exc
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"classical.thresholds: {thr_path} is not JSON: {exc}") from exc
+        data = {**data, "classical": cl}
     return CampaignConfig.from_dict(data)
 
 
@@ -573,10 +678,18 @@ def _draw_run(
         # on the sample grid, so that "the fault time" is one sample (ASSUMPTION, documented)
         t_f = round(round(t_f / config.dt) * config.dt, 12)
     value = float(rng.uniform(*config.fault_value)) if config.fault_value is not None else None
+    kind = config.fault_kind
+    if "fault" in grid_point:
+        kind, value = grid_point["fault"]
+    speed_band: tuple[float, float] | None = None
+    if "fault_speed" in grid_point:
+        speed_band = tuple(grid_point["fault_speed"])  # type: ignore[assignment]
+    elif config.fault_max_speed is not None:
+        speed_band = (0.0, config.fault_max_speed)
     healthy = sensor == "none"
     faults: list[dict[str, Any]] = []
     if not healthy:
-        f: dict[str, Any] = {"sensor": sensor, "kind": config.fault_kind, "time": t_f}
+        f: dict[str, Any] = {"sensor": sensor, "kind": kind, "time": t_f}
         if value is not None:
             f["value"] = value
         faults.append(f)
@@ -600,12 +713,12 @@ def _draw_run(
                 traj[fname] = [float(v) for v in grid_point[fname]]
             else:
                 traj[fname] = [float(rng.uniform(lo, hi)) for lo, hi in sampled[fname]]
-        if config.fault_max_speed is not None and not healthy and config.fault_time is not None:
+        if speed_band is not None and not healthy and config.fault_time is not None:
             slow = _slow_times(traj, _SENSOR_JOINT[sensor], config.fault_time, config.dt,
-                               config.fault_max_speed)
+                               speed_band)
             if slow.size == 0:
-                last_error = (f"the reference of joint {_SENSOR_JOINT[sensor] + 1} is never "
-                              f"slower than fault.max_speed in fault.time")
+                last_error = (f"the reference of joint {_SENSOR_JOINT[sensor] + 1} never moves "
+                              f"at {speed_band[0]}..{speed_band[1]} rad/s in fault.time")
                 if _attempt < config.max_redraws:
                     redraws += 1
                 continue
@@ -633,13 +746,13 @@ def _draw_run(
         "redraws": redraws,
         "grid_index": grid_index,
         "fault_sensor": sensor,
-        "fault_kind": None if healthy else config.fault_kind,
+        "fault_kind": None if healthy else kind,
         "fault_time": None if healthy else t_f,
         "fault_value": None if healthy else value,
     }
     for fname in TRAJECTORY_FIELDS:
         inputs[f"{fname}_q1"], inputs[f"{fname}_q2"] = traj[fname]
-    fault = FaultSpec() if healthy else FaultSpec(sensor, config.fault_kind, t_f)
+    fault = FaultSpec() if healthy else FaultSpec(sensor, kind, t_f)
     if canonical is None:
         return PlannedRun(
             run_id,
@@ -657,9 +770,10 @@ _SENSOR_JOINT = {"S1H": 0, "S1E": 0, "S2H": 1, "S2E": 1}
 
 
 def _slow_times(traj: Mapping[str, list[float]], joint: int, window: tuple[float, float],
-                dt: float, max_speed: float) -> np.ndarray:
-    """Sample times in ``window`` at which the sine reference of ``joint`` moves at most
-    ``max_speed``: ``|A ω cos(ω t + φ)| <= max_speed`` (the campaign's slow-fault instants)."""
+                dt: float, band: tuple[float, float]) -> np.ndarray:
+    """Sample times in ``window`` at which the sine reference of ``joint`` moves at a speed in
+    ``band = (lo, hi)``: ``lo <= |A ω cos(ω t + φ)| <= hi`` (the campaign's fault instants of
+    ``fault.max_speed``, ``lo = 0``, or of ``grid.fault_speed``)."""
     k0 = math.ceil(window[0] / dt - 1e-9)
     k1 = math.floor(window[1] / dt + 1e-9)
     t = np.arange(k0, k1 + 1) * dt
@@ -667,7 +781,7 @@ def _slow_times(traj: Mapping[str, list[float]], joint: int, window: tuple[float
     w = traj["angular_frequency"][joint]
     ph = traj["phase"][joint]
     speed = np.abs(a * w * np.cos(w * t + ph))
-    return np.round(t[speed <= max_speed], 12)
+    return np.round(t[(speed >= band[0]) & (speed <= band[1])], 12)
 
 
 def plan_runs(

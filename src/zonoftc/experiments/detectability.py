@@ -56,7 +56,7 @@ def _reading_error(result: SimulationResult, sensor: str) -> np.ndarray:
     return result.readings[:, s] - result.q[:, j]
 
 
-def _running(result: SimulationResult) -> int:
+def running_samples(result: SimulationResult) -> int:
     """Samples up to the stop's, included (the tests decide on every one of them: a stop is
     decided after the sample's tests)."""
     if result.stop_time is None:
@@ -95,7 +95,7 @@ def guarantee(result: SimulationResult, sensor: str, t_f: float) -> tuple[Guaran
     k_f = first_faulty_sample(result, t_f)
     e = np.abs(_reading_error(result, sensor))
     v = _noise_bound(result, sensor)
-    n_run = _running(result)
+    n_run = running_samples(result)
     out = []
     for i, pair in enumerate(result.pairs):
         members = PAIRS[pair]
@@ -165,4 +165,4 @@ def radii_table(result: SimulationResult, *, settle: float = 0.5) -> list[dict[s
     return rows
 
 
-__all__ = ["MARGIN", "Guarantee", "first_faulty_sample", "guarantee", "radii_table"]
+__all__ = ["MARGIN", "Guarantee", "first_faulty_sample", "guarantee", "radii_table", "running_samples"]

@@ -53,12 +53,15 @@ from zonoftc.robot.params import CRS_A465
 from zonoftc.sim.results import SimulationResult
 
 __all__ = [
+    "CLASSICAL_METHODS",
     "ENVELOPE_FACTOR",
     "ENVELOPE_FLOOR",
     "RUNAWAY_ERROR",
     "RUNAWAY_SPEED_RATIO",
     "T_TRANSIENT",
     "FaultSpec",
+    "classical_columns",
+    "classical_metrics",
     "compute_metrics",
     "metric_columns",
     "normalised_slack",
@@ -442,3 +445,114 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     for p in pairs:
         out[f"time_on_{pair_column(p)}"] = _f(sm["time_on_pair"][p])
     return {c: out[c] for c, _ in metric_columns(pairs)}  # column order
+
+
+# ===================================================================== classical tests
+#: The classical baselines of issue 11 item 4 (:mod:`zonoftc.estimation.classical`): a fixed
+#: threshold on the estimator's innovation, and the Kalman innovation χ² test.
+CLASSICAL_METHODS = ("threshold", "chi2")
+
+
+def classical_columns(pairs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
+    """(name, SQL type) of the columns of a campaign with ``[classical]`` (after
+    :func:`metric_columns`).
+
+    Per pair: ``thr_peak_{pair}_q1/_q2`` and ``nis_peak_{pair}``, the largest |innovation| per
+    channel and the largest NIS over the healthy part of the run (all of a healthy run, the
+    samples before the first faulty one otherwise): what a calibration reads. Per method m of
+    :data:`CLASSICAL_METHODS`: ``{m}_false_alarm`` (1 if a pair alarmed in the healthy part),
+    ``{m}_detected`` and ``{m}_delay`` (the first alarm at or after the first faulty sample of a
+    pair holding the faulty sensor, as for the set-based tests; ``threshold`` needs thresholds).
+    """
+    cols: list[tuple[str, str]] = []
+    for p in pairs:
+        c = pair_column(p)
+        cols += [(f"thr_peak_{c}_q1", "REAL"), (f"thr_peak_{c}_q2", "REAL"),
+                 (f"nis_peak_{c}", "REAL")]
+    for m in CLASSICAL_METHODS:
+        cols += [(f"{m}_false_alarm", "INTEGER"), (f"{m}_detected", "INTEGER"),
+                 (f"{m}_delay", "REAL")]
+    return tuple(cols)
+
+
+def classical_metrics(
+    result: SimulationResult,
+    fault: FaultSpec,
+    thresholds: dict[str, tuple[float, float]] | None,
+    alpha: float,
+    q_scale: float,
+) -> dict[str, Any]:
+    """The :func:`classical_columns` of one run.
+
+    Parameters
+    ----------
+    result : SimulationResult
+    fault : FaultSpec
+    thresholds : mapping pair -> (τ1, τ2) [rad], or None
+        The fixed thresholds (a calibration's largest healthy |innovation| per channel); None:
+        the threshold test is not evaluated (its columns are None), e.g. in the calibration.
+    alpha : float
+        Nominal false-alarm rate per sample of the χ² test.
+    q_scale : float
+        The Kalman filter's process noise box is ``q_scale * Ω``.
+    """
+    from zonoftc.estimation import classical as cl
+    from zonoftc.experiments.detectability import first_faulty_sample, running_samples
+    from zonoftc.lpv.model import QuasiLPVModel
+    from zonoftc.scenario import Scenario
+    from zonoftc.sensors import PAIRS, SENSORS, pair_noise_bounds
+    from zonoftc.sim.setup import scenario_omega
+
+    r = result
+    pairs = r.pairs
+    sc = Scenario.from_dict(dict(r.scenario))
+    params = CRS_A465
+    lpv = QuasiLPVModel(params)
+    bounds = pair_noise_bounds(pairs, sc.noise.bounds, params)
+    omega = scenario_omega(sc.noise, sc.simulation, params)
+    # decisions are taken up to the stop's sample (the tests decide on every sample run)
+    n = running_samples(r)
+    k_f = n if fault.time is None else min(first_faulty_sample(r, fault.time), n)
+    faulty = [i for i, p in enumerate(pairs)
+              if fault.sensor is not None and fault.sensor in PAIRS[p]]
+    chi2 = cl.chi2_threshold(alpha)
+    out: dict[str, Any] = {}
+    alarms: dict[str, list[np.ndarray]] = {m: [] for m in CLASSICAL_METHODS}
+    for i, p in enumerate(pairs):
+        c = pair_column(p)
+        idx = [SENSORS.index(s) for s in PAIRS[p]]
+        y = r.readings[:n, idx]
+        x_hat = r.x_hat[:n, i]
+        res = cl.estimator_residuals(y, x_hat)
+        A_d, B_d = cl.scheduled_matrices(lpv, x_hat, r.dt)
+        r0 = np.full(4, float(sc.noise.initial_radius))
+        nis = cl.kalman_nis(y, r.u[:n], A_d, B_d, x_hat[0], r0, q_scale * omega,
+                            bounds[i])
+        healthy = slice(0, k_f)
+        with np.errstate(invalid="ignore"):
+            for jj, name in enumerate(_JOINTS):
+                a = np.abs(res[healthy, jj])
+                out[f"thr_peak_{c}_{name}"] = _f(np.nanmax(a)) if np.any(np.isfinite(a)) \
+                    else None
+            b = nis[healthy]
+            out[f"nis_peak_{c}"] = _f(np.nanmax(b)) if np.any(np.isfinite(b)) else None
+            if thresholds is not None:
+                tau = np.asarray(thresholds[p], dtype=float)
+                alarms["threshold"].append(np.any(np.abs(res) > tau, axis=1))
+            alarms["chi2"].append(nis > chi2)
+    for m in CLASSICAL_METHODS:
+        if not alarms[m]:
+            out[f"{m}_false_alarm"] = out[f"{m}_detected"] = out[f"{m}_delay"] = None
+            continue
+        flags = np.array(alarms[m])  # (P, N)
+        out[f"{m}_false_alarm"] = int(np.any(flags[:, :k_f]))
+        if k_f >= n or not faulty:
+            out[f"{m}_detected"] = out[f"{m}_delay"] = None
+            continue
+        ks = [cl.first_alarm(flags[i], k_f) for i in faulty]
+        ks = [k for k in ks if k is not None]
+        out[f"{m}_detected"] = int(bool(ks))
+        # delay from the fault time, as the set-based "delay" column
+        t_f = float(fault.time)
+        out[f"{m}_delay"] = float(r.t[min(ks)] - t_f) if ks else None
+    return {col: out[col] for col, _ in classical_columns(pairs)}

@@ -149,8 +149,8 @@ def zoh_taylor(
 
     Parameters
     ----------
-    A : array_like, shape (n, n)
-    B : array_like, shape (n, m)
+    A : array_like, shape (n, n), or a stack (N, n, n)
+    B : array_like, shape (n, m), or a stack (N, n, m)
     T : float
         Sampling time [s], finite and > 0.
     order : int, optional
@@ -162,10 +162,10 @@ def zoh_taylor(
     B_d : ndarray, shape (n, m)
     """
     T = _check_T(T)
-    A, B = _check_AB(A, B, batched=False)
+    A, B = _check_AB(A, B, batched=np.ndim(A) == 3)
     if isinstance(order, bool) or not isinstance(order, Integral) or order < 1:
         raise ValueError(f"order must be an integer >= 1, got {order!r}")
-    n = A.shape[0]
+    n = A.shape[-1]
     eye = np.eye(n)
     AT = A * T
     # Horner: Psi = I + AT/2 (I + AT/3 (... (I + AT/(p+1)))) = sum_{k=0}^{p} (AT)^k/(k+1)!

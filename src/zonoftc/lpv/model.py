@@ -34,6 +34,11 @@ def _sinc(q: float) -> float:
     return float(np.sinc(q / np.pi))
 
 
+def _sinc_array(q: np.ndarray) -> np.ndarray:
+    """:func:`_sinc` on an array."""
+    return np.sinc(np.asarray(q) / np.pi)
+
+
 class QuasiLPVModel:
     """Exact quasi-LPV embedding of the manipulator, eqs. (5)-(7) of [Seed].
 
@@ -56,18 +61,22 @@ class QuasiLPVModel:
 
     # -- the exact factorisation --------------------------------------------------------------
 
-    def _blocks(self, x0: float, x1: float, v1: float, v2: float):
-        """Return (Dinv (2,2) as 4 floats, -Dinv G, -Dinv N) as nested tuples; unchecked."""
+    def _blocks(self, x0: float, x1: float, v1: float, v2: float, sin=math.sin, cos=math.cos,
+                sinc=_sinc):
+        """Return (Dinv (2,2) as 4 floats, -Dinv G, -Dinv N) as nested tuples; unchecked.
+
+        With ``sin=np.sin, cos=np.cos, sinc=_sinc_array`` the same formulas on arrays
+        (:meth:`scheduling_batch`)."""
         b1, b2, b3, b4, b5, b6, b7, b8, b9 = self._b
         d = x1 - x0
-        s = math.sin(d)
-        c = math.cos(d)
+        s = sin(d)
+        c = cos(d)
         b3c = b3 * c
         d11, d12, d21, d22 = b1 + b3c, b2 + b3c, b3c - b8, b7  # eq. (4)
         det = d11 * d22 - d12 * d21
         i11, i12, i21, i22 = d22 / det, -d12 / det, -d21 / det, d11 / det
-        S1 = _sinc(x0)
-        S2 = _sinc(x1)
+        S1 = sinc(x0)
+        S2 = sinc(x1)
         # G = [[-b5 S1, -b4 S2], [0, -b4 S2]]  so that g~ = G q~
         g11, g12, g21, g22 = -b5 * S1, -b4 * S2, 0.0, -b4 * S2
         # N = [[b6 + b3 s v1, -b3 s v2], [b3 s v1 - b9, b9]]  so that c~ + tau~_f = N dq~
@@ -106,6 +115,32 @@ class QuasiLPVModel:
             ``[A_ss[2, :], A_ss[3, :], B_ss[2, :], B_ss[3, :]]`` (units 1/s^2, 1/s, 1/(kg m^2)).
         """
         return self._theta(_vector("x", x, 4))
+
+    def scheduling_batch(self, X: np.ndarray) -> np.ndarray:
+        """:meth:`scheduling` of every row of ``X`` (N, 4) at once, shape (N, 12), by the same
+        formulas on arrays (numpy's sin/cos: equal to the scalar path to a few ulps)."""
+        X = np.asarray(X, dtype=np.float64)
+        if X.ndim != 2 or X.shape[1] != 4:
+            raise DimensionError(f"X must be (N, 4), got {X.shape}")
+        inv, mg, mn = self._blocks(X[:, 0], X[:, 1], X[:, 2], X[:, 3], np.sin, np.cos,
+                                   _sinc_array)
+        n = X.shape[0]
+        cols = [mg[0], mg[1], mn[0], mn[1], mg[2], mg[3], mn[2], mn[3], *inv]
+        return np.column_stack([np.broadcast_to(c, (n,)) for c in cols])
+
+    def matrices_batch(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(A_ss, B_ss)`` at θ = f(x) for every row of ``X`` (N, 4): (N, 4, 4), (N, 4, 2)."""
+        th = self.scheduling_batch(X)
+        n = th.shape[0]
+        A = np.zeros((n, 4, 4))
+        A[:, 0, 2] = 1.0
+        A[:, 1, 3] = 1.0
+        A[:, 2, :] = th[:, 0:4]  # eq. (6)
+        A[:, 3, :] = th[:, 4:8]
+        B = np.zeros((n, 4, 2))
+        B[:, 2, :] = th[:, 8:10]  # eq. (7)
+        B[:, 3, :] = th[:, 10:12]
+        return A, B
 
     @staticmethod
     def _check_theta(theta: np.ndarray) -> np.ndarray:
