@@ -176,7 +176,9 @@ def _heatmap(config: CampaignConfig, rows: list[dict[str, Any]], title: str, pat
                 d = _delays(cell, det, delay)
                 if d:
                     med[i, j] = max(float(np.median(d)), 1e-3)
-                ax.text(j, i, f"{len(d)}/{len(cell)}", ha="center", va="center", fontsize=7,
+                n_stop = sum(_stopped_first(r) for r in cell)
+                label = f"{len(d)}/{len(cell)}" + (f" ({n_stop} stop)" if n_stop else "")
+                ax.text(j, i, label, ha="center", va="center", fontsize=6.5,
                         color="white" if d and med[i, j] < 0.05 else "black")
         image = ax.imshow(np.ma.masked_invalid(med), cmap=cmap, norm=norm, aspect="auto")
         ax.set_title(s)
@@ -186,8 +188,8 @@ def _heatmap(config: CampaignConfig, rows: list[dict[str, Any]], title: str, pat
         ax.set_xlabel("|q̇ ref| at t_f [rad/s]", fontsize=8)
     axes[0][0].set_yticks(range(len(faults)))
     axes[0][0].set_yticklabels(faults, fontsize=8)
-    fig.suptitle(f"{title}: median detection delay (grey: none detected; label: detected/runs)",
-                 fontsize=10)
+    fig.suptitle(f"{title}: median detection delay of the pair tests (grey: none detected; "
+                 "label: detected/runs, and the runs the drive stopped first)", fontsize=10)
     fig.colorbar(image, ax=axes[0].tolist(), label="median delay [s]", shrink=0.8)
     out = save_figure(fig, path, dpi=110)
     plt.close(fig)
@@ -203,7 +205,7 @@ def _rate_plot(config: CampaignConfig, series: Mapping[str, tuple[list[dict[str,
     kinds = [k for k in dict.fromkeys(k for k, _ in grid["fault"]) if k != "outage"]
     sensors = list(grid["fault_sensor"])
     units = {"bias": "rad", "drift": "rad/s", "scale": "-", "noise": "rad"}
-    fig, axes = plt.subplots(1, len(kinds), figsize=(3.6 * len(kinds), 3.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(kinds), figsize=(3.6 * len(kinds), 4.2), squeeze=False)
     colors = dict(zip(sensors, ("C0", "C1", "C2", "C3"), strict=False))
     styles = ("-", "--", ":", "-.")
     for ax, kind in zip(axes[0], kinds, strict=True):
@@ -226,10 +228,12 @@ def _rate_plot(config: CampaignConfig, series: Mapping[str, tuple[list[dict[str,
         ax.set_title(kind)
         ax.set_xlabel(f"magnitude [{units.get(kind, '')}]")
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("detected fraction (thick, pale: above its guarantee)")
+    axes[0][0].set_ylabel("detected fraction")
+    fig.suptitle("Detection rate against magnitude (thick pale line: the fraction of runs whose "
+                 "fault was above its guarantee, the floor of a sound detector)", fontsize=9)
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), fontsize=7)
-    fig.tight_layout(rect=(0, 0.12 + 0.03 * (len(labels) // 4), 1, 1))
+    fig.tight_layout(rect=(0, 0.12 + 0.03 * (len(labels) // 4), 1, 0.95))
     out = save_figure(fig, path, dpi=110)
     plt.close(fig)
     return out
@@ -282,8 +286,9 @@ def detection_report(
     # ------------------------------------------------------------------ the comparison table
     lines += ["## Methods side by side", "",
               "| method | false-alarm runs on the healthy study | 95 % upper bound per run | "
-              "detected | median delay | 95th percentile | slowest detection |",
-              "|---|---:|---:|---:|---:|---:|---:|"]
+              "detected | encoder faults detected | hall faults detected (runs not stopped "
+              "first) | median delay | 95th percentile | slowest detection |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for label, (src, dcol, lcol, facol) in METHODS.items():
         rows = sources[src]
         if not rows or rows[0].get(dcol, "missing") == "missing":
@@ -298,13 +303,21 @@ def detection_report(
         fa_txt = f"{k} / {len(fa)}" if fa else "n/a"
         ub = _fmt_pct(false_alarm_upper_bound(k, len(fa))) if fa else "n/a"
         d = _delays(judged, dcol, lcol)
-        n_det = sum(1 for r in judged if r[dcol] == 1)
-        lines.append(f"| {label} | {fa_txt} | {ub} | {n_det} / {len(judged)} "
-                     f"({100.0 * n_det / len(judged):.1f} %) | {_ms(_pct(d, 50))} | "
+        enc = [r for r in judged if str(r["cell_sensor"]).endswith("E")]
+        hall = [r for r in judged if str(r["cell_sensor"]).endswith("H")
+                and not _stopped_first(_twin(r, det))]
+        lines.append(f"| {label} | {fa_txt} | {ub} | {_rate(judged, dcol)} | "
+                     f"{_rate(enc, dcol)} | {_rate(hall, dcol)} | {_ms(_pct(d, 50))} | "
                      f"{_ms(_pct(d, 95))} | {_ms(max(d) if d else None)} |")
+    stopped = [r for r in det if _stopped_first(r)]
     lines += ["", "The set-based tests' false alarms are those of the healthy study's "
               "`false_alarms` column (any pair test or joint test alarm in a healthy run); "
-              "the eq.-(19)-alone twin has no healthy study of its own here.", ""]
+              "the eq.-(19)-alone twin has no healthy study of its own here. Every method is "
+              "judged on the samples up to a stop: "
+              f"{len(stopped)} runs of the default detectors ended in a stop naming the faulty "
+              "sensor before any pair test alarmed (a hall fault: the drive's commutation check "
+              "or the isolation of the hall sensor, docs/assumptions.md \"Hall outage and safe "
+              "stop\"), and no method can detect after it.", ""]
 
     # ------------------------------------------------------------------ guarantees
     lines += ["## Guarantees", ""]
@@ -324,7 +337,8 @@ def detection_report(
 
     # ------------------------------------------------------------------ per kind
     lines += ["## Detection rate per sensor and fault (default detectors; eq. (19) alone in "
-              "brackets)", "", "| fault | " + " | ".join(dict(config.grid)["fault_sensor"])
+              "brackets; \"+n stop\": runs of the default detectors the arm stopped on the "
+              "faulty sensor before a pair test alarmed)", "", "| fault | " + " | ".join(dict(config.grid)["fault_sensor"])
               + " |", "|---|" + "---:|" * len(dict(config.grid)["fault_sensor"])]
     for kind, value in dict(config.grid)["fault"]:
         f = _fault_label(kind, value)
@@ -332,6 +346,9 @@ def detection_report(
         for s in dict(config.grid)["fault_sensor"]:
             a = [r for r in det if r["cell_sensor"] == s and r["cell_fault"] == f]
             txt = f"{sum(r['detected'] == 1 for r in a)}/{len(a)}"
+            n_stop = sum(_stopped_first(r) for r in a)
+            if n_stop:
+                txt += f" +{n_stop} stop"
             if res:
                 b = [r for r in res if r["cell_sensor"] == s and r["cell_fault"] == f]
                 txt += f" [{sum(r['detected'] == 1 for r in b)}/{len(b)}]"
@@ -340,20 +357,32 @@ def detection_report(
     lines.append("")
 
     # ------------------------------------------------------------------ worst runs
+    missed = [r for r in det if r["detected"] != 1 and not _stopped_first(r)]
+    cells: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+    for r in missed:
+        cells.setdefault((r["cell_sensor"], r["cell_fault"], r["cell_band"]), []).append(r)
     lines += ["## Worst runs of the default detectors", "",
-              "Missed faults, then the slowest detections (sensor, fault, speed of the faulty "
-              "joint at t_f, delay, the pair test that alarmed, the largest tracking error "
-              "after the fault):", "",
-              "| run | sensor | fault | speed at t_f [rad/s] | delay | by | above guarantee "
-              "| max error after the fault [rad] |", "|---:|---|---|---:|---:|---|---|---:|"]
-    missed = [r for r in det if r["detected"] != 1]
+              f"{len(missed)} faults missed by the pair tests in runs the drive did not stop "
+              "first, by cell (none of them above its guarantee unless the column says so):", "",
+              "| sensor | fault | speed band [rad/s] | missed | above guarantee | largest speed "
+              "at t_f [rad/s] | largest error after the fault [rad] |",
+              "|---|---|---|---:|---:|---:|---:|"]
+    for (sensor, fault, band), rs in cells.items():
+        n_cell = sum(1 for r in det if (r["cell_sensor"], r["cell_fault"], r["cell_band"])
+                     == (sensor, fault, band))
+        lines.append(f"| {sensor} | {fault} | {band} | {len(rs)} / {n_cell} | "
+                     f"{sum(r['guarantee_delay'] is not None for r in rs)} | "
+                     f"{_num(max(float(r['speed_at_fault'] or 0.0) for r in rs))} | "
+                     f"{_num(max(float(r['max_error_after_fault'] or 0.0) for r in rs))} |")
     slow = sorted((r for r in det if r["detected"] == 1), key=lambda r: -float(r["delay"]))
-    for r in (missed + slow)[:15]:
+    lines += ["", "The slowest detections:", "",
+              "| run | sensor | fault | speed at t_f [rad/s] | delay | by | guaranteed after | "
+              "max error after the fault [rad] |", "|---:|---|---|---:|---:|---|---:|---:|"]
+    for r in slow[:10]:
         lines.append(
             f"| {r['run_id']} | {r['cell_sensor']} | {r['cell_fault']} | "
-            f"{_num(r['speed_at_fault'])} | {_ms(r['delay']) if r['detected'] == 1 else 'missed'}"
-            f" | {r['detected_by'] or '-'} | {'yes' if r['guarantee_delay'] is not None else 'no'}"
-            f" | {_num(r['max_error_after_fault'])} |")
+            f"{_num(r['speed_at_fault'])} | {_ms(r['delay'])} | {r['detected_by'] or '-'} | "
+            f"{_ms(r['guarantee_delay'])} | {_num(r['max_error_after_fault'])} |")
     lines.append("")
 
     # ------------------------------------------------------------------ figures
@@ -386,6 +415,31 @@ def _false_alarm(row: Mapping[str, Any], column: str, config: CampaignConfig) ->
     if any(pk is None for pk, _ in peaks):
         return None
     return int(any(pk > tau for pk, tau in peaks))
+
+
+def _rate(rows: Sequence[Mapping[str, Any]], column: str) -> str:
+    if not rows:
+        return "n/a"
+    k = sum(1 for r in rows if r.get(column) == 1)
+    return f"{k} / {len(rows)} ({100.0 * k / len(rows):.1f} %)"
+
+
+def _twin(row: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> Mapping[str, Any]:
+    """The run of ``rows`` (the default detectors' study) with ``row``'s run_id (the twin
+    studies share their draws)."""
+    i = int(row["run_id"])
+    return rows[i] if i < len(rows) and int(rows[i]["run_id"]) == i else next(
+        r for r in rows if int(r["run_id"]) == i)
+
+
+def _stopped_first(row: Mapping[str, Any]) -> bool:
+    """The run stopped, for a reason that names its faulty sensor, before (or without) the
+    first pair-test detection."""
+    if not row.get("stopped") or row.get("stop_time") is None:
+        return False
+    if str(row.get("fault_sensor")) not in str(row.get("stop_reason") or ""):
+        return False
+    return row.get("detected") != 1 or float(row["stop_time"]) < float(row["t_detect"])
 
 
 def _fmt_pct(v: float) -> str:
