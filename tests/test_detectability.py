@@ -81,6 +81,8 @@ def test_radii_table_and_the_command():
         rad = 0.5 * (r.R_upper[k0:, i, c] - r.R_lower[k0:, i, c])
         assert row["rho"] == pytest.approx(rad.max())
         assert row["horizon_rho"][0] is not None
+        for e, travel in row["scale_travel"].items():  # |k − 1| travel = the bias guarantee
+            assert travel * e == pytest.approx(row["bias_min"])
     enc = {(x["pair"], x["sensor"]): x for x in rows}
     # the encoder pair's horizon guarantees a 0.2 rad/s freeze within a few samples
     assert enc[("S1E-S2E", "S2E")]["ramp_delay"][0.2] <= 0.005
@@ -89,6 +91,7 @@ def test_radii_table_and_the_command():
     assert res.exit_code == 0, res.output
     data = json.loads(res.output)
     assert data["false_alarms"] == 0 and len(data["rows"]) == 8
+    assert set(data["rows"][0]["scale_travel"]) == {"0.01", "0.1"}
     for bad, msg in ((["no_such.toml"], "no such scenario"),
                      ([str(SCENARIOS / "sim2_four_pairs.toml"), "--settle", "-1"], "--settle")):
         res = CliRunner().invoke(app, ["detectability", *bad])

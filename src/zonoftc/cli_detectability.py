@@ -24,7 +24,8 @@ largest residual radius rho of eq. (19) after SETTLE seconds and what it guarant
 the reading larger than 2 rho - v (v the sensor's noise bound) is detected at its first sample
 (bias, stuck value, spike); with the horizon test, a reading error growing at s rad/s from a
 predictor restart (a drift of slope s, or an outage while the joint moves at s) is detected
-within the delay shown. The maxima are measured on this run: the per-run guarantee of a campaign
+within the delay shown; a scale error |k - 1| once the joint has travelled bias / |k - 1|
+from the fault's pose. The maxima are measured on this run: the per-run guarantee of a campaign
 (column missed_guarantee) is exact. --json prints the table as JSON.
 """
 
@@ -69,7 +70,9 @@ def register(app: typer.Typer) -> None:
             typer.echo(json.dumps({"scenario": sc.name, "settle_s": settle,
                                    "false_alarms": int(result.alarm.any(axis=0).sum()),
                                    "rows": [{**r, "ramp_delay": {str(k): v for k, v in
-                                                                 r["ramp_delay"].items()}}
+                                                                 r["ramp_delay"].items()},
+                                             "scale_travel": {str(k): v for k, v in
+                                                              r["scale_travel"].items()}}
                                             for r in rows]}, indent=1))
             return
         from rich.console import Console
@@ -81,14 +84,20 @@ def register(app: typer.Typer) -> None:
             t.add_column(col)
         for s_ in slopes:
             t.add_column(f"{s_} rad/s")
+        scales = list(rows[0]["scale_travel"]) if rows else []
+        for e in scales:
+            t.add_column(f"scale {e:g}: travel [rad]")
         for r in rows:
             hr = max((v for v in r["horizon_rho"] if v is not None), default=None)
             t.add_row(r["pair"], r["sensor"], _fmt(r["rho"]), _fmt(r["bias_min"]), _fmt(hr),
                       *(_fmt(None if r["ramp_delay"][s_] is None
-                             else 1e3 * r["ramp_delay"][s_], " ms") for s_ in slopes))
-        Console(width=max(Console().width, 100)).print(t)
+                             else 1e3 * r["ramp_delay"][s_], " ms") for s_ in slopes),
+                      *(_fmt(r["scale_travel"][e]) for e in scales))
+        Console(width=max(Console().width, 132)).print(t)
         typer.echo("ramp columns: guaranteed delay of a reading error growing at that rate from a "
-                   "restart of the horizon predictor ('-': not within the horizon)")
+                   "restart of the horizon predictor ('-': not within the horizon); scale "
+                   "columns: joint travel from the fault's pose after which a scale error "
+                   "|k - 1| of that size is above the bias guarantee")
         if result.alarm.any():
             typer.echo("warning: the healthy run raised alarms: "
                        f"{[p for i, p in enumerate(result.pairs) if result.alarm[:, i].any()]}",

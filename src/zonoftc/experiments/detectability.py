@@ -41,6 +41,9 @@ from zonoftc.sim.results import SimulationResult
 #: hulls (ulps of angles of order 1 rad are 2e-16), far below any resolution (3.1e-5 rad).
 MARGIN = 1e-9
 
+#: Scale errors |k − 1| of the ``scale_travel`` entries of :func:`radii_table`.
+SCALE_ERRORS = (0.01, 0.1)
+
 
 def _noise_bound(result: SimulationResult, sensor: str) -> float:
     """The run's noise bound v of the sensor (the scenario's [noise], else its default)."""
@@ -133,6 +136,8 @@ def radii_table(result: SimulationResult, *, settle: float = 0.5) -> list[dict[s
     and ``ramp_delay`` {slope [rad/s]: guaranteed delay [s] of a reading error growing at that
     slope from a restart of the predictor (a drift, or an outage while the joint moves at that
     speed), None if not guaranteed within the horizon}.
+    ``scale_travel`` {|k − 1|: the joint travel [rad] from the fault's pose after which a scale
+    error k of the reading exceeds ``bias_min``}.
 
     These are maxima over one run: measured, not proven, for other runs (the per-run check
     :func:`guarantee` is exact).
@@ -160,9 +165,14 @@ def radii_table(result: SimulationResult, *, settle: float = 0.5) -> list[dict[s
                         d = a * result.dt
                         break
                 ramp[slope] = d
+            bias_min = 2.0 * rho - v
+            # a scale error k counts |k − 1| |Δq| of reading error after the joint has moved
+            # Δq from the fault's pose: a jump of bias_min once |Δq| > bias_min / |k − 1|
+            travel = {e: bias_min / e for e in SCALE_ERRORS}
             rows.append({"pair": pair, "sensor": sensor, "v": v, "rho": rho,
-                         "bias_min": 2.0 * rho - v, "horizon_rho": hr, "ramp_delay": ramp})
+                         "bias_min": bias_min, "horizon_rho": hr, "ramp_delay": ramp,
+                         "scale_travel": travel})
     return rows
 
 
-__all__ = ["MARGIN", "Guarantee", "first_faulty_sample", "guarantee", "radii_table", "running_samples"]
+__all__ = ["MARGIN", "SCALE_ERRORS", "Guarantee", "first_faulty_sample", "guarantee", "radii_table", "running_samples"]
