@@ -126,6 +126,13 @@ def test_detection_delay_displacement_speed_and_pair_in_use() -> None:
     assert m["pair_at_fault"] == "S1E-S2E" and m["faulty_pair_in_use"] == 1
     assert m["false_alarms"] == 0 and m["switches"] == 1 and m["stopped"] == 0
     assert m["torque_jump"] == pytest.approx(7.0)
+    # u steps by 7 N m at 0.5 s and back at 0.54 s: both after the start-up window
+    assert m["torque_jump_max_after_startup_q1"] == pytest.approx(7.0)
+    assert m["torque_jump_max_after_startup_q2"] == 0.0
+    early = build(k_f=100, k_d=140)  # the same steps at 0.1 and 0.14 s: inside the start-up
+    me = compute_metrics(early, FaultSpec("S1E", "outage", 0.1))
+    assert me["torque_jump_max_q1"] == pytest.approx(7.0)
+    assert me["torque_jump_max_after_startup_q1"] == 0.0
     m0 = compute_metrics(build(selected_at_fault=0), FAULT)
     assert m0["pair_at_fault"] == "S1H-S2E" and m0["faulty_pair_in_use"] == 0
 

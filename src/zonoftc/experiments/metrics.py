@@ -31,7 +31,8 @@ Definitions (the issue leaves them open; see docs/assumptions.md):
   ``suspended``: suspension events; ``faulty_in_loop_time``: time a pair with a faulty sensor
   closed the loop after t_f; ``time_to_safe_state`` as :meth:`SimulationResult.time_to_safe_state`.
 - Switching and re-admission (issue 12): :meth:`SimulationResult.switching_metrics` (switches
-  per second, torque total variation and largest jump per joint, time on each pair,
+  per second, torque total variation and largest jump per joint (also
+  ``torque_jump_max_after_startup_*``: from T_TRANSIENT on), time on each pair,
   re-admissions and those while the fault was active, time with a faulty sensor in the loop,
   fault windows detected and re-admitted, non-finite values and missing readings in the loop).
 - Normalised slack of the FD test for a residual box [lo, hi] (per sample, healthy pairs only):
@@ -187,6 +188,8 @@ def metric_columns(pairs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
         ("torque_tv_q2", "REAL"),
         ("torque_jump_max_q1", "REAL"),
         ("torque_jump_max_q2", "REAL"),
+        ("torque_jump_max_after_startup_q1", "REAL"),
+        ("torque_jump_max_after_startup_q2", "REAL"),
         ("readmissions", "INTEGER"),
         ("readmissions_while_faulty", "INTEGER"),
         ("faulty_sensor_in_loop_time", "REAL"),
@@ -442,6 +445,14 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
                 "unread_in_loop"):
         out[key] = int(sm[key])
     out["faulty_sensor_in_loop_time"] = _f(sm["faulty_sensor_in_loop_time"])
+    # the same largest step from T_TRANSIENT on: the start-up from rest (estimates converging, a
+    # reference that starts at speed) is the largest step of most healthy runs under every
+    # switching policy; after it, the steps are the policy's (issue 12)
+    closed = r.selected >= 0
+    both = closed[1:] & closed[:-1] & (t[:-1] >= T_TRANSIENT - 1e-9 * r.dt)
+    du = np.abs(np.diff(r.u, axis=0))[both]
+    for jj, name in enumerate(_JOINTS):
+        out[f"torque_jump_max_after_startup_{name}"] = _f(du[:, jj].max()) if du.size else None
     for p in pairs:
         out[f"time_on_{pair_column(p)}"] = _f(sm["time_on_pair"][p])
     return {c: out[c] for c, _ in metric_columns(pairs)}  # column order
