@@ -116,10 +116,12 @@ def test_feedback_certifies_the_real_model_off_grid(feedback, random_envelope) -
 
 
 def test_infeasible_observer_pole_region_raises_with_status(poly) -> None:
-    # joint 2 unmeasured: its gravity-unstable mode cannot be moved inside the rate disk
+    # joint 2 unmeasured: its gravity-unstable mode cannot be moved inside any rate disk of
+    # radius < 1. Rate 0.5: Clarabel certifies the infeasibility in ~5 s (at 0.9 it needed
+    # ~110 s)
     C_blind = np.array([[1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]])
     with pytest.raises(DesignInfeasibleError) as info:
-        design_observer(poly, CRS_A465, C_blind, ObserverLMIOptions(rate=0.9))
+        design_observer(poly, CRS_A465, C_blind, ObserverLMIOptions(rate=0.5))
     assert info.value.status in ("infeasible", "infeasible_inaccurate")
 
 
