@@ -248,17 +248,19 @@ def window_test(k, y_ring, a_lo, a_hi, valid, n_bounds, T, v, om_p, om_v, window
     NaN bounds (an unbounded box) never alarm.
     """
     W = y_ring.shape[0]
-    yk = y_ring[k % W]
+    ik = k % W  # ring index of sample k; of k − j: ik − j, wrapped once (j <= 2m < W)
+    yk = y_ring[ik]
     lo = math.inf
     hi = -math.inf
     j_done = 0  # the bounds of samples k−1 .. k−j_done are in lo, hi
+    idx = ik  # ring index of sample k − j_done (no integer division in the loop: issue 13)
     for w in range(windows.shape[0]):
         m = windows[w]
         if 2 * m + 1 > valid or 2 * m > k or 2 * m > n_bounds or 2 * m >= W:
             break
         while j_done < 2 * m:
             j_done += 1
-            idx = (k - j_done) % W
+            idx = idx - 1 if idx > 0 else W - 1
             al = a_lo[idx]
             ah = a_hi[idx]
             if not (al <= ah):  # NaN: no verdict from this window on
@@ -267,7 +269,9 @@ def window_test(k, y_ring, a_lo, a_hi, valid, n_bounds, T, v, om_p, om_v, window
                 lo = al
             if ah > hi:
                 hi = ah
-        d2 = (yk - 2.0 * y_ring[(k - m) % W]) + y_ring[(k - 2 * m) % W]
+        i1 = ik - m if ik >= m else ik - m + W
+        i2 = ik - 2 * m if ik >= 2 * m else ik - 2 * m + W
+        d2 = (yk - 2.0 * y_ring[i1]) + y_ring[i2]
         h = m * T
         h2 = h * h
         slack = 4.0 * v + 2.0 * m * (om_p + h * om_v)

@@ -261,26 +261,32 @@ def _zoh_taylor(theta, T, order, A_d, B_d, Psi):
     ``Psi = I + AT/2 (I + AT/3 (... (I + AT/(p+1))))``, ``A_d = I + AT Psi``, ``B_d = T Psi B``.
     The products use the structure of eqs. (6)-(7): rows 0-1 of A are [0 I], rows 0-1 of B are
     zero, rows 2-3 are θ (the skipped terms are exact zeros). The recursion maps each column of
-    Psi on its own, so a column is iterated in four scalars (same operations, same order).
+    Psi on its own (same operations, same order as column by column); the four columns advance
+    together, four independent dependency chains of divisions instead of one four times as long
+    (issue 13).
     """
     a00, a01, a02, a03 = theta[0] * T, theta[1] * T, theta[2] * T, theta[3] * T
     a10, a11, a12, a13 = theta[4] * T, theta[5] * T, theta[6] * T, theta[7] * T
+    for j in range(4):
+        for i in range(4):
+            Psi[i, j] = 1.0 if i == j else 0.0
+    for k in range(order + 1, 1, -1):
+        for j in range(4):
+            p0, p1, p2, p3 = Psi[0, j], Psi[1, j], Psi[2, j], Psi[3, j]
+            t0 = T * p2  # (AT Psi)[0, j], A[0, 2] = 1
+            t1 = T * p3  # A[1, 3] = 1
+            t2 = (((0.0 + a00 * p0) + a01 * p1) + a02 * p2) + a03 * p3  # A[2, m] = θ[m]
+            t3 = (((0.0 + a10 * p0) + a11 * p1) + a12 * p2) + a13 * p3  # A[3, m] = θ[4 + m]
+            Psi[0, j] = (1.0 if j == 0 else 0.0) + t0 / k
+            Psi[1, j] = (1.0 if j == 1 else 0.0) + t1 / k
+            Psi[2, j] = (1.0 if j == 2 else 0.0) + t2 / k
+            Psi[3, j] = (1.0 if j == 3 else 0.0) + t3 / k
     for j in range(4):
         e0 = 1.0 if j == 0 else 0.0
         e1 = 1.0 if j == 1 else 0.0
         e2 = 1.0 if j == 2 else 0.0
         e3 = 1.0 if j == 3 else 0.0
-        p0, p1, p2, p3 = e0, e1, e2, e3
-        for k in range(order + 1, 1, -1):
-            t0 = T * p2  # (AT Psi)[0, j], A[0, 2] = 1
-            t1 = T * p3  # A[1, 3] = 1
-            t2 = (((0.0 + a00 * p0) + a01 * p1) + a02 * p2) + a03 * p3  # A[2, m] = θ[m]
-            t3 = (((0.0 + a10 * p0) + a11 * p1) + a12 * p2) + a13 * p3  # A[3, m] = θ[4 + m]
-            p0 = e0 + t0 / k
-            p1 = e1 + t1 / k
-            p2 = e2 + t2 / k
-            p3 = e3 + t3 / k
-        Psi[0, j], Psi[1, j], Psi[2, j], Psi[3, j] = p0, p1, p2, p3
+        p0, p1, p2, p3 = Psi[0, j], Psi[1, j], Psi[2, j], Psi[3, j]
         A_d[0, j] = e0 + T * p2  # eq. (8)
         A_d[1, j] = e1 + T * p3
         A_d[2, j] = e2 + ((((0.0 + a00 * p0) + a01 * p1) + a02 * p2) + a03 * p3)
@@ -313,11 +319,12 @@ def _weights(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, lam, mu):
 
 @_jit_inline
 def _gain(mu, L_vertices, L):
-    """Scheduled observer gain ``L(θ̂) = Σ_v μ_v L_v`` (4, 2) of eq. (14)."""
+    """Scheduled observer gain ``L(θ̂) = Σ_v μ_v L_v`` (4, 2) of eq. (14); no vertices
+    (``L_vertices`` of shape (0, 4, 2)): the zero gain, L = 0."""
     for i in range(4):
         for j in range(2):
             acc = 0.0
-            for v in range(mu.shape[0]):
+            for v in range(L_vertices.shape[0]):
                 acc += mu[v] * L_vertices[v, i, j]
             L[i, j] = acc
 
@@ -650,7 +657,8 @@ def _observer_step(
      buf, ws2) = ws
     sd, cd = _scheduling(b, c, theta)
     _zoh_taylor(theta, T, taylor_order, A_d, B_d, Psi)  # eq. (8)
-    _weights(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, lam, mu)
+    if L_vertices.shape[0] > 0:  # none: the zero gain of a horizon predictor, no weights
+        _weights(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, lam, mu)
     _gain(mu, L_vertices, L)
     for i in range(4):  # F = A_d − L C
         F[i, 0] = A_d[i, 0] - (L[i, 0] - L[i, 1])
@@ -1424,8 +1432,9 @@ def controller_data(setup) -> tuple:
         arr(np.stack([o.model_error.lower for o in obs])),
         arr(np.stack([o.model_error.upper for o in obs])),
         # issue 11: the horizon test's restart period (0: off) and the zero gain of its
-        # open-loop predictors (eq. 18 with L = 0, SetValuedObserver.predict)
-        int(setup.horizon_samples), np.zeros_like(arr(obs[0].model.design.L_vertices)),
+        # open-loop predictors (eq. 18 with L = 0, SetValuedObserver.predict): no vertices
+        # (_gain gives L = 0 without the weights μ(θ), issue 13)
+        int(setup.horizon_samples), np.zeros((0, 4, 2)),
         # issue 11: the acceleration test (accel_test): on, its windows m, the envelope's
         # acceleration bound a(u) = F0 + |u1| Ftau[0] + |u2| Ftau[1]
         bool(sc.diagnosis.acceleration_on), arr(at.WINDOWS, i64), arr(acc.F0),

@@ -145,12 +145,56 @@ def figure_residual(result: SimulationResult, i: int) -> Figure:
     Left: the whole run; right (when the run has a fault): a zoom from the fault to the
     detection of this pair. An alarm is a sample where the band does not contain zero.
     """
+    fig = _residual_layout(result)
+    _draw_residual(fig, result, i)
+    return fig
+
+
+def _residual_layout(result: SimulationResult) -> Figure:
+    """The empty axes of :func:`figure_residual` (the same for every pair of a result: the zoom
+    column exists when the run has a fault), to be filled by :func:`_draw_residual`."""
     plt = _plt()
-    pair = result.pairs[i]
-    zoom = _zoom_window(result, i)
-    ncols = 2 if zoom is not None else 1
-    fig, axes = plt.subplots(2, ncols, figsize=(11 if zoom else 8, 5.5), squeeze=False)
+    zoom = bool(result.fault_times())
+    ncols = 2 if zoom else 1
+    # the rows of a column share the time axis (same samples): its labels once, at the bottom
+    fig, axes = plt.subplots(2, ncols, figsize=(11 if zoom else 8, 5.5), squeeze=False,
+                             sharex="col")
     fig.subplots_adjust(**{**_MARGINS, "left": 0.095 if zoom else 0.12, "bottom": 0.16})
+    for c in range(ncols):
+        for j in range(2):
+            ax = axes[j, c]
+            ax.grid(alpha=0.3)
+            ax.ticklabel_format(axis="x", useOffset=False)
+            if c == 0:
+                ax.set_ylabel(f"component {j + 1} [rad]")
+        axes[1, c].set_xlabel("time [s]")
+    if zoom:
+        axes[0, 1].set_title("zoom: fault to detection", fontsize=9)
+    return fig
+
+
+def _clear_residual(fig: Figure) -> None:
+    """Remove what :func:`_draw_residual` drew (data, limits, legend), keeping the axes and
+    their ticks, so the figure of the next pair is drawn without building them again
+    (issue 13: creating the axes and ticks was about a third of a residual figure's time)."""
+    from matplotlib.transforms import Bbox
+
+    for ax in fig.axes:
+        for artist in [*ax.lines, *ax.collections]:
+            artist.remove()
+        ax.dataLim.set(Bbox.null())
+        ax.ignore_existing_data_limits = True
+        ax.set_autoscale_on(True)
+    for legend in list(fig.legends):
+        legend.remove()
+
+
+def _draw_residual(fig: Figure, result: SimulationResult, i: int) -> None:
+    """Draw pair i's residual bands, zero, alarms, events, limits and legend into the axes of
+    :func:`_residual_layout`."""
+    axes = np.array(fig.axes).reshape(2, -1)
+    ncols = axes.shape[1]
+    zoom = _zoom_window(result, i) if ncols == 2 else None
     lo, hi = result.R_lower[:, i, :], result.R_upper[:, i, :]
     for c in range(ncols):
         for j in range(2):
@@ -169,23 +213,15 @@ def figure_residual(result: SimulationResult, i: int) -> Figure:
                 ax.plot(ta, np.zeros(ta.shape[0]), "x", color="tab:red", ms=4,
                         label="0 ∉ □R (alarm)")
             _mark_events(ax, result, legend=(j == 0 and c == 0))
-            ax.grid(alpha=0.3)
-            ax.ticklabel_format(axis="x", useOffset=False)
             if c == 0:
-                ax.set_ylabel(f"component {j + 1} [rad]")
                 # leave out the first 50 ms: the initial set X̂(0) would set the scale
                 steady = result.t > min(0.05, 0.5 * result.duration)
                 y0, y1 = lo[steady, j].min(), hi[steady, j].max()
                 pad = 0.1 * (y1 - y0) + 1e-12
                 ax.set_ylim(min(y0, 0.0) - pad, max(y1, 0.0) + pad)
-            if j == 1:
-                ax.set_xlabel("time [s]")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)
-    if zoom is not None:
-        axes[0, 1].set_title("zoom: fault to detection", fontsize=9)
-    fig.suptitle(f"{result.name}: residual bounding set of R{i + 1} (pair {pair})")
-    return fig
+    fig.suptitle(f"{result.name}: residual bounding set of R{i + 1} (pair {result.pairs[i]})")
 
 
 def figure_switching(result: SimulationResult) -> Figure:
@@ -237,18 +273,30 @@ def save_paper_figures(
     """
     plt = _plt()
     out = make_dir(out_dir)
-    figs: list[tuple[str, Figure]] = [("tracking", figure_tracking(result))]
-    figs += [(f"residual_R{i + 1}", figure_residual(result, i)) for i in range(len(result.pairs))]
-    figs += [("switching", figure_switching(result)),
-             ("tracking_error", figure_tracking_error(result))]
-    paths = []
-    for n, (name, fig) in enumerate(figs, start=first_figure):
-        path = out / f"fig{n}_{name}.png"
+    P = len(result.pairs)
+    names = ["tracking", *(f"residual_R{i + 1}" for i in range(P)), "switching",
+             "tracking_error"]
+    paths = [out / f"fig{n}_{name}.png" for n, name in enumerate(names, start=first_figure)]
+
+    def save(fig: Figure, path: Path) -> None:
+        # atomic: a crash never leaves half a PNG; zlib level 1: the encoder took ~20 % of
+        # the drawing time at the default level, for files ~25 % smaller
+        save_figure(fig, path, dpi=dpi, pil_kwargs={"compress_level": 1})
+
+    for make, path in ((figure_tracking, paths[0]), (figure_switching, paths[P + 1]),
+                       (figure_tracking_error, paths[P + 2])):
+        fig = make(result)
         try:
-            # atomic: a crash never leaves half a PNG; zlib level 1: the encoder took ~20 % of
-            # the drawing time at the default level, for files ~25 % smaller
-            save_figure(fig, path, dpi=dpi, pil_kwargs={"compress_level": 1})
+            save(fig, path)
         finally:
             plt.close(fig)
-        paths.append(path)
+    fig = _residual_layout(result)  # one figure for the P residual figures (same axes)
+    try:
+        for i in range(P):
+            if i > 0:
+                _clear_residual(fig)
+            _draw_residual(fig, result, i)
+            save(fig, paths[1 + i])
+    finally:
+        plt.close(fig)
     return paths
