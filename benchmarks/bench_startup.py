@@ -2,7 +2,8 @@
 
 Each command runs once untimed (designs, bounds and numba code in the on-disk caches), then
 ``--repeats`` times, alternating with the baseline's when one is given; the medians of the wall
-time and of the CPU time (user + sys of the child, ``getrusage``) are printed side by side. On a
+time and of the CPU time (user + sys of the child, ``getrusage``) are printed side by side, and
+for ``run`` the medians of the set-up and loop times the run wrote into its summary.json. On a
 shared machine the wall time depends on the other load and the CPU time much less: both are
 printed, with the load average.
 
@@ -17,6 +18,8 @@ wrapper), from the repository root, output into a temporary directory.
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
 import resource
 import statistics
@@ -36,7 +39,9 @@ COMMANDS = {
 }
 
 
-def _once(src: Path, args: list[str]) -> tuple[float, float]:
+def _once(src: Path, args: list[str]) -> tuple[float, float, float, float]:
+    """(wall, CPU) of the whole command and, for ``run``, the ``setup_s`` and the loop's
+    ``wall_time_s`` of its summary.json (NaN for other commands)."""
     env = {**os.environ, "PYTHONPATH": str(src)}
     with tempfile.TemporaryDirectory() as out:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -46,10 +51,15 @@ def _once(src: Path, args: list[str]) -> tuple[float, float]:
             env=env, cwd=REPO, capture_output=True, text=True, check=False)
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        summary = Path(out) / "summary.json"
+        setup_s = loop_s = math.nan
+        if args[0] == "run" and summary.is_file():
+            data = json.loads(summary.read_text())
+            setup_s, loop_s = float(data["setup_s"]), float(data["wall_time_s"])
     if res.returncode != 0:
         raise SystemExit(f"{src}: {' '.join(args)} failed: {res.stderr.strip()[-300:]}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu
+    return wall, cpu, setup_s, loop_s
 
 
 def main() -> None:
@@ -68,15 +78,19 @@ def main() -> None:
         cmd = COMMANDS[name]
         for src in versions.values():
             _once(src, cmd)  # warm the caches
-        got: dict[str, list[tuple[float, float]]] = {v: [] for v in versions}
+        got: dict[str, list[tuple[float, float, float, float]]] = {v: [] for v in versions}
         for _ in range(args.repeats):
             for v, src in versions.items():
                 got[v].append(_once(src, cmd))
         for v, rs in got.items():
-            walls = [w for w, _ in rs]
-            print(f"  zonoftc {' '.join(cmd):55s} {v:9s}: wall median "
-                  f"{statistics.median(walls):6.2f} s (all {', '.join(f'{w:.2f}' for w in walls)}),"
-                  f" CPU median {statistics.median(c for _, c in rs):6.2f} s")
+            walls = [r[0] for r in rs]
+            line = (f"  zonoftc {' '.join(cmd):55s} {v:9s}: wall median "
+                    f"{statistics.median(walls):6.2f} s (all {', '.join(f'{w:.2f}' for w in walls)}),"
+                    f" CPU median {statistics.median(r[1] for r in rs):6.2f} s")
+            if cmd[0] == "run":
+                line += (f"; summary.json medians: setup_s {statistics.median(r[2] for r in rs):.2f}"
+                         f" s, loop {statistics.median(r[3] for r in rs):.2f} s")
+            print(line)
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 

@@ -9,6 +9,8 @@ again (``ZonoftcError.exit_code``).
 
 from __future__ import annotations
 
+import atexit
+import gc
 import json
 import signal
 import sys
@@ -54,6 +56,23 @@ def main(
 ) -> None:
     """zonoftc: reproduce and extend multi-sensor switching FTC with zonotopic fault detection."""
     ignore_file_size_signal()
+    relax_garbage_collector()
+
+
+def relax_garbage_collector() -> None:
+    """Fewer garbage collections over the objects a command keeps until it exits (issue 13).
+
+    A command's start-up (numpy, numba and its typing registries, the cached kernels) creates
+    millions of long-lived objects. At the default threshold Python ran ~300 collections over
+    them, 5 % of a ``zonoftc run``: the youngest generation is collected every 10,000 net
+    allocations instead of 700 (about 20 collections, the same objects freed). At exit the
+    interpreter's final collections traversed them all again (0.4-0.6 CPU s measured): they
+    are frozen first (``gc.freeze``, an ``atexit`` handler), so the process ends without
+    walking them; files are closed by then (every write is atomic and synced). Pool workers
+    forked later inherit the threshold and end with ``os._exit``, without the handler.
+    """
+    gc.set_threshold(10_000, 10, 10)
+    atexit.register(gc.freeze)
 
 
 def ignore_file_size_signal() -> None:
