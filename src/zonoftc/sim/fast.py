@@ -1360,6 +1360,23 @@ def _arr(a, dtype=np.float64):
     return np.ascontiguousarray(np.asarray(a, dtype=dtype))
 
 
+#: Floor of the nonnegative coefficients of the model-error bound in the compiled loop (issue 13).
+#: The proven bounds store a structurally zero coefficient as a zero rounded outward: a subnormal
+#: (1e-323 .. 1e-321). Every product with a subnormal costs a microcode assist (~100 cycles on
+#: this Xeon): 72 such coefficients made the Hessian remainder of one observer step 1.5 µs of
+#: its 6 µs. Raised to 2^-600 they stay upper bounds (sound: a larger coefficient bounds the same
+#: term), their products with the radii and torques stay normal numbers, and each such term is
+#: absorbed exactly by rounding into a sum with any term of normal size (below half an ulp).
+MODEL_ERROR_COEFFICIENT_FLOOR = 2.0 ** -600
+
+
+def _floor_coefficients(a: np.ndarray) -> np.ndarray:
+    """``a`` with its entries in (0, :data:`MODEL_ERROR_COEFFICIENT_FLOOR`) raised to it."""
+    out = _arr(a).copy()
+    out[(out > 0.0) & (out < MODEL_ERROR_COEFFICIENT_FLOOR)] = MODEL_ERROR_COEFFICIENT_FLOOR
+    return out
+
+
 def controller_data(setup) -> tuple:
     """The controller's problem data ``ctrl`` of a :class:`SimulationSetup` (the tuple
     :func:`_decide` and :func:`_observe` unpack): model, designs, noise bounds, model-error
@@ -1412,7 +1429,8 @@ def controller_data(setup) -> tuple:
         arr(np.stack([o.model.design.L_vertices for o in obs])),
         arr(np.stack([o.basis for o in obs])), arr(np.stack([o.basis_inv for o in obs])),
         arr(np.stack([o.v_bound for o in obs])), arr(np.stack([o.omega for o in obs])),
-        arr(M0), arr(Mtau), arr(H0), arr(Htau), s, COMPILED_REDUCTIONS.index(method),
+        arr(M0), _floor_coefficients(Mtau), _floor_coefficients(H0), _floor_coefficients(Htau),
+        s, COMPILED_REDUCTIONS.index(method),
         arr(ctrl.K), arr(ctrl.P), arr(ctrl.tau_max), float(ctrl.torque_stop_limit),
         arr(setup.pair_sensor_idx, i64),
         arr(IS_HALL, np.bool_), arr(np.stack([JOINT_HALL, JOINT_ENC], axis=1), i64),
