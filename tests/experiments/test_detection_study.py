@@ -4,7 +4,6 @@ report."""
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import json
 import math
 from pathlib import Path
@@ -12,6 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from test_campaign import SerialExecutor
 
 from zonoftc.errors import ConfigError
 from zonoftc.estimation import classical as cl
@@ -27,18 +27,6 @@ from zonoftc.experiments.metrics import FaultSpec, classical_metrics
 from zonoftc.experiments.store import read_runs
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-class SerialExecutor(cf.Executor):
-    """Runs each task on submit, in the calling thread."""
-
-    def submit(self, fn, /, *args, **kwargs):  # type: ignore[override]
-        fut: cf.Future[Any] = cf.Future()
-        try:
-            fut.set_result(fn(*args, **kwargs))
-        except BaseException as exc:
-            fut.set_exception(exc)
-        return fut
 
 
 def study(**over: Any) -> dict[str, Any]:
@@ -130,7 +118,7 @@ def test_thresholds_file_is_read_relative_to_the_campaign(tmp_path: Path) -> Non
     names = [n for n, _ in campaign_columns(c)]
     assert "chi2_delay" in names and "thr_peak_S1E_S2E_q2" in names
     (tmp_path / "thr.json").write_text("{nope")
-    with pytest.raises(ConfigError, match="classical.thresholds"):
+    with pytest.raises(ConfigError, match=r"classical\.thresholds"):
         load_campaign(toml)
 
 
@@ -160,7 +148,7 @@ def test_chi2_threshold_is_the_quantile() -> None:
         x = cl.chi2_threshold(a)
         assert math.isclose(math.exp(-x / 2.0), a, rel_tol=1e-12)  # P(χ²₂ > x) = e^{-x/2}
     assert math.isclose(cl.chi2_threshold(1e-6), 27.631021115928547, rel_tol=1e-12)
-    with pytest.raises(ConfigError, match="classical.alpha"):
+    with pytest.raises(ConfigError, match=r"classical\.alpha"):
         cl.chi2_threshold(0.0)
 
 
@@ -244,7 +232,7 @@ def test_study_report_side_by_side(calibration: Path, tmp_path: Path) -> None:
     out = tmp_path / "det"
     s = run_campaign(det, out, executor=SerialExecutor(), progress=False)
     assert s.ok == det.planned_runs
-    config, rows = study_rows(out)
+    _, rows = study_rows(out)
     assert {r["cell_fault"] for r in rows} == {"outage", "bias 0.05"}
     for r in rows:
         # no guaranteed detection is ever missed (soundness), and a bias of 0.05 rad on an

@@ -175,4 +175,12 @@ def radii_table(result: SimulationResult, *, settle: float = 0.5) -> list[dict[s
     return rows
 
 
-__all__ = ["MARGIN", "SCALE_ERRORS", "Guarantee", "first_faulty_sample", "guarantee", "radii_table", "running_samples"]
+__all__ = [
+    "MARGIN",
+    "SCALE_ERRORS",
+    "Guarantee",
+    "first_faulty_sample",
+    "guarantee",
+    "radii_table",
+    "running_samples",
+]

@@ -278,6 +278,8 @@ def detection_report(
     if healthy and any(r["fault_sensor"] != "none" for r in healthy):
         raise ConfigError(f"{healthy_dir}: the false-alarm campaign must be healthy")
     sources = {"det": det, "res": res}
+    # the twin studies share their draws: a run_id is the same fault in both
+    det_by_id = {r["run_id"]: r for r in det}
     lines = [f"# Detection study: {config.name}", "",
              f"{len(det)} completed runs of {config.planned_runs} planned "
              f"({config.runs} per cell; sensors x faults x speed bands), duration "
@@ -305,7 +307,7 @@ def detection_report(
         d = _delays(judged, dcol, lcol)
         enc = [r for r in judged if str(r["cell_sensor"]).endswith("E")]
         hall = [r for r in judged if str(r["cell_sensor"]).endswith("H")
-                and not _stopped_first(_twin(r, det))]
+                and not _stopped_first(det_by_id[r["run_id"]])]
         lines.append(f"| {label} | {fa_txt} | {ub} | {_rate(judged, dcol)} | "
                      f"{_rate(enc, dcol)} | {_rate(hall, dcol)} | {_ms(_pct(d, 50))} | "
                      f"{_ms(_pct(d, 95))} | {_ms(max(d) if d else None)} |")
@@ -338,7 +340,8 @@ def detection_report(
     # ------------------------------------------------------------------ per kind
     lines += ["## Detection rate per sensor and fault (default detectors; eq. (19) alone in "
               "brackets; \"+n stop\": runs of the default detectors the arm stopped on the "
-              "faulty sensor before a pair test alarmed)", "", "| fault | " + " | ".join(dict(config.grid)["fault_sensor"])
+              "faulty sensor before a pair test alarmed)", "",
+              "| fault | " + " | ".join(dict(config.grid)["fault_sensor"])
               + " |", "|---|" + "---:|" * len(dict(config.grid)["fault_sensor"])]
     for kind, value in dict(config.grid)["fault"]:
         f = _fault_label(kind, value)
@@ -422,14 +425,6 @@ def _rate(rows: Sequence[Mapping[str, Any]], column: str) -> str:
         return "n/a"
     k = sum(1 for r in rows if r.get(column) == 1)
     return f"{k} / {len(rows)} ({100.0 * k / len(rows):.1f} %)"
-
-
-def _twin(row: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> Mapping[str, Any]:
-    """The run of ``rows`` (the default detectors' study) with ``row``'s run_id (the twin
-    studies share their draws)."""
-    i = int(row["run_id"])
-    return rows[i] if i < len(rows) and int(rows[i]["run_id"]) == i else next(
-        r for r in rows if int(r["run_id"]) == i)
 
 
 def _stopped_first(row: Mapping[str, Any]) -> bool:
