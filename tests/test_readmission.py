@@ -68,6 +68,41 @@ def test_a_sensor_that_holds_its_value_is_never_readmitted():
     assert st["latched"][1] and st["isolated"][1]
 
 
+def test_a_test_explained_by_an_isolated_sensor_waits_only_for_that_sensor_to_count():
+    """The pair test 0 (sensors 0 and 3) latched with sensor 3 isolated: sensor 0, its healthy
+    partner at rest, holds its reading; the test is released once sensor 3 counts. Unexplained
+    (no sensor isolated), both must count."""
+    for isolated, released_at in ((True, 2), (False, None)):  # index: the n_r = 3rd sample
+        st = _state()
+        st["isolated"][3] = isolated
+        st["since"][3] = 10
+        _step(st, 10, [True, False], 3)
+        rel = []
+        for k in range(11, 20):
+            st["last_change"][3] = k  # sensor 3 counts, sensor 0 holds (last change at 0)
+            rel.append(bool(_step(st, k, [False, False], 3)[0][0]))
+        assert (rel.index(True) if True in rel else None) == released_at
+        assert st["isolated"][3] == (isolated and released_at is None)
+
+
+def test_a_sensor_out_only_for_missing_readings_need_not_move_to_come_back():
+    """Excluded (no reading) and never found wrong: back after n_r valid readings although it
+    holds its value; the same sensor isolated (found wrong) stays out until it counts."""
+    for out, back in (("excluded", True), ("isolated", False)):
+        st = _state()
+        st[out][1] = True
+        st["since"][1] = 5
+        st["last_change"][1] = 3  # held since before it came under fault
+        st["valid_run"][1] = 0
+        readmitted = []
+        for k in range(6, 20):
+            st["valid_run"][1] += 1
+            readmitted.append(bool(_step(st, k, [False, False], 4)[1][1]))
+        assert any(readmitted) == back, out
+        if back:
+            assert readmitted.index(True) == 3  # the 4th valid reading in a row
+
+
 def test_gate_readings_never_lets_a_nan_or_inf_through():
     y_last = np.array([0.1, 0.2, 0.3, 0.4])
     valid = np.full(4, 7, dtype=np.int64)

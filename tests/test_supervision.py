@@ -144,6 +144,50 @@ def test_a_frozen_hall_counter_is_seen_by_the_drive_when_it_misses_its_step():
     assert moved[k] > RES[2] + RES[3] and moved[k - 1] <= (RES[2] + RES[3]) * (1 + 1e-9)
 
 
+def _gate(comm, *, isolated=(), implicated=(), excluded=(), invalid=()):
+    """commutation_gate on a check result ``comm`` (2,) with the named sensors flagged."""
+    flags = [np.array([s in names for s in SENSORS]) for names in
+             (invalid, excluded, isolated, implicated)]
+    y = np.array([0.1, 0.2, 0.3, 0.4])
+    partner_at = np.full(4, -1.0)
+    out = np.array(comm, dtype=bool)
+    sv.commutation_gate(out, flags[0], flags[1], flags[2], flags[3], y, partner_at, JOINT_HALL,
+                        JOINT_ENC)
+    return out.tolist(), partner_at
+
+
+def test_the_commutation_check_blames_the_hall_only_while_nothing_points_at_the_encoder():
+    assert _gate([True, True])[0] == [True, True]  # no other evidence: the hall is blamed
+    # the encoder isolated, or implicated by a test that does not hold the hall (its kinematic
+    # test, a pair test of the encoder): single fault, the disagreement is the encoder's
+    out, partner_at = _gate([True, True], isolated=("S1E",), implicated=("S2E", "S1H"))
+    assert out == [False, False]
+    assert partner_at[0] == 0.2 and partner_at[2] == 0.4  # the check restarts from the encoder
+    # a test that holds both (the joint test) does not exonerate the hall
+    assert _gate([True, True], implicated=("S1H", "S1E"))[0] == [True, True]
+    # an invalid hall code is a lost commutation whatever the evidence
+    assert _gate([False, False], isolated=("S1E",), invalid=("S1H",))[0] == [True, False]
+    assert _gate([True, True], excluded=("S2H",))[0] == [True, False]
+
+
+def test_an_encoder_jump_its_kinematic_test_isolates_is_not_blamed_on_the_hall():
+    """The order of the engines (docs/assumptions.md, "Hall outage and safe stop"): the check
+    is gated with the sample's isolation, so an encoder bias that the encoder's own kinematic
+    test isolates at the sample of its jump stops nothing."""
+    fault = SensorFault("S1E", "bias", 1.0, 0.02)  # a jump of more than a hall count
+    t, _, y = _counter_run(fault, omega=(0.3, 0.3), amp=(0.2, 0.2))
+    kin, comm, _, _ = _scan(y, _threshold())
+    k = int(np.flatnonzero(comm[:, 0])[0])
+    assert t[k] == pytest.approx(1.0, abs=1.5e-3)  # the raw comparison blames the hall ...
+    assert kin[k, 1] and not kin[k, 0]  # ... while the encoder's own test names the encoder
+    latched = np.zeros(4, dtype=bool)
+    latched[1] = True
+    mask = np.eye(4, dtype=bool)  # the four kinematic tests
+    isolated = np.zeros(4, dtype=bool)
+    assert sv.isolate_common(latched, mask, isolated) == 1
+    assert _gate(comm[k], isolated=("S1E",))[0] == [False, False]
+
+
 def test_hall_steps_that_are_not_one_count_are_implausible():
     fault = SensorFault("S1H", "bias", 0.5, 0.004)  # 0.4 count: no counter reports that
     _, _, y = _counter_run(fault)
@@ -199,6 +243,20 @@ def test_isolate_common_agrees_with_the_set_rule():
         expect = isolate(tests, latched.tolist())
         assert (SENSORS[found] if found >= 0 else None) == (next(iter(expect)) if expect
                                                             else None)
+
+
+def test_a_later_fault_is_isolated_although_an_earlier_one_keeps_its_tests_latched():
+    """Faults one at a time: the tests an isolated sensor explains do not hide the next one."""
+    tests = [("S1H", "S2E"), ("S1E", "S2E"), ("S1E", "S2H")] + [(s,) for s in SENSORS]
+    mask = _mask(tests)
+    latched = np.zeros(len(tests), dtype=bool)
+    latched[[1, 2, 3 + 1]] = True  # S1E's pair tests and its kinematic test
+    isolated = np.array([False, True, False, False])  # S1E isolated
+    assert sv.isolate_common(latched, mask, isolated.copy()) == -1  # nothing new
+    latched[0] = True  # then S1H-S2E: S1H or S2E, not yet resolved
+    assert sv.isolate_common(latched, mask, isolated.copy()) == -1
+    latched[3 + 3] = True  # S2E's own kinematic test
+    assert sv.isolate_common(latched, mask, isolated) == 3 and isolated[3]
 
 
 def test_supervision_trips_on_speed_position_and_following_error():

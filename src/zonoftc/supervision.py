@@ -372,26 +372,35 @@ def pair_availability(latched, test_mask, isolated, pair_sensor_idx, suspend,
 
 
 def isolate_common(latched, test_mask, isolated):
-    """The sensor common to every latched test, newly isolated (index), or -1; updates
-    ``isolated``. The rule of :func:`zonoftc.diagnosis.isolate` on a test mask (T, 4)."""
+    """The sensor common to every latched test that no isolated sensor explains, newly
+    isolated (index), or -1; updates ``isolated``. The rule of
+    :func:`zonoftc.diagnosis.isolate` on a test mask (T, 4), applied to the tests a sensor
+    already out (``isolated`` (4,): isolated or excluded) does not explain: faults come one at a
+    time (the single-fault assumption of :func:`pair_availability`), so a test still latched
+    by an earlier fault does not hide a later one (with re-admission an earlier fault's tests
+    may stay latched for a while). Without an isolated sensor the rule is the paper's."""
     T = latched.shape[0]
-    any_latched = False
-    for t in range(T):
-        if latched[t]:
-            any_latched = True
-    if not any_latched:
-        return -1
+    any_open = False
     found = -1
     count = 0
     for s in range(4):
         ok = True
         for t in range(T):
-            if latched[t] and not test_mask[t, s]:
+            if not latched[t]:
+                continue
+            explained = False  # the test holds a sensor already out
+            for s2 in range(4):
+                if test_mask[t, s2] and isolated[s2]:
+                    explained = True
+            if explained:
+                continue
+            any_open = True
+            if not test_mask[t, s]:
                 ok = False
         if ok:
             count += 1
             found = s
-    if count != 1 or isolated[found]:
+    if not any_open or count != 1 or isolated[found]:
         return -1
     isolated[found] = True
     return found
@@ -604,12 +613,20 @@ def readmission_step(k, alarm, latched, pass_run, latch_k, test_mask, n_r, last_
        and by a sample at which one of its sensors has no reading, ``unread`` (4,): a test that
        was not decided has not passed).
     2. A latched test is released when it has passed ``n_r`` samples in a row AND each of its
-       sensors has changed its reading since the test latched (``latch_k``): a counter that
-       holds its value may still be frozen (a frozen counter on a joint at rest passes every
-       test), so it must show that it counts before anything it took part in is trusted again.
+       suspect sensors has changed its reading since the test latched (``latch_k``): a counter
+       that holds its value may still be frozen (a frozen counter on a joint at rest passes
+       every test), so it must show that it counts before anything it took part in is trusted
+       again. A test holding an isolated or excluded sensor is explained by it (the rule of
+       :func:`pair_availability`, single fault): that sensor is its only suspect, and its
+       partners need not count (a healthy hall on a joint at rest may hold its reading for
+       seconds, and kept the faulty encoder out long after its window).
     3. A sensor that is isolated or excluded comes back (``readmitted[s]``) when no latched test
-       holds it, it has ``n_r`` valid readings in a row and it changed its reading since it came
-       under fault (``since``); its implausible-step latch is cleared.
+       holds it and it has ``n_r`` valid readings in a row; an isolated one (the tests found its
+       value wrong) also must have changed its reading since it came under fault (``since``):
+       it may be frozen. One excluded only for missing readings was never found wrong: a
+       missing reading is a fault of the link, not of the count, and its return with every
+       test holding it passing for ``n_r`` samples is the evidence (it need not move: a healthy
+       hall on a joint at rest holds its reading). Its implausible-step latch is cleared.
 
     ``n_r`` is the contraction time of the observers
     (:func:`zonoftc.sim.setup.readmission_samples`): the observers of a latched pair keep
@@ -633,9 +650,14 @@ def readmission_step(k, alarm, latched, pass_run, latch_k, test_mask, n_r, last_
         pass_run[t] += 1
         if pass_run[t] < n_r:
             continue
+        explained = False
+        for s in range(4):
+            if test_mask[t, s] and (isolated[s] or excluded[s]):
+                explained = True
         counted = True
         for s in range(4):
-            if test_mask[t, s] and not (last_change[s] > latch_k[t]):
+            suspect = test_mask[t, s] and (not explained or isolated[s] or excluded[s])
+            if suspect and not (last_change[s] > latch_k[t]):
                 counted = False
         if counted:
             latched[t] = False
@@ -650,7 +672,7 @@ def readmission_step(k, alarm, latched, pass_run, latch_k, test_mask, n_r, last_
         for t in range(T):
             if latched[t] and test_mask[t, s]:
                 held = True
-        if held or valid_run[s] < n_r or not (last_change[s] > since[s]):
+        if held or valid_run[s] < n_r or (isolated[s] and not (last_change[s] > since[s])):
             continue
         isolated[s] = False
         excluded[s] = False
@@ -673,22 +695,30 @@ def latch_tests(k, alarm, latched, latch_k, pass_run):
     return new
 
 
-def commutation_gate(comm, invalid, excluded, isolated, y, partner_at_change, joint_hall,
-                     joint_enc):
+def commutation_gate(comm, invalid, excluded, isolated, implicated, y, partner_at_change,
+                     joint_hall, joint_enc):
     """The drive's commutation status per joint (2,), in place on the check's result ``comm``:
     an invalid hall code is a lost commutation at once (the drive reports it); the comparison of
     :func:`commutation_check`, sound only while the encoder is healthy, is not decided while the
     hall or the encoder of the joint is out of the loop (excluded for missing readings, or the
-    encoder isolated: it would compare substitutes or a faulty encoder), and while the encoder
-    is out its reference restarts at every sample (``partner_at_change`` of the hall, from the
-    readings y (4,)), so that the check resumes from the encoder's return, not from a value it
-    held while faulty."""
+    encoder isolated: it would compare substitutes or a faulty encoder), nor while the encoder is
+    implicated by a latched test that does not implicate the hall (``implicated`` (4,) of
+    :func:`pair_availability`: under the single-fault assumption that evidence places the fault
+    away from the hall, so the disagreement is the encoder's). While the encoder is out or under
+    such suspicion its reference restarts at every sample (``partner_at_change`` of the hall,
+    from the readings y (4,)), so that the check resumes from the encoder's return, not from a
+    value it held while faulty.
+
+    Called after the sample's isolation and availability (docs/assumptions.md, "Drive
+    commutation check"): an encoder fault that the tests isolate or implicate at the sample its
+    reading jumps is not blamed on the healthy hall."""
     for j in range(2):
         h = joint_hall[j]
         e = joint_enc[j]
-        if excluded[e] or isolated[e]:
+        suspect = isolated[e] or (implicated[e] and not implicated[h])
+        if excluded[e] or suspect:
             partner_at_change[h] = y[e]
         if invalid[h]:
             comm[j] = True
-        elif excluded[h] or excluded[e] or isolated[e]:
+        elif excluded[h] or excluded[e] or suspect:
             comm[j] = False

@@ -79,6 +79,10 @@ CASES = {
                                          "windows": [[0.5, 0.502]]}]},
     "hall_invalid": {"simulation.duration": 0.5,
                      "faults": [{"sensor": "S1H", "kind": "hall_invalid", "time": 0.3}]},
+    # an encoder jump of two hall counts: its kinematic test isolates it at the sample the
+    # drive's comparison would blame the hall (supervision.commutation_gate): no stop
+    "encoder_jump": {"simulation.duration": 0.6, "safety.enabled": True,
+                     "faults": [{"sensor": "S1E", "kind": "bias", "time": 0.4, "value": 0.02}]},
 }
 
 EXACT = ("alarm", "latched", "selected", "state_in_hull", "pair_healthy", "joint_alarm",
@@ -142,6 +146,9 @@ def test_cases_exercise_what_they_name(runs):
     assert "alarm" in kinds("spike_stuck")
     assert "commutation" in runs["hall_invalid"][1].stop_reason
     assert runs["hall_invalid"][1].stop_time == pytest.approx(0.301)
+    jump = runs["encoder_jump"][1]
+    assert jump.stop_time is None and [e.subject for e in jump.events_of("isolation")] == ["S1E"]
+    assert jump.events_of("isolation")[0].t == pytest.approx(0.4, abs=1.5e-3)
     dwell = runs["dwell_blend_outage"][1]
     assert "isolation" in kinds("dwell_blend_outage") and dwell.stop_time is None
 

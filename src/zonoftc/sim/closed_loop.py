@@ -263,13 +263,9 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             if sf.enabled:
                 sv.kinematic_alarms(k, y_all, y_prev, y_prev2, sf.kin_threshold, kin)
                 alarm[k, P + 2 :] = kin
-            sv.commutation_check(y_all, last_change, partner_at, sf.resolution, JOINT_HALL,
-                                 JOINT_ENC, comm)
             sv.shift_history(y_all, y_prev, y_prev2)
             sv.mask_unread(alarm[k], test_mask, unread, valid_run, P + 2 if sf.enabled else -1)
             sv.exclude_unread(unread, excluded, since, k)
-            sv.commutation_gate(comm, invalid, excluded, isolated, y_all, partner_at, JOINT_HALL,
-                                JOINT_ENC)
             if sv.latch_tests(k, alarm[k], latched_t, latch_k, pass_run):
                 sv.out_of_loop(isolated, excluded, oo)
                 r = sv.isolate_common(latched_t, test_mask, oo)
@@ -297,6 +293,11 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             sv.pair_availability(latched_t, test_mask, oo, setup.pair_sensor_idx,
                                  sf.enabled, available, unlatched, implicated)
             avail_log[k] = available
+            # the drive's commutation check, after the sample's isolation and suspension
+            sv.commutation_check(y_all, last_change, partner_at, sf.resolution, JOINT_HALL,
+                                 JOINT_ENC, comm)
+            sv.commutation_gate(comm, invalid, excluded, isolated, implicated, y_all, partner_at,
+                                JOINT_HALL, JOINT_ENC)
             code, subject = sv.STOP_NONE, -1
             hall = [s for s in range(4) if IS_HALL[s] and isolated[s]]  # not a missing reading
             if hall:

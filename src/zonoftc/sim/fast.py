@@ -981,12 +981,9 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
             _kinematic_alarms(k, y_all, y_prev, y_prev2, kin_threshold, kin)
             for j in range(4):
                 alarm[r, P + 2 + j] = kin[j]
-        _commutation_check(y_all, last_change, partner_at, res, joint_hall, joint_enc, comm)
         _shift_history(y_all, y_prev, y_prev2)
         _mask_unread(alarm[r], test_mask, unread, valid_run, P + 2 if safety_on else -1)
         _exclude_unread(unread, excluded, since, k)
-        _commutation_gate(comm, invalid, excluded, isolated, y_all, partner_at, joint_hall,
-                          joint_enc)
         new_alarm = _latch_tests(k, alarm[r], latched, latch_k, pass_run)
         if new_alarm:
             _out_of_loop(isolated, excluded, oo)
@@ -1019,6 +1016,10 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                            available, unlatched, implicated)
         for i in range(P):
             avail_log[r, i] = available[i]
+        # the drive's commutation check, after the sample's isolation and suspension
+        _commutation_check(y_all, last_change, partner_at, res, joint_hall, joint_enc, comm)
+        _commutation_gate(comm, invalid, excluded, isolated, implicated, y_all, partner_at,
+                          joint_hall, joint_enc)
         code = sv.STOP_NONE
         subject = -1
         for j in range(4):
@@ -1297,10 +1298,16 @@ def _monitor_sample(k, use_ref, st):
     """:func:`_monitor_step` on the buffers of ``st`` (:class:`MonitorBuffers`): the readings
     and torque from ``y_in``, ``tau_in``; the reference from row k of ``x_ref``, ``u_ref`` or,
     with ``use_ref``, row 0 of ``ref_x``, ``ref_u``."""
+    # one call site with an int64 row: a literal 0 would compile a second specialisation of
+    # _monitor_step and of _decide (measured: ~1.5 min more of a cold compile)
+    kr = k
+    x_ref = st.x_ref
+    u_ref = st.u_ref
     if use_ref:
-        return _monitor_step(k, st.y_in, st.tau_in, 0, st.ref_x, st.ref_u, st.ctrl, st.cst,
-                             st.scr, st.out, st.y, st.y_hold, st.dropout)
-    return _monitor_step(k, st.y_in, st.tau_in, k, st.x_ref, st.u_ref, st.ctrl, st.cst,
+        kr = 0
+        x_ref = st.ref_x
+        u_ref = st.ref_u
+    return _monitor_step(k, st.y_in, st.tau_in, kr, x_ref, u_ref, st.ctrl, st.cst,
                          st.scr, st.out, st.y, st.y_hold, st.dropout)
 
 

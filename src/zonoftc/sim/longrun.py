@@ -193,7 +193,8 @@ class _Record:
             t=t, dt=float(setup.scenario.simulation.dt), pairs=setup.pairs,
             alarm=alarm[:, :P], pair_healthy=ph, joint_alarm=alarm[:, P : P + 2],
             joint_healthy=jh, sensor_alarm=alarm[:, P + 2 :], sensor_healthy=sh, selected=sel,
-            unread=unread, events=events, stop_time=stop_time, samples=n, in_hull=in_hull,
+            unread=unread, available=available, events=events, stop_time=stop_time,
+            samples=n, in_hull=in_hull,
             row_samples=rows)
         return events, record
 

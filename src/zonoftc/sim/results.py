@@ -134,7 +134,8 @@ class DecisionMetrics:
 
     Needs the attributes ``t`` (rows,), ``dt``, ``pairs``, ``alarm``, ``pair_healthy``,
     ``joint_alarm``, ``joint_healthy``, ``sensor_alarm``, ``sensor_healthy``, ``selected``,
-    ``state_in_hull``, ``unread`` (rows, 4) (no valid reading), ``events``, ``stop_time``, the
+    ``state_in_hull``, ``unread`` (rows, 4) (no valid reading), ``available`` (rows, P) (the
+    pairs eq. (20) may use), ``events``, ``stop_time``, the
     properties ``steps`` (rows) and ``duration``, and ``row_samples``: None when row k is
     sample k, else the sample of each row (rows, ) of a record that keeps only the samples
     where a decision array changes (:class:`DecisionRecord`; a row then stands for its sample
@@ -159,6 +160,7 @@ class DecisionMetrics:
     steps: int
     duration: float
     unread: np.ndarray
+    available: np.ndarray
 
     @property
     def n_samples(self) -> int:
@@ -278,10 +280,11 @@ class DecisionMetrics:
         in_loop_bad[idx] = ~self.pair_healthy[idx, sel[idx]]
         bad_loop = self._count(in_loop_bad)
         readm = self.events_of("readmission")
-        k_of = {e.t: round(e.t / self.dt) for e in readm}
+        back_events = readm + self.events_of("release")  # a suspension's end brings pairs back
+        k_of = {e.t: round(e.t / self.dt) for e in back_events}
         names = {s: i for i, s in enumerate(("S1H", "S1E", "S2H", "S2E"))}
         while_faulty = 0
-        for e in readm:
+        for e in back_events:
             k = self._row(min(max(k_of[e.t], 0), self.n_samples - 1))
             if e.subject in names:
                 while_faulty += int(not self.sensor_healthy[k, names[e.subject]])
@@ -296,18 +299,31 @@ class DecisionMetrics:
         for s, a, b in windows:
             name = sensor_names[s]
             j = 0 if s < 2 else 1
-            ra, rb = self._row(a), self._row(b)  # the rows of the window's samples
+            nxt = [w[1] for w in windows if w[0] == s and w[1] > b]
+            end = min(nxt) if nxt else self.n_samples
+            # detected: a test holding the sensor alarmed, or its reading was missing, in the
+            # window or at the first sample after it, unless that is the next window's
+            # (docs/assumptions.md, "Re-admission": a frozen window shows in the jump back)
+            ra, rb = self._row(a), self._row(min(b + 1, end - 1, self.n_samples - 1))
             hit = bool(np.any(self.sensor_alarm[ra : rb + 1, s])
                        or np.any(self.joint_alarm[ra : rb + 1, j])
                        or np.any(unread[ra : rb + 1, s]))
-            for i, ps in enumerate(pair_sensors):
-                if name in ps and np.any(self.alarm[ra : rb + 1, i]):
+            holds = [i for i, ps in enumerate(pair_sensors) if name in ps]
+            for i in holds:
+                if np.any(self.alarm[ra : rb + 1, i]):
                     hit = True
             detected += int(hit)
-            nxt = [w[1] for w in windows if w[0] == s and w[1] > b]
-            end = min(nxt) if nxt else self.n_samples
-            back = [e for e in readm if e.subject == name and b < k_of[e.t] < end]
-            readmitted += int(bool(back))
+            if holds:
+                # re-admitted: back in eq. (20) (a pair holding it available again, after no
+                # pair holding it was: isolated, excluded or suspended) after the window,
+                # before the next one
+                re = self._row(end - 1) + 1
+                inn = np.any(np.asarray(self.available)[ra:re][:, holds], axis=1)
+                back_rows = np.flatnonzero(inn[1:] & ~inn[:-1]) + 1
+                readmitted += int(np.any(back_rows > self._row(b) - ra))
+            else:  # a sensor no pair holds: its own re-admission event
+                back = [e for e in readm if e.subject == name and b < k_of[e.t] < end]
+                readmitted += int(bool(back))
         in_loop_unread = 0
         for i, p in enumerate(self.pairs):
             cols = [sensor_names.index(x) for x in p.split("-")]
@@ -544,6 +560,7 @@ class DecisionRecord(DecisionMetrics):
     sensor_healthy: np.ndarray
     selected: np.ndarray
     unread: np.ndarray
+    available: np.ndarray
     events: tuple[Event, ...]
     stop_time: float | None
     samples: int
@@ -804,12 +821,16 @@ class SimulationResult(DecisionMetrics):
         simulated second; ``torque_tv`` and ``torque_jump_max`` per joint: the total variation
         and the largest |u_k − u_{k−1}| of the applied torque over consecutive closed-loop
         samples [N m]; ``time_on_pair`` [s] per pair; ``readmissions`` (events) and
-        ``readmissions_while_faulty`` (a sensor, or a pair, re-admitted at a sample where its
-        fault is active: ground truth); ``faulty_sensor_in_loop_time`` [s]: samples whose pair
-        in the loop holds a faulty sensor; ``fault_windows``, ``fault_windows_detected`` (a test
-        holding the sensor alarmed, or its reading was missing, in the window) and
-        ``fault_windows_readmitted`` (the sensor re-admitted after the window, before the next
-        one of that sensor); ``nonfinite_in_loop``: samples with a non-finite torque or
+        ``readmissions_while_faulty`` (a sensor, or a pair, re-admitted or released from
+        suspension at a sample where its fault is active: ground truth);
+        ``faulty_sensor_in_loop_time`` [s]: samples whose pair in the loop holds a faulty
+        sensor; ``fault_windows``, ``fault_windows_detected`` (a test holding the sensor
+        alarmed, or its reading was missing, in the window or at the first sample after it:
+        a frozen window can show only in its jump back) and ``fault_windows_readmitted`` (the
+        sensor back in eq. (20) — a pair holding it available again after no pair holding it
+        was — after the window, before the next one of that sensor; a sensor no pair holds:
+        its re-admission event);
+        ``nonfinite_in_loop``: samples with a non-finite torque or
         estimate; ``unread_in_loop``: samples whose pair in the loop holds a sensor without a
         valid reading (both must be 0). A decimated result (``log_every > 1``) returns the
         full-resolution values of :attr:`metrics`.
