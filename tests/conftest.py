@@ -11,10 +11,82 @@ from __future__ import annotations
 import os
 import stat
 import subprocess
+import sys
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+# ---------------------------------------------------------------- numba kernels, compiled aside
+# A cold checkout compiles the simulation's loop (~4 min of CPU) and the monitor's step (~2 min)
+# the first time a test needs them. Both are compiled at the start of the session in processes of
+# their own (tests/_warm_kernels.py) while the tests that need no compiled code run first on the
+# other CPU; a test of a module below waits for its kernels, then loads them from numba's on-disk
+# cache. A module missing here is still correct: it compiles in its own process when it runs.
+# ZONOFTC_TEST_WARM=0 turns this off.
+TESTS = Path(__file__).resolve().parent
+ENGINE_MODULES = (
+    "experiments/", "robot/test_mujoco_plant.py", "sim/test_closed_loop.py",
+    "sim/test_fail_safe.py", "sim/test_fast_engine.py", "sim/test_engines_full_length.py",
+    "sim/test_longrun.py", "sim/test_startup.py", "test_cli.py", "test_cli_basic.py",
+    "test_cli_faults.py", "test_detectability.py", "test_horizon.py", "test_diagnose.py",
+    "test_monitor.py",
+)
+MONITOR_MODULES = ("test_diagnose.py", "test_monitor.py")
+_warm: dict[str, tuple[subprocess.Popen, object] | None] = {}
+
+
+def _kernels_of(item: pytest.Item) -> tuple[str, ...]:
+    rel = Path(str(item.fspath)).resolve().relative_to(TESTS).as_posix()
+    out = []
+    if any(rel == m or (m.endswith("/") and rel.startswith(m)) for m in ENGINE_MODULES):
+        out.append("engine")
+    if rel in MONITOR_MODULES:
+        out.append("monitor")
+    return tuple(out)
+
+
+def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config,
+                                  items: list[pytest.Item]) -> None:
+    """Tests without compiled kernels first, then the engine's, then the monitor's (a stable
+    partition); start the compiles they need."""
+    rank = {(): 0, ("engine",): 1, ("engine", "monitor"): 2}
+    items.sort(key=lambda it: rank.get(_kernels_of(it), 1))
+    if os.environ.get("ZONOFTC_TEST_WARM", "1") == "0":
+        return
+    needed = {k for it in items for k in _kernels_of(it)}
+    for kernel in sorted(needed):
+        log = tempfile.TemporaryFile(mode="w+")
+        proc = subprocess.Popen([sys.executable, str(TESTS / "_warm_kernels.py"), kernel],
+                                stdout=log, stderr=subprocess.STDOUT)
+        _warm[kernel] = (proc, log)
+
+
+def _wait_for(kernel: str) -> None:
+    entry = _warm.get(kernel)
+    if entry is None:
+        return
+    proc, log = entry
+    _warm[kernel] = None
+    if proc.wait() != 0:  # the test compiles (and fails) on its own: say why here too
+        log.seek(0)
+        print(f"\n[conftest] compiling the {kernel} kernel aside failed:\n{log.read()[-4000:]}")
+    log.close()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    """Before the item's fixtures (module- and session-scoped ones compute runs too)."""
+    for kernel in _kernels_of(item):
+        _wait_for(kernel)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    for entry in _warm.values():
+        if entry is not None:
+            entry[0].kill()
+            entry[0].wait()
 
 
 def _mount(*args: str) -> bool:

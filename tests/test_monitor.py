@@ -151,7 +151,7 @@ def test_an_encoder_dropout_excludes_it_and_no_nan_reaches_the_estimates(runs, s
     assert not rep.isolated[:k_drop].any()
     assert rep.dropout[k_drop, sensor] and rep.dropout.sum() == 1
     assert not rep.isolated.any()  # excluded (latched), not isolated: it stops nothing
-    holding = [i for i, p in enumerate(setup.pairs) if setup.pair_sensor_idx[i].tolist().count(sensor)]
+    holding = [i for i in range(len(setup.pairs)) if sensor in setup.pair_sensor_idx[i].tolist()]
     assert holding
     assert not rep.available[k_drop:, holding].any()
     assert not np.isin(rep.selected[k_drop:], holding).any()

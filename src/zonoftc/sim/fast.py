@@ -41,7 +41,8 @@ which this module sets, if unset, to ``~/.cache/zonoftc/numba/<digest>`` before 
 numba, the digest covering the source of every kernel it compiles
 (:func:`_kernel_sources_digest`). The first run after an install or a change compiles (minutes
 on a loaded 2-core Xeon); later runs, in new processes too, load the machine code from the cache
-(about 0.3 s). Delete ``~/.cache/zonoftc/numba`` to remove old caches. Recursive kernels are avoided: numba 0.68 segfaults loading them from its cache.
+(about 0.3 s). Delete ``~/.cache/zonoftc/numba`` to remove old caches. Recursive kernels are
+avoided: numba 0.68 segfaults loading them from its cache.
 
 ``reduction_method = "pca"`` is not compiled: :func:`run_fast` raises :class:`ConfigError`
 naming the reference engine.
@@ -907,7 +908,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     (Xc, XG, Xm, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
      brake_q0, brake_v0, y_last, valid_run, latch_k, pass_run, excluded, since, blend_off,
      blend_state, Hc, HG, Hm, h_age, h_live, h_clock, y_ring, a_lo, a_hi) = cst
-    (ws, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, Mu, Hu, kin, comm, available, unlatched,
+    (_ws, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, _Mu, _Hu, kin, comm, available, unlatched,
      implicated, sensor_ok, xs, qdds, u_ref_s, xb, y_g, missing, invalid, unread, released,
      readmitted, oo, xi_star, xi_lo, xi_hi, h_lo, h_hi, _bx, _acc2, _aout) = scr
     (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
@@ -1284,13 +1285,23 @@ class MonitorBuffers(structref.StructRefProxy):
     :data:`MONITOR_FIELDS`); the arrays are shared with the Python tuples it is built from."""
 
     def __new__(cls, *fields):
-        return structref.StructRefProxy.__new__(cls, *fields)
+        # through a cached kernel: structref's own constructor is compiled anew in every
+        # process (measured: 14-17 s per process to build the first Monitor)
+        return _new_monitor_buffers(*fields)
 
 
 #: Fields of :class:`MonitorBuffers`, in order.
 MONITOR_FIELDS = ("ctrl", "cst", "scr", "out", "x_ref", "u_ref", "ref_x", "ref_u", "y_in",
                   "tau_in", "y", "y_hold", "dropout")
 structref.define_proxy(MonitorBuffers, _MonitorBuffersType, list(MONITOR_FIELDS))
+
+
+@_jit
+def _new_monitor_buffers(ctrl, cst, scr, out, x_ref, u_ref, ref_x, ref_u, y_in, tau_in, y,
+                         y_hold, dropout):
+    """A :class:`MonitorBuffers` over these objects (fields :data:`MONITOR_FIELDS`)."""
+    return MonitorBuffers(ctrl, cst, scr, out, x_ref, u_ref, ref_x, ref_u, y_in, tau_in, y,
+                          y_hold, dropout)
 
 
 @_jit

@@ -1,0 +1,41 @@
+"""Compile one of zonoftc's numba kernels into the on-disk cache, in a process of its own.
+
+``python tests/_warm_kernels.py engine`` compiles the simulation's loop (``zonoftc.sim.fast``),
+``... monitor`` the online monitor's step (``zonoftc.monitor``). tests/conftest.py starts both
+when a session begins, so that a cold checkout compiles them on the second CPU while the tests
+that need no compiled code run (docs/architecture.md, "Tests"); the tests that need them wait
+for their compile and load the machine code from the cache. Not a test module (no ``test_``).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _scenario():
+    from zonoftc.scenario import load_scenario
+
+    sc = load_scenario(ROOT / "scenarios" / "sim2_four_pairs.toml")
+    sim = sc.to_dict()["simulation"]
+    sim["duration"] = 0.01
+    return sc.with_overrides({"simulation": sim, "faults": []})
+
+
+def main(kernel: str) -> None:
+    if kernel == "engine":
+        from zonoftc.sim.engine import simulate
+
+        simulate(_scenario(), engine="fast")
+    elif kernel == "monitor":
+        from zonoftc.monitor import Monitor
+
+        Monitor.from_scenario(_scenario()).warm_up()
+    else:
+        raise SystemExit(f"unknown kernel {kernel!r}: engine or monitor")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
