@@ -9,10 +9,12 @@ and the ``RLIMIT_FSIZE`` tests run everywhere.
 from __future__ import annotations
 
 import os
+import signal
 import stat
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -20,11 +22,12 @@ import pytest
 
 # ---------------------------------------------------------------- numba kernels, compiled aside
 # A cold checkout compiles the simulation's loop (~4 min of CPU) and the monitor's step (~2 min)
-# the first time a test needs them. Both are compiled at the start of the session in processes of
-# their own (tests/_warm_kernels.py) while the tests that need no compiled code run first on the
-# other CPU; a test of a module below waits for its kernels, then loads them from numba's on-disk
-# cache. A module missing here is still correct: it compiles in its own process when it runs.
-# ZONOFTC_TEST_WARM=0 turns this off.
+# the first time a test needs them. Both are compiled when the session starts, each in a process
+# of its own (tests/_warm_kernels.py, started by the main process, pytest-xdist's controller
+# included), while the tests that need no compiled code run first; a test of a module below waits
+# for its kernels (a file the compile writes when it ends) before its fixtures run, then loads
+# them from numba's on-disk cache. A module missing here is still correct: it compiles in its
+# own process when it runs. ZONOFTC_TEST_WARM=0 turns this off.
 TESTS = Path(__file__).resolve().parent
 ENGINE_MODULES = (
     "experiments/", "robot/test_mujoco_plant.py", "sim/test_closed_loop.py",
@@ -34,11 +37,17 @@ ENGINE_MODULES = (
     "test_monitor.py",
 )
 MONITOR_MODULES = ("test_diagnose.py", "test_monitor.py")
-_warm: dict[str, tuple[subprocess.Popen, object] | None] = {}
+KERNELS = ("engine", "monitor")
+_WARM_DIR = "ZONOFTC_TEST_WARM_DIR"  # inherited by xdist's workers
+_warm_procs: list[subprocess.Popen] = []
+_waited: set[str] = set()
 
 
 def _kernels_of(item: pytest.Item) -> tuple[str, ...]:
-    rel = Path(str(item.fspath)).resolve().relative_to(TESTS).as_posix()
+    try:
+        rel = Path(str(item.fspath)).resolve().relative_to(TESTS).as_posix()
+    except ValueError:
+        return ()
     out = []
     if any(rel == m or (m.endswith("/") and rel.startswith(m)) for m in ENGINE_MODULES):
         out.append("engine")
@@ -47,32 +56,43 @@ def _kernels_of(item: pytest.Item) -> tuple[str, ...]:
     return tuple(out)
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    if hasattr(config, "workerinput") or os.environ.get("ZONOFTC_TEST_WARM", "1") == "0":
+        return
+    warm = Path(tempfile.mkdtemp(prefix="zonoftc-warm-"))
+    os.environ[_WARM_DIR] = str(warm)
+    for kernel in KERNELS:
+        # the shell writes the exit status even if the compile dies; renamed: complete or absent.
+        # The engine is on the critical path (most modules wait for it): the monitor's compile
+        # runs at the lowest priority.
+        nice = "nice -n 19 " if kernel == "monitor" else ""
+        cmd = (f'{nice}"{sys.executable}" "{TESTS / "_warm_kernels.py"}" {kernel} '
+               f'> "{warm / kernel}.log" 2>&1; echo $? > "{warm / kernel}.tmp" '
+               f'&& mv "{warm / kernel}.tmp" "{warm / kernel}.rc"')
+        _warm_procs.append(subprocess.Popen(["sh", "-c", cmd], start_new_session=True))
+
+
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config,
                                   items: list[pytest.Item]) -> None:
     """Tests without compiled kernels first, then the engine's, then the monitor's (a stable
-    partition); start the compiles they need."""
+    partition: the same order in every xdist worker)."""
     rank = {(): 0, ("engine",): 1, ("engine", "monitor"): 2}
     items.sort(key=lambda it: rank.get(_kernels_of(it), 1))
-    if os.environ.get("ZONOFTC_TEST_WARM", "1") == "0":
-        return
-    needed = {k for it in items for k in _kernels_of(it)}
-    for kernel in sorted(needed):
-        log = tempfile.TemporaryFile(mode="w+")
-        proc = subprocess.Popen([sys.executable, str(TESTS / "_warm_kernels.py"), kernel],
-                                stdout=log, stderr=subprocess.STDOUT)
-        _warm[kernel] = (proc, log)
 
 
 def _wait_for(kernel: str) -> None:
-    entry = _warm.get(kernel)
-    if entry is None:
+    if kernel in _waited or not os.environ.get(_WARM_DIR):
         return
-    proc, log = entry
-    _warm[kernel] = None
-    if proc.wait() != 0:  # the test compiles (and fails) on its own: say why here too
-        log.seek(0)
-        print(f"\n[conftest] compiling the {kernel} kernel aside failed:\n{log.read()[-4000:]}")
-    log.close()
+    _waited.add(kernel)
+    rc = Path(os.environ[_WARM_DIR]) / f"{kernel}.rc"
+    deadline = time.monotonic() + 1800.0
+    while not rc.exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    status = rc.read_text().strip() if rc.exists() else "none (still compiling after 30 min)"
+    if status != "0":  # the test compiles (and fails) on its own: say why here too
+        log = rc.with_suffix(".log")
+        tail = log.read_text()[-4000:] if log.exists() else ""
+        print(f"\n[conftest] compiling the {kernel} kernel aside: exit {status}\n{tail}")
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -83,10 +103,11 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
-    for entry in _warm.values():
-        if entry is not None:
-            entry[0].kill()
-            entry[0].wait()
+    for proc in _warm_procs:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    _warm_procs.clear()
 
 
 def _mount(*args: str) -> bool:
