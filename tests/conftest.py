@@ -9,6 +9,7 @@ and the ``RLIMIT_FSIZE`` tests run everywhere.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import stat
 import subprocess
@@ -103,11 +104,16 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
+    if hasattr(config, "workerinput"):
+        return
     for proc in _warm_procs:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     _warm_procs.clear()
+    warm = os.environ.pop(_WARM_DIR, None)
+    if warm:
+        shutil.rmtree(warm, ignore_errors=True)
 
 
 def _mount(*args: str) -> bool:
