@@ -38,7 +38,6 @@ ENGINE_MODULES = (
     "test_monitor.py",
 )
 MONITOR_MODULES = ("test_diagnose.py", "test_monitor.py")
-KERNELS = ("engine", "monitor")
 _WARM_DIR = "ZONOFTC_TEST_WARM_DIR"  # inherited by xdist's workers
 _warm_procs: list[subprocess.Popen] = []
 _waited: set[str] = set()
@@ -58,19 +57,25 @@ def _kernels_of(item: pytest.Item) -> tuple[str, ...]:
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    if hasattr(config, "workerinput") or os.environ.get("ZONOFTC_TEST_WARM", "1") == "0":
+    if hasattr(config, "workerinput"):
+        # an xdist worker: below the engine's compile, which most modules wait for
+        if os.environ.get(_WARM_DIR):
+            os.nice(5)
+        return
+    if os.environ.get("ZONOFTC_TEST_WARM", "1") == "0":
         return
     warm = Path(tempfile.mkdtemp(prefix="zonoftc-warm-"))
     os.environ[_WARM_DIR] = str(warm)
-    for kernel in KERNELS:
-        # the shell writes the exit status even if the compile dies; renamed: complete or absent.
-        # The engine is on the critical path (most modules wait for it): the monitor's compile
-        # runs at the lowest priority.
-        nice = "nice -n 19 " if kernel == "monitor" else ""
-        cmd = (f'{nice}"{sys.executable}" "{TESTS / "_warm_kernels.py"}" {kernel} '
-               f'> "{warm / kernel}.log" 2>&1; echo $? > "{warm / kernel}.tmp" '
-               f'&& mv "{warm / kernel}.tmp" "{warm / kernel}.rc"')
-        _warm_procs.append(subprocess.Popen(["sh", "-c", cmd], start_new_session=True))
+    # the engine first, at full priority (it is on the critical path), then the monitor at the
+    # lowest; the shell writes each exit status even if a compile dies (renamed: complete or
+    # absent)
+    steps = []
+    for kernel, nice in (("engine", ""), ("monitor", "nice -n 19 ")):
+        steps.append(f'{nice}"{sys.executable}" "{TESTS / "_warm_kernels.py"}" {kernel} '
+                     f'> "{warm / kernel}.log" 2>&1; echo $? > "{warm / kernel}.tmp" '
+                     f'&& mv "{warm / kernel}.tmp" "{warm / kernel}.rc"')
+    _warm_procs.append(subprocess.Popen(["sh", "-c", "; ".join(steps)],
+                                        start_new_session=True))
 
 
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config,

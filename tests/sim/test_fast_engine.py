@@ -96,14 +96,21 @@ def _scenario(overrides):
     return load_scenario(SCENARIOS / "paper_sim1.toml").with_overrides(overrides)
 
 
+class _Runs(dict):
+    """Both engines on a case, computed when a test first asks for it: a worker of the
+    parallel suite runs only the cases of its tests."""
+
+    def __missing__(self, name):
+        setup = prepare(_scenario(CASES[name]))
+        self[name] = (setup, run_reference(setup), run_fast(setup))
+        return self[name]
+
+
 @pytest.fixture(scope="module")
 def runs():
-    """Both engines on every case, computed once (designs from the on-disk cache)."""
-    out = {}
-    for name, overrides in CASES.items():
-        setup = prepare(_scenario(overrides))
-        out[name] = (setup, run_reference(setup), run_fast(setup))
-    return out
+    """Both engines on every case, each computed once per process (designs from the on-disk
+    cache)."""
+    return _Runs()
 
 
 @pytest.mark.parametrize("case", list(CASES))
