@@ -709,8 +709,8 @@ def commutation_gate(comm, invalid, excluded, isolated, implicated, y, partner_a
     from the readings y (4,)), so that the check resumes from the encoder's return, not from a
     value it held while faulty.
 
-    Called after the sample's isolation and availability (docs/assumptions.md, "Drive
-    commutation check"): an encoder fault that the tests isolate or implicate at the sample its
+    Called after the sample's isolation and availability (docs/assumptions.md, "Hall outage
+    and safe stop"): an encoder fault that the tests isolate or implicate at the sample its
     reading jumps is not blamed on the healthy hall."""
     for j in range(2):
         h = joint_hall[j]
