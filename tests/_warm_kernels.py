@@ -1,8 +1,8 @@
 """Compile one of zonoftc's numba kernels into the on-disk cache, in a process of its own.
 
 ``python tests/_warm_kernels.py engine`` compiles the simulation's loop (``zonoftc.sim.fast``),
-``... monitor`` the online monitor's step (``zonoftc.monitor``). tests/conftest.py starts both
-when a session begins, so that a cold checkout compiles them on the second CPU while the tests
+``... monitor`` the online monitor's step (``zonoftc.monitor``). tests/conftest.py runs both,
+one after the other, when a session begins, so that a cold checkout compiles them while the tests
 that need no compiled code run (docs/architecture.md, "Tests"); the tests that need them wait
 for their compile and load the machine code from the cache. Not a test module (no ``test_``).
 """

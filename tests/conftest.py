@@ -23,9 +23,10 @@ import pytest
 
 # ---------------------------------------------------------------- numba kernels, compiled aside
 # A cold checkout compiles the simulation's loop (~4 min of CPU) and the monitor's step (~2 min)
-# the first time a test needs them. Both are compiled when the session starts, each in a process
-# of its own (tests/_warm_kernels.py, started by the main process, pytest-xdist's controller
-# included), while the tests that need no compiled code run first; a test of a module below waits
+# the first time a test needs them. Both are compiled when the session starts, in processes of
+# their own (tests/_warm_kernels.py, the engine then the monitor, started by the main process or
+# pytest-xdist's controller), while the tests that need no compiled code run first; a test of a
+# module below waits
 # for its kernels (a file the compile writes when it ends) before its fixtures run, then loads
 # them from numba's on-disk cache. A module missing here is still correct: it compiles in its
 # own process when it runs. ZONOFTC_TEST_WARM=0 turns this off.
@@ -45,7 +46,7 @@ _waited: set[str] = set()
 
 def _kernels_of(item: pytest.Item) -> tuple[str, ...]:
     try:
-        rel = Path(str(item.fspath)).resolve().relative_to(TESTS).as_posix()
+        rel = item.path.resolve().relative_to(TESTS).as_posix()
     except ValueError:
         return ()
     out = []

@@ -302,9 +302,9 @@ class DecisionMetrics:
             nxt = [w[1] for w in windows if w[0] == s and w[1] > b]
             end = min(nxt) if nxt else self.n_samples
             # detected: a test holding the sensor alarmed, or its reading was missing, in the
-            # window or at the first sample after it, unless that is the next window's
-            # (docs/assumptions.md, "Re-admission": a frozen window shows in the jump back)
-            ra, rb = self._row(a), self._row(min(b + 1, end - 1, self.n_samples - 1))
+            # window or at the first sample after it (docs/assumptions.md, "Re-admission": a
+            # frozen window shows in the jump back; windows are maximal, so b + 1 is healthy)
+            ra, rb = self._row(a), self._row(min(b + 1, self.n_samples - 1))
             hit = bool(np.any(self.sensor_alarm[ra : rb + 1, s])
                        or np.any(self.joint_alarm[ra : rb + 1, j])
                        or np.any(unread[ra : rb + 1, s]))
