@@ -84,11 +84,13 @@ def main() -> None:
                 got[v].append(_once(src, cmd))
         for v, rs in got.items():
             walls = [r[0] for r in rs]
+            all_w = ", ".join(f"{w:.2f}" for w in walls)
             line = (f"  zonoftc {' '.join(cmd):55s} {v:9s}: wall median "
-                    f"{statistics.median(walls):6.2f} s (all {', '.join(f'{w:.2f}' for w in walls)}),"
+                    f"{statistics.median(walls):6.2f} s (all {all_w}),"
                     f" CPU median {statistics.median(r[1] for r in rs):6.2f} s")
             if cmd[0] == "run":
-                line += (f"; summary.json medians: setup_s {statistics.median(r[2] for r in rs):.2f}"
+                setup_med = statistics.median(r[2] for r in rs)
+                line += (f"; summary.json medians: setup_s {setup_med:.2f}"
                          f" s, loop {statistics.median(r[3] for r in rs):.2f} s")
             print(line)
     print(f"load average at the end {os.getloadavg()[0]:.1f}")

@@ -170,6 +170,11 @@ class Monitor:
         self._tau_in = np.zeros(2)
         self.reset()
         self._st = self._struct(self._cst, self._scr, self._out, self._y_hold)
+        self._kernel = self._first_call  # then the compiled entry point (F.monitor_entry)
+        # the rows _decision reads (views: the kernel writes into them, reset() in place)
+        out = self._out
+        self._rows = (out[7][0], self._cst[3], out[12][0], self._dropout, out[13][0],
+                      out[9], out[2][0], out[1][0], self._cst[5])
 
     @classmethod
     def from_scenario(
@@ -273,6 +278,13 @@ class Monitor:
         self._stop: str | None = None
         self._stop_seen = (-1, -1)  # (trip sample, escalation sample) of self._stop
 
+    def _first_call(self, k: int, use_ref: bool, st) -> int:
+        """The step kernel through numba's dispatcher (it compiles or loads the code), after
+        which :meth:`step` calls the compiled entry point directly."""
+        rc = F._monitor_sample(k, use_ref, st)
+        self._kernel = F.monitor_entry(st)
+        return rc
+
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the step kernel, on throwaway buffers: the
         monitor's state is not touched."""
@@ -280,6 +292,7 @@ class Monitor:
                           self._y_hold.copy())
         F._monitor_sample(0, False, st)
         F._monitor_sample(0, True, st)
+        self._kernel = F.monitor_entry(self._st)
 
     def _buffers(self) -> tuple[tuple, tuple]:
         """Scratch and one-row outputs of the step kernel (allocated once per monitor)."""
@@ -358,15 +371,14 @@ class Monitor:
                                      f"{np.shape(x_ref)} and {np.shape(u_ref)}") from None
             if not (np.all(np.isfinite(self._ref_x)) and np.all(np.isfinite(self._ref_u))):
                 raise NonFiniteError("x_ref and u_ref must be finite")
-        if F._monitor_sample(k, use_ref, self._st):
+        if self._kernel(k, use_ref, self._st):
             raise NonFiniteError(f"torque must be finite, got {tau.tolist()}")
         self._k = k + 1
         return self._decision(k)
 
     def _decision(self, k: int) -> Decision:
-        (_u_cmd, u, xh, _xl, _xu, _rl, _ru, alarm, _lat, selected, _jl, _ju, iso,
-         avail, _excl, _tl, _guard, _horizon, _hr, _ha, _acc) = self._out
-        istate = self._cst[5].tolist()
+        alarm, latched, iso, dropout, avail, selected, xh, u, istate = self._rows
+        istate = istate.tolist()
         seen = (istate[F._I_STOP_K], istate[F._I_ESC_K])
         if seen != self._stop_seen:
             # the stop message, built once per trip (and once more on an escalation)
@@ -380,14 +392,14 @@ class Monitor:
         sel = int(selected[0])
         return Decision(
             k,
-            tuple(alarm[0].tolist()),
-            tuple(self._cst[3].tolist()),
-            tuple(iso[0].tolist()),
-            tuple(self._dropout.tolist()),
-            tuple(avail[0].tolist()),
+            tuple(alarm.tolist()),
+            tuple(latched.tolist()),
+            tuple(iso.tolist()),
+            tuple(dropout.tolist()),
+            tuple(avail.tolist()),
             sel,
-            tuple(xh[0, sel].tolist()) if sel >= 0 else None,
-            tuple(u[0].tolist()),
+            tuple(xh[sel].tolist()) if sel >= 0 else None,
+            tuple(u.tolist()),
             MODES[istate[F._I_MODE]],
             self._stop,
         )

@@ -463,26 +463,20 @@ def stop_reference(q0, v0, decel, tau, x_out, qdd_abs_out):
     Per joint (relative coordinates) from the estimate (q0, v0) at the trip: deceleration decel_j
     until zero speed, then hold. Writes the absolute state (4,) and absolute accelerations (2,).
     """
-    q = np.empty(2)
-    v = np.empty(2)
-    a = np.empty(2)
-    for j in range(2):
+    for j in range(2):  # relative coordinates first (scalars only: the kernel allocates nothing)
         sgn = 1.0 if v0[j] > 0.0 else (-1.0 if v0[j] < 0.0 else 0.0)
         t_stop = abs(v0[j]) / decel[j]
         if tau < t_stop:
-            q[j] = q0[j] + v0[j] * tau - 0.5 * sgn * decel[j] * tau * tau
-            v[j] = v0[j] - sgn * decel[j] * tau
-            a[j] = -sgn * decel[j]
+            x_out[j] = q0[j] + v0[j] * tau - 0.5 * sgn * decel[j] * tau * tau
+            x_out[2 + j] = v0[j] - sgn * decel[j] * tau
+            qdd_abs_out[j] = -sgn * decel[j]
         else:
-            q[j] = q0[j] + 0.5 * v0[j] * t_stop
-            v[j] = 0.0
-            a[j] = 0.0
-    x_out[0] = q[0]
-    x_out[1] = q[0] + q[1]
-    x_out[2] = v[0]
-    x_out[3] = v[0] + v[1]
-    qdd_abs_out[0] = a[0]
-    qdd_abs_out[1] = a[0] + a[1]
+            x_out[j] = q0[j] + 0.5 * v0[j] * t_stop
+            x_out[2 + j] = 0.0
+            qdd_abs_out[j] = 0.0
+    x_out[1] = x_out[0] + x_out[1]  # absolute
+    x_out[3] = x_out[2] + x_out[3]
+    qdd_abs_out[1] = qdd_abs_out[0] + qdd_abs_out[1]
 
 
 def inverse_dynamics(b, x, qdd, out):

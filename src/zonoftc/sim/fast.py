@@ -83,9 +83,36 @@ os.environ.setdefault(
 )
 
 import math
+import sys
 
 import numba
 import numpy as np
+
+
+def _load_numba_numpy_layer() -> None:
+    """Import numba's numpy layer (``numba.np.arraymath``) without SciPy's BLAS.
+
+    Loading the first kernel imports ``numba.np.arraymath``, whose import probes for BLAS by
+    importing ``scipy.linalg.cython_blas`` (scipy.linalg with numpy.testing, unittest and f2py:
+    0.4-0.7 s of every process that runs a kernel, measured with ``python -X importtime``). No
+    kernel here calls BLAS. The probe is answered "no" by a ``None`` in ``sys.modules`` while
+    the module imports, then the entry is removed: its only use of the answer is the inner
+    product of ``np.convolve`` / ``np.correlate`` in numba code (a plain loop instead of
+    ``np.dot``); ``np.dot`` and ``np.linalg`` in numba code, and scipy itself, still import
+    and use BLAS when first needed. Nothing is done if either module is already imported.
+    """
+    key = "scipy.linalg.cython_blas"
+    if key in sys.modules or "numba.np.arraymath" in sys.modules:
+        return
+    sys.modules[key] = None  # type: ignore[assignment]  # `import key` raises ImportError
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        if key in sys.modules and sys.modules[key] is None:
+            del sys.modules[key]
+
+
+_load_numba_numpy_layer()
 from numba.experimental import structref
 
 from zonoftc import accel_test as at
@@ -132,12 +159,24 @@ _MODE_RUN, _MODE_BRAKE, _MODE_OFF = 0, 1, 2  # setup.MODE_*
 # arrays, without the branch and Python exception path of the default model; that branch kept
 # LLVM from vectorising the loops. Measured on the 20 s paper run: 2 pairs 237x -> 325x real
 # time, and the first compile ~1 s shorter.
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+#
+# _nrt=False: the kernels of the loop run without numba's runtime (NRT), so without its atomic
+# reference counting of every array a kernel unpacks from a tuple, slices or passes on. They
+# allocate nothing (every buffer comes in as an argument: _workspace, _control_scratch, called
+# from Python) and return no array, so no count is needed: the arrays belong to the Python
+# caller for the whole call. Measured (perf, 20 s paper run, 2 pairs): NRT_incref/NRT_decref
+# were 45 % of the loop's samples; without them the loop ran 0.57 s -> 0.22 s (2.5x), four
+# pairs 0.76 s -> 0.50 s. A callee without an explicit _nrt inherits its caller's setting.
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 # kernels called several times per pair and sample: inlined into their caller at numba IR level
-# (a call passes every array as a struct and reference-counts it). Measured on the 20 s paper
-# run: 2 pairs 165x -> 189x real time; the first compile grows from ~10 s to ~14 s. Kernels
-# called once per sample stay calls (no measurable gain, and each inline costs compile time).
-_jit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+# (measured on the 20 s paper run, with the NRT: 2 pairs 165x -> 189x real time; the first
+# compile grows from ~10 s to ~14 s). Kernels called once per sample stay calls.
+_jit_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always",
+                         _nrt=False)
+# the few kernels that allocate (the scratch buffers, the monitor's struct): with the NRT, set
+# explicitly so that it is not inherited; they run once per run or monitor, or, for
+# _monitor_sample, only read the struct's fields before calling the NRT-free _monitor_step.
+_jit_alloc = numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=True)
 
 
 # ---------------------------------------------------------------- sensors, eqs. (12)-(13)
@@ -727,7 +766,7 @@ def _observer_step(
     return m_out
 
 
-@_jit
+@_jit_alloc
 def _workspace(nv, r, s):
     """Scratch buffers of :func:`_observer_step`, allocated once per chunk."""
     mmax = s + 6
@@ -865,7 +904,7 @@ def _brake_step(x, dt, deceleration):
 # ``out``   the per-sample outputs, rows ``r`` of arrays (the simulation's logs, r = k; the
 #           monitor's one-row buffers, r = 0). A stopped controller (category 0) repeats row
 #           ``rp`` (the previous sample: k − 1, or 0 for the monitor, where it is a no-op).
-@_jit
+@_jit_alloc
 def _control_scratch(P, T, nv, nr, s, M0, H0):
     """Scratch buffers of :func:`_control_step` for P pairs and T tests (allocated once per
     chunk, or once per monitor); nv polytope vertices, nr PCA directions, reduction order s."""
@@ -1195,13 +1234,13 @@ def _observe(ctrl, cst, scr, out, r):
             h_live[i] = True
 
 
-# The simulation's loop inlines the two (numba IR level; measured side by side under a load of
-# 7-9 on 2 CPUs, realtime factor of the 20 s paper run in CPU time, 2 pairs: 31x called, 39-49x
-# inlined, 52-60x for the code before the extraction; 4 pairs: 22-28x, 26-33x, 31-37x); the
-# monitor calls the compiled functions (its kernel then compiles in seconds, not minutes).
-# The same source: two dispatchers of one function.
-_decide_inlined = _jit_inline(_decide.py_func)
-_observe_inlined = _jit_inline(_observe.py_func)
+# The simulation's loop and the monitor call the same two compiled functions (same argument
+# types), so numba compiles them once for both and caches them once. With the NRT, a call
+# reference-counted every array of the tuples it passes, and the loop inlined the two (2 pairs:
+# 31x called, 39-49x inlined, under load); without it (_nrt=False), the call costs little:
+# measured side by side on the 20 s paper run, inlined / called: 2 pairs 0.22 s / 0.27-0.34 s,
+# 4 pairs 0.50 s / 0.47-0.52 s, sim2_four_pairs (all detectors) 0.99 s / 1.04-1.17 s, while the
+# cold compile of the loop fell from 244 s to 162 s and the monitor's reuses it.
 
 
 @_jit_inline
@@ -1209,9 +1248,9 @@ def _control_step(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     """One controller sample: :func:`_decide` on the readings y_all (4,), then, if it runs on,
     :func:`_observe` with the saturated torque it applies. Returns True if it runs on (the
     torque is ``scr[9]`` and row r of ``out[1]``); False once stopped (category 0)."""
-    on = _decide_inlined(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp)
+    on = _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp)
     if on:
-        _observe_inlined(ctrl, cst, scr, out, r)
+        _observe(ctrl, cst, scr, out, r)
     return on
 
 
@@ -1237,11 +1276,14 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
         if not math.isfinite(torque[j]):
             return 1
     istate = cst[5]
+    # row 0 as an int64, not a literal: _decide and _observe are then the very functions the
+    # simulation's loop calls (a literal 0 would compile, and cache, a second specialisation)
+    r0 = np.int64(0)
     if k > 0 and istate[_I_MODE] != _MODE_OFF:
         u = scr[9]
         u[0] = torque[0]
         u[1] = torque[1]
-        _observe(ctrl, cst, scr, out, 0)  # X̂_k from X̂_{k−1}, y_{k−1} and the applied u_{k−1}
+        _observe(ctrl, cst, scr, out, r0)  # X̂_k from X̂_{k−1}, y_{k−1} and the applied u_{k−1}
     for s in range(4):
         v = readings[s]
         if math.isfinite(v):
@@ -1268,7 +1310,7 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
         ha_log[0, i] = -1
         acc_log[0, i] = False
     selected[0] = -1
-    _decide(k, readings, kr, x_ref, u_ref, ctrl, cst, scr, out, 0, 0)
+    _decide(k, readings, kr, x_ref, u_ref, ctrl, cst, scr, out, r0, r0)
     return 0
 
 
@@ -1296,7 +1338,7 @@ MONITOR_FIELDS = ("ctrl", "cst", "scr", "out", "x_ref", "u_ref", "ref_x", "ref_u
 structref.define_proxy(MonitorBuffers, _MonitorBuffersType, list(MONITOR_FIELDS))
 
 
-@_jit
+@_jit_alloc
 def _new_monitor_buffers(ctrl, cst, scr, out, x_ref, u_ref, ref_x, ref_u, y_in, tau_in, y,
                          y_hold, dropout):
     """A :class:`MonitorBuffers` over these objects (fields :data:`MONITOR_FIELDS`)."""
@@ -1304,7 +1346,7 @@ def _new_monitor_buffers(ctrl, cst, scr, out, x_ref, u_ref, ref_x, ref_u, y_in, 
                           y_hold, dropout)
 
 
-@_jit
+@_jit_alloc
 def _monitor_sample(k, use_ref, st):
     """:func:`_monitor_step` on the buffers of ``st`` (:class:`MonitorBuffers`): the readings
     and torque from ``y_in``, ``tau_in``; the reference from row k of ``x_ref``, ``u_ref`` or,
@@ -1322,16 +1364,29 @@ def _monitor_sample(k, use_ref, st):
                          st.scr, st.out, st.y, st.y_hold, st.dropout)
 
 
+def monitor_entry(st: MonitorBuffers):
+    """The compiled entry point of :func:`_monitor_sample` for the struct ``st``: a C function
+    with the dispatcher's arguments (k, use_ref, st) that skips its typing of them on every
+    call (measured: ~2.5 µs of a monitor step). Compiles, or loads from the cache, if needed.
+    """
+    sig = (numba.types.int64, numba.types.boolean, numba.typeof(st))
+    if sig not in _monitor_sample.overloads:
+        _monitor_sample.compile(sig)
+    return _monitor_sample.overloads[sig].entry_point
+
+
 # ---------------------------------------------------------------- the loop
 @_jit
-def _run_chunk(k0, k1, rb, ctrl, plant, cst, pst, out, sim_logs):
+def _run_chunk(k0, k1, rb, ctrl, plant, cst, pst, out, sim_logs, scr, lscr):
     """Samples k0..k1-1 of the loop of :func:`run_reference` (same order of operations).
 
     1. sensors at x_k (eqs. 12-13); 2. the controller (:func:`_control_step`: decisions,
     command, observers); 3. the metric x_k ∈ □X̂_k; 4. plant (RK4 with the applied torque) or
     the brakes, end stops. ``plant`` = (b, t, substeps, brake deceleration, the sensor model,
     q_min, q_max), ``pst`` = (x, outage latch, noise counters), ``sim_logs`` = (x, readings,
-    state-in-hull, at-limit).
+    state-in-hull, at-limit), ``scr`` the controller's scratch (:func:`_control_scratch`),
+    ``lscr`` the loop's own (q (2,), the readings (4,), the end-stop flags (2,)): allocated by
+    the caller (:class:`FastInputs`), since the kernel runs without the NRT.
 
     Sample k is row ``k − rb`` of every time-indexed array: the outputs, ``sim_logs`` and the
     reference (t, x_ref, u_ref of ``plant``); row ``k − rb − 1`` holds sample k − 1 (read by a
@@ -1344,12 +1399,8 @@ def _run_chunk(k0, k1, rb, ctrl, plant, cst, pst, out, sim_logs):
     x_log, y_log, in_hull, limit_log = sim_logs
     xl_log, xu_log = out[3], out[4]
     P = cst[0].shape[0]
-    scr = _control_scratch(P, cst[3].shape[0], ctrl[9].shape[0], ctrl[6].shape[1], ctrl[19],
-                           ctrl[15], ctrl[17])
     u = scr[9]
-    q = np.empty(2)
-    y_all = np.empty(4)
-    hit = np.zeros(2, dtype=np.bool_)
+    q, y_all, hit = lscr
     for k in range(k0, k1):
         r = k - rb
         tk = t[r]
@@ -1603,6 +1654,9 @@ class FastInputs:
         self.out = controller_outputs(n, P, T_tests)
         self.sim_logs = (np.empty((n, 4)), np.empty((n, 4)), np.zeros((n, P), dtype=np.bool_),
                          np.zeros((n, 2), dtype=np.bool_))
+        c = self.ctrl  # the scratch of the loop (it allocates nothing: _jit, _nrt=False)
+        self.scr = _control_scratch(P, T_tests, c[9].shape[0], c[6].shape[1], c[19], c[15], c[17])
+        self.lscr = (np.empty(2), np.empty(4), np.zeros(2, dtype=np.bool_))
         (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
          jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log, hr_log,
          ha_log, acc_log) = self.out
@@ -1624,13 +1678,13 @@ class FastInputs:
         if _run_chunk.signatures:
             return
         args = (0, 0, 0, self.ctrl, self.plant, self.cstate, self.pstate, self.out,
-                self.sim_logs)
+                self.sim_logs, self.scr, self.lscr)
         _run_chunk.compile(tuple(numba.typeof(a) for a in args))
 
     def run(self, k0: int, k1: int, rb: int = 0) -> None:
         """Advance the loop over samples k0..k1-1, sample k in row k − rb (:func:`_run_chunk`)."""
         _run_chunk(k0, k1, rb, self.ctrl, self.plant, self.cstate, self.pstate, self.out,
-                   self.sim_logs)
+                   self.sim_logs, self.scr, self.lscr)
 
     def run_with_plant(self, k0: int, k1: int, plant, rb: int = 0) -> None:
         """Advance over samples k0..k1-1 with an external plant (``plant.step(x, u) -> x+``),
