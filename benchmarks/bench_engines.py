@@ -15,20 +15,27 @@ No assertions: the numbers go to the README (issue 6). Sections:
       are precomputed as sparse matrices once, so its time is a LOWER bound of the same step
       (the numpy and fast paths evaluate the scheduled model, eq. 8, and the model-error terms
       every step). ZonoOpt's ``reduce_order`` uses its own method, not Combastel's.
-(b) Realtime factor (simulated s / wall s) of the 20 s paper simulation 1 with 2 and 4 pairs:
-    reference once, fast 3 times (median) after a warm-up run.
+(b) Realtime factor (simulated s / wall s) of the 20 s paper simulation 1 with 2 and 4 pairs and
+    of sim2_four_pairs (the default detectors): reference once; fast in new processes, this
+    code and (``--baseline SRC``) other code, alternated, each the median of 3 runs after a
+    warm-up; the loop alone and the whole ``run_fast`` call.
 (c) Compile and cache: a new process imports zonoftc and runs a 0.1 s scenario with the fast
     engine and an empty numba cache (first run: compiles), again with that cache (cached), and
     with the reference engine (baseline). Overheads are differences to the baseline.
-(d) Campaign throughput on scenarios/smoke.toml with engine fast, 1 and 2 workers.
+(d) Campaign throughput: scenarios/healthy.toml (3 s, four pairs), 1 and 2 workers, this code
+    and the baseline (2 workers), new processes (``bench_campaign.py``'s measurement).
 
-Run: python benchmarks/bench_engines.py [--reps 3000] [--skip-reference]
+Run: python benchmarks/bench_engines.py [--reps 3000] [--skip-reference] [--baseline SRC]
+
+e.g. today's engine side by side: ``git archive 7f0bc85 src scenarios | tar -x -C /tmp/base``,
+then ``--baseline /tmp/base/src`` (run the baseline once before, so that its numba kernels are
+compiled and cached).
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import json
 import os
 import platform
 import statistics
@@ -43,7 +50,6 @@ import numpy as np
 import scipy
 
 from zonoftc.diagnosis import detect
-from zonoftc.experiments.campaign import load_campaign, run_campaign
 from zonoftc.scenario import load_scenario
 from zonoftc.sets import Zonotope
 from zonoftc.sim import fast as F
@@ -183,26 +189,69 @@ def _time_calls(fn, reps: int) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- (b) realtime factor
-def bench_realtime(skip_reference: bool) -> dict[str, dict[str, float | None]]:
-    base = load_scenario(SIM1)
-    out: dict[str, dict[str, float | None]] = {}
-    for label, pairs in (("2 pairs", list(base.estimators.pairs)), ("4 pairs", ALL_PAIRS)):
-        setup = prepare(base.with_overrides({"estimators.pairs": pairs}))
-        duration = setup.steps * base.simulation.dt
-        F.run_fast(setup)  # warm-up (compile or cache load)
-        walls = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            F.run_fast(setup)
-            walls.append(time.perf_counter() - t0)
-        fast_rt = duration / statistics.median(walls)
-        ref_rt = None
+#: (label, scenario, pairs or None for the scenario's own) of section (b)
+RT_CASES = (("paper sim 1, 2 pairs", SIM1, None), ("paper sim 1, 4 pairs", SIM1, ALL_PAIRS),
+            ("sim2_four_pairs (default detectors), 4 pairs",
+             REPO / "scenarios" / "sim2_four_pairs.toml", None))
+
+_RT_CHILD = r"""
+import json, statistics, sys, time
+from zonoftc.scenario import load_scenario
+from zonoftc.sim import fast as F
+from zonoftc.sim.setup import prepare
+out = {}
+for label, path, pairs in json.loads(sys.argv[1]):
+    sc = load_scenario(path)
+    if pairs is not None:
+        sc = sc.with_overrides({"estimators.pairs": pairs})
+    setup = prepare(sc)
+    F.run_fast(setup)  # warm-up: numba cache load (or compile)
+    calls, loops = [], []
+    for _ in range(int(sys.argv[2])):
+        t0 = time.perf_counter()
+        res = F.run_fast(setup)
+        calls.append(time.perf_counter() - t0)
+        loops.append(res.wall_time_s)
+    out[label] = {"simulated": setup.steps * sc.simulation.dt,
+                  "call": statistics.median(calls), "loop": statistics.median(loops)}
+print(json.dumps(out))
+"""
+
+
+def _rt_child(src: Path, runs: int) -> dict[str, dict[str, float]]:
+    """Section (b) in a new process with ``PYTHONPATH=src``: medians of `runs` runs per case."""
+    cases = json.dumps([(label, str(path), pairs) for label, path, pairs in RT_CASES])
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    res = subprocess.run([sys.executable, "-c", _RT_CHILD, cases, str(runs)], env=env,
+                         capture_output=True, text=True, check=False, cwd=REPO)
+    if res.returncode != 0:
+        raise SystemExit(f"{src}: {res.stderr.strip().splitlines()[-1:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def bench_realtime(versions: dict[str, Path], rounds: int, skip_reference: bool):
+    """Realtime factors per case and version (medians over `rounds` alternated processes, each
+    the median of 3 runs after a warm-up), and the reference engine's (one run, in-process)."""
+    per: dict[str, list[dict[str, dict[str, float]]]] = {v: [] for v in versions}
+    for _ in range(rounds):
+        for name, src in versions.items():
+            per[name].append(_rt_child(src, 3))
+    fast = {name: {label: {key: statistics.median(r[label][key] for r in rs)
+                           for key in ("simulated", "call", "loop")}
+                   for label, _, _ in RT_CASES}
+            for name, rs in per.items()}
+    ref: dict[str, float | None] = {}
+    for label, path, pairs in RT_CASES[:2]:
+        ref[label] = None
         if not skip_reference:
+            sc = load_scenario(path)
+            if pairs is not None:
+                sc = sc.with_overrides({"estimators.pairs": pairs})
+            setup = prepare(sc)
             t0 = time.perf_counter()
             run_reference(setup)
-            ref_rt = duration / (time.perf_counter() - t0)
-        out[label] = {"fast": fast_rt, "reference": ref_rt}
-    return out
+            ref[label] = setup.steps * sc.simulation.dt / (time.perf_counter() - t0)
+    return fast, ref
 
 
 # ---------------------------------------------------------------- (c) compile and cache
@@ -238,19 +287,22 @@ def bench_compile() -> dict[str, tuple[float, float, float]]:
 
 
 # ---------------------------------------------------------------- (d) campaign
-def bench_campaign(repeats: int):
-    config = dataclasses.replace(load_campaign(REPO / "scenarios" / "smoke.toml"), engine="fast")
-    rates: dict[int, list[float]] = {1: [], 2: []}
+def bench_campaign(versions: dict[str, Path], runs: int, repeats: int):
+    """Runs/s of `runs` runs of scenarios/healthy.toml (3 s, four pairs) on 1 and 2 workers,
+    each measurement a new process (:func:`bench_campaign._measure`: caches warm, then
+    :func:`run_campaign` timed), the versions alternated; medians over `repeats`."""
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from bench_campaign import _measure
+
+    campaign = REPO / "scenarios" / "healthy.toml"
+    rates: dict[tuple[str, int], list[float]] = {}
     for _ in range(repeats):
         for w in (1, 2):
-            with tempfile.TemporaryDirectory() as d:
-                t0 = time.perf_counter()
-                s = run_campaign(config, d, workers=w, progress=False)
-                wall = time.perf_counter() - t0
-                if s.ok != s.planned:
-                    raise SystemExit(f"campaign: {s.errors} errors, {s.rejected} rejected")
-                rates[w].append(s.planned / wall)
-    return {w: statistics.median(v) for w, v in rates.items()}, config
+            for name, src in versions.items():
+                if w == 1 and name != "this code":
+                    continue
+                rates.setdefault((name, w), []).append(_measure(src, campaign, runs, w)["rate"])
+    return {key: (statistics.median(v), v) for key, v in rates.items()}
 
 
 # ---------------------------------------------------------------- report
@@ -258,8 +310,16 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=3000, help="observer steps timed per path")
     ap.add_argument("--skip-reference", action="store_true", help="no 20 s reference runs")
+    ap.add_argument("--baseline", type=Path, default=None,
+                    help="src directory of other code (e.g. today's engine) for (b) and (d)")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="alternated processes per version in (b)")
+    ap.add_argument("--campaign-runs", type=int, default=300)
     ap.add_argument("--campaign-repeats", type=int, default=2)
     args = ap.parse_args(argv)
+    versions = {"this code": REPO / "src"}
+    if args.baseline is not None:
+        versions["baseline"] = args.baseline.resolve()
 
     print("## zonoftc engines (issue 6)\n")
     print(f"- machine: {platform.platform()}, {_cpu_model()}, {os.cpu_count()} CPUs")
@@ -282,16 +342,29 @@ def main(argv: list[str] | None = None) -> None:
     print(f"\n(fast: p50/p99 over means of blocks of {BLOCK} steps; zonoopt: set operations "
           "only, matrices precomputed, a lower bound)\n")
 
-    rt = bench_realtime(args.skip_reference)
-    print("### (b) realtime factor, 20 s paper simulation 1 (simulated s / wall s, one core)\n")
-    print("| pairs | reference | fast (median of 3) | fast / reference | target |")
-    print("|---|---:|---:|---:|---:|")
-    for label, v in rt.items():
-        ref = v["reference"]
-        target = "200x" if label.startswith("2") else "100x"
-        ref_s = f"{ref:.1f}x" if ref else "skipped"
-        ratio = f"{v['fast'] / ref:.0f}" if ref else "-"
-        print(f"| {label} | {ref_s} | {v['fast']:.1f}x | {ratio} | {target} |")
+    fast, ref = bench_realtime(versions, args.rounds, args.skip_reference)
+    print("### (b) realtime factor, 20 s runs (simulated s / wall s, one core)\n")
+    print(f"fast: each version in {args.rounds} alternated new processes, each the median of 3 "
+          "runs after a warm-up; `loop` = the compiled loop (summary.json `wall_time_s`), "
+          "`call` = the whole `run_fast` (inputs, loop, events, result). Reference engine: one "
+          "run, in-process.\n")
+    names = list(versions)
+    head = " | ".join(f"{n}: loop / call" for n in names)
+    print(f"| case | reference | {head} | target (loop, issue 13) |")
+    print("|---|---:|" + "---:|" * len(names) + "---:|")
+    for label, _, _ in RT_CASES:
+        r = ref.get(label)
+        cells = []
+        for n in names:
+            v = fast[n][label]
+            cells.append(f"{v['simulated'] / v['loop']:.0f}x / {v['simulated'] / v['call']:.0f}x")
+        target = {"paper sim 1, 2 pairs": "500x", "paper sim 1, 4 pairs": "300x"}.get(label, "-")
+        r_s = f"{r:.2f}x" if r else ("-" if label not in ref else "skipped")
+        print(f"| {label} | {r_s} | {' | '.join(cells)} | {target} |")
+    if "baseline" in fast:
+        print("\nthis code / baseline (loop): " + ", ".join(
+            f"{label} {fast['baseline'][label]['loop'] / fast['this code'][label]['loop']:.2f}x"
+            for label, _, _ in RT_CASES))
 
     comp = bench_compile()
     print("\n### (c) new process: import + 0.1 s scenario [s]\n")
@@ -302,14 +375,15 @@ def main(argv: list[str] | None = None) -> None:
         print(f"| {name} | {total:.2f} | {imp:.2f} | {run:.2f} | {total - base:+.2f} |")
     print("\n(targets: first-run compile <= 15 s, cached runs add <= 1 s)\n")
 
-    camp, config = bench_campaign(args.campaign_repeats)
-    print(f"### (d) campaign {config.name}: {config.planned_runs} runs of {config.duration} s, "
-          f"engine fast, median of {args.campaign_repeats}\n")
-    print("| workers | runs/s | vs 1 worker |")
-    print("|---|---:|---:|")
-    for w, r in camp.items():
-        print(f"| {w} | {r:.2f} | {r / camp[1]:.2f}x |")
-
+    camp = bench_campaign(versions, args.campaign_runs, args.campaign_repeats)
+    print(f"### (d) campaign healthy.toml: {args.campaign_runs} runs of 3 s, four pairs, all "
+          f"detectors, engine fast; median of {args.campaign_repeats} (target: >= 100 runs/s "
+          "on 2 workers, issue 13)\n")
+    print("| version | workers | runs/s (median) | all |")
+    print("|---|---:|---:|---|")
+    for (name, w), (med, allv) in camp.items():
+        print(f"| {name} | {w} | {med:.1f} | {', '.join(f'{v:.1f}' for v in allv)} |")
+    print(f"\nload average at the end: {os.getloadavg()[0]:.1f}")
 
 if __name__ == "__main__":
     main()
