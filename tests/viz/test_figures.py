@@ -88,3 +88,41 @@ def test_decimated_series_keep_every_extreme_and_cover_every_sample():
     assert 0 < tm.shape[0] <= hit.sum() and set(tm.tolist()) <= set(t[hit].tolist())
     short = np.arange(100.0)
     assert F._line_points(short, short)[0] is short  # short runs are drawn as they are
+
+
+def test_forked_drawing_writes_the_serial_files(result, tmp_path):
+    """Two processes (issue 13, start-up) write the very PNG bytes one process writes."""
+    import os
+
+    if not hasattr(os, "fork"):
+        pytest.skip("no os.fork on this platform: the figures are drawn serially")
+    serial = save_paper_figures(result, tmp_path / "serial", processes=1)
+    forked = save_paper_figures(result, tmp_path / "forked", processes=2)
+    assert [p.name for p in forked] == [p.name for p in serial]
+    for a, b in zip(serial, forked, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_a_failing_child_is_redrawn_by_the_parent(result, tmp_path, monkeypatch):
+    """The child's figures are drawn by the parent when the child fails: the files exist."""
+    import os
+
+    from zonoftc.viz import figures as F
+
+    if not hasattr(os, "fork"):
+        pytest.skip("no os.fork on this platform: the figures are drawn serially")
+    parent = os.getpid()
+    draw = F._draw_tasks
+    drawn_here: list[str] = []
+
+    def child_fails(res, tasks, dpi):
+        if os.getpid() != parent:
+            raise RuntimeError("the child fails")
+        drawn_here.extend(path.name for _, _, path in tasks)
+        draw(res, tasks, dpi)
+
+    monkeypatch.setattr(F, "_draw_tasks", child_fails)
+    paths = save_paper_figures(result, tmp_path, processes=2)
+    assert sorted(drawn_here) == sorted(p.name for p in paths)  # the parent drew them all
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -8,6 +8,10 @@ lazily (Agg backend) so that the library does not need a display.
 
 from __future__ import annotations
 
+import os
+import signal
+import time
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -263,40 +267,131 @@ def figure_tracking_error(result: SimulationResult) -> Figure:
 
 
 def save_paper_figures(
-    result: SimulationResult, out_dir: str | Path, first_figure: int = 3, dpi: int = 120
+    result: SimulationResult, out_dir: str | Path, first_figure: int = 3, dpi: int = 120,
+    processes: int | None = None,
 ) -> list[Path]:
     """Write the paper's five figures of one simulation as PNG files.
 
     File names: ``fig{n}_tracking.png``, ``fig{n+1}_residual_R1.png``, ...,
     ``fig{..}_switching.png``, ``fig{..}_tracking_error.png`` with n = `first_figure` (3 for
     sim 1, 8 for sim 2). Runs with more than two pairs get one residual figure per pair.
+
+    ``processes``: 2 draws about half of the figures in a forked child process while this one
+    draws the rest (the default where ``os.fork`` exists and two CPUs are usable); 1 draws them
+    all here. Whatever the child did not write (it failed, or did not end within
+    :data:`CHILD_TIMEOUT_S`) is drawn here, so the files, and any error, are the serial ones.
     """
-    plt = _plt()
     out = make_dir(out_dir)
     P = len(result.pairs)
     names = ["tracking", *(f"residual_R{i + 1}" for i in range(P)), "switching",
              "tracking_error"]
     paths = [out / f"fig{n}_{name}.png" for n, name in enumerate(names, start=first_figure)]
+    half = (P + 1) // 2
+    residual = [("residual", i, paths[1 + i]) for i in range(P)]
+    # two halves of about equal drawing time (measured, 20 s four-pair run, each in a new
+    # process: tracking + R1, R2 0.50 s; tracking error + R3, R4 + switching 0.60 s)
+    mine = [("tracking", 0, paths[0]), *residual[:half]]
+    theirs = [("tracking_error", 0, paths[P + 2]), *residual[half:], ("switching", 0, paths[P + 1])]
+    if processes is None:
+        processes = 2 if _can_fork() else 1
+    if processes < 2:
+        _draw_tasks(result, mine + theirs, dpi)
+    else:
+        _parallel(result, mine, theirs, dpi)
+    return paths
+
+
+#: Seconds the parent waits for the child of :func:`save_paper_figures` after its own figures
+#: before it ends the child and draws the child's figures itself.
+CHILD_TIMEOUT_S = 120.0
+
+
+def _can_fork() -> bool:
+    if not hasattr(os, "fork"):
+        return False
+    try:
+        return len(os.sched_getaffinity(0)) >= 2
+    except AttributeError:  # no sched_getaffinity (macOS)
+        return (os.cpu_count() or 1) >= 2
+
+
+def _parallel(result: SimulationResult, mine: list, theirs: list, dpi: int) -> None:
+    """Draw ``theirs`` in a forked child and ``mine`` here; redraw what the child did not.
+
+    Decision (issue 13, start-up): a fork, not a pool, so that the child shares the result's
+    arrays and the imported matplotlib (copy-on-write) instead of importing and receiving them
+    (~0.5 s). The child only draws with the Agg backend, writes files atomically and leaves
+    with ``os._exit`` (no atexit handlers, no flush of the parent's buffers); a failure of any
+    kind is its exit code, and the parent then draws those figures itself (and raises the
+    error a serial drawing raises).
+    """
+    _plt()  # import matplotlib before the fork: the child inherits it
+    with warnings.catch_warnings():
+        # Python >= 3.12 warns of fork() in a process with threads (numpy's OpenBLAS pool,
+        # a progress bar's): the child runs no code that waits for another thread
+        warnings.filterwarnings("ignore", category=DeprecationWarning, message=".*fork.*")
+        pid = os.fork()
+    if pid == 0:  # the child
+        code = 1
+        try:
+            _draw_tasks(result, theirs, dpi)
+            code = 0
+        finally:
+            os._exit(code)
+    done = False
+    try:
+        _draw_tasks(result, mine, dpi)
+    finally:
+        done = _wait_child(pid, CHILD_TIMEOUT_S)
+    if not done:
+        _draw_tasks(result, theirs, dpi)
+
+
+def _wait_child(pid: int, timeout: float) -> bool:
+    """Wait for the child ``pid`` up to ``timeout`` s; True if it ended with exit code 0 (else
+    it is killed and reaped)."""
+    deadline = time.monotonic() + timeout
+    delay = 0.001
+    while True:
+        got, status = os.waitpid(pid, os.WNOHANG)
+        if got == pid:
+            return os.waitstatus_to_exitcode(status) == 0
+        if time.monotonic() >= deadline:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            return False
+        time.sleep(delay)
+        delay = min(2 * delay, 0.02)
+
+
+def _draw_tasks(result: SimulationResult, tasks: list, dpi: int) -> None:
+    """Draw and save ``tasks`` (kind, pair index, path) of :func:`save_paper_figures`; the
+    residual figures into one reused figure (same axes for every pair)."""
+    plt = _plt()
 
     def save(fig: Figure, path: Path) -> None:
         # atomic: a crash never leaves half a PNG; zlib level 1: the encoder took ~20 % of
         # the drawing time at the default level, for files ~25 % smaller
         save_figure(fig, path, dpi=dpi, pil_kwargs={"compress_level": 1})
 
-    for make, path in ((figure_tracking, paths[0]), (figure_switching, paths[P + 1]),
-                       (figure_tracking_error, paths[P + 2])):
-        fig = make(result)
-        try:
-            save(fig, path)
-        finally:
-            plt.close(fig)
-    fig = _residual_layout(result)  # one figure for the P residual figures (same axes)
+    makers = {"tracking": figure_tracking, "switching": figure_switching,
+              "tracking_error": figure_tracking_error}
+    residual = None
     try:
-        for i in range(P):
-            if i > 0:
-                _clear_residual(fig)
-            _draw_residual(fig, result, i)
-            save(fig, paths[1 + i])
+        for kind, i, path in tasks:
+            if kind == "residual":
+                if residual is None:
+                    residual = _residual_layout(result)
+                else:
+                    _clear_residual(residual)
+                _draw_residual(residual, result, i)
+                save(residual, path)
+                continue
+            fig = makers[kind](result)
+            try:
+                save(fig, path)
+            finally:
+                plt.close(fig)
     finally:
-        plt.close(fig)
-    return paths
+        if residual is not None:
+            plt.close(residual)
