@@ -45,7 +45,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numba
 import numpy as np
 import scipy
 
@@ -55,6 +54,10 @@ from zonoftc.sets import Zonotope
 from zonoftc.sim import fast as F
 from zonoftc.sim.closed_loop import run_reference
 from zonoftc.sim.setup import prepare
+
+# numba through zonoftc.sim.fast, which sets numba's cache directory before importing it (an
+# earlier `import numba` here put this script's kernels into src/**/__pycache__)
+numba = F.numba
 
 REPO = Path(__file__).resolve().parents[1]
 SIM1 = REPO / "scenarios" / "paper_sim1.toml"
