@@ -296,12 +296,8 @@ class Monitor:
 
     def _buffers(self) -> tuple[tuple, tuple]:
         """Scratch and one-row outputs of the step kernel (allocated once per monitor)."""
-        ctrl = self._ctrl
-        P = len(self._pairs)
-        s = int(self._setup.scenario.estimators.reduction_order)
-        scr = F._control_scratch(P, len(self._test_names), ctrl[9].shape[0], ctrl[6].shape[1],
-                                 s, ctrl[15], ctrl[17])
-        return scr, F.controller_outputs(1, P, len(self._test_names))
+        P, T = len(self._pairs), len(self._test_names)
+        return F.control_scratch(self._ctrl, P, T), F.controller_outputs(1, P, T)
 
     def _struct(self, cst, scr, out, y_hold) -> F.MonitorBuffers:
         """The compiled struct of the step kernel over these buffers (fields in

@@ -1244,7 +1244,8 @@ def _observe(ctrl, cst, scr, out, r):
 # 31x called, 39-49x inlined, under load); without it (_nrt=False), the call costs little:
 # measured side by side on the 20 s paper run, inlined / called: 2 pairs 0.22 s / 0.27-0.34 s,
 # 4 pairs 0.50 s / 0.47-0.52 s, sim2_four_pairs (all detectors) 0.99 s / 1.04-1.17 s, while the
-# cold compile of the loop fell from 244 s to 162 s and the monitor's reuses it.
+# cold compile of the loop fell from 244 s to 162 s and the monitor's reuses it (the previous
+# round's machine, under load; ~42 s for the loop on this round's, idle).
 
 
 @_jit_inline
@@ -1448,6 +1449,14 @@ def _floor_coefficients(a: np.ndarray) -> np.ndarray:
     out = _arr(a).copy()
     out[(out > 0.0) & (out < MODEL_ERROR_COEFFICIENT_FLOOR)] = MODEL_ERROR_COEFFICIENT_FLOOR
     return out
+
+
+def control_scratch(ctrl: tuple, P: int, T: int) -> tuple:
+    """Scratch buffers of :func:`_decide` / :func:`_observe` (:func:`_control_scratch`) for the
+    problem data ``ctrl`` (:func:`controller_data`), P pairs and T tests: allocated by the
+    caller, once per run or monitor, since the kernels run without the NRT."""
+    return _control_scratch(P, T, ctrl[9].shape[0], ctrl[6].shape[1], ctrl[19], ctrl[15],
+                            ctrl[17])
 
 
 def controller_data(setup) -> tuple:
@@ -1658,8 +1667,7 @@ class FastInputs:
         self.out = controller_outputs(n, P, T_tests)
         self.sim_logs = (np.empty((n, 4)), np.empty((n, 4)), np.zeros((n, P), dtype=np.bool_),
                          np.zeros((n, 2), dtype=np.bool_))
-        c = self.ctrl  # the scratch of the loop (it allocates nothing: _jit, _nrt=False)
-        self.scr = _control_scratch(P, T_tests, c[9].shape[0], c[6].shape[1], c[19], c[15], c[17])
+        self.scr = control_scratch(self.ctrl, P, T_tests)  # the loop allocates nothing
         self.lscr = (np.empty(2), np.empty(4), np.zeros(2, dtype=np.bool_))
         (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
          jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log, hr_log,

@@ -276,9 +276,9 @@ def save_paper_figures(
     ``fig{..}_switching.png``, ``fig{..}_tracking_error.png`` with n = `first_figure` (3 for
     sim 1, 8 for sim 2). Runs with more than two pairs get one residual figure per pair.
 
-    ``processes``: 2 draws about half of the figures in a forked child process while this one
-    draws the rest (the default where ``os.fork`` exists and two CPUs are usable); 1 draws them
-    all here. Whatever the child did not write (it failed, or did not end within
+    ``processes``: 2 (or more) draws about half of the figures in a forked child process while
+    this one draws the rest (the default where ``os.fork`` exists and two CPUs are usable); 1
+    draws them all here. Whatever the child did not write (it failed, or did not end within
     :data:`CHILD_TIMEOUT_S`) is drawn here, so the files, and any error, are the serial ones.
     """
     out = make_dir(out_dir)
@@ -338,7 +338,6 @@ def _parallel(result: SimulationResult, mine: list, theirs: list, dpi: int) -> N
             code = 0
         finally:
             os._exit(code)
-    done = False
     try:
         _draw_tasks(result, mine, dpi)
     finally:
