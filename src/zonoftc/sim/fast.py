@@ -76,7 +76,8 @@ def _kernel_sources_digest() -> str:
     """
     pkg = Path(__file__).resolve().parents[1]
     h = hashlib.sha256()
-    for rel in ("sim/fast.py", "supervision.py", "controller/switching.py", "accel_test.py"):
+    for rel in ("sim/fast.py", "sim/simd.py", "supervision.py", "controller/switching.py",
+                "accel_test.py"):
         h.update((pkg / rel).read_bytes())
     return h.hexdigest()[:16]
 
@@ -139,6 +140,7 @@ from zonoftc.sim.setup import (
     stop_extra,
     stop_message,
 )
+from zonoftc.sim.simd import LANES, ld, splat, st, vabs, vge, vgt, vmax, vmin, where
 
 __all__ = ["CHUNK", "COMPILED_REDUCTIONS", "MAX_REDUCTION_ORDER", "FastInputs", "run_fast"]
 
@@ -256,123 +258,6 @@ def _measure(t, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, window
 
 
 # ---------------------------------------------------------------- model, eqs. (5)-(8), (14)
-@_jit_inline
-def _sinc(q: float) -> float:
-    """sin(q)/q as ``np.sinc(q / pi)`` computes it (pi * (q / pi), 1e-20 at zero)."""
-    x = q / _PI
-    if x == 0.0:
-        x = 1.0e-20
-    y = _PI * x
-    return math.sin(y) / y
-
-
-@_jit_inline
-def _scheduling(b, x, theta):
-    """θ = f(x) (12,): the varying entries h1..h12 of eqs. (6)-(7) (``QuasiLPVModel._blocks``);
-    returns sin, cos of x2 − x1 (reused by :func:`_jacobian`)."""
-    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
-    x0, x1, v1, v2 = x[0], x[1], x[2], x[3]
-    d = x1 - x0
-    s = math.sin(d)
-    c = math.cos(d)
-    b3c = b3 * c
-    d11, d12, d21, d22 = b1 + b3c, b2 + b3c, b3c - b8, b7  # eq. (4)
-    det = d11 * d22 - d12 * d21
-    i11, i12, i21, i22 = d22 / det, -d12 / det, -d21 / det, d11 / det
-    S1 = _sinc(x0)
-    S2 = _sinc(x1)
-    g11, g12, g21, g22 = -b5 * S1, -b4 * S2, 0.0, -b4 * S2
-    n11, n12, n21, n22 = b6 + b3 * s * v1, -b3 * s * v2, b3 * s * v1 - b9, b9
-    theta[0] = -(i11 * g11 + i12 * g21)  # h1..h4 = A_ss[2, :], eq. (6)
-    theta[1] = -(i11 * g12 + i12 * g22)
-    theta[2] = -(i11 * n11 + i12 * n21)
-    theta[3] = -(i11 * n12 + i12 * n22)
-    theta[4] = -(i21 * g11 + i22 * g21)  # h5..h8 = A_ss[3, :]
-    theta[5] = -(i21 * g12 + i22 * g22)
-    theta[6] = -(i21 * n11 + i22 * n21)
-    theta[7] = -(i21 * n12 + i22 * n22)
-    theta[8] = i11  # h9..h12 = B_ss[2:, :], eq. (7)
-    theta[9] = i12
-    theta[10] = i21
-    theta[11] = i22
-    return s, c
-
-
-@_jit_inline
-def _zoh_taylor(theta, T, order, A_d, B_d, Psi):
-    """Truncated-series ZOH of eq. (8) in Horner form (:func:`zoh_taylor`) at A_ss(θ), B_ss(θ).
-
-    ``Psi = I + AT/2 (I + AT/3 (... (I + AT/(p+1))))``, ``A_d = I + AT Psi``, ``B_d = T Psi B``.
-    The products use the structure of eqs. (6)-(7): rows 0-1 of A are [0 I], rows 0-1 of B are
-    zero, rows 2-3 are θ (the skipped terms are exact zeros). The recursion maps each column of
-    Psi on its own (same operations, same order as column by column); the four columns advance
-    together, four independent dependency chains of divisions instead of one four times as long
-    (issue 13).
-    """
-    a00, a01, a02, a03 = theta[0] * T, theta[1] * T, theta[2] * T, theta[3] * T
-    a10, a11, a12, a13 = theta[4] * T, theta[5] * T, theta[6] * T, theta[7] * T
-    for j in range(4):
-        for i in range(4):
-            Psi[i, j] = 1.0 if i == j else 0.0
-    for k in range(order + 1, 1, -1):
-        for j in range(4):
-            p0, p1, p2, p3 = Psi[0, j], Psi[1, j], Psi[2, j], Psi[3, j]
-            t0 = T * p2  # (AT Psi)[0, j], A[0, 2] = 1
-            t1 = T * p3  # A[1, 3] = 1
-            t2 = (((0.0 + a00 * p0) + a01 * p1) + a02 * p2) + a03 * p3  # A[2, m] = θ[m]
-            t3 = (((0.0 + a10 * p0) + a11 * p1) + a12 * p2) + a13 * p3  # A[3, m] = θ[4 + m]
-            Psi[0, j] = (1.0 if j == 0 else 0.0) + t0 / k
-            Psi[1, j] = (1.0 if j == 1 else 0.0) + t1 / k
-            Psi[2, j] = (1.0 if j == 2 else 0.0) + t2 / k
-            Psi[3, j] = (1.0 if j == 3 else 0.0) + t3 / k
-    for j in range(4):
-        e0 = 1.0 if j == 0 else 0.0
-        e1 = 1.0 if j == 1 else 0.0
-        e2 = 1.0 if j == 2 else 0.0
-        e3 = 1.0 if j == 3 else 0.0
-        p0, p1, p2, p3 = Psi[0, j], Psi[1, j], Psi[2, j], Psi[3, j]
-        A_d[0, j] = e0 + T * p2  # eq. (8)
-        A_d[1, j] = e1 + T * p3
-        A_d[2, j] = e2 + ((((0.0 + a00 * p0) + a01 * p1) + a02 * p2) + a03 * p3)
-        A_d[3, j] = e3 + ((((0.0 + a10 * p0) + a11 * p1) + a12 * p2) + a13 * p3)
-    for i in range(4):
-        for j in range(2):  # B[2, j] = θ[8 + j], B[3, j] = θ[10 + j]
-            B_d[i, j] = (T * Psi[i, 2]) * theta[8 + j] + (T * Psi[i, 3]) * theta[10 + j]  # eq. (8)
-
-
-@_jit_inline
-def _weights(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, lam, mu):
-    """Multilinear polytope weights μ(θ) (``PolytopicModel._weights_from_theta``)."""
-    r = W.shape[1]
-    nv = bits.shape[0]
-    for j in range(r):
-        lam[j] = 0.0
-    for i in range(theta.shape[0]):  # rho = ((θ − mean) / scale) @ W, each sum in i order
-        z = (theta[i] - theta_mean[i]) / theta_scale[i]
-        for j in range(r):
-            lam[j] += z * W[i, j]
-    for j in range(r):
-        v = (lam[j] - rho_lo[j]) / (rho_hi[j] - rho_lo[j])
-        lam[j] = min(max(v, 0.0), 1.0)
-    for v in range(nv):
-        p = 1.0
-        for j in range(r):
-            p *= lam[j] if bits[v, j] else 1.0 - lam[j]
-        mu[v] = p
-
-
-@_jit_inline
-def _gain(mu, L_vertices, L):
-    """Scheduled observer gain ``L(θ̂) = Σ_v μ_v L_v`` (4, 2) of eq. (14); no vertices
-    (``L_vertices`` of shape (0, 4, 2)): the zero gain, L = 0."""
-    for i in range(4):
-        for j in range(2):
-            acc = 0.0
-            for v in range(L_vertices.shape[0]):
-                acc += mu[v] * L_vertices[v, i, j]
-            L[i, j] = acc
-
-
 # ---------------------------------------------------------------- sets and detection
 @_jit_inline
 def _pairwise_sum(a, lo, n):
@@ -461,94 +346,6 @@ def _detect(c, G, m, v_bound, y, buf, lo, hi, r_lo, r_hi):
     return healthy
 
 
-@_jit_inline
-def _sort_desc(score, m, order):
-    """``argsort(-score, kind="stable")``: decreasing score, ties to the lower index."""
-    for j in range(m):
-        order[j] = j
-    for j in range(1, m):
-        key = order[j]
-        sk = score[key]
-        i = j - 1
-        while i >= 0 and score[order[i]] < sk:
-            order[i + 1] = order[i]
-            i -= 1
-        order[i + 1] = key
-
-
-@_jit_inline
-def _reduce(H, m, s, method, score, order, buf, out, box):
-    """Reduce the n x m generators H to s columns: the s − n kept columns into out (4, s − n),
-    the box ``diag(box)`` (n,) as its diagonal (the caller maps it without the zeros).
-
-    Implements Property 3 of [Seed] / [Combastel2003] (method 0: keep the s − n columns of
-    largest Euclidean norm) and [Girard2005] (method 1: largest ``||g||_1 − ||g||_inf``); the
-    others are boxed by ``diag(sum_j |G_d_ij|)`` (:mod:`zonoftc.sets.reduction`).
-    """
-    n = H.shape[0]
-    keep = s - n
-    if method == 0:
-        for j in range(m):
-            score[j] = 0.0
-        for i in range(n):  # column sums of squares, each in i order
-            for j in range(m):
-                score[j] += H[i, j] * H[i, j]
-    else:
-        for j in range(m):
-            a = abs(H[0, j])
-            mx = a
-            for i in range(1, n):
-                b = abs(H[i, j])
-                a = a + b
-                if b > mx:
-                    mx = b
-            score[j] = a - mx
-    _sort_desc(score, m, order)
-    for k in range(keep):
-        col = order[k]
-        for i in range(n):
-            out[i, k] = H[i, col]
-    nd = m - keep
-    for i in range(n):
-        for k in range(nd):
-            buf[k] = abs(H[i, order[keep + k]])
-        box[i] = _pairwise_sum(buf, 0, nd)
-
-
-@_jit_inline
-def _jacobian(b, x, s, c, t1, t2, J):
-    """Velocity rows (2, 4) of the analytic Jacobian of eq. (3) (``QuasiLPVModel.jacobian``);
-    s, c = sin, cos of q2 − q1 (from :func:`_scheduling`, the same argument)."""
-    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
-    q1, q2, v1, v2 = x[0], x[1], x[2], x[3]
-    sq1, sq2 = math.sin(q1), math.sin(q2)
-    d11, d12, d21, d22 = b1 + b3 * c, b2 + b3 * c, b3 * c - b8, b7
-    r1 = t1 - (b3 * s * (v1 * v1 - v2 * v2) - b4 * sq2 - b5 * sq1 + b6 * v1)
-    r2 = t2 - (b3 * s * v1 * v1 - b4 * sq2 + b9 * (v2 - v1))
-    det = d11 * d22 - d12 * d21
-    i11, i12, i21, i22 = d22 / det, -d12 / det, -d21 / det, d11 / det
-    a1 = i11 * r1 + i12 * r2
-    a2 = i21 * r1 + i22 * r2
-    bs = b3 * s
-    # dD/dq1 a = (dD/dc s) a, dD/dq2 a = (dD/dc (-s)) a with dD/dc = b3 [[1, 1], [1, 0]]
-    e00, e10 = bs * a1 + bs * a2, bs * a1
-    e01, e11 = (b3 * -s) * a1 + (b3 * -s) * a2, (b3 * -s) * a1
-    w = v1 * v1 - v2 * v2
-    cq1, cq2 = math.cos(q1), math.cos(q2)
-    g00 = b3 * c * w + b5 * cq1 - e00
-    g01 = -b3 * c * w + b4 * cq2 - e01
-    g02 = -(2.0 * b3 * s * v1 + b6)
-    g03 = 2.0 * b3 * s * v2
-    g10 = b3 * c * v1 * v1 - e10
-    g11 = -b3 * c * v1 * v1 + b4 * cq2 - e11
-    g12 = -(2.0 * b3 * s * v1 - b9)
-    g13 = -b9
-    J[0, 0], J[1, 0] = i11 * g00 + i12 * g10, i21 * g00 + i22 * g10
-    J[0, 1], J[1, 1] = i11 * g01 + i12 * g11, i21 * g01 + i22 * g11
-    J[0, 2], J[1, 2] = i11 * g02 + i12 * g12, i21 * g02 + i22 * g12
-    J[0, 3], J[1, 3] = i11 * g03 + i12 * g13, i21 * g03 + i22 * g13
-
-
 @_jit
 def _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu):
     """The torque-dependent coefficients of ``ModelErrorBound``, once per sample for all pairs.
@@ -572,216 +369,511 @@ def _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu):
                 Hu[i, 4 + j, k] = H0[i, 4 + j, k]
 
 
-@_jit_inline
-def _remainder(Hu, Mu, absD, theta, r, out):
-    """``min(½ Σ_kl H_jkl r_k r_l, (M + ΔA + |D|) r)`` (2,): ``ModelErrorBound.remainder``
-    with ``ΔA_jk = min(Σ_l NA_jkl r_l, max(A_hi − Â, Â − A_lo, 0)_jk)``, Â = θ̂[4j + k]."""
-    for j in range(2):
-        acc = 0.0
-        for k in range(4):
-            hr = 0.0
-            for l in range(4):
-                hr += Hu[j, k, l] * r[l]
-            acc += hr * r[k]
-        mv = 0.0
-        for k in range(4):
-            na = 0.0
-            for l in range(4):
-                na += Hu[j, 4 + k, l] * r[l]
-            ah = theta[4 * j + k]
-            rng = max(max(Mu[j, 8 + k] - ah, ah - Mu[j, 4 + k]), 0.0)
-            mv += ((Mu[j, k] + min(na, rng)) + absD[j, k]) * r[k]
-        out[j] = min(0.5 * acc, mv)
+# ---------------------------------------------------------------- the observer bank, eq. (18)
+# Every set observer of a sample (the P pair observers X̂_i and, with the horizon test, the P
+# open-loop predictors X̄_i) advances in one call, each in a lane of eight-wide vectors
+# (:mod:`zonoftc.sim.simd`): the per-observer quantities are arrays (rows, LANES), a row one
+# vector, and the arithmetic runs on all lanes at once, in the order of operations of the
+# scalar reference (issue 13, item 4). Only the libm calls (sin, cos, exp), the gather of the
+# generators and the compaction after the reduction run lane by lane, over the live lanes.
 
 
 @_jit_inline
-def _propagation(theta, T, P):
-    """``P`` (4, 2) of ``propagation_matrix``: ∫|e^{Aτ}E − [τI; I]| dτ with A = A_ss(θ̂),
-    ``A = [[0, I], [θ[0:4]; θ[4:8]]]``, so ``A^k E`` in closed form (scalars)."""
-    t0, t1, t2, t3, t4, t5, t6, t7 = (theta[0], theta[1], theta[2], theta[3], theta[4],
-                                      theta[5], theta[6], theta[7])
+def _bank_scheduling(b, live, cB, trig, theta):
+    """θ = f(x̂) (12 rows): the varying entries h1..h12 of eqs. (6)-(7) at every lane's
+    center (``QuasiLPVModel._blocks``). ``trig`` gets sin, cos of x̂1 and x̂2 (libm, the live
+    lanes) and sin, cos of x̂2 − x̂1 by the difference formulas; sin(q)/q is ``np.sinc(q / π)``
+    to rounding."""
+    for l in range(LANES):
+        if live[0, l] != 0.0:
+            trig[0, l] = math.sin(cB[0, l])
+            trig[1, l] = math.cos(cB[0, l])
+            trig[2, l] = math.sin(cB[1, l])
+            trig[3, l] = math.cos(cB[1, l])
+        else:
+            trig[0, l] = 0.0
+            trig[1, l] = 1.0
+            trig[2, l] = 0.0
+            trig[3, l] = 1.0
+    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
+    x0, x1, v1, v2 = ld(cB, 0), ld(cB, 1), ld(cB, 2), ld(cB, 3)
+    s1, c1, s2, c2 = ld(trig, 0), ld(trig, 1), ld(trig, 2), ld(trig, 3)
+    s = s2 * c1 - c2 * s1  # sin(x2 − x1)
+    cd = c2 * c1 + s2 * s1  # cos(x2 − x1)
+    st(trig, 4, s)
+    st(trig, 5, cd)
+    b3c = b3 * cd
+    d11, d12, d21, d22 = b1 + b3c, b2 + b3c, b3c - b8, splat(b7)  # eq. (4)
+    det = d11 * d22 - d12 * d21
+    i11, i12, i21, i22 = d22 / det, -d12 / det, -d21 / det, d11 / det
+    S1 = where(x0, s1 / x0, 1.0)
+    S2 = where(x1, s2 / x1, 1.0)
+    g11, g12, g21, g22 = -b5 * S1, -b4 * S2, splat(0.0), -b4 * S2
+    n11, n12, n21, n22 = b6 + b3 * s * v1, -b3 * s * v2, b3 * s * v1 - b9, splat(b9)
+    st(theta, 0, -(i11 * g11 + i12 * g21))  # h1..h4 = A_ss[2, :], eq. (6)
+    st(theta, 1, -(i11 * g12 + i12 * g22))
+    st(theta, 2, -(i11 * n11 + i12 * n21))
+    st(theta, 3, -(i11 * n12 + i12 * n22))
+    st(theta, 4, -(i21 * g11 + i22 * g21))  # h5..h8 = A_ss[3, :]
+    st(theta, 5, -(i21 * g12 + i22 * g22))
+    st(theta, 6, -(i21 * n11 + i22 * n21))
+    st(theta, 7, -(i21 * n12 + i22 * n22))
+    st(theta, 8, i11)  # h9..h12 = B_ss[2:, :], eq. (7)
+    st(theta, 9, i12)
+    st(theta, 10, i21)
+    st(theta, 11, i22)
+
+
+@_jit_inline
+def _zoh_column(T, ik, p0, p1, p2, p3, a0, a1, a2, a3, a4, a5, a6, a7):
+    """(AT Psi)[:, j] / k of the Horner step: rows 0-1 of A are [0 I] (A[0, 2] = A[1, 3] = 1),
+    rows 2-3 are θ."""
+    t2 = (((0.0 + a0 * p0) + a1 * p1) + a2 * p2) + a3 * p3
+    t3 = (((0.0 + a4 * p0) + a5 * p1) + a6 * p2) + a7 * p3
+    return (T * p2) * ik, (T * p3) * ik, t2 * ik, t3 * ik
+
+
+@_jit_inline
+def _bank_zoh(theta, T, order, A_d, B_d):
+    """Truncated-series ZOH of eq. (8) in Horner form (:func:`zoh_taylor`) at every lane's
+    A_ss(θ), B_ss(θ): ``Psi = I + AT/2 (I + AT/3 (... (I + AT/(p+1))))``, ``A_d = I + AT Psi``,
+    ``B_d = T Psi B``; multiplied by 1/k where the reference divides by k (the same to
+    rounding). ``A_d`` rows i*4 + j, ``B_d`` rows i*2 + j."""
+    a0, a1, a2, a3 = ld(theta, 0) * T, ld(theta, 1) * T, ld(theta, 2) * T, ld(theta, 3) * T
+    a4, a5, a6, a7 = ld(theta, 4) * T, ld(theta, 5) * T, ld(theta, 6) * T, ld(theta, 7) * T
+    one, zero = splat(1.0), splat(0.0)
+    # Psi column by column (p<row><column>)
+    p00, p10, p20, p30 = one, zero, zero, zero
+    p01, p11, p21, p31 = zero, one, zero, zero
+    p02, p12, p22, p32 = zero, zero, one, zero
+    p03, p13, p23, p33 = zero, zero, zero, one
+    for k in range(order + 1, 1, -1):
+        ik = 1.0 / k
+        q0, q1, q2, q3 = _zoh_column(T, ik, p00, p10, p20, p30, a0, a1, a2, a3, a4, a5, a6, a7)
+        p00, p10, p20, p30 = 1.0 + q0, q1, q2, q3
+        q0, q1, q2, q3 = _zoh_column(T, ik, p01, p11, p21, p31, a0, a1, a2, a3, a4, a5, a6, a7)
+        p01, p11, p21, p31 = q0, 1.0 + q1, q2, q3
+        q0, q1, q2, q3 = _zoh_column(T, ik, p02, p12, p22, p32, a0, a1, a2, a3, a4, a5, a6, a7)
+        p02, p12, p22, p32 = q0, q1, 1.0 + q2, q3
+        q0, q1, q2, q3 = _zoh_column(T, ik, p03, p13, p23, p33, a0, a1, a2, a3, a4, a5, a6, a7)
+        p03, p13, p23, p33 = q0, q1, q2, 1.0 + q3
+    # A_d = I + A T Psi (eq. 8), column by column
+    q0, q1, q2, q3 = _zoh_column(T, 1.0, p00, p10, p20, p30, a0, a1, a2, a3, a4, a5, a6, a7)
+    st(A_d, 0, 1.0 + q0)
+    st(A_d, 4, q1)
+    st(A_d, 8, q2)
+    st(A_d, 12, q3)
+    q0, q1, q2, q3 = _zoh_column(T, 1.0, p01, p11, p21, p31, a0, a1, a2, a3, a4, a5, a6, a7)
+    st(A_d, 1, q0)
+    st(A_d, 5, 1.0 + q1)
+    st(A_d, 9, q2)
+    st(A_d, 13, q3)
+    q0, q1, q2, q3 = _zoh_column(T, 1.0, p02, p12, p22, p32, a0, a1, a2, a3, a4, a5, a6, a7)
+    st(A_d, 2, q0)
+    st(A_d, 6, q1)
+    st(A_d, 10, 1.0 + q2)
+    st(A_d, 14, q3)
+    q0, q1, q2, q3 = _zoh_column(T, 1.0, p03, p13, p23, p33, a0, a1, a2, a3, a4, a5, a6, a7)
+    st(A_d, 3, q0)
+    st(A_d, 7, q1)
+    st(A_d, 11, q2)
+    st(A_d, 15, 1.0 + q3)
+    h8, h9, h10, h11 = ld(theta, 8), ld(theta, 9), ld(theta, 10), ld(theta, 11)
+    # B_d = T Psi B with B[2, j] = θ[8 + j], B[3, j] = θ[10 + j] (eq. 8)
+    st(B_d, 0, (T * p02) * h8 + (T * p03) * h10)
+    st(B_d, 1, (T * p02) * h9 + (T * p03) * h11)
+    st(B_d, 2, (T * p12) * h8 + (T * p13) * h10)
+    st(B_d, 3, (T * p12) * h9 + (T * p13) * h11)
+    st(B_d, 4, (T * p22) * h8 + (T * p23) * h10)
+    st(B_d, 5, (T * p22) * h9 + (T * p23) * h11)
+    st(B_d, 6, (T * p32) * h8 + (T * p33) * h10)
+    st(B_d, 7, (T * p32) * h9 + (T * p33) * h11)
+
+
+@_jit_inline
+def _bank_gain(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, Lv, gain_on, z, lam,
+               mu, L):
+    """Scheduled gains ``L(θ̂) = Σ_v μ_v(θ̂) L_v`` (rows i*2 + j) of eq. (14), with the
+    multilinear weights μ of ``PolytopicModel._weights_from_theta``; a lane without a gain (an
+    open-loop predictor, eq. 18 with L = 0) gets exactly L = 0."""
+    r = W.shape[1]
+    nv = bits.shape[0]
+    for i in range(theta.shape[0]):  # z = (θ − mean) / scale
+        st(z, i, (ld(theta, i) - theta_mean[i]) / theta_scale[i])
+    for j in range(r):  # rho = z @ W, each sum in i order
+        acc = splat(0.0)
+        for i in range(theta.shape[0]):
+            acc = acc + ld(z, i) * W[i, j]
+        st(lam, j, vmin(vmax((acc - rho_lo[j]) / (rho_hi[j] - rho_lo[j]), 0.0), 1.0))
+    for v in range(nv):
+        p = splat(1.0)
+        for j in range(r):
+            p = p * ld(lam, j) if bits[v, j] else p * (1.0 - ld(lam, j))
+        st(mu, v, p)
+    on = ld(gain_on, 0)
+    for q in range(8):
+        acc = splat(0.0)
+        for v in range(nv):
+            acc = acc + ld(mu, v) * ld(Lv, 8 * v + q)
+        st(L, q, where(on, acc, 0.0))
+
+
+@_jit_inline
+def _bank_accel(i, theta, c0, c1, v1, v2, t1, t2, Mu, rb0, rb1, rb2, rb3):
+    """a¹ of velocity i: ``min(a(u), |â| + J_env(u) r̄⁰)``, |ẋ_v| over the sample, with
+    J_env = max(|A_lo|, |A_hi|) + M(u) (sup |J| on the envelope)."""
+    ah = (((0.0 + ld(theta, 4 * i) * c0) + ld(theta, 4 * i + 1) * c1)
+          + ld(theta, 4 * i + 2) * v1) + ld(theta, 4 * i + 3) * v2
+    ah = ah + (ld(theta, 8 + 2 * i) * t1 + ld(theta, 9 + 2 * i) * t2)
+    jr = ((((0.0 + (max(-Mu[i, 4], Mu[i, 8]) + Mu[i, 0]) * rb0)
+            + (max(-Mu[i, 5], Mu[i, 9]) + Mu[i, 1]) * rb1)
+           + (max(-Mu[i, 6], Mu[i, 10]) + Mu[i, 2]) * rb2)
+          + (max(-Mu[i, 7], Mu[i, 11]) + Mu[i, 3]) * rb3)
+    return vmin(splat(Mu[i, 12]), vabs(ah) + jr)
+
+
+@_jit_inline
+def _bank_remainder(j, Hu, Mu, theta, absD, r0, r1, r2, r3):
+    """Row j of ``ModelErrorBound.remainder`` at r: ``min(½ Σ_kl H_jkl r_k r_l,
+    (M + ΔA + |D|) r)``, ``ΔA_jk = min(Σ_l NA_jkl r_l, max(A_hi − Â, Â − A_lo, 0)_jk)``."""
+    rv = (r0, r1, r2, r3)
+    acc = splat(0.0)
+    mv = splat(0.0)
+    for k in range(4):
+        hr = (((0.0 + Hu[j, k, 0] * r0) + Hu[j, k, 1] * r1) + Hu[j, k, 2] * r2
+              + Hu[j, k, 3] * r3)
+        acc = acc + hr * rv[k]
+    for k in range(4):
+        na = (((0.0 + Hu[j, 4 + k, 0] * r0) + Hu[j, 4 + k, 1] * r1) + Hu[j, 4 + k, 2] * r2
+              + Hu[j, 4 + k, 3] * r3)
+        ah = ld(theta, 4 * j + k)
+        rng = vmax(vmax(Mu[j, 8 + k] - ah, ah - Mu[j, 4 + k]), 0.0)
+        mv = mv + ((Mu[j, k] + vmin(na, rng)) + ld(absD, 4 * j + k)) * rv[k]
+    return vmin(0.5 * acc, mv)
+
+
+@_jit_inline
+def _bank_model_error(b, cB, trig, u, theta, T, T3, Mu, Hu, rB, live, D, absD, tail, delta):
+    """The model-error radii Δ (4 rows) of the scheduled prediction, and D (rows i*4 + j) for
+    F_lin (:class:`ModelErrorBound`, :mod:`zonoftc.estimation.set_observer`).
+
+    The linearisation at x̂: ``D = J(x̂, u) − A_ss(θ̂)`` (rows 2-3 of the analytic Jacobian of
+    eq. 3, ``QuasiLPVModel.jacobian``) goes on the generators; the box holds the intra-sample
+    motion ``|D| ż``, the remainder ``min(Lagrange, mean value)`` at ``r + T ż`` and the
+    propagation ``P ē`` (``propagation_matrix``: ∫|e^{Aτ}E − [τI; I]| dτ, A^k E in closed
+    form); ż from the a-priori ``ż⁰`` (envelope accelerations a(u)) and ``a¹ = min(a(u), |â| +
+    J_env(u) r̄⁰)``, J_env = max(|A_lo|, |A_hi|) + M(u) >= |J|. The remainder is
+    ``ModelErrorBound.remainder``: ``min(½ Σ_kl H_jkl r_k r_l, (M + ΔA + |D|) r)`` with ``ΔA_jk
+    = min(Σ_l NA_jkl r_l, max(A_hi − Â, Â − A_lo, 0)_jk)``. Mu, Hu from
+    :func:`_error_coefficients`.
+    """
+    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
+    t1, t2 = u[0], u[1]
+    hT2 = 0.5 * T * T
+    c0, c1, v1, v2 = ld(cB, 0), ld(cB, 1), ld(cB, 2), ld(cB, 3)
+    r0, r1, r2, r3 = ld(rB, 0), ld(rB, 1), ld(rB, 2), ld(rB, 3)
+    # the Jacobian's velocity rows at x̂ (trig: sin, cos of x̂1, x̂2, x̂2 − x̂1)
+    sq1, cq1, sq2, cq2, s, cd = (ld(trig, 0), ld(trig, 1), ld(trig, 2), ld(trig, 3),
+                                 ld(trig, 4), ld(trig, 5))
+    d11, d12, d21, d22 = b1 + b3 * cd, b2 + b3 * cd, b3 * cd - b8, splat(b7)
+    e1 = t1 - (b3 * s * (v1 * v1 - v2 * v2) - b4 * sq2 - b5 * sq1 + b6 * v1)
+    e2 = t2 - (b3 * s * v1 * v1 - b4 * sq2 + b9 * (v2 - v1))
+    det = d11 * d22 - d12 * d21
+    i11, i12, i21, i22 = d22 / det, -d12 / det, -d21 / det, d11 / det
+    a1 = i11 * e1 + i12 * e2
+    a2 = i21 * e1 + i22 * e2
+    bs = b3 * s
+    # dD/dq1 a = (dD/dc s) a, dD/dq2 a = (dD/dc (-s)) a with dD/dc = b3 [[1, 1], [1, 0]]
+    ms = b3 * -s
+    e00, e10 = bs * a1 + bs * a2, bs * a1
+    e01, e11 = ms * a1 + ms * a2, ms * a1
+    w = v1 * v1 - v2 * v2
+    g00 = b3 * cd * w + b5 * cq1 - e00
+    g01 = -b3 * cd * w + b4 * cq2 - e01
+    g02 = -(2.0 * b3 * s * v1 + b6)
+    g03 = 2.0 * b3 * s * v2
+    g10 = b3 * cd * v1 * v1 - e10
+    g11 = -b3 * cd * v1 * v1 + b4 * cq2 - e11
+    g12 = -(2.0 * b3 * s * v1 - b9)
+    g13 = splat(-b9)
+    J = (i11 * g00 + i12 * g10, i11 * g01 + i12 * g11, i11 * g02 + i12 * g12,
+         i11 * g03 + i12 * g13, i21 * g00 + i22 * g10, i21 * g01 + i22 * g11,
+         i21 * g02 + i22 * g12, i21 * g03 + i22 * g13)
+    for q in range(8):  # term 1: D = (J − A_ss)[2:, :]
+        d = J[q] - ld(theta, q)
+        st(D, q, d)
+        st(absD, q, vabs(d))
+    av0, av1 = vabs(v1), vabs(v2)
+    # a priori ż⁰ and r̄⁰ = r + T ż⁰
+    rb0 = r0 + T * ((av0 + r2) + T * Mu[0, 12])
+    rb1 = r1 + T * ((av1 + r3) + T * Mu[1, 12])
+    rb2 = r2 + T * Mu[0, 12]
+    rb3 = r3 + T * Mu[1, 12]
+    z2 = _bank_accel(0, theta, c0, c1, v1, v2, t1, t2, Mu, rb0, rb1, rb2, rb3)  # a¹
+    z3 = _bank_accel(1, theta, c0, c1, v1, v2, t1, t2, Mu, rb0, rb1, rb2, rb3)
+    z0 = (av0 + r2) + T * z2
+    z1 = (av1 + r3) + T * z3
+    intra0 = (((0.0 + ld(absD, 0) * z0) + ld(absD, 1) * z1) + ld(absD, 2) * z2) + ld(absD, 3) * z3
+    intra1 = (((0.0 + ld(absD, 4) * z0) + ld(absD, 5) * z1) + ld(absD, 6) * z2) + ld(absD, 7) * z3
+    rb0, rb1, rb2, rb3 = r0 + T * z0, r1 + T * z1, r2 + T * z2, r3 + T * z3
+    rem0 = _bank_remainder(0, Hu, Mu, theta, absD, rb0, rb1, rb2, rb3)  # term 3
+    rem1 = _bank_remainder(1, Hu, Mu, theta, absD, rb0, rb1, rb2, rb3)
+    # the propagation matrix P (4, 2)
+    t0, th1, th2, th3 = ld(theta, 0), ld(theta, 1), ld(theta, 2), ld(theta, 3)
+    t4, t5, t6, t7 = ld(theta, 4), ld(theta, 5), ld(theta, 6), ld(theta, 7)
+    a = vmax(1.0, vmax(((vabs(t0) + vabs(th1)) + vabs(th2)) + vabs(th3),
+                       ((vabs(t4) + vabs(t5)) + vabs(t6)) + vabs(t7)))
+    st(tail, 0, a * T)
+    for l in range(LANES):  # libm: the live lanes
+        aT = tail[0, l]
+        a2T2 = aT * aT
+        tail[0, l] = a2T2 * a2T2 * T / 120.0 * math.exp(aT) if live[0, l] != 0.0 else 0.0
+    tl = ld(tail, 0)
     # C1 = A E = [I; [t2 t3; t6 t7]]; C2 = A C1; C3 = A C2 (rows 0-1 of A C = rows 2-3 of C)
-    c2_20, c2_21 = t0 + t2 * t2 + t3 * t6, t1 + t2 * t3 + t3 * t7
-    c2_30, c2_31 = t4 + t6 * t2 + t7 * t6, t5 + t6 * t3 + t7 * t7
-    c3_20 = t0 * t2 + t1 * t6 + t2 * c2_20 + t3 * c2_30
-    c3_21 = t0 * t3 + t1 * t7 + t2 * c2_21 + t3 * c2_31
-    c3_30 = t4 * t2 + t5 * t6 + t6 * c2_20 + t7 * c2_30
-    c3_31 = t4 * t3 + t5 * t7 + t6 * c2_21 + t7 * c2_31
-    a = max(1.0, max(abs(t0) + abs(t1) + abs(t2) + abs(t3),
-                     abs(t4) + abs(t5) + abs(t6) + abs(t7)))
-    aT = a * T
-    a2T2 = aT * aT
-    tail = a2T2 * a2T2 * T / 120.0 * math.exp(aT)
-    c1, c2, c3 = 0.5 * T * T, T * T * T / 6.0, T * T * T * T / 24.0
+    c2_20, c2_21 = t0 + th2 * th2 + th3 * t6, th1 + th2 * th3 + th3 * t7
+    c2_30, c2_31 = t4 + t6 * th2 + t7 * t6, t5 + t6 * th3 + t7 * t7
+    c3_20 = t0 * th2 + th1 * t6 + th2 * c2_20 + th3 * c2_30
+    c3_21 = t0 * th3 + th1 * t7 + th2 * c2_21 + th3 * c2_31
+    c3_30 = t4 * th2 + t5 * t6 + t6 * c2_20 + t7 * c2_30
+    c3_31 = t4 * th3 + t5 * t7 + t6 * c2_21 + t7 * c2_31
+    k1, k2, k3 = 0.5 * T * T, T * T * T / 6.0, T * T * T * T / 24.0
     # rows of |C1 − [I; 0]|, |C2|, |C3|
-    P[0, 0] = ((c2 * abs(t2)) + c3 * abs(c2_20)) + tail
-    P[0, 1] = ((c2 * abs(t3)) + c3 * abs(c2_21)) + tail
-    P[1, 0] = ((c2 * abs(t6)) + c3 * abs(c2_30)) + tail
-    P[1, 1] = ((c2 * abs(t7)) + c3 * abs(c2_31)) + tail
-    P[2, 0] = ((c1 * abs(t2) + c2 * abs(c2_20)) + c3 * abs(c3_20)) + tail
-    P[2, 1] = ((c1 * abs(t3) + c2 * abs(c2_21)) + c3 * abs(c3_21)) + tail
-    P[3, 0] = ((c1 * abs(t6) + c2 * abs(c2_30)) + c3 * abs(c3_30)) + tail
-    P[3, 1] = ((c1 * abs(t7) + c2 * abs(c2_31)) + c3 * abs(c3_31)) + tail
+    P00 = ((k2 * vabs(th2)) + k3 * vabs(c2_20)) + tl
+    P01 = ((k2 * vabs(th3)) + k3 * vabs(c2_21)) + tl
+    P10 = ((k2 * vabs(t6)) + k3 * vabs(c2_30)) + tl
+    P11 = ((k2 * vabs(t7)) + k3 * vabs(c2_31)) + tl
+    P20 = ((k1 * vabs(th2) + k2 * vabs(c2_20)) + k3 * vabs(c3_20)) + tl
+    P21 = ((k1 * vabs(th3) + k2 * vabs(c2_21)) + k3 * vabs(c3_21)) + tl
+    P30 = ((k1 * vabs(t6) + k2 * vabs(c2_30)) + k3 * vabs(c3_30)) + tl
+    P31 = ((k1 * vabs(t7) + k2 * vabs(c2_31)) + k3 * vabs(c3_31)) + tl
+    e0 = (((0.0 + ld(absD, 0) * r0) + ld(absD, 1) * r1) + ld(absD, 2) * r2) + ld(absD, 3) * r3
+    e1 = (((0.0 + ld(absD, 4) * r0) + ld(absD, 5) * r1) + ld(absD, 6) * r2) + ld(absD, 7) * r3
+    eb0 = (e0 + T * intra0) + rem0  # ē, |e(s)| over the sample
+    eb1 = (e1 + T * intra1) + rem1
+    st(delta, 0, (T3 * intra0 + hT2 * rem0) + (P00 * eb0 + P01 * eb1))
+    st(delta, 1, (T3 * intra1 + hT2 * rem1) + (P10 * eb0 + P11 * eb1))
+    st(delta, 2, (hT2 * intra0 + T * rem0) + (P20 * eb0 + P21 * eb1))
+    st(delta, 3, (hT2 * intra1 + T * rem1) + (P30 * eb0 + P31 * eb1))
 
 
 @_jit_inline
-def _model_error(b, c, sd, cd, u, theta, T, T3, Mu, Hu, r, D, ws2, delta):
-    """The model-error radii Δ (4,) of the scheduled prediction, and D (2, 4) for F_lin.
+def _bank_step(ctrl, Mu, Hu, u, bw, mmax):
+    """One step of eq. (18) in every lane of the bank (:func:`_bank_load` filled it), with the
+    model-error terms and the whitened reduction (:meth:`SetValuedObserver.step`):
 
-    The linearisation at x̂ of ``ModelErrorBound`` (:mod:`zonoftc.estimation.set_observer`):
-    ``D = J(x̂, u) − A_ss(θ̂)`` (rows 2-3) goes on the generators; the box holds the
-    intra-sample motion ``|D| ż``, the remainder ``min(Lagrange, mean value)`` at ``r + T ż``
-    and the propagation ``P ē``; ż from the a-priori ``ż⁰`` (envelope accelerations a(u)) and
-    ``a¹ = min(a(u), |â| + J_env(u) r̄⁰)``, J_env = max(|A_lo|, |A_hi|) + M(u) >= |J|.
-    Mu, Hu from :func:`_error_coefficients`; sd, cd = sin, cos of x̂2 − x̂1.
+    ``X̂⁺ = T_b reduce(T_b⁻¹ (F X̂ ⊕ {B_d u + L y} ⊕ (−L) V ⊕ diag(ω + Δ) B⁴))``, ``F = A_d − L C``
+    at θ̂ = f(x̂), the generators mapped by ``F_lin = F + [T²/2 D; T D]`` (the linearised model
+    error). The reduction (Property 3 of [Seed] / [Combastel2003], method 0: keep the s − 4
+    generators of largest Euclidean norm; [Girard2005], method 1: largest ``||g||_1 −
+    ||g||_inf``; the others boxed by ``diag(Σ_j |g_ij|)``) ranks the generators by counting
+    (ties to the lower column, as the reference's stable sort) and marks the kept ones in
+    ``keep``; :func:`_bank_store` compacts them. The kept columns stay in column order (the
+    reference orders them by score): the same set, its sums in another order.
+
+    ``mmax``: the generator columns in use (the largest m of the live lanes; a lane with fewer
+    has zero columns there, which are neither kept nor boxed). Generator k of row j is row
+    ``j * s + k`` of ``GB``, ``j * (s + 6) + k`` of ``Gw``, ``j * (s + 10) + k`` of ``Go``.
     """
-    J, absD, zd, rb, rem, intra, P = ws2
+    (b, T, T3, order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits) = ctrl[:10]
+    s, method = ctrl[19], ctrl[20]
+    Lv, gain_on, vb, om, Tb, Tbi = ctrl[-1]
+    (live, m, cB, GB, rB, yB, trig, theta, A_d, B_d, L, F, D, absD, delta, Gw, score, keep,
+     Go, cO, tail, lam, mu, cw, M1, box, z, rank) = bw
+    _bank_scheduling(b, live, cB, trig, theta)
+    _bank_zoh(theta, T, order, A_d, B_d)  # eq. (8)
+    _bank_gain(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, Lv, gain_on, z, lam,
+               mu, L)  # eq. (14)
+    for i in range(4):  # F = A_d − L C, C = [[1, 0, 0, 0], [-1, 1, 0, 0]]
+        L0, L1 = ld(L, 2 * i), ld(L, 2 * i + 1)
+        st(F, 4 * i, ld(A_d, 4 * i) - (L0 - L1))
+        st(F, 4 * i + 1, ld(A_d, 4 * i + 1) - L1)
+        st(F, 4 * i + 2, ld(A_d, 4 * i + 2))
+        st(F, 4 * i + 3, ld(A_d, 4 * i + 3))
+    _bank_model_error(b, cB, trig, u, theta, T, T3, Mu, Hu, rB, live, D, absD, tail, delta)
+    u0, u1 = u[0], u[1]
+    c0, c1, c2, c3 = ld(cB, 0), ld(cB, 1), ld(cB, 2), ld(cB, 3)
+    y0, y1 = ld(yB, 0), ld(yB, 1)
+    for i in range(4):  # eq. (18), center F x̂ + B_d u + L y
+        fc = (((0.0 + ld(F, 4 * i) * c0) + ld(F, 4 * i + 1) * c1) + ld(F, 4 * i + 2) * c2
+              + ld(F, 4 * i + 3) * c3)
+        bu = ld(B_d, 2 * i) * u0 + ld(B_d, 2 * i + 1) * u1
+        ly = ld(L, 2 * i) * y0 + ld(L, 2 * i + 1) * y1
+        st(cO, i, (fc + bu) + ly)
     hT2 = 0.5 * T * T
-    _jacobian(b, c, sd, cd, u[0], u[1], J)
-    for i in range(2):
-        for j in range(4):
-            D[i, j] = J[i, j] - theta[4 * i + j]  # term 1: D = (J − A_ss)[2:, :]
-            absD[i, j] = abs(D[i, j])
-    for i in range(2):  # a priori ż⁰ and r̄⁰ = r + T ż⁰
-        zd[i] = (abs(c[2 + i]) + r[2 + i]) + T * Mu[i, 12]
-        zd[2 + i] = Mu[i, 12]
-    for j in range(4):
-        rb[j] = r[j] + T * zd[j]
-    for i in range(2):
-        ah = 0.0
-        for j in range(4):
-            ah += theta[4 * i + j] * c[j]
-        ah += theta[8 + 2 * i] * u[0] + theta[9 + 2 * i] * u[1]
-        jr = 0.0
-        for j in range(4):  # sup |J| on the envelope: max(|A_lo|, |A_hi|) + M(u)
-            jr += (max(-Mu[i, 4 + j], Mu[i, 8 + j]) + Mu[i, j]) * rb[j]
-        zd[2 + i] = min(Mu[i, 12], abs(ah) + jr)  # a¹: |ẋ_v| over the sample
-    for i in range(2):
-        zd[i] = (abs(c[2 + i]) + r[2 + i]) + T * zd[2 + i]
-    for i in range(2):
-        acc = 0.0
-        for j in range(4):
-            acc += absD[i, j] * zd[j]
-        intra[i] = acc  # term 2, per unit time
-    for j in range(4):
-        rb[j] = r[j] + T * zd[j]
-    _remainder(Hu, Mu, absD, theta, rb, rem)  # term 3
-    _propagation(theta, T, P)
-    for i in range(2):
-        acc = 0.0
-        for j in range(4):
-            acc += absD[i, j] * r[j]
-        zd[i] = (acc + T * intra[i]) + rem[i]  # ē, |e(s)| over the sample (zd reused)
-    for i in range(2):
-        delta[i] = T3 * intra[i] + hT2 * rem[i]
-        delta[2 + i] = hT2 * intra[i] + T * rem[i]
+    w = s + 6
+    cn0, cn1, cn2, cn3 = ld(cO, 0), ld(cO, 1), ld(cO, 2), ld(cO, 3)
     for i in range(4):
-        delta[i] += P[i, 0] * zd[0] + P[i, 1] * zd[1]
-
-
-@_jit
-def _observer_step(
-    b, c, G, m, lo, hi, u, y, T, T3, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi,
-    bits, L_vertices, v_bound, omega, Mu, Hu, basis, basis_inv, s, method, ws, c_out, G_out,
-):
-    """One step of eq. (18) with the model-error terms and the whitened reduction; returns m⁺.
-
-    ``X̂⁺ = T_b reduce(T_b⁻¹ (F X̂ ⊕ {B_d u + L y} ⊕ (−L) V ⊕ diag(ω + Δ) B⁴))`` with
-    ``F = A_d − L C`` at θ̂ = f(x̂) (:meth:`SetValuedObserver.step`); the generators are mapped
-    by ``F_lin = F + [T²/2 D; T D]`` (the linearised model error). ``lo``, ``hi`` is □X̂
-    (already computed for the log); Mu, Hu from :func:`_error_coefficients`; ``ws`` holds the
-    scratch buffers (:func:`_workspace`). c_out, G_out may be c, G (read before written).
-
-    At most 29 arguments: CPython compiles a call with more than 30 as ``f(*args)``, which
-    numba calls through a tuple of all arguments (measured: about 0.5 µs of a 1.9 µs step).
-    Inlining it into :func:`_run_chunk` saves another ~0.1 µs per call but adds ~4 s to the
-    first compile.
-    """
-    (theta, A_d, B_d, Psi, lam, mu, L, F, M1, r, D, delta, cn, cw, Gw, Gr, box, score, order,
-     buf, ws2) = ws
-    sd, cd = _scheduling(b, c, theta)
-    _zoh_taylor(theta, T, taylor_order, A_d, B_d, Psi)  # eq. (8)
-    if L_vertices.shape[0] > 0:  # none: the zero gain of a horizon predictor, no weights
-        _weights(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, lam, mu)
-    _gain(mu, L_vertices, L)
-    for i in range(4):  # F = A_d − L C
-        F[i, 0] = A_d[i, 0] - (L[i, 0] - L[i, 1])
-        F[i, 1] = A_d[i, 1] - L[i, 1]
-        F[i, 2] = A_d[i, 2]
-        F[i, 3] = A_d[i, 3]
-        r[i] = 0.5 * (hi[i] - lo[i])
-    _model_error(b, c, sd, cd, u, theta, T, T3, Mu, Hu, r, D, ws2, delta)
-    # eq. (18), center: F x̂ + B_d u + L y (summed in the reference's order)
-    for i in range(4):
-        fc = 0.0
-        for j in range(4):
-            fc += F[i, j] * c[j]
-        bu = B_d[i, 0] * u[0] + B_d[i, 1] * u[1]
-        ly = L[i, 0] * y[0] + L[i, 1] * y[1]
-        cn[i] = (fc + bu) + ly
-    hT2 = 0.5 * T * T
-    for i in range(4):  # M1 = T_b⁻¹ F_lin, F_lin = F + [T²/2 D; T D]
-        for j in range(4):
-            acc = 0.0
-            for k in range(4):
-                f = F[k, j] + (hT2 * D[k, j] if k < 2 else T * D[k - 2, j])
-                acc += basis_inv[i, k] * f
-            M1[i, j] = acc
-    # whitened generators T_b⁻¹ [F_lin G, −L V, diag(ω + Δ)]; each entry summed in j order
-    for i in range(4):
-        acc = 0.0
-        for j in range(4):
-            acc += basis_inv[i, j] * cn[j]
-        cw[i] = acc
-        m0, m1, m2, m3 = M1[i, 0], M1[i, 1], M1[i, 2], M1[i, 3]
-        for k in range(m):
-            Gw[i, k] = (((0.0 + m0 * G[0, k]) + m1 * G[1, k]) + m2 * G[2, k]) + m3 * G[3, k]
+        ti0, ti1, ti2, ti3 = ld(Tbi, 4 * i), ld(Tbi, 4 * i + 1), ld(Tbi, 4 * i + 2), ld(Tbi, 4 * i + 3)
+        st(cw, i, (((0.0 + ti0 * cn0) + ti1 * cn1) + ti2 * cn2) + ti3 * cn3)
+        for j in range(4):  # M1 = T_b⁻¹ F_lin, F_lin = F + [T²/2 D; T D]
+            st(M1, 4 * i + j, ((((0.0 + ti0 * (ld(F, j) + hT2 * ld(D, j)))
+                                 + ti1 * (ld(F, 4 + j) + hT2 * ld(D, 4 + j)))
+                                + ti2 * (ld(F, 8 + j) + T * ld(D, j)))
+                               + ti3 * (ld(F, 12 + j) + T * ld(D, 4 + j))))
+        m0, m1, m2, m3 = ld(M1, 4 * i), ld(M1, 4 * i + 1), ld(M1, 4 * i + 2), ld(M1, 4 * i + 3)
+        # whitened generators T_b⁻¹ [F_lin G, −L V, diag(ω + Δ)]: columns 0..mmax-1, then 6
+        for k in range(mmax):
+            st(Gw, i * w + k, (((0.0 + m0 * ld(GB, k)) + m1 * ld(GB, s + k))
+                               + m2 * ld(GB, 2 * s + k)) + m3 * ld(GB, 3 * s + k))
         for k in range(2):
-            acc = 0.0
-            for j in range(4):
-                acc += basis_inv[i, j] * (-L[j, k] * v_bound[k])
-            Gw[i, m + k] = acc
+            vk = ld(vb, k)
+            st(Gw, i * w + mmax + k,
+               (((0.0 + ti0 * (-ld(L, k) * vk)) + ti1 * (-ld(L, 2 + k) * vk))
+                + ti2 * (-ld(L, 4 + k) * vk)) + ti3 * (-ld(L, 6 + k) * vk))
         for k in range(4):
-            Gw[i, m + 2 + k] = basis_inv[i, k] * (omega[k] + delta[k])
-    mn = m + 6
-    if mn > s:
-        _reduce(Gw, mn, s, method, score, order, buf, Gr, box)
-        keep = s - 4
-        for i in range(4):  # back: T_b (.), the box columns diag(box) without their zeros
-            b0, b1, b2, b3 = basis[i, 0], basis[i, 1], basis[i, 2], basis[i, 3]
-            for k in range(keep):
-                G_out[i, k] = (((0.0 + b0 * Gr[0, k]) + b1 * Gr[1, k]) + b2 * Gr[2, k]
-                               + b3 * Gr[3, k])
-            for k in range(4):
-                G_out[i, keep + k] = 0.0 + basis[i, k] * box[k]
-        m_out = s
-    else:
-        for i in range(4):  # back: T_b (.)
-            b0, b1, b2, b3 = basis[i, 0], basis[i, 1], basis[i, 2], basis[i, 3]
-            for k in range(mn):
-                G_out[i, k] = (((0.0 + b0 * Gw[0, k]) + b1 * Gw[1, k]) + b2 * Gw[2, k]
-                               + b3 * Gw[3, k])
-        m_out = mn
-    for i in range(4):
-        acc = 0.0
+            st(Gw, i * w + mmax + 2 + k, ld(Tbi, 4 * i + k) * (ld(om, k) + ld(delta, k)))
+    mc = mmax + 6
+    mv = ld(m, 0)
+    for k in range(mc):  # the reduction's scores; a padding column: -1, below any score
+        g0, g1, g2, g3 = ld(Gw, k), ld(Gw, w + k), ld(Gw, 2 * w + k), ld(Gw, 3 * w + k)
+        if method == 0:
+            v = (((0.0 + g0 * g0) + g1 * g1) + g2 * g2) + g3 * g3
+        else:
+            a0, a1, a2, a3 = vabs(g0), vabs(g1), vabs(g2), vabs(g3)
+            v = ((a0 + a1) + a2) + a3 - vmax(vmax(vmax(a0, a1), a2), a3)
+        st(score, k, where(vgt(mv, k), v, -1.0) if k < mmax else v)
+    red = vgt(mv + 6.0, s)  # the lanes that reduce (m + 6 > s); the others keep all
+    nkeep = s - 4
+    for j in range(mc):
+        st(rank, j, splat(0.0))
+    for j in range(mc):  # rank_j = #{k: score_k > score_j} + #{k < j: score_k == score_j}
+        sj = ld(score, j)
+        acc = ld(rank, j)
+        for k in range(j + 1, mc):  # one comparison per pair: k > j beats j, or j beats k
+            sk = ld(score, k)
+            acc = acc + vgt(sk, sj)
+            st(rank, k, ld(rank, k) + vge(sj, sk))
+        real = vgt(mv, j) if j < mmax else splat(1.0)
+        st(keep, j, where(red, vgt(nkeep, acc), real))
+    wo = s + 10
+    for i in range(4):  # the box diag(Σ_j |g_ij|) of the others
+        acc = splat(0.0)
+        for k in range(mc):
+            acc = acc + where(ld(keep, k), 0.0, vabs(ld(Gw, i * w + k)))
+        st(box, i, acc)
+    for i in range(4):  # back: T_b (.) of every column, diag(box) in columns mc..mc+3
+        t0, t1, t2, t3 = ld(Tb, 4 * i), ld(Tb, 4 * i + 1), ld(Tb, 4 * i + 2), ld(Tb, 4 * i + 3)
+        for k in range(mc):
+            st(Go, i * wo + k, (((0.0 + t0 * ld(Gw, k)) + t1 * ld(Gw, w + k))
+                                + t2 * ld(Gw, 2 * w + k)) + t3 * ld(Gw, 3 * w + k))
+        for k in range(4):
+            st(Go, i * wo + mc + k, 0.0 + ld(Tb, 4 * i + k) * ld(box, k))
+        st(cO, i, (((0.0 + t0 * ld(cw, 0)) + t1 * ld(cw, 1)) + t2 * ld(cw, 2))
+           + t3 * ld(cw, 3))
+
+
+@_jit_inline
+def _bank_load(cst, xl, xu, h_lo, h_hi, ys, n_h, bw):
+    """Fill the bank's lanes from the observers' state: lane i < P the pair observer X̂_i
+    (□X̂_i: ``xl``, ``xu``), lane P + i the horizon predictor X̄_i if it is live (□X̄_i:
+    ``h_lo``, ``h_hi``); centers, generators (zero beyond a lane's m), hull radii, readings.
+    Returns the generator columns in use, the largest m of the live lanes."""
+    Xc, XG, Xm = cst[0], cst[1], cst[2]
+    Hc, HG, Hm, h_live = cst[-9], cst[-8], cst[-7], cst[-5]
+    live, m, cB, GB, rB, yB = bw[0], bw[1], bw[2], bw[3], bw[4], bw[5]
+    P = Xc.shape[0]
+    s = XG.shape[2]
+    for l in range(LANES):
+        live[0, l] = 0.0
+        m[0, l] = 0.0
+    mmax = 0
+    for i in range(P):
+        live[0, i] = 1.0
+        m[0, i] = Xm[i]
+        mmax = max(mmax, Xm[i])
+        if n_h > 0 and h_live[i]:
+            live[0, P + i] = 1.0
+            m[0, P + i] = Hm[i]
+            mmax = max(mmax, Hm[i])
+    for j in range(4):
+        for k in range(mmax):
+            st(GB, j * s + k, splat(0.0))
+        st(cB, j, splat(0.0))
+        st(rB, j, splat(0.0))
+    st(yB, 0, splat(0.0))
+    st(yB, 1, splat(0.0))
+    for i in range(P):
         for j in range(4):
-            acc += basis[i, j] * cw[j]
-        c_out[i] = acc
-    return m_out
+            cB[j, i] = Xc[i, j]
+            rB[j, i] = 0.5 * (xu[i, j] - xl[i, j])
+            for k in range(Xm[i]):
+                GB[j * s + k, i] = XG[i, j, k]
+        yB[0, i] = ys[i, 0]
+        yB[1, i] = ys[i, 1]
+        if live[0, P + i] != 0.0:
+            lh = P + i
+            for j in range(4):
+                cB[j, lh] = Hc[i, j]
+                rB[j, lh] = 0.5 * (h_hi[i, j] - h_lo[i, j])
+                for k in range(Hm[i]):
+                    GB[j * s + k, lh] = HG[i, j, k]
+            yB[0, lh] = ys[i, 0]
+            yB[1, lh] = ys[i, 1]
+    return mmax
+
+
+@_jit_inline
+def _bank_store(cst, bw, mmax):
+    """Write the bank's results back: each live lane's center, its kept generators in column
+    order, then (if it reduced) the 4 box columns; its new m."""
+    Xc, XG, Xm = cst[0], cst[1], cst[2]
+    Hc, HG, Hm = cst[-9], cst[-8], cst[-7]
+    live, m, keep, Go, cO = bw[0], bw[1], bw[17], bw[18], bw[19]
+    P = Xc.shape[0]
+    s = XG.shape[2]
+    wo = s + 10
+    mc = mmax + 6
+    for l in range(LANES):
+        if live[0, l] == 0.0:
+            continue
+        h = l >= P
+        i = l - P if h else l
+        red = m[0, l] + 6 > s
+        cap = s - 4 if red else s
+        pos = 0
+        for k in range(mc):
+            if keep[k, l] != 0.0 and pos < cap:
+                if h:
+                    for j in range(4):
+                        HG[i, j, pos] = Go[j * wo + k, l]
+                else:
+                    for j in range(4):
+                        XG[i, j, pos] = Go[j * wo + k, l]
+                pos += 1
+        if red:
+            for q in range(4):
+                if h:
+                    for j in range(4):
+                        HG[i, j, pos + q] = Go[j * wo + mc + q, l]
+                else:
+                    for j in range(4):
+                        XG[i, j, pos + q] = Go[j * wo + mc + q, l]
+            pos += 4
+        if h:
+            Hm[i] = pos
+            for j in range(4):
+                Hc[i, j] = cO[j, l]
+        else:
+            Xm[i] = pos
+            for j in range(4):
+                Xc[i, j] = cO[j, l]
 
 
 @_jit_alloc
-def _workspace(nv, r, s):
-    """Scratch buffers of :func:`_observer_step`, allocated once per chunk."""
-    mmax = s + 6
-    ws2 = (np.empty((2, 4)), np.empty((2, 4)), np.empty(4), np.empty(4), np.empty(2),
-           np.empty(2), np.empty((4, 2)))
+def _bank_workspace(nv, nr, s):
+    """Scratch of the observer bank (:func:`_bank_step`), (rows, LANES) each; zeros, so that
+    a lane that never runs holds finite numbers."""
+    n = LANES
+    w = s + 6
     return (
-        np.empty(12), np.empty((4, 4)), np.empty((4, 2)), np.empty((4, 4)),
-        np.empty(r), np.empty(nv), np.empty((4, 2)), np.empty((4, 4)), np.empty((4, 4)),
-        np.empty(4), np.zeros((2, 4)), np.empty(4), np.empty(4), np.empty(4),
-        np.empty((4, mmax)), np.empty((4, mmax)), np.empty(4), np.empty(mmax),
-        np.empty(mmax, dtype=np.int64), np.empty(mmax + 2), ws2,
+        np.zeros((1, n)), np.zeros((1, n)), np.zeros((4, n)), np.zeros((4 * s, n)),
+        np.zeros((4, n)), np.zeros((2, n)), np.zeros((6, n)), np.zeros((12, n)),
+        np.zeros((16, n)), np.zeros((8, n)), np.zeros((8, n)), np.zeros((16, n)),
+        np.zeros((8, n)), np.zeros((8, n)), np.zeros((4, n)), np.zeros((4 * w, n)),
+        np.zeros((w, n)), np.zeros((w, n)), np.zeros((4 * (w + 4), n)), np.zeros((4, n)),
+        np.zeros((1, n)), np.zeros((max(nr, 1), n)), np.zeros((max(nv, 1), n)),
+        np.zeros((4, n)), np.zeros((16, n)), np.zeros((4, n)), np.zeros((12, n)),
+        np.zeros((w, n)),
     )
 
 
@@ -913,7 +1005,7 @@ def _control_scratch(P, T, nv, nr, s, M0, H0):
     """Scratch buffers of :func:`_control_step` for P pairs and T tests (allocated once per
     chunk, or once per monitor); nv polytope vertices, nr PCA directions, reduction order s."""
     return (
-        _workspace(nv, nr, s), np.empty(s + 8), np.empty(1), np.empty(2), np.empty(2),
+        _bank_workspace(nv, nr, s), np.empty(s + 8), np.empty(1), np.empty(2), np.empty(2),
         np.empty((P, 2)), np.empty((P, 4)), np.empty(4), np.empty(2), np.zeros(2),
         np.empty(M0.shape), np.empty(H0.shape), np.zeros(4, dtype=np.bool_),
         np.zeros(2, dtype=np.bool_), np.zeros(P, dtype=np.bool_), np.zeros(P, dtype=np.bool_),
@@ -947,11 +1039,11 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
      kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
      torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
      policy, hyst, dwell_n, blend_n, readmit, n_r, rank, env_lo, env_hi, n_h, _L_zero, acc_on,
-     windows, _F0a, _Ftau_a) = ctrl
+     windows, _F0a, _Ftau_a, _lanes) = ctrl
     (Xc, XG, Xm, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
      brake_q0, brake_v0, y_last, valid_run, latch_k, pass_run, excluded, since, blend_off,
      blend_state, Hc, HG, Hm, h_age, h_live, h_clock, y_ring, a_lo, a_hi) = cst
-    (_ws, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, _Mu, _Hu, kin, comm, available, unlatched,
+    (_bw, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, _Mu, _Hu, kin, comm, available, unlatched,
      implicated, sensor_ok, xs, qdds, u_ref_s, xb, y_g, missing, invalid, unread, released,
      readmitted, oo, xi_star, xi_lo, xi_hi, h_lo, h_hi, _bx, _acc2, _aout) = scr
     (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
@@ -1182,20 +1274,22 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     return istate[_I_MODE] != _MODE_OFF
 
 
-@_jit
+@_jit_inline
 def _observe(ctrl, cst, scr, out, r):
-    """Advance the set observers one sample (eqs. 14, 18) with the torque ``u`` of ``scr``.
+    """Advance the set observers one sample (eqs. 14, 18) with the torque ``u`` of ``scr``:
+    the pair observers and the live horizon predictors together, in the lanes of the
+    observer bank (:func:`_bank_load`, :func:`_bank_step`, :func:`_bank_store`).
 
     The readings are the pair readings ``ys`` that :func:`_decide` wrote, □X̂ is row r of the
-    outputs (written by :func:`_decide` for the same sample): call it after :func:`_decide`
-    of that sample and before the next one.
+    outputs and □X̄ the scratch ``h_lo``, ``h_hi`` (written by :func:`_decide` for the same
+    sample): call it after :func:`_decide` of that sample and before the next one.
     """
-    (b, dt, T3, taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, L_vertices,
-     basis, basis_inv, v_bound, omega, M0, Mtau, H0, Htau, s, method) = ctrl[:21]
-    n_h, L_zero, acc_on, _windows, F0a, Ftau_a = ctrl[-6:]
+    b, dt = ctrl[0], ctrl[1]
+    M0, Mtau, H0, Htau = ctrl[15], ctrl[16], ctrl[17], ctrl[18]
+    n_h, _L_zero, acc_on, _windows, F0a, Ftau_a, _lanes = ctrl[-7:]
     Xc, XG, Xm = cst[0], cst[1], cst[2]
     Hc, HG, Hm, h_age, h_live, h_clock, _y_ring, a_lo, a_hi = cst[-9:]
-    ws, ys, u, Mu, Hu = scr[0], scr[5], scr[9], scr[10], scr[11]
+    bw, ys, u, Mu, Hu = scr[0], scr[5], scr[9], scr[10], scr[11]
     h_lo, h_hi, bx, acc2, aout = scr[-5:]
     xl_log, xu_log = out[3], out[4]
     _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu)
@@ -1212,21 +1306,12 @@ def _observe(ctrl, cst, scr, out, r):
             for c in range(2):
                 a_lo[i, c, jr] = aout[c, 0]
                 a_hi[i, c, jr] = aout[c, 1]
+    mmax = _bank_load(cst, xl_log[r], xu_log[r], h_lo, h_hi, ys, n_h, bw)
+    _bank_step(ctrl, Mu, Hu, u, bw, mmax)  # eqs. (14), (18)
+    _bank_store(cst, bw, mmax)
     for i in range(Xc.shape[0]):
-        if n_h > 0 and h_live[i]:  # the horizon predictor: eq. (18) with L = 0
-            Hm[i] = _observer_step(
-                b, Hc[i], HG[i], Hm[i], h_lo[i], h_hi[i], u, ys[i], dt, T3,
-                taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
-                L_zero, v_bound[i], omega[i], Mu, Hu, basis[i], basis_inv[i], s,
-                method, ws, Hc[i], HG[i],
-            )
+        if n_h > 0 and h_live[i]:
             h_age[i] += 1
-        Xm[i] = _observer_step(
-            b, Xc[i], XG[i], Xm[i], xl_log[r, i], xu_log[r, i], u, ys[i], dt, T3,
-            taylor_order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits,
-            L_vertices[i], v_bound[i], omega[i], Mu, Hu, basis[i], basis_inv[i], s,
-            method, ws, Xc[i], XG[i],
-        )  # eqs. (14), (18), in place
         if restart:  # restart from X̂_{k+1}
             m = Xm[i]
             for j in range(4):
@@ -1539,7 +1624,44 @@ def controller_data(setup) -> tuple:
         # acceleration bound a(u) = F0 + |u1| Ftau[0] + |u2| Ftau[1]
         bool(sc.diagnosis.acceleration_on), arr(at.WINDOWS, i64), arr(acc.F0),
         arr(acc.Ftau),
+        # issue 13: the per-observer data in the lanes of the observer bank
+        _bank_lanes(obs, int(setup.horizon_samples) > 0),
     )
+
+
+def _bank_lanes(obs, horizon: bool) -> tuple:
+    """The observers' own data in the lanes of the observer bank (:data:`LANES`, the lane
+    last): lane i the pair observer i, lane P + i its open-loop horizon predictor (if
+    ``horizon``: zero gain, the same bounds and basis); unused lanes have L = 0, identity
+    bases, zero bounds. Returns ``(L_vertices (nv * 8, LANES) rows v*8 + i*2 + j, gain_on
+    (1, LANES) 1.0/0.0, v_bound (2, LANES), omega (4, LANES), basis, basis_inv (16, LANES)
+    rows i*4 + j)``."""
+    P = len(obs)
+    n_obs = P * (2 if horizon else 1)
+    if n_obs > LANES:
+        raise ConfigError(f"engine 'fast' runs at most {LANES} set observers, got {n_obs}")
+    nv = obs[0].model.design.L_vertices.shape[0]
+    Lv = np.zeros((nv, 4, 2, LANES))
+    gain_on = np.zeros((1, LANES))
+    vb = np.zeros((2, LANES))
+    om = np.zeros((4, LANES))
+    Tb = np.zeros((4, 4, LANES))
+    Tbi = np.zeros((4, 4, LANES))
+    Tb[np.arange(4), np.arange(4), :] = 1.0
+    Tbi[np.arange(4), np.arange(4), :] = 1.0
+    lanes = [(i, o, True) for i, o in enumerate(obs)]
+    if horizon:
+        lanes += [(P + i, o, False) for i, o in enumerate(obs)]
+    for lane, o, gain in lanes:
+        if gain:
+            Lv[..., lane] = o.model.design.L_vertices
+            gain_on[0, lane] = 1.0 if nv > 0 else 0.0
+        vb[:, lane] = o.v_bound
+        om[:, lane] = o.omega
+        Tb[..., lane] = o.basis
+        Tbi[..., lane] = o.basis_inv
+    return (_arr(Lv.reshape(nv * 8, LANES)), gain_on, vb, om, _arr(Tb.reshape(16, LANES)),
+            _arr(Tbi.reshape(16, LANES)))
 
 
 def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
