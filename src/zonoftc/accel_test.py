@@ -207,13 +207,26 @@ def sample_box(c, G, m, T, acc, ab_lo, ab_hi, rl_lo, rl_hi):
         for i in range(m):
             ra += abs(G[r, i])
             rr += abs(G[r, i] - G[r - 1, i]) if (r == 1 or r == 3) else abs(G[r, i])
-        cr = c[r] - c[r - 1] if (r == 1 or r == 3) else c[r]
-        ra *= 1.0 + 1e-12
-        rr *= 1.0 + 1e-12
-        ab_lo[r] = _dn(c[r] - ra)
-        ab_hi[r] = _up(c[r] + ra)
-        rl_lo[r] = _dn(_dn(cr) - rr)  # cr itself is rounded
-        rl_hi[r] = _up(_up(cr) + rr)
+        sample_box_row(c, r, ra, rr, ab_lo, ab_hi, rl_lo, rl_hi)
+    sample_box_widen(T, acc, ab_lo, ab_hi, rl_lo, rl_hi)
+
+
+@_jitable
+def sample_box_row(c, r, ra, rr, ab_lo, ab_hi, rl_lo, rl_hi):
+    """Row r of the boxes of :func:`sample_box` before the widening, given the absolute row
+    sums of the generators in absolute (``ra``) and relative (``rr``) coordinates."""
+    cr = c[r] - c[r - 1] if (r == 1 or r == 3) else c[r]
+    ra *= 1.0 + 1e-12
+    rr *= 1.0 + 1e-12
+    ab_lo[r] = _dn(c[r] - ra)
+    ab_hi[r] = _up(c[r] + ra)
+    rl_lo[r] = _dn(_dn(cr) - rr)  # cr itself is rounded
+    rl_hi[r] = _up(_up(cr) + rr)
+
+
+@_jitable
+def sample_box_widen(T, acc, ab_lo, ab_hi, rl_lo, rl_hi):
+    """The widening of :func:`sample_box`: the motion within one sample, |ẍ| <= acc."""
     a_abs0, a_abs1 = acc[0], acc[1]
     a_rel1 = acc[0] + acc[1]
     for j in range(2):

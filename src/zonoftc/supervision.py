@@ -226,20 +226,24 @@ def guard_violation(c, G, m, lower, upper):
     lower, upper : ndarray, shape (4,)
     """
     for r in range(4):
-        if r == 1 or r == 3:
-            cr = c[r] - c[r - 1]
-        else:
-            cr = c[r]
         rad = 0.0
         for i in range(m):
             if r == 1 or r == 3:
                 rad += abs(G[r, i] - G[r - 1, i])
             else:
                 rad += abs(G[r, i])
-        rad = rad * (1.0 + 1e-12)  # covers the rounding of the sums (m * 2^-53 << 1e-12)
-        if not (cr - rad >= lower[r] and cr + rad <= upper[r]):
+        if guard_row_violation(c, r, rad, lower, upper):
             return True
     return False
+
+
+def guard_row_violation(c, r, rad, lower, upper):
+    """Row r of :func:`guard_violation`, given the absolute row sum ``rad`` of the generators
+    mapped to relative coordinates (rows 1 and 3: ``Σ_i |G[r, i] − G[r − 1, i]|``, else
+    ``Σ_i |G[r, i]|``, each summed in column order): True when row r is not certified."""
+    cr = c[r] - c[r - 1] if (r == 1 or r == 3) else c[r]
+    rad = rad * (1.0 + 1e-12)  # covers the rounding of the sums (m * 2^-53 << 1e-12)
+    return not (cr - rad >= lower[r] and cr + rad <= upper[r])
 
 
 def update_history(k, y, y_prev, y_prev2, last_change, partner_at_change, bad_step, res,

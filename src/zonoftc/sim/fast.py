@@ -260,44 +260,6 @@ def _measure(t, q, res, phase, noise_key, q0_s, joint, kind, ftime, fval, window
 # ---------------------------------------------------------------- model, eqs. (5)-(8), (14)
 # ---------------------------------------------------------------- sets and detection
 @_jit_inline
-def _pairwise_sum(a, lo, n):
-    """``a[lo:lo+n].sum()`` with numpy's pairwise algorithm, n <= 128 (numpy's block size, one
-    block: no recursion, which numba's cache does not handle); the same rounding as numpy."""
-    if n < 8:
-        res = 0.0
-        for i in range(n):
-            res += a[lo + i]
-        return res
-    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-    i = 8
-    while i < n - (n % 8):
-        r0 += a[lo + i]
-        r1 += a[lo + i + 1]
-        r2 += a[lo + i + 2]
-        r3 += a[lo + i + 3]
-        r4 += a[lo + i + 4]
-        r5 += a[lo + i + 5]
-        r6 += a[lo + i + 6]
-        r7 += a[lo + i + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        res += a[lo + i]
-        i += 1
-    return res
-
-
-@_jit_inline
-def _abs_row_sums(G, m, buf, out):
-    """``np.abs(G[:, :m]).sum(axis=1)`` (the radius of □Z, Definition 2) into out."""
-    for i in range(G.shape[0]):
-        for j in range(m):
-            buf[j] = abs(G[i, j])
-        out[i] = _pairwise_sum(buf, 0, m)
-
-
-@_jit_inline
 def _contains(lo, hi, p):
     """``Box(lo, hi).contains(p)``, margin ``BOX_MARGIN_ULPS (eps (|l| + |u| + |p|) + tiny)``."""
     for i in range(p.shape[0]):
@@ -311,32 +273,53 @@ def _contains(lo, hi, p):
 
 
 @_jit_inline
-def _hull(c, G, m, buf, rs, lo, hi):
-    """Interval hull □Z = [c − r, c + r], r_i = ||G_i||_1 (Definition 2)."""
-    _abs_row_sums(G, m, buf, rs)
-    for i in range(c.shape[0]):
-        lo[i] = c[i] - rs[i]
-        hi[i] = c[i] + rs[i]
+def _bank_sums(BG, BM, sums):
+    """The absolute row sums of every lane's generators (the observer bank's state, row
+    ``j * s + k`` of BG generator k of row j, zero beyond the lane's m): rows 0-3 of ``sums``
+    ``Σ_k |G_jk|``, the radius of □X̂ (Definition 2); row 4 ``Σ_k |G_1k − G_0k|`` and row 5
+    ``Σ_k |G_3k − G_2k|``, the radii of rows 1 and 3 in relative coordinates (eq. 2; row 4 is
+    also that of the output y2 = x2 − x1, eq. 18). Each sum in column order, all lanes at
+    once; these sums serve the hull, the detection, the run-time guard and the acceleration
+    test of every observer of the sample."""
+    s = BG.shape[0] // 4
+    mmax = 0
+    for l in range(LANES):
+        mmax = max(mmax, BM[l])
+    a0, a1, a2, a3 = splat(0.0), splat(0.0), splat(0.0), splat(0.0)
+    d1, d3 = splat(0.0), splat(0.0)
+    for k in range(mmax):
+        g0, g1, g2, g3 = ld(BG, k), ld(BG, s + k), ld(BG, 2 * s + k), ld(BG, 3 * s + k)
+        a0 = a0 + vabs(g0)
+        a1 = a1 + vabs(g1)
+        a2 = a2 + vabs(g2)
+        a3 = a3 + vabs(g3)
+        d1 = d1 + vabs(g1 - g0)
+        d3 = d3 + vabs(g3 - g2)
+    st(sums, 0, a0)
+    st(sums, 1, a1)
+    st(sums, 2, a2)
+    st(sums, 3, a3)
+    st(sums, 4, d1)
+    st(sums, 5, d3)
 
 
 @_jit_inline
-def _detect(c, G, m, v_bound, y, buf, lo, hi, r_lo, r_hi):
-    """``y ∈ □Ŷ`` with ``Ŷ = C X̂ ⊕ V`` (eq. 18) and □R = y − □Ŷ (eq. 19); True = healthy.
+def _lane_hull(BC, sums, l, lo, hi):
+    """Interval hull □Z = [c − r, c + r], r_i = ||G_i||_1 (Definition 2) of lane l."""
+    for i in range(4):
+        lo[i] = BC[i, l] - sums[i, l]
+        hi[i] = BC[i, l] + sums[i, l]
 
-    C = [[1, 0, 0, 0], [-1, 1, 0, 0]]; the generators of Ŷ are ``[C G, diag(v_bound)]``.
-    """
-    yc0 = c[0]
-    yc1 = c[1] - c[0]
-    for j in range(m):
-        buf[j] = abs(G[0, j])
-    buf[m] = abs(v_bound[0])
-    buf[m + 1] = 0.0
-    rad0 = _pairwise_sum(buf, 0, m + 2)
-    for j in range(m):
-        buf[j] = abs(G[1, j] - G[0, j])
-    buf[m] = 0.0
-    buf[m + 1] = abs(v_bound[1])
-    rad1 = _pairwise_sum(buf, 0, m + 2)
+
+@_jit_inline
+def _lane_detect(BC, sums, l, v_bound, y, lo, hi, r_lo, r_hi):
+    """``y ∈ □Ŷ`` with ``Ŷ = C X̂ ⊕ V`` (eq. 18) and □R = y − □Ŷ (eq. 19) of lane l;
+    True = healthy. C = [[1, 0, 0, 0], [-1, 1, 0, 0]]; the generators of Ŷ are
+    ``[C G, diag(v_bound)]``, so the radii are those of rows 0 and 4 of the sums plus |v|."""
+    yc0 = BC[0, l]
+    yc1 = BC[1, l] - BC[0, l]
+    rad0 = sums[0, l] + abs(v_bound[0])
+    rad1 = sums[4, l] + abs(v_bound[1])
     lo[0], hi[0] = yc0 - rad0, yc0 + rad0
     lo[1], hi[1] = yc1 - rad1, yc1 + rad1
     healthy = _contains(lo, hi, y)
@@ -344,6 +327,29 @@ def _detect(c, G, m, v_bound, y, buf, lo, hi, r_lo, r_hi):
         r_lo[i] = y[i] - hi[i]  # eq. (19): □R = {y} − □Ŷ
         r_hi[i] = y[i] - lo[i]
     return healthy
+
+
+@_jit_inline
+def _lane_center(BC, l, c4):
+    """Lane l's center into c4 (4,)."""
+    for i in range(4):
+        c4[i] = BC[i, l]
+
+
+@_jit_inline
+def _relative_sum(sums, r, l):
+    """Row r's radius in relative coordinates (eq. 2) of lane l (rows 1, 3: sums 4, 5)."""
+    return sums[r, l] if (r == 0 or r == 2) else sums[4 if r == 1 else 5, l]
+
+
+@_jit_inline
+def _lane_guard(BC, sums, l, lower, upper, c4):
+    """``supervision.guard_violation`` of lane l from its sums: True = not certified."""
+    _lane_center(BC, l, c4)
+    for r in range(4):
+        if _guard_row_violation(c4, r, _relative_sum(sums, r, l), lower, upper):
+            return True
+    return False
 
 
 @_jit
@@ -657,7 +663,7 @@ def _bank_model_error(b, cB, trig, u, theta, T, T3, Mu, Hu, rB, live, D, absD, t
 
 
 @_jit_inline
-def _bank_step(ctrl, Mu, Hu, u, bw, mmax):
+def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
     """One step of eq. (18) in every lane of the bank (:func:`_bank_load` filled it), with the
     model-error terms and the whitened reduction (:meth:`SetValuedObserver.step`):
 
@@ -677,8 +683,8 @@ def _bank_step(ctrl, Mu, Hu, u, bw, mmax):
     (b, T, T3, order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits) = ctrl[:10]
     s, method = ctrl[19], ctrl[20]
     Lv, gain_on, vb, om, Tb, Tbi = ctrl[-1]
-    (live, m, cB, GB, rB, yB, trig, theta, A_d, B_d, L, F, D, absD, delta, Gw, score, keep,
-     Go, cO, tail, lam, mu, cw, M1, box, z, rank) = bw
+    (live, m, rB, yB, trig, theta, A_d, B_d, L, F, D, absD, delta, Gw, score, keep,
+     Go, cO, tail, lam, mu, cw, M1, z, rank, _sums, _c4) = bw
     _bank_scheduling(b, live, cB, trig, theta)
     _bank_zoh(theta, T, order, A_d, B_d)  # eq. (8)
     _bank_gain(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, Lv, gain_on, z, lam,
@@ -703,30 +709,42 @@ def _bank_step(ctrl, Mu, Hu, u, bw, mmax):
     w = s + 6
     cn0, cn1, cn2, cn3 = ld(cO, 0), ld(cO, 1), ld(cO, 2), ld(cO, 3)
     for i in range(4):
-        ti0, ti1, ti2, ti3 = ld(Tbi, 4 * i), ld(Tbi, 4 * i + 1), ld(Tbi, 4 * i + 2), ld(Tbi, 4 * i + 3)
+        ti0, ti1, ti2, ti3 = (ld(Tbi, 4 * i), ld(Tbi, 4 * i + 1), ld(Tbi, 4 * i + 2),
+                              ld(Tbi, 4 * i + 3))
         st(cw, i, (((0.0 + ti0 * cn0) + ti1 * cn1) + ti2 * cn2) + ti3 * cn3)
         for j in range(4):  # M1 = T_b⁻¹ F_lin, F_lin = F + [T²/2 D; T D]
             st(M1, 4 * i + j, ((((0.0 + ti0 * (ld(F, j) + hT2 * ld(D, j)))
                                  + ti1 * (ld(F, 4 + j) + hT2 * ld(D, 4 + j)))
                                 + ti2 * (ld(F, 8 + j) + T * ld(D, j)))
                                + ti3 * (ld(F, 12 + j) + T * ld(D, 4 + j))))
-        m0, m1, m2, m3 = ld(M1, 4 * i), ld(M1, 4 * i + 1), ld(M1, 4 * i + 2), ld(M1, 4 * i + 3)
-        # whitened generators T_b⁻¹ [F_lin G, −L V, diag(ω + Δ)]: columns 0..mmax-1, then 6
-        for k in range(mmax):
-            st(Gw, i * w + k, (((0.0 + m0 * ld(GB, k)) + m1 * ld(GB, s + k))
-                               + m2 * ld(GB, 2 * s + k)) + m3 * ld(GB, 3 * s + k))
-        for k in range(2):
+        for k in range(2):  # T_b⁻¹ (−L V)
             vk = ld(vb, k)
             st(Gw, i * w + mmax + k,
                (((0.0 + ti0 * (-ld(L, k) * vk)) + ti1 * (-ld(L, 2 + k) * vk))
                 + ti2 * (-ld(L, 4 + k) * vk)) + ti3 * (-ld(L, 6 + k) * vk))
-        for k in range(4):
+        for k in range(4):  # T_b⁻¹ diag(ω + Δ)
             st(Gw, i * w + mmax + 2 + k, ld(Tbi, 4 * i + k) * (ld(om, k) + ld(delta, k)))
     mc = mmax + 6
     mv = ld(m, 0)
-    for k in range(mc):  # the reduction's scores; a padding column: -1, below any score
-        g0, g1, g2, g3 = ld(Gw, k), ld(Gw, w + k), ld(Gw, 2 * w + k), ld(Gw, 3 * w + k)
-        if method == 0:
+    # whitened generators T_b⁻¹ F_lin G (columns 0..mmax-1), and every column's score
+    m00, m01, m02, m03 = ld(M1, 0), ld(M1, 1), ld(M1, 2), ld(M1, 3)
+    m10, m11, m12, m13 = ld(M1, 4), ld(M1, 5), ld(M1, 6), ld(M1, 7)
+    m20, m21, m22, m23 = ld(M1, 8), ld(M1, 9), ld(M1, 10), ld(M1, 11)
+    m30, m31, m32, m33 = ld(M1, 12), ld(M1, 13), ld(M1, 14), ld(M1, 15)
+    for k in range(mc):
+        if k < mmax:
+            h0, h1, h2, h3 = ld(GB, k), ld(GB, s + k), ld(GB, 2 * s + k), ld(GB, 3 * s + k)
+            g0 = (((0.0 + m00 * h0) + m01 * h1) + m02 * h2) + m03 * h3
+            g1 = (((0.0 + m10 * h0) + m11 * h1) + m12 * h2) + m13 * h3
+            g2 = (((0.0 + m20 * h0) + m21 * h1) + m22 * h2) + m23 * h3
+            g3 = (((0.0 + m30 * h0) + m31 * h1) + m32 * h2) + m33 * h3
+            st(Gw, k, g0)
+            st(Gw, w + k, g1)
+            st(Gw, 2 * w + k, g2)
+            st(Gw, 3 * w + k, g3)
+        else:
+            g0, g1, g2, g3 = ld(Gw, k), ld(Gw, w + k), ld(Gw, 2 * w + k), ld(Gw, 3 * w + k)
+        if method == 0:  # the reduction's scores; a padding column: -1, below any score
             v = (((0.0 + g0 * g0) + g1 * g1) + g2 * g2) + g3 * g3
         else:
             a0, a1, a2, a3 = vabs(g0), vabs(g1), vabs(g2), vabs(g3)
@@ -745,118 +763,100 @@ def _bank_step(ctrl, Mu, Hu, u, bw, mmax):
             st(rank, k, ld(rank, k) + vge(sj, sk))
         real = vgt(mv, j) if j < mmax else splat(1.0)
         st(keep, j, where(red, vgt(nkeep, acc), real))
+    # back: T_b (.) of every column; the box diag(Σ_j |g_ij|) of the columns not kept
     wo = s + 10
-    for i in range(4):  # the box diag(Σ_j |g_ij|) of the others
-        acc = splat(0.0)
-        for k in range(mc):
-            acc = acc + where(ld(keep, k), 0.0, vabs(ld(Gw, i * w + k)))
-        st(box, i, acc)
-    for i in range(4):  # back: T_b (.) of every column, diag(box) in columns mc..mc+3
-        t0, t1, t2, t3 = ld(Tb, 4 * i), ld(Tb, 4 * i + 1), ld(Tb, 4 * i + 2), ld(Tb, 4 * i + 3)
-        for k in range(mc):
-            st(Go, i * wo + k, (((0.0 + t0 * ld(Gw, k)) + t1 * ld(Gw, w + k))
-                                + t2 * ld(Gw, 2 * w + k)) + t3 * ld(Gw, 3 * w + k))
-        for k in range(4):
-            st(Go, i * wo + mc + k, 0.0 + ld(Tb, 4 * i + k) * ld(box, k))
-        st(cO, i, (((0.0 + t0 * ld(cw, 0)) + t1 * ld(cw, 1)) + t2 * ld(cw, 2))
-           + t3 * ld(cw, 3))
-
+    t00, t01, t02, t03 = ld(Tb, 0), ld(Tb, 1), ld(Tb, 2), ld(Tb, 3)
+    t10, t11, t12, t13 = ld(Tb, 4), ld(Tb, 5), ld(Tb, 6), ld(Tb, 7)
+    t20, t21, t22, t23 = ld(Tb, 8), ld(Tb, 9), ld(Tb, 10), ld(Tb, 11)
+    t30, t31, t32, t33 = ld(Tb, 12), ld(Tb, 13), ld(Tb, 14), ld(Tb, 15)
+    b0, b1, b2, b3 = splat(0.0), splat(0.0), splat(0.0), splat(0.0)
+    for k in range(mc):
+        g0, g1, g2, g3 = ld(Gw, k), ld(Gw, w + k), ld(Gw, 2 * w + k), ld(Gw, 3 * w + k)
+        st(Go, k, (((0.0 + t00 * g0) + t01 * g1) + t02 * g2) + t03 * g3)
+        st(Go, wo + k, (((0.0 + t10 * g0) + t11 * g1) + t12 * g2) + t13 * g3)
+        st(Go, 2 * wo + k, (((0.0 + t20 * g0) + t21 * g1) + t22 * g2) + t23 * g3)
+        st(Go, 3 * wo + k, (((0.0 + t30 * g0) + t31 * g1) + t32 * g2) + t33 * g3)
+        kk = ld(keep, k)
+        b0 = b0 + where(kk, 0.0, vabs(g0))
+        b1 = b1 + where(kk, 0.0, vabs(g1))
+        b2 = b2 + where(kk, 0.0, vabs(g2))
+        b3 = b3 + where(kk, 0.0, vabs(g3))
+    for i in range(4):  # diag(box) in columns mc..mc+3, and the center
+        ti0, ti1, ti2, ti3 = (ld(Tb, 4 * i), ld(Tb, 4 * i + 1), ld(Tb, 4 * i + 2),
+                              ld(Tb, 4 * i + 3))
+        st(Go, i * wo + mc, 0.0 + ti0 * b0)
+        st(Go, i * wo + mc + 1, 0.0 + ti1 * b1)
+        st(Go, i * wo + mc + 2, 0.0 + ti2 * b2)
+        st(Go, i * wo + mc + 3, 0.0 + ti3 * b3)
+        st(cO, i, (((0.0 + ti0 * ld(cw, 0)) + ti1 * ld(cw, 1)) + ti2 * ld(cw, 2))
+           + ti3 * ld(cw, 3))
 
 @_jit_inline
-def _bank_load(cst, xl, xu, h_lo, h_hi, ys, n_h, bw):
-    """Fill the bank's lanes from the observers' state: lane i < P the pair observer X̂_i
-    (□X̂_i: ``xl``, ``xu``), lane P + i the horizon predictor X̄_i if it is live (□X̄_i:
-    ``h_lo``, ``h_hi``); centers, generators (zero beyond a lane's m), hull radii, readings.
-    Returns the generator columns in use, the largest m of the live lanes."""
-    Xc, XG, Xm = cst[0], cst[1], cst[2]
-    Hc, HG, Hm, h_live = cst[-9], cst[-8], cst[-7], cst[-5]
-    live, m, cB, GB, rB, yB = bw[0], bw[1], bw[2], bw[3], bw[4], bw[5]
-    P = Xc.shape[0]
-    s = XG.shape[2]
+def _bank_load(BM, P, xl, xu, h_lo, h_hi, ys, n_h, h_live, bw):
+    """Mark the bank's live lanes for this step: lane i < P the pair observer X̂_i (□X̂_i:
+    ``xl``, ``xu``), lane P + i the horizon predictor X̄_i if it is live (□X̄_i: ``h_lo``,
+    ``h_hi``); their m, hull radii and readings. Returns the generator columns in use, the
+    largest m of the live lanes."""
+    live, m, rB, yB = bw[0], bw[1], bw[2], bw[3]
     for l in range(LANES):
         live[0, l] = 0.0
         m[0, l] = 0.0
-    mmax = 0
-    for i in range(P):
-        live[0, i] = 1.0
-        m[0, i] = Xm[i]
-        mmax = max(mmax, Xm[i])
-        if n_h > 0 and h_live[i]:
-            live[0, P + i] = 1.0
-            m[0, P + i] = Hm[i]
-            mmax = max(mmax, Hm[i])
     for j in range(4):
-        for k in range(mmax):
-            st(GB, j * s + k, splat(0.0))
-        st(cB, j, splat(0.0))
         st(rB, j, splat(0.0))
     st(yB, 0, splat(0.0))
     st(yB, 1, splat(0.0))
+    mmax = 0
     for i in range(P):
+        live[0, i] = 1.0
+        m[0, i] = BM[i]
+        mmax = max(mmax, BM[i])
         for j in range(4):
-            cB[j, i] = Xc[i, j]
             rB[j, i] = 0.5 * (xu[i, j] - xl[i, j])
-            for k in range(Xm[i]):
-                GB[j * s + k, i] = XG[i, j, k]
         yB[0, i] = ys[i, 0]
         yB[1, i] = ys[i, 1]
-        if live[0, P + i] != 0.0:
+        if n_h > 0 and h_live[i]:
             lh = P + i
+            live[0, lh] = 1.0
+            m[0, lh] = BM[lh]
+            mmax = max(mmax, BM[lh])
             for j in range(4):
-                cB[j, lh] = Hc[i, j]
                 rB[j, lh] = 0.5 * (h_hi[i, j] - h_lo[i, j])
-                for k in range(Hm[i]):
-                    GB[j * s + k, lh] = HG[i, j, k]
             yB[0, lh] = ys[i, 0]
             yB[1, lh] = ys[i, 1]
     return mmax
 
 
 @_jit_inline
-def _bank_store(cst, bw, mmax):
-    """Write the bank's results back: each live lane's center, its kept generators in column
-    order, then (if it reduced) the 4 box columns; its new m."""
-    Xc, XG, Xm = cst[0], cst[1], cst[2]
-    Hc, HG, Hm = cst[-9], cst[-8], cst[-7]
-    live, m, keep, Go, cO = bw[0], bw[1], bw[17], bw[18], bw[19]
-    P = Xc.shape[0]
-    s = XG.shape[2]
+def _bank_store(BC, BG, BM, P, bw, mmax):
+    """Write the bank's results into its state: each live lane's center, its kept generators
+    in column order, then (if it reduced) the 4 box columns; its new m, and zeros in the
+    columns it no longer uses (the bank's invariant: zero beyond m)."""
+    live, m, keep, Go, cO = bw[0], bw[1], bw[15], bw[16], bw[17]
+    s = BG.shape[0] // 4
     wo = s + 10
     mc = mmax + 6
     for l in range(LANES):
         if live[0, l] == 0.0:
             continue
-        h = l >= P
-        i = l - P if h else l
         red = m[0, l] + 6 > s
         cap = s - 4 if red else s
         pos = 0
         for k in range(mc):
             if keep[k, l] != 0.0 and pos < cap:
-                if h:
-                    for j in range(4):
-                        HG[i, j, pos] = Go[j * wo + k, l]
-                else:
-                    for j in range(4):
-                        XG[i, j, pos] = Go[j * wo + k, l]
+                for j in range(4):
+                    BG[j * s + pos, l] = Go[j * wo + k, l]
                 pos += 1
         if red:
             for q in range(4):
-                if h:
-                    for j in range(4):
-                        HG[i, j, pos + q] = Go[j * wo + mc + q, l]
-                else:
-                    for j in range(4):
-                        XG[i, j, pos + q] = Go[j * wo + mc + q, l]
+                for j in range(4):
+                    BG[j * s + pos + q, l] = Go[j * wo + mc + q, l]
             pos += 4
-        if h:
-            Hm[i] = pos
+        for q in range(pos, BM[l]):
             for j in range(4):
-                Hc[i, j] = cO[j, l]
-        else:
-            Xm[i] = pos
-            for j in range(4):
-                Xc[i, j] = cO[j, l]
+                BG[j * s + q, l] = 0.0
+        BM[l] = pos
+        for j in range(4):
+            BC[j, l] = cO[j, l]
 
 
 @_jit_alloc
@@ -866,14 +866,14 @@ def _bank_workspace(nv, nr, s):
     n = LANES
     w = s + 6
     return (
-        np.zeros((1, n)), np.zeros((1, n)), np.zeros((4, n)), np.zeros((4 * s, n)),
+        np.zeros((1, n)), np.zeros((1, n)),
         np.zeros((4, n)), np.zeros((2, n)), np.zeros((6, n)), np.zeros((12, n)),
         np.zeros((16, n)), np.zeros((8, n)), np.zeros((8, n)), np.zeros((16, n)),
         np.zeros((8, n)), np.zeros((8, n)), np.zeros((4, n)), np.zeros((4 * w, n)),
         np.zeros((w, n)), np.zeros((w, n)), np.zeros((4 * (w + 4), n)), np.zeros((4, n)),
         np.zeros((1, n)), np.zeros((max(nr, 1), n)), np.zeros((max(nv, 1), n)),
-        np.zeros((4, n)), np.zeros((16, n)), np.zeros((4, n)), np.zeros((12, n)),
-        np.zeros((w, n)),
+        np.zeros((4, n)), np.zeros((16, n)), np.zeros((12, n)), np.zeros((w, n)),
+        np.zeros((6, n)), np.zeros(4),  # the generators' row sums (_bank_sums), a center
     )
 
 
@@ -893,7 +893,7 @@ _brake_start = _jit(sv.brake_start)
 _stop_reference = _jit(sv.stop_reference)
 _inverse_dynamics = _jit(sv.inverse_dynamics)
 _end_stops = _jit_inline(sv.end_stops)
-_guard_violation = _jit_inline(sv.guard_violation)
+_guard_row_violation = _jit_inline(sv.guard_row_violation)
 _gate_readings = _jit_inline(sv.gate_readings)
 _mask_unread = _jit_inline(sv.mask_unread)
 _exclude_unread = _jit_inline(sv.exclude_unread)
@@ -1040,18 +1040,20 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
      torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
      policy, hyst, dwell_n, blend_n, readmit, n_r, rank, env_lo, env_hi, n_h, _L_zero, acc_on,
      windows, _F0a, _Ftau_a, _lanes) = ctrl
-    (Xc, XG, Xm, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
+    (BC, BG, BM, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
      brake_q0, brake_v0, y_last, valid_run, latch_k, pass_run, excluded, since, blend_off,
-     blend_state, Hc, HG, Hm, h_age, h_live, h_clock, y_ring, a_lo, a_hi) = cst
-    (_bw, buf, q1, lo2, hi2, ys, xi, rs, u_cmd, u, _Mu, _Hu, kin, comm, available, unlatched,
+     blend_state, h_age, h_live, h_clock, y_ring, a_lo, a_hi) = cst
+    (bw, _buf, q1, lo2, hi2, ys, xi, _rs, u_cmd, u, _Mu, _Hu, kin, comm, available, unlatched,
      implicated, sensor_ok, xs, qdds, u_ref_s, xb, y_g, missing, invalid, unread, released,
      readmitted, oo, xi_star, xi_lo, xi_hi, h_lo, h_hi, _bx, _acc2, _aout) = scr
     (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
      jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log, hr_log,
      ha_log, acc_log) = out
-    P = Xc.shape[0]
+    P = pair_sensor_idx.shape[0]
     T_tests = latched.shape[0]
     mode = istate[_I_MODE]
+    sums, c4 = bw[-2], bw[-1]
+    _bank_sums(BG, BM, sums)  # the radii of every observer's hull, from its generators
     if mode != _MODE_OFF:
         # the driver boundary: a NaN (no reading) or inf (invalid hall code) goes no further
         _gate_readings(y_all, y_last, valid_run, missing, invalid, y_g)
@@ -1067,23 +1069,22 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
         for i in range(P):
             ys[i, 0] = y_all[pair_sensor_idx[i, 0]]
             ys[i, 1] = y_all[pair_sensor_idx[i, 1]]
-            m = Xm[i]
-            ok = _detect(Xc[i], XG[i], m, v_bound[i], ys[i], buf, lo2, hi2,
-                         rl_log[r, i], ru_log[r, i])  # eqs. (18)-(19)
-            g = _guard_violation(Xc[i], XG[i], m, env_lo[i], env_hi[i])
+            ok = _lane_detect(BC, sums, i, v_bound[i], ys[i], lo2, hi2,
+                              rl_log[r, i], ru_log[r, i])  # eqs. (18)-(19)
+            g = _lane_guard(BC, sums, i, env_lo[i], env_hi[i], c4)
             guard_log[r, i] = g
             h_alarm = False
             hr_log[r, i, 0] = np.nan
             hr_log[r, i, 1] = np.nan
             ha_log[r, i] = -1
             if n_h > 0 and h_live[i]:  # the horizon test (SetValuedObserver.predict)
-                _hull(Hc[i], HG[i], Hm[i], buf, rs, h_lo[i], h_hi[i])  # for _observe
+                _lane_hull(BC, sums, P + i, h_lo[i], h_hi[i])  # for _observe
                 if h_age[i] >= 1:  # age 0 is X̂ itself: tested above
-                    if _guard_violation(Hc[i], HG[i], Hm[i], env_lo[i], env_hi[i]):
+                    if _lane_guard(BC, sums, P + i, env_lo[i], env_hi[i], c4):
                         h_live[i] = False  # no verdict until its restart (X̂ still decides)
                     else:  # eq. (19) on X̄; its residual box □R̄ in scratch, its radii logged
-                        h_alarm = not _detect(Hc[i], HG[i], Hm[i], v_bound[i], ys[i], buf,
-                                              lo2, hi2, xs[:2], xs[2:])
+                        h_alarm = not _lane_detect(BC, sums, P + i, v_bound[i], ys[i], lo2,
+                                                   hi2, xs[:2], xs[2:])
                         hr_log[r, i, 0] = 0.5 * (xs[2] - xs[0])
                         hr_log[r, i, 1] = 0.5 * (xs[3] - xs[1])
                 if h_live[i]:
@@ -1100,9 +1101,9 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                         a_alarm = True
             acc_log[r, i] = a_alarm
             alarm[r, i] = not ok or g or h_alarm or a_alarm  # indeterminate: an alarm
-            _hull(Xc[i], XG[i], m, buf, rs, xl_log[r, i], xu_log[r, i])
+            _lane_hull(BC, sums, i, xl_log[r, i], xu_log[r, i])
             for j in range(4):
-                xh_log[r, i, j] = Xc[i, j]
+                xh_log[r, i, j] = BC[j, i]
         for j in range(2):  # joint-consistency tests: y_H ∈ □({y_E} ⊕ V_H ⊕ V_E)
             y_h = y_all[joint_idx[j, 0]]
             y_e = y_all[joint_idx[j, 1]]
@@ -1261,8 +1262,8 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
             tl_log[r, i] = tl_log[rp, i]
         for i in range(P):
             for j in range(4):
-                xh_log[r, i, j] = Xc[i, j]
-            _hull(Xc[i], XG[i], Xm[i], buf, rs, xl_log[r, i], xu_log[r, i])
+                xh_log[r, i, j] = BC[j, i]
+            _lane_hull(BC, sums, i, xl_log[r, i], xu_log[r, i])
             for j in range(2):
                 rl_log[r, i, j] = rl_log[rp, i, j]
                 ru_log[r, i, j] = ru_log[rp, i, j]
@@ -1281,16 +1282,19 @@ def _observe(ctrl, cst, scr, out, r):
     observer bank (:func:`_bank_load`, :func:`_bank_step`, :func:`_bank_store`).
 
     The readings are the pair readings ``ys`` that :func:`_decide` wrote, □X̂ is row r of the
-    outputs and □X̄ the scratch ``h_lo``, ``h_hi`` (written by :func:`_decide` for the same
-    sample): call it after :func:`_decide` of that sample and before the next one.
+    outputs, □X̄ the scratch ``h_lo``, ``h_hi`` and the generators' row sums the bank's
+    ``sums`` (written by :func:`_decide` for the same sample): call it after :func:`_decide`
+    of that sample and before the next one.
     """
     b, dt = ctrl[0], ctrl[1]
     M0, Mtau, H0, Htau = ctrl[15], ctrl[16], ctrl[17], ctrl[18]
     n_h, _L_zero, acc_on, _windows, F0a, Ftau_a, _lanes = ctrl[-7:]
-    Xc, XG, Xm = cst[0], cst[1], cst[2]
-    Hc, HG, Hm, h_age, h_live, h_clock, _y_ring, a_lo, a_hi = cst[-9:]
+    P = ctrl[25].shape[0]  # pair_sensor_idx
+    BC, BG, BM = cst[0], cst[1], cst[2]
+    h_age, h_live, h_clock, _y_ring, a_lo, a_hi = cst[-6:]
     bw, ys, u, Mu, Hu = scr[0], scr[5], scr[9], scr[10], scr[11]
     h_lo, h_hi, bx, acc2, aout = scr[-5:]
+    sums, c4 = bw[-2], bw[-1]
     xl_log, xu_log = out[3], out[4]
     _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu)
     h_clock[0] += 1
@@ -1300,25 +1304,28 @@ def _observe(ctrl, cst, scr, out, r):
         jr = (h_clock[0] - 1) % ring
         for j in range(2):
             acc2[j] = F0a[j] + abs(u[0]) * Ftau_a[0, j] + abs(u[1]) * Ftau_a[1, j]
-        for i in range(Xc.shape[0]):
-            at.sample_box(Xc[i], XG[i], Xm[i], dt, acc2, bx[0], bx[1], bx[2], bx[3])
+        for i in range(P):  # accel_test.sample_box from the row sums of _decide
+            _lane_center(BC, i, c4)
+            for q in range(4):
+                at.sample_box_row(c4, q, sums[q, i], _relative_sum(sums, q, i), bx[0], bx[1],
+                                  bx[2], bx[3])
+            at.sample_box_widen(dt, acc2, bx[0], bx[1], bx[2], bx[3])
             at.accel_bounds(b, bx[0], bx[1], bx[2], bx[3], u[0], u[1], aout)
             for c in range(2):
                 a_lo[i, c, jr] = aout[c, 0]
                 a_hi[i, c, jr] = aout[c, 1]
-    mmax = _bank_load(cst, xl_log[r], xu_log[r], h_lo, h_hi, ys, n_h, bw)
-    _bank_step(ctrl, Mu, Hu, u, bw, mmax)  # eqs. (14), (18)
-    _bank_store(cst, bw, mmax)
-    for i in range(Xc.shape[0]):
+    mmax = _bank_load(BM, P, xl_log[r], xu_log[r], h_lo, h_hi, ys, n_h, h_live, bw)
+    _bank_step(ctrl, Mu, Hu, u, bw, BC, BG, mmax)  # eqs. (14), (18)
+    _bank_store(BC, BG, BM, P, bw, mmax)
+    for i in range(P):
         if n_h > 0 and h_live[i]:
             h_age[i] += 1
-        if restart:  # restart from X̂_{k+1}
-            m = Xm[i]
+        if restart:  # restart X̄_i from X̂_{k+1}: lane P + i takes lane i
             for j in range(4):
-                Hc[i, j] = Xc[i, j]
-                for q in range(m):
-                    HG[i, j, q] = XG[i, j, q]
-            Hm[i] = m
+                BC[j, P + i] = BC[j, i]
+            for q in range(BG.shape[0]):  # every column: the zeros beyond m too
+                BG[q, P + i] = BG[q, i]
+            BM[P + i] = BM[i]
             h_age[i] = 0
             h_live[i] = True
 
@@ -1488,7 +1495,7 @@ def _run_chunk(k0, k1, rb, ctrl, plant, cst, pst, out, sim_logs, scr, lscr):
     x, held, noise_n, win_i = pst
     x_log, y_log, in_hull, limit_log = sim_logs
     xl_log, xu_log = out[3], out[4]
-    P = cst[0].shape[0]
+    P = ctrl[25].shape[0]  # pair_sensor_idx
     u = scr[9]
     q, y_all, hit = lscr
     for k in range(k0, k1):
@@ -1673,14 +1680,21 @@ def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
     s = int(setup.scenario.estimators.reduction_order)
     x0 = setup.x0 if x0 is None else x0
     X0 = [o.initial_set(x0, setup.initial_radius) for o in obs]
-    XG = np.zeros((P, 4, s))
-    Xm = np.zeros(P, dtype=np.int64)
+    # the observer bank (_bank_step): lane i X̂_i, lane P + i the horizon predictor X̄_i (it
+    # starts as X̂_i(0)); generator k of row j in row j * s + k, zero beyond the lane's m
+    BC = np.zeros((4, LANES))
+    BG = np.zeros((4 * s, LANES))
+    BM = np.zeros(LANES, dtype=np.int64)
+    if 2 * P > LANES:
+        raise ConfigError(f"engine 'fast' runs at most {LANES // 2} pairs, got {P}")
     for i, Z in enumerate(X0):
         m = Z.num_generators
         if m > s:
             raise ConfigError(f"initial set has {m} generators > reduction order {s}")
-        XG[i, :, :m] = Z.generators
-        Xm[i] = m
+        for lane in (i, P + i):
+            BC[:, lane] = Z.center
+            BG[:, lane].reshape(4, s)[:, :m] = Z.generators
+            BM[lane] = m
     istate = np.full(12, -1, dtype=np.int64)
     istate[_I_PREV_SEL] = -2
     istate[_I_MODE] = _MODE_RUN
@@ -1692,7 +1706,7 @@ def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
     i64 = np.int64
     q0 = np.array([x0[0], x0[1] - x0[0]])  # the counters start at the power-on pose
     return (
-        _arr(np.stack([Z.center for Z in X0])).copy(), XG, Xm,
+        BC, BG, BM,
         np.zeros(T_tests, dtype=np.bool_), np.zeros(4, dtype=np.bool_), istate,
         np.zeros(4), np.zeros(4), np.zeros(4, dtype=np.int64), np.zeros(4),
         np.zeros(4, dtype=np.bool_), np.zeros(2), np.zeros(2),
@@ -1702,9 +1716,8 @@ def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
         np.zeros(T_tests, dtype=i64), np.zeros(T_tests, dtype=i64),
         np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=i64), np.zeros(4),
         np.array([0, -1], dtype=i64),
-        # issue 11: the horizon predictors X̄ (start as X̂(0)), their ages, live flags, and
-        # the number of observer steps so far (the restart clock)
-        _arr(np.stack([Z.center for Z in X0])).copy(), XG.copy(), Xm.copy(),
+        # issue 11: the horizon predictors' ages, live flags, and the number of observer
+        # steps so far (the restart clock); their sets are lanes P.. of the bank
         np.zeros(P, dtype=i64), np.ones(P, dtype=np.bool_), np.zeros(1, dtype=i64),
         # issue 11: the acceleration test's rings: the gated readings per sensor, the bounds
         # of q̈ per pair and channel over each sample (by sample index mod at.RING)
