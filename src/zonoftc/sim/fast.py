@@ -1022,7 +1022,7 @@ def _control_scratch(P, T, nv, nr, s, M0, H0):
     )
 
 
-@_jit
+@_jit_inline
 def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     """The decisions of sample k from the readings y_all (4,); True if the controller runs on.
 
