@@ -1,24 +1,24 @@
 """The compiled closed-loop engine: the per-step loop of :func:`run_reference` in numba.
 
 Same set-up (:func:`zonoftc.sim.setup.prepare`), same order of operations, same results
-(to rounding: the kernels sum in a fixed order where numpy's BLAS may use FMA, so states agree
-to about 1e-13; alarms, switches and events are identical, checked by
+(to rounding: the kernels sum in a fixed order where numpy sums pairwise or through BLAS, so
+states agree to about 1e-13 on short runs; alarms, switches and events are identical, checked by
 tests/sim/test_fast_engine.py). One ``@njit`` function per job, each citing what it implements:
 
 ================================  ==============================================================
 kernel                            implements
 ================================  ==============================================================
 ``_measure``                      sensors, eqs. (12)-(13) (:class:`zonoftc.sensors.SensorArray`)
-``_scheduling``                   θ = f(x), eqs. (5)-(7) (``QuasiLPVModel._blocks``)
-``_zoh_taylor``                   truncated-series ZOH, eq. (8) (:func:`zoh_taylor`)
-``_weights``, ``_gain``           polytopic weights μ(θ) and L(θ) = Σ μ_v L_v, eq. (14)
-``_hull``, ``_contains``          interval hull (Definition 2) and ``Box.contains`` with its margin
-``_detect``                       Ŷ = C X̂ ⊕ V, the test y ∈ □Ŷ and □R, eqs. (18)-(19)
-``_jacobian``, ``_model_error``   D = J − A_ss and the model-error radii Δ (set_observer)
-``_error_coefficients``          M(u), H(u) of the model-error bound, once per sample
-``_observer_step``                X̂⁺ of eq. (18), whitened reduction (``SetValuedObserver.step``)
-``_reduce``                       Property 3 (combastel) and Girard's reduction
-``_isolate``                      isolation from the latched pattern (:func:`isolate`)
+``_bank_scheduling``              θ = f(x̂), eqs. (5)-(7) (``QuasiLPVModel._blocks``)
+``_bank_zoh``                     truncated-series ZOH, eq. (8) (:func:`zoh_taylor`)
+``_bank_gain``                    polytopic weights μ(θ) and L(θ) = Σ μ_v L_v, eq. (14)
+``_bank_model_error``             D = J − A_ss and the model-error radii Δ (set_observer)
+``_bank_step``                    X̂⁺ of eq. (18) with the whitened reduction (Property 3,
+                                  Girard) of every observer at once (``SetValuedObserver.step``)
+``_bank_sums``, ``_lane_*``       the generators' row sums; interval hull (Definition 2),
+                                  Ŷ = C X̂ ⊕ V, the test y ∈ □Ŷ and □R (eqs. 18-19), the guard
+``_contains``                     ``Box.contains`` with its margin
+``_error_coefficients``           M(u), H(u) of the model-error bound, once per sample
 ``_policy_select``, ``_command``  eqs. (20)-(22) with the switching policy
                                   (``controller.switching.policy_select``), saturation, the
                                   conclusion-(3) stop; ``_bumpless_estimate`` the transfer
@@ -31,6 +31,12 @@ kernel                            implements
 ``_run_chunk``                    the loop of :func:`run_reference` over a block of samples:
                                   measure, ``_control_step``, plant
 ================================  ==============================================================
+
+The observer bank: every set observer of a sample (the pair observers and the horizon
+predictors) is a lane of eight-wide vectors (:mod:`zonoftc.sim.simd`); its state (centers,
+generators, their counts) is stored lane-last in the controller state. The compiled engine
+rounds a little differently from the reference here (docs/assumptions.md, "The observer bank of
+the compiled engine"); its decisions are the reference's (tests/sim/test_fast_engine.py).
 
 The loop runs in chunks of :data:`CHUNK` samples with all state in arrays, so ``progress`` is
 called between chunks. The events, stop time and reason are rebuilt in Python from compact
@@ -146,8 +152,8 @@ __all__ = ["CHUNK", "COMPILED_REDUCTIONS", "MAX_REDUCTION_ORDER", "FastInputs", 
 
 #: Samples per kernel call (progress is reported between calls).
 CHUNK = 1000
-#: Largest reduction order s of the fast engine: the sums of |G| over s + 6 generators stay in
-#: one block of numpy's pairwise summation (128), which the kernels reproduce exactly.
+#: Largest reduction order s of the fast engine (its ranks of the s + 6 generators cost
+#: (s + 6)² vector comparisons per sample).
 MAX_REDUCTION_ORDER = 120
 #: Reduction methods with a compiled kernel (code = index).
 COMPILED_REDUCTIONS = ("combastel", "girard")
@@ -168,7 +174,7 @@ _MODE_RUN, _MODE_BRAKE, _MODE_OFF = 0, 1, 2  # setup.MODE_*
 #
 # _nrt=False: the kernels of the loop run without numba's runtime (NRT), so without its atomic
 # reference counting of every array a kernel unpacks from a tuple, slices or passes on. They
-# allocate nothing (every buffer comes in as an argument: _workspace, _control_scratch, called
+# allocate nothing (every buffer comes in as an argument: _bank_workspace, _control_scratch, called
 # from Python) and return no array, so no count is needed: the arrays belong to the Python
 # caller for the whole call. Measured (perf, 20 s paper run, 2 pairs): NRT_incref/NRT_decref
 # were 45 % of the loop's samples; without them the loop ran 0.57 s -> 0.22 s (2.5x), four
@@ -1330,14 +1336,11 @@ def _observe(ctrl, cst, scr, out, r):
             h_live[i] = True
 
 
-# The simulation's loop and the monitor call the same two compiled functions (same argument
-# types), so numba compiles them once for both and caches them once. With the NRT, a call
-# reference-counted every array of the tuples it passes, and the loop inlined the two (2 pairs:
-# 31x called, 39-49x inlined, under load); without it (_nrt=False), the call costs little:
-# measured side by side on the 20 s paper run, inlined / called: 2 pairs 0.22 s / 0.27-0.34 s,
-# 4 pairs 0.50 s / 0.47-0.52 s, sim2_four_pairs (all detectors) 0.99 s / 1.04-1.17 s, while the
-# cold compile of the loop fell from 244 s to 162 s and the monitor's reuses it (the previous
-# round's machine, under load; ~42 s for the loop on this round's, idle).
+# _decide and _observe are inlined into the simulation's loop and into the monitor's step. A
+# call passes every array of its tuples by value (hundreds of machine words): measured side by
+# side on the 20 s paper run with the observer bank, called / inlined: 4 pairs 273x / 295x,
+# 2 pairs 308x / 351x real time. The cost is the first compile: the loop ~45 s -> ~100 s on
+# this round's 2-core Xeon, and the monitor compiles its own copy.
 
 
 @_jit_inline
