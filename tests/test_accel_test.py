@@ -111,10 +111,18 @@ def _channel(v, a, V, n, k_freeze=None, seed=0):
     return y
 
 
+def _table(a_lo, a_hi, n=at.RING):
+    """A channel's bound table (at.store_bound) with the bounds [a_lo, a_hi] at n samples."""
+    blo, bhi = np.full((at.LEVELS, at.RING), np.nan), np.full((at.LEVELS, at.RING), np.nan)
+    for i in range(n):
+        at.store_bound(blo, bhi, i % at.RING, a_lo, a_hi)
+    return blo, bhi
+
+
 def _run(y, a_lo, a_hi, V, om=(0.0, 0.0)):
     W = at.RING
     ring = np.zeros(W)
-    blo, bhi = np.full(W, a_lo), np.full(W, a_hi)
+    blo, bhi = _table(a_lo, a_hi)
     for k in range(len(y)):
         ring[k % W] = y[k]
         if at.window_test(k, ring, blo, bhi, k + 1, k, 1e-3, V, om[0], om[1], at.WINDOWS):
@@ -155,7 +163,64 @@ def test_no_verdict_without_bounds_or_valid_readings():
     ring = np.zeros(W)
     for k in range(700):
         ring[k % W] = y[k]
-    blo, bhi = np.full(W, -0.5), np.full(W, 0.5)
+    blo, bhi = _table(-0.5, 0.5)
     # the same sample with only 2 valid readings in a row (a dropout just before): untested
     assert at.window_test(601, ring, blo, bhi, 602, 601, 1e-3, V, 0.0, 0.0, at.WINDOWS)
     assert not at.window_test(601, ring, blo, bhi, 2, 601, 1e-3, V, 0.0, 0.0, at.WINDOWS)
+
+
+def _scan(k, y_ring, lo_ring, hi_ring, valid, n_bounds, T, v, om_p, om_v):
+    """The test by its definition: every window's extremes from a scan of its samples."""
+    W = y_ring.shape[0]
+    for m in at.WINDOWS:
+        if 2 * m + 1 > valid or 2 * m > k or 2 * m > n_bounds or 2 * m >= W:
+            break
+        idx = [(k - j) % W for j in range(1, 2 * m + 1)]
+        al, ah = lo_ring[idx], hi_ring[idx]
+        if not np.all(al <= ah):
+            return False
+        lo, hi = al.min(), ah.max()
+        d2 = (y_ring[k % W] - 2.0 * y_ring[(k - m) % W]) + y_ring[(k - 2 * m) % W]
+        h = m * T
+        slack = 4.0 * v + 2.0 * m * (om_p + h * om_v)
+        b_lo, b_hi = h * h * lo - slack, h * h * hi + slack
+        tol = (abs(b_lo) + abs(b_hi) + abs(y_ring[k % W])) * 1e-12
+        if d2 < b_lo - tol or d2 > b_hi + tol:
+            return True
+    return False
+
+
+def test_the_bound_table_gives_the_windows_of_a_scan():
+    """window_test reads each window's extremes from the table of store_bound: the same verdict
+    as scanning the window's samples, on bounds with NaNs, inverted pairs and infinities, at
+    every sample of 1200 (the ring wraps nine times), for readings near and far from the band."""
+    rng = np.random.default_rng(7)
+    T, V = 1e-3, 3.2e-5
+    W = at.RING
+    blo, bhi = np.full((at.LEVELS, W), np.nan), np.full((at.LEVELS, W), np.nan)
+    lo_ring, hi_ring = np.full(W, np.nan), np.full(W, np.nan)
+    y_ring = np.zeros(W)
+    q = 0.0
+    verdicts = []
+    for k in range(1200):
+        q += rng.normal(0.0, 2e-4)
+        y_ring[k % W] = q + rng.uniform(-V, V) + (rng.normal(0.0, 1e-3) if k % 97 == 0 else 0.0)
+        if k > 0:  # the bounds of sample k - 1
+            a = rng.normal(0.0, 20.0)
+            lo, hi = a - abs(rng.normal(0.0, 30.0)), a + abs(rng.normal(0.0, 30.0))
+            u = rng.random()
+            if u < 0.003:
+                lo = hi = np.nan
+            elif u < 0.006:
+                lo, hi = hi + 1.0, lo
+            elif u < 0.01:
+                lo, hi = -np.inf, np.inf
+            j = (k - 1) % W
+            lo_ring[j], hi_ring[j] = lo, hi
+            at.store_bound(blo, bhi, j, lo, hi)
+        valid = k + 1 if k % 300 > 5 else k % 300
+        got = at.window_test(k, y_ring, blo, bhi, valid, k, T, V, 1e-7, 1e-5, at.WINDOWS)
+        want = _scan(k, y_ring, lo_ring, hi_ring, valid, k, T, V, 1e-7, 1e-5)
+        assert got == want, k
+        verdicts.append(got)
+    assert 0 < sum(verdicts) < len(verdicts)  # both verdicts occur

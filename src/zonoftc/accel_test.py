@@ -48,6 +48,11 @@ _jitable = register_jitable(inline="always")
 WINDOWS = np.array([1, 2, 4, 8, 16, 32, 64], dtype=np.int64)
 #: Ring length of the readings and bounds kept per channel (2 max(m) + 1 samples).
 RING = int(2 * WINDOWS.max() + 1)
+#: Levels of a channel's bound table (:func:`store_bound`): level t holds the extremes of the
+#: bounds over the 2^t samples that end at each ring index, so a window of 2m = 2^t samples is
+#: one lookup (every m of WINDOWS is a power of two).
+LEVELS = int(2 * WINDOWS.max()).bit_length()
+assert all(int(2 * m) == 1 << int(2 * m).bit_length() - 1 for m in WINDOWS)
 
 _REL = 4.5e-16  # 2 ulps relative: outward rounding of one operation (and of libm's sin/cos)
 _ABS = 1e-300
@@ -249,39 +254,53 @@ def sample_box_widen(T, acc, ab_lo, ab_hi, rl_lo, rl_hi):
 
 
 @_jitable
-def window_test(k, y_ring, a_lo, a_hi, valid, n_bounds, T, v, om_p, om_v, windows):
+def store_bound(tab_lo, tab_hi, j, lo, hi):
+    """Store the bounds [lo, hi] of a channel's q̈ over the sample at ring index j into its
+    table (LEVELS, RING), and the extremes of the windows that end there: level t, index j,
+    holds ``min lo`` and ``max hi`` over the 2^t samples ending at j (from level t − 1 at j and
+    at j − 2^(t−1), stored earlier). A sample whose bounds are NaN or inverted makes every
+    window it is in NaN: no verdict (:func:`window_test`)."""
+    W = tab_lo.shape[1]
+    bad = not (lo <= hi)
+    tab_lo[0, j] = math.nan if bad else lo
+    tab_hi[0, j] = math.nan if bad else hi
+    for t in range(1, tab_lo.shape[0]):
+        h = 1 << (t - 1)
+        i2 = j - h if j >= h else j - h + W
+        a, b = tab_lo[t - 1, j], tab_lo[t - 1, i2]
+        tab_lo[t, j] = math.nan if (a != a or b != b) else min(a, b)
+        a, b = tab_hi[t - 1, j], tab_hi[t - 1, i2]
+        tab_hi[t, j] = math.nan if (a != a or b != b) else max(a, b)
+
+
+@_jitable
+def window_test(k, y_ring, tab_lo, tab_hi, valid, n_bounds, T, v, om_p, om_v, windows):
     """The acceleration test of one channel at sample k; True = alarm (module docstring).
 
     ``y_ring`` (RING,) the channel's readings by sample index mod RING (sample k included),
-    ``a_lo``, ``a_hi`` (RING,) the bounds of its q̈ over each sample interval (sample i's at
-    i mod RING, for i < k), ``valid`` the channel's valid readings in a row (through k),
-    ``n_bounds`` the samples whose bounds are stored (the intervals 0..n_bounds−1), v its
-    noise bound, om_p, om_v the disturbance bound of its angle and speed (Ω, per sample).
-    A window of 2m samples is tested only when its readings are valid and its bounds stored.
-    NaN bounds (an unbounded box) never alarm.
+    ``tab_lo``, ``tab_hi`` (LEVELS, RING) its bound table (:func:`store_bound`; sample i's
+    bounds of q̈ at index i mod RING, for i < k), ``valid`` the channel's valid readings in a
+    row (through k), ``n_bounds`` the samples whose bounds are stored (the intervals
+    0..n_bounds−1), v its noise bound, om_p, om_v the disturbance bound of its angle and speed
+    (Ω, per sample). A window of 2m samples is tested only when its readings are valid and its
+    bounds stored; the windows are tried from the shortest, and a window with a NaN bound (an
+    unbounded box) ends the test without a verdict.
     """
     W = y_ring.shape[0]
     ik = k % W  # ring index of sample k; of k − j: ik − j, wrapped once (j <= 2m < W)
     yk = y_ring[ik]
-    lo = math.inf
-    hi = -math.inf
-    j_done = 0  # the bounds of samples k−1 .. k−j_done are in lo, hi
-    idx = ik  # ring index of sample k − j_done (no integer division in the loop: issue 13)
+    jl = ik - 1 if ik > 0 else W - 1  # ring index of sample k − 1, where the windows end
     for w in range(windows.shape[0]):
         m = windows[w]
         if 2 * m + 1 > valid or 2 * m > k or 2 * m > n_bounds or 2 * m >= W:
             break
-        while j_done < 2 * m:
-            j_done += 1
-            idx = idx - 1 if idx > 0 else W - 1
-            al = a_lo[idx]
-            ah = a_hi[idx]
-            if not (al <= ah):  # NaN: no verdict from this window on
-                return False
-            if al < lo:
-                lo = al
-            if ah > hi:
-                hi = ah
+        t = 0
+        while (1 << t) < 2 * m:
+            t += 1
+        lo = tab_lo[t, jl]  # the extremes of the bounds of samples k − 2m .. k − 1
+        hi = tab_hi[t, jl]
+        if not (lo <= hi):  # NaN: no verdict from this window on
+            return False
         i1 = ik - m if ik >= m else ik - m + W
         i2 = ik - 2 * m if ik >= 2 * m else ik - 2 * m + W
         d2 = (yk - 2.0 * y_ring[i1]) + y_ring[i2]
@@ -296,4 +315,5 @@ def window_test(k, y_ring, a_lo, a_hi, valid, n_bounds, T, v, om_p, om_v, window
     return False
 
 
-__all__ = ["RING", "WINDOWS", "accel_bounds", "sample_box", "window_test"]
+__all__ = ["LEVELS", "RING", "WINDOWS", "accel_bounds", "sample_box", "store_bound",
+           "window_test"]

@@ -193,8 +193,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     # bounds of q̈ per pair and channel over each sample
     acc_on = setup.scenario.diagnosis.acceleration_on
     y_ring = np.zeros((4, at.RING))
-    a_lo = np.full((P, 2, at.RING), np.nan)
-    a_hi = np.full((P, 2, at.RING), np.nan)
+    a_lo = np.full((P, 2, at.LEVELS, at.RING), np.nan)  # per channel: at.store_bound's table
+    a_hi = np.full((P, 2, at.LEVELS, at.RING), np.nan)
     bx = np.empty((4, 4))
     aout = np.empty((2, 2))
     n_obs = 0  # observer steps so far (samples whose bounds are stored)
@@ -383,8 +383,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                         at.sample_box(X[i].center, X[i].generators, X[i].generators.shape[1],
                                       dt, acc, bx[0], bx[1], bx[2], bx[3])
                         at.accel_bounds(b_arr, bx[0], bx[1], bx[2], bx[3], u[0], u[1], aout)
-                        a_lo[i, :, jr] = aout[:, 0]
-                        a_hi[i, :, jr] = aout[:, 1]
+                        for c in range(2):
+                            at.store_bound(a_lo[i, c], a_hi[i, c], jr, aout[c, 0], aout[c, 1])
                 for i, obs in enumerate(setup.observers):
                     if N_h and h_live[i]:
                         H[i] = obs.predict(H[i], u)  # eq. (18) with L = 0

@@ -1306,7 +1306,7 @@ def _observe(ctrl, cst, scr, out, r):
     h_clock[0] += 1
     restart = n_h > 0 and h_clock[0] % n_h == 0
     if acc_on:  # the bounds of q̈ over this sample (from X̂_k, before it advances)
-        ring = a_lo.shape[2]
+        ring = a_lo.shape[3]
         jr = (h_clock[0] - 1) % ring
         for j in range(2):
             acc2[j] = F0a[j] + abs(u[0]) * Ftau_a[0, j] + abs(u[1]) * Ftau_a[1, j]
@@ -1318,8 +1318,7 @@ def _observe(ctrl, cst, scr, out, r):
             at.sample_box_widen(dt, acc2, bx[0], bx[1], bx[2], bx[3])
             at.accel_bounds(b, bx[0], bx[1], bx[2], bx[3], u[0], u[1], aout)
             for c in range(2):
-                a_lo[i, c, jr] = aout[c, 0]
-                a_hi[i, c, jr] = aout[c, 1]
+                at.store_bound(a_lo[i, c], a_hi[i, c], jr, aout[c, 0], aout[c, 1])
     mmax = _bank_load(BM, P, xl_log[r], xu_log[r], h_lo, h_hi, ys, n_h, h_live, bw)
     _bank_step(ctrl, Mu, Hu, u, bw, BC, BG, mmax)  # eqs. (14), (18)
     _bank_store(BC, BG, BM, P, bw, mmax)
@@ -1724,8 +1723,8 @@ def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
         np.zeros(P, dtype=i64), np.ones(P, dtype=np.bool_), np.zeros(1, dtype=i64),
         # issue 11: the acceleration test's rings: the gated readings per sensor, the bounds
         # of q̈ per pair and channel over each sample (by sample index mod at.RING)
-        np.zeros((4, at.RING)), np.full((P, 2, at.RING), np.nan),
-        np.full((P, 2, at.RING), np.nan),
+        np.zeros((4, at.RING)), np.full((P, 2, at.LEVELS, at.RING), np.nan),
+        np.full((P, 2, at.LEVELS, at.RING), np.nan),
     )
 
 
