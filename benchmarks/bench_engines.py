@@ -6,9 +6,10 @@ No assertions: the numbers go to the README (issue 6). Sections:
     fault-detection test (eq. 19), on a realistic state set (taken after 0.5 s of a paper run):
     - numpy: ``SetValuedObserver.step`` + ``detect`` (the reference engine's calls), each call
       timed with ``perf_counter``;
-    - fast: the compiled kernels (``_detect``, ``_hull``, ``_observer_step``) called from a
-      small njit driver in blocks of ``BLOCK`` steps; a block is timed from Python and divided
-      by ``BLOCK`` (perf_counter cannot be called inside numba), so p50/p99 are over block means;
+    - fast: the observer bank (``_bank_sums``, ``_lane_detect``, ``_lane_hull``, ``_bank_step``)
+      advancing the four pair observers together, called from a small njit driver in blocks
+      of ``BLOCK`` steps; a block is timed from Python and divided by ``BLOCK`` and by the four
+      observers (perf_counter cannot be called inside numba), so p50/p99 are over block means;
     - ZonoOpt (PyPI ``zonoopt``, extra ``[bench]``): the same set operations with its API
       (affine map, Minkowski sums, ``reduce_order``, ``bounding_box``, ``Box.contains``), each
       call timed with ``perf_counter``. Its matrices (F, the whitening basis, the input terms)
@@ -87,9 +88,12 @@ def _cpu_model() -> str:
 
 
 # ---------------------------------------------------------------- (a) observer step
-def _state_after(seconds: float):
+def _state_after(seconds: float, pairs=None):
     """A setup and the fast engine's state after `seconds` of simulation 1 (healthy)."""
-    sc = load_scenario(SIM1).with_overrides({"simulation.duration": seconds + 0.1, "faults": []})
+    over = {"simulation.duration": seconds + 0.1, "faults": []}
+    if pairs:
+        over["estimators.pairs"] = pairs
+    sc = load_scenario(SIM1).with_overrides(over)
     setup = prepare(sc)
     fi = F.FastInputs(setup)
     k = round(seconds / sc.simulation.dt)
@@ -98,24 +102,27 @@ def _state_after(seconds: float):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _fast_block(n, b, c, G, m, u, y, T, T3, order, tm, ts, W, rlo, rhi, bits, Lv, vb, om,
-                M0, Mt, H0, Ht, basis, binv, s, method):
-    """n observer steps from the same set: detection (eqs. 18-19), hull, eq. (18) + reduction
-    (with the model-error coefficients M(u), H(u), which the engine shares between pairs)."""
-    ws = F._workspace(bits.shape[0], W.shape[1], s)
-    Mu, Hu = np.empty(M0.shape), np.empty(H0.shape)  # packed (fast._error_coefficients)
-    buf = np.empty(s + 8)
-    lo, hi, rs = np.empty(4), np.empty(4), np.empty(4)
+def _fast_block(n, ctrl, cst, scr, xl, xu, P, BC2, BG2, BM2):
+    """n steps of the observer bank from the same sets: the row sums, detection (eqs. 18-19)
+    and hull of every pair, the model-error coefficients M(u), H(u), eq. (18) + reduction of
+    all P observers at once (stored into copies, so every step starts from the same sets)."""
+    BC, BG, BM = cst[0], cst[1], cst[2]
+    bw, ys, u, Mu, Hu = scr[0], scr[5], scr[9], scr[10], scr[11]
+    h_lo, h_hi = scr[-5], scr[-4]
+    sums = bw[-2]
+    M0, Mt, H0, Ht, vb = ctrl[15], ctrl[16], ctrl[17], ctrl[18], ctrl[13]
     lo2, hi2, rl, ru = np.empty(2), np.empty(2), np.empty(2), np.empty(2)
-    c_out, G_out = np.empty(4), np.empty((4, s))
     alarms = 0
     for _ in range(n):
-        ok = F._detect(c, G, m, vb, y, buf, lo2, hi2, rl, ru)
-        alarms += 0 if ok else 1
-        F._hull(c, G, m, buf, rs, lo, hi)
+        F._bank_sums(BG, BM, sums)
+        for i in range(P):
+            ok = F._lane_detect(BC, sums, i, vb[i], ys[i], lo2, hi2, rl, ru)
+            alarms += 0 if ok else 1
+            F._lane_hull(BC, sums, i, xl[i], xu[i])
         F._error_coefficients(u, M0, Mt, H0, Ht, Mu, Hu)
-        F._observer_step(b, c, G, m, lo, hi, u, y, T, T3, order, tm, ts, W, rlo, rhi, bits, Lv,
-                         vb, om, Mu, Hu, basis, binv, s, method, ws, c_out, G_out)
+        mmax = F._bank_load(BM, P, xl, xu, h_lo, h_hi, ys, 0, cst[-5], bw)
+        F._bank_step(ctrl, Mu, Hu, u, bw, BC, BG, mmax)
+        F._bank_store(BC2, BG2, BM2, P, bw, mmax)
     return alarms
 
 
@@ -124,12 +131,12 @@ def _percentiles(us: np.ndarray) -> tuple[float, float]:
 
 
 def bench_step(reps: int) -> dict[str, tuple[float, float] | None]:
-    setup, fi, k = _state_after(0.5)
-    i = 1  # the encoder pair S1E-S2E
+    setup, fi, k = _state_after(0.5, ALL_PAIRS)
+    i = 3  # the encoder pair S1E-S2E
     obs = setup.observers[i]
-    Xc, XG, Xm = fi.cstate[0], fi.cstate[1], fi.cstate[2]
-    m = int(Xm[i])
-    X = Zonotope(Xc[i].copy(), XG[i, :, :m].copy())
+    BC, BG, BM = fi.cstate[0], fi.cstate[1], fi.cstate[2]
+    m, s = int(BM[i]), int(setup.scenario.estimators.reduction_order)
+    X = Zonotope(BC[:, i].copy(), BG[:, i].reshape(4, s)[:, :m].copy())
     u = fi.logs[2][k - 1].copy()
     y = fi.logs[3][k - 1][setup.pair_sensor_idx[i]].copy()
     out: dict[str, tuple[float, float] | None] = {}
@@ -140,17 +147,21 @@ def bench_step(reps: int) -> dict[str, tuple[float, float] | None]:
 
     out["numpy"] = _percentiles(_time_calls(numpy_step, reps))
 
-    (b, dt, T3, order, tm, ts, W, rlo, rhi, bits, Lv, basis, binv, vb, om, M0, Mt, H0, Ht, s,
-     method) = fi.ctrl[:21]
-    args = (b, Xc[i].copy(), XG[i].copy(), m, u, y, dt, T3, order, tm, ts, W, rlo, rhi, bits,
-            Lv[i], vb[i], om[i], M0, Mt, H0, Ht, basis[i], binv[i], s, method)
+    P = len(setup.observers)
+    # the bank's inputs of sample k: the readings of each pair and the applied torque
+    ys, scr = fi.scr[5], fi.scr
+    for j in range(P):
+        ys[j] = fi.logs[3][k - 1][setup.pair_sensor_idx[j]]
+    scr[9][:] = u
+    xl, xu = fi.out[3][k - 1].copy(), fi.out[4][k - 1].copy()
+    args = (fi.ctrl, fi.cstate, scr, xl, xu, P, BC.copy(), BG.copy(), BM.copy())
     _fast_block(BLOCK, *args)  # compile / load
     blocks = max(reps // BLOCK, 50)
     us = np.empty(blocks)
     for j in range(blocks):
         t0 = time.perf_counter()
         _fast_block(BLOCK, *args)
-        us[j] = (time.perf_counter() - t0) / BLOCK * 1e6
+        us[j] = (time.perf_counter() - t0) / BLOCK * 1e6 / P  # per observer
     out["fast"] = _percentiles(us)
 
     if zo is None:
@@ -342,8 +353,10 @@ def main(argv: list[str] | None = None) -> None:
             print(f"| {name} | not installed | | |")
         else:
             print(f"| {name} | {v[0]:.2f} | {v[1]:.2f} | {v[0] / f50:.1f}x |")
-    print(f"\n(fast: p50/p99 over means of blocks of {BLOCK} steps; zonoopt: set operations "
-          "only, matrices precomputed, a lower bound)\n")
+    print(f"\n(fast: the observer bank advancing the four pair observers of paper sim 1 with "
+          f"four pairs together, per observer (a quarter of a bank step); p50/p99 over means "
+          f"of blocks of {BLOCK} steps; zonoopt: set operations only, matrices precomputed, a "
+          "lower bound)\n")
 
     fast, ref = bench_realtime(versions, args.rounds, args.skip_reference)
     print("### (b) realtime factor, 20 s runs (simulated s / wall s, one core)\n")

@@ -758,17 +758,25 @@ def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
         st(score, k, where(vgt(mv, k), v, -1.0) if k < mmax else v)
     red = vgt(mv + 6.0, s)  # the lanes that reduce (m + 6 > s); the others keep all
     nkeep = s - 4
-    for j in range(mc):
-        st(rank, j, splat(0.0))
-    for j in range(mc):  # rank_j = #{k: score_k > score_j} + #{k < j: score_k == score_j}
-        sj = ld(score, j)
-        acc = ld(rank, j)
-        for k in range(j + 1, mc):  # one comparison per pair: k > j beats j, or j beats k
+    # rank_j = #{k < j: score_k >= score_j} + #{k > j: score_k > score_j}, four columns j at a
+    # time (each score_k loaded once for the four)
+    for j0 in range(0, mc, 4):
+        q1, q2, q3 = min(j0 + 1, mc - 1), min(j0 + 2, mc - 1), min(j0 + 3, mc - 1)
+        s0, s1, s2, s3 = ld(score, j0), ld(score, q1), ld(score, q2), ld(score, q3)
+        r0, r1, r2, r3 = splat(0.0), splat(0.0), splat(0.0), splat(0.0)
+        for k in range(mc):
             sk = ld(score, k)
-            acc = acc + vgt(sk, sj)
-            st(rank, k, ld(rank, k) + vge(sj, sk))
+            r0 = r0 + (vge(sk, s0) if k < j0 else vgt(sk, s0))
+            r1 = r1 + (vge(sk, s1) if k < q1 else vgt(sk, s1))
+            r2 = r2 + (vge(sk, s2) if k < q2 else vgt(sk, s2))
+            r3 = r3 + (vge(sk, s3) if k < q3 else vgt(sk, s3))
+        st(rank, j0, r0)
+        st(rank, q1, r1)
+        st(rank, q2, r2)
+        st(rank, q3, r3)
+    for j in range(mc):
         real = vgt(mv, j) if j < mmax else splat(1.0)
-        st(keep, j, where(red, vgt(nkeep, acc), real))
+        st(keep, j, where(red, vgt(nkeep, ld(rank, j)), real))
     # back: T_b (.) of every column; the box diag(Σ_j |g_ij|) of the columns not kept
     wo = s + 10
     t00, t01, t02, t03 = ld(Tb, 0), ld(Tb, 1), ld(Tb, 2), ld(Tb, 3)
