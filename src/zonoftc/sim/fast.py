@@ -46,8 +46,9 @@ numba cache: compiled kernels are cached on disk (``cache=True``) in ``$NUMBA_CA
 which this module sets, if unset, to ``~/.cache/zonoftc/numba/<digest>`` before importing
 numba, the digest covering the source of every kernel it compiles
 (:func:`_kernel_sources_digest`). The first run after an install or a change compiles (about
-40 s for the loop on an idle 2-core Xeon; minutes while the kernels ran with numba's reference
-counting); later runs, in new processes too, load the machine code from the cache (about
+90 s for the loop on an idle 2-core Xeon, with ``_decide`` and ``_observe`` inlined into it;
+minutes while the kernels ran with numba's reference counting); later runs, in new processes
+too, load the machine code from the cache (about
 0.2 s). The loop's kernels run without numba's runtime (``_jit``: ``_nrt=False``): they
 allocate nothing, every buffer is allocated in Python (:class:`FastInputs`) or by the few
 ``_jit_alloc`` kernels, and the arrays belong to the Python caller for the whole call.
