@@ -161,7 +161,6 @@ COMPILED_REDUCTIONS = ("combastel", "girard")
 
 _EPS = float(np.finfo(np.float64).eps)
 _TINY = float(np.finfo(np.float64).smallest_subnormal)
-_PI = float(np.pi)
 
 # integer state carried between chunks
 (_I_PREV_SEL, _I_MODE, _I_STOP_K, _I_STOP_CODE, _I_STOP_SUBJ, _I_ESC_K, _I_ESC_CODE, _I_ESC_SUBJ,
@@ -1053,7 +1052,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
      stop_limit, pair_sensor_idx, is_hall, joint_idx, joint_w, res, test_mask, safety_on,
      kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
      torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
-     policy, hyst, dwell_n, blend_n, readmit, n_r, rank, env_lo, env_hi, n_h, _L_zero, acc_on,
+     policy, hyst, dwell_n, blend_n, readmit, n_r, rank, env_lo, env_hi, n_h, acc_on,
      windows, _F0a, _Ftau_a, _lanes) = ctrl
     (BC, BG, BM, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
      brake_q0, brake_v0, y_last, valid_run, latch_k, pass_run, excluded, since, blend_off,
@@ -1303,7 +1302,7 @@ def _observe(ctrl, cst, scr, out, r):
     """
     b, dt = ctrl[0], ctrl[1]
     M0, Mtau, H0, Htau = ctrl[15], ctrl[16], ctrl[17], ctrl[18]
-    n_h, _L_zero, acc_on, _windows, F0a, Ftau_a, _lanes = ctrl[-7:]
+    n_h, acc_on, _windows, F0a, Ftau_a, _lanes = ctrl[-6:]
     P = ctrl[25].shape[0]  # pair_sensor_idx
     BC, BG, BM = cst[0], cst[1], cst[2]
     h_age, h_live, h_clock, _y_ring, a_lo, a_hi = cst[-6:]
@@ -1634,10 +1633,9 @@ def controller_data(setup) -> tuple:
         # issue 10: the run-time guard's box per pair (the envelope of its model-error bounds)
         arr(np.stack([o.model_error.lower for o in obs])),
         arr(np.stack([o.model_error.upper for o in obs])),
-        # issue 11: the horizon test's restart period (0: off) and the zero gain of its
-        # open-loop predictors (eq. 18 with L = 0, SetValuedObserver.predict): no vertices
-        # (_gain gives L = 0 without the weights μ(θ), issue 13)
-        int(setup.horizon_samples), np.zeros((0, 4, 2)),
+        # issue 11: the horizon test's restart period (0: off); its open-loop predictors
+        # (eq. 18 with L = 0, SetValuedObserver.predict) are the bank's lanes without a gain
+        int(setup.horizon_samples),
         # issue 11: the acceleration test (accel_test): on, its windows m, the envelope's
         # acceleration bound a(u) = F0 + |u1| Ftau[0] + |u2| Ftau[1]
         bool(sc.diagnosis.acceleration_on), arr(at.WINDOWS, i64), arr(acc.F0),
