@@ -389,7 +389,8 @@ def main(argv: list[str] | None = None) -> None:
     base = comp["reference"][0]
     for name, (total, imp, run) in comp.items():
         print(f"| {name} | {total:.2f} | {imp:.2f} | {run:.2f} | {total - base:+.2f} |")
-    print("\n(targets: first-run compile <= 15 s, cached runs add <= 1 s)\n")
+    print("\n(targets of issue 6: first-run compile <= 15 s, not met since the loop grew, "
+          "README 'Performance'; cached runs add <= 1 s)\n")
 
     camp = bench_campaign(versions, args.campaign_runs, args.campaign_repeats)
     print(f"### (d) campaign healthy.toml: {args.campaign_runs} runs of 3 s, four pairs, all "
