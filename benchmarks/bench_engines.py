@@ -107,7 +107,7 @@ def _fast_block(n, ctrl, cst, scr, xl, xu, P, BC2, BG2, BM2):
     and hull of every pair, the model-error coefficients M(u), H(u), eq. (18) + reduction of
     all P observers at once (stored into copies, so every step starts from the same sets)."""
     BC, BG, BM = cst[0], cst[1], cst[2]
-    bw, ys, u, Mu, Hu = scr[0], scr[5], scr[9], scr[10], scr[11]
+    bw, ys, u, Mu, Hu = scr[0], scr[4], scr[7], scr[8], scr[9]
     h_lo, h_hi = scr[-5], scr[-4]
     sums = bw[-2]
     M0, Mt, H0, Ht, vb = ctrl[15], ctrl[16], ctrl[17], ctrl[18], ctrl[13]
@@ -149,10 +149,10 @@ def bench_step(reps: int) -> dict[str, tuple[float, float] | None]:
 
     P = len(setup.observers)
     # the bank's inputs of sample k: the readings of each pair and the applied torque
-    ys, scr = fi.scr[5], fi.scr
+    ys, scr = fi.scr[4], fi.scr
     for j in range(P):
         ys[j] = fi.logs[3][k - 1][setup.pair_sensor_idx[j]]
-    scr[9][:] = u
+    scr[7][:] = u
     xl, xu = fi.out[3][k - 1].copy(), fi.out[4][k - 1].copy()
     args = (fi.ctrl, fi.cstate, scr, xl, xu, P, BC.copy(), BG.copy(), BM.copy())
     _fast_block(BLOCK, *args)  # compile / load

@@ -1019,8 +1019,8 @@ def _control_scratch(P, T, nv, nr, s, M0, H0):
     """Scratch buffers of :func:`_control_step` for P pairs and T tests (allocated once per
     chunk, or once per monitor); nv polytope vertices, nr PCA directions, reduction order s."""
     return (
-        _bank_workspace(nv, nr, s), np.empty(s + 8), np.empty(1), np.empty(2), np.empty(2),
-        np.empty((P, 2)), np.empty((P, 4)), np.empty(4), np.empty(2), np.zeros(2),
+        _bank_workspace(nv, nr, s), np.empty(1), np.empty(2), np.empty(2),
+        np.empty((P, 2)), np.empty((P, 4)), np.empty(2), np.zeros(2),
         np.empty(M0.shape), np.empty(H0.shape), np.zeros(4, dtype=np.bool_),
         np.zeros(2, dtype=np.bool_), np.zeros(P, dtype=np.bool_), np.zeros(P, dtype=np.bool_),
         np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_), np.zeros(4), np.zeros(2),
@@ -1057,7 +1057,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     (BC, BG, BM, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
      brake_q0, brake_v0, y_last, valid_run, latch_k, pass_run, excluded, since, blend_off,
      blend_state, h_age, h_live, h_clock, y_ring, a_lo, a_hi) = cst
-    (bw, _buf, q1, lo2, hi2, ys, xi, _rs, u_cmd, u, _Mu, _Hu, kin, comm, available, unlatched,
+    (bw, q1, lo2, hi2, ys, xi, u_cmd, u, _Mu, _Hu, kin, comm, available, unlatched,
      implicated, sensor_ok, xs, qdds, u_ref_s, xb, y_g, missing, invalid, unread, released,
      readmitted, oo, xi_star, xi_lo, xi_hi, h_lo, h_hi, _bx, _acc2, _aout) = scr
     (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
@@ -1306,7 +1306,7 @@ def _observe(ctrl, cst, scr, out, r):
     P = ctrl[25].shape[0]  # pair_sensor_idx
     BC, BG, BM = cst[0], cst[1], cst[2]
     h_age, h_live, h_clock, _y_ring, a_lo, a_hi = cst[-6:]
-    bw, ys, u, Mu, Hu = scr[0], scr[5], scr[9], scr[10], scr[11]
+    bw, ys, u, Mu, Hu = scr[0], scr[4], scr[7], scr[8], scr[9]
     h_lo, h_hi, bx, acc2, aout = scr[-5:]
     sums, c4 = bw[-2], bw[-1]
     xl_log, xu_log = out[3], out[4]
@@ -1354,7 +1354,7 @@ def _observe(ctrl, cst, scr, out, r):
 def _control_step(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     """One controller sample: :func:`_decide` on the readings y_all (4,), then, if it runs on,
     :func:`_observe` with the saturated torque it applies. Returns True if it runs on (the
-    torque is ``scr[9]`` and row r of ``out[1]``); False once stopped (category 0)."""
+    torque is ``scr[7]`` and row r of ``out[1]``); False once stopped (category 0)."""
     on = _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp)
     if on:
         _observe(ctrl, cst, scr, out, r)
@@ -1387,7 +1387,7 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
     # simulation's loop calls (a literal 0 would compile, and cache, a second specialisation)
     r0 = np.int64(0)
     if k > 0 and istate[_I_MODE] != _MODE_OFF:
-        u = scr[9]
+        u = scr[7]
         u[0] = torque[0]
         u[1] = torque[1]
         _observe(ctrl, cst, scr, out, r0)  # X̂_k from X̂_{k−1}, y_{k−1} and the applied u_{k−1}
@@ -1506,7 +1506,7 @@ def _run_chunk(k0, k1, rb, ctrl, plant, cst, pst, out, sim_logs, scr, lscr):
     x_log, y_log, in_hull, limit_log = sim_logs
     xl_log, xu_log = out[3], out[4]
     P = ctrl[25].shape[0]  # pair_sensor_idx
-    u = scr[9]
+    u = scr[7]
     q, y_all, hit = lscr
     for k in range(k0, k1):
         r = k - rb
@@ -1653,9 +1653,8 @@ def _bank_lanes(obs, horizon: bool) -> tuple:
     (1, LANES) 1.0/0.0, v_bound (2, LANES), omega (4, LANES), basis, basis_inv (16, LANES)
     rows i*4 + j)``."""
     P = len(obs)
-    n_obs = P * (2 if horizon else 1)
-    if n_obs > LANES:
-        raise ConfigError(f"engine 'fast' runs at most {LANES} set observers, got {n_obs}")
+    if 2 * P > LANES:  # the state reserves lane P + i for pair i's predictor, horizon or not
+        raise ConfigError(f"engine 'fast' runs at most {LANES // 2} sensor pairs, got {P}")
     nv = obs[0].model.design.L_vertices.shape[0]
     Lv = np.zeros((nv, 4, 2, LANES))
     gain_on = np.zeros((1, LANES))
@@ -1693,9 +1692,7 @@ def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
     # starts as X̂_i(0)); generator k of row j in row j * s + k, zero beyond the lane's m
     BC = np.zeros((4, LANES))
     BG = np.zeros((4 * s, LANES))
-    BM = np.zeros(LANES, dtype=np.int64)
-    if 2 * P > LANES:
-        raise ConfigError(f"engine 'fast' runs at most {LANES // 2} pairs, got {P}")
+    BM = np.zeros(LANES, dtype=np.int64)  # P <= LANES / 2: checked by _bank_lanes
     for i, Z in enumerate(X0):
         m = Z.num_generators
         if m > s:

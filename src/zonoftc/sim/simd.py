@@ -183,40 +183,27 @@ def vabs(typingctx, a):
     return None
 
 
-@intrinsic
-def vmax(typingctx, a, b):
-    """Python's ``max(a, b)`` lane by lane: b if b > a else a."""
-    if _is_operand(a, b):
-        return f64x8(a, b), _lanewise(
-            lambda bl, x, y: bl.select(bl.fcmp_ordered(">", y, x), y, x))
-    return None
+def _binary(name, body, doc):
+    """An intrinsic ``name(a, b)`` (vectors or floats) computing ``body(builder, a, b)``."""
+
+    def typer(typingctx, a, b):
+        if _is_operand(a, b):
+            return f64x8(a, b), _lanewise(body)
+        return None
+
+    typer.__name__ = typer.__qualname__ = name
+    typer.__doc__ = doc
+    return intrinsic(typer)
 
 
-@intrinsic
-def vmin(typingctx, a, b):
-    """Python's ``min(a, b)`` lane by lane: b if b < a else a."""
-    if _is_operand(a, b):
-        return f64x8(a, b), _lanewise(
-            lambda bl, x, y: bl.select(bl.fcmp_ordered("<", y, x), y, x))
-    return None
-
-
-@intrinsic
-def vgt(typingctx, a, b):
-    """1.0 where a > b, else 0.0 (0.0 if either is NaN)."""
-    if _is_operand(a, b):
-        return f64x8(a, b), _lanewise(
-            lambda bl, x, y: bl.select(bl.fcmp_ordered(">", x, y), _ONE, _ZERO))
-    return None
-
-
-@intrinsic
-def vge(typingctx, a, b):
-    """1.0 where a >= b, else 0.0 (0.0 if either is NaN)."""
-    if _is_operand(a, b):
-        return f64x8(a, b), _lanewise(
-            lambda bl, x, y: bl.select(bl.fcmp_ordered(">=", x, y), _ONE, _ZERO))
-    return None
+vmax = _binary("vmax", lambda bl, x, y: bl.select(bl.fcmp_ordered(">", y, x), y, x),
+               "Python's ``max(a, b)`` lane by lane: b if b > a else a.")
+vmin = _binary("vmin", lambda bl, x, y: bl.select(bl.fcmp_ordered("<", y, x), y, x),
+               "Python's ``min(a, b)`` lane by lane: b if b < a else a.")
+vgt = _binary("vgt", lambda bl, x, y: bl.select(bl.fcmp_ordered(">", x, y), _ONE, _ZERO),
+              "1.0 where a > b, else 0.0 (0.0 if either is NaN).")
+vge = _binary("vge", lambda bl, x, y: bl.select(bl.fcmp_ordered(">=", x, y), _ONE, _ZERO),
+              "1.0 where a >= b, else 0.0 (0.0 if either is NaN).")
 
 
 @intrinsic
