@@ -358,6 +358,211 @@ def _lane_guard(BC, sums, l, lower, upper, c4):
     return False
 
 
+# The acceleration test's interval arithmetic (accel_test) on vectors, lane l pair l: the same
+# operations as the scalar functions, lane by lane (the scalar branches as selects).
+_REL, _ABS = at._REL, at._ABS
+
+
+@_jit_inline
+def _vdn(x):
+    return x - (vabs(x) * _REL + _ABS)
+
+
+@_jit_inline
+def _vup(x):
+    return x + (vabs(x) * _REL + _ABS)
+
+
+@_jit_inline
+def _vmul(alo, ahi, blo, bhi):
+    p1, p2, p3, p4 = alo * blo, alo * bhi, ahi * blo, ahi * bhi
+    return _vdn(vmin(vmin(p1, p2), vmin(p3, p4))), _vup(vmax(vmax(p1, p2), vmax(p3, p4)))
+
+
+@_jit_inline
+def _vsqr(lo, hi):
+    pos = vge(lo, 0.0)  # lo >= 0
+    neg = vge(0.0, hi)  # hi <= 0
+    m = vmax(-lo, hi)
+    return (where(pos, _vdn(lo * lo), where(neg, _vdn(hi * hi), 0.0)),
+            where(pos, _vup(hi * hi), where(neg, _vup(lo * lo), _vup(m * m))))
+
+
+@_jit_inline
+def _vscale(k, lo, hi):
+    if k >= 0.0:
+        return _vdn(k * lo), _vup(k * hi)
+    return _vdn(k * hi), _vup(k * lo)
+
+
+@_jit_inline
+def _vdiv(alo, ahi, dlo, dhi):
+    qlo, qhi = _vmul(alo, ahi, 1.0 / dhi * (1.0 - _REL), 1.0 / dlo * (1.0 + _REL))
+    pos = vgt(dlo, 0.0)
+    return where(pos, qlo, -math.inf), where(pos, qhi, math.inf)
+
+
+@_jit_inline
+def _bank_sample_boxes(BC, sums, T, acc2, ax):
+    """:func:`accel_test.sample_box` of every lane (from the bank's row sums, as
+    ``sample_box_row`` and ``sample_box_widen`` do): rows 0-3 of ``ax`` the absolute box's
+    lower bounds, 4-7 its upper, 8-11 and 12-15 the relative box's."""
+    for r in range(4):
+        c = ld(BC, r)
+        cr = c - ld(BC, r - 1) if (r == 1 or r == 3) else c
+        ra = ld(sums, r) * (1.0 + 1e-12)
+        rr = ld(sums, r if (r == 0 or r == 2) else (4 if r == 1 else 5)) * (1.0 + 1e-12)
+        st(ax, r, _vdn(c - ra))
+        st(ax, 4 + r, _vup(c + ra))
+        st(ax, 8 + r, _vdn(_vdn(cr) - rr))
+        st(ax, 12 + r, _vup(_vup(cr) + rr))
+    a_abs0, a_abs1 = acc2[0], acc2[1]
+    a_rel1 = acc2[0] + acc2[1]
+    for j in range(2):
+        aa = a_abs0 if j == 0 else a_abs1
+        ar = a_abs0 if j == 0 else a_rel1
+        va = vmax(vabs(ld(ax, 2 + j)), vabs(ld(ax, 6 + j))) + T * aa
+        vr = vmax(vabs(ld(ax, 10 + j)), vabs(ld(ax, 14 + j))) + T * ar
+        dq_a = T * va * (1.0 + 1e-12)
+        dq_r = T * vr * (1.0 + 1e-12)
+        dv_a = T * aa * (1.0 + 1e-12)
+        dv_r = T * ar * (1.0 + 1e-12)
+        st(ax, j, _vdn(ld(ax, j) - dq_a))
+        st(ax, 4 + j, _vup(ld(ax, 4 + j) + dq_a))
+        st(ax, 8 + j, _vdn(ld(ax, 8 + j) - dq_r))
+        st(ax, 12 + j, _vup(ld(ax, 12 + j) + dq_r))
+        st(ax, 2 + j, _vdn(ld(ax, 2 + j) - dv_a))
+        st(ax, 6 + j, _vup(ld(ax, 6 + j) + dv_a))
+        st(ax, 10 + j, _vdn(ld(ax, 10 + j) - dv_r))
+        st(ax, 14 + j, _vup(ld(ax, 14 + j) + dv_r))
+
+
+@_jit_inline
+def _bank_accel_bounds(b, ax, P, t1, t2, al):
+    """:func:`accel_test.accel_bounds` of every pair lane over its box (rows 0-15 of ``ax``,
+    :func:`_bank_sample_boxes`); the interval sines of the live lanes by the scalar
+    ``accel_test._sin`` (libm) into rows 16-23. The bounds of channel c of pair i go to lane
+    ``2 i + c`` of rows 0 (lo) and 1 (hi) of ``al``."""
+    for l in range(P):
+        ax[16, l], ax[17, l] = at._sin(ax[9, l], ax[13, l])
+        ax[18, l], ax[19, l] = at._cos(ax[9, l], ax[13, l])
+        ax[20, l], ax[21, l] = at._sin(ax[1, l], ax[5, l])
+        ax[22, l], ax[23, l] = at._sin(ax[0, l], ax[4, l])
+    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
+    s_lo, s_hi, c_lo, c_hi = ld(ax, 16), ld(ax, 17), ld(ax, 18), ld(ax, 19)
+    sa_lo, sa_hi, s1_lo, s1_hi = ld(ax, 20), ld(ax, 21), ld(ax, 22), ld(ax, 23)
+    v1_lo, v1_hi = _vsqr(ld(ax, 2), ld(ax, 6))
+    v2_lo, v2_hi = _vsqr(ld(ax, 3), ld(ax, 7))
+    bs_lo, bs_hi = _vscale(b3, s_lo, s_hi)
+    # r1 = t1 − (b3 s (v1² − v2²) − b4 sin(x2) − b5 sin(x1) + b6 v1)
+    d_lo, d_hi = _vdn(v1_lo - v2_hi), _vup(v1_hi - v2_lo)
+    p_lo, p_hi = _vmul(bs_lo, bs_hi, d_lo, d_hi)
+    g_lo, g_hi = _vscale(b4, sa_lo, sa_hi)
+    p_lo, p_hi = _vdn(p_lo - g_hi), _vup(p_hi - g_lo)
+    g_lo, g_hi = _vscale(b5, s1_lo, s1_hi)
+    p_lo, p_hi = _vdn(p_lo - g_hi), _vup(p_hi - g_lo)
+    g_lo, g_hi = _vscale(b6, ld(ax, 2), ld(ax, 6))
+    p_lo, p_hi = _vdn(p_lo + g_lo), _vup(p_hi + g_hi)
+    r1_lo, r1_hi = _vdn(t1 - p_hi), _vup(t1 - p_lo)
+    # r2 = t2 − (b3 s v1² − b4 sin(x2) + b9 w2)
+    p_lo, p_hi = _vmul(bs_lo, bs_hi, v1_lo, v1_hi)
+    g_lo, g_hi = _vscale(b4, sa_lo, sa_hi)
+    p_lo, p_hi = _vdn(p_lo - g_hi), _vup(p_hi - g_lo)
+    g_lo, g_hi = _vscale(b9, ld(ax, 11), ld(ax, 15))
+    p_lo, p_hi = _vdn(p_lo + g_lo), _vup(p_hi + g_hi)
+    r2_lo, r2_hi = _vdn(t2 - p_hi), _vup(t2 - p_lo)
+    bc_lo, bc_hi = _vscale(b3, c_lo, c_hi)
+    d11_lo, d11_hi = _vdn(b1 + bc_lo), _vup(b1 + bc_hi)
+    d12_lo, d12_hi = _vdn(b2 + bc_lo), _vup(b2 + bc_hi)
+    d21_lo, d21_hi = _vdn(bc_lo - b8), _vup(bc_hi - b8)
+    # det = d11 b7 − d12 d21
+    e_lo, e_hi = _vscale(b7, d11_lo, d11_hi)
+    f_lo, f_hi = _vmul(d12_lo, d12_hi, d21_lo, d21_hi)
+    det_lo, det_hi = _vdn(e_lo - f_hi), _vup(e_hi - f_lo)
+    # q̈1 = (b7 r1 − d12 r2) / det
+    e_lo, e_hi = _vscale(b7, r1_lo, r1_hi)
+    f_lo, f_hi = _vmul(d12_lo, d12_hi, r2_lo, r2_hi)
+    q1_lo, q1_hi = _vdiv(_vdn(e_lo - f_hi), _vup(e_hi - f_lo), det_lo, det_hi)
+    # q̈2 = ((d11 + d12) r2 − (d21 + b7) r1) / det
+    a_lo, a_hi = _vdn(d11_lo + d12_lo), _vup(d11_hi + d12_hi)
+    e_lo, e_hi = _vmul(a_lo, a_hi, r2_lo, r2_hi)
+    a_lo, a_hi = _vdn(d21_lo + b7), _vup(d21_hi + b7)
+    f_lo, f_hi = _vmul(a_lo, a_hi, r1_lo, r1_hi)
+    q2_lo, q2_hi = _vdiv(_vdn(e_lo - f_hi), _vup(e_hi - f_lo), det_lo, det_hi)
+    st(ax, 16, q1_lo)  # the sines are spent: rows 16-19 take the bounds, then the lanes
+    st(ax, 17, q1_hi)
+    st(ax, 18, q2_lo)
+    st(ax, 19, q2_hi)
+    for i in range(P):
+        al[0, 2 * i], al[1, 2 * i] = ax[16, i], ax[17, i]
+        al[0, 2 * i + 1], al[1, 2 * i + 1] = ax[18, i], ax[19, i]
+
+
+@_jit_inline
+def _bank_store_bounds(tab_lo, tab_hi, j, al):
+    """:func:`accel_test.store_bound` of every channel at once: lane ``2 i + c`` is channel c
+    of pair i, its bounds [lo, hi] of q̈ rows 0, 1 of ``al``; the tables are (LEVELS, RING,
+    LANES), level t, ring index j at vector ``t RING + j``. The same operations, lane by lane,
+    as the scalar function (NaN for a bad or inverted bound; level t the extremes of level
+    t − 1 at j and at j − 2^(t−1), NaN if either is)."""
+    W = tab_lo.shape[1]
+    nan = splat(math.nan)
+    lo, hi = ld(al, 0), ld(al, 1)
+    ok = vge(hi, lo)  # lo <= hi; 0.0 for a NaN
+    st(tab_lo, j, where(ok, lo, nan))
+    st(tab_hi, j, where(ok, hi, nan))
+    for t in range(1, tab_lo.shape[0]):
+        h = 1 << (t - 1)
+        i2 = j - h if j >= h else j - h + W
+        a, b = ld(tab_lo, (t - 1) * W + j), ld(tab_lo, (t - 1) * W + i2)
+        st(tab_lo, t * W + j, where(vge(a, a) * vge(b, b), vmin(a, b), nan))
+        a, b = ld(tab_hi, (t - 1) * W + j), ld(tab_hi, (t - 1) * W + i2)
+        st(tab_hi, t * W + j, where(vge(a, a) * vge(b, b), vmax(a, b), nan))
+
+
+@_jit_inline
+def _bank_window_test(k, y_lane, tab_lo, tab_hi, al, n_bounds, T, chan, windows):
+    """:func:`accel_test.window_test` of every channel at once (lanes as in
+    :func:`_bank_store_bounds`); row 3 of ``al`` gets 1.0 where a channel alarms.
+
+    ``y_lane`` (RING, LANES) the readings by sample index mod RING, row 2 of ``al`` the valid
+    readings in a row, ``chan`` (3, LANES) the noise bound v and the disturbance bounds Ω_p,
+    Ω_v of each channel. The windows are tried from the shortest as the scalar test does: a
+    lane's test ends at its first window out of its valid run, with a NaN bound (no verdict)
+    or outside its band (an alarm); each band the same operations as the scalar one."""
+    W = y_lane.shape[0]
+    ik = k % W
+    yk = ld(y_lane, ik)
+    jl = ik - 1 if ik > 0 else W - 1
+    v, om_p, om_v = ld(chan, 0), ld(chan, 1), ld(chan, 2)
+    valid = ld(al, 2)
+    on = splat(1.0)  # the lanes still testing
+    alarm = splat(0.0)
+    for w in range(windows.shape[0]):
+        m = windows[w]
+        if 2 * m > k or 2 * m > n_bounds or 2 * m >= W:
+            break
+        t = 0
+        while (1 << t) < 2 * m:
+            t += 1
+        lo = ld(tab_lo, t * W + jl)
+        hi = ld(tab_hi, t * W + jl)
+        on = on * (vge(valid, 2 * m + 1) * vge(hi, lo))
+        i1 = ik - m if ik >= m else ik - m + W
+        i2 = ik - 2 * m if ik >= 2 * m else ik - 2 * m + W
+        d2 = (yk - 2.0 * ld(y_lane, i1)) + ld(y_lane, i2)
+        h = m * T
+        h2 = h * h
+        slack = 4.0 * v + 2.0 * m * (om_p + h * om_v)
+        b_lo = h2 * lo - slack
+        b_hi = h2 * hi + slack
+        tol = ((vabs(b_lo) + vabs(b_hi)) + vabs(yk)) * 1e-12
+        out = vmax(vgt(b_lo - tol, d2), vgt(d2, b_hi + tol))
+        alarm = alarm + on * out
+        on = on * (1.0 - out)
+    st(al, 3, alarm)
+
+
 @_jit
 def _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu):
     """The torque-dependent coefficients of ``ModelErrorBound``, once per sample for all pairs.
@@ -1030,9 +1235,11 @@ def _control_scratch(P, T, nv, nr, s, M0, H0):
         np.zeros(4), np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
         np.zeros(4, dtype=np.bool_), np.zeros(T, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
         np.zeros(4, dtype=np.bool_), np.empty(4), np.empty((P, 4)), np.empty((P, 4)),
-        # issue 11: □X̄ of each horizon predictor; the acceleration test's sample boxes
-        # (absolute lo, hi, relative lo, hi), a(u), the q̈ bounds
-        np.empty((P, 4)), np.empty((P, 4)), np.empty((4, 4)), np.empty(2), np.empty((2, 2)),
+        # issue 11: □X̄ of each horizon predictor; the acceleration test's sample boxes and
+        # interval sines per pair lane (_bank_sample_boxes), a(u), and per channel lane
+        # (_bank_window_test) the bounds of q̈, valid runs and alarms
+        np.empty((P, 4)), np.empty((P, 4)), np.zeros((24, LANES)), np.empty(2),
+        np.zeros((4, LANES)),
     )
 
 
@@ -1053,13 +1260,13 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
      kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
      torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
      policy, hyst, dwell_n, blend_n, readmit, n_r, rank, env_lo, env_hi, n_h, acc_on,
-     windows, _F0a, _Ftau_a, _lanes) = ctrl
+     acc_w, _F0a, _Ftau_a, _lanes) = ctrl
     (BC, BG, BM, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
      brake_q0, brake_v0, y_last, valid_run, latch_k, pass_run, excluded, since, blend_off,
-     blend_state, h_age, h_live, h_clock, y_ring, a_lo, a_hi) = cst
+     blend_state, h_age, h_live, h_clock, y_lane, a_lo, a_hi) = cst
     (bw, q1, lo2, hi2, ys, xi, u_cmd, u, _Mu, _Hu, kin, comm, available, unlatched,
      implicated, sensor_ok, xs, qdds, u_ref_s, xb, y_g, missing, invalid, unread, released,
-     readmitted, oo, xi_star, xi_lo, xi_hi, h_lo, h_hi, _bx, _acc2, _aout) = scr
+     readmitted, oo, xi_star, xi_lo, xi_hi, h_lo, h_hi, _ax, _acc2, al) = scr
     (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
      jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log, hr_log,
      ha_log, acc_log) = out
@@ -1074,9 +1281,16 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
         for j in range(4):
             unread[j] = missing[j] or invalid[j]
         y_all = y_g
-        ring = y_ring.shape[1]
-        for j in range(4):  # the acceleration test's readings (gated: never a NaN)
-            y_ring[j, k % ring] = y_all[j]
+        ring = y_lane.shape[0]
+        for i in range(P):  # the acceleration test's readings (gated: never a NaN)
+            for c in range(2):
+                y_lane[k % ring, 2 * i + c] = y_all[pair_sensor_idx[i, c]]
+        if acc_on:  # the acceleration test of every channel (accel_test.window_test)
+            for i in range(P):
+                for c in range(2):
+                    al[2, 2 * i + c] = valid_run[pair_sensor_idx[i, c]]
+            windows, chan = acc_w
+            _bank_window_test(k, y_lane, a_lo, a_hi, al, h_clock[0], dt, chan, windows)
         _update_history(k, y_all, y_prev, y_prev2, last_change, partner_at, bad_step, res,
                         is_hall, partner)
         new_alarm = False
@@ -1104,15 +1318,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                 if h_live[i]:
                     ha_log[r, i] = h_age[i]
             horizon_log[r, i] = h_alarm
-            a_alarm = False
-            if acc_on:  # the acceleration test of both channels (accel_test.window_test)
-                for c in range(2):
-                    sc_ = pair_sensor_idx[i, c]
-                    om_p = omega[i, 0] if c == 0 else omega[i, 0] + omega[i, 1]
-                    om_v = omega[i, 2] if c == 0 else omega[i, 2] + omega[i, 3]
-                    if at.window_test(k, y_ring[sc_], a_lo[i, c], a_hi[i, c], valid_run[sc_],
-                                      h_clock[0], dt, v_bound[i, c], om_p, om_v, windows):
-                        a_alarm = True
+            a_alarm = acc_on and (al[3, 2 * i] != 0.0 or al[3, 2 * i + 1] != 0.0)
             acc_log[r, i] = a_alarm
             alarm[r, i] = not ok or g or h_alarm or a_alarm  # indeterminate: an alarm
             _lane_hull(BC, sums, i, xl_log[r, i], xu_log[r, i])
@@ -1302,31 +1508,25 @@ def _observe(ctrl, cst, scr, out, r):
     """
     b, dt = ctrl[0], ctrl[1]
     M0, Mtau, H0, Htau = ctrl[15], ctrl[16], ctrl[17], ctrl[18]
-    n_h, acc_on, _windows, F0a, Ftau_a, _lanes = ctrl[-6:]
+    n_h, acc_on, _acc_w, F0a, Ftau_a, _lanes = ctrl[-6:]
     P = ctrl[25].shape[0]  # pair_sensor_idx
     BC, BG, BM = cst[0], cst[1], cst[2]
-    h_age, h_live, h_clock, _y_ring, a_lo, a_hi = cst[-6:]
+    h_age, h_live, h_clock, _y_lane, a_lo, a_hi = cst[-6:]
     bw, ys, u, Mu, Hu = scr[0], scr[4], scr[7], scr[8], scr[9]
-    h_lo, h_hi, bx, acc2, aout = scr[-5:]
+    h_lo, h_hi, ax, acc2, al = scr[-5:]
     sums, c4 = bw[-2], bw[-1]
     xl_log, xu_log = out[3], out[4]
     _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu)
     h_clock[0] += 1
     restart = n_h > 0 and h_clock[0] % n_h == 0
     if acc_on:  # the bounds of q̈ over this sample (from X̂_k, before it advances)
-        ring = a_lo.shape[3]
+        ring = a_lo.shape[1]
         jr = (h_clock[0] - 1) % ring
         for j in range(2):
             acc2[j] = F0a[j] + abs(u[0]) * Ftau_a[0, j] + abs(u[1]) * Ftau_a[1, j]
-        for i in range(P):  # accel_test.sample_box from the row sums of _decide
-            _lane_center(BC, i, c4)
-            for q in range(4):
-                at.sample_box_row(c4, q, sums[q, i], _relative_sum(sums, q, i), bx[0], bx[1],
-                                  bx[2], bx[3])
-            at.sample_box_widen(dt, acc2, bx[0], bx[1], bx[2], bx[3])
-            at.accel_bounds(b, bx[0], bx[1], bx[2], bx[3], u[0], u[1], aout)
-            for c in range(2):
-                at.store_bound(a_lo[i, c], a_hi[i, c], jr, aout[c, 0], aout[c, 1])
+        _bank_sample_boxes(BC, sums, dt, acc2, ax)  # from the row sums of _decide
+        _bank_accel_bounds(b, ax, P, u[0], u[1], al)
+        _bank_store_bounds(a_lo, a_hi, jr, al)
     mmax = _bank_load(BM, P, xl_log[r], xu_log[r], h_lo, h_hi, ys, n_h, h_live, bw)
     _bank_step(ctrl, Mu, Hu, u, bw, BC, BG, mmax)  # eqs. (14), (18)
     _bank_store(BC, BG, BM, P, bw, mmax)
@@ -1638,7 +1838,8 @@ def controller_data(setup) -> tuple:
         int(setup.horizon_samples),
         # issue 11: the acceleration test (accel_test): on, its windows m, the envelope's
         # acceleration bound a(u) = F0 + |u1| Ftau[0] + |u2| Ftau[1]
-        bool(sc.diagnosis.acceleration_on), arr(at.WINDOWS, i64), arr(acc.F0),
+        bool(sc.diagnosis.acceleration_on), (arr(at.WINDOWS, i64), _channel_lanes(obs)),
+        arr(acc.F0),
         arr(acc.Ftau),
         # issue 13: the per-observer data in the lanes of the observer bank
         _bank_lanes(obs, int(setup.horizon_samples) > 0),
@@ -1677,6 +1878,21 @@ def _bank_lanes(obs, horizon: bool) -> tuple:
         Tbi[..., lane] = o.basis_inv
     return (_arr(Lv.reshape(nv * 8, LANES)), gain_on, vb, om, _arr(Tb.reshape(16, LANES)),
             _arr(Tbi.reshape(16, LANES)))
+
+
+def _channel_lanes(obs) -> np.ndarray:
+    """The acceleration test's per-channel constants in its lanes (:func:`_bank_window_test`,
+    lane ``2 i + c`` channel c of pair i, zero beyond): the noise bound v, the disturbance
+    bounds of the channel's angle and speed (Ω per sample; q2 relative: Ω of x1 plus Ω of x2,
+    the scalar test's ``om_p``, ``om_v``)."""
+    chan = np.zeros((3, LANES))
+    for i, o in enumerate(obs):
+        om = np.asarray(o.omega, dtype=np.float64)
+        for c in range(2):
+            chan[0, 2 * i + c] = o.v_bound[c]
+            chan[1, 2 * i + c] = om[0] if c == 0 else om[0] + om[1]
+            chan[2, 2 * i + c] = om[2] if c == 0 else om[2] + om[3]
+    return _arr(chan)
 
 
 def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
@@ -1725,10 +1941,11 @@ def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
         # issue 11: the horizon predictors' ages, live flags, and the number of observer
         # steps so far (the restart clock); their sets are lanes P.. of the bank
         np.zeros(P, dtype=i64), np.ones(P, dtype=np.bool_), np.zeros(1, dtype=i64),
-        # issue 11: the acceleration test's rings: the gated readings per sensor, the bounds
-        # of q̈ per pair and channel over each sample (by sample index mod at.RING)
-        np.zeros((4, at.RING)), np.full((P, 2, at.LEVELS, at.RING), np.nan),
-        np.full((P, 2, at.LEVELS, at.RING), np.nan),
+        # issue 11: the acceleration test's rings, lane 2 i + c channel c of pair i
+        # (_bank_window_test): the gated readings and the tables of the bounds of q̈ over each
+        # sample (at.store_bound), by sample index mod at.RING
+        np.zeros((at.RING, LANES)), np.full((at.LEVELS, at.RING, LANES), np.nan),
+        np.full((at.LEVELS, at.RING, LANES), np.nan),
     )
 
 
