@@ -159,7 +159,8 @@ class Monitor:
         self._dt = float(setup.scenario.simulation.dt)
         self._x_ref = np.ascontiguousarray(setup.x_ref, dtype=float)
         self._u_ref = np.ascontiguousarray(setup.u_ref, dtype=float)
-        self._ctrl = F.controller_data(setup)
+        # the monitor's kernel is the eight-lane one (F.kernels_at: one compile for any pairs)
+        self._ctrl = F.controller_data(setup, F.LANES)
         self._scr, self._out = self._buffers()
         self._ref_x = np.zeros((1, 4))  # a reference given to step()
         self._ref_u = np.zeros((1, 2))
@@ -265,7 +266,7 @@ class Monitor:
     # ------------------------------------------------------------------ the loop
     def reset(self) -> None:
         """Back to sample 0: the initial sets, nothing latched or isolated, running."""
-        fresh = F.controller_state(self._setup, self._x0)
+        fresh = F.controller_state(self._setup, self._x0, F.LANES)
         if not hasattr(self, "_cst"):
             self._cst = fresh
         else:  # in place: the compiled struct holds these very arrays
@@ -288,7 +289,7 @@ class Monitor:
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the step kernel, on throwaway buffers: the
         monitor's state is not touched."""
-        st = self._struct(F.controller_state(self._setup, self._x0), *self._buffers(),
+        st = self._struct(F.controller_state(self._setup, self._x0, F.LANES), *self._buffers(),
                           self._y_hold.copy())
         F._monitor_sample(0, False, st)
         F._monitor_sample(0, True, st)

@@ -15,7 +15,7 @@ from test_fail_safe import SLOW_FREEZE, SUSPENDED_BRAKE
 from zonoftc.errors import ConfigError
 from zonoftc.scenario import load_scenario
 from zonoftc.sim.closed_loop import run_reference
-from zonoftc.sim.fast import run_fast
+from zonoftc.sim.fast import FastInputs, run_fast
 from zonoftc.sim.setup import prepare
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
@@ -211,3 +211,34 @@ def test_fast_engine_does_not_mutate_the_setup(runs):
     assert_array_equal(setup.x0, x0)
     assert_array_equal(again.x, fast.x)
     assert np.all(np.isfinite(again.X_hat_upper))
+
+
+WIDTH_CASES = {
+    "hall_outage_stop": CASES["hall_outage_stop"],
+    # every pair test (the horizon predictors in lanes 2, 3; the acceleration test's channels
+    # in all four), a slow freeze that the new tests see
+    "slow_freeze_all_tests": {**SLOW_FREEZE, "simulation.duration": 1.0,
+                              "estimators.pairs": ["S1H-S2E", "S1E-S2E"],
+                              "diagnosis.detectors": ["residual", "horizon", "acceleration"]},
+}
+
+
+@pytest.mark.parametrize("case", list(WIDTH_CASES))
+def test_a_wider_observer_bank_gives_the_same_result_bit_for_bit(case):
+    """Two pairs run on four-lane vectors (fast.bank_width); on the eight-lane kernels
+    (fast.kernels_at) every array is the same bit for bit: each lane's arithmetic is the same
+    whatever the width, and the unused lanes touch nothing."""
+    setup = prepare(_scenario(WIDTH_CASES[case]))
+    assert FastInputs(setup).lanes == 4
+    narrow = run_fast(setup)
+    wide = run_fast(setup, lanes=8)
+    for name in EXACT + CLOSE + ("accel", "horizon"):
+        assert_array_equal(getattr(wide, name), getattr(narrow, name), err_msg=name)
+    assert wide.events == narrow.events
+
+
+def test_an_observer_bank_too_narrow_for_the_pairs_is_refused():
+    setup = prepare(_scenario({"simulation.duration": 0.1, "faults": [],
+                               "estimators.pairs": ALL_PAIRS}))
+    with pytest.raises(ConfigError, match="at most 2 sensor pairs"):
+        run_fast(setup, lanes=4)

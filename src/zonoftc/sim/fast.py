@@ -94,8 +94,10 @@ os.environ.setdefault(
     str(Path.home() / ".cache" / "zonoftc" / "numba" / _kernel_sources_digest()),
 )
 
+import functools
 import math
 import sys
+import types
 
 import numba
 import numpy as np
@@ -134,6 +136,7 @@ from zonoftc.errors import ConfigError
 from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
 from zonoftc.sensors import JOINT_OF, TIME_EPS
 from zonoftc.sets.zonotope import BOX_MARGIN_ULPS
+from zonoftc.sim import simd
 from zonoftc.sim.results import SimulationResult
 from zonoftc.sim.setup import (
     BRAKE_DECELERATION,
@@ -1079,10 +1082,9 @@ def _bank_store(BC, BG, BM, P, bw, mmax):
 
 
 @_jit_alloc
-def _bank_workspace(nv, nr, s):
-    """Scratch of the observer bank (:func:`_bank_step`), (rows, LANES) each; zeros, so that
-    a lane that never runs holds finite numbers."""
-    n = LANES
+def _bank_workspace(nv, nr, s, n):
+    """Scratch of the observer bank (:func:`_bank_step`) of n lanes, (rows, n) each; zeros, so
+    that a lane that never runs holds finite numbers."""
     w = s + 6
     return (
         np.zeros((1, n)), np.zeros((1, n)),
@@ -1220,11 +1222,12 @@ def _brake_step(x, dt, deceleration):
 #           monitor's one-row buffers, r = 0). A stopped controller (category 0) repeats row
 #           ``rp`` (the previous sample: k − 1, or 0 for the monitor, where it is a no-op).
 @_jit_alloc
-def _control_scratch(P, T, nv, nr, s, M0, H0):
+def _control_scratch(P, T, nv, nr, s, M0, H0, n):
     """Scratch buffers of :func:`_control_step` for P pairs and T tests (allocated once per
-    chunk, or once per monitor); nv polytope vertices, nr PCA directions, reduction order s."""
+    chunk, or once per monitor); nv polytope vertices, nr PCA directions, reduction order s,
+    n lanes of the observer bank."""
     return (
-        _bank_workspace(nv, nr, s), np.empty(1), np.empty(2), np.empty(2),
+        _bank_workspace(nv, nr, s, n), np.empty(1), np.empty(2), np.empty(2),
         np.empty((P, 2)), np.empty((P, 4)), np.empty(2), np.zeros(2),
         np.empty(M0.shape), np.empty(H0.shape), np.zeros(4, dtype=np.bool_),
         np.zeros(2, dtype=np.bool_), np.zeros(P, dtype=np.bool_), np.zeros(P, dtype=np.bool_),
@@ -1238,8 +1241,7 @@ def _control_scratch(P, T, nv, nr, s, M0, H0):
         # issue 11: □X̄ of each horizon predictor; the acceleration test's sample boxes and
         # interval sines per pair lane (_bank_sample_boxes), a(u), and per channel lane
         # (_bank_window_test) the bounds of q̈, valid runs and alarms
-        np.empty((P, 4)), np.empty((P, 4)), np.zeros((24, LANES)), np.empty(2),
-        np.zeros((4, LANES)),
+        np.empty((P, 4)), np.empty((P, 4)), np.zeros((24, n)), np.empty(2), np.zeros((4, n)),
     )
 
 
@@ -1255,7 +1257,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     (:func:`_observe`).
     """
     (b, dt, _T3, _taylor_order, _theta_mean, _theta_scale, _W, _rho_lo, _rho_hi, _bits, _L_vertices,
-     _basis, _basis_inv, v_bound, omega, _M0, _Mtau, _H0, _Htau, _s, _method, K, P_w, tau_max,
+     _basis, _basis_inv, v_bound, _omega, _M0, _Mtau, _H0, _Htau, _s, _method, K, P_w, tau_max,
      stop_limit, pair_sensor_idx, is_hall, joint_idx, joint_w, res, test_mask, safety_on,
      kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
      torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
@@ -1514,7 +1516,7 @@ def _observe(ctrl, cst, scr, out, r):
     h_age, h_live, h_clock, _y_lane, a_lo, a_hi = cst[-6:]
     bw, ys, u, Mu, Hu = scr[0], scr[4], scr[7], scr[8], scr[9]
     h_lo, h_hi, ax, acc2, al = scr[-5:]
-    sums, c4 = bw[-2], bw[-1]
+    sums = bw[-2]
     xl_log, xu_log = out[3], out[4]
     _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu)
     h_clock[0] += 1
@@ -1731,6 +1733,41 @@ def _run_chunk(k0, k1, rb, ctrl, plant, cst, pst, out, sim_logs, scr, lscr):
         limit_log[r, 1] = hit[1]
 
 
+# ---------------------------------------------------------------- lane widths
+@functools.cache
+def kernels_at(lanes: int) -> dict:
+    """This module's compiled kernels for an observer bank of ``lanes`` lanes
+    (:func:`bank_width`), by name: ``kernels_at(n)["_run_chunk"]``.
+
+    The module's own functions are the eight-lane ones (:data:`simd.LANES`). For another width
+    every numba function of this module is rebuilt from its Python function with the same
+    options over a copy of the module's globals in which ``LANES``, ``ld``, ``st`` and
+    ``splat`` are that width's (:func:`simd.memory_ops`) and the kernels are each other's
+    rebuilt versions: the very source, compiled once more (the width is a compile-time
+    constant of the bank's loops and vectors). Each rebuilt kernel's qualified name ends in
+    ``_x<lanes>``, so numba's on-disk cache keeps the widths apart. The arrays a kernel runs on
+    must have been allocated for its width (:func:`controller_data`, :func:`controller_state`,
+    :func:`control_scratch` of ``lanes``; checked by :class:`FastInputs`): ``ld`` and ``st``
+    do not check bounds.
+    """
+    if lanes == LANES:
+        return globals()
+    g = dict(globals())
+    g.update(simd.memory_ops(lanes))
+    for name, obj in list(g.items()):
+        if not (isinstance(obj, numba.core.dispatcher.Dispatcher)
+                and obj.py_func.__globals__ is globals()):
+            continue  # not a kernel of this module (supervision's, accel_test's: no vectors)
+        py = obj.py_func
+        f = types.FunctionType(py.__code__, g, py.__name__, py.__defaults__, py.__closure__)
+        f.__qualname__ = f"{py.__qualname__}_x{lanes}"
+        f.__doc__ = py.__doc__
+        disp = numba.jit(**obj.targetoptions)(f)
+        disp.enable_caching()
+        g[name] = disp
+    return g
+
+
 # ---------------------------------------------------------------- Python side
 def _arr(a, dtype=np.float64):
     return np.ascontiguousarray(np.asarray(a, dtype=dtype))
@@ -1758,14 +1795,48 @@ def control_scratch(ctrl: tuple, P: int, T: int) -> tuple:
     problem data ``ctrl`` (:func:`controller_data`), P pairs and T tests: allocated by the
     caller, once per run or monitor, since the kernels run without the NRT."""
     return _control_scratch(P, T, ctrl[9].shape[0], ctrl[6].shape[1], ctrl[19], ctrl[15],
-                            ctrl[17])
+                            ctrl[17], lanes_of(ctrl))
 
 
-def controller_data(setup) -> tuple:
+def bank_width(P: int) -> int:
+    """Lanes of the observer bank for P pairs: the narrowest vector (:data:`simd.WIDTHS`) that
+    holds the 2 P set observers (the pair observers and their horizon predictors; the state
+    reserves a predictor's lane, horizon test or not). Two pairs run on four lanes: on this
+    machine a four-lane operation is a 256-bit instruction of twice the throughput of an
+    eight-lane 512-bit one (README, Performance).
+
+    Raises
+    ------
+    ConfigError
+        More pairs than the widest vector holds.
+    """
+    for n in simd.WIDTHS:
+        if 2 * P <= n:
+            return n
+    raise ConfigError(f"engine 'fast' runs at most {max(simd.WIDTHS) // 2} sensor pairs, got {P}")
+
+
+def _lanes_for(P: int, lanes: int | None) -> int:
+    """``lanes`` (:func:`bank_width` of P if None), checked to hold the 2 P observers."""
+    n = bank_width(P) if lanes is None else int(lanes)
+    if n not in simd.WIDTHS or 2 * P > n:  # lane P + i: pair i's predictor, horizon or not
+        raise ConfigError(f"an observer bank of {n} lanes (widths {simd.WIDTHS}) holds at most "
+                          f"{n // 2} sensor pairs, got {P}")
+    return n
+
+
+def lanes_of(ctrl: tuple) -> int:
+    """Lanes of the observer bank of the problem data ``ctrl`` (:func:`controller_data`)."""
+    return int(ctrl[-1][1].shape[1])  # gain_on (1, lanes)
+
+
+def controller_data(setup, lanes: int | None = None) -> tuple:
     """The controller's problem data ``ctrl`` of a :class:`SimulationSetup` (the tuple
     :func:`_decide` and :func:`_observe` unpack): model, designs, noise bounds, model-error
     coefficients, gains, limits, the fail-safe numbers, the sensor resolutions. Nothing of the
-    plant's true state nor of the fault schedule.
+    plant's true state nor of the fault schedule. ``lanes``: of the observer bank
+    (:func:`bank_width` of the pairs unless given); the kernels that run on ``ctrl`` are those
+    of :func:`kernels_at` that width.
 
     Raises
     ------
@@ -1787,6 +1858,7 @@ def controller_data(setup) -> tuple:
             "run this scenario with engine='reference'"
         )
     obs = setup.observers
+    n = _lanes_for(len(obs), lanes)
     poly = setup.designs.polytope
     ctrl = setup.controller
     sf = setup.safety
@@ -1838,31 +1910,28 @@ def controller_data(setup) -> tuple:
         int(setup.horizon_samples),
         # issue 11: the acceleration test (accel_test): on, its windows m, the envelope's
         # acceleration bound a(u) = F0 + |u1| Ftau[0] + |u2| Ftau[1]
-        bool(sc.diagnosis.acceleration_on), (arr(at.WINDOWS, i64), _channel_lanes(obs)),
+        bool(sc.diagnosis.acceleration_on), (arr(at.WINDOWS, i64), _channel_lanes(obs, n)),
         arr(acc.F0),
         arr(acc.Ftau),
         # issue 13: the per-observer data in the lanes of the observer bank
-        _bank_lanes(obs, int(setup.horizon_samples) > 0),
+        _bank_lanes(obs, int(setup.horizon_samples) > 0, n),
     )
 
 
-def _bank_lanes(obs, horizon: bool) -> tuple:
-    """The observers' own data in the lanes of the observer bank (:data:`LANES`, the lane
-    last): lane i the pair observer i, lane P + i its open-loop horizon predictor (if
-    ``horizon``: zero gain, the same bounds and basis); unused lanes have L = 0, identity
-    bases, zero bounds. Returns ``(L_vertices (nv * 8, LANES) rows v*8 + i*2 + j, gain_on
-    (1, LANES) 1.0/0.0, v_bound (2, LANES), omega (4, LANES), basis, basis_inv (16, LANES)
-    rows i*4 + j)``."""
+def _bank_lanes(obs, horizon: bool, n: int) -> tuple:
+    """The observers' own data in the n lanes of the observer bank (the lane last): lane i the
+    pair observer i, lane P + i its open-loop horizon predictor (if ``horizon``: zero gain, the
+    same bounds and basis); unused lanes have L = 0, identity bases, zero bounds. Returns
+    ``(L_vertices (nv * 8, n) rows v*8 + i*2 + j, gain_on (1, n) 1.0/0.0, v_bound (2, n),
+    omega (4, n), basis, basis_inv (16, n) rows i*4 + j)``."""
     P = len(obs)
-    if 2 * P > LANES:  # the state reserves lane P + i for pair i's predictor, horizon or not
-        raise ConfigError(f"engine 'fast' runs at most {LANES // 2} sensor pairs, got {P}")
     nv = obs[0].model.design.L_vertices.shape[0]
-    Lv = np.zeros((nv, 4, 2, LANES))
-    gain_on = np.zeros((1, LANES))
-    vb = np.zeros((2, LANES))
-    om = np.zeros((4, LANES))
-    Tb = np.zeros((4, 4, LANES))
-    Tbi = np.zeros((4, 4, LANES))
+    Lv = np.zeros((nv, 4, 2, n))
+    gain_on = np.zeros((1, n))
+    vb = np.zeros((2, n))
+    om = np.zeros((4, n))
+    Tb = np.zeros((4, 4, n))
+    Tbi = np.zeros((4, 4, n))
     Tb[np.arange(4), np.arange(4), :] = 1.0
     Tbi[np.arange(4), np.arange(4), :] = 1.0
     lanes = [(i, o, True) for i, o in enumerate(obs)]
@@ -1876,16 +1945,16 @@ def _bank_lanes(obs, horizon: bool) -> tuple:
         om[:, lane] = o.omega
         Tb[..., lane] = o.basis
         Tbi[..., lane] = o.basis_inv
-    return (_arr(Lv.reshape(nv * 8, LANES)), gain_on, vb, om, _arr(Tb.reshape(16, LANES)),
-            _arr(Tbi.reshape(16, LANES)))
+    return (_arr(Lv.reshape(nv * 8, n)), gain_on, vb, om, _arr(Tb.reshape(16, n)),
+            _arr(Tbi.reshape(16, n)))
 
 
-def _channel_lanes(obs) -> np.ndarray:
+def _channel_lanes(obs, n: int) -> np.ndarray:
     """The acceleration test's per-channel constants in its lanes (:func:`_bank_window_test`,
     lane ``2 i + c`` channel c of pair i, zero beyond): the noise bound v, the disturbance
     bounds of the channel's angle and speed (Ω per sample; q2 relative: Ω of x1 plus Ω of x2,
     the scalar test's ``om_p``, ``om_v``)."""
-    chan = np.zeros((3, LANES))
+    chan = np.zeros((3, n))
     for i, o in enumerate(obs):
         om = np.asarray(o.omega, dtype=np.float64)
         for c in range(2):
@@ -1895,20 +1964,22 @@ def _channel_lanes(obs) -> np.ndarray:
     return _arr(chan)
 
 
-def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
+def controller_state(setup, x0: np.ndarray | None = None, lanes: int | None = None) -> tuple:
     """The controller's initial state ``cstate`` (the tuple :func:`_decide` unpacks): the
     initial sets X̂_i(0) = x0 ⊕ r I₄ B⁴ (x0 of the scenario unless given, r its
-    ``initial_radius``), nothing latched or isolated, an empty history, running."""
+    ``initial_radius``), nothing latched or isolated, an empty history, running; the observer
+    bank of ``lanes`` lanes (:func:`bank_width` of the pairs unless given)."""
     obs = setup.observers
     P = len(obs)
+    n = _lanes_for(P, lanes)
     s = int(setup.scenario.estimators.reduction_order)
     x0 = setup.x0 if x0 is None else x0
     X0 = [o.initial_set(x0, setup.initial_radius) for o in obs]
     # the observer bank (_bank_step): lane i X̂_i, lane P + i the horizon predictor X̄_i (it
     # starts as X̂_i(0)); generator k of row j in row j * s + k, zero beyond the lane's m
-    BC = np.zeros((4, LANES))
-    BG = np.zeros((4 * s, LANES))
-    BM = np.zeros(LANES, dtype=np.int64)  # P <= LANES / 2: checked by _bank_lanes
+    BC = np.zeros((4, n))
+    BG = np.zeros((4 * s, n))
+    BM = np.zeros(n, dtype=np.int64)
     for i, Z in enumerate(X0):
         m = Z.num_generators
         if m > s:
@@ -1944,8 +2015,8 @@ def controller_state(setup, x0: np.ndarray | None = None) -> tuple:
         # issue 11: the acceleration test's rings, lane 2 i + c channel c of pair i
         # (_bank_window_test): the gated readings and the tables of the bounds of q̈ over each
         # sample (at.store_bound), by sample index mod at.RING
-        np.zeros((at.RING, LANES)), np.full((at.LEVELS, at.RING, LANES), np.nan),
-        np.full((at.LEVELS, at.RING, LANES), np.nan),
+        np.zeros((at.RING, n)), np.full((at.LEVELS, at.RING, n), np.nan),
+        np.full((at.LEVELS, at.RING, n), np.nan),
     )
 
 
@@ -1988,10 +2059,14 @@ class FastInputs:
     buffers of C + 1 rows for chunks of at most C samples (issue 13, long runs): the caller fills
     the reference rows of each chunk and carries its last row into row 0
     (:func:`zonoftc.sim.longrun.run_chunked`).
+
+    ``lanes``: of the observer bank, :func:`bank_width` of the pairs unless given (a wider bank
+    gives the same results, lane by lane the same operations: a test).
     """
 
-    def __init__(self, setup, rows: int | None = None) -> None:
-        self.ctrl = controller_data(setup)
+    def __init__(self, setup, rows: int | None = None, lanes: int | None = None) -> None:
+        self.lanes = bank_width(len(setup.observers)) if lanes is None else int(lanes)
+        self.ctrl = controller_data(setup, self.lanes)
         sc = setup.scenario
         sensors = setup.sensors()
         sf = setup.safety
@@ -2019,7 +2094,7 @@ class FastInputs:
         )
         P = self.P
         T_tests = setup.test_mask.shape[0]
-        self.cstate = controller_state(setup)
+        self.cstate = controller_state(setup, lanes=self.lanes)
         self.pstate = (arr(setup.x0).copy(), arr(sensors.q0[[0, 0, 1, 1]]).copy(),
                        np.zeros(4, dtype=i64), np.zeros(4, dtype=i64))
         self.out = controller_outputs(n, P, T_tests)
@@ -2027,6 +2102,10 @@ class FastInputs:
                          np.zeros((n, 2), dtype=np.bool_))
         self.scr = control_scratch(self.ctrl, P, T_tests)  # the loop allocates nothing
         self.lscr = (np.empty(2), np.empty(4), np.zeros(2, dtype=np.bool_))
+        self._kernel = kernels_at(self.lanes)["_run_chunk"]
+        widths = {lanes_of(self.ctrl), self.cstate[0].shape[1], self.scr[-1].shape[1]}
+        if widths != {self.lanes}:  # ld/st do not check bounds: never a kernel on other arrays
+            raise AssertionError(f"observer bank arrays of {widths} lanes, kernel {self.lanes}")
         (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
          jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log, hr_log,
          ha_log, acc_log) = self.out
@@ -2045,16 +2124,16 @@ class FastInputs:
         compile), without running a sample: what the first :meth:`run` would pay, paid before
         the loop's timer starts (issue 13: ``realtime_factor`` is the loop alone). Once per
         process: later runs (a campaign worker's) find the loaded code and skip the typing."""
-        if _run_chunk.signatures:
+        if self._kernel.signatures:
             return
         args = (0, 0, 0, self.ctrl, self.plant, self.cstate, self.pstate, self.out,
                 self.sim_logs, self.scr, self.lscr)
-        _run_chunk.compile(tuple(numba.typeof(a) for a in args))
+        self._kernel.compile(tuple(numba.typeof(a) for a in args))
 
     def run(self, k0: int, k1: int, rb: int = 0) -> None:
         """Advance the loop over samples k0..k1-1, sample k in row k − rb (:func:`_run_chunk`)."""
-        _run_chunk(k0, k1, rb, self.ctrl, self.plant, self.cstate, self.pstate, self.out,
-                   self.sim_logs, self.scr, self.lscr)
+        self._kernel(k0, k1, rb, self.ctrl, self.plant, self.cstate, self.pstate, self.out,
+                     self.sim_logs, self.scr, self.lscr)
 
     def run_with_plant(self, k0: int, k1: int, plant, rb: int = 0) -> None:
         """Advance over samples k0..k1-1 with an external plant (``plant.step(x, u) -> x+``),
@@ -2089,7 +2168,7 @@ class FastInputs:
 
 
 def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK,
-             stream: Path | None = None) -> SimulationResult:
+             stream: Path | None = None, lanes: int | None = None) -> SimulationResult:
     """Run the closed loop with the compiled engine; the same result as :func:`run_reference`.
 
     Parameters
@@ -2102,6 +2181,9 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK,
         Samples per kernel call, >= 1.
     stream : path, optional
         Write the logs to this HDF5 file while the run goes (issue 13, long runs).
+    lanes : int, optional
+        Lanes of the observer bank (:func:`bank_width` of the pairs unless given; a wider
+        bank gives the same result).
 
     With ``[simulation] log_every > 1`` or ``stream``, the loop runs in chunk buffers and keeps
     every ``log_every``-th sample (:func:`zonoftc.sim.longrun.run_chunked`).
@@ -2116,9 +2198,9 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK,
     if setup.scenario.simulation.log_every > 1 or stream is not None:
         from zonoftc.sim.longrun import run_chunked
 
-        return run_chunked(setup, progress, chunk=chunk, stream=stream)
+        return run_chunked(setup, progress, chunk=chunk, stream=stream, lanes=lanes)
     start = time.perf_counter()
-    fi = FastInputs(setup)
+    fi = FastInputs(setup, lanes=lanes)
     fi.warm()  # numba dispatch and cache load: set-up, not loop
     n = fi.steps
     plant = None if setup.plant.name == "model" else setup.plant  # model: the compiled RK4

@@ -200,7 +200,8 @@ class _Record:
 
 
 def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
-                chunk: int = CHUNK, stream: Path | None = None) -> SimulationResult:
+                chunk: int = CHUNK, stream: Path | None = None,
+                lanes: int | None = None) -> SimulationResult:
     """Run the compiled loop chunk by chunk, keeping every ``log_every``-th sample.
 
     Parameters
@@ -214,6 +215,8 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
     stream : path, optional
         Write the logged rows to this HDF5 file (``timeseries.h5`` of a result directory) as the
         run goes; the result's arrays are then read-only memory maps of it.
+    lanes : int, optional
+        Lanes of the observer bank (:class:`zonoftc.sim.fast.FastInputs`).
 
     Returns
     -------
@@ -228,7 +231,7 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
     P = len(setup.pairs)
     T = setup.test_mask.shape[0]
     dt = float(sc.simulation.dt)
-    fi = FastInputs(setup, rows=chunk)
+    fi = FastInputs(setup, rows=chunk, lanes=lanes)
     fi.warm()
     plant = None if setup.plant.name == "model" else setup.plant  # model: the compiled RK4
     t_buf, xr_buf, ur_buf = fi.plant[1], fi.plant[15], fi.plant[16]
