@@ -17,6 +17,7 @@ import contextlib
 import json
 import os
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -798,7 +799,7 @@ class SimulationResult(DecisionMetrics):
         """Per joint, the largest |q − q_ref| from the first fault to the stop trip (or the end);
         None without a fault. After a stop the arm brakes while the reference moves on, so the
         tracking error is no measure of safety there (joint limits and speeds are)."""
-        m = self.metrics if self.metrics is not None else self.float_stats().summary()
+        m = self.metrics if self.metrics is not None else self._floats.summary()
         return m["max_abs_tracking_error_after_fault"]
 
     def float_stats(self) -> FloatStats:
@@ -808,6 +809,13 @@ class SimulationResult(DecisionMetrics):
                   x_hat=self.x_hat, alarm=self.alarm, selected=self.selected,
                   stop_time=self.stop_time)
         return fs
+
+    @cached_property
+    def _floats(self) -> FloatStats:
+        # One pass per result, not one per caller (a campaign's metrics ask for the safety and
+        # the switching entries): the arrays and events it reads are frozen. Private, so never
+        # fed again; its summary() builds new lists at each call.
+        return self.float_stats()
 
     @property
     def unread(self) -> np.ndarray:
@@ -840,7 +848,7 @@ class SimulationResult(DecisionMetrics):
                 "fault_windows", "fault_windows_detected", "fault_windows_readmitted",
                 "nonfinite_in_loop", "unread_in_loop")
         m = self.metrics if self.metrics is not None else {
-            **self.decision_switching_metrics(), **self.float_stats().summary()}
+            **self.decision_switching_metrics(), **self._floats.summary()}
         return {k: m[k] for k in keys}
 
     def summary(self) -> dict[str, Any]:
@@ -851,7 +859,7 @@ class SimulationResult(DecisionMetrics):
         that holds them (a long run's, decimated or streamed), taken from :attr:`metrics`.
         """
         metrics = self.metrics if self.metrics is not None else full_metrics(
-            self, self.float_stats(), self.stop_reason)
+            self, self._floats, self.stop_reason)
         return {
             "name": self.name,
             "duration": self.duration,
