@@ -225,16 +225,19 @@ def normalised_slack(R_lower: np.ndarray, R_upper: np.ndarray) -> np.ndarray:
     half = (hi - lo) / 2.0
     margin = np.minimum(-lo, hi)
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(half > 0, margin / np.where(half > 0, half, 1.0), np.nan)
+        s = margin / half
+    s[~(half > 0)] = np.nan  # a NaN bound makes half NaN: its component stays NaN here
     degenerate = half == 0
-    s = np.where(degenerate & (margin == 0), 0.0, s)
-    s = np.where(degenerate & (margin != 0), -np.inf, s)
-    s = np.where(np.isnan(lo) | np.isnan(hi), np.nan, s)
-    # the smallest non-NaN component per row, NaN when there is none (np.nanmin(s, axis=1) on the
-    # rows with one): fmin column by column, ~30x faster than a reduction along a short axis
-    out = np.full(lo.shape[0], np.nan)
-    for i in range(s.shape[1]):
-        out = np.fmin(out, s[:, i])
+    if degenerate.any():
+        s[degenerate & (margin == 0)] = 0.0
+        s[degenerate & (margin != 0)] = -np.inf
+    # the smallest non-NaN component per row, NaN when there is none: np.nanmin(s, axis=1) on
+    # the rows with one, column by column (a reduction along a short axis is ~30x slower), with
+    # its rule for ties: the first of equal values is kept (0.0 before -0.0, as in the reduce)
+    out = s[:, 0].copy() if s.shape[1] else np.full(s.shape[0], np.nan)
+    for i in range(1, s.shape[1]):
+        col = s[:, i]
+        out = np.where((col < out) | np.isnan(out), col, out)
     return out
 
 
@@ -245,16 +248,18 @@ def _f(v: Any) -> float | None:
     return v if math.isfinite(v) else None
 
 
+# Columns are taken before the mask (``a[:, j][mask]``, the same values as ``a[mask, j]``): a
+# boolean mask on a 1-D view is several times faster than a mixed index.
 def _rmse(e: np.ndarray, mask: np.ndarray) -> list[float | None]:
     if not np.any(mask):
         return [None, None]
-    return [_f(np.sqrt(np.mean(e[mask, j] ** 2))) for j in range(2)]
+    return [_f(np.sqrt(np.mean(e[:, j][mask] ** 2))) for j in range(2)]
 
 
 def _peak(a: np.ndarray, mask: np.ndarray) -> list[float | None]:
     if not np.any(mask):
         return [None, None]
-    return [_f(np.max(np.abs(a[mask, j]))) for j in range(2)]
+    return [_f(np.max(np.abs(a[:, j][mask]))) for j in range(2)]
 
 
 def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any]:
@@ -385,7 +390,7 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     # ---------------------------------------------------------------- recovery
     out["time_to_recover"] = None
     if k_d is not None:
-        outside = np.any(np.abs(e[k_d:]) > np.asarray(envelope), axis=1)
+        outside = (np.abs(e[k_d:, 0]) > envelope[0]) | (np.abs(e[k_d:, 1]) > envelope[1])
         idx = np.flatnonzero(outside)
         if idx.size == 0:
             out["time_to_recover"] = 0.0
@@ -406,8 +411,9 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     fractions = []
     for i in range(len(pairs)):
         healthy = r.pair_healthy[:, i]
-        if np.any(healthy):
-            fractions.append(float(np.mean(r.state_in_hull[healthy, i])))
+        n_healthy = int(np.count_nonzero(healthy))
+        if n_healthy:  # the mean of the flags: an exact count over a count, correctly rounded
+            fractions.append(int(np.count_nonzero(r.state_in_hull[:, i] & healthy)) / n_healthy)
     out["min_state_in_hull"] = min(fractions) if fractions else None
     peak_all = _peak(e, np.ones(n, dtype=bool))
     out["max_abs_error_q1"], out["max_abs_error_q2"] = peak_all
@@ -418,7 +424,7 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     out["max_error_after_fault"] = None if after is None else _f(max(after))
     out["joint_limit_hits"] = len(r.events_of("joint_limit"))
     qd_max = np.asarray(r.extra.get("rated_speed", CRS_A465.qd_max), dtype=float)
-    speed = np.max(np.abs(qd), axis=0)
+    speed = np.array([np.max(np.abs(qd[:, jj])) for jj in range(2)])  # per joint (exact)
     out["max_speed"] = _f(np.max(speed))
     out["max_speed_ratio"] = _f(np.max(speed / qd_max))
     out["suspended"] = len(r.events_of("suspension"))

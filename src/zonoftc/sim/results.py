@@ -328,7 +328,9 @@ class DecisionMetrics:
         in_loop_unread = 0
         for i, p in enumerate(self.pairs):
             cols = [sensor_names.index(x) for x in p.split("-")]
-            in_loop_unread += self._count((sel == i) & np.any(unread[:, cols], axis=1))
+            # the pair's sensors row by row (np.any(unread[:, cols], axis=1), ~10x faster)
+            holds_unread = np.logical_or.reduce([unread[:, c] for c in cols])
+            in_loop_unread += self._count((sel == i) & holds_unread)
         return {
             "switches_per_s": n_switch / self.duration if self.duration > 0 else 0.0,
             "time_on_pair": time_on,
@@ -387,6 +389,13 @@ class DecisionMetrics:
         }
 
 
+def _column_max(a: np.ndarray) -> np.ndarray:
+    """``np.max(a, axis=0)`` of a (n, m) array with n >= 1, column by column: the same values
+    (a maximum does not depend on the order, a NaN propagates in both), ~10x faster than the
+    reduction across a short row."""
+    return np.array([a[:, j].max() for j in range(a.shape[1])], dtype=a.dtype)
+
+
 class FloatStats:
     """The summary entries of the float logs, accumulated chunk by chunk in time order, so a long
     run gets them at full resolution without keeping its float logs (issue 13).
@@ -443,9 +452,9 @@ class FloatStats:
         aerr = np.abs(err)
         self.n += n
         self.sq = self.sq + np.sum(err**2, axis=0)
-        self.err_max = np.maximum(self.err_max, np.max(aerr, axis=0))
+        self.err_max = np.maximum(self.err_max, _column_max(aerr))
         qd = np.column_stack([x[:, 2], x[:, 3] - x[:, 2]])
-        self.v_max = np.maximum(self.v_max, np.max(np.abs(qd), axis=0))
+        self.v_max = np.maximum(self.v_max, _column_max(np.abs(qd)))
         if self.t_fault is not None:
             tf = self.t_fault
             if self.det_end is None:  # first alarms of the pairs: the window's end
@@ -464,13 +473,13 @@ class FloatStats:
             if self.det_end is not None and t[0] > self.det_end:
                 window[:] = False
             if np.any(window):
-                m = np.max(aerr[window], axis=0)
+                m = _column_max(aerr[window])
                 self.det_max = m if self.det_max is None else np.maximum(self.det_max, m)
             after = t >= tf - 1e-9 * self.dt
             if stop_time is not None:
                 after &= t < stop_time - 1e-9 * self.dt
             if np.any(after):
-                m = np.max(aerr[after], axis=0)
+                m = _column_max(aerr[after])
                 self.after_max = m if self.after_max is None else np.maximum(self.after_max, m)
         closed = selected >= 0
         if self.prev_u is not None:
@@ -483,14 +492,18 @@ class FloatStats:
             du = np.abs(np.diff(uu, axis=0))[both]
             if du.size:
                 self.tv = self.tv + du.sum(axis=0)
-                self.jump = np.maximum(self.jump, du.max(axis=0)) if self.any_du \
-                    else du.max(axis=0)
+                jump = _column_max(du)
+                self.jump = np.maximum(self.jump, jump) if self.any_du else jump
                 self.any_du = True
         self.prev_u = np.array(u[-1], dtype=float)
         self.prev_closed = bool(closed[-1])
-        finite = (np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(u_cmd), axis=1)
-                  & np.all(np.isfinite(x_hat.reshape(n, -1)), axis=1))
-        self.nonfinite += int(np.count_nonzero(~finite))
+        # rows are counted only when some value is not finite (never in a sound run): the
+        # check of all values is ~10x faster than the reduction per row
+        if not (np.isfinite(u).all() and np.isfinite(u_cmd).all()
+                and np.isfinite(x_hat).all()):
+            finite = (np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(u_cmd), axis=1)
+                      & np.all(np.isfinite(x_hat.reshape(n, -1)), axis=1))
+            self.nonfinite += int(np.count_nonzero(~finite))
 
     def summary(self) -> dict[str, Any]:
         """The float entries of the summary (keys of :data:`METRIC_KEYS`)."""
