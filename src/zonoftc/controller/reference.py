@@ -182,11 +182,18 @@ class SineTrajectory:
     def reference_accelerations(self, t: np.ndarray) -> np.ndarray:
         """Absolute reference accelerations ``[qdd1, qdd1 + qdd2]``, shape (N, 2) [rad/s^2]."""
         _, _, qdd = self.evaluate(t)
-        return np.stack([qdd[:, 0], qdd[:, 0] + qdd[:, 1]], axis=1)
+        return _absolute_accelerations(qdd)
 
     def reference_inputs(self, manipulator: Manipulator, t: np.ndarray) -> np.ndarray:
         """u_ref (N, 2) [N m] of eq. (11) at times ``t`` (N,); see :func:`reference_inputs`."""
         return reference_inputs(manipulator, self, t)
+
+    def reference(self, manipulator: Manipulator,
+                  t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(x_ref, u_ref)``: :meth:`reference_states` and :meth:`reference_inputs` at times
+        ``t`` (N,), shapes (N, 4) and (N, 2), from one evaluation of the sines (a run's
+        set-up needs both)."""
+        return _states_and_inputs(manipulator, self, t)
 
     # -- limits -------------------------------------------------------------------------------
 
@@ -294,8 +301,7 @@ def _peak_of(ref: SineTrajectory, params: ManipulatorParams, q: np.ndarray, qd: 
              ) -> tuple[tuple[float, float], tuple[float, float] | None]:
     """Peak |u_ref_j| over the given states and the times where it occurs."""
     x = ref._absolute(q, qd)
-    a_abs = np.stack([qdd[:, 0], qdd[:, 0] + qdd[:, 1]], axis=1)
-    u = np.abs(_inverse_dynamics(Manipulator(params), x, a_abs))
+    u = np.abs(_inverse_dynamics(Manipulator(params), x, _absolute_accelerations(qdd)))
     k = np.argmax(u, axis=0)
     peak = (float(u[k[0], 0]), float(u[k[1], 1]))
     return peak, (None if t is None else (float(t[k[0]]), float(t[k[1]])))
@@ -303,6 +309,11 @@ def _peak_of(ref: SineTrajectory, params: ManipulatorParams, q: np.ndarray, qd: 
 
 def _inverse_dynamics(robot: Manipulator, x: np.ndarray, a: np.ndarray) -> np.ndarray:
     return robot.inverse_dynamics_batch(x, a)  # eq. (3)
+
+
+def _absolute_accelerations(qdd: np.ndarray) -> np.ndarray:
+    """Relative joint accelerations (N, 2) -> absolute ``[qdd1, qdd1 + qdd2]`` (eq. 2)."""
+    return np.stack([qdd[:, 0], qdd[:, 0] + qdd[:, 1]], axis=1)
 
 
 def reference_inputs(manipulator: Manipulator, trajectory: SineTrajectory,
@@ -327,11 +338,16 @@ def reference_inputs(manipulator: Manipulator, trajectory: SineTrajectory,
     u_ref : ndarray, shape (N, 2)
         [N m].
     """
+    return _states_and_inputs(manipulator, trajectory, t)[1]
+
+
+def _states_and_inputs(manipulator: Manipulator, trajectory: SineTrajectory,
+                       t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x_ref (N, 4) and u_ref (N, 2) of eq. (11) from one evaluation of the trajectory."""
     if not isinstance(manipulator, Manipulator):
         raise TypeError(f"manipulator must be Manipulator, got {type(manipulator).__name__}")
     if not isinstance(trajectory, SineTrajectory):
         raise TypeError(f"trajectory must be SineTrajectory, got {type(trajectory).__name__}")
-    t = _times(t)
-    x = trajectory.reference_states(t)
-    a = trajectory.reference_accelerations(t)
-    return _inverse_dynamics(manipulator, x, a)
+    q, qd, qdd = trajectory.evaluate(_times(t))
+    x = trajectory._absolute(q, qd)
+    return x, _inverse_dynamics(manipulator, x, _absolute_accelerations(qdd))

@@ -189,17 +189,19 @@ class SimulationSetup:
             raise ValueError(f"samples {k0}..{k1} outside 0..{self.steps}")
         dt = self.scenario.simulation.dt
         t = np.arange(k0, k1) * dt
-        traj = self.scenario.trajectory
-        x_ref = traj.reference_states(t)
-        u_ref = traj.reference_inputs(self.manipulator, t)
+        x_ref, u_ref = self.scenario.trajectory.reference(self.manipulator, t)
         lead = 1 if k0 > 0 else 0  # the sample before the chunk, for a spike's first sample
         t_ext = np.arange(k0 - lead, k1) * dt
         sensor_healthy = np.ones((k1 - k0, 4), dtype=bool)
         for f in self.faults:
             sensor_healthy[f.active_mask(t_ext)[lead:], SENSORS.index(f.sensor)] = False
-        n_tests = self.test_mask.shape[0]
-        test_healthy = np.array([np.all(sensor_healthy[:, self.test_mask[i]], axis=1)
-                                 for i in range(n_tests)]).T.reshape(k1 - k0, n_tests)
+        # a test is healthy while all its sensors are: one pass per sensor that is ever faulty
+        # (none in a healthy run) instead of a reduction along the short axis per test
+        test_healthy = np.ones((k1 - k0, self.test_mask.shape[0]), dtype=bool)
+        for s in range(4):
+            col = sensor_healthy[:, s]
+            if not col.all():
+                test_healthy &= col[:, None] | ~self.test_mask[:, s]
         P = len(self.pairs)
         return SampleSeries(t, x_ref, u_ref, test_healthy[:, :P], test_healthy[:, P : P + 2],
                             sensor_healthy)
