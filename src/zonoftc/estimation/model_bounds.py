@@ -663,7 +663,17 @@ def _cache_save(key: str, arrays: dict[str, np.ndarray], meta: dict[str, Any],
         _log.warning("bounds cache %s not written: %s", key, exc)
 
 
-_MEMO: dict[str, Any] = {}
+#: The bounds already loaded in this process: by the SHA-256 key of their inputs, and in front
+#: of it by the parameters object itself (with the other arguments and the cache directory;
+#: the entry holds the object, so its id is not reused while it is there), so that a repeated
+#: call with the same object (every run of a campaign) skips the hashing of the inputs.
+_MEMO: dict[Any, Any] = {}
+
+
+def _memo_get(key: tuple[Any, ...], params: ManipulatorParams) -> Any:
+    """The result kept under ``key`` (which holds ``id(params)``) for this very ``params``."""
+    hit = _MEMO.get(key)
+    return hit[1] if hit is not None and hit[0] is params else None
 
 
 def cached_arrays(
@@ -716,12 +726,17 @@ def envelope_bounds(
     cells = tuple(int(c) for c in cells)  # type: ignore[assignment]
     if len(cells) != 4 or any(c < 1 for c in cells):
         raise ConfigError(f"cells must be 4 integers >= 1, got {cells}")
+    directory = Path(cache_dir) if cache_dir is not None else _cache_dir()
+    front = ("envelope", directory, id(params), cells)
+    memo = _memo_get(front, params)
+    if memo is not None:
+        return memo
     inputs = {**_params_inputs(params), "cells": list(cells)}
     key = _key("envelope", inputs)
     env_lo, env_hi = bounds_envelope(params)
-    directory = Path(cache_dir) if cache_dir is not None else _cache_dir()
     memo = _MEMO.get(f"{directory}:{key}")
     if memo is not None:
+        _MEMO[front] = (params, memo)
         return memo
     arrays = _cache_load(key, directory)
     if arrays is None or set(arrays) != set(EnvelopeBounds.ARRAYS):
@@ -730,6 +745,7 @@ def envelope_bounds(
         _cache_save(key, arrays, {"inputs": inputs}, directory)
     result = EnvelopeBounds(**arrays, cells=cells, lower=env_lo, upper=env_hi)
     _MEMO[f"{directory}:{key}"] = result
+    _MEMO[front] = (params, result)
     return result
 
 
@@ -851,13 +867,18 @@ def model_omega(
     if not (math.isfinite(dt) and dt > 0) or substeps < 1 or taylor_order < 1:
         raise ConfigError(f"model_omega: dt > 0, substeps >= 1, taylor_order >= 1 needed, got "
                           f"{dt}, {substeps}, {taylor_order}")
+    directory = Path(cache_dir) if cache_dir is not None else _cache_dir()
+    front = ("omega", directory, id(params), dt, substeps, taylor_order)
+    memo = _memo_get(front, params)
+    if memo is not None:
+        return memo
     inputs = {**_params_inputs(params), "dt": dt, "substeps": substeps,
               "taylor_order": taylor_order, "cells": OMEGA_CELLS, "round_ops": _ROUND_OPS,
               "envelope_cells": list(DEFAULT_CELLS)}
     key = _key("omega", inputs)
-    directory = Path(cache_dir) if cache_dir is not None else _cache_dir()
     memo = _MEMO.get(f"{directory}:{key}")
     if memo is not None:
+        _MEMO[front] = (params, memo)
         return memo
     arrays = _cache_load(key, directory)
     if arrays is None or set(arrays) != {"omega", "integrator", "zoh", "rounding"}:
@@ -865,6 +886,7 @@ def model_omega(
         _cache_save(key, arrays, {"inputs": inputs}, directory)
     result = OmegaBound(**{k: _readonly(v) for k, v in arrays.items()})
     _MEMO[f"{directory}:{key}"] = result
+    _MEMO[front] = (params, result)
     return result
 
 
