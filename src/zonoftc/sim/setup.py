@@ -257,7 +257,16 @@ class SimulationSetup:
         """The run's :class:`SimulationResult`: the set-up's own fields plus an engine's arrays
         (x, u_cmd, u, readings, x_hat, X_hat_lower/upper, R_lower/upper, alarm, latched,
         joint_alarm, joint_R_lower/upper, selected, state_in_hull, sensor_alarm, isolated,
-        available, at_limit)."""
+        available, at_limit).
+
+        The engine hands its logs over: an engine builds its result last and writes no log
+        after it, so each of ``arrays`` that owns its data is write-protected here and the
+        result keeps it without a copy (a view of a log, e.g. the pairs' columns of all
+        tests' alarms, is still copied: its base stays writable).
+        """
+        for a in arrays.values():
+            if isinstance(a, np.ndarray) and type(a) is np.ndarray and a.flags.owndata:
+                a.setflags(write=False)
         return SimulationResult(
             name=self.scenario.name,
             pairs=self.pairs,
