@@ -420,17 +420,74 @@ def prepare(
             f"simulation.dt = {sim.dt} differs from the designs' sampling time {designs.polytope.T}"
         )
     manipulator = Manipulator(params)
-    plant = make_plant(scenario, manipulator)
-    lpv = QuasiLPVModel(params)
+    plant = make_plant(scenario, manipulator)  # per run: a MuJoCo plant holds its state
     traj = scenario.trajectory
     x_ref = traj.reference_states(np.zeros(1))  # t_0 = 0: the reference's initial state
     if sim.initial_state == "rest":
         x0 = np.array([x_ref[0, 0], x_ref[0, 1], 0.0, 0.0])
     else:
         x0 = x_ref[0].copy()
+    inv = _invariant(scenario, designs, params, bounds)
+    faults = tuple(scenario.faults)
+    return SimulationSetup(
+        scenario=scenario,
+        params=params,
+        manipulator=manipulator,
+        plant=plant,
+        designs=designs,
+        pairs=pairs,
+        observers=inv.observers,
+        controller=inv.controller,
+        pair_sensor_idx=inv.pair_sensor_idx,
+        test_mask=inv.test_mask,
+        x0=x0,
+        initial_radius=float(noise.initial_radius),
+        safety=inv.safety,
+        faults=faults,
+        sensor_seed=np.random.SeedSequence(sim.seed),
+        switching=inv.switching,
+        prepare_s=time.perf_counter() - start,
+    )
 
+
+class _Invariant(NamedTuple):
+    """What :func:`prepare` computes from the robot, the designs and the scenario's
+    configuration alone, not from a run's trajectory, seed or faults: values nobody writes."""
+
+    observers: tuple[SetValuedObserver, ...]
+    controller: SwitchingController
+    pair_sensor_idx: np.ndarray  # (P, 2)
+    test_mask: np.ndarray  # (P + 6, 4)
+    safety: SafetyParams
+    switching: SwitchingParams
+
+
+#: :class:`_Invariant` per process (the runs of a campaign share one configuration, issue 13:
+#: ~1 ms a run), by the identity of the designs and the parameters (the entry holds both, so
+#: neither id is reused while it is there) and the repr of the configuration it is computed
+#: from (a repr tells 0.0 from -0.0 and 1 from 1.0, which == does not).
+_INVARIANTS: dict[tuple[Any, ...], tuple[Designs, ManipulatorParams, _Invariant]] = {}
+_INVARIANTS_MAX = 8
+
+
+def _invariant(scenario: Scenario, designs: Designs, params: ManipulatorParams,
+               bounds: np.ndarray) -> _Invariant:
+    """The run-independent part of :func:`prepare`, computed once per process and
+    configuration. ``bounds`` (P, 2): the pairs' noise bounds (of ``scenario.noise`` and
+    ``params``)."""
+    sim = scenario.simulation
+    # everything read below: dt and substeps (observers, Ω, safety, switching), the estimators
+    # (pairs, reduction), the noise (bounds, Ω), the controller, the safety table, readmit
+    config = repr((sim.dt, sim.substeps, scenario.estimators, scenario.noise,
+                   scenario.controller, scenario.safety, scenario.diagnosis.readmit))
+    key = (id(designs), id(params), config)
+    hit = _INVARIANTS.get(key)
+    if hit is not None and hit[0] is designs and hit[1] is params:
+        return hit[2]
+    pairs = tuple(scenario.estimators.pairs)
+    lpv = QuasiLPVModel(params)
     model_error = model_error_bound(params)
-    omega = scenario_omega(noise, sim, params)
+    omega = scenario_omega(scenario.noise, sim, params)
     options = SetObserverOptions(
         scenario.estimators.reduction_order, scenario.estimators.reduction_method
     )
@@ -450,29 +507,19 @@ def prepare(
         K=fb.K, P=fb.P, tau_max=params.tau_max,
         torque_stop_limit=scenario.controller.torque_stop_limit,
     )
-    pair_sensor_idx = np.array([[SENSORS.index(s) for s in PAIRS[p]] for p in pairs])
     tests = fault_test_sensors(pairs, kinematic=True)
-    test_mask = np.array([[s in tst for s in SENSORS] for tst in tests], dtype=bool)
-    faults = tuple(scenario.faults)
-    return SimulationSetup(
-        scenario=scenario,
-        params=params,
-        manipulator=manipulator,
-        plant=plant,
-        designs=designs,
-        pairs=pairs,
+    inv = _Invariant(
         observers=observers,
         controller=controller,
-        pair_sensor_idx=pair_sensor_idx,
-        test_mask=test_mask,
-        x0=x0,
-        initial_radius=float(noise.initial_radius),
+        pair_sensor_idx=np.array([[SENSORS.index(s) for s in PAIRS[p]] for p in pairs]),
+        test_mask=np.array([[s in tst for s in SENSORS] for tst in tests], dtype=bool),
         safety=safety_params(scenario, params),
-        faults=faults,
-        sensor_seed=np.random.SeedSequence(sim.seed),
         switching=switching_params(scenario, designs, pairs, bounds),
-        prepare_s=time.perf_counter() - start,
     )
+    if len(_INVARIANTS) >= _INVARIANTS_MAX:
+        _INVARIANTS.clear()
+    _INVARIANTS[key] = (designs, params, inv)
+    return inv
 
 
 #: The error a fault can leave in a pair's estimate before it is contracted, relative to the
