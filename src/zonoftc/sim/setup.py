@@ -196,8 +196,9 @@ class SimulationSetup:
         for f in self.faults:
             sensor_healthy[f.active_mask(t_ext)[lead:], SENSORS.index(f.sensor)] = False
         # a test is healthy while all its sensors are: one pass per sensor that is ever faulty
-        # (none in a healthy run) instead of a reduction along the short axis per test
-        test_healthy = np.ones((k1 - k0, self.test_mask.shape[0]), dtype=bool)
+        # (none in a healthy run) instead of a reduction along the short axis per test; column
+        # major, as the per-test columns stacked before (the saved logs keep their layout)
+        test_healthy = np.ones((k1 - k0, self.test_mask.shape[0]), dtype=bool, order="F")
         for s in range(4):
             col = sensor_healthy[:, s]
             if not col.all():
