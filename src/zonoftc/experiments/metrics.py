@@ -308,7 +308,7 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
         k = det_k[p]
         out[f"det_{c}"] = None if k is None else float(t[k])
         out[f"delay_{c}"] = None if (k is None or k_f >= n) else float(t[k] - t[k_f])
-        s = slack[r.pair_healthy[:, i], i]
+        s = slack[:, i][r.pair_healthy[:, i]]
         out[f"min_slack_{c}"] = _f(np.nanmin(s)) if np.any(~np.isnan(s)) else None
 
     ks = [det_k[p] for p in faulty_pairs if det_k[p] is not None]

@@ -117,7 +117,8 @@ class Event:
 def _frozen(a: np.ndarray) -> np.ndarray:
     """A write-protected copy of ``a``; without a copy when nobody can write it any more: a
     read-only memory map of a file, or an array that owns its data and is already
-    write-protected (what a long run's sink hands over: no second copy of its logs)."""
+    write-protected (what a long run's sink and :meth:`zonoftc.sim.setup.SimulationSetup.result`
+    hand over: no second copy of the logs)."""
     if isinstance(a, np.memmap) and getattr(a, "mode", None) == "r":
         return a
     if isinstance(a, np.ndarray) and type(a) is np.ndarray and a.flags.owndata \
