@@ -17,6 +17,7 @@ import contextlib
 import json
 import os
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -116,7 +117,8 @@ class Event:
 def _frozen(a: np.ndarray) -> np.ndarray:
     """A write-protected copy of ``a``; without a copy when nobody can write it any more: a
     read-only memory map of a file, or an array that owns its data and is already
-    write-protected (what a long run's sink hands over: no second copy of its logs)."""
+    write-protected (what a long run's sink and :meth:`zonoftc.sim.setup.SimulationSetup.result`
+    hand over: no second copy of the logs)."""
     if isinstance(a, np.memmap) and getattr(a, "mode", None) == "r":
         return a
     if isinstance(a, np.ndarray) and type(a) is np.ndarray and a.flags.owndata \
@@ -327,7 +329,9 @@ class DecisionMetrics:
         in_loop_unread = 0
         for i, p in enumerate(self.pairs):
             cols = [sensor_names.index(x) for x in p.split("-")]
-            in_loop_unread += self._count((sel == i) & np.any(unread[:, cols], axis=1))
+            # the pair's sensors row by row (np.any(unread[:, cols], axis=1), ~10x faster)
+            holds_unread = np.logical_or.reduce([unread[:, c] for c in cols])
+            in_loop_unread += self._count((sel == i) & holds_unread)
         return {
             "switches_per_s": n_switch / self.duration if self.duration > 0 else 0.0,
             "time_on_pair": time_on,
@@ -386,6 +390,13 @@ class DecisionMetrics:
         }
 
 
+def _column_max(a: np.ndarray) -> np.ndarray:
+    """``np.max(a, axis=0)`` of a (n, m) array with n >= 1, column by column: the same values
+    (a maximum does not depend on the order, a NaN propagates in both), ~10x faster than the
+    reduction across a short row."""
+    return np.array([a[:, j].max() for j in range(a.shape[1])], dtype=a.dtype)
+
+
 class FloatStats:
     """The summary entries of the float logs, accumulated chunk by chunk in time order, so a long
     run gets them at full resolution without keeping its float logs (issue 13).
@@ -442,9 +453,9 @@ class FloatStats:
         aerr = np.abs(err)
         self.n += n
         self.sq = self.sq + np.sum(err**2, axis=0)
-        self.err_max = np.maximum(self.err_max, np.max(aerr, axis=0))
+        self.err_max = np.maximum(self.err_max, _column_max(aerr))
         qd = np.column_stack([x[:, 2], x[:, 3] - x[:, 2]])
-        self.v_max = np.maximum(self.v_max, np.max(np.abs(qd), axis=0))
+        self.v_max = np.maximum(self.v_max, _column_max(np.abs(qd)))
         if self.t_fault is not None:
             tf = self.t_fault
             if self.det_end is None:  # first alarms of the pairs: the window's end
@@ -463,13 +474,13 @@ class FloatStats:
             if self.det_end is not None and t[0] > self.det_end:
                 window[:] = False
             if np.any(window):
-                m = np.max(aerr[window], axis=0)
+                m = _column_max(aerr[window])
                 self.det_max = m if self.det_max is None else np.maximum(self.det_max, m)
             after = t >= tf - 1e-9 * self.dt
             if stop_time is not None:
                 after &= t < stop_time - 1e-9 * self.dt
             if np.any(after):
-                m = np.max(aerr[after], axis=0)
+                m = _column_max(aerr[after])
                 self.after_max = m if self.after_max is None else np.maximum(self.after_max, m)
         closed = selected >= 0
         if self.prev_u is not None:
@@ -482,14 +493,18 @@ class FloatStats:
             du = np.abs(np.diff(uu, axis=0))[both]
             if du.size:
                 self.tv = self.tv + du.sum(axis=0)
-                self.jump = np.maximum(self.jump, du.max(axis=0)) if self.any_du \
-                    else du.max(axis=0)
+                jump = _column_max(du)
+                self.jump = np.maximum(self.jump, jump) if self.any_du else jump
                 self.any_du = True
         self.prev_u = np.array(u[-1], dtype=float)
         self.prev_closed = bool(closed[-1])
-        finite = (np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(u_cmd), axis=1)
-                  & np.all(np.isfinite(x_hat.reshape(n, -1)), axis=1))
-        self.nonfinite += int(np.count_nonzero(~finite))
+        # rows are counted only when some value is not finite (never in a sound run): the
+        # check of all values is ~10x faster than the reduction per row
+        if not (np.isfinite(u).all() and np.isfinite(u_cmd).all()
+                and np.isfinite(x_hat).all()):
+            finite = (np.all(np.isfinite(u), axis=1) & np.all(np.isfinite(u_cmd), axis=1)
+                      & np.all(np.isfinite(x_hat.reshape(n, -1)), axis=1))
+            self.nonfinite += int(np.count_nonzero(~finite))
 
     def summary(self) -> dict[str, Any]:
         """The float entries of the summary (keys of :data:`METRIC_KEYS`)."""
@@ -798,7 +813,7 @@ class SimulationResult(DecisionMetrics):
         """Per joint, the largest |q − q_ref| from the first fault to the stop trip (or the end);
         None without a fault. After a stop the arm brakes while the reference moves on, so the
         tracking error is no measure of safety there (joint limits and speeds are)."""
-        m = self.metrics if self.metrics is not None else self.float_stats().summary()
+        m = self.metrics if self.metrics is not None else self._floats.summary()
         return m["max_abs_tracking_error_after_fault"]
 
     def float_stats(self) -> FloatStats:
@@ -808,6 +823,13 @@ class SimulationResult(DecisionMetrics):
                   x_hat=self.x_hat, alarm=self.alarm, selected=self.selected,
                   stop_time=self.stop_time)
         return fs
+
+    @cached_property
+    def _floats(self) -> FloatStats:
+        # One pass per result, not one per caller (a campaign's metrics ask for the safety and
+        # the switching entries): the arrays and events it reads are frozen. Private, so never
+        # fed again; its summary() builds new lists at each call.
+        return self.float_stats()
 
     @property
     def unread(self) -> np.ndarray:
@@ -840,7 +862,7 @@ class SimulationResult(DecisionMetrics):
                 "fault_windows", "fault_windows_detected", "fault_windows_readmitted",
                 "nonfinite_in_loop", "unread_in_loop")
         m = self.metrics if self.metrics is not None else {
-            **self.decision_switching_metrics(), **self.float_stats().summary()}
+            **self.decision_switching_metrics(), **self._floats.summary()}
         return {k: m[k] for k in keys}
 
     def summary(self) -> dict[str, Any]:
@@ -851,7 +873,7 @@ class SimulationResult(DecisionMetrics):
         that holds them (a long run's, decimated or streamed), taken from :attr:`metrics`.
         """
         metrics = self.metrics if self.metrics is not None else full_metrics(
-            self, self.float_stats(), self.stop_reason)
+            self, self._floats, self.stop_reason)
         return {
             "name": self.name,
             "duration": self.duration,
