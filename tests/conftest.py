@@ -22,10 +22,11 @@ from pathlib import Path
 import pytest
 
 # ---------------------------------------------------------------- numba kernels, compiled aside
-# A cold checkout compiles the simulation's loop (~4 min of CPU) and the monitor's step (~2 min)
-# the first time a test needs them. Both are compiled when the session starts, in processes of
-# their own (tests/_warm_kernels.py, the engine then the monitor, started by the main process or
-# pytest-xdist's controller), while the tests that need no compiled code run first; a test of a
+# A cold checkout compiles the simulation's loop (~1.5 min for each of its two lane widths) and
+# the monitor's step (~1 min) the first time a test needs them. All are compiled when the session
+# starts, in processes of their own (tests/_warm_kernels.py: the engine's two widths side by
+# side, then the monitor; started by the main process or pytest-xdist's controller), while the
+# tests that need no compiled code run first; a test of a
 # module below waits
 # for its kernels (a file the compile writes when it ends) before its fixtures run, then loads
 # them from numba's on-disk cache. A module missing here is still correct: it compiles in its
@@ -67,16 +68,17 @@ def pytest_configure(config: pytest.Config) -> None:
         return
     warm = Path(tempfile.mkdtemp(prefix="zonoftc-warm-"))
     os.environ[_WARM_DIR] = str(warm)
-    # the engine first, at full priority (it is on the critical path), then the monitor at the
-    # lowest; the shell writes each exit status even if a compile dies (renamed: complete or
-    # absent)
-    steps = []
-    for kernel, nice in (("engine", ""), ("monitor", "nice -n 19 ")):
-        steps.append(f'{nice}"{sys.executable}" "{TESTS / "_warm_kernels.py"}" {kernel} '
-                     f'> "{warm / kernel}.log" 2>&1; echo $? > "{warm / kernel}.tmp" '
-                     f'&& mv "{warm / kernel}.tmp" "{warm / kernel}.rc"')
-    _warm_procs.append(subprocess.Popen(["sh", "-c", "; ".join(steps)],
-                                        start_new_session=True))
+    # the engine's two widths side by side at full priority (on the critical path), then the
+    # monitor at the lowest; the shell writes each exit status even if a compile dies (renamed:
+    # complete or absent)
+    for chain in ((("engine", ""), ("monitor", "nice -n 19 ")), (("engine4", ""),)):
+        steps = []
+        for kernel, nice in chain:
+            steps.append(f'{nice}"{sys.executable}" "{TESTS / "_warm_kernels.py"}" {kernel} '
+                         f'> "{warm / kernel}.log" 2>&1; echo $? > "{warm / kernel}.tmp" '
+                         f'&& mv "{warm / kernel}.tmp" "{warm / kernel}.rc"')
+        _warm_procs.append(subprocess.Popen(["sh", "-c", "; ".join(steps)],
+                                            start_new_session=True))
 
 
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config,
@@ -106,7 +108,8 @@ def _wait_for(kernel: str) -> None:
 def pytest_runtest_setup(item: pytest.Item) -> None:
     """Before the item's fixtures (module- and session-scoped ones compute runs too)."""
     for kernel in _kernels_of(item):
-        _wait_for(kernel)
+        for k in ("engine", "engine4") if kernel == "engine" else (kernel,):
+            _wait_for(k)  # the engine at both widths (most modules run two and four pairs)
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
