@@ -3,9 +3,10 @@
 ``python tests/_warm_kernels.py engine`` compiles the simulation's loop (``zonoftc.sim.fast``)
 for three or four pairs (eight-lane observer bank), ``... engine4`` for one or two pairs (four
 lanes, ``fast.bank_width``), ``... monitor`` the online monitor's step (``zonoftc.monitor``).
-tests/conftest.py runs them when a session begins (the engine's two widths side by side), so that a cold checkout compiles them while the tests
-that need no compiled code run (docs/architecture.md, "Tests"); the tests that need them wait
-for their compile and load the machine code from the cache. Not a test module (no ``test_``).
+tests/conftest.py runs them when a session begins (the engine's two widths side by side), so
+that a cold checkout compiles them while the tests that need no compiled code run
+(docs/architecture.md, "Tests"); the tests that need them wait for their compile and load the
+machine code from the cache. Not a test module (no ``test_``).
 """
 
 from __future__ import annotations

@@ -181,3 +181,14 @@ def test_reference_dynamics_eq11_hold_for_the_zoh_lpv_model(ref):
     assert np.max(np.abs(err[:, :2])) <= 1.1 * T / 3 * scale
     # measured: velocity ~1.8e-5, angles ~6e-9 for the presets
     assert np.max(np.abs(err[:, 2:])) < 1e-4 and np.max(np.abs(err[:, :2])) < 1e-6
+
+
+def test_reference_is_the_states_and_inputs_from_one_evaluation():
+    """SineTrajectory.reference (a run's set-up) equals reference_states and reference_inputs
+    bit for bit."""
+    t = np.linspace(0.0, 3.0, 301)
+    for traj in (SIM1, SIM2, ODD):
+        x_ref, u_ref = traj.reference(ROBOT, t)
+        np.testing.assert_array_equal(x_ref, traj.reference_states(t))
+        np.testing.assert_array_equal(u_ref, traj.reference_inputs(ROBOT, t))
+        assert x_ref.shape == (301, 4) and u_ref.shape == (301, 2)

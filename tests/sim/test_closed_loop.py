@@ -260,3 +260,34 @@ def test_encoder_2_outage_with_the_paper_pairs_ends_in_a_stop():
     assert r.joint_detections()["S2H-S2E"] <= t_iso[0]
     assert r.stop_reason == "no healthy sensor pair" and r.stop_time == pytest.approx(t_iso[0])
     assert r.false_alarms() == 0
+
+
+def test_the_per_process_set_up_cache_follows_every_configuration_field_it_reads():
+    """prepare keeps the run-independent part of a set-up per process (sim/setup._invariant),
+    for the same designs object (a campaign worker's): the same configuration shares it; a
+    change to any field it is computed from (safety, controller, noise, estimators, readmit)
+    builds a new one, with that field's value; the trajectory, seed and faults are never
+    shared, and other designs never share it."""
+    from zonoftc.sim.setup import prepare
+
+    base = _scenario("paper_sim1", **{"simulation.duration": 0.5, "faults": []})
+    first = prepare(base)
+    assert prepare(base).observers is not first.observers  # designs loaded anew: not shared
+    a = prepare(base, designs=first.designs)
+    b = prepare(base.with_overrides({"simulation.seed": 7, "trajectory.phase": [0.3, 0.2]}),
+                designs=first.designs)
+    assert a.observers is b.observers and a.controller is b.controller
+    assert a.sensor_seed.entropy != b.sensor_seed.entropy
+    assert not np.array_equal(a.x0, b.x0)
+    changed = {
+        "safety.following_error": ([0.2, 0.3], lambda s: s.safety.following_error.tolist()),
+        "controller.torque_stop_limit": (7.0, lambda s: s.controller.torque_stop_limit),
+        "noise.encoder_bound": (5e-5, lambda s: float(s.observers[0].v_bound[1])),
+        "estimators.reduction_order": (24, lambda s: s.observers[0].options.reduction_order),
+        "diagnosis.readmit": (True, lambda s: s.switching.readmit),
+    }
+    for field, (value, read) in changed.items():
+        c = prepare(base.with_overrides({field: value}), designs=first.designs)
+        assert c.observers is not a.observers or c.controller is not a.controller \
+            or c.safety is not a.safety or c.switching is not a.switching, field
+        assert read(c) == pytest.approx(value) and read(a) != pytest.approx(value), field
