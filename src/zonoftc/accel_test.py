@@ -27,8 +27,12 @@ bounded by the disturbance Ω (docs/assumptions.md, "Model-derived Ω"); a posit
 most Ω_p at a sample changes d2 by at most Ω_p, a velocity jump Ω_v by at most h Ω_v, so the band
 is widened by ``2m (Ω_p + h Ω_v)`` (:func:`window_test`).
 
-Everything here is a plain function over floats and arrays (no allocation), compiled by the
-fast engine and called as it is by the reference engine.
+Everything here is a plain function over floats and arrays (no allocation), called as it is by
+the reference engine. The fast engine runs the same operations on the observer bank's vectors,
+every pair and channel at once (``zonoftc.sim.fast``: ``_bank_sample_boxes``,
+``_bank_accel_bounds``, ``_bank_store_bounds``, ``_bank_window_test``, a vector twin of each
+function below, held to it by the engines' equality tests) and compiles only :func:`_sin` and
+:func:`_cos` from here (libm, lane by lane).
 """
 
 from __future__ import annotations
