@@ -887,8 +887,7 @@ def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
     generators of largest Euclidean norm; [Girard2005], method 1: largest ``||g||_1 −
     ||g||_inf``; the others boxed by ``diag(Σ_j |g_ij|)``) ranks the generators by counting
     (ties to the lower column, as the reference's stable sort) and marks the kept ones in
-    ``keep``; :func:`_bank_store` compacts them. The kept columns stay in column order (the
-    reference orders them by score): the same set, its sums in another order.
+    ``keep``; :func:`_bank_store` stores them in the reference's order (decreasing score).
 
     ``mmax``: the generator columns in use (the largest m of the live lanes; a lane with fewer
     has zero columns there, which are neither kept nor boxed). Generator k of row j is row
@@ -898,7 +897,7 @@ def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
     s, method = ctrl[19], ctrl[20]
     Lv, gain_on, vb, om, Tb, Tbi = ctrl[-1]
     (live, m, rB, yB, trig, theta, A_d, B_d, L, F, D, absD, delta, Gw, score, keep,
-     Go, cO, tail, lam, mu, cw, M1, z, rank, _sums, _c4) = bw
+     Go, cO, tail, lam, mu, cw, M1, z, rank, total, _inv, _sums, _c4) = bw
     _bank_scheduling(b, live, cB, trig, theta)
     _bank_zoh(theta, T, order, A_d, B_d)  # eq. (8)
     _bank_gain(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, Lv, gain_on, z, lam,
@@ -945,6 +944,7 @@ def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
     m10, m11, m12, m13 = ld(M1, 4), ld(M1, 5), ld(M1, 6), ld(M1, 7)
     m20, m21, m22, m23 = ld(M1, 8), ld(M1, 9), ld(M1, 10), ld(M1, 11)
     m30, m31, m32, m33 = ld(M1, 12), ld(M1, 13), ld(M1, 14), ld(M1, 15)
+    tot = splat(0.0)  # the scores' sum: NaN in a lane where a score is NaN (see _bank_store)
     for k in range(mc):
         if k < mmax:
             h0, h1, h2, h3 = ld(GB, k), ld(GB, s + k), ld(GB, 2 * s + k), ld(GB, 3 * s + k)
@@ -963,21 +963,37 @@ def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
         else:
             a0, a1, a2, a3 = vabs(g0), vabs(g1), vabs(g2), vabs(g3)
             v = ((a0 + a1) + a2) + a3 - vmax(vmax(vmax(a0, a1), a2), a3)
-        st(score, k, where(vgt(mv, k), v, -1.0) if k < mmax else v)
+        sc = where(vgt(mv, k), v, -1.0) if k < mmax else v
+        st(score, k, sc)
+        tot = tot + sc
+    st(total, 0, tot)
     red = vgt(mv + 6.0, s)  # the lanes that reduce (m + 6 > s); the others keep all
     nkeep = s - 4
     # rank_j = #{k < j: score_k >= score_j} + #{k > j: score_k > score_j}, four columns j at a
-    # time (each score_k loaded once for the four)
+    # time (each score_k loaded once for the four); k below the four columns, among them, above
+    # them: the two outer loops without a branch
     for j0 in range(0, mc, 4):
         q1, q2, q3 = min(j0 + 1, mc - 1), min(j0 + 2, mc - 1), min(j0 + 3, mc - 1)
         s0, s1, s2, s3 = ld(score, j0), ld(score, q1), ld(score, q2), ld(score, q3)
         r0, r1, r2, r3 = splat(0.0), splat(0.0), splat(0.0), splat(0.0)
-        for k in range(mc):
+        for k in range(j0):
             sk = ld(score, k)
-            r0 = r0 + (vge(sk, s0) if k < j0 else vgt(sk, s0))
+            r0 = r0 + vge(sk, s0)
+            r1 = r1 + vge(sk, s1)
+            r2 = r2 + vge(sk, s2)
+            r3 = r3 + vge(sk, s3)
+        for k in range(j0, q3 + 1):
+            sk = ld(score, k)
+            r0 = r0 + vgt(sk, s0)
             r1 = r1 + (vge(sk, s1) if k < q1 else vgt(sk, s1))
             r2 = r2 + (vge(sk, s2) if k < q2 else vgt(sk, s2))
             r3 = r3 + (vge(sk, s3) if k < q3 else vgt(sk, s3))
+        for k in range(q3 + 1, mc):
+            sk = ld(score, k)
+            r0 = r0 + vgt(sk, s0)
+            r1 = r1 + vgt(sk, s1)
+            r2 = r2 + vgt(sk, s2)
+            r3 = r3 + vgt(sk, s3)
         st(rank, j0, r0)
         st(rank, q1, r1)
         st(rank, q2, r2)
@@ -1050,10 +1066,17 @@ def _bank_load(BM, P, xl, xu, h_lo, h_hi, ys, n_h, h_live, bw):
 
 @_jit_inline
 def _bank_store(BC, BG, BM, P, bw, mmax):
-    """Write the bank's results into its state: each live lane's center, its kept generators
-    in column order, then (if it reduced) the 4 box columns; its new m, and zeros in the
-    columns it no longer uses (the bank's invariant: zero beyond m)."""
-    live, m, keep, Go, cO = bw[0], bw[1], bw[15], bw[16], bw[17]
+    """Write the bank's results into its state: each live lane's center, its kept generators,
+    then (if it reduced) the 4 box columns; its new m, and zeros in the columns it no longer
+    uses (the bank's invariant: zero beyond m).
+
+    A lane that reduced keeps its s − 4 generators in decreasing score, as the reference's
+    stable sort (:func:`zonoftc.sets.reduction._split`): with no NaN score the ranks of
+    :func:`_bank_step` are a permutation of 0..mc−1, so the column of rank q is found by
+    inverting it (no branch on the data). A lane with a NaN score, or one that did not reduce,
+    keeps its columns in column order (the ranks of a NaN are not a permutation)."""
+    live, m, keep, Go, cO, rank, total, inv = (bw[0], bw[1], bw[15], bw[16], bw[17], bw[24],
+                                                bw[25], bw[26])
     s = BG.shape[0] // 4
     wo = s + 10
     mc = mmax + 6
@@ -1063,11 +1086,20 @@ def _bank_store(BC, BG, BM, P, bw, mmax):
         red = m[0, l] + 6 > s
         cap = s - 4 if red else s
         pos = 0
-        for k in range(mc):
-            if keep[k, l] != 0.0 and pos < cap:
+        if red and total[0, l] == total[0, l]:
+            for k in range(mc):
+                inv[np.int64(rank[k, l])] = k
+            for q in range(cap):
+                c = inv[q]
                 for j in range(4):
-                    BG[j * s + pos, l] = Go[j * wo + k, l]
-                pos += 1
+                    BG[j * s + q, l] = Go[j * wo + c, l]
+            pos = cap
+        else:
+            for k in range(mc):
+                if keep[k, l] != 0.0 and pos < cap:
+                    for j in range(4):
+                        BG[j * s + pos, l] = Go[j * wo + k, l]
+                    pos += 1
         if red:
             for q in range(4):
                 for j in range(4):
@@ -1094,6 +1126,7 @@ def _bank_workspace(nv, nr, s, n):
         np.zeros((w, n)), np.zeros((w, n)), np.zeros((4 * (w + 4), n)), np.zeros((4, n)),
         np.zeros((1, n)), np.zeros((max(nr, 1), n)), np.zeros((max(nv, 1), n)),
         np.zeros((4, n)), np.zeros((16, n)), np.zeros((12, n)), np.zeros((w, n)),
+        np.zeros((1, n)), np.zeros(w, np.int64),  # the scores' sum, a rank's column
         np.zeros((6, n)), np.zeros(4),  # the generators' row sums (_bank_sums), a center
     )
 
