@@ -969,51 +969,51 @@ def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
     st(total, 0, tot)
     red = vgt(mv + 6.0, s)  # the lanes that reduce (m + 6 > s); the others keep all
     nkeep = s - 4
-    # rank_j = #{k < j: score_k >= score_j} + #{k > j: score_k > score_j}, four columns j at a
-    # time (each score_k loaded once for the four); k below the four columns, among them, above
-    # them: the two outer loops without a branch
-    for j0 in range(0, mc, 4):
-        q1, q2, q3 = min(j0 + 1, mc - 1), min(j0 + 2, mc - 1), min(j0 + 3, mc - 1)
-        s0, s1, s2, s3 = ld(score, j0), ld(score, q1), ld(score, q2), ld(score, q3)
+    # rank_j = #{k < j: score_k >= score_j} + #{k > j: score_k > score_j}. With no NaN score,
+    # [score_k > score_j] = 1 − [score_j >= score_k], so each pair j < k is compared once:
+    # c = [score_j >= score_k] counts for rank_k and 1 − c for rank_j (integers: exact). Four
+    # columns j at a time: the six pairs among them, then every k above them (each score_k
+    # loaded once for the four, rank_k accumulated in memory); the last mc mod 4 one by one.
+    # A NaN score makes the ranks no permutation (each pair still gives 1 to one of the two,
+    # so every rank stays in 0..mc−1); _bank_store then keeps column order.
+    for j in range(mc):
+        st(rank, j, splat(0.0))
+    nb = mc // 4 * 4
+    for j0 in range(0, nb, 4):
+        s0, s1, s2, s3 = ld(score, j0), ld(score, j0 + 1), ld(score, j0 + 2), ld(score, j0 + 3)
+        c01, c02, c03 = vge(s0, s1), vge(s0, s2), vge(s0, s3)
+        c12, c13, c23 = vge(s1, s2), vge(s1, s3), vge(s2, s3)
         r0, r1, r2, r3 = splat(0.0), splat(0.0), splat(0.0), splat(0.0)
-        for k in range(j0):
+        for k in range(j0 + 4, mc):  # r_i = #{k above the four: score_ji >= score_k}
             sk = ld(score, k)
-            r0 = r0 + vge(sk, s0)
-            r1 = r1 + vge(sk, s1)
-            r2 = r2 + vge(sk, s2)
-            r3 = r3 + vge(sk, s3)
-        for k in range(j0, q3 + 1):
-            sk = ld(score, k)
-            r0 = r0 + vgt(sk, s0)
-            r1 = r1 + (vge(sk, s1) if k < q1 else vgt(sk, s1))
-            r2 = r2 + (vge(sk, s2) if k < q2 else vgt(sk, s2))
-            r3 = r3 + (vge(sk, s3) if k < q3 else vgt(sk, s3))
-        for k in range(q3 + 1, mc):
-            sk = ld(score, k)
-            r0 = r0 + vgt(sk, s0)
-            r1 = r1 + vgt(sk, s1)
-            r2 = r2 + vgt(sk, s2)
-            r3 = r3 + vgt(sk, s3)
-        st(rank, j0, r0)
-        st(rank, q1, r1)
-        st(rank, q2, r2)
-        st(rank, q3, r3)
+            a0, a1, a2, a3 = vge(s0, sk), vge(s1, sk), vge(s2, sk), vge(s3, sk)
+            r0 = r0 + a0
+            r1 = r1 + a1
+            r2 = r2 + a2
+            r3 = r3 + a3
+            st(rank, k, ld(rank, k) + ((a0 + a1) + (a2 + a3)))
+        above = float(mc - j0 - 4)
+        st(rank, j0, ld(rank, j0) + ((((3.0 - c01) - c02) - c03) + (above - r0)))
+        st(rank, j0 + 1, ld(rank, j0 + 1) + (((c01 + (1.0 - c12)) + (1.0 - c13)) + (above - r1)))
+        st(rank, j0 + 2, ld(rank, j0 + 2) + (((c02 + c12) + (1.0 - c23)) + (above - r2)))
+        st(rank, j0 + 3, ld(rank, j0 + 3) + (((c03 + c13) + c23) + (above - r3)))
+    for j in range(nb, mc):
+        sj = ld(score, j)
+        r0 = splat(0.0)
+        for k in range(j + 1, mc):
+            a0 = vge(sj, ld(score, k))
+            r0 = r0 + a0
+            st(rank, k, ld(rank, k) + a0)
+        st(rank, j, ld(rank, j) + (float(mc - 1 - j) - r0))
     for j in range(mc):
         real = vgt(mv, j) if j < mmax else splat(1.0)
         st(keep, j, where(red, vgt(nkeep, ld(rank, j)), real))
-    # back: T_b (.) of every column; the box diag(Σ_j |g_ij|) of the columns not kept
+    # the box diag(Σ_j |g_ij|) of the columns not kept, back by T_b; the kept columns go back
+    # by T_b after _bank_store has gathered them (only those are mapped)
     wo = s + 10
-    t00, t01, t02, t03 = ld(Tb, 0), ld(Tb, 1), ld(Tb, 2), ld(Tb, 3)
-    t10, t11, t12, t13 = ld(Tb, 4), ld(Tb, 5), ld(Tb, 6), ld(Tb, 7)
-    t20, t21, t22, t23 = ld(Tb, 8), ld(Tb, 9), ld(Tb, 10), ld(Tb, 11)
-    t30, t31, t32, t33 = ld(Tb, 12), ld(Tb, 13), ld(Tb, 14), ld(Tb, 15)
     b0, b1, b2, b3 = splat(0.0), splat(0.0), splat(0.0), splat(0.0)
     for k in range(mc):
         g0, g1, g2, g3 = ld(Gw, k), ld(Gw, w + k), ld(Gw, 2 * w + k), ld(Gw, 3 * w + k)
-        st(Go, k, (((0.0 + t00 * g0) + t01 * g1) + t02 * g2) + t03 * g3)
-        st(Go, wo + k, (((0.0 + t10 * g0) + t11 * g1) + t12 * g2) + t13 * g3)
-        st(Go, 2 * wo + k, (((0.0 + t20 * g0) + t21 * g1) + t22 * g2) + t23 * g3)
-        st(Go, 3 * wo + k, (((0.0 + t30 * g0) + t31 * g1) + t32 * g2) + t33 * g3)
         kk = ld(keep, k)
         b0 = b0 + where(kk, 0.0, vabs(g0))
         b1 = b1 + where(kk, 0.0, vabs(g1))
@@ -1065,21 +1065,26 @@ def _bank_load(BM, P, xl, xu, h_lo, h_hi, ys, n_h, h_live, bw):
 
 
 @_jit_inline
-def _bank_store(BC, BG, BM, P, bw, mmax):
-    """Write the bank's results into its state: each live lane's center, its kept generators,
-    then (if it reduced) the 4 box columns; its new m, and zeros in the columns it no longer
-    uses (the bank's invariant: zero beyond m).
+def _bank_store(BC, BG, BM, P, bw, mmax, Tb):
+    """Write the bank's results into its state: each live lane's center, its kept generators
+    mapped back by T_b, then (if it reduced) the 4 box columns; its new m, and zeros in the
+    columns it no longer uses (the bank's invariant: zero beyond m).
 
     A lane that reduced keeps its s − 4 generators in decreasing score, as the reference's
     stable sort (:func:`zonoftc.sets.reduction._split`): with no NaN score the ranks of
     :func:`_bank_step` are a permutation of 0..mc−1, so the column of rank q is found by
     inverting it (no branch on the data). A lane with a NaN score, or one that did not reduce,
-    keeps its columns in column order (the ranks of a NaN are not a permutation)."""
+    keeps its columns in column order (the ranks of a NaN are not a permutation). The kept
+    (whitened) columns are gathered first, then mapped back by T_b all lanes at once
+    (T_b g, the same sums as the reference's T_b reduce(.)), then the box columns written."""
     live, m, keep, Go, cO, rank, total, inv = (bw[0], bw[1], bw[15], bw[16], bw[17], bw[24],
                                                 bw[25], bw[26])
+    Gw = bw[13]
     s = BG.shape[0] // 4
+    w = s + 6
     wo = s + 10
     mc = mmax + 6
+    kmax = 0
     for l in range(LANES):
         if live[0, l] == 0.0:
             continue
@@ -1092,23 +1097,38 @@ def _bank_store(BC, BG, BM, P, bw, mmax):
             for q in range(cap):
                 c = inv[q]
                 for j in range(4):
-                    BG[j * s + q, l] = Go[j * wo + c, l]
+                    BG[j * s + q, l] = Gw[j * w + c, l]
             pos = cap
         else:
             for k in range(mc):
                 if keep[k, l] != 0.0 and pos < cap:
                     for j in range(4):
-                        BG[j * s + pos, l] = Go[j * wo + k, l]
+                        BG[j * s + pos, l] = Gw[j * w + k, l]
                     pos += 1
-        if red:
-            for q in range(4):
-                for j in range(4):
-                    BG[j * s + pos + q, l] = Go[j * wo + mc + q, l]
-            pos += 4
         for q in range(pos, BM[l]):
             for j in range(4):
                 BG[j * s + q, l] = 0.0
-        BM[l] = pos
+        kmax = max(kmax, pos)
+        BM[l] = pos + 4 if red else pos
+    t00, t01, t02, t03 = ld(Tb, 0), ld(Tb, 1), ld(Tb, 2), ld(Tb, 3)
+    t10, t11, t12, t13 = ld(Tb, 4), ld(Tb, 5), ld(Tb, 6), ld(Tb, 7)
+    t20, t21, t22, t23 = ld(Tb, 8), ld(Tb, 9), ld(Tb, 10), ld(Tb, 11)
+    t30, t31, t32, t33 = ld(Tb, 12), ld(Tb, 13), ld(Tb, 14), ld(Tb, 15)
+    on = ld(live, 0)
+    for k in range(kmax):  # back: T_b g of the kept columns (a lane not live keeps its state)
+        g0, g1, g2, g3 = ld(BG, k), ld(BG, s + k), ld(BG, 2 * s + k), ld(BG, 3 * s + k)
+        st(BG, k, where(on, (((0.0 + t00 * g0) + t01 * g1) + t02 * g2) + t03 * g3, g0))
+        st(BG, s + k, where(on, (((0.0 + t10 * g0) + t11 * g1) + t12 * g2) + t13 * g3, g1))
+        st(BG, 2 * s + k, where(on, (((0.0 + t20 * g0) + t21 * g1) + t22 * g2) + t23 * g3, g2))
+        st(BG, 3 * s + k, where(on, (((0.0 + t30 * g0) + t31 * g1) + t32 * g2) + t33 * g3, g3))
+    for l in range(LANES):
+        if live[0, l] == 0.0:
+            continue
+        if m[0, l] + 6 > s:  # the box, already mapped back (_bank_step), after the kept
+            pos = BM[l] - 4
+            for q in range(4):
+                for j in range(4):
+                    BG[j * s + pos + q, l] = Go[j * wo + mc + q, l]
         for j in range(4):
             BC[j, l] = cO[j, l]
 
@@ -1564,7 +1584,7 @@ def _observe(ctrl, cst, scr, out, r):
         _bank_store_bounds(a_lo, a_hi, jr, al)
     mmax = _bank_load(BM, P, xl_log[r], xu_log[r], h_lo, h_hi, ys, n_h, h_live, bw)
     _bank_step(ctrl, Mu, Hu, u, bw, BC, BG, mmax)  # eqs. (14), (18)
-    _bank_store(BC, BG, BM, P, bw, mmax)
+    _bank_store(BC, BG, BM, P, bw, mmax, ctrl[-1][4])
     for i in range(P):
         if n_h > 0 and h_live[i]:
             h_age[i] += 1
