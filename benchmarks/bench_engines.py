@@ -122,7 +122,7 @@ def _fast_block(n, ctrl, cst, scr, xl, xu, P, BC2, BG2, BM2):
         F._error_coefficients(u, M0, Mt, H0, Ht, Mu, Hu)
         mmax = F._bank_load(BM, P, xl, xu, h_lo, h_hi, ys, 0, cst[-5], bw)
         F._bank_step(ctrl, Mu, Hu, u, bw, BC, BG, mmax)
-        F._bank_store(BC2, BG2, BM2, P, bw, mmax)
+        F._bank_store(BC2, BG2, BM2, P, bw, mmax, ctrl[-1][4])  # ctrl[-1][4]: T_b
     return alarms
 
 
