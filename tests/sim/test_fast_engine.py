@@ -242,3 +242,32 @@ def test_an_observer_bank_too_narrow_for_the_pairs_is_refused():
                                "estimators.pairs": ALL_PAIRS}))
     with pytest.raises(ConfigError, match="at most 2 sensor pairs"):
         run_fast(setup, lanes=4)
+
+
+@pytest.mark.parametrize("overrides", [
+    {},
+    {"estimators.reduction_method": "girard"},
+    {"estimators.pairs": ALL_PAIRS, "diagnosis.detectors": ["residual", "horizon"]},
+], ids=["combastel_two_pairs", "girard_two_pairs", "four_pairs_horizon"])
+def test_the_bank_keeps_the_reference_observers_generators_in_their_order(overrides):
+    """After 120 samples (every one past the first few a reduction), each pair's zonotope in the
+    compiled bank is the reference observer's stepped with the same torques and readings
+    (SetValuedObserver.step): same m, same generators column by column (the kept ones in
+    decreasing score, the box last), equal to rounding. Kept in column order, as the bank did
+    before, the columns would differ by the generators' size."""
+    setup = prepare(_scenario({"simulation.duration": 0.2, "faults": [], **overrides}))
+    fi = FastInputs(setup)
+    k = 120
+    fi.run(0, k)
+    BC, BG, BM = fi.cstate[0], fi.cstate[1], fi.cstate[2]
+    u_log, y_log = fi.logs[2], fi.logs[3]  # the applied torques, the readings (healthy: used)
+    s = BG.shape[0] // 4
+    for i, obs in enumerate(setup.observers):
+        X = obs.initial_set(setup.x0, setup.initial_radius)
+        for j in range(k):
+            X = obs.step(X, u_log[j], y_log[j][setup.pair_sensor_idx[i]])
+        G = BG[:, i].reshape(4, s)[:, : int(BM[i])]
+        assert G.shape == X.generators.shape == (4, s)
+        scale = np.max(np.abs(X.generators))
+        assert_allclose(G, X.generators, rtol=0, atol=1e-12 * scale, err_msg=f"pair {i}")
+        assert_allclose(BC[:, i], X.center, rtol=0, atol=1e-12)
