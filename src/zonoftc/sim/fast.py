@@ -891,13 +891,14 @@ def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
 
     ``mmax``: the generator columns in use (the largest m of the live lanes; a lane with fewer
     has zero columns there, which are neither kept nor boxed). Generator k of row j is row
-    ``j * s + k`` of ``GB``, ``j * (s + 6) + k`` of ``Gw``, ``j * (s + 10) + k`` of ``Go``.
+    ``j * s + k`` of ``GB``, ``j * (s + 6) + k`` of ``Gw``; box column q of row j is row
+    ``4 j + q`` of ``box``.
     """
     (b, T, T3, order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits) = ctrl[:10]
     s, method = ctrl[19], ctrl[20]
     Lv, gain_on, vb, om, Tb, Tbi = ctrl[-1]
     (live, m, rB, yB, trig, theta, A_d, B_d, L, F, D, absD, delta, Gw, score, keep,
-     Go, cO, tail, lam, mu, cw, M1, z, rank, total, _inv, _sums, _c4) = bw
+     box, cO, tail, lam, mu, cw, M1, z, rank, total, _inv, _sums, _c4) = bw
     _bank_scheduling(b, live, cB, trig, theta)
     _bank_zoh(theta, T, order, A_d, B_d)  # eq. (8)
     _bank_gain(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, Lv, gain_on, z, lam,
@@ -1010,7 +1011,6 @@ def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
         st(keep, j, where(red, vgt(nkeep, ld(rank, j)), real))
     # the box diag(Σ_j |g_ij|) of the columns not kept, back by T_b; the kept columns go back
     # by T_b after _bank_store has gathered them (only those are mapped)
-    wo = s + 10
     b0, b1, b2, b3 = splat(0.0), splat(0.0), splat(0.0), splat(0.0)
     for k in range(mc):
         g0, g1, g2, g3 = ld(Gw, k), ld(Gw, w + k), ld(Gw, 2 * w + k), ld(Gw, 3 * w + k)
@@ -1019,13 +1019,13 @@ def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
         b1 = b1 + where(kk, 0.0, vabs(g1))
         b2 = b2 + where(kk, 0.0, vabs(g2))
         b3 = b3 + where(kk, 0.0, vabs(g3))
-    for i in range(4):  # diag(box) in columns mc..mc+3, and the center
+    for i in range(4):  # T_b diag(box) (row i: its four columns), and the center
         ti0, ti1, ti2, ti3 = (ld(Tb, 4 * i), ld(Tb, 4 * i + 1), ld(Tb, 4 * i + 2),
                               ld(Tb, 4 * i + 3))
-        st(Go, i * wo + mc, 0.0 + ti0 * b0)
-        st(Go, i * wo + mc + 1, 0.0 + ti1 * b1)
-        st(Go, i * wo + mc + 2, 0.0 + ti2 * b2)
-        st(Go, i * wo + mc + 3, 0.0 + ti3 * b3)
+        st(box, 4 * i, 0.0 + ti0 * b0)
+        st(box, 4 * i + 1, 0.0 + ti1 * b1)
+        st(box, 4 * i + 2, 0.0 + ti2 * b2)
+        st(box, 4 * i + 3, 0.0 + ti3 * b3)
         st(cO, i, (((0.0 + ti0 * ld(cw, 0)) + ti1 * ld(cw, 1)) + ti2 * ld(cw, 2))
            + ti3 * ld(cw, 3))
 
@@ -1077,12 +1077,11 @@ def _bank_store(BC, BG, BM, P, bw, mmax, Tb):
     keeps its columns in column order (the ranks of a NaN are not a permutation). The kept
     (whitened) columns are gathered first, then mapped back by T_b all lanes at once
     (T_b g, the same sums as the reference's T_b reduce(.)), then the box columns written."""
-    live, m, keep, Go, cO, rank, total, inv = (bw[0], bw[1], bw[15], bw[16], bw[17], bw[24],
+    live, m, keep, box, cO, rank, total, inv = (bw[0], bw[1], bw[15], bw[16], bw[17], bw[24],
                                                 bw[25], bw[26])
     Gw = bw[13]
     s = BG.shape[0] // 4
     w = s + 6
-    wo = s + 10
     mc = mmax + 6
     kmax = 0
     for l in range(LANES):
@@ -1128,7 +1127,7 @@ def _bank_store(BC, BG, BM, P, bw, mmax, Tb):
             pos = BM[l] - 4
             for q in range(4):
                 for j in range(4):
-                    BG[j * s + pos + q, l] = Go[j * wo + mc + q, l]
+                    BG[j * s + pos + q, l] = box[4 * j + q, l]
         for j in range(4):
             BC[j, l] = cO[j, l]
 
@@ -1143,7 +1142,7 @@ def _bank_workspace(nv, nr, s, n):
         np.zeros((4, n)), np.zeros((2, n)), np.zeros((6, n)), np.zeros((12, n)),
         np.zeros((16, n)), np.zeros((8, n)), np.zeros((8, n)), np.zeros((16, n)),
         np.zeros((8, n)), np.zeros((8, n)), np.zeros((4, n)), np.zeros((4 * w, n)),
-        np.zeros((w, n)), np.zeros((w, n)), np.zeros((4 * (w + 4), n)), np.zeros((4, n)),
+        np.zeros((w, n)), np.zeros((w, n)), np.zeros((16, n)), np.zeros((4, n)),
         np.zeros((1, n)), np.zeros((max(nr, 1), n)), np.zeros((max(nv, 1), n)),
         np.zeros((4, n)), np.zeros((16, n)), np.zeros((12, n)), np.zeros((w, n)),
         np.zeros((1, n)), np.zeros(w, np.int64),  # the scores' sum, a rank's column
