@@ -1,6 +1,7 @@
 """The detectors of issue 11 in the closed loop: the horizon test (an open-loop predictor per pair,
 eq. 18 with L = 0, restarted from the set observer's X̂ every N samples and tested with eq. 19)
-and the acceleration test (zonoftc.accel_test; its kernels in tests/test_accel_test.py).
+and the acceleration test (zonoftc.detection.acceleration; its kernels in
+tests/detection/test_acceleration.py).
 
 Claims tested here: the predictor is eq. (18) with the gain set to zero and reads no
 measurement; it holds the true state of a healthy run over its whole horizon (soundness); both

@@ -16,7 +16,6 @@ import signal
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from importlib import resources
 from pathlib import Path
 from typing import Annotated
 
@@ -24,9 +23,9 @@ import typer
 
 from zonoftc import __version__
 from zonoftc.cli_campaign import register as register_campaign_commands
+from zonoftc.cli_common import fail, scenario_dir, user_errors
 from zonoftc.cli_detectability import register as register_detectability_command
 from zonoftc.cli_diagnose import register as register_diagnose_command
-from zonoftc.errors import ZonoftcError
 
 app = typer.Typer(
     name="zonoftc",
@@ -60,7 +59,7 @@ def main(
 
 
 def relax_garbage_collector() -> None:
-    """Fewer garbage collections over the objects a command keeps until it exits (issue 13).
+    """Fewer garbage collections over the objects a command keeps until it exits.
 
     A command's start-up (numpy, numba and its typing registries, the cached kernels) creates
     millions of long-lived objects. At the default threshold Python ran ~300 collections over
@@ -83,39 +82,6 @@ def ignore_file_size_signal() -> None:
     """
     if hasattr(signal, "SIGXFSZ"):
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-
-
-def fail(message: str, code: int = 2) -> typer.Exit:
-    """Print one error line on stderr and return the exit (default code 2) to raise."""
-    typer.echo(f"error: {message}", err=True)
-    return typer.Exit(code=code)
-
-
-@contextmanager
-def user_errors() -> Iterator[None]:
-    """Turn the library's typed errors and OS errors into one line and an exit code.
-
-    ``ZonoftcError`` exits with its ``exit_code`` (2 for bad input, 1 for a failed write or a
-    busy directory), a missing file with 2, any other ``OSError`` (a write outside the atomic
-    helpers) with 1, naming the path.
-    """
-    try:
-        yield
-    except ZonoftcError as exc:
-        raise fail(str(exc), exc.exit_code) from None
-    except FileNotFoundError as exc:
-        raise fail(str(exc)) from None
-    except OSError as exc:
-        where = f"{exc.filename}: " if exc.filename else ""
-        raise fail(f"{where}{exc.strerror or exc}", 1) from None
-
-
-def scenario_dir() -> Path:
-    """Where the shipped scenarios live: inside the wheel, or the repository's scenarios/."""
-    packaged = resources.files("zonoftc") / "scenarios"
-    if packaged.is_dir():
-        return Path(str(packaged))
-    return Path(__file__).resolve().parents[2] / "scenarios"
 
 
 @contextmanager

@@ -26,7 +26,7 @@ The first form runs (or resumes: completed runs are skipped) the campaign into
 DIR/results.sqlite on a local process pool (N defaults to the CPU count) or on the Dask
 cluster at ADDRESS (tcp://host:port, needs zonoftc[dask]). The second writes DIR/runs.csv
 or DIR/runs.parquet (parquet needs pyarrow). The third writes the fixed thresholds of the
-classical baseline (issue 11) from a healthy calibration campaign with a [classical] table, the
+classical baseline from a healthy calibration campaign with a [classical] table, the
 JSON file that [classical] thresholds names. --no-safety runs the same study with the
 fail-safe layer off (the paper's scheme as printed; another campaign, use another DIR).
 A bad campaign file, or a DIR whose store is damaged, not a database or of a newer zonoftc,
@@ -150,7 +150,7 @@ def register(app: typer.Typer) -> None:
                          "(the false alarms of every method)."),
         ] = None,
     ) -> None:
-        """Write the detection study's report (issue 11): delay heat maps, detection rate
+        """Write the detection study's report: delay heat maps, detection rate
         against magnitude with the guaranteed floor, and the set-based and classical tests
         side by side (scenarios/detection.toml, detection_residual.toml,
         classical_healthy.toml)."""

@@ -47,7 +47,7 @@ def register(app: typer.Typer) -> None:
             Path | None, typer.Option("--params", help="Robot parameters TOML (default CRS A465).")
         ] = None,
     ) -> None:
-        from zonoftc.cli import fail, user_errors
+        from zonoftc.cli_common import fail, user_errors
 
         if not scenario.is_file():
             raise fail(f"{scenario}: no such scenario file")

@@ -53,7 +53,7 @@ def register(app: typer.Typer) -> None:
         ] = None,
         no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
     ) -> None:
-        from zonoftc.cli import fail, scenario_dir, user_errors
+        from zonoftc.cli_common import fail, scenario_dir, user_errors
 
         if not log.is_file():
             raise fail(f"{log}: no such log file")

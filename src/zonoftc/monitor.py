@@ -39,7 +39,7 @@ The first call of a process compiles or loads the kernel from numba's disk cache
 (:mod:`zonoftc.sim.fast`); :meth:`Monitor.warm_up` does it ahead of a loop.
 
 A non-finite reading is handled by the controller's driver boundary, as in the simulation
-(``supervision.gate_readings``, issue 12): NaN is a dropout — the sensor is excluded from
+(``supervision.gate_readings``): NaN is a dropout — the sensor is excluded from
 eq. (20) (latched; with ``[diagnosis] readmit`` it comes back), its last finite reading stands in
 for it in the tests, the history and the observers (so no NaN enters them), and the tests that
 hold it are not decided that sample; a missing hall reading is not a lost commutation. +inf is
@@ -413,7 +413,7 @@ class Replay:
     ``R_lower``, ``R_upper`` (N, P, 2) (eq. 19); ``joint_R_lower``, ``joint_R_upper`` (N, 2);
     ``u_cmd``, ``command`` (N, 2) the command before and after saturation; ``guard`` (N, P) the
     run-time guard of each set observer tripped; ``horizon`` (N, P) the horizon test alarmed
-    (issue 11), ``horizon_radius`` (N, P, 2) and ``horizon_age`` (N, P) its residual radii and
+    (a flag per pair), ``horizon_radius`` (N, P, 2) and ``horizon_age`` (N, P) its residual radii and
     predictor age, ``accel`` (N, P) the acceleration test alarmed
     (:class:`zonoftc.sim.results.SimulationResult`); ``stop`` the trip record;
     ``wall_time_s`` the replay's wall time.

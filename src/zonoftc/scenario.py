@@ -111,7 +111,7 @@ INITIAL_STATES = ("rest", "reference")
 PLANTS = ("model", "mujoco")
 #: Switching policies of [controller] switching (zonoftc.controller.switching).
 SWITCHING_POLICIES = ("argmin", "hysteresis", "dwell")
-#: Decision (issue 12, measured: README "Switching policies", docs/assumptions.md): the default.
+#: Decision (measured: docs/studies.md "Switching policies", docs/assumptions.md): the default.
 DEFAULT_SWITCHING = "hysteresis"
 #: Default hysteresis h: switch only to a pair whose cost is below half the current one.
 DEFAULT_HYSTERESIS = 0.5
@@ -128,7 +128,7 @@ MIN_REDUCTION_ORDER = 4
 
 # [Seed] Sec. 4 defaults.
 PAPER_OMEGA = (4e-5, 4e-5, 7e-5, 7e-5)  # Omega = diag(4e-5, 4e-5, 7e-5, 7e-5) B^4, E = I4
-#: Decision (issue 10, docs/assumptions.md "Model-derived Ω"): the default Ω is derived from the
+#: Decision (docs/assumptions.md "Model-derived Ω"): the default Ω is derived from the
 #: model (``"model"``: :func:`zonoftc.estimation.model_bounds.model_omega`, what the set
 #: observer's model-error terms leave to cover); the paper presets set PAPER_OMEGA explicitly.
 OMEGA_MODEL = "model"
@@ -136,9 +136,9 @@ DEFAULT_OMEGA: str | tuple[float, ...] = OMEGA_MODEL
 DEFAULT_INITIAL_RADIUS = 0.01  # X_i(0) = 0 (+) 0.01 I4 B^4
 DEFAULT_SUBSTEPS = 4  # same as robot.dynamics.DEFAULT_SUBSTEPS
 DEFAULT_REDUCTION_ORDER = 20  # the paper's s is not printed; 20 generators (order 5 in R^4)
-#: The pair tests of ``[diagnosis] detectors`` (issue 11): eq. (19) on the set observer, the
+#: The pair tests of ``[diagnosis] detectors``: eq. (19) on the set observer, the
 #: open-loop horizon test (:meth:`zonoftc.estimation.set_observer.SetValuedObserver.predict`) and
-#: the acceleration test of the readings (:mod:`zonoftc.accel_test`).
+#: the acceleration test of the readings (:mod:`zonoftc.detection.acceleration`).
 DETECTORS: tuple[str, ...] = ("residual", "horizon", "acceleration")
 #: Default restart period of the horizon predictor [samples]. Decision (docs/assumptions.md,
 #: "Horizon test"): measured on sim 2 and the mixed-pair outages, 20-100 samples detect at the
@@ -226,7 +226,7 @@ class SimulationConfig:
         RK4) or ``"mujoco"`` (the same arm written as MJCF and integrated by MuJoCo,
         :class:`zonoftc.robot.mujoco_plant.MujocoPlant`; needs the extra ``zonoftc[mujoco]``).
     log_every : int
-        Keep every ``log_every``-th sample of the logs, >= 1 (issue 13, long runs; the events
+        Keep every ``log_every``-th sample of the logs, >= 1 (long runs; the events
         and the summary stay at full resolution). Default 1: every sample.
     """
 
@@ -275,7 +275,7 @@ class SimulationConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Canonical mapping (``log_every`` only when it is not 1, so the mapping, and the
-        campaign keys hashed from it, of a scenario written before issue 13 do not change)."""
+        campaign keys hashed from it, of a scenario without ``log_every`` do not change)."""
         d = {"duration": self.duration, "dt": self.dt, "seed": self.seed,
              "substeps": self.substeps, "initial_state": self.initial_state,
              "plant": self.plant}
@@ -518,7 +518,7 @@ class DiagnosisConfig:
         (:meth:`zonoftc.estimation.set_observer.SetValuedObserver.predict`), which a frozen
         or offset reading cannot pull along; "acceleration" the test of the second differences
         of each channel's readings against the accelerations the pair's set allows
-        (:mod:`zonoftc.accel_test`). Default all three (issue 11).
+        (:mod:`zonoftc.detection.acceleration`). Default all three.
     horizon : int
         Samples between the restarts of the horizon predictor from X̂ (its longest
         prediction), >= 2. Default :data:`DEFAULT_HORIZON`.
@@ -577,7 +577,7 @@ class DiagnosisConfig:
         return cls(**d)
 
 
-#: Default SLS limit as a multiple of the rated joint speeds (qd_max). ASSUMPTION (issue silent,
+#: Default SLS limit as a multiple of the rated joint speeds (qd_max). ASSUMPTION (not specified,
 #: docs/assumptions.md "Fail-safe layer"): drives set the safely-limited speed above the fastest
 #: planned motion; references are validated against qd_max, estimates add their error.
 DEFAULT_SPEED_LIMIT_FACTOR = 1.25

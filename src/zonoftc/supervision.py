@@ -162,7 +162,7 @@ def _acceleration_bound_stored(key: tuple[float, ...], cells: int) -> tuple[floa
     """:func:`_acceleration_bound_cached` through the on-disk cache of the proven bounds
     (:func:`zonoftc.estimation.model_bounds.cached_arrays`, next to the designs): the interval
     evaluation (~0.2-0.5 s with mpmath) runs once per parameter set, not once per process
-    (issue 13, start-up). The stored floats are the computed ones (an npz, bit for bit)."""
+    (start-up time). The stored floats are the computed ones (an npz, bit for bit)."""
     from zonoftc.estimation.model_bounds import cached_arrays
 
     def compute() -> dict[str, np.ndarray]:
@@ -215,7 +215,7 @@ def guard_violation(c, G, m, lower, upper):
     absolute row sums of the mapped generators), not a box of the absolute hull. A NaN or an
     infinite center or radius is a violation (every comparison is written so that NaN fails it),
     and containment caps each radius at the box's half-width: a diverged set can never read
-    healthy (issue 10, item 3; docs/assumptions.md, "Envelope of the bounds and run-time guard").
+    healthy (docs/assumptions.md, "Envelope of the bounds and run-time guard").
 
     Parameters
     ----------

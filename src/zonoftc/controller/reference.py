@@ -32,7 +32,7 @@ __all__ = ["TORQUE_CHECK_STEP", "SineTrajectory", "reference_inputs"]
 # exceed the sampled maximum by at most h^2/8 max|u''| (~1e-4 N m for the paper-sized sines),
 # negligible against tau_max (39.5 and 66.08 N m).
 TORQUE_CHECK_STEP = 1e-3
-# The sampled check runs in blocks of TORQUE_CHECK_BLOCK samples (issue 13: an hour is 3.6e6
+# The sampled check runs in blocks of TORQUE_CHECK_BLOCK samples (long runs: an hour is 3.6e6
 # samples, ~400 MB if evaluated at once); beyond TORQUE_CHECK_MAX_DURATION seconds it is
 # replaced by the check over every phase combination (below), which holds for any duration
 # (it bounds every time a sine pair can reach; a run of 1e9 s would take hours to sample).

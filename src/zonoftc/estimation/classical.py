@@ -1,4 +1,4 @@
-"""Classical residual tests, the baselines of the set-based ones (issue 11, item 4).
+"""Classical residual tests, the baselines of the set-based ones.
 
 A user will ask "why sets?": these are the two textbook answers, evaluated on the same readings
 and torques as the set-based tests, so that a campaign can put them side by side. Neither enters
@@ -22,7 +22,7 @@ a decision of the loop: they are passive monitors, computed after a run from its
    1000} for which every pair's mean NIS on healthy runs is at most 2, the mean of χ²(2)
    (six runs of scenarios/healthy_rest.toml: 1.43, 1.86, 1.12 and 0.67 for the four pairs
    at 500; 2.73, 3.86, 2.16 at 300).
-   ASSUMPTION (issue silent): the filter is scheduled on the pair's logged estimate
+   ASSUMPTION (not specified): the filter is scheduled on the pair's logged estimate
    (θ̂ = f(x̂_k), as the pair's estimator is, docs/assumptions.md "Scheduling on the
    estimate") so that the matrices of a whole run are computed at once, discretised by the
    truncated ZOH series of eq. (8) as the estimators are (:func:`zonoftc.lpv.discretize.
@@ -57,7 +57,7 @@ __all__ = [
 #: Default scale κ of the Kalman filter's process noise box κΩ (module docstring).
 DEFAULT_Q_SCALE = 500.0
 
-#: Default nominal false-alarm rate per sample of the χ² test. ASSUMPTION (issue silent): 1e-6,
+#: Default nominal false-alarm rate per sample of the χ² test. ASSUMPTION (not specified): 1e-6,
 #: i.e. at most 0.3 % per 3 s run of 3000 samples were the innovations Gaussian and white.
 DEFAULT_ALPHA = 1e-6
 

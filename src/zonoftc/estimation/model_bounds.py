@@ -686,7 +686,7 @@ def cached_arrays(
 ) -> dict[str, np.ndarray]:
     """The arrays of a proven bound from the on-disk cache, or ``compute()`` stored there.
 
-    For bounds of other modules that must not be recomputed in every process (issue 13:
+    For bounds of other modules that must not be recomputed in every process (e.g.
     :func:`zonoftc.supervision.acceleration_bound`): the same entry format, key rule (SHA-256
     of ``kind``, ``inputs`` and :data:`BOUNDS_CODE_VERSION`) and failure handling as
     :func:`envelope_bounds` (an entry that does not load is recomputed, a cache that cannot be

@@ -322,12 +322,12 @@ class SetValuedObserver:
         """One step of the open-loop predictor of the horizon test: :meth:`step` with L = 0.
 
         ``X̄⁺ = A_d X̄ ⊕ {B_d u} ⊕ E Ω ⊕ (model-error terms)``, reduced as in :meth:`step`
-        (issue 11). Sound for the same reason as eq. (18): the model-error terms bound the
+        (the horizon test). Sound for the same reason as eq. (18): the model-error terms bound the
         one-sample flow of the true arm from any state of X̄ for any gain, L = 0 included, so
         X̄ started at X̂_{k0} ∋ x_{k0} holds x_k for every k >= k0 under the applied torques.
         It reads no measurement after k0: a fault that starts after k0 cannot enter it,
         whereas the gain L of eq. (18) pulls X̂ after a frozen or offset reading (the
-        absorption of issue 11). The test is eq. (19) on X̄: y ∈ □(C X̄ ⊕ V).
+        residual's absorption of a fault). The test is eq. (19) on X̄: y ∈ □(C X̄ ⊕ V).
         """
         return self._advance(X_bar, u, None, open_loop=True)
 

@@ -5,7 +5,7 @@ draw and the scenario validation), simulates it and computes its metrics
 (:func:`plan_and_execute`); the parent only writes the rows (:func:`zonoftc.experiments.campaign.
 run_campaign`). Everything here is top level, hence picklable for process pools and Dask.
 
-Per-process cache (issue 13, campaign throughput): the LPV designs a scenario needs are kept in
+Per-process cache (campaign throughput): the LPV designs a scenario needs are kept in
 the worker, keyed by what :func:`zonoftc.sim.setup.design_request` reads (parameters, dt, pairs,
 noise bounds, the design's Ω), so that only a worker's first run reads them from the on-disk
 cache. The designs are

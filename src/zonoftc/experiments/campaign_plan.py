@@ -42,7 +42,7 @@ Campaign schema (all keys other than these are errors, named by their dotted key
     [scenario]                 # optional: tables copied into every scenario
     controller = { torque_stop_limit = [60.0, 35.0] }
     safety = { enabled = false }   # the paper's scheme (or `zonoftc campaign --no-safety`)
-    [classical]                # optional: the classical baselines of issue 11 as metric columns
+    [classical]                # optional: the classical baselines as metric columns
     alpha = 1e-6               # nominal false-alarm rate per sample of the Kalman χ² test
     q_scale = 500.0            # the Kalman filter's process noise box is q_scale * Ω
     thresholds = "thr.json"    # fixed thresholds per pair and channel, a JSON file relative to
@@ -376,7 +376,7 @@ class CampaignConfig:
         scen = _table("scenario", d.get("scenario", {}))
         _check_keys("scenario", scen, _SCENARIO_TABLES)
         for k, v in scen.items():
-            if k == "faults":  # a fixed fault schedule for every run (issue 12)
+            if k == "faults":  # a fixed fault schedule for every run
                 if not isinstance(v, list):
                     raise ConfigError(f"scenario.faults must be an array of tables, got {v!r}")
                 for i, f in enumerate(v):
@@ -848,7 +848,7 @@ def plan_run(
     validate: Callable[[Mapping[str, Any]], Mapping[str, Any]] | None = None,
 ) -> PlannedRun:
     """Plan one run: the same :class:`PlannedRun` as ``plan_runs(config, only=[run_id])[0]``,
-    in O(1) of the campaign size, so that a worker can plan its own runs (issue 13: the
+    in O(1) of the campaign size, so that a worker can plan its own runs (the
     validation of the drawn trajectories, ~5 ms a run, is then spread over the workers instead
     of run serially by the parent before the first submission)."""
     n = config.planned_runs

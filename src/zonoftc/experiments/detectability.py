@@ -1,4 +1,4 @@
-"""Guaranteed detection: when a sensor fault must be detected (issue 11, item 2).
+"""Guaranteed detection: when a sensor fault must be detected.
 
 The argument (per pair i, per channel c of the faulty sensor, with e_k = y_k − (C x_k)_c the
 reading's error against the true joint angle). A test of eq. (19) on a set S ∋ x_k decides
@@ -13,7 +13,7 @@ with certainty (soundness, docs/assumptions.md) while a fault is active:
 - X̂_{k_f}, the set observer's set at the first faulty sample k_f (built from healthy readings
   only; faults act on the samples after t_f, :func:`first_faulty_sample`): the
   residual test (eq. 19) is guaranteed to alarm at k_f when |e_{k_f}| > 2 ρ_{k_f} − v_c;
-- X̄_k of the horizon test (issue 11) while its predictor started at or before k_f
+- X̄_k of the horizon test while its predictor started at or before k_f
   (``k − horizon_age[k] <= k_f``) and gives a verdict: guaranteed at the first such k with
   |e_k| > 2 ρ̄_k − v_c (ρ̄ from ``horizon_radius``).
 

@@ -1,4 +1,4 @@
-"""The detection study of issue 11: thresholds of the classical baselines, and the report that
+"""The detection study: thresholds of the classical baselines, and the report that
 puts the set-based and the classical tests side by side.
 
 Inputs are campaign stores (:mod:`zonoftc.experiments.store`):

@@ -10,7 +10,7 @@ Definitions (the issue leaves them open; see docs/assumptions.md):
 - Detection of a pair: its first alarm (0 not in box(R), eq. 19) at or after ``t_f``; in a healthy
   run its first alarm at all (which is a false alarm). The run's detection time ``t_detect`` is
   the earliest detection among the pairs that contain the faulty sensor; ``detected_by`` which
-  test of such a pair alarmed then (issue 11: "horizon", "acceleration", both joined by "+", or
+  test of such a pair alarmed then ("horizon", "acceleration", both joined by "+", or
   "residual" when neither, i.e. eq. (19) or its guard).
   ``guarantee_delay``: from t_f to the first sample at which some faulty pair's alarm is
   guaranteed (:func:`zonoftc.experiments.detectability.guarantee`; None: the fault stayed below
@@ -30,7 +30,7 @@ Definitions (the issue leaves them open; see docs/assumptions.md):
   :data:`RUNAWAY_SPEED_RATIO` x qd_max; ``available``: ran to the end without a stop;
   ``suspended``: suspension events; ``faulty_in_loop_time``: time a pair with a faulty sensor
   closed the loop after t_f; ``time_to_safe_state`` as :meth:`SimulationResult.time_to_safe_state`.
-- Switching and re-admission (issue 12): :meth:`SimulationResult.switching_metrics` (switches
+- Switching and re-admission: :meth:`SimulationResult.switching_metrics` (switches
   per second, torque total variation and largest jump per joint (also
   ``torque_jump_max_after_startup_*``: from T_TRANSIENT on), time on each pair,
   re-admissions and those while the fault was active, time with a faulty sensor in the loop,
@@ -70,19 +70,19 @@ __all__ = [
 ]
 
 #: [s] start of the pre-fault window: the initial transient from x(0) to the reference is excluded.
-#: ASSUMPTION (issue silent): 0.25 s, i.e. 250 samples at T = 1 ms.
+#: ASSUMPTION (not specified): 0.25 s, i.e. 250 samples at T = 1 ms.
 T_TRANSIENT = 0.25
 #: Factor on the pre-fault peak error defining the healthy error envelope.
-#: ASSUMPTION (issue silent).
+#: ASSUMPTION (not specified).
 ENVELOPE_FACTOR = 1.5
 #: [rad] Floor of the healthy error envelope: the hall-sensor resolution 2*pi/100/6
 #: ([Seed] Sec. 4), the accuracy the arm is left with after a switch to a hall-sensor pair.
-#: ASSUMPTION (issue silent).
+#: ASSUMPTION (not specified).
 ENVELOPE_FLOOR = 2.0 * math.pi / 100.0 / 6.0
 
 _SENSOR_JOINT = {"S1H": 0, "S1E": 0, "S2H": 1, "S2E": 1}
 
-#: [rad] tracking error after a fault above which a run counts as a runaway (issue: 0.1 rad).
+#: [rad] tracking error after a fault above which a run counts as a runaway (0.1 rad).
 RUNAWAY_ERROR = 0.1
 #: Speed above this multiple of the rated joint speed counts as a runaway: the default
 #: safely-limited speed (zonoftc.scenario.DEFAULT_SPEED_LIMIT_FACTOR).
@@ -180,9 +180,9 @@ def metric_columns(pairs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
         ("time_to_safe_state", "REAL"),
         ("faulty_in_loop_time", "REAL"),
         ("runaway", "INTEGER"),
-        # the run-time guard of the set observers (issue 10, item 3)
+        # the run-time guard of the set observers
         ("guard_trips", "INTEGER"),
-        # switching, torque smoothness, re-admission (issue 12: SimulationResult.switching_metrics)
+        # switching, torque smoothness, re-admission (SimulationResult.switching_metrics)
         ("switches_per_s", "REAL"),
         ("torque_tv_q1", "REAL"),
         ("torque_tv_q2", "REAL"),
@@ -315,7 +315,7 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     k_d = min(ks) if ks else None  # type: ignore[type-var]
     out["detected"] = None if k_f >= n else int(k_d is not None)
     out["t_detect"] = None if k_d is None else float(t[k_d])
-    # issue 11: which test of a faulty pair alarmed at k_d ("residual": neither new test did,
+    # which test of a faulty pair alarmed at k_d ("residual": neither new test did,
     # so eq. (19) or its guard)
     out["detected_by"] = None
     if k_d is not None:
@@ -323,7 +323,7 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
         by = [name for name, col in (("horizon", r.horizon), ("acceleration", r.accel))
               if any(col[k_d, i] for i in at_kd)]
         out["detected_by"] = "+".join(by) if by else "residual"
-    # issue 11: the guaranteed detection of each faulty pair (experiments.detectability); a
+    # the guaranteed detection of each faulty pair (experiments.detectability); a
     # guaranteed alarm that did not come by its sample is a soundness bug, never a statistic
     out["guarantee_delay"] = out["missed_guarantee"] = None
     if k_f < n and fault.sensor is not None:
@@ -458,7 +458,7 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     out["faulty_sensor_in_loop_time"] = _f(sm["faulty_sensor_in_loop_time"])
     # the same largest step from T_TRANSIENT on: the start-up from rest (estimates converging, a
     # reference that starts at speed) is the largest step of most healthy runs under every
-    # switching policy; after it, the steps are the policy's (issue 12)
+    # switching policy; after it, the steps are the policy's
     closed = r.selected >= 0
     both = closed[1:] & closed[:-1] & (t[:-1] >= T_TRANSIENT - 1e-9 * r.dt)
     du = np.abs(np.diff(r.u, axis=0))[both]
@@ -470,7 +470,7 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
 
 
 # ===================================================================== classical tests
-#: The classical baselines of issue 11 item 4 (:mod:`zonoftc.estimation.classical`): a fixed
+#: The classical baselines (:mod:`zonoftc.estimation.classical`): a fixed
 #: threshold on the estimator's innovation, and the Kalman innovation χ² test.
 CLASSICAL_METHODS = ("threshold", "chi2")
 

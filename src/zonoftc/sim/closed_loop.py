@@ -40,7 +40,7 @@ import time
 
 import numpy as np
 
-from zonoftc import accel_test as at
+from zonoftc.detection import acceleration as at
 from zonoftc import supervision as sv
 from zonoftc.controller import switching as sw
 from zonoftc.diagnosis import (
@@ -128,10 +128,10 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     ru_log = np.empty((n, P, 2))
     alarm = np.zeros((n, T_tests), dtype=bool)  # pairs, joint tests, kinematic tests
     guard = np.zeros((n, P), dtype=bool)  # run-time guard of each set observer
-    horizon = np.zeros((n, P), dtype=bool)  # the horizon test alarmed (issue 11)
+    horizon = np.zeros((n, P), dtype=bool)  # the horizon test alarmed
     hr_log = np.full((n, P, 2), np.nan)  # radii of its □(C X̄ ⊕ V); NaN: no verdict
     ha_log = np.full((n, P), -1, dtype=np.int64)  # its predictor's age; -1: off or not live
-    acc_log = np.zeros((n, P), dtype=bool)  # the acceleration test alarmed (issue 11)
+    acc_log = np.zeros((n, P), dtype=bool)  # the acceleration test alarmed
     latched = np.zeros((n, P), dtype=bool)
     jl_log = np.zeros((n, 2))
     ju_log = np.zeros((n, 2))
@@ -183,13 +183,13 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
 
     x = setup.x0.copy()
     X = [obs.initial_set(setup.x0, setup.initial_radius) for obs in setup.observers]
-    # the horizon test (issue 11): an open-loop predictor per pair, restarted from X̂ every
+    # the horizon test: an open-loop predictor per pair, restarted from X̂ every
     # N_h samples; live while its set stays inside the envelope of the bounds
     N_h = setup.horizon_samples
     H = list(X)
     h_age = np.zeros(P, dtype=np.int64)
     h_live = np.ones(P, dtype=bool)
-    # the acceleration test (issue 11, accel_test): rings of the gated readings and of the
+    # the acceleration test (detection.acceleration): rings of the gated readings and of the
     # bounds of q̈ per pair and channel over each sample
     acc_on = setup.scenario.diagnosis.acceleration_on
     y_ring = np.zeros((4, at.RING))
@@ -240,7 +240,7 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                     ha_log[k, i] = h_age[i]
                 horizon[k, i] = h_alarm
                 a_alarm = False
-                if acc_on:  # both channels (accel_test.window_test)
+                if acc_on:  # both channels (acceleration.window_test)
                     om = obs.omega
                     for c in range(2):
                         s_ = setup.pair_sensor_idx[i, c]

@@ -76,7 +76,7 @@ def _kernel_sources_digest() -> str:
     """SHA-256 (16 hex digits) of the files whose functions this module compiles.
 
     numba's cache checks only the source file of the function it compiles (this module): a
-    kernel of supervision.py, controller/switching.py or accel_test.py inlined into
+    kernel of supervision.py, controller/switching.py or detection/acceleration.py inlined into
     ``_run_chunk`` and changed
     since would otherwise load stale machine code. The cache directory is keyed by this digest,
     so a changed kernel anywhere recompiles (an old directory is simply no longer used).
@@ -84,7 +84,7 @@ def _kernel_sources_digest() -> str:
     pkg = Path(__file__).resolve().parents[1]
     h = hashlib.sha256()
     for rel in ("sim/fast.py", "sim/simd.py", "supervision.py", "controller/switching.py",
-                "accel_test.py"):
+                "detection/acceleration.py"):
         h.update((pkg / rel).read_bytes())
     return h.hexdigest()[:16]
 
@@ -129,7 +129,7 @@ def _load_numba_numpy_layer() -> None:
 _load_numba_numpy_layer()
 from numba.experimental import structref
 
-from zonoftc import accel_test as at
+from zonoftc.detection import acceleration as at
 from zonoftc import supervision as sv
 from zonoftc.controller import switching as sw
 from zonoftc.errors import ConfigError
@@ -361,7 +361,7 @@ def _lane_guard(BC, sums, l, lower, upper, c4):
     return False
 
 
-# The acceleration test's interval arithmetic (accel_test) on vectors, lane l pair l: the same
+# The acceleration test's interval arithmetic (acceleration) on vectors, lane l pair l: the same
 # operations as the scalar functions, lane by lane (the scalar branches as selects).
 _REL, _ABS = at._REL, at._ABS
 
@@ -407,7 +407,7 @@ def _vdiv(alo, ahi, dlo, dhi):
 
 @_jit_inline
 def _bank_sample_boxes(BC, sums, T, acc2, ax):
-    """:func:`accel_test.sample_box` of every lane (from the bank's row sums, as
+    """:func:`acceleration.sample_box` of every lane (from the bank's row sums, as
     ``sample_box_row`` and ``sample_box_widen`` do): rows 0-3 of ``ax`` the absolute box's
     lower bounds, 4-7 its upper, 8-11 and 12-15 the relative box's."""
     for r in range(4):
@@ -442,9 +442,9 @@ def _bank_sample_boxes(BC, sums, T, acc2, ax):
 
 @_jit_inline
 def _bank_accel_bounds(b, ax, P, t1, t2, al):
-    """:func:`accel_test.accel_bounds` of every pair lane over its box (rows 0-15 of ``ax``,
+    """:func:`acceleration.accel_bounds` of every pair lane over its box (rows 0-15 of ``ax``,
     :func:`_bank_sample_boxes`); the interval sines of the live lanes by the scalar
-    ``accel_test._sin`` (libm) into rows 16-23. The bounds of channel c of pair i go to lane
+    ``acceleration._sin`` (libm) into rows 16-23. The bounds of channel c of pair i go to lane
     ``2 i + c`` of rows 0 (lo) and 1 (hi) of ``al``."""
     for l in range(P):
         ax[16, l], ax[17, l] = at._sin(ax[9, l], ax[13, l])
@@ -503,7 +503,7 @@ def _bank_accel_bounds(b, ax, P, t1, t2, al):
 
 @_jit_inline
 def _bank_store_bounds(tab_lo, tab_hi, j, al):
-    """:func:`accel_test.store_bound` of every channel at once: lane ``2 i + c`` is channel c
+    """:func:`acceleration.store_bound` of every channel at once: lane ``2 i + c`` is channel c
     of pair i, its bounds [lo, hi] of q̈ rows 0, 1 of ``al``; the tables are (LEVELS, RING,
     LANES), level t, ring index j at vector ``t RING + j``. The same operations, lane by lane,
     as the scalar function (NaN for a bad or inverted bound; level t the extremes of level
@@ -525,7 +525,7 @@ def _bank_store_bounds(tab_lo, tab_hi, j, al):
 
 @_jit_inline
 def _bank_window_test(k, y_lane, tab_lo, tab_hi, al, n_bounds, T, chan, windows):
-    """:func:`accel_test.window_test` of every channel at once (lanes as in
+    """:func:`acceleration.window_test` of every channel at once (lanes as in
     :func:`_bank_store_bounds`); row 3 of ``al`` gets 1.0 where a channel alarms.
 
     ``y_lane`` (RING, LANES) the readings by sample index mod RING, row 2 of ``al`` the valid
@@ -594,7 +594,7 @@ def _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu):
 # open-loop predictors X̄_i) advances in one call, each in a lane of eight-wide vectors
 # (:mod:`zonoftc.sim.simd`): the per-observer quantities are arrays (rows, LANES), a row one
 # vector, and the arithmetic runs on all lanes at once, in the order of operations of the
-# scalar reference (issue 13, item 4). Only the libm calls (sin, cos, exp), the gather of the
+# scalar reference. Only the libm calls (sin, cos, exp), the gather of the
 # generators and the compaction after the reduction run lane by lane, over the live lanes.
 
 
@@ -1285,12 +1285,12 @@ def _control_scratch(P, T, nv, nr, s, M0, H0, n):
         np.zeros(2, dtype=np.bool_), np.zeros(P, dtype=np.bool_), np.zeros(P, dtype=np.bool_),
         np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_), np.zeros(4), np.zeros(2),
         np.zeros(2), np.empty(4),
-        # issue 12: gated readings, missing / invalid / unread, released tests, readmitted
+        # readings: gated readings, missing / invalid / unread, released tests, readmitted
         # sensors, out of loop, the estimate of eq. (21), the hull of ξ̂ per pair
         np.zeros(4), np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
         np.zeros(4, dtype=np.bool_), np.zeros(T, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
         np.zeros(4, dtype=np.bool_), np.empty(4), np.empty((P, 4)), np.empty((P, 4)),
-        # issue 11: □X̄ of each horizon predictor; the acceleration test's sample boxes and
+        # detectors: □X̄ of each horizon predictor; the acceleration test's sample boxes and
         # interval sines per pair lane (_bank_sample_boxes), a(u), and per channel lane
         # (_bank_window_test) the bounds of q̈, valid runs and alarms
         np.empty((P, 4)), np.empty((P, 4)), np.zeros((24, n)), np.empty(2), np.zeros((4, n)),
@@ -1339,7 +1339,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
         for i in range(P):  # the acceleration test's readings (gated: never a NaN)
             for c in range(2):
                 y_lane[k % ring, 2 * i + c] = y_all[pair_sensor_idx[i, c]]
-        if acc_on:  # the acceleration test of every channel (accel_test.window_test)
+        if acc_on:  # the acceleration test of every channel (acceleration.window_test)
             for i in range(P):
                 for c in range(2):
                     al[2, 2 * i + c] = valid_run[pair_sensor_idx[i, c]]
@@ -1601,7 +1601,7 @@ def _observe(ctrl, cst, scr, out, r):
 # call passes every array of its tuples by value (hundreds of machine words): measured side by
 # side on the 20 s paper run with the observer bank, called / inlined: 4 pairs 273x / 295x,
 # 2 pairs 308x / 351x real time. The cost is the first compile: the loop ~45 s -> ~100 s on
-# this round's 2-core Xeon, and the monitor compiles its own copy.
+# a 2-core Xeon (2026), and the monitor compiles its own copy.
 
 
 @_jit_inline
@@ -1626,7 +1626,7 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
     in the same order, so a replay with the applied torques reproduces the simulation.
 
     A non-finite reading is a dropout (NaN) or an invalid hall code (inf): the readings go to
-    :func:`_decide` as they are, whose driver boundary (``supervision.gate_readings``, issue 12)
+    :func:`_decide` as they are, whose driver boundary (``supervision.gate_readings``)
     replaces them by the sensor's last valid reading and excludes the sensor from eq. (20)
     (the same rule as the simulation), so no NaN reaches the tests, the history or the
     observers; ``y`` and ``y_hold`` keep the readings with the last finite value substituted
@@ -1752,7 +1752,7 @@ def _run_chunk(k0, k1, rb, ctrl, plant, cst, pst, out, sim_logs, scr, lscr):
     Sample k is row ``k − rb`` of every time-indexed array: the outputs, ``sim_logs`` and the
     reference (t, x_ref, u_ref of ``plant``); row ``k − rb − 1`` holds sample k − 1 (read by a
     stopped controller). ``rb = 0``: full-length arrays; ``rb = k0 − 1``: a chunk buffer whose
-    row 0 carries the previous chunk's last sample (issue 13, long runs).
+    row 0 carries the previous chunk's last sample (long runs).
     """
     (b, t, dt, substeps, brake_decel, res, phase, noise_key, q0_s, joint, kind, ftime, fval,
      q_min, q_max, x_ref, u_ref, windows, n_win) = plant
@@ -1809,7 +1809,7 @@ def kernels_at(lanes: int) -> dict:
     for name, obj in list(g.items()):
         if not (isinstance(obj, numba.core.dispatcher.Dispatcher)
                 and obj.py_func.__globals__ is globals()):
-            continue  # not a kernel of this module (supervision's, accel_test's: no vectors)
+            continue  # not a kernel of this module (supervision's, acceleration's: no vectors)
         py = obj.py_func
         f = types.FunctionType(py.__code__, g, py.__name__, py.__defaults__, py.__closure__)
         f.__qualname__ = f"{py.__qualname__}_x{lanes}"
@@ -1825,7 +1825,7 @@ def _arr(a, dtype=np.float64):
     return np.ascontiguousarray(np.asarray(a, dtype=dtype))
 
 
-#: Floor of the nonnegative coefficients of the model-error bound in the compiled loop (issue 13).
+#: Floor of the nonnegative coefficients of the model-error bound in the compiled loop.
 #: The proven bounds store a structurally zero coefficient as a zero rounded outward: a subnormal
 #: (1e-323 .. 1e-321). Every product with a subnormal costs a microcode assist (~100 cycles on
 #: this Xeon): 72 such coefficients made the Hessian remainder of one observer step 1.5 µs of
@@ -1950,22 +1950,22 @@ def controller_data(setup, lanes: int | None = None) -> tuple:
         arr(sf.q_min), arr(sf.q_max),
         bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
         arr(PARTNER, i64), arr(JOINT_OF, i64), float(sv.CAT1_SETTLE_TIME),
-        # issue 12: switching policy, bumpless transfer, re-admission
+        # switching policy, bumpless transfer, re-admission
         int(swp.policy), float(swp.hysteresis), int(swp.dwell_samples),
         int(swp.blend_samples), bool(swp.readmit), int(swp.readmit_samples),
         arr(swp.rank, i64),
-        # issue 10: the run-time guard's box per pair (the envelope of its model-error bounds)
+        # the run-time guard's box per pair (the envelope of its model-error bounds)
         arr(np.stack([o.model_error.lower for o in obs])),
         arr(np.stack([o.model_error.upper for o in obs])),
-        # issue 11: the horizon test's restart period (0: off); its open-loop predictors
+        # the horizon test's restart period (0: off); its open-loop predictors
         # (eq. 18 with L = 0, SetValuedObserver.predict) are the bank's lanes without a gain
         int(setup.horizon_samples),
-        # issue 11: the acceleration test (accel_test): on, its windows m, the envelope's
+        # the acceleration test (detection.acceleration): on, its windows m, the envelope's
         # acceleration bound a(u) = F0 + |u1| Ftau[0] + |u2| Ftau[1]
         bool(sc.diagnosis.acceleration_on), (arr(at.WINDOWS, i64), _channel_lanes(obs, n)),
         arr(acc.F0),
         arr(acc.Ftau),
-        # issue 13: the per-observer data in the lanes of the observer bank
+        # the per-observer data in the lanes of the observer bank
         _bank_lanes(obs, int(setup.horizon_samples) > 0, n),
     )
 
@@ -2055,16 +2055,16 @@ def controller_state(setup, x0: np.ndarray | None = None, lanes: int | None = No
         np.zeros(T_tests, dtype=np.bool_), np.zeros(4, dtype=np.bool_), istate,
         np.zeros(4), np.zeros(4), np.zeros(4, dtype=np.int64), np.zeros(4),
         np.zeros(4, dtype=np.bool_), np.zeros(2), np.zeros(2),
-        # issue 12: last valid readings, valid runs, latch samples, passing runs, excluded
+        # last valid readings, valid runs, latch samples, passing runs, excluded
         # sensors, their fault samples, the blend (offset, state)
         _arr(q0[[0, 0, 1, 1]]).copy(), np.zeros(4, dtype=i64),
         np.zeros(T_tests, dtype=i64), np.zeros(T_tests, dtype=i64),
         np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=i64), np.zeros(4),
         np.array([0, -1], dtype=i64),
-        # issue 11: the horizon predictors' ages, live flags, and the number of observer
+        # the horizon predictors' ages, live flags, and the number of observer
         # steps so far (the restart clock); their sets are lanes P.. of the bank
         np.zeros(P, dtype=i64), np.ones(P, dtype=np.bool_), np.zeros(1, dtype=i64),
-        # issue 11: the acceleration test's rings, lane 2 i + c channel c of pair i
+        # the acceleration test's rings, lane 2 i + c channel c of pair i
         # (_bank_window_test): the gated readings and the tables of the bounds of q̈ over each
         # sample (at.store_bound), by sample index mod at.RING
         np.zeros((at.RING, n)), np.full((at.LEVELS, at.RING, n), np.nan),
@@ -2083,15 +2083,15 @@ def controller_outputs(n: int, P: int, T_tests: int) -> tuple:
         np.zeros((n, T_tests), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
         np.full(n, -1, dtype=i64), np.zeros((n, 2)), np.zeros((n, 2)),
         np.zeros((n, 4), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
-        # issue 12: excluded sensors, every test's latch
+        # excluded sensors, every test's latch
         np.zeros((n, 4), dtype=np.bool_), np.zeros((n, T_tests), dtype=np.bool_),
-        # issue 10: the run-time guard of each set observer
+        # the run-time guard of each set observer
         np.zeros((n, P), dtype=np.bool_),
-        # issue 11: the horizon test alarmed, the radii of its □(C X̄ ⊕ V) (NaN: no verdict),
+        # the horizon test alarmed, the radii of its □(C X̄ ⊕ V) (NaN: no verdict),
         # its predictor's age (-1: off or not live)
         np.zeros((n, P), dtype=np.bool_), np.full((n, P, 2), np.nan),
         np.full((n, P), -1, dtype=i64),
-        # issue 11: the acceleration test alarmed
+        # the acceleration test alarmed
         np.zeros((n, P), dtype=np.bool_),
     )
 
@@ -2108,7 +2108,7 @@ class FastInputs:
 
     ``rows=None``: every time-indexed array (the outputs, ``sim_logs`` and the reference t,
     x_ref, u_ref of ``plant``) has one row per sample (row k = sample k). ``rows=C``: they are
-    buffers of C + 1 rows for chunks of at most C samples (issue 13, long runs): the caller fills
+    buffers of C + 1 rows for chunks of at most C samples (long runs): the caller fills
     the reference rows of each chunk and carries its last row into row 0
     (:func:`zonoftc.sim.longrun.run_chunked`).
 
@@ -2174,7 +2174,7 @@ class FastInputs:
     def warm(self) -> None:
         """Type the loop's arguments and load its machine code (numba's on-disk cache, or a
         compile), without running a sample: what the first :meth:`run` would pay, paid before
-        the loop's timer starts (issue 13: ``realtime_factor`` is the loop alone). Once per
+        the loop's timer starts (``realtime_factor`` is the loop alone). Once per
         process: later runs (a campaign worker's) find the loaded code and skip the typing."""
         if self._kernel.signatures:
             return
@@ -2232,7 +2232,7 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK,
     chunk : int
         Samples per kernel call, >= 1.
     stream : path, optional
-        Write the logs to this HDF5 file while the run goes (issue 13, long runs).
+        Write the logs to this HDF5 file while the run goes (long runs).
     lanes : int, optional
         Lanes of the observer bank (:func:`bank_width` of the pairs unless given; a wider
         bank gives the same result).
@@ -2250,7 +2250,8 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK,
     if setup.scenario.simulation.log_every > 1 or stream is not None:
         from zonoftc.sim.longrun import run_chunked
 
-        return run_chunked(setup, progress, chunk=chunk, stream=stream, lanes=lanes)
+        return run_chunked(setup, progress, inputs=FastInputs, chunk=chunk, stream=stream,
+                           lanes=lanes)
     start = time.perf_counter()
     fi = FastInputs(setup, lanes=lanes)
     fi.warm()  # numba dispatch and cache load: set-up, not loop

@@ -1,8 +1,10 @@
-"""Long runs in bounded memory (issue 13): the compiled loop in chunk buffers, every
-``log_every``-th sample kept, in memory or streamed to ``timeseries.h5``.
+"""Long runs in bounded memory: the compiled loop in chunk buffers, every ``log_every``-th
+sample kept, in memory or streamed to ``timeseries.h5``.
 
 :func:`run_chunked` runs :func:`zonoftc.sim.fast._run_chunk` chunk by chunk on buffers of
-``chunk + 1`` rows (:class:`zonoftc.sim.fast.FastInputs` with ``rows``): row 0 carries the last
+``chunk + 1`` rows (:class:`zonoftc.sim.fast.FastInputs` with ``rows``, handed in by
+:func:`zonoftc.sim.fast.run_fast` as ``inputs``, so that this module, below the engine, imports
+nothing of it): row 0 carries the last
 sample of the previous chunk (a stopped controller repeats it), rows 1.. the chunk's samples;
 the reference and the ground truth of each chunk come from
 :meth:`zonoftc.sim.setup.SimulationSetup.timeseries`, so the whole run's are never held.
@@ -33,7 +35,6 @@ from typing import Any
 
 import numpy as np
 
-from zonoftc.sim.fast import CHUNK, FastInputs
 from zonoftc.sim.results import (
     _ARRAY_FIELDS,
     DecisionRecord,
@@ -118,7 +119,7 @@ class _Record:
 
     Columns of ``flags``: every test's alarm and latch (T each), isolated, excluded (4 each),
     available (P), end stops (2), guard (P), unread (4), the ground truth (P, 2, 4), the horizon
-    and acceleration tests' alarms (P each, issue 11); the selected pair apart. Besides the
+    and acceleration tests' alarms (P each); the selected pair apart. Besides the
     changes, sample 0, the first sample at or after each ``anchors`` time (the fault times,
     less 1e-9 dt: where :meth:`DecisionMetrics.time_to_safe_state` starts) and the stop
     samples are rows.
@@ -200,7 +201,7 @@ class _Record:
 
 
 def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
-                chunk: int = CHUNK, stream: Path | None = None,
+                inputs: Any, chunk: int, stream: Path | None = None,
                 lanes: int | None = None) -> SimulationResult:
     """Run the compiled loop chunk by chunk, keeping every ``log_every``-th sample.
 
@@ -210,6 +211,9 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
         From :func:`zonoftc.sim.setup.prepare`; ``[simulation] log_every`` is L.
     progress : callable(done, total), optional
         Called after each chunk.
+    inputs : type
+        The compiled engine's buffers, :class:`zonoftc.sim.fast.FastInputs`, called as
+        ``inputs(setup, rows=chunk, lanes=lanes)``.
     chunk : int
         Samples per kernel call (and rows of the buffers, + 1).
     stream : path, optional
@@ -231,7 +235,7 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
     P = len(setup.pairs)
     T = setup.test_mask.shape[0]
     dt = float(sc.simulation.dt)
-    fi = FastInputs(setup, rows=chunk, lanes=lanes)
+    fi = inputs(setup, rows=chunk, lanes=lanes)
     fi.warm()
     plant = None if setup.plant.name == "model" else setup.plant  # model: the compiled RK4
     t_buf, xr_buf, ur_buf = fi.plant[1], fi.plant[15], fi.plant[16]

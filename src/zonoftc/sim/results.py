@@ -4,7 +4,7 @@ A :class:`SimulationResult` holds time-major arrays (``(N, ...)``, sample ``k`` 
 and the discrete events of the run. It is written as ``timeseries.npz`` (arrays) plus
 ``summary.json`` (the scalar summary of the issue's schema, and the events).
 
-Long runs (issue 13): a result may hold every ``log_every``-th sample only (``t`` and every array
+Long runs: a result may hold every ``log_every``-th sample only (``t`` and every array
 decimated alike, rows k = 0, L, 2L, ...); its events and ``metrics`` (the summary's entries) are
 then those computed at full resolution while it ran (:class:`DecisionRecord`,
 :class:`FloatStats`, :func:`full_metrics`). The arrays may also be written as
@@ -399,7 +399,7 @@ def _column_max(a: np.ndarray) -> np.ndarray:
 
 class FloatStats:
     """The summary entries of the float logs, accumulated chunk by chunk in time order, so a long
-    run gets them at full resolution without keeping its float logs (issue 13).
+    run gets them at full resolution without keeping its float logs.
 
     ``tracking_rmse``, ``max_abs_tracking_error``, ``max_abs_tracking_error_fault_to_detection``
     (from the first fault to the first detection at or after it, else the end),
@@ -551,7 +551,7 @@ def full_metrics(decisions: DecisionMetrics, floats: FloatStats,
 @dataclass(frozen=True)
 class DecisionRecord(DecisionMetrics):
     """The decision arrays of a run without its float logs, at full resolution in compressed
-    form: what a long run keeps while it logs every ``log_every``-th sample (issue 13).
+    form: what a long run keeps while it logs every ``log_every``-th sample.
 
     Row i is sample ``row_samples[i]``; a sample is a row when any decision array (every test's
     alarm and latch, isolated, excluded, available, the selected pair, the end stops, the guard,
@@ -625,13 +625,13 @@ class SimulationResult(DecisionMetrics):
     pair's set observer tripped (:func:`zonoftc.supervision.guard_violation`: the set is not
     finite or not inside the envelope its model-error bounds hold on; the test is then
     indeterminate and counts as an alarm); ``horizon`` (N, P) bool, the pair's horizon test
-    (issue 11, :meth:`zonoftc.estimation.set_observer.SetValuedObserver.predict`) alarmed at
+    (:meth:`zonoftc.estimation.set_observer.SetValuedObserver.predict`) alarmed at
     the sample (its alarm is part of ``alarm``; all False when the test is off, and in results
     saved before it existed); ``horizon_radius`` (N, P, 2) the radii of its residual box
     □({y} ⊕ −(C X̄ ⊕ V)) [rad] (NaN when it gave no verdict); ``horizon_age`` (N, P) the age
     of its predictor in samples (X̄ = the prediction from X̂ of sample k − age; -1 when off or
     not live). The guarantees of :mod:`zonoftc.experiments.detectability` rest on these.
-    ``accel`` (N, P) bool: the pair's acceleration test (:mod:`zonoftc.accel_test`) alarmed.
+    ``accel`` (N, P) bool: acceleration test (:mod:`zonoftc.detection.acceleration`) alarmed.
     """
 
     name: str
@@ -676,7 +676,7 @@ class SimulationResult(DecisionMetrics):
     horizon_radius: np.ndarray | None = None
     horizon_age: np.ndarray | None = None
     accel: np.ndarray | None = None
-    #: Every ``log_every``-th sample is in the arrays (issue 13); ``samples`` were simulated
+    #: Every ``log_every``-th sample is in the arrays; ``samples`` were simulated
     #: (default: the rows); ``metrics`` the summary's metric entries at full resolution
     #: (:data:`METRIC_KEYS`), required when ``log_every > 1``.
     log_every: int = 1
@@ -837,7 +837,7 @@ class SimulationResult(DecisionMetrics):
         return ~np.isfinite(self.readings)
 
     def switching_metrics(self) -> dict[str, Any]:
-        """Switching, torque-smoothness and re-admission metrics (issue 12).
+        """Switching, torque-smoothness and re-admission metrics.
 
         ``switches_per_s``: switch events (a new pair in the loop, the first one excluded) per
         simulated second; ``torque_tv`` and ``torque_jump_max`` per joint: the total variation
@@ -866,8 +866,8 @@ class SimulationResult(DecisionMetrics):
         return {k: m[k] for k in keys}
 
     def summary(self) -> dict[str, Any]:
-        """The ``summary.json`` content (issue #4 schema; issue 12: :meth:`switching_metrics`;
-        issue 13: ``log_every``, and ``steps`` the samples simulated, not the rows logged).
+        """The ``summary.json`` content (the run's summary; :meth:`switching_metrics`;
+        ``log_every``, and ``steps`` the samples simulated, not the rows logged).
 
         The metric entries (:data:`METRIC_KEYS`) are computed from the arrays or, for a result
         that holds them (a long run's, decimated or streamed), taken from :attr:`metrics`.
@@ -915,7 +915,7 @@ class SimulationResult(DecisionMetrics):
         clear_marker(d)
         arrays = {name: getattr(self, name) for name in _ARRAY_FIELDS}
         if log_format == "npz":
-            # uncompressed (issue 13, start-up): deflate took ~1 s of a 20 s four-pair run to
+            # uncompressed (start-up time): deflate took ~1 s of a 20 s four-pair run to
             # save 15 MB as 12 MB (the float logs barely compress); np.load reads either form
             atomic_write(d / "timeseries.npz", lambda fh: np.savez(fh, **arrays))
         elif not _mapped_from(arrays, d / "timeseries.h5"):
@@ -947,7 +947,7 @@ class SimulationResult(DecisionMetrics):
             with np.load(d / "timeseries.npz", allow_pickle=False) as data:
                 arrays = {name: data[name] for name in _ARRAY_FIELDS if name in data.files}
         for name in ("horizon", "horizon_radius", "horizon_age", "accel"):
-            arrays.setdefault(name, None)  # saved before the horizon test (issue 11)
+            arrays.setdefault(name, None)  # saved by a version without the horizon test
         every = int(meta.get("log_every", 1))
         events = tuple(Event(float(e[0]), str(e[1]), str(e[2]), str(e[3]) if len(e) > 3 else "")
                        for e in meta["events"])
@@ -982,7 +982,7 @@ HDF5_LOG_VERSION = 1
 
 
 class HDF5Log:
-    """A ``timeseries.h5`` written block by block while a run goes (issue 13, long runs).
+    """A ``timeseries.h5`` written block by block while a run goes (long runs).
 
     One dataset per array of :data:`_ARRAY_FIELDS`, each of its final shape (rows known before
     the run), contiguous and uncompressed so that :func:`read_hdf5` maps it into memory instead

@@ -151,7 +151,7 @@ class SimulationSetup:
     allocation happens inside the loop).
 
     The per-sample arrays (``t``, ``x_ref``, ``u_ref``, the ground truth) are computed on first
-    access, for the whole run; a chunked run (issue 13, long runs) asks
+    access, for the whole run; a chunked run (long runs) asks
     :meth:`timeseries` for one chunk at a time instead and never holds them whole.
     """
 
@@ -321,7 +321,7 @@ def scenario_omega(noise, sim, params: ManipulatorParams) -> np.ndarray:
 def design_omega(noise) -> tuple[float, ...]:
     """The Ω that weights the observer design (LMI disturbance).
 
-    Decision (issue 10, docs/assumptions.md "Model-derived Ω"): with ``omega = "model"`` the
+    Decision (docs/assumptions.md "Model-derived Ω"): with ``omega = "model"`` the
     designs keep the paper's Ω (:data:`PAPER_OMEGA`): the derived Ω bounds a disturbance the
     set observer must contain, while the design's Ω is a tuning weight of the noise-shaped LMI
     (its trade-off between model and measurements); a weight of 1e-10 would make the
@@ -463,7 +463,7 @@ class _Invariant(NamedTuple):
     switching: SwitchingParams
 
 
-#: :class:`_Invariant` per process (the runs of a campaign share one configuration, issue 13:
+#: :class:`_Invariant` per process (the runs of a campaign share one configuration,
 #: ~1 ms a run), by the identity of the designs and the parameters (the entry holds both, so
 #: neither id is reused while it is there) and the repr of the configuration it is computed
 #: from (a repr tells 0.0 from -0.0 and 1 from 1.0, which == does not).
@@ -640,7 +640,7 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
     gets a new one), an "isolation" each time a sensor is isolated. A suspension is a pair
     leaving eq. (20) while its own test is silent; its detail names why (the isolated sensor, or
     the unexplained latched tests implicating it). A pair alarm raised with the horizon test
-    (``horizon``) or the acceleration test (``accel``, issue 11) names them in its detail.
+    (``horizon``) or the acceleration test (``accel``) names them in its detail.
     ``t`` (N,): the times of the rows of the arrays (default the set-up's ``t``).
     """
     t = setup.t if t is None else t
@@ -782,7 +782,7 @@ def stop_extra(setup: SimulationSetup, stop: StopRecord, *, setup_s: float) -> d
     }
 
 
-# ---------------------------------------------------------------- memory of a run (issue 13)
+# ---------------------------------------------------------------- memory of a run
 def logged_row_bytes(n_pairs: int) -> int:
     """Bytes of one logged sample of a :class:`SimulationResult` with P pairs: 23 + 18 P floats
     (t, x, x_ref, u_ref, u_cmd, u, readings, x_hat, the set and residual hulls, the joint

@@ -1,4 +1,4 @@
-"""Four- and eight-lane float64 vectors for the compiled kernels (issue 13, item 4).
+"""Four- and eight-lane float64 vectors for the compiled kernels.
 
 numba does not vectorise the per-observer arithmetic of :mod:`zonoftc.sim.fast` by itself: its
 LLVM loop vectoriser needs to prove that a loop's stores do not overlap its loads, which it

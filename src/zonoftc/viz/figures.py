@@ -29,7 +29,7 @@ _FAULT = dict(color="0.3", ls=":", lw=1.2)
 _DETECT = dict(color="tab:purple", ls="-.", lw=1.2)
 
 
-#: Bins per panel above which a series is drawn through its per-bin extremes (issue 13: a 20 s
+#: Bins per panel above which a series is drawn through its per-bin extremes (a 20 s
 #: run has 20 000 samples for panels 400-900 px wide at 120 dpi). Decision: 2000 bins, at least
 #: two per pixel column, so the decimated drawing rasterises like the full one: lines through
 #: each bin's first, lowest, highest and last sample (M4 aggregation, Jugel et al., VLDB 2014),
@@ -180,7 +180,7 @@ def _residual_layout(result: SimulationResult) -> Figure:
 def _clear_residual(fig: Figure) -> None:
     """Remove what :func:`_draw_residual` drew (data, limits, legend), keeping the axes and
     their ticks, so the figure of the next pair is drawn without building them again
-    (issue 13: creating the axes and ticks was about a third of a residual figure's time)."""
+    (creating the axes and ticks was about a third of a residual figure's time)."""
     from matplotlib.transforms import Bbox
 
     for ax in fig.axes:
@@ -318,7 +318,7 @@ def _can_fork() -> bool:
 def _parallel(result: SimulationResult, mine: list, theirs: list, dpi: int) -> None:
     """Draw ``theirs`` in a forked child and ``mine`` here; redraw what the child did not.
 
-    Decision (issue 13, start-up): a fork, not a pool, so that the child shares the result's
+    Decision (start-up time): a fork, not a pool, so that the child shares the result's
     arrays and the imported matplotlib (copy-on-write) instead of importing and receiving them
     (~0.5 s). The child only draws with the Agg backend, writes files atomically and leaves
     with ``os._exit`` (no atexit handlers, no flush of the parent's buffers); a failure of any

@@ -1,4 +1,4 @@
-"""The acceleration test of a sensor pair (issue 11): are a channel's readings consistent with
+"""The acceleration test of a sensor pair: are a channel's readings consistent with
 the accelerations the arm can have?
 
 For the joint angle q_j read by channel c of a pair (eq. 12: q1 by the joint-1 sensor, the

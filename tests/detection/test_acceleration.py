@@ -1,4 +1,4 @@
-"""The kernels of the acceleration test (zonoftc.accel_test, issue 11): the interval bounds of
+"""The kernels of the acceleration test (zonoftc.detection.acceleration): the interval bounds of
 the arm's accelerations and the second-difference test of one channel."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from zonoftc import accel_test as at
+from zonoftc.detection import acceleration as at
 from zonoftc.robot.dynamics import Manipulator
 from zonoftc.robot.params import CRS_A465
 from zonoftc.sim.fast import _f
