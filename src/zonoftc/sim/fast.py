@@ -1153,7 +1153,7 @@ def _bank_workspace(nv, nr, s, n):
 # ---------------------------------------------------------------- diagnosis and control
 # the fail-safe layer: the very functions the reference engine calls, compiled
 # (the per-sample ones inlined: a call passes every array as a struct and reference-counts it;
-# measured on the 20 s paper run with four pairs: 43x -> see README, Performance)
+# measured on the 20 s paper run with four pairs: 43x -> see docs/performance.md)
 _update_history = _jit_inline(sv.update_history)
 _shift_history = _jit_inline(sv.shift_history)
 _kinematic_alarms = _jit_inline(sv.kinematic_alarms)
@@ -1855,7 +1855,7 @@ def bank_width(P: int) -> int:
     holds the 2 P set observers (the pair observers and their horizon predictors; the state
     reserves a predictor's lane, horizon test or not). Two pairs run on four lanes: on this
     machine a four-lane operation is a 256-bit instruction of twice the throughput of an
-    eight-lane 512-bit one (README, Performance).
+    eight-lane 512-bit one (docs/performance.md).
 
     Raises
     ------
