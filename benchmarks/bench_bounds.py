@@ -5,7 +5,7 @@
 Cold: computed into an empty temporary cache directory. Cached: loaded from that directory by
 a fresh call (in-memory memo cleared), median of 20 loads, and once in a new process
 (``python -c``, imports included). Also prints how the bounds shrink with the cell count.
-Numbers go to README.md (Performance) and docs/assumptions.md; never into tests.
+Numbers go to docs/performance.md and docs/assumptions.md; never into tests.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Cold design time of all gains vs cache load time, plus the fastest feasible rates.
 
-Run: ``python benchmarks/bench_design.py [--repeats 3]``. Numbers go to the README, never into
+Run: ``python benchmarks/bench_design.py [--repeats 3]``. Numbers go to docs/performance.md, never into
 assertions.
 """
 

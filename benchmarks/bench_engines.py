@@ -1,6 +1,6 @@
 """The engines side by side in one run: observer step, realtime factor, compile/cache, campaign.
 
-No assertions: the numbers go to the README (issue 6). Sections:
+No assertions: the numbers go to docs/performance.md. Sections:
 
 (a) One set-valued observer step of eq. (18) at n = 4 with reduction to 20 generators and the
     fault-detection test (eq. 19), on a realistic state set (taken after 0.5 s of a paper run):
@@ -390,7 +390,7 @@ def main(argv: list[str] | None = None) -> None:
     for name, (total, imp, run) in comp.items():
         print(f"| {name} | {total:.2f} | {imp:.2f} | {run:.2f} | {total - base:+.2f} |")
     print("\n(targets of issue 6: first-run compile <= 15 s, not met since the loop grew, "
-          "README 'Performance'; cached runs add <= 1 s)\n")
+          "docs/performance.md; cached runs add <= 1 s)\n")
 
     camp = bench_campaign(versions, args.campaign_runs, args.campaign_repeats)
     print(f"### (d) campaign healthy.toml: {args.campaign_runs} runs of 3 s, four pairs, all "

@@ -1,6 +1,6 @@
 """Rate of the online monitor (zonoftc.monitor.Monitor.step) called from Python.
 
-No assertions: the numbers go to the README (issue 13, "Monitor >= 20 kHz with four pairs").
+No assertions: the numbers go to docs/performance.md ("Monitor rate").
 The readings and applied torques of a simulation (paper simulation 1, healthy, the given number
 of pairs) are fed to ``Monitor.step`` one sample per call, as a 1 kHz loop would; each block of
 ``--block`` calls is timed with ``perf_counter`` (wall) and ``process_time`` (CPU of this
