@@ -1,13 +1,14 @@
 """The shape of the code base: imports flow one way, the text says what the code does.
 
-Three properties that no functional test sees and that decay unless checked:
+Properties that no functional test sees and that decay unless checked:
 
 - no import cycle among zonoftc's modules, counting imports inside functions (an import
   deferred into a function body hides a cycle from the interpreter, not from the design);
 - README.md, docs/*.md and src/ describe what the code does, never how or when it was
   developed (rounds of work, sessions, tracker issue numbers, commit hashes as baselines);
   CHANGELOG.md is the place for history and is exempt;
-- no product module is named like a test (pytest would collect it, a reader would skip it).
+- no product module is named like a test (pytest would collect it, a reader would skip it);
+- README.md stays a short manual (<= 200 lines) that shows the command .ci/run runs.
 
 Everything is read from the source tree with ``ast`` and ``re``; nothing is imported, so the
 test needs no compiled kernel.
@@ -232,3 +233,15 @@ def test_no_product_module_is_named_like_a_test():
         if p.name.startswith("test_") or p.stem.endswith("_test") or p.name == "conftest.py"
     ]
     assert not named_like_tests, f"product modules named like tests: {named_like_tests}"
+
+
+# -- (d) the README is a manual, and proves its test command ------------------------------------
+
+
+def test_readme_is_short_and_holds_the_ci_test_command():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert len(readme.splitlines()) <= 200, "README.md: keep it a short manual (<= 200 lines)"
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
+    command = [line for line in ci.splitlines() if line.startswith("python -m pip install")]
+    assert len(command) == 1, ".ci/run: one pip-install-and-pytest line expected"
+    assert command[0] in readme, f"README.md must show the command .ci/run runs: {command[0]}"
