@@ -245,3 +245,35 @@ def test_readme_is_short_and_holds_the_ci_test_command():
     command = [line for line in ci.splitlines() if line.startswith("python -m pip install")]
     assert len(command) == 1, ".ci/run: one pip-install-and-pytest line expected"
     assert command[0] in readme, f"README.md must show the command .ci/run runs: {command[0]}"
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading: lower case, punctuation dropped, spaces to '-'."""
+    text = re.sub(r"[`*_]", "", heading.strip().lower())
+    text = re.sub(r"[^\w\- ]", "", text)
+    return text.replace(" ", "-")
+
+
+def test_links_between_the_documents_resolve():
+    broken = []
+    for doc in [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        text = doc.read_text(encoding="utf-8")
+        for target in re.findall(r"\]\(([^)\s]+)\)", text):
+            if re.match(r"[a-z]+://", target):
+                continue
+            path, _, anchor = target.partition("#")
+            dest = (doc.parent / path).resolve() if path else doc
+            if not dest.exists():
+                broken.append(f"{doc.name}: {target} (no such file)")
+                continue
+            if anchor and dest.suffix == ".md":
+                headings = re.findall(r"^#+ (.+)$", dest.read_text(encoding="utf-8"), re.MULTILINE)
+                if anchor not in {_slug(h) for h in headings}:
+                    broken.append(f"{doc.name}: {target} (no such heading)")
+    assert not broken, "broken links:\n" + "\n".join(broken)
+
+
+def test_the_slug_is_githubs():
+    assert _slug("The paper's conclusions") == "the-papers-conclusions"
+    assert _slug("Intermittent faults, dropouts and re-admission") == \
+        "intermittent-faults-dropouts-and-re-admission"
