@@ -90,42 +90,54 @@ def aff_copy(W, o, x):
 
 
 @njit(cache=True)
-def aff_lin(W, o, a, x, b, y):
-    """Row o := a x + b y (a, b floats)."""
+def aff_lin(W, o, a, x, b, y, k):
+    """Row o := a x + b y (a, b floats).
+
+    ``k``: x and y have no coefficient beyond symbol k (k = m: all symbols; a smaller k skips
+    the zero tail, e.g. for forms of the joint positions only); o's tail is set to zero. In
+    :func:`aff_axpy` and :func:`aff_addmul` the target o must have a zero tail as well.
+    """
     m = W.shape[1] - 2
     rx = W[x, m + 1]
     ry = W[y, m + 1]
-    acc = 0.0 * rx
-    for j in range(m + 1):
+    acc0 = 0.0 * rx
+    acc1 = 0.0 * rx
+    for j in range(k + 1):
         p = a * W[x, j]
         q = b * W[y, j]
         s = p + q
-        acc = acc + (abs(p) + abs(q) + abs(s))
+        acc0 = acc0 + (abs(p) + abs(q))
+        acc1 = acc1 + abs(s)
         W[o, j] = s
-    W[o, m + 1] = up(abs(a) * rx + abs(b) * ry + U * acc)
+    for j in range(k + 1, m + 1):
+        W[o, j] = 0.0 * rx
+    W[o, m + 1] = up(abs(a) * rx + abs(b) * ry + U * (acc0 + acc1))
 
 
 @njit(cache=True)
-def aff_axpy(W, o, a, x):
-    """Row o := o + a x (a float)."""
+def aff_axpy(W, o, a, x, k):
+    """Row o := o + a x (a float); ``k`` as in :func:`aff_lin`."""
     m = W.shape[1] - 2
     rx = W[x, m + 1]
     ro = W[o, m + 1]
-    acc = 0.0 * rx
-    for j in range(m + 1):
+    acc0 = 0.0 * rx
+    acc1 = 0.0 * rx
+    for j in range(k + 1):
         p = a * W[x, j]
         s = W[o, j] + p
-        acc = acc + (abs(p) + abs(s))
+        acc0 = acc0 + abs(p)
+        acc1 = acc1 + abs(s)
         W[o, j] = s
-    W[o, m + 1] = up(ro + abs(a) * rx + U * acc)
+    W[o, m + 1] = up(ro + abs(a) * rx + U * (acc0 + acc1))
 
 
 @njit(cache=True)
-def aff_addmul(W, o, x, y, sgn):
+def aff_addmul(W, o, x, y, sgn, k):
     """Row o := o + sgn x y, sgn = +1.0 or -1.0 (exact), x y by the affine product.
 
     ``x y = xc yc + xc Ly + yc Lx + xc ry d2 + yc rx d1 + (Lx + rx d1)(Ly + ry d2)``; the last
     term is bounded by ``rad(x) rad(y)`` and goes to the remainder with ``|xc| ry + |yc| rx``.
+    ``k`` as in :func:`aff_lin`.
     """
     m = W.shape[1] - 2
     xc = W[x, 0]
@@ -133,44 +145,48 @@ def aff_addmul(W, o, x, y, sgn):
     rx = W[x, m + 1]
     ry = W[y, m + 1]
     ro = W[o, m + 1]
-    radx = rx
-    rady = ry
-    for j in range(1, m + 1):
-        radx = radx + abs(W[x, j])
-        rady = rady + abs(W[y, j])
     p0 = xc * yc
     s0 = W[o, 0] + sgn * p0
-    acc = abs(p0) + abs(s0)
+    radx = rx
+    rady = ry
+    acc0 = abs(p0) + abs(s0)
+    acc1 = 0.0 * rx
     W[o, 0] = s0
-    for j in range(1, m + 1):
-        p = xc * W[y, j]
-        q = yc * W[x, j]
+    for j in range(1, k + 1):
+        xj = W[x, j]
+        yj = W[y, j]
+        radx = radx + abs(xj)
+        rady = rady + abs(yj)
+        p = xc * yj
+        q = yc * xj
         t = p + q
         s = W[o, j] + sgn * t
-        acc = acc + (abs(p) + abs(q) + abs(t) + abs(s))
+        acc0 = acc0 + (abs(p) + abs(q))
+        acc1 = acc1 + (abs(t) + abs(s))
         W[o, j] = s
-    W[o, m + 1] = up(ro + abs(xc) * ry + abs(yc) * rx + radx * rady + U * acc)
+    W[o, m + 1] = up(ro + abs(xc) * ry + abs(yc) * rx + radx * rady + U * (acc0 + acc1))
 
 
 @njit(cache=True)
-def aff_sincos(W, os, oc, x):
+def aff_sincos(W, os, oc, x, k):
     """Rows os, oc := sin x, cos x by the first-order Taylor form with Lagrange remainder.
 
     ``sin(xc + d) = sin xc + cos xc d - sin(xi) d^2 / 2`` with ``|d| <= rad(x)`` (and likewise
     cos), so the remainder is ``|cos xc| rx + rad^2 / 2`` plus the libm error (4u absolute on
-    the value, 4u rad on the slope) and the coefficients' rounding. ``os != oc``.
+    the value, 4u rad on the slope) and the coefficients' rounding. ``os != oc``; ``k`` as in
+    :func:`aff_lin`.
     """
     m = W.shape[1] - 2
     xc = W[x, 0]
     rx = W[x, m + 1]
     rad = rx
-    for j in range(1, m + 1):
+    for j in range(1, k + 1):
         rad = rad + abs(W[x, j])
     s = np.sin(xc)
     c = np.cos(xc)
     acc_s = 0.0 * rx
     acc_c = 0.0 * rx
-    for j in range(1, m + 1):
+    for j in range(1, k + 1):
         a = W[x, j]
         ps = c * a
         pc = -s * a
@@ -178,6 +194,9 @@ def aff_sincos(W, os, oc, x):
         acc_c = acc_c + abs(pc)
         W[os, j] = ps
         W[oc, j] = pc
+    for j in range(k + 1, m + 1):
+        W[os, j] = 0.0 * rx
+        W[oc, j] = 0.0 * rx
     W[os, 0] = s
     W[oc, 0] = c
     quad = 0.5 * rad * rad + 4.0 * U * (1.0 + rad)
