@@ -433,12 +433,20 @@ class QddEnclosure:
         lo <= hi elementwise.
         """
         n = self.n
-        vals = [_vec(nm, v, n) for nm, v in (("q_lo", q_lo), ("q_hi", q_hi), ("qd_lo", qd_lo),
-                                             ("qd_hi", qd_hi), ("tau_lo", tau_lo),
-                                             ("tau_hi", tau_hi))]
+        try:
+            box = np.array((q_lo, q_hi, qd_lo, qd_hi, tau_lo, tau_hi), dtype=np.float64)
+        except ValueError:
+            box = None
+        if box is None or box.shape != (6, n):
+            names = ("q_lo", "q_hi", "qd_lo", "qd_hi", "tau_lo", "tau_hi")
+            for nm, v in zip(names, (q_lo, q_hi, qd_lo, qd_hi, tau_lo, tau_hi), strict=True):
+                _vec(nm, v, n)
+        if not np.isfinite(box).all():
+            raise NonFiniteError(f"the box must be finite, got {box.tolist()}")
         for k in range(3):
-            if not np.all(vals[2 * k] <= vals[2 * k + 1]):
+            if not (box[2 * k] <= box[2 * k + 1]).all():
                 raise ConfigError(f"{('q', 'qd', 'tau')[k]}: lo must be <= hi elementwise")
+        vals = tuple(box)
         if "W" not in self._work:
             self._work["W"] = np.zeros((tape_rows(n), 2 * n + 2))
             self._work["args"] = self._args()
