@@ -3,7 +3,8 @@
     PYTHONPATH=src python benchmarks/bench_enclosure.py [--calls 5000] [--cold]
 
 For the Panda and the UR5, at observer-size boxes (full widths 1e-4 rad, 1e-2 rad/s) around
-random states: the median over 7 repeats of the mean time per call of the compiled kernel
+random states: the minimum and the median over 15 repeats of the mean CPU time
+(``time.process_time``) per call of the compiled kernel
 (``_enclose``, preallocated tape: what a compiled loop pays) and of ``QddEnclosure.__call__``
 (argument checks and allocation included), beside Pinocchio's ``aba`` and ``crba`` from Python
 measured in the same run. ``--cold`` also times the first call in a fresh process with an empty
@@ -26,14 +27,16 @@ from zonoftc.robots import load_robot
 from zonoftc.robots.enclosure import QddEnclosure, _enclose
 
 
-def _median_us(fn, calls: int, repeats: int = 7) -> float:
+def _median_us(fn, calls: int, repeats: int = 15) -> str:
+    """'min / median' over the repeats of the CPU time per call [us] (the minimum is the
+    figure least disturbed by other jobs on a shared machine)."""
     out = []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = time.process_time()
         for _ in range(calls):
             fn()
-        out.append((time.perf_counter() - t) / calls * 1e6)
-    return float(np.median(out))
+        out.append((time.process_time() - t) / calls * 1e6)
+    return f"{np.min(out):6.1f} / {np.median(out):6.1f}"
 
 
 def bench(name: str, calls: int) -> None:
@@ -53,8 +56,9 @@ def bench(name: str, calls: int) -> None:
     model, data = robot.pin_model, robot.pin_model.createData()
     a = _median_us(lambda: pin.aba(model, data, q, qd, tau), calls)
     m = _median_us(lambda: pin.crba(model, data, q), calls)
-    print(f"{name:6s} n={n}: kernel {k:7.1f} us, QddEnclosure() {c:7.1f} us | pinocchio aba "
-          f"{a:5.2f} us, crba {m:5.2f} us | kernel / aba = {k / a:5.1f}")
+    ratio = float(k.split("/")[0]) / float(a.split("/")[0])
+    print(f"{name:6s} n={n} [us per call, min / median CPU time]: kernel {k}, QddEnclosure() "
+          f"{c} | pinocchio aba {a}, crba {m} | kernel / aba (min) = {ratio:5.1f}")
 
 
 def cold() -> None:

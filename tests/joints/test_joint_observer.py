@@ -81,6 +81,7 @@ def _simulate(seed: int, steps: int, from_rest: bool):
     sets = bank.initial_sets(read(q), qd - v_r, qd + v_r)
     Kp, Kd = 100.0, 20.0
     worst_q, worst_v, lost = 0.0, 0.0, 0
+    a_prev = None
     for k in range(steps):
         est = np.array([sets[2 * j].center for j in range(n)])  # the link sensor's estimate
         qr, vr, ar = ref(k * DT)
@@ -88,7 +89,8 @@ def _simulate(seed: int, steps: int, from_rest: bool):
         tau = robot.rnea(est[:, 0], est[:, 1], a_cmd)
         tau = np.clip(tau, -robot.tau_max, robot.tau_max)
         q, qd = _rk4(robot, q, qd, tau, DT, SUBSTEPS)
-        sets, ok, _ = bank.step(sets, tau, read(q))
+        # every other run seeds the a-priori bound with the previous sample's (never less sound)
+        sets, ok, a_prev = bank.step(sets, tau, read(q), a_guess=a_prev if seed % 2 else None)
         assert ok.all(), f"step {k}: a healthy reading was found inconsistent"
         for s, X in zip(sensors, sets, strict=True):
             if not _contains_2d(X, np.array([q[s.joint], qd[s.joint]])):

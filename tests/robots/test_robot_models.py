@@ -158,3 +158,23 @@ def test_robot_is_immutable():
         robot.name = "x"
     with pytest.raises(ValueError):
         robot.q_min[0] = 0.0
+
+
+def test_mjcf_gives_the_same_dynamics(tmp_path):
+    """The UR5 written as MJCF by MuJoCo loads through Pinocchio's MJCF parser with the URDF's
+    dynamics; its missing speed limits are refused until given."""
+    mujoco = pytest.importorskip("mujoco")
+    mj = mujoco.MjModel.from_xml_string(model_path("ur5").read_text())
+    path = tmp_path / "ur5.xml"
+    mujoco.mj_saveLastXML(str(path), mj)
+    with pytest.raises(ConfigError, match="no qd_max in the file"):
+        load_robot(path)
+    urdf = load_robot("ur5")
+    mjcf = load_robot(path, qd_max=urdf.qd_max, armature=urdf.armature)
+    assert mjcf.joint_names == urdf.joint_names
+    assert_allclose(mjcf.tau_max, urdf.tau_max)
+    rng = np.random.default_rng(2)
+    for q, qd, _ in _states(urdf, rng, 10):
+        # MuJoCo writes the MJCF with 6 significant digits: agreement to that rounding
+        assert_allclose(mjcf.mass_matrix(q), urdf.mass_matrix(q), rtol=0, atol=1e-5)
+        assert_allclose(mjcf.bias(q, qd), urdf.bias(q, qd), rtol=0, atol=1e-4)

@@ -96,14 +96,22 @@ def _upw(x: np.ndarray) -> np.ndarray:
 
 def sample_qdd_bound(enc: QddEnclosure, q_lo: np.ndarray, q_hi: np.ndarray, v_lo: np.ndarray,
                      v_hi: np.ndarray, tau_lo: np.ndarray, tau_hi: np.ndarray,
-                     options: ObserverOptions) -> tuple[np.ndarray, np.ndarray]:
+                     options: ObserverOptions,
+                     guess: tuple[np.ndarray, np.ndarray] | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """Bounds (a_lo, a_hi) (n,) of qdd over the next sample, from the state box at its start.
 
     The torque lies in ``[tau_lo, tau_hi]`` over the whole sample (held, ZOH). Validated as
-    explained in the module docstring; returns ±inf where no trial box validated.
+    explained in the module docstring; returns ±inf where no trial box validated. ``guess``
+    (e.g. the previous sample's bound) replaces the enclosure at the start box as the seed of
+    the first trial box, saving one enclosure per sample when it validates; it never affects
+    soundness, only the cost and the width.
     """
     T = options.dt
-    a_lo, a_hi = enc(q_lo, q_hi, v_lo, v_hi, tau_lo, tau_hi)
+    if guess is None:
+        a_lo, a_hi = enc(q_lo, q_hi, v_lo, v_hi, tau_lo, tau_hi)
+    else:
+        a_lo, a_hi = (np.asarray(g, dtype=np.float64) for g in guess)
     if not (np.all(np.isfinite(a_lo)) and np.all(np.isfinite(a_hi))):
         n = q_lo.shape[0]
         return np.full(n, -np.inf), np.full(n, np.inf)
@@ -213,14 +221,15 @@ class JointObserverBank:
         return lo[0], hi[0], lo[1], hi[1]
 
     def step(self, sets: tuple[Zonotope, ...], tau: Any, readings: Any,
-             use: np.ndarray | None = None, tau_radius: Any = None
+             use: np.ndarray | None = None, tau_radius: Any = None,
+             a_guess: tuple[np.ndarray, np.ndarray] | None = None
              ) -> tuple[tuple[Zonotope, ...], np.ndarray, tuple[np.ndarray, np.ndarray]]:
         """One sample: predict every set over the sample with torque ``tau`` held, then correct
         each with its sensor's next reading.
 
         Returns (sets, consistent (2n,) bool, (a_lo, a_hi) the acceleration bound used).
-        ``tau_radius`` (n,) widens the torque (e.g. the robot's unmodelled friction bound,
-        added here in any case).
+        ``tau_radius`` (n,) widens the torque (the robot's unmodelled friction bound is added
+        in any case). ``a_guess``: the previous sample's bound, see :func:`sample_qdd_bound`.
         """
         T = self.options.dt
         n = self.robot.n
@@ -231,7 +240,7 @@ class JointObserverBank:
         y = self._readings(readings)
         q_lo, q_hi, v_lo, v_hi = self.state_box(sets, use)
         a_lo, a_hi = sample_qdd_bound(self.enclosure, q_lo, q_hi, v_lo, v_hi, _down(tau - tr),
-                                      _upw(tau + tr), self.options)
+                                      _upw(tau + tr), self.options, a_guess)
         out = []
         ok = np.ones(len(self.sensors), dtype=bool)
         for k, (s, X) in enumerate(zip(self.sensors, sets, strict=True)):

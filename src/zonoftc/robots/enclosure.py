@@ -150,6 +150,14 @@ def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
     TV = TMP + 11  # 3 rows
     TV2 = TMP + 14  # 3 rows
     TM = TMP + 17  # 3 rows (one row of a 3x3 at a time)
+    Kx = np.zeros((n, 3, 3))  # [k_i]x
+    for i in range(n):
+        Kx[i, 0, 1] = -axis[i, 2]
+        Kx[i, 0, 2] = axis[i, 1]
+        Kx[i, 1, 0] = axis[i, 2]
+        Kx[i, 1, 2] = -axis[i, 0]
+        Kx[i, 2, 0] = -axis[i, 1]
+        Kx[i, 2, 1] = axis[i, 0]
     for i in range(n):
         aff_var(W, QV + i, qlo[i], qhi[i], i, one)
         aff_var(W, QV + n + i, vlo[i], vhi[i], n + i, one)
@@ -174,26 +182,31 @@ def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
             aff_const(W, b + _Z + a, 0.0, one)
             for c in range(3):
                 aff_axpy(W, b + _Z + a, k[c], P + 3 * a + c, kq)
-        # R_i = cos q A + sin q B + z k^T with A = P (I - k k^T), B = P [k]x
-        for a in range(3):
-            for c in range(3):
-                aff_const(W, b + _R + 3 * a + c, 0.0, one)
-                aff_axpy(W, b + _R + 3 * a + c, k[c], b + _Z + a, kq)
-                # t1 = A_ac = P_ac - z_a k_c
-                aff_lin(W, t1, 1.0, P + 3 * a + c, -k[c], b + _Z + a, kq)
-                aff_addmul(W, b + _R + 3 * a + c, b + _CS, t1, 1.0, kq)
-                # t2 = B_ac = sum_e P_ae [k]x_ec, [k]x = [[0,-k2,k1],[k2,0,-k0],[-k1,k0,0]]
-                aff_const(W, t2, 0.0, one)
-                if c == 0:
-                    aff_axpy(W, t2, k[2], P + 3 * a + 1, kq)
-                    aff_axpy(W, t2, -k[1], P + 3 * a + 2, kq)
-                elif c == 1:
-                    aff_axpy(W, t2, -k[2], P + 3 * a + 0, kq)
-                    aff_axpy(W, t2, k[0], P + 3 * a + 2, kq)
-                else:
-                    aff_axpy(W, t2, k[1], P + 3 * a + 0, kq)
-                    aff_axpy(W, t2, -k[0], P + 3 * a + 1, kq)
-                aff_addmul(W, b + _R + 3 * a + c, b + _SN, t2, 1.0, kq)
+        # R_i = P (k k^T) + cos q P (I - k k^T) + sin q P [k]x  (Rodrigues), column by column
+        # through the constant matrices; their zero entries are skipped exactly, so an axis
+        # along a frame axis copies that column of P without widening it
+        for c in range(3):
+            kc = k[c]
+            sa = 0.0
+            sb = 0.0
+            for e in range(3):
+                sa += abs((1.0 if e == c else 0.0) - k[e] * kc)
+                sb += abs(Kx[i, e, c])
+            for a in range(3):
+                rr = b + _R + 3 * a + c
+                aff_const(W, rr, 0.0, one)
+                for e in range(3):
+                    aff_axpy(W, rr, k[e] * kc, P + 3 * a + e, kq)
+                if sa > 0.0:
+                    aff_const(W, t1, 0.0, one)
+                    for e in range(3):
+                        aff_axpy(W, t1, (1.0 if e == c else 0.0) - k[e] * kc, P + 3 * a + e, kq)
+                    aff_addmul(W, rr, b + _CS, t1, 1.0, kq)
+                if sb > 0.0:
+                    aff_const(W, t2, 0.0, one)
+                    for e in range(3):
+                        aff_axpy(W, t2, Kx[i, e, c], P + 3 * a + e, kq)
+                    aff_addmul(W, rr, b + _SN, t2, 1.0, kq)
         # d_i = R_{i-1} p0_i, o_i = o_{i-1} + d_i
         if i == 0:
             for a in range(3):

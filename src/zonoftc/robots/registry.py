@@ -51,7 +51,8 @@ def load_robot(spec: str | Path, **kwargs: Any) -> Robot:
     spec : str or Path
         A shipped model name, or the path of a URDF (``.urdf``) or MJCF (``.xml``) file.
     **kwargs
-        For files: ``armature``, ``friction_viscous``, ``friction_bound`` (n,) each (default 0).
+        For files: ``armature``, ``friction_viscous``, ``friction_bound`` (n,) each (default 0),
+        and ``q_min``, ``q_max``, ``qd_max``, ``tau_max`` to replace (or supply) the file's limits.
         For ``"crs_a465"``: ``params`` (ManipulatorParams).
 
     Raises

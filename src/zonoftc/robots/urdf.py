@@ -66,7 +66,8 @@ class PinocchioRobot(Robot):
     """A serial chain of revolute joints read by Pinocchio.
 
     Build with :func:`from_urdf`, :func:`from_urdf_string` or :func:`from_mjcf` (or
-    :func:`zonoftc.robots.load_robot`). Only serial chains of 1-DOF revolute joints with finite
+    :func:`zonoftc.robots.load_robot`). The limits come from the file; ``q_min``, ``q_max``,
+    ``qd_max``, ``tau_max`` (n,) replace them (an MJCF file has no speed limits). Only serial chains of 1-DOF revolute joints with finite
     limits are accepted (the per-joint scheme and the enclosure assume them); anything else is a
     ConfigError naming the joint.
 
@@ -76,7 +77,8 @@ class PinocchioRobot(Robot):
 
     def __init__(self, pin_model: Any, *, source: str, armature: Any = None,
                  friction_viscous: Any = None, friction_bound: Any = None,
-                 name: str | None = None) -> None:
+                 name: str | None = None, q_min: Any = None, q_max: Any = None,
+                 qd_max: Any = None, tau_max: Any = None) -> None:
         import pinocchio as pin
 
         model = pin_model
@@ -99,14 +101,22 @@ class PinocchioRobot(Robot):
         arm = np.zeros(n) if armature is None else armature
         fv = np.zeros(n) if friction_viscous is None else friction_viscous
         fb = np.zeros(n) if friction_bound is None else friction_bound
+        limits = {}
+        for key, given, from_file in (("q_min", q_min, model.lowerPositionLimit),
+                                      ("q_max", q_max, model.upperPositionLimit),
+                                      ("qd_max", qd_max, model.velocityLimit),
+                                      ("tau_max", tau_max, model.effortLimit)):
+            value = np.array(from_file if given is None else given, dtype=np.float64)
+            if given is None and value.shape == (n,) and not np.all(np.isfinite(value)):
+                missing = [names[j] for j in range(n) if not np.isfinite(value[j])]
+                raise ConfigError(f"{source}: no {key} in the file for joints {missing}; "
+                                  f"give {key}=... (n values)")
+            limits[key] = value
         object.__setattr__(self, "source", source)
         super().__init__(
             name or model.name or Path(source).stem,
             names,
-            q_min=model.lowerPositionLimit,
-            q_max=model.upperPositionLimit,
-            qd_max=model.velocityLimit,
-            tau_max=model.effortLimit,
+            **limits,
             armature=arm,
             friction_viscous=fv,
             friction_bound=fb,

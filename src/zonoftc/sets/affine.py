@@ -116,7 +116,9 @@ def aff_lin(W, o, a, x, b, y, k):
 
 @njit(cache=True)
 def aff_axpy(W, o, a, x, k):
-    """Row o := o + a x (a float); ``k`` as in :func:`aff_lin`."""
+    """Row o := o + a x (a float); ``k`` as in :func:`aff_lin`. a = 0 leaves o unchanged (exact)."""
+    if a == 0.0:
+        return
     m = W.shape[1] - 2
     rx = W[x, m + 1]
     ro = W[o, m + 1]
