@@ -54,11 +54,11 @@ def _noise(rng, V, size):
     return V * np.where(pick == 0, 1.0, np.where(pick == 1, -1.0, u))
 
 
-def _simulate(seed: int, steps: int, from_rest: bool):
-    robot = load_robot("panda")
+def _simulate(seed: int, steps: int, from_rest: bool, name: str = "panda",
+              kinds=(("L", V_LINK), ("M", V_MOTOR))):
+    robot = load_robot(name)
     n = robot.n
-    sensors = [JointSensor(j, f"S{j + 1}{kind}", V) for j in range(n)
-               for kind, V in (("L", V_LINK), ("M", V_MOTOR))]
+    sensors = [JointSensor(j, f"S{j + 1}{kind}", V) for j in range(n) for kind, V in kinds]
     bank = JointObserverBank(robot, sensors, ObserverOptions(dt=DT))
     rng = np.random.default_rng(seed)
     offset = 0.5 * (robot.q_min + robot.q_max)
@@ -110,6 +110,15 @@ def test_true_state_in_every_healthy_set(seed, from_rest):
     # generators, the noisier motor-side sensor's sets): a diverging observer fails here
     assert worst_q <= 2.5 * V_MOTOR
     assert worst_v < 0.1
+
+
+def test_crs_a465_runs_the_same_scheme():
+    """The paper's arm through its chain description, with its hall (2 pi / 600 / 2 rad: half
+    a hall step) and encoder (2 pi / 200000 / 2) bounds: the true state in all four sets."""
+    V_H, V_E = np.pi / 600, np.pi / 200000
+    lost, worst_q, worst_v = _simulate(3, 400, True, "crs_a465", (("H", V_H), ("E", V_E)))
+    assert lost == 0
+    assert worst_q <= 2.5 * V_H
 
 
 def test_bank_needs_a_sensor_on_every_joint():

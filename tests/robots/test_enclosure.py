@@ -199,3 +199,25 @@ def test_arb_evaluation_of_the_enclosure(spec):
         A = _aba(robot, np.array(box["corners"]))
         assert np.all((alo <= A) & (A <= ahi))
         np.testing.assert_allclose(fhi - flo, ahi - alo, rtol=1e-6)
+
+
+def test_crs_a465_chain_is_the_papers_model():
+    """The CRS A465 as a planar chain: the enclosure at point boxes is eq. (3), and over an
+    observer-size box it holds the paper's dynamics at all 16 corners and 500 points."""
+    robot = load_robot("crs_a465")
+    enc = QddEnclosure(robot.chain())
+    rng = np.random.default_rng(8)
+    for _ in range(30):
+        q = rng.uniform(robot.q_min, robot.q_max)
+        qd = rng.uniform(-robot.qd_max, robot.qd_max)
+        tau = rng.uniform(-robot.tau_max, robot.tau_max)
+        lo, hi = enc(q, q, qd, qd, tau, tau)
+        a = robot.aba(q, qd, tau)
+        assert np.all((lo <= a) & (a <= hi)) and np.all(hi - lo <= 1e-10 * (1 + np.abs(a)))
+        lo, hi = enc(q - Q_RADIUS, q + Q_RADIUS, qd - QD_RADIUS, qd + QD_RADIUS, tau, tau)
+        grid = np.array(np.meshgrid(*[[-1.0, 1.0]] * 4, indexing="ij")).reshape(4, -1).T
+        pts = np.vstack([grid, rng.uniform(-1, 1, size=(500, 4))])
+        A = np.array([robot.aba(q + p[:2] * Q_RADIUS, qd + p[2:] * QD_RADIUS, tau)
+                      for p in pts])
+        assert np.all((A >= lo) & (A <= hi))
+        assert np.all(hi - lo <= 1.5 * (A.max(0) - A.min(0)))

@@ -5,10 +5,10 @@
 states (serial chains).
 """
 
-from zonoftc.robots.base import Robot
+from zonoftc.robots.base import Robot, SerialChain
 from zonoftc.robots.crs_a465 import CrsA465
 from zonoftc.robots.registry import ARMATURE, SHIPPED, load_robot, model_path
-from zonoftc.robots.urdf import PinocchioRobot, SerialChain, from_mjcf, from_urdf, from_urdf_string
+from zonoftc.robots.urdf import PinocchioRobot, from_mjcf, from_urdf, from_urdf_string
 
 __all__ = [
     "ARMATURE",

@@ -19,13 +19,14 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
 
-__all__ = ["Robot", "readonly_vector"]
+__all__ = ["Robot", "SerialChain", "readonly_array", "readonly_vector"]
 
 
 def readonly_vector(name: str, value: Any, n: int) -> np.ndarray:
@@ -40,6 +41,42 @@ def readonly_vector(name: str, value: Any, n: int) -> np.ndarray:
         raise ConfigError(f"{name} must be finite, got {arr.tolist()}")
     arr.flags.writeable = False
     return arr
+
+
+def readonly_array(a: Any) -> np.ndarray:
+    """A write-protected float64 copy of ``a``."""
+    arr = np.array(a, dtype=np.float64)
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class SerialChain:
+    """The constant data of a serial chain of n revolute joints (Pinocchio's conventions).
+
+    Joint i (0-based) rotates body i about ``axis[i]`` (unit, in its own frame); its frame sits at
+    ``(R0[i], p0[i])`` in the frame of body i - 1 (the base for i = 0), so the parent-to-child
+    transform is ``(R0[i] Rot(axis[i], q_i), p0[i])``. Body i has ``mass[i]`` [kg], centre of
+    mass ``lever[i]`` (body frame) [m] and rotational inertia ``inertia[i]`` about it (body frame)
+    [kg m^2]. ``gravity`` is the gravitational acceleration in the base frame [m/s^2].
+
+    Shapes: R0 (n, 3, 3), p0 (n, 3), axis (n, 3), mass (n,), lever (n, 3), inertia (n, 3, 3),
+    armature (n,), friction_viscous (n,), gravity (3,).
+    """
+
+    R0: np.ndarray
+    p0: np.ndarray
+    axis: np.ndarray
+    mass: np.ndarray
+    lever: np.ndarray
+    inertia: np.ndarray
+    armature: np.ndarray
+    friction_viscous: np.ndarray
+    gravity: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.mass.shape[0])
 
 
 class Robot(ABC):
@@ -149,6 +186,11 @@ class Robot(ABC):
     def aba(self, q: Any, qd: Any, tau: Any) -> np.ndarray:
         """Forward dynamics qdd = M(q)^-1 (tau - h(q, qd)), shape (n,) [rad/s^2]."""
         return self._aba(self._vec("q", q), self._vec("qd", qd), self._vec("tau", tau))
+
+    @abstractmethod
+    def chain(self) -> SerialChain:
+        """The constant chain data (joint frames, axes, inertials) for the set-valued dynamics
+        of :mod:`zonoftc.robots.enclosure`; its dynamics are the robot's."""
 
     @abstractmethod
     def _mass_matrix(self, q: np.ndarray) -> np.ndarray: ...

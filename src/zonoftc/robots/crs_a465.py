@@ -8,6 +8,14 @@ the absolute ones of eq. (2), ``q~ = T q`` with ``T = [[1, 0], [1, 1]]``, and ba
 
 ``D~ T = [[b1 + b2 + 2 b3 c, b2 + b3 c], [b2 + b3 c, b7]]`` (c = cos q2, using b7 - b8 = b2) is
 the symmetric joint-space inertia matrix.
+
+The same model is a planar two-link serial chain (:meth:`CrsA465.chain`): links of mass m_i,
+centre of mass at lc_i along the link, inertia I_i, in the vertical x-z plane, joints about y,
+angles from the upward vertical (eq. 2), rotor inertia n_i^2 Jm_i as armature and viscous
+friction f_i. Its Lagrangian gives b1..b9 of PAPER.md term by term (b1 + b2 + 2 b3 c and b2 + b3 c
+and b7 in M, -b5 sin q~1 - b4 sin q~2 and -b4 sin q~2 for gravity); tests/robots check that the
+chain's dynamics equal eq. (3) to rounding, so the chain is a description of the paper's model,
+not a second model.
 """
 
 from __future__ import annotations
@@ -16,7 +24,7 @@ import numpy as np
 
 from zonoftc.robot.dynamics import Manipulator, joint_to_absolute
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
-from zonoftc.robots.base import Robot
+from zonoftc.robots.base import Robot, SerialChain, readonly_array
 
 __all__ = ["CrsA465"]
 
@@ -55,6 +63,23 @@ class CrsA465(Robot):
         )
 
     params: ManipulatorParams
+
+    def chain(self) -> SerialChain:
+        """The paper's model as a planar 2-link chain (module docstring): z up, gravity -z,
+        joints about y, link i along its body z axis (length l1 between the joints)."""
+        p = self.params
+        I = np.eye(3)
+        return SerialChain(
+            R0=readonly_array([I, I]),
+            p0=readonly_array([[0.0, 0.0, 0.0], [0.0, 0.0, p.l1]]),
+            axis=readonly_array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]]),
+            mass=readonly_array([p.m1, p.m2]),
+            lever=readonly_array([[0.0, 0.0, p.lc1], [0.0, 0.0, p.lc2]]),
+            inertia=readonly_array([p.I1 * I, p.I2 * I]),
+            armature=self.armature,
+            friction_viscous=self.friction_viscous,
+            gravity=readonly_array([0.0, 0.0, -p.g]),
+        )
 
     def _mass_matrix(self, q: np.ndarray) -> np.ndarray:
         x = joint_to_absolute(q, np.zeros(2))

@@ -55,7 +55,7 @@ import numpy as np
 from numba import njit
 
 from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
-from zonoftc.robots.urdf import SerialChain
+from zonoftc.robots.base import SerialChain
 from zonoftc.sets.affine import (
     U,
     aff_addmul,

@@ -12,54 +12,18 @@ over affine forms and does not call Pinocchio; Pinocchio is its test oracle.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from zonoftc.errors import ConfigError
-from zonoftc.robots.base import Robot
+from zonoftc.robots.base import Robot, SerialChain, readonly_array
 
-__all__ = ["PinocchioRobot", "SerialChain", "from_mjcf", "from_urdf", "from_urdf_string"]
+__all__ = ["PinocchioRobot", "from_mjcf", "from_urdf", "from_urdf_string"]
 
 _AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0),
          "JointModelRZ": (0.0, 0.0, 1.0)}
-
-
-def _ro(a: Any) -> np.ndarray:
-    arr = np.array(a, dtype=np.float64)
-    arr.flags.writeable = False
-    return arr
-
-
-@dataclass(frozen=True, eq=False)
-class SerialChain:
-    """The constant data of a serial chain of n revolute joints (Pinocchio's conventions).
-
-    Joint i (0-based) rotates body i about ``axis[i]`` (unit, in its own frame); its frame sits at
-    ``(R0[i], p0[i])`` in the frame of body i - 1 (the base for i = 0), so the parent-to-child
-    transform is ``(R0[i] Rot(axis[i], q_i), p0[i])``. Body i has ``mass[i]`` [kg], centre of
-    mass ``lever[i]`` (body frame) [m] and rotational inertia ``inertia[i]`` about it (body frame)
-    [kg m^2]. ``gravity`` is the gravitational acceleration in the base frame [m/s^2].
-
-    Shapes: R0 (n, 3, 3), p0 (n, 3), axis (n, 3), mass (n,), lever (n, 3), inertia (n, 3, 3),
-    armature (n,), friction_viscous (n,), gravity (3,).
-    """
-
-    R0: np.ndarray
-    p0: np.ndarray
-    axis: np.ndarray
-    mass: np.ndarray
-    lever: np.ndarray
-    inertia: np.ndarray
-    armature: np.ndarray
-    friction_viscous: np.ndarray
-    gravity: np.ndarray
-
-    @property
-    def n(self) -> int:
-        return int(self.mass.shape[0])
 
 
 class PinocchioRobot(Robot):
@@ -161,9 +125,9 @@ class PinocchioRobot(Robot):
             lever.append(np.array(Y.lever))
             inertia.append(np.array(Y.inertia))
         return SerialChain(
-            R0=_ro(R0), p0=_ro(p0), axis=_ro(axis), mass=_ro(mass), lever=_ro(lever),
-            inertia=_ro(inertia), armature=self.armature, friction_viscous=self.friction_viscous,
-            gravity=_ro(m.gravity.linear),
+            R0=readonly_array(R0), p0=readonly_array(p0), axis=readonly_array(axis), mass=readonly_array(mass), lever=readonly_array(lever),
+            inertia=readonly_array(inertia), armature=self.armature, friction_viscous=self.friction_viscous,
+            gravity=readonly_array(m.gravity.linear),
         )
 
 
