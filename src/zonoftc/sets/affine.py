@@ -124,13 +124,23 @@ def aff_axpy(W, o, a, x, k):
     ro = W[o, m + 1]
     acc0 = 0.0 * rx
     acc1 = 0.0 * rx
-    for j in range(k + 1):
+    j = 0
+    while j < k:
+        p = a * W[x, j]
+        p1 = a * W[x, j + 1]
+        s = W[o, j] + p
+        s1 = W[o, j + 1] + p1
+        W[o, j] = s
+        W[o, j + 1] = s1
+        acc0 = acc0 + (abs(p) + abs(s))
+        acc1 = acc1 + (abs(p1) + abs(s1))
+        j += 2
+    if j == k:
         p = a * W[x, j]
         s = W[o, j] + p
-        acc0 = acc0 + abs(p)
-        acc1 = acc1 + abs(s)
         W[o, j] = s
-    W[o, m + 1] = up(ro + abs(a) * rx + U * (acc0 + acc1))
+        acc0 = acc0 + (abs(p) + abs(s))
+    W[o, m + 1] = up((ro + abs(a) * rx) + U * (acc0 + acc1))
 
 
 @njit(cache=True)
@@ -149,24 +159,24 @@ def aff_addmul(W, o, x, y, sgn, k):
     ro = W[o, m + 1]
     p0 = xc * yc
     s0 = W[o, 0] + sgn * p0
-    radx = rx
-    rady = ry
-    acc0 = abs(p0) + abs(s0)
-    acc1 = 0.0 * rx
+    sx = 0.0 * rx
+    sy = 0.0 * rx
+    acc = abs(p0) + abs(s0)
     W[o, 0] = s0
     for j in range(1, k + 1):
         xj = W[x, j]
         yj = W[y, j]
-        radx = radx + abs(xj)
-        rady = rady + abs(yj)
-        p = xc * yj
-        q = yc * xj
-        t = p + q
-        s = W[o, j] + sgn * t
-        acc0 = acc0 + (abs(p) + abs(q))
-        acc1 = acc1 + (abs(t) + abs(s))
+        sx = sx + abs(xj)
+        sy = sy + abs(yj)
+        s = W[o, j] + sgn * (xc * yj + yc * xj)
+        acc = acc + abs(s)
         W[o, j] = s
-    W[o, m + 1] = up(ro + abs(xc) * ry + abs(yc) * rx + radx * rady + U * (acc0 + acc1))
+    # rounding of p = xc y_j, q = yc x_j, t = p + q: sum_j (|p| + |q| + |t|) <= (2 + 4u)
+    # (|xc| sum|y_j| + |yc| sum|x_j|) (1 + tiny); 3 covers it with the float sums sx, sy.
+    # The remainder is summed as a balanced tree (shorter latency; any order is a sum of
+    # nonnegative terms for up()).
+    rnd = U * (acc + 3.0 * (abs(xc) * sy + abs(yc) * sx))
+    W[o, m + 1] = up(((ro + abs(xc) * ry) + (abs(yc) * rx + (sx + rx) * (sy + ry))) + rnd)
 
 
 @njit(cache=True)
