@@ -70,6 +70,16 @@ def _points(rng, W, out):
     return pts
 
 
+SEGMENTS = [(3, 3), (2, 1), (3, 0)]  # (kq, kv) over the two halves of the M = 6 symbols
+
+
+def _mask(W, r, kq, kv):
+    """Zero the coefficients of row r outside the segments (kq, kv)."""
+    h = M // 2
+    W[r, 1 + kq:1 + h] = 0.0
+    W[r, 1 + h + kv:1 + M] = 0.0
+
+
 def _check(W, out, eps, value):
     """value (arb) lies in the form's range at these symbols: |value - lin(eps)| <= r."""
     lin = _exact(W, out, eps, 0.0)
@@ -102,18 +112,19 @@ def test_var_contains_the_interval():
         assert hl <= lo and hi <= hh
 
 
-@pytest.mark.parametrize("k", [M, 3])
-def test_linear_operations(k):
+@pytest.mark.parametrize(("kq", "kv"), SEGMENTS)
+def test_linear_operations(kq, kv):
     rng = np.random.default_rng(1)
     for _ in range(100):
         W = _tape()
+        W[4] = rng.normal(size=M + 2)  # stale coefficients: aff_lin must clear them
         for r in (0, 1, 2):
             _random_form(W, r, rng)
-            W[r, k + 1:M + 1] = 0.0
+            _mask(W, r, kq, kv)
         a, b = rng.normal(size=2) * 10.0 ** rng.uniform(-3, 3, size=2)
         W[3] = W[2]
-        aff_lin(W, 4, a, 0, b, 1, k)
-        aff_axpy(W, 3, a, 0, k)
+        aff_lin(W, 4, a, 0, b, 1, kq, kv)
+        aff_axpy(W, 3, a, 0, kq, kv)
         for eps in _points(rng, W, 4):
             for d0, d1, d2 in [(1, 1, 1), (-1, 1, -1), (1, -1, 1), (-1, -1, -1)]:
                 x, y, z = _exact(W, 0, eps, d0), _exact(W, 1, eps, d1), _exact(W, 2, eps, d2)
@@ -124,17 +135,17 @@ def test_linear_operations(k):
                 assert gap <= arb(W[3, M + 1])
 
 
-@pytest.mark.parametrize("k", [M, 4])
-def test_product_contains_the_exact_product(k):
+@pytest.mark.parametrize(("kq", "kv"), SEGMENTS)
+def test_product_contains_the_exact_product(kq, kv):
     rng = np.random.default_rng(2)
     for _ in range(100):
         W = _tape()
         for r in (0, 1, 2):
             _random_form(W, r, rng)
-            W[r, k + 1:M + 1] = 0.0
+            _mask(W, r, kq, kv)
         sgn = float(rng.choice([-1.0, 1.0]))
         W[3] = W[2]
-        aff_addmul(W, 3, 0, 1, sgn, k)
+        aff_addmul(W, 3, 0, 1, sgn, kq, kv)
         for eps in _points(rng, W, 3):
             for d in [(1, 1, 1), (1, -1, -1), (-1, 1, 1), (-1, -1, 1)]:
                 x, y, z = (_exact(W, r, eps, d[r]) for r in range(3))
@@ -148,14 +159,13 @@ def test_square_at_the_corners_is_tight_but_sound():
     W = _tape()
     aff_var(W, 0, -1.0, 1.0, 0, 1.0)
     aff_const(W, 1, 0.0, 1.0)
-    aff_addmul(W, 1, 0, 0, 1.0, M)
+    aff_addmul(W, 1, 0, 0, 1.0, M // 2, M // 2)
     assert 1.0 <= W[1, M + 1] <= 1.0 + 1e-10
     lo, hi = aff_hull(W, 1)
     assert lo <= 0.0 and hi >= 1.0
 
 
-@pytest.mark.parametrize("k", [M, 2])
-def test_sin_cos_contain_the_exact_values(k):
+def test_sin_cos_contain_the_exact_values():
     rng = np.random.default_rng(3)
     for trial in range(200):
         W = _tape()
@@ -164,8 +174,7 @@ def test_sin_cos_contain_the_exact_values(k):
         if trial % 4 == 0:
             W[0, 0] = rng.choice([0.0, math.pi / 2, math.pi, -math.pi / 2])  # extrema of sin/cos
         W[0, 1:M + 1] *= 10.0 ** rng.uniform(-4, 0)
-        W[0, k + 1:M + 1] = 0.0
-        aff_sincos(W, 1, 2, 0, k)
+        aff_sincos(W, 1, 2, 0)
         for eps in _points(rng, W, 1):
             for d in (1.0, -1.0):
                 x = _exact(W, 0, eps, d)
@@ -190,6 +199,6 @@ def test_output_may_alias_an_input():
     _random_form(W, 0, rng)
     _random_form(W, 1, rng)
     V = W.copy()
-    aff_lin(W, 0, 2.0, 0, -1.0, 1, M)
-    aff_lin(V, 2, 2.0, 0, -1.0, 1, M)
+    aff_lin(W, 0, 2.0, 0, -1.0, 1, M // 2, M // 2)
+    aff_lin(V, 2, 2.0, 0, -1.0, 1, M // 2, M // 2)
     np.testing.assert_array_equal(W[0], V[2])

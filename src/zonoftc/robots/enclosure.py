@@ -84,14 +84,14 @@ def tape_rows(n: int) -> int:
 
 
 @njit(cache=True)
-def _cross_add(W, o, x, y, sgn, k):
+def _cross_add(W, o, x, y, sgn, kq, kv):
     """Rows o..o+2 += sgn (x x y) for 3-vectors at rows x..x+2, y..y+2 (o distinct from both)."""
-    aff_addmul(W, o, x + 1, y + 2, sgn, k)
-    aff_addmul(W, o, x + 2, y + 1, -sgn, k)
-    aff_addmul(W, o + 1, x + 2, y, sgn, k)
-    aff_addmul(W, o + 1, x, y + 2, -sgn, k)
-    aff_addmul(W, o + 2, x, y + 1, sgn, k)
-    aff_addmul(W, o + 2, x + 1, y, -sgn, k)
+    aff_addmul(W, o, x + 1, y + 2, sgn, kq, kv)
+    aff_addmul(W, o, x + 2, y + 1, -sgn, kq, kv)
+    aff_addmul(W, o + 1, x + 2, y, sgn, kq, kv)
+    aff_addmul(W, o + 1, x, y + 2, -sgn, kq, kv)
+    aff_addmul(W, o + 2, x, y + 1, sgn, kq, kv)
+    aff_addmul(W, o + 2, x + 1, y, -sgn, kq, kv)
 
 
 @njit(cache=True)
@@ -101,29 +101,29 @@ def _zero3(W, o, one):
 
 
 @njit(cache=True)
-def _dot(W, o, x, y, one, k):
+def _dot(W, o, x, y, one, kq, kv):
     """Row o := x . y for 3-vectors."""
     aff_const(W, o, 0.0, one)
     for a in range(3):
-        aff_addmul(W, o, x + a, y + a, 1.0, k)
+        aff_addmul(W, o, x + a, y + a, 1.0, kq, kv)
 
 
 @njit(cache=True)
-def _matvec(W, o, Mrow, x, one, k):
+def _matvec(W, o, Mrow, x, one, kq, kv):
     """Rows o..o+2 := M x, M a 3x3 of rows (row-major from Mrow), x a 3-vector of rows."""
     for a in range(3):
         aff_const(W, o + a, 0.0, one)
         for b in range(3):
-            aff_addmul(W, o + a, Mrow + 3 * a + b, x + b, 1.0, k)
+            aff_addmul(W, o + a, Mrow + 3 * a + b, x + b, 1.0, kq, kv)
 
 
 @njit(cache=True)
-def _matvec_const(W, o, Mrow, v, one, k):
+def _matvec_const(W, o, Mrow, v, one, kq, kv):
     """Rows o..o+2 := M v, M a 3x3 of rows, v a float 3-vector."""
     for a in range(3):
         aff_const(W, o + a, 0.0, one)
         for b in range(3):
-            aff_axpy(W, o + a, v[b], Mrow + 3 * a + b, k)
+            aff_axpy(W, o + a, v[b], Mrow + 3 * a + b, kq, kv)
 
 
 @njit(cache=True)
@@ -132,7 +132,6 @@ def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
     """Fill cen, rad (n,) with qdd in [cen - rad, cen + rad]; returns beta (>= 1: failed)."""
     n = mass.shape[0]
     m = 2 * n
-    kq = n  # forms of the positions only have no velocity coefficients
     G0 = n * _B  # global rows
     QV = G0  # q_i at QV + i, qd_i at QV + n + i
     H = G0 + 2 * n
@@ -165,9 +164,10 @@ def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
     # ---- forward pass: kinematics and Newton-Euler
     for i in range(n):
         b = i * _B
+        ki = i + 1  # body i depends on the first i + 1 joints only
         pb = (i - 1) * _B
         k = axis[i]
-        aff_sincos(W, b + _SN, b + _CS, QV + i, kq)
+        aff_sincos(W, b + _SN, b + _CS, QV + i)
         # P = R_{i-1} R0_i
         for a in range(3):
             for c in range(3):
@@ -176,12 +176,12 @@ def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
                 else:
                     aff_const(W, P + 3 * a + c, 0.0, one)
                     for e in range(3):
-                        aff_axpy(W, P + 3 * a + c, R0[i, e, c], pb + _R + 3 * a + e, kq)
+                        aff_axpy(W, P + 3 * a + c, R0[i, e, c], pb + _R + 3 * a + e, ki, 0)
         # z = P k
         for a in range(3):
             aff_const(W, b + _Z + a, 0.0, one)
             for c in range(3):
-                aff_axpy(W, b + _Z + a, k[c], P + 3 * a + c, kq)
+                aff_axpy(W, b + _Z + a, k[c], P + 3 * a + c, ki, 0)
         # R_i = P (k k^T) + cos q P (I - k k^T) + sin q P [k]x  (Rodrigues), column by column
         # through the constant matrices; their zero entries are skipped exactly, so an axis
         # along a frame axis copies that column of P without widening it
@@ -196,38 +196,38 @@ def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
                 rr = b + _R + 3 * a + c
                 aff_const(W, rr, 0.0, one)
                 for e in range(3):
-                    aff_axpy(W, rr, k[e] * kc, P + 3 * a + e, kq)
+                    aff_axpy(W, rr, k[e] * kc, P + 3 * a + e, ki, 0)
                 if sa > 0.0:
                     aff_const(W, t1, 0.0, one)
                     for e in range(3):
-                        aff_axpy(W, t1, (1.0 if e == c else 0.0) - k[e] * kc, P + 3 * a + e, kq)
-                    aff_addmul(W, rr, b + _CS, t1, 1.0, kq)
+                        aff_axpy(W, t1, (1.0 if e == c else 0.0) - k[e] * kc, P + 3 * a + e, ki, 0)
+                    aff_addmul(W, rr, b + _CS, t1, 1.0, ki, 0)
                 if sb > 0.0:
                     aff_const(W, t2, 0.0, one)
                     for e in range(3):
-                        aff_axpy(W, t2, Kx[i, e, c], P + 3 * a + e, kq)
-                    aff_addmul(W, rr, b + _SN, t2, 1.0, kq)
+                        aff_axpy(W, t2, Kx[i, e, c], P + 3 * a + e, ki, 0)
+                    aff_addmul(W, rr, b + _SN, t2, 1.0, ki, 0)
         # d_i = R_{i-1} p0_i, o_i = o_{i-1} + d_i
         if i == 0:
             for a in range(3):
                 aff_const(W, b + _D + a, p0[i, a], one)
                 aff_const(W, b + _O + a, p0[i, a], one)
         else:
-            _matvec_const(W, b + _D, pb + _R, p0[i], one, kq)
+            _matvec_const(W, b + _D, pb + _R, p0[i], one, ki, 0)
             for a in range(3):
-                aff_lin(W, b + _O + a, 1.0, pb + _O + a, 1.0, b + _D + a, kq)
+                aff_lin(W, b + _O + a, 1.0, pb + _O + a, 1.0, b + _D + a, ki, 0)
         # e_i = R_i l_i
-        _matvec_const(W, b + _E, b + _R, lever[i], one, kq)
+        _matvec_const(W, b + _E, b + _R, lever[i], one, ki, 0)
         # I_i = R_i Ic R_i^T (symmetric: upper triangle computed, mirrored)
         for a in range(3):
             for c in range(3):
                 aff_const(W, TM + c, 0.0, one)
                 for e in range(3):
-                    aff_axpy(W, TM + c, inertia[i, e, c], b + _R + 3 * a + e, kq)
+                    aff_axpy(W, TM + c, inertia[i, e, c], b + _R + 3 * a + e, ki, 0)
             for c in range(a, 3):
                 aff_const(W, b + _I + 3 * a + c, 0.0, one)
                 for e in range(3):
-                    aff_addmul(W, b + _I + 3 * a + c, TM + e, b + _R + 3 * c + e, 1.0, kq)
+                    aff_addmul(W, b + _I + 3 * a + c, TM + e, b + _R + 3 * c + e, 1.0, ki, 0)
         for a in range(3):
             for c in range(a):
                 aff_copy(W, b + _I + 3 * a + c, b + _I + 3 * c + a)
@@ -239,11 +239,11 @@ def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
             else:
                 aff_copy(W, b + _W + a, pb + _W + a)
                 aff_copy(W, b + _WD + a, pb + _WD + a)
-            aff_addmul(W, b + _W + a, b + _Z + a, QV + n + i, 1.0, m)
+            aff_addmul(W, b + _W + a, b + _Z + a, QV + n + i, 1.0, ki, ki)
         _zero3(W, TV, one)
-        _cross_add(W, TV, b + _W, b + _Z, 1.0, m)
+        _cross_add(W, TV, b + _W, b + _Z, 1.0, ki, ki)
         for a in range(3):
-            aff_addmul(W, b + _WD + a, TV + a, QV + n + i, 1.0, m)
+            aff_addmul(W, b + _WD + a, TV + a, QV + n + i, 1.0, ki, ki)
         # a_i (origin of joint i)
         if i == 0:
             for a in range(3):
@@ -251,86 +251,86 @@ def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
         else:
             for a in range(3):
                 aff_copy(W, b + _A + a, pb + _A + a)
-            _cross_add(W, b + _A, pb + _WD, b + _D, 1.0, m)
+            _cross_add(W, b + _A, pb + _WD, b + _D, 1.0, ki, ki)
             _zero3(W, TV, one)
-            _cross_add(W, TV, pb + _W, b + _D, 1.0, m)
-            _cross_add(W, b + _A, pb + _W, TV, 1.0, m)
+            _cross_add(W, TV, pb + _W, b + _D, 1.0, ki, ki)
+            _cross_add(W, b + _A, pb + _W, TV, 1.0, ki, ki)
         # acceleration of the centre of mass in TV2, F_i = m a_c in f_i
         for a in range(3):
             aff_copy(W, TV2 + a, b + _A + a)
-        _cross_add(W, TV2, b + _WD, b + _E, 1.0, m)
+        _cross_add(W, TV2, b + _WD, b + _E, 1.0, ki, ki)
         _zero3(W, TV, one)
-        _cross_add(W, TV, b + _W, b + _E, 1.0, m)
-        _cross_add(W, TV2, b + _W, TV, 1.0, m)
+        _cross_add(W, TV, b + _W, b + _E, 1.0, ki, ki)
+        _cross_add(W, TV2, b + _W, TV, 1.0, ki, ki)
         for a in range(3):
             aff_const(W, b + _F + a, 0.0, one)
-            aff_axpy(W, b + _F + a, mass[i], TV2 + a, m)
+            aff_axpy(W, b + _F + a, mass[i], TV2 + a, ki, ki)
         # n_i = I wd + w x (I w) + e x F
-        _matvec(W, b + _N, b + _I, b + _WD, one, m)
-        _matvec(W, TV, b + _I, b + _W, one, m)
-        _cross_add(W, b + _N, b + _W, TV, 1.0, m)
-        _cross_add(W, b + _N, b + _E, b + _F, 1.0, m)
+        _matvec(W, b + _N, b + _I, b + _WD, one, ki, ki)
+        _matvec(W, TV, b + _I, b + _W, one, ki, ki)
+        _cross_add(W, b + _N, b + _W, TV, 1.0, ki, ki)
+        _cross_add(W, b + _N, b + _E, b + _F, 1.0, ki, ki)
 
     # ---- backward pass: forces, h, composite inertias
     for i in range(n - 1, -1, -1):
         b = i * _B
         # J_i = I_i + m_i S(e_i), s_i = m_i e_i
-        _dot(W, t1, b + _E, b + _E, one, kq)
+        _dot(W, t1, b + _E, b + _E, one, n, 0)
         for a in range(3):
             aff_const(W, b + _S + a, 0.0, one)
-            aff_axpy(W, b + _S + a, mass[i], b + _E + a, kq)
+            aff_axpy(W, b + _S + a, mass[i], b + _E + a, n, 0)
             for c in range(a, 3):
                 aff_copy(W, b + _J + 3 * a + c, b + _I + 3 * a + c)
                 if a == c:
-                    aff_axpy(W, b + _J + 3 * a + c, mass[i], t1, kq)
+                    aff_axpy(W, b + _J + 3 * a + c, mass[i], t1, n, 0)
                 aff_const(W, t2, 0.0, one)
-                aff_addmul(W, t2, b + _E + a, b + _E + c, 1.0, kq)
-                aff_axpy(W, b + _J + 3 * a + c, -mass[i], t2, kq)
+                aff_addmul(W, t2, b + _E + a, b + _E + c, 1.0, n, 0)
+                aff_axpy(W, b + _J + 3 * a + c, -mass[i], t2, n, 0)
         if i < n - 1:
             cb = (i + 1) * _B
             mc = 0.0
             for kk in range(i + 1, n):
                 mc += mass[kk]
             for a in range(3):
-                aff_lin(W, b + _F + a, 1.0, b + _F + a, 1.0, cb + _F + a, m)
-                aff_lin(W, b + _N + a, 1.0, b + _N + a, 1.0, cb + _N + a, m)
-            _cross_add(W, b + _N, cb + _D, cb + _F, 1.0, m)
+                aff_lin(W, b + _F + a, 1.0, b + _F + a, 1.0, cb + _F + a, n, n)
+                aff_lin(W, b + _N + a, 1.0, b + _N + a, 1.0, cb + _N + a, n, n)
+            _cross_add(W, b + _N, cb + _D, cb + _F, 1.0, n, n)
             # shift of J_{i+1} from o_{i+1} to o_i; t1 = d.d, t2 = s.d
-            _dot(W, t1, cb + _D, cb + _D, one, kq)
-            _dot(W, t2, cb + _S, cb + _D, one, kq)
+            _dot(W, t1, cb + _D, cb + _D, one, n, 0)
+            _dot(W, t2, cb + _S, cb + _D, one, n, 0)
             for a in range(3):
                 for c in range(a, 3):
                     jr = b + _J + 3 * a + c
-                    aff_lin(W, jr, 1.0, jr, 1.0, cb + _J + 3 * a + c, kq)
+                    aff_lin(W, jr, 1.0, jr, 1.0, cb + _J + 3 * a + c, n, 0)
                     if a == c:
-                        aff_axpy(W, jr, mc, t1, kq)
-                        aff_axpy(W, jr, 2.0, t2, kq)
+                        aff_axpy(W, jr, mc, t1, n, 0)
+                        aff_axpy(W, jr, 2.0, t2, n, 0)
                     aff_const(W, TM, 0.0, one)
-                    aff_addmul(W, TM, cb + _D + a, cb + _D + c, 1.0, kq)
-                    aff_axpy(W, jr, -mc, TM, kq)
-                    aff_addmul(W, jr, cb + _S + a, cb + _D + c, -1.0, kq)
-                    aff_addmul(W, jr, cb + _D + a, cb + _S + c, -1.0, kq)
+                    aff_addmul(W, TM, cb + _D + a, cb + _D + c, 1.0, n, 0)
+                    aff_axpy(W, jr, -mc, TM, n, 0)
+                    aff_addmul(W, jr, cb + _S + a, cb + _D + c, -1.0, n, 0)
+                    aff_addmul(W, jr, cb + _D + a, cb + _S + c, -1.0, n, 0)
             for a in range(3):
-                aff_lin(W, b + _S + a, 1.0, b + _S + a, 1.0, cb + _S + a, kq)
-                aff_axpy(W, b + _S + a, mc, cb + _D + a, kq)
+                aff_lin(W, b + _S + a, 1.0, b + _S + a, 1.0, cb + _S + a, n, 0)
+                aff_axpy(W, b + _S + a, mc, cb + _D + a, n, 0)
         for a in range(3):
             for c in range(a):
                 aff_copy(W, b + _J + 3 * a + c, b + _J + 3 * c + a)
-        _dot(W, H + i, b + _Z, b + _N, one, m)
-        aff_axpy(W, H + i, fv[i], QV + n + i, m)
+        _dot(W, H + i, b + _Z, b + _N, one, n, n)
+        aff_axpy(W, H + i, fv[i], QV + n + i, n, n)
 
     # ---- M by columns: n(o_i) = J_i z_i, f = z_i x s_i, moved to o_j
     for i in range(n):
         b = i * _B
-        _matvec(W, TV, b + _J, b + _Z, one, kq)
+        _matvec(W, TV, b + _J, b + _Z, one, n, 0)
         _zero3(W, TV2, one)
-        _cross_add(W, TV2, b + _Z, b + _S, 1.0, kq)
-        _dot(W, MM + i * n + i, b + _Z, TV, one, kq)
+        _cross_add(W, TV2, b + _Z, b + _S, 1.0, n, 0)
+        _dot(W, MM + i * n + i, b + _Z, TV, one, n, 0)
         aff_const(W, t1, arm[i], one)
-        aff_lin(W, MM + i * n + i, 1.0, MM + i * n + i, 1.0, t1, kq)
+        aff_lin(W, MM + i * n + i, 1.0, MM + i * n + i, 1.0, t1, n, 0)
         for j in range(i - 1, -1, -1):
-            _cross_add(W, TV, (j + 1) * _B + _D, TV2, 1.0, kq)
-            _dot(W, MM + j * n + i, j * _B + _Z, TV, one, kq)
+            _cross_add(W, TV, (j + 1) * _B + _D, TV2, 1.0, n, 0)
+            _dot(W, MM + j * n + i, j * _B + _Z, TV, one, n, 0)
             aff_copy(W, MM + i * n + j, MM + j * n + i)
 
     # ---- solve M x = tau - h
@@ -344,7 +344,7 @@ def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
         d1 = thi[i] - tc
         d2 = tc - tlo[i]
         aff_const(W, t1, tc, one)
-        aff_lin(W, BV + i, 1.0, t1, -1.0, H + i, m)
+        aff_lin(W, BV + i, 1.0, t1, -1.0, H + i, n, n)
         W[BV + i, m + 1] = up(W[BV + i, m + 1] + (d1 if d1 > d2 else d2))
     # E = I - M C (affine: M's dependence on q, C a float matrix)
     for i in range(n):
@@ -352,17 +352,17 @@ def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
             er = EE + i * n + j
             aff_const(W, er, 1.0 if i == j else 0.0, one)
             for kk in range(n):
-                aff_axpy(W, er, -C[kk, j], MM + i * n + kk, kq)
+                aff_axpy(W, er, -C[kk, j], MM + i * n + kk, n, 0)
     # rho = E b, x1 = C (b + rho)
     for i in range(n):
         aff_const(W, RH + i, 0.0, one)
         for j in range(n):
-            aff_addmul(W, RH + i, EE + i * n + j, BV + j, 1.0, m)
-        aff_lin(W, CR + i, 1.0, BV + i, 1.0, RH + i, m)
+            aff_addmul(W, RH + i, EE + i * n + j, BV + j, 1.0, n, n)
+        aff_lin(W, CR + i, 1.0, BV + i, 1.0, RH + i, n, n)
     for i in range(n):
         aff_const(W, XX + i, 0.0, one)
         for kk in range(n):
-            aff_axpy(W, XX + i, C[i, kk], CR + kk, m)
+            aff_axpy(W, XX + i, C[i, kk], CR + kk, n, n)
     # beta_k >= sum_j |E_kj| over the box; ||y|| <= ||rho|| / (1 - beta)
     beta = 0.0
     rhon = 0.0

@@ -90,68 +90,79 @@ def aff_copy(W, o, x):
 
 
 @njit(cache=True)
-def aff_lin(W, o, a, x, b, y, k):
+def aff_lin(W, o, a, x, b, y, kq, kv):
     """Row o := a x + b y (a, b floats).
 
-    ``k``: x and y have no coefficient beyond symbol k (k = m: all symbols; a smaller k skips
-    the zero tail, e.g. for forms of the joint positions only); o's tail is set to zero. In
-    :func:`aff_axpy` and :func:`aff_addmul` the target o must have a zero tail as well.
+    ``kq, kv``: the symbols are taken in two halves of m/2 (the joint positions, then the
+    velocities); x and y have no coefficient beyond symbol kq of the first half and kv of the
+    second (kq = kv = m/2: all symbols; fewer skip zero coefficients, e.g. of forms that depend
+    on the first joints' positions only). o's other coefficients are set to zero. In
+    :func:`aff_axpy` and :func:`aff_addmul` the target o must have zeros there as well.
     """
     m = W.shape[1] - 2
+    h = m // 2
     rx = W[x, m + 1]
     ry = W[y, m + 1]
     acc0 = 0.0 * rx
     acc1 = 0.0 * rx
-    for j in range(k + 1):
+    for j in range(kq + 1):
         p = a * W[x, j]
         q = b * W[y, j]
         s = p + q
         acc0 = acc0 + (abs(p) + abs(q))
         acc1 = acc1 + abs(s)
         W[o, j] = s
-    for j in range(k + 1, m + 1):
+    for j in range(h + 1, h + kv + 1):
+        p = a * W[x, j]
+        q = b * W[y, j]
+        s = p + q
+        acc0 = acc0 + (abs(p) + abs(q))
+        acc1 = acc1 + abs(s)
+        W[o, j] = s
+    for j in range(kq + 1, h + 1):
+        W[o, j] = 0.0 * rx
+    for j in range(h + kv + 1, m + 1):
         W[o, j] = 0.0 * rx
     W[o, m + 1] = up(abs(a) * rx + abs(b) * ry + U * (acc0 + acc1))
 
 
 @njit(cache=True)
-def aff_axpy(W, o, a, x, k):
-    """Row o := o + a x (a float); ``k`` as in :func:`aff_lin`. a = 0 leaves o unchanged (exact)."""
+def aff_axpy(W, o, a, x, kq, kv):
+    """Row o := o + a x (a float); ``kq, kv`` as in :func:`aff_lin`. a = 0 leaves o unchanged
+    (exact)."""
     if a == 0.0:
         return
     m = W.shape[1] - 2
+    h = m // 2
     rx = W[x, m + 1]
     ro = W[o, m + 1]
     acc0 = 0.0 * rx
     acc1 = 0.0 * rx
-    j = 0
-    while j < k:
-        p = a * W[x, j]
-        p1 = a * W[x, j + 1]
-        s = W[o, j] + p
-        s1 = W[o, j + 1] + p1
-        W[o, j] = s
-        W[o, j + 1] = s1
-        acc0 = acc0 + (abs(p) + abs(s))
-        acc1 = acc1 + (abs(p1) + abs(s1))
-        j += 2
-    if j == k:
+    for j in range(kq + 1):
         p = a * W[x, j]
         s = W[o, j] + p
+        acc0 = acc0 + abs(p)
+        acc1 = acc1 + abs(s)
         W[o, j] = s
-        acc0 = acc0 + (abs(p) + abs(s))
+    for j in range(h + 1, h + kv + 1):
+        p = a * W[x, j]
+        s = W[o, j] + p
+        acc0 = acc0 + abs(p)
+        acc1 = acc1 + abs(s)
+        W[o, j] = s
     W[o, m + 1] = up((ro + abs(a) * rx) + U * (acc0 + acc1))
 
 
 @njit(cache=True)
-def aff_addmul(W, o, x, y, sgn, k):
+def aff_addmul(W, o, x, y, sgn, kq, kv):
     """Row o := o + sgn x y, sgn = +1.0 or -1.0 (exact), x y by the affine product.
 
     ``x y = xc yc + xc Ly + yc Lx + xc ry d2 + yc rx d1 + (Lx + rx d1)(Ly + ry d2)``; the last
     term is bounded by ``rad(x) rad(y)`` and goes to the remainder with ``|xc| ry + |yc| rx``.
-    ``k`` as in :func:`aff_lin`.
+    ``kq, kv`` as in :func:`aff_lin`.
     """
     m = W.shape[1] - 2
+    h = m // 2
     xc = W[x, 0]
     yc = W[y, 0]
     rx = W[x, m + 1]
@@ -163,7 +174,15 @@ def aff_addmul(W, o, x, y, sgn, k):
     sy = 0.0 * rx
     acc = abs(p0) + abs(s0)
     W[o, 0] = s0
-    for j in range(1, k + 1):
+    for j in range(1, kq + 1):
+        xj = W[x, j]
+        yj = W[y, j]
+        sx = sx + abs(xj)
+        sy = sy + abs(yj)
+        s = W[o, j] + sgn * (xc * yj + yc * xj)
+        acc = acc + abs(s)
+        W[o, j] = s
+    for j in range(h + 1, h + kv + 1):
         xj = W[x, j]
         yj = W[y, j]
         sx = sx + abs(xj)
@@ -173,32 +192,31 @@ def aff_addmul(W, o, x, y, sgn, k):
         W[o, j] = s
     # rounding of p = xc y_j, q = yc x_j, t = p + q: sum_j (|p| + |q| + |t|) <= (2 + 4u)
     # (|xc| sum|y_j| + |yc| sum|x_j|) (1 + tiny); 3 covers it with the float sums sx, sy.
-    # The remainder is summed as a balanced tree (shorter latency; any order is a sum of
-    # nonnegative terms for up()).
+    # The remainder is summed as a balanced tree (any order is a sum of nonnegative terms for
+    # up()).
     rnd = U * (acc + 3.0 * (abs(xc) * sy + abs(yc) * sx))
     W[o, m + 1] = up(((ro + abs(xc) * ry) + (abs(yc) * rx + (sx + rx) * (sy + ry))) + rnd)
 
 
 @njit(cache=True)
-def aff_sincos(W, os, oc, x, k):
+def aff_sincos(W, os, oc, x):
     """Rows os, oc := sin x, cos x by the first-order Taylor form with Lagrange remainder.
 
     ``sin(xc + d) = sin xc + cos xc d - sin(xi) d^2 / 2`` with ``|d| <= rad(x)`` (and likewise
     cos), so the remainder is ``|cos xc| rx + rad^2 / 2`` plus the libm error (4u absolute on
-    the value, 4u rad on the slope) and the coefficients' rounding. ``os != oc``; ``k`` as in
-    :func:`aff_lin`.
+    the value, 4u rad on the slope) and the coefficients' rounding. ``os != oc``; all symbols.
     """
     m = W.shape[1] - 2
     xc = W[x, 0]
     rx = W[x, m + 1]
     rad = rx
-    for j in range(1, k + 1):
+    for j in range(1, m + 1):
         rad = rad + abs(W[x, j])
     s = np.sin(xc)
     c = np.cos(xc)
     acc_s = 0.0 * rx
     acc_c = 0.0 * rx
-    for j in range(1, k + 1):
+    for j in range(1, m + 1):
         a = W[x, j]
         ps = c * a
         pc = -s * a
@@ -206,9 +224,6 @@ def aff_sincos(W, os, oc, x, k):
         acc_c = acc_c + abs(pc)
         W[os, j] = ps
         W[oc, j] = pc
-    for j in range(k + 1, m + 1):
-        W[os, j] = 0.0 * rx
-        W[oc, j] = 0.0 * rx
     W[os, 0] = s
     W[oc, 0] = c
     quad = 0.5 * rad * rad + 4.0 * U * (1.0 + rad)
