@@ -58,7 +58,8 @@ def random_chain_urdf(n: int, rng: np.random.Generator, name: str = "chain") -> 
         mass = float(rng.uniform(0.3, 6.0))
         com, I = _random_inertia(rng, mass)
         parts.append(
-            f'  <link name="link{i}">\n    <inertial>\n      <origin xyz="{_fmt(com)}" rpy="0 0 0"/>'
+            f'  <link name="link{i}">\n    <inertial>\n'
+            f'      <origin xyz="{_fmt(com)}" rpy="0 0 0"/>'
             f'\n      <mass value="{mass:.17g}"/>\n      <inertia ixx="{I[0, 0]:.17g}" '
             f'ixy="{I[0, 1]:.17g}" ixz="{I[0, 2]:.17g}" iyy="{I[1, 1]:.17g}" iyz="{I[1, 2]:.17g}"'
             f' izz="{I[2, 2]:.17g}"/>\n    </inertial>\n  </link>'

@@ -57,7 +57,6 @@ from numba import njit
 from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
 from zonoftc.robots.base import SerialChain
 from zonoftc.sets.affine import (
-    U,
     aff_addmul,
     aff_axpy,
     aff_const,

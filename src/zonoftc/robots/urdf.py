@@ -31,9 +31,9 @@ class PinocchioRobot(Robot):
 
     Build with :func:`from_urdf`, :func:`from_urdf_string` or :func:`from_mjcf` (or
     :func:`zonoftc.robots.load_robot`). The limits come from the file; ``q_min``, ``q_max``,
-    ``qd_max``, ``tau_max`` (n,) replace them (an MJCF file has no speed limits). Only serial chains of 1-DOF revolute joints with finite
-    limits are accepted (the per-joint scheme and the enclosure assume them); anything else is a
-    ConfigError naming the joint.
+    ``qd_max``, ``tau_max`` (n,) replace them (an MJCF file has no speed limits). Only serial
+    chains of 1-DOF revolute joints with finite limits are accepted (the per-joint scheme and
+    the enclosure assume them); anything else is a ConfigError naming the joint.
 
     The Pinocchio ``data`` is a work buffer of this object: one object is not to be used from two
     threads at once.
@@ -125,8 +125,10 @@ class PinocchioRobot(Robot):
             lever.append(np.array(Y.lever))
             inertia.append(np.array(Y.inertia))
         return SerialChain(
-            R0=readonly_array(R0), p0=readonly_array(p0), axis=readonly_array(axis), mass=readonly_array(mass), lever=readonly_array(lever),
-            inertia=readonly_array(inertia), armature=self.armature, friction_viscous=self.friction_viscous,
+            R0=readonly_array(R0), p0=readonly_array(p0), axis=readonly_array(axis),
+            mass=readonly_array(mass), lever=readonly_array(lever),
+            inertia=readonly_array(inertia), armature=self.armature,
+            friction_viscous=self.friction_viscous,
             gravity=readonly_array(m.gravity.linear),
         )
 
