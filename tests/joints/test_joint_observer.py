@@ -141,3 +141,33 @@ def test_inconsistent_reading_is_reported():
     y[3] += 0.01  # a 0.01 rad jump: far outside anything the dynamics allow in 1 ms
     _, ok, _ = bank.step(sets, tau, y)
     assert ok.tolist() == [True, True, True, False, True, True]
+
+
+def test_sample_bound_holds_inside_the_sample():
+    """The a-priori bound over one sample holds along trajectories started at the corners of
+    the state box: qdd at 50 instants of the sample, RK4 with 50 substeps (the boundary of the
+    box at the start, where the reachable set is widest)."""
+    from zonoftc.joints import sample_qdd_bound
+    from zonoftc.robots.enclosure import QddEnclosure
+
+    robot = load_robot("panda")
+    n = robot.n
+    enc = QddEnclosure(robot.chain())
+    opts = ObserverOptions(dt=DT)
+    rng = np.random.default_rng(12)
+    for _ in range(6):
+        q = rng.uniform(robot.q_min + 0.01, robot.q_max - 0.01)
+        qd = rng.uniform(-robot.qd_max, robot.qd_max)
+        tau = robot.bias(q, qd) + rng.uniform(-0.5, 0.5, n) * robot.tau_max
+        rq, rv = 5e-5, 5e-3
+        lo, hi = sample_qdd_bound(enc, q - rq, q + rq, qd - rv, qd + rv, tau, tau, opts)
+        assert np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))
+        for _ in range(8):
+            s = rng.choice([-1.0, 1.0], size=2 * n)
+            x_q, x_v = q + s[:n] * rq, qd + s[n:] * rv
+            for _ in range(50):
+                a = robot.aba(x_q, x_v, tau)
+                assert np.all((lo <= a) & (a <= hi))
+                x_q, x_v = _rk4(robot, x_q, x_v, tau, DT / 50, 1)
+            a = robot.aba(x_q, x_v, tau)
+            assert np.all((lo <= a) & (a <= hi))
