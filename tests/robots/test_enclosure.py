@@ -160,6 +160,14 @@ def test_wide_boxes_stay_sound():
         assert np.all((A >= lo) & (A <= hi))
 
 
+def test_absurd_box_gives_the_whole_line():
+    robot = load_robot("ur5")
+    enc = QddEnclosure(robot.chain())
+    z = np.zeros(6)
+    lo, hi = enc(z - 1e150, z + 1e150, z - 1e150, z + 1e150, z, z)
+    assert np.all(lo == -np.inf) and np.all(hi == np.inf)
+
+
 def test_bad_arguments():
     robot = load_robot("ur5")
     enc = QddEnclosure(robot.chain())

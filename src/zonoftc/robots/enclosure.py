@@ -412,7 +412,13 @@ class QddEnclosure:
     Parameters
     ----------
     chain : SerialChain
-        From :meth:`zonoftc.robots.PinocchioRobot.chain`.
+        From :meth:`zonoftc.robots.Robot.chain`.
+
+    Notes
+    -----
+    The object keeps its work tape between calls (allocated once): one object is not to be
+    called from two threads at once. A joint whose bound cannot be computed (the solve's
+    contraction fails, or a box so large that the arithmetic overflows) gets ``(-inf, inf)``.
 
     Examples
     --------
@@ -468,4 +474,7 @@ class QddEnclosure:
         lo = np.empty(n)
         hi = np.empty(n)
         _hull(cen, rad, lo, hi)
+        bad = ~(np.isfinite(lo) & np.isfinite(hi))  # an overflow (absurd box) or a failed solve
+        lo[bad] = -np.inf
+        hi[bad] = np.inf
         return lo, hi
