@@ -126,6 +126,37 @@ def _matvec_const(W, o, Mrow, v, one, kq, kv):
 
 
 @njit(cache=True)
+def _inverse(A):
+    """Inverse of a small matrix by Gauss-Jordan elimination with partial pivoting (the
+    preconditioner: its accuracy affects the width, never the soundness). A singular matrix
+    gives non-finite entries, hence beta = nan and the whole line."""
+    n = A.shape[0]
+    M = A.copy()
+    X = np.eye(n)
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > abs(M[p, c]):
+                p = r
+        if p != c:
+            for j in range(n):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+                X[c, j], X[p, j] = X[p, j], X[c, j]
+        d = 1.0 / M[c, c]
+        for j in range(n):
+            M[c, j] *= d
+            X[c, j] *= d
+        for r in range(n):
+            if r != c:
+                f = M[r, c]
+                if f != 0.0:
+                    for j in range(n):
+                        M[r, j] -= f * M[c, j]
+                        X[r, j] -= f * X[c, j]
+    return X
+
+
+@njit(cache=True)
 def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
              qlo, qhi, vlo, vhi, tlo, thi, cen, rad):
     """Fill cen, rad (n,) with qdd in [cen - rad, cen + rad]; returns beta (>= 1: failed)."""
@@ -337,7 +368,7 @@ def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
     for i in range(n):
         for j in range(n):
             Mc[i, j] = float(W[MM + i * n + j, 0])
-    C = np.linalg.inv(Mc)
+    C = _inverse(Mc)
     for i in range(n):
         tc = 0.5 * (tlo[i] + thi[i])
         d1 = thi[i] - tc
@@ -374,7 +405,7 @@ def _enclose(W, one, R0, p0, axis, mass, lever, inertia, arm, fv, grav,
         beta = up(0.5 * (beta + bk + abs(beta - bk)))
         r_k = abs(W[RH + kk, 0]) + aff_rad(W, RH + kk)
         rhon = up(0.5 * (rhon + r_k + abs(rhon - r_k)))
-    if float(beta) >= 1.0:
+    if not float(beta) < 1.0:  # also a nan beta (a non-finite preconditioner)
         for i in range(n):
             cen[i] = 0.0
             rad[i] = np.inf
