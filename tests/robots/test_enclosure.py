@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from zonoftc.errors import ConfigError, DimensionError
+from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
 from zonoftc.robots import from_urdf_string, load_robot
 from zonoftc.robots.chains import random_chain_urdf
 from zonoftc.robots.enclosure import QddEnclosure
@@ -176,6 +176,10 @@ def test_bad_arguments():
         enc(np.zeros(5), z, z, z, z, z)
     with pytest.raises(ConfigError, match="qd: lo must be <= hi"):
         enc(z, z, z + 1, z, z, z)
+    with pytest.raises(ConfigError, match="tau: lo must be <= hi"):
+        enc(z, z, z, z, z + 1, z)
+    with pytest.raises(NonFiniteError, match="the box must be finite"):
+        enc(z, z + np.inf, z, z, z, z)
 
 
 ARB_SCRIPT = Path(__file__).with_name("_arb_enclosure.py")

@@ -430,10 +430,31 @@ def _vec(name: str, v: Any, n: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def _hull(cen, rad, lo, hi):
-    for i in range(cen.shape[0]):
+def _checked(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, box, lo, hi):
+    """Check the box (6, n), run the kernel, round the hull outward into lo, hi (n,).
+
+    Returns 0, or 1 (a non-finite entry), 2 + k (lo > hi in q, qd, tau for k = 0, 1, 2). A
+    non-finite bound (overflow, failed solve) becomes (-inf, inf) for its joint."""
+    n = mass.shape[0]
+    for r in range(6):
+        for i in range(n):
+            if not np.isfinite(box[r, i]):
+                return 1
+    for k in range(3):
+        for i in range(n):
+            if not box[2 * k, i] <= box[2 * k + 1, i]:
+                return 2 + k
+    cen = np.empty(n)
+    rad = np.empty(n)
+    _enclose(W, 1.0, R0, p0, axis, mass, lever, inertia, arm, fv, grav, box[0], box[1],
+             box[2], box[3], box[4], box[5], cen, rad)
+    for i in range(n):
         lo[i] = np.nextafter(cen[i] - rad[i], -np.inf)
         hi[i] = np.nextafter(cen[i] + rad[i], np.inf)
+        if not (np.isfinite(lo[i]) and np.isfinite(hi[i])):
+            lo[i] = -np.inf
+            hi[i] = np.inf
+    return 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -490,22 +511,14 @@ class QddEnclosure:
             names = ("q_lo", "q_hi", "qd_lo", "qd_hi", "tau_lo", "tau_hi")
             for nm, v in zip(names, (q_lo, q_hi, qd_lo, qd_hi, tau_lo, tau_hi), strict=True):
                 _vec(nm, v, n)
-        if not np.isfinite(box).all():
-            raise NonFiniteError(f"the box must be finite, got {box.tolist()}")
-        for k in range(3):
-            if not (box[2 * k] <= box[2 * k + 1]).all():
-                raise ConfigError(f"{('q', 'qd', 'tau')[k]}: lo must be <= hi elementwise")
-        vals = tuple(box)
         if "W" not in self._work:
             self._work["W"] = np.zeros((tape_rows(n), 2 * n + 2))
             self._work["args"] = self._args()
-        cen = np.empty(n)
-        rad = np.empty(n)
-        _enclose(self._work["W"], 1.0, *self._work["args"], *vals, cen, rad)
         lo = np.empty(n)
         hi = np.empty(n)
-        _hull(cen, rad, lo, hi)
-        bad = ~(np.isfinite(lo) & np.isfinite(hi))  # an overflow (absurd box) or a failed solve
-        lo[bad] = -np.inf
-        hi[bad] = np.inf
+        status = _checked(self._work["W"], *self._work["args"], box, lo, hi)
+        if status == 1:
+            raise NonFiniteError(f"the box must be finite, got {box.tolist()}")
+        if status >= 2:
+            raise ConfigError(f"{('q', 'qd', 'tau')[status - 2]}: lo must be <= hi elementwise")
         return lo, hi
