@@ -15,7 +15,7 @@ import pytest
 from zonoftc.errors import ConfigError
 from zonoftc.joints import JointObserverBank, JointSensor, ObserverOptions
 from zonoftc.robots import load_robot
-from zonoftc.sets import Zonotope
+from zonoftc.sets import Zonotope, reduce_order
 
 DT = 1e-3
 SUBSTEPS = 4
@@ -78,20 +78,19 @@ def _simulate(seed: int, steps: int, from_rest: bool, name: str = "panda",
         return q[joint] + _noise(rng, Vs, len(sensors))
 
     v_r = 0.01 if from_rest else 0.05
-    sets = bank.initial_sets(read(q), qd - v_r, qd + v_r)
+    state = bank.initial_state(read(q), qd - v_r, qd + v_r)
     Kp, Kd = 100.0, 20.0
     worst_q, worst_v, lost = 0.0, 0.0, 0
-    a_prev = None
     for k in range(steps):
-        est = np.array([sets[2 * j].center for j in range(n)])  # the link sensor's estimate
+        est = state.centers[::2]  # the first (link-side) sensor's estimate of each joint
         qr, vr, ar = ref(k * DT)
         a_cmd = ar + Kp * (qr - est[:, 0]) + Kd * (vr - est[:, 1])
         tau = robot.rnea(est[:, 0], est[:, 1], a_cmd)
         tau = np.clip(tau, -robot.tau_max, robot.tau_max)
         q, qd = _rk4(robot, q, qd, tau, DT, SUBSTEPS)
-        # every other run seeds the a-priori bound with the previous sample's (never less sound)
-        sets, ok, a_prev = bank.step(sets, tau, read(q), a_guess=a_prev if seed % 2 else None)
+        state, ok, _ = bank.step(state, tau, read(q))
         assert ok.all(), f"step {k}: a healthy reading was found inconsistent"
+        sets = state.sets()
         for s, X in zip(sensors, sets, strict=True):
             if not _contains_2d(X, np.array([q[s.joint], qd[s.joint]])):
                 lost += 1
@@ -135,11 +134,11 @@ def test_inconsistent_reading_is_reported():
     sensors = [JointSensor(j, f"S{j + 1}L", 1e-5) for j in range(6)]
     bank = JointObserverBank(robot, sensors, ObserverOptions())
     q = 0.5 * (robot.q_min + robot.q_max)
-    sets = bank.initial_sets(q, -0.01 * np.ones(6), 0.01 * np.ones(6))
+    state = bank.initial_state(q, -0.01 * np.ones(6), 0.01 * np.ones(6))
     tau = robot.bias(q, np.zeros(6))
     y = q.copy()
     y[3] += 0.01  # a 0.01 rad jump: far outside anything the dynamics allow in 1 ms
-    _, ok, _ = bank.step(sets, tau, y)
+    _, ok, _ = bank.step(state, tau, y)
     assert ok.tolist() == [True, True, True, False, True, True]
 
 
@@ -171,3 +170,54 @@ def test_sample_bound_holds_inside_the_sample():
                 x_q, x_v = _rk4(robot, x_q, x_v, tau, DT / 50, 1)
             a = robot.aba(x_q, x_v, tau)
             assert np.all((lo <= a) & (a <= hi))
+
+
+def _reference_update(X, a_lo, a_hi, T, y, V, g):
+    """The observer step written with the set library (Zonotope, reduce_order): the reference
+    for the compiled bank."""
+    A = np.array([[1.0, T], [0.0, 1.0]])
+    b = np.array([0.5 * T * T, T])
+    ca, ra = 0.5 * (a_lo + a_hi), 0.5 * (a_hi - a_lo)
+    Xp = A @ X + Zonotope(b * ca, np.diag(b * ra))
+    c, G = Xp.center, Xp.generators
+    gq = G[0]
+    if abs(y - c[0]) > np.abs(gq).sum() + V:
+        return reduce_order(Xp, g, "combastel"), False
+    lam = (G @ gq) / (gq @ gq + V * V)
+    Xc = Zonotope(c + lam * (y - c[0]), np.hstack([G - np.outer(lam, gq), -lam[:, None] * V]))
+    return reduce_order(Xc, g, "combastel"), True
+
+
+def test_compiled_bank_matches_the_set_library():
+    """200 samples of a UR5 bank against the reference step on Zonotope values: the same sets
+    (support in 16 directions to 1e-12 relative), the same consistency flags."""
+    robot = load_robot("ur5")
+    n = robot.n
+    sensors = [JointSensor(j, f"S{j + 1}{kind}", V) for j in range(n)
+               for kind, V in (("L", V_LINK), ("M", V_MOTOR))]
+    opts = ObserverOptions(dt=DT, max_generators=6)
+    bank = JointObserverBank(robot, sensors, opts)
+    rng = np.random.default_rng(4)
+    q = 0.5 * (robot.q_min + robot.q_max) + rng.uniform(-0.5, 0.5, n)
+    qd = rng.uniform(-1, 1, n)
+    joint = np.array([s.joint for s in sensors])
+    Vs = np.array([s.noise_bound for s in sensors])
+    state = bank.initial_state(q[joint], qd - 0.01, qd + 0.01)
+    ref = state.sets()
+    dirs = np.array([[np.cos(t), np.sin(t) * 100.0] for t in np.linspace(0, np.pi, 16)])
+    tau = robot.bias(q, qd)
+    for k in range(200):
+        q, qd = _rk4(robot, q, qd, tau, DT, SUBSTEPS)
+        y = q[joint] + _noise(rng, Vs, len(sensors))
+        if k == 150:
+            y[5] += 0.05  # one inconsistent reading
+        state, ok, (a_lo, a_hi) = bank.step(state, tau, y)
+        if k == 150:
+            assert not ok[5] and ok.sum() == len(sensors) - 1
+        out = [_reference_update(X, a_lo[s.joint], a_hi[s.joint], DT, y[i], s.noise_bound, 6)
+               for i, (s, X) in enumerate(zip(sensors, ref, strict=True))]
+        ref = tuple(X for X, _ in out)
+        assert ok.tolist() == [f for _, f in out]
+        for X, Y in zip(state.sets(), ref, strict=True):
+            sx, sy = X.support_batch(dirs), Y.support_batch(dirs)
+            np.testing.assert_allclose(sx, sy, rtol=1e-12, atol=1e-15)

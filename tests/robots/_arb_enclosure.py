@@ -53,7 +53,7 @@ def main(spec: str, boxes: int) -> None:
     robot = _robot(spec)
     enc = QddEnclosure(robot.chain())
     n = robot.n
-    args = enc._args()
+    args = enc.args()
     rng = np.random.default_rng(5)
     out = []
     for b in range(boxes):

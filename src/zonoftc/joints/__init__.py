@@ -6,10 +6,11 @@ instead of the paper's 2^n pair observers.
 """
 
 from zonoftc.joints.observer import (
+    BankState,
     JointObserverBank,
     JointSensor,
     ObserverOptions,
     sample_qdd_bound,
 )
 
-__all__ = ["JointObserverBank", "JointSensor", "ObserverOptions", "sample_qdd_bound"]
+__all__ = ["BankState", "JointObserverBank", "JointSensor", "ObserverOptions", "sample_qdd_bound"]

@@ -21,8 +21,11 @@ the set is then the prediction, unchanged.
 The acceleration bound over the sample (:func:`sample_qdd_bound`) is a validated a-priori
 enclosure: for a trial box A of accelerations, the states reachable within the sample from the
 current box with accelerations in A form a box B(A); if the enclosure E of qdd over B(A) lies
-strictly inside A, the accelerations stay in E over the whole sample (the first time the state
-would leave B(A) it would be inside B(E), strictly inside B(A): a contradiction).
+strictly inside A, the accelerations stay in E over the whole sample: while the state is in
+B(A) the acceleration is in E; at a first exit time from B(A) within the sample it would be
+in E, strictly inside A, so by continuity of qdd in time (continuous dynamics, the torque held
+over the sample) it would stay in A a little longer, and so the state in B(A): a
+contradiction.
 
 The zonotope arithmetic of the observer is plain floating point (not outward rounded): its
 rounding errors (~1e-16 relative) are ten orders below the set widths (>= 1e-6); the enclosure
@@ -35,13 +38,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
 from zonoftc.robots.base import Robot
-from zonoftc.robots.enclosure import QddEnclosure
-from zonoftc.sets import Zonotope, reduce_order
+from zonoftc.robots.enclosure import QddEnclosure, enclose_box, tape_rows
+from zonoftc.sets import Zonotope
 
-__all__ = ["JointObserverBank", "JointSensor", "ObserverOptions", "sample_qdd_bound"]
+__all__ = ["BankState", "JointObserverBank", "JointSensor", "ObserverOptions", "sample_qdd_bound"]
 
 
 @dataclass(frozen=True)
@@ -86,75 +90,225 @@ class ObserverOptions:
             raise ConfigError(f"apriori_floor must be > 0, got {self.apriori_floor}")
 
 
-def _down(x: np.ndarray) -> np.ndarray:
-    return np.nextafter(x, -np.inf)
+_MARGIN = 2.0**-50  # relative outward margin of the reachable box (>= its rounding, 5u)
+_TINY = 2.0**-1000
 
 
-def _upw(x: np.ndarray) -> np.ndarray:
-    return np.nextafter(x, np.inf)
+@njit(cache=True)
+def _out(a, b, c, sign):
+    """a + b + c moved outward (sign -1: down, +1: up) by more than its rounding error."""
+    s = a + b + c
+    return s + sign * ((abs(a) + abs(b) + abs(c)) * _MARGIN + _TINY)
+
+
+@njit(cache=True)
+def _sample_bound(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, start, T, inflation,
+                  floor, iterations, a_lo, a_hi):
+    """Compiled :func:`sample_qdd_bound`: start (6, n) the box (q, qd, tau lo/hi rows); writes
+    a_lo, a_hi (n,); returns True when a trial box validated (else a_lo, a_hi are -inf, inf)."""
+    n = mass.shape[0]
+    B = start.copy()
+    E_lo = np.empty(n)
+    E_hi = np.empty(n)
+    A_lo = np.empty(n)
+    A_hi = np.empty(n)
+    if enclose_box(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, start, E_lo,
+                   E_hi) != 0:
+        a_lo[:] = -np.inf
+        a_hi[:] = np.inf
+        return False
+    for i in range(n):
+        A_lo[i] = E_lo[i]
+        A_hi[i] = E_hi[i]
+    for _ in range(iterations):
+        finite = True
+        for i in range(n):
+            if not (np.isfinite(A_lo[i]) and np.isfinite(A_hi[i])):
+                finite = False
+        if not finite:
+            break
+        for i in range(n):
+            c = 0.5 * (A_lo[i] + A_hi[i])
+            r = 0.5 * (A_hi[i] - A_lo[i])
+            A_lo[i] = c - inflation * r - floor
+            A_hi[i] = c + inflation * r + floor
+            # the box reachable within the sample with accelerations in [A_lo, A_hi]
+            B[0, i] = _out(start[0, i], T * min(start[2, i], 0.0),
+                           0.5 * T * T * min(A_lo[i], 0.0), -1.0)
+            B[1, i] = _out(start[1, i], T * max(start[3, i], 0.0),
+                           0.5 * T * T * max(A_hi[i], 0.0), 1.0)
+            B[2, i] = _out(start[2, i], T * min(A_lo[i], 0.0), 0.0, -1.0)
+            B[3, i] = _out(start[3, i], T * max(A_hi[i], 0.0), 0.0, 1.0)
+        if enclose_box(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, B, E_lo,
+                       E_hi) != 0:
+            break
+        inside = True
+        for i in range(n):
+            if not (E_lo[i] > A_lo[i] and E_hi[i] < A_hi[i]):
+                inside = False
+        if inside:
+            for i in range(n):
+                a_lo[i] = E_lo[i]
+                a_hi[i] = E_hi[i]
+            return True
+        for i in range(n):
+            A_lo[i] = min(A_lo[i], E_lo[i])
+            A_hi[i] = max(A_hi[i], E_hi[i])
+    a_lo[:] = -np.inf
+    a_hi[:] = np.inf
+    return False
 
 
 def sample_qdd_bound(enc: QddEnclosure, q_lo: np.ndarray, q_hi: np.ndarray, v_lo: np.ndarray,
                      v_hi: np.ndarray, tau_lo: np.ndarray, tau_hi: np.ndarray,
-                     options: ObserverOptions,
-                     guess: tuple[np.ndarray, np.ndarray] | None = None
-                     ) -> tuple[np.ndarray, np.ndarray]:
+                     options: ObserverOptions) -> tuple[np.ndarray, np.ndarray]:
     """Bounds (a_lo, a_hi) (n,) of qdd over the next sample, from the state box at its start.
 
     The torque lies in ``[tau_lo, tau_hi]`` over the whole sample (held, ZOH). Validated as
-    explained in the module docstring; returns ±inf where no trial box validated. ``guess``
-    (e.g. the previous sample's bound) replaces the enclosure at the start box as the seed of
-    the first trial box, saving one enclosure per sample when it validates; it never affects
-    soundness, only the cost and the width.
+    explained in the module docstring: the first trial box is the enclosure at the start box,
+    inflated by ``apriori_inflation`` and ``apriori_floor``; returns ±inf where no trial box
+    validated within ``apriori_iterations``.
     """
-    T = options.dt
-    if guess is None:
-        a_lo, a_hi = enc(q_lo, q_hi, v_lo, v_hi, tau_lo, tau_hi)
-    else:
-        a_lo, a_hi = (np.asarray(g, dtype=np.float64) for g in guess)
-    if not (np.all(np.isfinite(a_lo)) and np.all(np.isfinite(a_hi))):
-        n = q_lo.shape[0]
-        return np.full(n, -np.inf), np.full(n, np.inf)
-    c, r = 0.5 * (a_lo + a_hi), 0.5 * (a_hi - a_lo)
-    A_lo = c - options.apriori_inflation * r - options.apriori_floor
-    A_hi = c + options.apriori_inflation * r + options.apriori_floor
-    for _ in range(options.apriori_iterations):
-        # the box reachable within the sample with accelerations in [A_lo, A_hi]
-        Bq_lo = _down(q_lo + T * np.minimum(v_lo, 0.0) + 0.5 * T * T * np.minimum(A_lo, 0.0))
-        Bq_hi = _upw(q_hi + T * np.maximum(v_hi, 0.0) + 0.5 * T * T * np.maximum(A_hi, 0.0))
-        Bv_lo = _down(v_lo + T * np.minimum(A_lo, 0.0))
-        Bv_hi = _upw(v_hi + T * np.maximum(A_hi, 0.0))
-        E_lo, E_hi = enc(Bq_lo, Bq_hi, Bv_lo, Bv_hi, tau_lo, tau_hi)
-        if np.all(E_lo > A_lo) and np.all(E_hi < A_hi):
-            return E_lo, E_hi
-        if not (np.all(np.isfinite(E_lo)) and np.all(np.isfinite(E_hi))):
-            break
-        lo, hi = np.minimum(A_lo, E_lo), np.maximum(A_hi, E_hi)
-        c, r = 0.5 * (lo + hi), 0.5 * (hi - lo)
-        A_lo = c - options.apriori_inflation * r - options.apriori_floor
-        A_hi = c + options.apriori_inflation * r + options.apriori_floor
-    n = q_lo.shape[0]
-    return np.full(n, -np.inf), np.full(n, np.inf)
+    start = np.array((q_lo, q_hi, v_lo, v_hi, tau_lo, tau_hi), dtype=np.float64)
+    n = enc.n
+    if start.shape != (6, n):
+        raise DimensionError(f"the box must be 6 vectors of ({n},), got {start.shape}")
+    W = np.zeros((tape_rows(n), 2 * n + 2))
+    a_lo, a_hi = np.empty(n), np.empty(n)
+    _sample_bound(W, *enc.args(), start, options.dt, options.apriori_inflation,
+                  options.apriori_floor, options.apriori_iterations, a_lo, a_hi)
+    return a_lo, a_hi
 
 
-def _predict(X: Zonotope, a_lo: float, a_hi: float, T: float) -> Zonotope:
-    A = np.array([[1.0, T], [0.0, 1.0]])
-    ca, ra = 0.5 * (a_lo + a_hi), 0.5 * (a_hi - a_lo)
-    b = np.array([0.5 * T * T, T])
-    return Zonotope(A @ X.center + b * ca,
-                    np.hstack([A @ X.generators, np.diag(b * ra)]))
+@njit(cache=True)
+def _bank_update(c, G, ng, joint, V, a_lo, a_hi, y, T, c_out, G_out, ng_out, ok):
+    """Predict and correct every sensor's set over one sample (compiled; see the module
+    docstring). c (S, 2), G (S, 2, g) with ng[k] columns in use; writes c_out, G_out, ng_out and
+    ok (S,) (False: the reading's strip misses the prediction, the set stays the prediction).
+    The result is reduced to g columns by Combastel's method (the g - 2 longest columns kept,
+    the others boxed), as :func:`zonoftc.sets.reduce_order` with ``method="combastel"``."""
+    S = c.shape[0]
+    g = G.shape[2]
+    W = np.zeros((2, g + 3))
+    norms = np.zeros(g + 3)
+    for k in range(S):
+        j = joint[k]
+        ca = 0.5 * (a_lo[j] + a_hi[j])
+        ra = 0.5 * (a_hi[j] - a_lo[j])
+        # prediction: A X + b ca + diag(b) ra B^2, A = [[1, T], [0, 1]], b = (T^2 / 2, T)
+        c0 = c[k, 0] + T * c[k, 1] + 0.5 * T * T * ca
+        c1 = c[k, 1] + T * ca
+        m = ng[k]
+        for i in range(m):
+            W[0, i] = G[k, 0, i] + T * G[k, 1, i]
+            W[1, i] = G[k, 1, i]
+        W[0, m] = 0.5 * T * T * ra
+        W[1, m] = 0.0
+        W[0, m + 1] = 0.0
+        W[1, m + 1] = T * ra
+        m += 2
+        # correction with the strip |y - q| <= V
+        reach = 0.0
+        gg = 0.0
+        gq = 0.0
+        for i in range(m):
+            reach += abs(W[0, i])
+            gg += W[0, i] * W[0, i]
+            gq += W[1, i] * W[0, i]
+        if abs(y[k] - c0) > reach + V[k]:
+            ok[k] = False
+        else:
+            ok[k] = True
+            den = gg + V[k] * V[k]
+            l0 = gg / den
+            l1 = gq / den
+            innov = y[k] - c0
+            c0 = c0 + l0 * innov
+            c1 = c1 + l1 * innov
+            for i in range(m):
+                w0 = W[0, i]
+                W[0, i] = w0 - l0 * w0
+                W[1, i] = W[1, i] - l1 * w0
+            W[0, m] = -l0 * V[k]
+            W[1, m] = -l1 * V[k]
+            m += 1
+        c_out[k, 0] = c0
+        c_out[k, 1] = c1
+        if m <= g:
+            for i in range(m):
+                G_out[k, 0, i] = W[0, i]
+                G_out[k, 1, i] = W[1, i]
+            for i in range(m, g):
+                G_out[k, 0, i] = 0.0
+                G_out[k, 1, i] = 0.0
+            ng_out[k] = m
+            continue
+        # Combastel: keep the g - 2 longest columns, box the others into two axis columns
+        for i in range(m):
+            norms[i] = np.sqrt(W[0, i] * W[0, i] + W[1, i] * W[1, i])
+        order = np.argsort(-norms[:m], kind="mergesort")
+        b0 = 0.0
+        b1 = 0.0
+        for r in range(m):
+            i = order[r]
+            if r < g - 2:
+                G_out[k, 0, r] = W[0, i]
+                G_out[k, 1, r] = W[1, i]
+            else:
+                b0 += abs(W[0, i])
+                b1 += abs(W[1, i])
+        G_out[k, 0, g - 2] = b0
+        G_out[k, 1, g - 2] = 0.0
+        G_out[k, 0, g - 1] = 0.0
+        G_out[k, 1, g - 1] = b1
+        ng_out[k] = g
 
 
-def _correct(X: Zonotope, y: float, V: float) -> tuple[Zonotope, bool]:
-    c, G = X.center, X.generators
-    g = G[0]  # first row: the position
-    reach = float(np.abs(g).sum())
-    if abs(y - c[0]) > reach + V:
-        return X, False
-    lam = (G @ g) / (g @ g + V * V)
-    c2 = c + lam * (y - c[0])
-    G2 = np.hstack([G - np.outer(lam, g), -lam[:, None] * V])
-    return Zonotope(c2, G2), True
+@njit(cache=True)
+def _bank_box(c, G, ng, joint, use, n, out):
+    """out (4, n): per joint the hull of its used sensors' sets (q_lo, q_hi, qd_lo, qd_hi)."""
+    for j in range(n):
+        out[0, j] = np.inf
+        out[1, j] = -np.inf
+        out[2, j] = np.inf
+        out[3, j] = -np.inf
+    for k in range(c.shape[0]):
+        if not use[k]:
+            continue
+        j = joint[k]
+        r0 = 0.0
+        r1 = 0.0
+        for i in range(ng[k]):
+            r0 += abs(G[k, 0, i])
+            r1 += abs(G[k, 1, i])
+        out[0, j] = min(out[0, j], c[k, 0] - r0)
+        out[1, j] = max(out[1, j], c[k, 0] + r0)
+        out[2, j] = min(out[2, j], c[k, 1] - r1)
+        out[3, j] = max(out[3, j], c[k, 1] + r1)
+
+
+@dataclass(frozen=True, eq=False)
+class BankState:
+    """The sets of all sensors of a bank at one sample (an immutable value).
+
+    centers (S, 2), generators (S, 2, g) zero-padded, counts (S,) columns in use; S sensors,
+    g = ObserverOptions.max_generators. ``sets()`` gives them as 2-D Zonotopes.
+    """
+
+    centers: np.ndarray
+    generators: np.ndarray
+    counts: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("centers", "generators", "counts"):
+            getattr(self, name).flags.writeable = False
+
+    def set(self, k: int) -> Zonotope:
+        """The set of sensor k, (q_j, qd_j) of its joint."""
+        return Zonotope(self.centers[k], self.generators[k, :, : self.counts[k]])
+
+    def sets(self) -> tuple[Zonotope, ...]:
+        return tuple(self.set(k) for k in range(self.centers.shape[0]))
 
 
 class JointObserverBank:
@@ -163,20 +317,20 @@ class JointObserverBank:
     Parameters
     ----------
     robot : Robot
-        A serial chain with :meth:`chain` (a :class:`~zonoftc.robots.urdf.PinocchioRobot`).
+        Any robot of :mod:`zonoftc.robots` (its :meth:`~zonoftc.robots.Robot.chain` is used).
     sensors : sequence of JointSensor
         Each joint must have at least one.
     options : ObserverOptions
 
-    The bank holds constants only; the sets are values passed in and out of :meth:`step`
-    (tuple of 2-D Zonotopes in the order of ``sensors``).
+    The bank holds constants only; the sets are :class:`BankState` values passed in and out of
+    :meth:`step`. Prediction, correction and reduction are compiled (:func:`_bank_update`).
     """
 
     def __init__(self, robot: Robot, sensors: Any, options: ObserverOptions) -> None:
         self.robot = robot
         self.sensors = tuple(sensors)
         self.options = options
-        self.enclosure = QddEnclosure(robot.chain())  # type: ignore[attr-defined]
+        self.enclosure = QddEnclosure(robot.chain())
         n = robot.n
         for s in self.sensors:
             if not 0 <= s.joint < n:
@@ -184,16 +338,24 @@ class JointObserverBank:
         for j in range(n):
             if not any(s.joint == j for s in self.sensors):
                 raise ConfigError(f"joint {robot.joint_names[j]} has no sensor")
+        self._joint = np.array([s.joint for s in self.sensors], dtype=np.int64)
+        self._W = np.zeros((tape_rows(n), 2 * n + 2))  # the enclosure's work tape
+        self._args = self.enclosure.args()
+        self._V = np.array([s.noise_bound for s in self.sensors])
 
-    def initial_sets(self, readings: Any, qd_lo: Any, qd_hi: Any) -> tuple[Zonotope, ...]:
+    def initial_state(self, readings: Any, qd_lo: Any, qd_hi: Any) -> BankState:
         """Sets at the first sample: the reading ± its noise bound × the given speed interval."""
         y = self._readings(readings)
-        out = []
-        for s, yi in zip(self.sensors, y, strict=True):
-            V = s.noise_bound
-            vl, vh = float(qd_lo[s.joint]), float(qd_hi[s.joint])
-            out.append(Zonotope([yi, 0.5 * (vl + vh)], np.diag([V, 0.5 * (vh - vl)])))
-        return tuple(out)
+        S, g = len(self.sensors), self.options.max_generators
+        c = np.zeros((S, 2))
+        G = np.zeros((S, 2, g))
+        vl = np.asarray(qd_lo, dtype=np.float64)[self._joint]
+        vh = np.asarray(qd_hi, dtype=np.float64)[self._joint]
+        c[:, 0] = y
+        c[:, 1] = 0.5 * (vl + vh)
+        G[:, 0, 0] = self._V
+        G[:, 1, 1] = 0.5 * (vh - vl)
+        return BankState(c, G, np.full(S, 2, dtype=np.int64))
 
     def _readings(self, readings: Any) -> np.ndarray:
         y = np.asarray(readings, dtype=np.float64)
@@ -203,33 +365,27 @@ class JointObserverBank:
             raise NonFiniteError(f"readings must be finite, got {y.tolist()}")
         return y
 
-    def state_box(self, sets: tuple[Zonotope, ...],
+    def state_box(self, state: BankState,
                   use: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
         """(q_lo, q_hi, qd_lo, qd_hi): per joint the hull of the union of its sensors' sets
         (of the sensors with ``use[k]`` True, all by default)."""
         n = self.robot.n
-        lo = np.full((2, n), np.inf)
-        hi = np.full((2, n), -np.inf)
-        for k, (s, X) in enumerate(zip(self.sensors, sets, strict=True)):
-            if use is not None and not use[k]:
-                continue
-            h = X.interval_hull()
-            lo[:, s.joint] = np.minimum(lo[:, s.joint], h.lower)
-            hi[:, s.joint] = np.maximum(hi[:, s.joint], h.upper)
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        u = np.ones(len(self.sensors), dtype=np.bool_) if use is None else np.asarray(use, bool)
+        out = np.empty((4, n))
+        _bank_box(state.centers, state.generators, state.counts, self._joint, u, n, out)
+        if not np.all(np.isfinite(out)):
             raise ConfigError("every joint needs at least one sensor in use")
-        return lo[0], hi[0], lo[1], hi[1]
+        return out[0], out[1], out[2], out[3]
 
-    def step(self, sets: tuple[Zonotope, ...], tau: Any, readings: Any,
-             use: np.ndarray | None = None, tau_radius: Any = None,
-             a_guess: tuple[np.ndarray, np.ndarray] | None = None
-             ) -> tuple[tuple[Zonotope, ...], np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    def step(self, state: BankState, tau: Any, readings: Any,
+             use: np.ndarray | None = None, tau_radius: Any = None
+             ) -> tuple[BankState, np.ndarray, tuple[np.ndarray, np.ndarray]]:
         """One sample: predict every set over the sample with torque ``tau`` held, then correct
         each with its sensor's next reading.
 
-        Returns (sets, consistent (2n,) bool, (a_lo, a_hi) the acceleration bound used).
+        Returns (state, consistent (S,) bool, (a_lo, a_hi) the acceleration bound used).
         ``tau_radius`` (n,) widens the torque (the robot's unmodelled friction bound is added
-        in any case). ``a_guess``: the previous sample's bound, see :func:`sample_qdd_bound`.
+        in any case).
         """
         T = self.options.dt
         n = self.robot.n
@@ -238,17 +394,20 @@ class JointObserverBank:
             raise DimensionError(f"tau must be ({n},), got {tau.shape}")
         tr = self.robot.friction_bound + (0.0 if tau_radius is None else np.asarray(tau_radius))
         y = self._readings(readings)
-        q_lo, q_hi, v_lo, v_hi = self.state_box(sets, use)
-        a_lo, a_hi = sample_qdd_bound(self.enclosure, q_lo, q_hi, v_lo, v_hi, _down(tau - tr),
-                                      _upw(tau + tr), self.options, a_guess)
-        out = []
-        ok = np.ones(len(self.sensors), dtype=bool)
-        for k, (s, X) in enumerate(zip(self.sensors, sets, strict=True)):
-            j = s.joint
-            if not (np.isfinite(a_lo[j]) and np.isfinite(a_hi[j])):
-                raise NonFiniteError(f"no acceleration bound for joint {self.robot.joint_names[j]}"
-                                     " over this sample (the state box is too wide)")
-            Xp = _predict(X, a_lo[j], a_hi[j], T)
-            Xc, ok[k] = _correct(Xp, y[k], s.noise_bound)
-            out.append(reduce_order(Xc, self.options.max_generators, "combastel"))
-        return tuple(out), ok, (a_lo, a_hi)
+        q_lo, q_hi, v_lo, v_hi = self.state_box(state, use)
+        start = np.array((q_lo, q_hi, v_lo, v_hi, tau - tr, tau + tr))
+        start[4] = np.nextafter(start[4], -np.inf)
+        start[5] = np.nextafter(start[5], np.inf)
+        a_lo, a_hi = np.empty(n), np.empty(n)
+        o = self.options
+        _sample_bound(self._W, *self._args, start, T, o.apriori_inflation, o.apriori_floor,
+                      o.apriori_iterations, a_lo, a_hi)
+        if not (np.all(np.isfinite(a_lo)) and np.all(np.isfinite(a_hi))):
+            raise NonFiniteError(f"no acceleration bound over this sample for the box {start[:4]}"
+                                 " (the state box is too wide)")
+        S, g = len(self.sensors), self.options.max_generators
+        c, G, ng = np.empty((S, 2)), np.empty((S, 2, g)), np.empty(S, dtype=np.int64)
+        ok = np.empty(S, dtype=np.bool_)
+        _bank_update(state.centers, state.generators, state.counts, self._joint, self._V,
+                     a_lo, a_hi, y, T, c, G, ng, ok)
+        return BankState(c, G, ng), ok, (a_lo, a_hi)

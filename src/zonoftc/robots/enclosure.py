@@ -68,7 +68,7 @@ from zonoftc.sets.affine import (
     up,
 )
 
-__all__ = ["QddEnclosure", "tape_rows"]
+__all__ = ["QddEnclosure", "enclose_box", "tape_rows"]
 
 # rows of body i's block of the tape (block size _B)
 _R, _Z, _O, _D, _E, _I, _W, _WD, _A, _F, _N, _J, _S, _SN, _CS = (
@@ -430,8 +430,10 @@ def _vec(name: str, v: Any, n: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def _checked(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, box, lo, hi):
-    """Check the box (6, n), run the kernel, round the hull outward into lo, hi (n,).
+def enclose_box(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, box, lo, hi):
+    """Check the box (6, n), run the kernel, round the hull outward into lo, hi (n,): the
+    compiled entry point for compiled callers (W: a tape of ``tape_rows(n)`` rows and 2n + 2
+    columns; the chain arrays as in :meth:`QddEnclosure.args`).
 
     Returns 0, or 1 (a non-finite entry), 2 + k (lo > hi in q, qd, tau for k = 0, 1, 2). A
     non-finite bound (overflow, failed solve) becomes (-inf, inf) for its joint."""
@@ -489,7 +491,9 @@ class QddEnclosure:
     def n(self) -> int:
         return self.chain.n
 
-    def _args(self):
+    def args(self) -> tuple[np.ndarray, ...]:
+        """The chain as contiguous float arrays (R0, p0, axis, mass, lever, inertia, armature,
+        friction_viscous, gravity), the arguments of :func:`enclose_box`."""
         ch = self.chain
         return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (
             ch.R0, ch.p0, ch.axis, ch.mass, ch.lever, ch.inertia, ch.armature,
@@ -513,10 +517,10 @@ class QddEnclosure:
                 _vec(nm, v, n)
         if "W" not in self._work:
             self._work["W"] = np.zeros((tape_rows(n), 2 * n + 2))
-            self._work["args"] = self._args()
+            self._work["args"] = self.args()
         lo = np.empty(n)
         hi = np.empty(n)
-        status = _checked(self._work["W"], *self._work["args"], box, lo, hi)
+        status = enclose_box(self._work["W"], *self._work["args"], box, lo, hi)
         if status == 1:
             raise NonFiniteError(f"the box must be finite, got {box.tolist()}")
         if status >= 2:
