@@ -27,8 +27,8 @@ __all__ = ["ARMATURE", "SHIPPED", "load_robot", "model_path"]
 # ASSUMPTION (gap: neither URDF gives the rotor inertia; Franka and UR do not publish it):
 # the reflected rotor inertia J_m n^2 of a harmonic-drive joint with ratio n ~ 100 and a motor
 # rotor of J_m ~ 1e-5 kg m^2 (Panda joints 1-4; 5e-6 for the wrist), ~ 3e-5 / 1e-5 kg m^2 (UR5
-# size-3 base/shoulder/elbow and size-1 wrist drives, ratio 101). With it the Panda's cond(M)
-# falls from ~600 to ~30 at random poses (docs/robots.md).
+# size-3 base/shoulder/elbow and size-1 wrist drives, ratio 101). With it the Panda's median
+# cond(M) falls from ~600 to 64 at random poses (docs/robots.md).
 ARMATURE: dict[str, tuple[float, ...]] = {
     "panda": (0.1, 0.1, 0.1, 0.1, 0.05, 0.05, 0.05),
     "ur5": (0.31, 0.31, 0.31, 0.10, 0.10, 0.10),
