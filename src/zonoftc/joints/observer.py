@@ -110,28 +110,12 @@ def _sample_bound(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, start, T
     B = start.copy()
     E_lo = np.empty(n)
     E_hi = np.empty(n)
-    A_lo = np.empty(n)
-    A_hi = np.empty(n)
-    if enclose_box(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, start, E_lo,
-                   E_hi) != 0:
-        a_lo[:] = -np.inf
-        a_hi[:] = np.inf
-        return False
-    for i in range(n):
-        A_lo[i] = E_lo[i]
-        A_hi[i] = E_hi[i]
-    for _ in range(iterations):
-        finite = True
+    A_lo = np.zeros(n)
+    A_hi = np.zeros(n)
+    # pass 0 seeds the trial box with the enclosure over the box reached at zero acceleration
+    # (the motion T qd is usually far larger than the state box); every later pass validates
+    for it in range(iterations + 1):
         for i in range(n):
-            if not (np.isfinite(A_lo[i]) and np.isfinite(A_hi[i])):
-                finite = False
-        if not finite:
-            break
-        for i in range(n):
-            c = 0.5 * (A_lo[i] + A_hi[i])
-            r = 0.5 * (A_hi[i] - A_lo[i])
-            A_lo[i] = c - inflation * r - floor
-            A_hi[i] = c + inflation * r + floor
             # the box reachable within the sample with accelerations in [A_lo, A_hi]
             B[0, i] = _out(start[0, i], T * min(start[2, i], 0.0),
                            0.5 * T * T * min(A_lo[i], 0.0), -1.0)
@@ -142,8 +126,11 @@ def _sample_bound(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, start, T
         if enclose_box(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, B, E_lo,
                        E_hi) != 0:
             break
-        inside = True
+        finite = True
+        inside = it > 0
         for i in range(n):
+            if not (np.isfinite(E_lo[i]) and np.isfinite(E_hi[i])):
+                finite = False
             if not (E_lo[i] > A_lo[i] and E_hi[i] < A_hi[i]):
                 inside = False
         if inside:
@@ -151,9 +138,15 @@ def _sample_bound(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, start, T
                 a_lo[i] = E_lo[i]
                 a_hi[i] = E_hi[i]
             return True
+        if not finite:
+            break
         for i in range(n):
-            A_lo[i] = min(A_lo[i], E_lo[i])
-            A_hi[i] = max(A_hi[i], E_hi[i])
+            lo = min(A_lo[i], E_lo[i]) if it > 0 else E_lo[i]
+            hi = max(A_hi[i], E_hi[i]) if it > 0 else E_hi[i]
+            c = 0.5 * (lo + hi)
+            r = 0.5 * (hi - lo)
+            A_lo[i] = c - inflation * r - floor
+            A_hi[i] = c + inflation * r + floor
     a_lo[:] = -np.inf
     a_hi[:] = np.inf
     return False
@@ -165,9 +158,9 @@ def sample_qdd_bound(enc: QddEnclosure, q_lo: np.ndarray, q_hi: np.ndarray, v_lo
     """Bounds (a_lo, a_hi) (n,) of qdd over the next sample, from the state box at its start.
 
     The torque lies in ``[tau_lo, tau_hi]`` over the whole sample (held, ZOH). Validated as
-    explained in the module docstring: the first trial box is the enclosure at the start box,
-    inflated by ``apriori_inflation`` and ``apriori_floor``; returns ±inf where no trial box
-    validated within ``apriori_iterations``.
+    explained in the module docstring: the first trial box is the enclosure over the box reached
+    at zero acceleration, inflated by ``apriori_inflation`` and ``apriori_floor``; returns ±inf
+    where no trial box validated within ``apriori_iterations``.
     """
     start = np.array((q_lo, q_hi, v_lo, v_hi, tau_lo, tau_hi), dtype=np.float64)
     n = enc.n
@@ -287,6 +280,27 @@ def _bank_box(c, G, ng, joint, use, n, out):
         out[3, j] = max(out[3, j], c[k, 1] + r1)
 
 
+@njit(cache=True)
+def _bank_step(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, c, G, ng, joint, V, use,
+               tau, tau_r, y, T, inflation, floor, iterations, c_out, G_out, ng_out, ok, a_lo,
+               a_hi):
+    """One compiled bank step: state box, a-priori bound, prediction and correction.
+    Returns 0, 1 (a joint without a sensor in use) or 2 (no acceleration bound)."""
+    n = mass.shape[0]
+    start = np.empty((6, n))
+    _bank_box(c, G, ng, joint, use, n, start)
+    for i in range(n):
+        if not (np.isfinite(start[0, i]) and np.isfinite(start[2, i])):
+            return 1
+        start[4, i] = np.nextafter(tau[i] - tau_r[i], -np.inf)
+        start[5, i] = np.nextafter(tau[i] + tau_r[i], np.inf)
+    if not _sample_bound(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, start, T,
+                         inflation, floor, iterations, a_lo, a_hi):
+        return 2
+    _bank_update(c, G, ng, joint, V, a_lo, a_hi, y, T, c_out, G_out, ng_out, ok)
+    return 0
+
+
 @dataclass(frozen=True, eq=False)
 class BankState:
     """The sets of all sensors of a bank at one sample (an immutable value).
@@ -394,20 +408,22 @@ class JointObserverBank:
             raise DimensionError(f"tau must be ({n},), got {tau.shape}")
         tr = self.robot.friction_bound + (0.0 if tau_radius is None else np.asarray(tau_radius))
         y = self._readings(readings)
-        q_lo, q_hi, v_lo, v_hi = self.state_box(state, use)
-        start = np.array((q_lo, q_hi, v_lo, v_hi, tau - tr, tau + tr))
-        start[4] = np.nextafter(start[4], -np.inf)
-        start[5] = np.nextafter(start[5], np.inf)
-        a_lo, a_hi = np.empty(n), np.empty(n)
-        o = self.options
-        _sample_bound(self._W, *self._args, start, T, o.apriori_inflation, o.apriori_floor,
-                      o.apriori_iterations, a_lo, a_hi)
-        if not (np.all(np.isfinite(a_lo)) and np.all(np.isfinite(a_hi))):
-            raise NonFiniteError(f"no acceleration bound over this sample for the box {start[:4]}"
-                                 " (the state box is too wide)")
         S, g = len(self.sensors), self.options.max_generators
+        u = np.ones(S, dtype=np.bool_) if use is None else np.asarray(use, dtype=np.bool_)
+        if u.shape != (S,):
+            raise DimensionError(f"use must be ({S},), got {u.shape}")
+        tr = np.ascontiguousarray(np.broadcast_to(tr, (n,)), dtype=np.float64)
         c, G, ng = np.empty((S, 2)), np.empty((S, 2, g)), np.empty(S, dtype=np.int64)
         ok = np.empty(S, dtype=np.bool_)
-        _bank_update(state.centers, state.generators, state.counts, self._joint, self._V,
-                     a_lo, a_hi, y, T, c, G, ng, ok)
+        a_lo, a_hi = np.empty(n), np.empty(n)
+        o = self.options
+        status = _bank_step(self._W, *self._args, state.centers, state.generators, state.counts,
+                            self._joint, self._V, u, tau, tr, y, T, o.apriori_inflation,
+                            o.apriori_floor, o.apriori_iterations, c, G, ng, ok, a_lo, a_hi)
+        if status == 1:
+            raise ConfigError("every joint needs at least one sensor in use")
+        if status == 2:
+            box = self.state_box(state, use)
+            raise NonFiniteError(f"no acceleration bound over this sample for the state box "
+                                 f"{np.array(box).tolist()} (too wide)")
         return BankState(c, G, ng), ok, (a_lo, a_hi)
