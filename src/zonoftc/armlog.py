@@ -15,9 +15,15 @@ column                unit    meaning
 
 Other columns are ignored. :func:`write_log` writes ``%.17g`` (CSV) or float64 (Parquet), so a
 log read back holds the very numbers written (the replay of ``zonoftc diagnose`` is exact).
-:func:`read_log` refuses a log that cannot be replayed with one line naming the column and the
-row: a missing column, a cell that is not a number, time that does not increase, a step that is
-not the model's dt (relative tolerance :data:`DT_RTOL`), a non-finite time or torque.
+
+Time as it comes (:mod:`zonoftc.io.timebase`): the period is the median step of ``t`` (rounded
+to the microsecond) unless the scenario's dt is given; a row stamped within ±10 % of the period
+of a grid point t_0 + k T is sample k; a grid point without a row is a missing sample: a dropout
+of all four sensors (NaN readings), its torque and reference those of the row before (the drive
+holds the last command). :func:`read_log` refuses a log that cannot be replayed with one line
+naming the column and the row or time: a missing column, a cell that is not a number, a
+non-finite time or torque, stamps out of order or off the grid, more than 20 missing samples in
+a row, a period that is not the scenario's dt.
 
 Parquet needs the optional dependency pyarrow (``pip install 'zonoftc[parquet]'``).
 """
@@ -34,6 +40,7 @@ import numpy as np
 
 from zonoftc.atomic import atomic_write
 from zonoftc.errors import ConfigError, DimensionError
+from zonoftc.io.timebase import TOLERANCE, Grid, estimate_period
 
 __all__ = ["DT_RTOL", "READING_COLUMNS", "REFERENCE_COLUMNS", "TORQUE_COLUMNS", "ArmLog",
            "read_log", "write_log"]
@@ -43,11 +50,10 @@ TORQUE_COLUMNS = ("tau1", "tau2")
 REFERENCE_COLUMNS = ("x1_ref", "x2_ref", "x3_ref", "x4_ref", "tau1_ref", "tau2_ref")
 REQUIRED_COLUMNS = ("t", *READING_COLUMNS, *TORQUE_COLUMNS)
 
-#: Relative tolerance of the time step against the model's dt. Decision: the designs, the
-#: discretisation (eq. 8) and the set bounds hold for the sampling time T exactly; a log whose
-#: step differs by more than rounding of the written time stamps (1e-6 T: 1 ns at 1 ms) was
-#: sampled at another rate and is refused rather than replayed unsoundly.
-DT_RTOL = 1e-6
+#: Relative tolerance of a log's period against a scenario's dt: the designs, the
+#: discretisation (eq. 8) and the set bounds hold for the sampling time T; a log whose period
+#: differs by more than the stamps' tolerance was sampled at another rate and is refused.
+DT_RTOL = TOLERANCE
 
 
 @dataclass(frozen=True)
@@ -66,6 +72,10 @@ class ArmLog:
         Reference state, when the log has the reference columns.
     u_ref : ndarray (N, 2) or None
         Reference torques, with ``x_ref``.
+    missing : int
+        Samples of the grid that had no row (their readings are NaN).
+    dt : float or None
+        The grid's period [s] (None: not known, a log of one sample).
     """
 
     t: np.ndarray
@@ -73,6 +83,8 @@ class ArmLog:
     torque: np.ndarray
     x_ref: np.ndarray | None = None
     u_ref: np.ndarray | None = None
+    missing: int = 0
+    dt: float | None = None
 
     def __post_init__(self) -> None:
         n = np.asarray(self.t).shape[0] if np.ndim(self.t) == 1 else -1
@@ -230,16 +242,24 @@ def _read_parquet(path: Path) -> dict[str, np.ndarray]:
     return cols
 
 
-def read_log(path: str | Path, dt: float) -> ArmLog:
-    """Read and check a log for replay at sampling time ``dt`` [s].
+def read_log(path: str | Path, dt: float | None = None) -> ArmLog:
+    """Read and check a log, its rows put on the grid of its period (module docstring).
+
+    Parameters
+    ----------
+    path : path
+        CSV or ``.parquet`` log.
+    dt : float, optional
+        The scenario's sampling time [s]: the log's period must be it (within
+        :data:`DT_RTOL`). Default: the log's own period.
 
     Raises
     ------
     ConfigError
-        One line naming the file, and the column and row where it applies: a required column
-        missing, a cell that is not a number, a non-finite time or torque, time not strictly
-        increasing, a step not ``dt`` (relative :data:`DT_RTOL`), a reference column without
-        the others, no data row.
+        One line naming the file, and the column and row or time where it applies: a required
+        column missing, a cell that is not a number, a non-finite time or torque, stamps out of
+        order, off the grid or with a gap (:class:`zonoftc.io.timebase.Grid`), a period that
+        is not ``dt``, a reference column without the others, no data row.
     FileNotFoundError
         No file at ``path``.
     """
@@ -274,22 +294,47 @@ def read_log(path: str | Path, dt: float) -> ArmLog:
             raise ConfigError(f"{_where(p, i, not parquet)}, column {c}: "
                               f"{float(cols[c][i])!r} is not a finite number")
     t = cols["t"]
+    stream = f"{p}, column t"
     if n > 1:
-        step = np.diff(t)
-        back = np.flatnonzero(step <= 0.0)
+        back = np.flatnonzero(np.diff(t) <= 0.0)
         if back.size:
             i = int(back[0]) + 1
             raise ConfigError(f"{_where(p, i, not parquet)}, column t: time {float(t[i])!r} s "
                               f"does not increase (previous {float(t[i - 1])!r} s)")
-        off = np.flatnonzero(np.abs(step - dt) > DT_RTOL * dt)
-        if off.size:
-            i = int(off[0]) + 1
-            raise ConfigError(f"{_where(p, i, not parquet)}, column t: step "
-                              f"{float(step[i - 1])!r} s is not the model's dt = {float(dt)!r} s")
+        period = estimate_period(t, stream)
+        if dt is not None and abs(period - dt) > DT_RTOL * dt:
+            raise ConfigError(f"{stream}: the log's period {period * 1e3:g} ms is not the "
+                              f"scenario's dt = {dt * 1e3:g} ms")
+        T = float(dt) if dt is not None else period
+    else:
+        T = float(dt) if dt is not None else 0.0
+    if n > 1:
+        grid = Grid.fit(t, T)
+        grid = Grid(t0=round(grid.t0 * 1e9) / 1e9, dt=T)  # stamps are ns: no sub-ns origin
+        k = grid.index(t, stream)  # k[0] = 0: the grid is fitted through the first stamps
+        steps = int(k[-1]) + 1
+        tk = grid.times(0, steps)
+    else:
+        k = np.zeros(1, dtype=np.int64)
+        steps, tk = 1, t.copy()
+    full = np.empty(steps, dtype=np.int64)  # grid sample -> the row that holds it (or before)
+    full[:] = -1
+    full[k] = np.arange(n)
+    np.maximum.accumulate(full, out=full)
+    present = np.zeros(steps, dtype=bool)
+    present[k] = True
+    readings = np.column_stack([cols[c] for c in READING_COLUMNS])[full]
+    readings[~present] = np.nan
+
+    def col(names_):
+        return np.column_stack([cols[c] for c in names_])[full]
+
     return ArmLog(
-        t=t,
-        readings=np.column_stack([cols[c] for c in READING_COLUMNS]),
-        torque=np.column_stack([cols[c] for c in TORQUE_COLUMNS]),
-        x_ref=np.column_stack([cols[c] for c in REFERENCE_COLUMNS[:4]]) if have_ref else None,
-        u_ref=np.column_stack([cols[c] for c in REFERENCE_COLUMNS[4:]]) if have_ref else None,
+        t=tk,
+        readings=readings,
+        torque=col(TORQUE_COLUMNS),
+        x_ref=col(REFERENCE_COLUMNS[:4]) if have_ref else None,
+        u_ref=col(REFERENCE_COLUMNS[4:]) if have_ref else None,
+        missing=int(steps - n),
+        dt=T if T > 0.0 else None,
     )

@@ -149,7 +149,8 @@ def _params(path: Path | None):
 def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
              first_figure: int = 3, params_path: Path | None = None, scenario=None,
              export_log: Path | None = None, log_every: int | None = None,
-             stream: bool = False, memory_limit_mb: float | None = None) -> dict:
+             stream: bool = False, memory_limit_mb: float | None = None,
+             export_bag: Path | None = None) -> dict:
     from zonoftc.scenario import load_scenario
     from zonoftc.sim.engine import simulate
     from zonoftc.sim.setup import check_memory
@@ -159,10 +160,17 @@ def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
         scenario = load_scenario(path)
     if log_every is not None:
         scenario = scenario.with_overrides({"simulation.log_every": log_every})
-    if export_log is not None and scenario.simulation.log_every != 1:
+    if export_bag is not None and export_bag.exists():
         from zonoftc.errors import ConfigError
 
-        raise ConfigError(f"--export-log writes every sample for `zonoftc diagnose`; "
+        raise ConfigError(f"--export-bag {export_bag}: exists; a bag is written to a new "
+                          "directory")
+    for opt, dest in (("--export-log", export_log), ("--export-bag", export_bag)):
+        if dest is None or scenario.simulation.log_every == 1:
+            continue
+        from zonoftc.errors import ConfigError
+
+        raise ConfigError(f"{opt} writes every sample for `zonoftc diagnose`; "
                           f"simulation.log_every = {scenario.simulation.log_every} keeps every "
                           f"{scenario.simulation.log_every}-th only (use log_every = 1)")
     if stream and engine != "fast":
@@ -194,6 +202,10 @@ def _run_one(path: Path, out: Path, plots: bool, engine: str, quiet: bool,
         from zonoftc.cli_diagnose import export_log as write_export
 
         write_export(result, export_log)
+    if export_bag is not None:
+        from zonoftc.cli_diagnose import export_bag as write_bag_export
+
+        write_bag_export(result, export_bag)
     return result.summary()
 
 
@@ -233,6 +245,11 @@ def run(
         typer.Option("--export-log", help="Also write the run's log (readings, applied torques, "
                      "reference) for `zonoftc diagnose`: CSV, or Parquet for a .parquet name."),
     ] = None,
+    export_bag: Annotated[
+        Path | None,
+        typer.Option("--export-bag", help="Also write the run as a ROS 2 bag (MCAP) of "
+                     "JointState topics with its map, a new directory, for `zonoftc diagnose`."),
+    ] = None,
     log_every: Annotated[
         int | None,
         typer.Option("--log-every", help="Keep every N-th sample of the logs (default: the "
@@ -255,7 +272,7 @@ def run(
     with user_errors():
         summary = _run_one(scenario, out, not no_plots, engine, quiet, params_path=params,
                            export_log=export_log, log_every=log_every, stream=stream,
-                           memory_limit_mb=memory_limit)
+                           memory_limit_mb=memory_limit, export_bag=export_bag)
     _print_summary(summary, out)
 
 
