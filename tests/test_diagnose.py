@@ -110,7 +110,10 @@ ROW = "{t},0,0,0,0,0,0\n"
     (HEADER + ROW.format(t=0.0) + "0.001,0,0,0,0,1.5x,0\n", "row 1 (line 3), column tau1"),
     (HEADER + ROW.format(t=0.0) + ROW.format(t=0.001) + ROW.format(t=0.001),
      "row 2 (line 4), column t: time 0.001 s does not increase"),
-    (HEADER + ROW.format(t=0.0) + ROW.format(t=0.002), "row 1 (line 3), column t: step"),
+    (HEADER + ROW.format(t=0.0) + ROW.format(t=0.001) + ROW.format(t=0.0025),
+     "column t: stamp at t = 0.002500 s is 50 % of the period (1 ms) off its grid point"),
+    (HEADER + ROW.format(t=0.0) + ROW.format(t=0.001) + ROW.format(t=0.030),
+     "column t: 28 samples missing before t = 0.030000 s"),
     (HEADER + ROW.format(t=0.0) + "nan,0,0,0,0,0,0\n", "row 1 (line 3), column t"),
     (HEADER + ROW.format(t=0.0) + "0.001,0,0,0,0,0,nan\n", "row 1 (line 3), column tau2"),
     (HEADER + ROW.format(t=0.0) + "0.001,0,0,0,0,0\n", "row 1 (line 3): 6 cells"),
@@ -162,7 +165,7 @@ def test_an_empty_cell_is_a_dropout(tmp_path):
 
 def test_a_log_at_another_rate_is_refused_by_the_reader(tmp_path):
     p = _log(tmp_path, HEADER + ROW.format(t=0.0) + ROW.format(t=0.001))
-    with pytest.raises(ConfigError, match=r"not the model's dt = 0\.002"):
+    with pytest.raises(ConfigError, match=r"period 1 ms is not the scenario's dt = 2 ms"):
         read_log(p, 0.002)
 
 

@@ -326,8 +326,8 @@ class StreamReplay:
 class _Grow:
     """An array grown by appending rows (amortised doubling, no copy per chunk)."""
 
-    def __init__(self, shape: tuple[int, ...], dtype, fill=0) -> None:
-        self.a = np.full((1024, *shape), fill, dtype=dtype)
+    def __init__(self, shape: tuple[int, ...], dtype, fill=0, capacity: int = 1024) -> None:
+        self.a = np.full((max(1, capacity), *shape), fill, dtype=dtype)
         self.n = 0
 
     def take(self, m: int) -> np.ndarray:
@@ -372,11 +372,15 @@ def replay_stream(monitor: Monitor, chunks: Iterable[LogChunk], *, steps: int | 
     stride = max(1, math.ceil(steps / float_rows)) if steps else 1
     P, T = len(monitor.pairs), len(monitor.test_names)
     flag_shapes = ((T,), (T,), (4,), (4,), (P,), (P,), (P,), (P,))
-    flags = [_Grow(s, np.bool_) for s in flag_shapes]
-    sel = _Grow((), np.int8, -1)
-    tt = _Grow((), float)
+    # sized for the expected length (a longer log grows them)
+    cap = steps + 1 if steps else 1024
+    flags = [_Grow(s, np.bool_, capacity=cap) for s in flag_shapes]
+    sel = _Grow((), np.int8, -1, capacity=cap)
+    tt = _Grow((), float, capacity=cap)
     float_shapes = ((2,), (2,), (P, 4), (P, 4), (P, 4), (P, 2), (P, 2), (2,), (2,), (P, 2), (P,))
-    floats = [_Grow(s, np.int64 if i == 10 else float) for i, s in enumerate(float_shapes)]
+    fcap = cap // stride + 2
+    floats = [_Grow(s, np.int64 if i == 10 else float, capacity=fcap)
+              for i, s in enumerate(float_shapes)]
     sel64 = np.zeros(0, dtype=np.int64)
     st = monitor._st
     monitor.warm_up()

@@ -117,6 +117,7 @@ class _Stream:
         self.layout = None  # (length, {field: (offset, n)}, keep mask, reference bytes, cols)
         self.raws: list[bytes] = []
         self.recv: list[int] = []
+        self.blocks: list = []  # zonoftc.io.mcap_scan.Block of the fast MCAP scan
         self.k = np.zeros(0, dtype=np.int64)
         self.v = np.zeros((0, len(wants)))
         self.last = -1  # grid index of the stream's last decoded sample
@@ -128,11 +129,11 @@ class _Stream:
         out = []
         for f, j in self.wants:
             if j not in msg_names:
-                raise ConfigError(f"{self.name}: joint {j!r} is not in its messages (joints "
+                raise ConfigError(f"topic {self.name}: joint {j!r} is not in its messages (joints "
                                   f"{msg_names})")
             i = msg_names.index(j)
             if arrays[f] <= i:
-                raise ConfigError(f"{self.name}: the messages have no {f} of joint {j!r} "
+                raise ConfigError(f"topic {self.name}: the messages have no {f} of joint {j!r} "
                                   f"({f} has {arrays[f]} values)")
             out.append((f, i))
         return out
@@ -295,41 +296,61 @@ class BagLog:
 
     # -------------------------------------------------------------- decoding
     def _decode(self, s: _Stream) -> None:
-        """Decode the stream's pending raw messages onto the grid."""
-        raws, recv = s.raws, s.recv
-        if not raws:
-            return
-        s.raws, s.recv = [], []
-        m = len(raws)
+        """Decode the stream's pending messages onto the grid."""
+        batches = []
+        if s.raws:
+            batches.append((s.raws, None, np.asarray(s.recv, dtype=np.int64)))
+            s.raws, s.recv = [], []
+        for b in s.blocks:
+            batches.append((None, b, b.log_time))
+        s.blocks = []
+        for raws, block, recv in batches:
+            stamps, vals = self._decode_batch(s, raws, block, recv)
+            self._place(s, stamps, vals)
+
+    def _decode_batch(self, s: _Stream, raws, block, recv):
         stamps = vals = None
         if s.fast:
             if s.layout is None:
-                s.layout = self._layout(s, raws[0])
+                s.layout = self._layout(s, raws[0] if raws is not None else block.raws()[0])
             L = s.layout[0] if s.layout is not None else -1
-            if L > 0 and sum(map(len, raws)) == m * L and min(map(len, raws)) == L:
-                buf = np.frombuffer(b"".join(raws), dtype=np.uint8).reshape(m, L)
+            buf = None
+            if block is not None:
+                buf = block.uniform()
+                if buf is not None and buf.shape[1] != L:
+                    buf = None
+            elif L > 0 and sum(map(len, raws)) == len(raws) * L and min(map(len, raws)) == L:
+                buf = np.frombuffer(b"".join(raws), dtype=np.uint8).reshape(len(raws), L)
+            if buf is not None:
+                m = buf.shape[0]
                 _, offs, keep, ref, cols = s.layout
                 if np.array_equal(buf[:, keep], np.broadcast_to(ref, (m, ref.shape[0]))):
                     sec = np.ascontiguousarray(buf[:, 4:8]).view("<i4").ravel()
                     nsec = np.ascontiguousarray(buf[:, 8:12]).view("<u4").ravel()
                     ns = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
-                    ns = np.where(ns == 0, np.asarray(recv, dtype=np.int64), ns)
+                    ns = np.where(ns == 0, recv, ns)
                     stamps = ns * 1e-9
                     vals = np.empty((m, len(cols)))
                     for c, (f, i) in enumerate(cols):
                         o = offs[f][0] + 8 * i
                         vals[:, c] = np.ascontiguousarray(buf[:, o:o + 8]).view("<f8").ravel()
         if stamps is None:
+            if raws is None:
+                raws = block.raws()
+            m = len(raws)
             stamps = np.empty(m)
             vals = np.empty((m, len(s.wants)))
             r = self._reader
-            for i, (raw, rt) in enumerate(zip(raws, recv, strict=True)):
+            for i, (raw, rt) in enumerate(zip(raws, recv.tolist(), strict=True)):
                 msg = self._joint_state(s, r.deserialize(raw, s.msgtype))
                 stamps[i] = self._stamp_of(msg, rt)
                 arrays = {f: len(getattr(msg, f)) for f in _FIELDS}
                 cols = s.columns(list(msg.name), arrays)
                 for c, (f, j) in enumerate(cols):
                     vals[i, c] = getattr(msg, f)[j]
+        return stamps, vals
+
+    def _place(self, s: _Stream, stamps: np.ndarray, vals: np.ndarray) -> None:
         start = self.grid.t0 - self.grid.tolerance * self.dt
         if s.last < 0:  # before the log's first sample: skipped
             keep = stamps >= start
@@ -371,30 +392,43 @@ class BagLog:
         """
         r = self._reader
         streams = self.streams
-        by_conn = {}
+        by_conn: dict[int, list[_Stream]] = {}
         for s in streams.values():
             for c in s.conns:
-                by_conn[c.id] = s
+                by_conn.setdefault(c.id, []).append(s)
         k0 = 0
         pending = 0
         hold_tau = None
         hold_ref = None
+        mcap = self._mcap_file()
         try:
-            for conn, recv, raw in r.messages(connections=self._conns):
-                s = by_conn[conn.id]
-                s.raws.append(raw)
-                s.recv.append(recv)
-                pending += 1
-                if pending < _BLOCK:
-                    continue
-                pending = 0
+            if mcap is not None:  # the fast scan (zonoftc.io.mcap_scan)
+                from zonoftc.io.mcap_scan import scan
+
+                by_topic: dict[str, list[_Stream]] = {}
                 for st in streams.values():
-                    self._decode(st)
-                ready = min(st.last for st in streams.values())
-                while ready - k0 + 1 >= self.chunk:
-                    c, hold_tau, hold_ref = self._emit(k0, k0 + self.chunk, hold_tau, hold_ref)
-                    yield c
-                    k0 += self.chunk
+                    by_topic.setdefault(st.topic, []).append(st)
+                for topics, blocks in scan(mcap, set(by_topic)):
+                    for cid, b in blocks.items():
+                        for st in by_topic[topics[cid]]:
+                            st.blocks.append(b)
+                        pending += b.offset.shape[0]
+                    if pending < _BLOCK:
+                        continue
+                    pending = 0
+                    yield from self._ready(streams, k0, hold_tau, hold_ref, out := [])
+                    k0, hold_tau, hold_ref = out[0]
+            else:
+                for conn, recv, raw in r.messages(connections=self._conns):
+                    for s in by_conn[conn.id]:
+                        s.raws.append(raw)
+                        s.recv.append(recv)
+                    pending += 1
+                    if pending < _BLOCK:
+                        continue
+                    pending = 0
+                    yield from self._ready(streams, k0, hold_tau, hold_ref, out := [])
+                    k0, hold_tau, hold_ref = out[0]
             for st in streams.values():
                 self._decode(st)
             end = max(st.last for st in streams.values()) + 1
@@ -412,6 +446,29 @@ class BagLog:
             self.steps = end
         finally:
             self.close()
+
+    def _ready(self, streams, k0, hold_tau, hold_ref, out: list):
+        """Decode the pending messages and yield the chunks every stream has passed; the new
+        (k0, held torque, held reference) go to ``out``."""
+        for st in streams.values():
+            self._decode(st)
+        ready = min(st.last for st in streams.values())
+        while ready - k0 + 1 >= self.chunk:
+            c, hold_tau, hold_ref = self._emit(k0, k0 + self.chunk, hold_tau, hold_ref)
+            yield c
+            k0 += self.chunk
+        out.append((k0, hold_tau, hold_ref))
+
+    def _mcap_file(self) -> Path | None:
+        """The bag's one MCAP file when every stream is a plain JointState (the fast scan),
+        else None (rosbags reads it)."""
+        if not all(st.fast for st in self.streams.values()):
+            return None
+        p = self.path
+        files = [p] if p.is_file() else sorted(p.glob("*.mcap"))
+        if len(files) != 1 or files[0].suffix != ".mcap" or (p.is_dir() and any(p.glob("*.db3"))):
+            return None
+        return files[0]
 
     def _take(self, s: _Stream, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray]:
         """(k1 − k0, columns) values of samples k0..k1−1 (NaN where missing), and the present

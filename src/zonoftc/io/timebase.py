@@ -4,8 +4,8 @@ A real arm's samples are stamped by its driver: the stamps jitter around the per
 is sometimes missing and the period need not be 1 ms. The replay needs samples on a grid
 t_k = t_0 + k T. :class:`Grid` puts stamps on it:
 
-* the period T is the median of the stamp differences, rounded to the microsecond
-  (:func:`estimate_period`), unless given;
+* the period T is the slope of the stamps against their sample numbers (counted from the
+  median step), rounded to the microsecond (:func:`estimate_period`), unless given;
 * a stamp within :data:`TOLERANCE` · T of a grid point is that grid point's sample;
 * a grid point without a sample is a dropout of the sensors that sample would have carried
   (NaN readings; the monitor's driver boundary excludes them and, with re-admission, takes
@@ -51,6 +51,22 @@ def estimate_period(stamps: np.ndarray, name: str) -> float:
     if s.shape[0] < 2:
         raise ConfigError(f"{name}: fewer than two samples, no sampling period")
     d = float(np.median(np.diff(s)))
+    if not d > 0.0:
+        raise ConfigError(f"{name}: the stamps do not increase (median step {d!r} s)")
+    # the median step of jittered stamps is off by up to the jitter: refine it by the least-
+    # squares slope of the stamps against their sample numbers (gaps count as samples)
+    # squares slope of the stamps against their sample numbers, over a span doubled each time
+    # (so that the error of the current estimate never adds up to half a period across it)
+    m = 16
+    while True:
+        w = s[:m]
+        k = np.rint((w - w[0]) / d)
+        if k[-1] > 0:
+            kc = k - k.mean()
+            d = float(np.dot(kc, w - w.mean()) / np.dot(kc, kc))
+        if m >= s.shape[0]:
+            break
+        m *= 2
     T = round(d / PERIOD_RESOLUTION) * PERIOD_RESOLUTION
     if not T > 0.0:
         raise ConfigError(f"{name}: the stamps do not increase (median step {d!r} s)")
