@@ -102,6 +102,7 @@ def _log(tmp_path, text: str) -> Path:
 
 HEADER = "t,S1H,S1E,S2H,S2E,tau1,tau2\n"
 ROW = "{t},0,0,0,0,0,0\n"
+TEN = "".join(ROW.format(t=k / 1000) for k in range(10))  # 0 .. 9 ms: a 1 ms period
 
 
 @pytest.mark.parametrize("text, expect", [
@@ -110,10 +111,9 @@ ROW = "{t},0,0,0,0,0,0\n"
     (HEADER + ROW.format(t=0.0) + "0.001,0,0,0,0,1.5x,0\n", "row 1 (line 3), column tau1"),
     (HEADER + ROW.format(t=0.0) + ROW.format(t=0.001) + ROW.format(t=0.001),
      "row 2 (line 4), column t: time 0.001 s does not increase"),
-    (HEADER + ROW.format(t=0.0) + ROW.format(t=0.001) + ROW.format(t=0.0025),
-     "column t: stamp at t = 0.002500 s is 50 % of the period (1 ms) off its grid point"),
-    (HEADER + ROW.format(t=0.0) + ROW.format(t=0.001) + ROW.format(t=0.030),
-     "column t: 28 samples missing before t = 0.030000 s"),
+    (HEADER + TEN + ROW.format(t=0.0105),
+     "column t: stamp at t = 0.010500 s is 50 % of the period (1 ms) off its grid point"),
+    (HEADER + TEN + ROW.format(t=0.040), "column t: 30 samples missing before t = 0.040000 s"),
     (HEADER + ROW.format(t=0.0) + "nan,0,0,0,0,0,0\n", "row 1 (line 3), column t"),
     (HEADER + ROW.format(t=0.0) + "0.001,0,0,0,0,0,nan\n", "row 1 (line 3), column tau2"),
     (HEADER + ROW.format(t=0.0) + "0.001,0,0,0,0,0\n", "row 1 (line 3): 6 cells"),

@@ -24,7 +24,6 @@ import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from zonoftc.errors import ConfigError
@@ -32,7 +31,7 @@ from zonoftc.monitor import Monitor
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.scenario import DEFAULT_INITIAL_RADIUS, Scenario
 from zonoftc.sensors import PAIRS, SENSORS
-from zonoftc.sim import fast as F
+from zonoftc.replay_kernel import replay_rows as _replay_rows
 from zonoftc.sim.setup import StopRecord, prepare, safety_params
 from zonoftc.supervision import acceleration_bound
 
@@ -41,7 +40,7 @@ __all__ = ["FLOAT_ROWS", "LogChunk", "StreamReplay", "default_scenario", "initia
 
 #: Most rows of the per-sample estimates, sets and residual bounds a replay keeps; a longer
 #: log keeps every ``stride``-th sample of them (its flags: every sample).
-FLOAT_ROWS = 200_000
+FLOAT_ROWS = 20_000
 #: A reference-free log arms no following-error monitor: its arming time [s] is set beyond
 #: any log (the monitor compares the estimate with a reference the log does not have).
 _NEVER = 1.0e9
@@ -224,50 +223,6 @@ class LogMonitor(Monitor):
             for j in range(4):
                 BG[j * s: (j + 1) * s, lane] = 0.0
                 BG[j * s + j, lane] = self._radius[j]
-
-
-@numba.njit(cache=True, nogil=True)
-def _replay_rows(k0, Y, TP, XR, UR, st, stride, kd, flags, sel, floats):  # pragma: no cover
-    """Samples k0 .. k0 + n − 1 through :func:`zonoftc.sim.fast._monitor_sample` with the
-    reference of each sample; row i of the flags and ``sel`` gets sample k0 + i's decisions,
-    the float rows the samples k with k % stride == 0 (from row ``kd``). Returns the number
-    of rows done (n, or the row of a non-finite torque)."""
-    alarm, latched, iso, drop, avail, guard, hor, acc = flags
-    ucmd, u, xh, xl, xu, rl, ru, jl, ju, hr, ha = floats
-    out = st.out
-    n = Y.shape[0]
-    j = kd
-    for i in range(n):
-        k = k0 + i
-        st.y_in[:] = Y[i]
-        st.tau_in[:] = TP[i]
-        st.ref_x[0, :] = XR[i]
-        st.ref_u[0, :] = UR[i]
-        if F._monitor_sample(k, True, st):
-            return i
-        alarm[i] = out[7][0]
-        latched[i] = st.cst[3]
-        iso[i] = out[12][0]
-        drop[i] = st.dropout
-        avail[i] = out[13][0]
-        sel[i] = out[9][0]
-        guard[i] = out[16][0]
-        hor[i] = out[17][0]
-        acc[i] = out[20][0]
-        if k % stride == 0:
-            ucmd[j] = out[0][0]
-            u[j] = out[1][0]
-            xh[j] = out[2][0]
-            xl[j] = out[3][0]
-            xu[j] = out[4][0]
-            rl[j] = out[5][0]
-            ru[j] = out[6][0]
-            jl[j] = out[10][0]
-            ju[j] = out[11][0]
-            hr[j] = out[18][0]
-            ha[j] = out[19][0]
-            j += 1
-    return n
 
 
 #: Flag arrays of a :class:`StreamReplay` (one row per sample) and float arrays (one row per

@@ -4,8 +4,8 @@ A real arm's samples are stamped by its driver: the stamps jitter around the per
 is sometimes missing and the period need not be 1 ms. The replay needs samples on a grid
 t_k = t_0 + k T. :class:`Grid` puts stamps on it:
 
-* the period T is the slope of the stamps against their sample numbers (counted from the
-  median step), rounded to the microsecond (:func:`estimate_period`), unless given;
+* the period T is the median slope between stamps half a span apart (sample numbers counted
+  from the median step), rounded to the microsecond (:func:`estimate_period`), unless given;
 * a stamp within :data:`TOLERANCE` · T of a grid point is that grid point's sample;
 * a grid point without a sample is a dropout of the sensors that sample would have carried
   (NaN readings; the monitor's driver boundary excludes them and, with re-admission, takes
@@ -61,9 +61,12 @@ def estimate_period(stamps: np.ndarray, name: str) -> float:
     while True:
         w = s[:m]
         k = np.rint((w - w[0]) / d)
-        if k[-1] > 0:
-            kc = k - k.mean()
-            d = float(np.dot(kc, w - w.mean()) / np.dot(kc, kc))
+        h = w.shape[0] // 2
+        if h >= 1:
+            dk = k[h:2 * h] - k[:h]
+            ok = dk > 0
+            if ok.any():  # steps across half the span: robust (median), jitter divided by ~h
+                d = float(np.median((w[h:2 * h] - w[:h])[ok] / dk[ok]))
         if m >= s.shape[0]:
             break
         m *= 2
