@@ -322,9 +322,10 @@ def diagnose(path: str | Path, scenario: Scenario | None = None, *,
     n = rep.steps
     events = build_events(setup, alarm=rep.alarm[:, :P], joint_alarm=rep.alarm[:, P:P + 2],
                           sensor_alarm=rep.alarm[:, P + 2:], isolated=rep.isolated,
-                          available=rep.available, selected=rep.selected.astype(np.int64),
+                          available=rep.available, selected=rep.selected,
                           at_limit=np.zeros((n, 2), dtype=bool), guard=rep.guard,
-                          horizon=rep.horizon, accel=rep.accel, stop=rep.stop, t=rep.t)
+                          horizon=rep.horizon, accel=rep.accel, stop=rep.stop, t=rep.t,
+                          latched=rep.latched, excluded=rep.excluded)
     return Diagnosis(scenario=sc, log=info, replay=rep, events=events,
                      assumed=tuple(assumed), scenario_given=scenario is not None)
 
@@ -355,8 +356,9 @@ def diagnose_log(log: ArmLog, scenario: Scenario | None = None, *,
     P, n = len(rep.pairs), rep.steps
     events = build_events(setup, alarm=rep.alarm[:, :P], joint_alarm=rep.alarm[:, P:P + 2],
                           sensor_alarm=rep.alarm[:, P + 2:], isolated=rep.isolated,
-                          available=rep.available, selected=rep.selected.astype(np.int64),
+                          available=rep.available, selected=rep.selected,
                           at_limit=np.zeros((n, 2), dtype=bool), guard=rep.guard,
-                          horizon=rep.horizon, accel=rep.accel, stop=rep.stop, t=rep.t)
+                          horizon=rep.horizon, accel=rep.accel, stop=rep.stop, t=rep.t,
+                          latched=rep.latched, excluded=rep.excluded)
     return Diagnosis(scenario=sc, log=info, replay=rep, events=events, assumed=tuple(assumed),
                      scenario_given=scenario is not None)

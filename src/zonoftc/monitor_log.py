@@ -30,7 +30,7 @@ from zonoftc.errors import ConfigError
 from zonoftc.monitor import Monitor
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.scenario import DEFAULT_INITIAL_RADIUS, Scenario
-from zonoftc.sensors import PAIRS, SENSORS
+from zonoftc.sensors import PAIRS
 from zonoftc.replay_kernel import replay_rows as _replay_rows
 from zonoftc.sim.setup import StopRecord, prepare, safety_params
 from zonoftc.supervision import acceleration_bound
@@ -227,7 +227,8 @@ class LogMonitor(Monitor):
 
 #: Flag arrays of a :class:`StreamReplay` (one row per sample) and float arrays (one row per
 #: ``stride`` samples), in :func:`_replay_rows` order.
-_FLAGS = ("alarm", "latched", "isolated", "dropout", "available", "guard", "horizon", "accel")
+_FLAGS = ("alarm", "latched", "isolated", "dropout", "available", "guard", "horizon", "accel",
+          "excluded")
 _FLOATS = ("u_cmd", "command", "x_hat", "X_hat_lower", "X_hat_upper", "R_lower", "R_upper",
            "joint_R_lower", "joint_R_upper", "horizon_radius", "horizon_age")
 
@@ -237,8 +238,9 @@ class StreamReplay:
     """A streamed replay: the names of :class:`zonoftc.monitor.Replay`.
 
     Every sample (N rows): ``t`` and the flags ``alarm``, ``latched`` (N, T), ``isolated``,
-    ``dropout`` (N, 4), ``available``, ``guard``, ``horizon``, ``accel`` (N, P) and ``selected``
-    (N,) (int8, -1: none). Every ``stride``-th sample (rows ``k_float``): ``u_cmd``,
+    ``dropout`` (N, 4), ``available``, ``guard``, ``horizon``, ``accel`` (N, P), ``excluded``
+    (N, 4) (out of eq. (20) for a missing reading, latched) and ``selected`` (N,) (int8, -1:
+    none). Every ``stride``-th sample (rows ``k_float``): ``u_cmd``,
     ``command`` (M, 2), ``x_hat``, ``X_hat_lower``, ``X_hat_upper`` (M, P, 4), ``R_lower``,
     ``R_upper``, ``horizon_radius`` (M, P, 2), ``joint_R_lower``, ``joint_R_upper`` (M, 2),
     ``horizon_age`` (M, P). ``stop``: the trip record; ``wall_time_s``: the replay's wall time
@@ -256,6 +258,7 @@ class StreamReplay:
     guard: np.ndarray
     horizon: np.ndarray
     accel: np.ndarray
+    excluded: np.ndarray
     selected: np.ndarray
     stride: int
     k_float: np.ndarray
@@ -326,7 +329,7 @@ def replay_stream(monitor: Monitor, chunks: Iterable[LogChunk], *, steps: int | 
         raise ConfigError("replay_stream needs a fresh monitor (sample 0)")
     stride = max(1, math.ceil(steps / float_rows)) if steps else 1
     P, T = len(monitor.pairs), len(monitor.test_names)
-    flag_shapes = ((T,), (T,), (4,), (4,), (P,), (P,), (P,), (P,))
+    flag_shapes = ((T,), (T,), (4,), (4,), (P,), (P,), (P,), (P,), (4,))
     # sized for the expected length (a longer log grows them)
     cap = steps + 1 if steps else 1024
     flags = [_Grow(s, np.bool_, capacity=cap) for s in flag_shapes]

@@ -17,7 +17,7 @@ def replay_rows(k0, Y, TP, XR, UR, st, stride, kd, flags, sel, floats):  # pragm
     reference of each sample; row i of the flags and ``sel`` gets sample k0 + i's decisions,
     the float rows the samples k with k % stride == 0 (from row ``kd``). Returns the number
     of rows done (n, or the row of a non-finite torque)."""
-    alarm, latched, iso, drop, avail, guard, hor, acc = flags
+    alarm, latched, iso, drop, avail, guard, hor, acc, excl = flags
     ucmd, u, xh, xl, xu, rl, ru, jl, ju, hr, ha = floats
     out = st.out
     n = Y.shape[0]
@@ -39,6 +39,7 @@ def replay_rows(k0, Y, TP, XR, UR, st, stride, kd, flags, sel, floats):  # pragm
         guard[i] = out[16][0]
         hor[i] = out[17][0]
         acc[i] = out[20][0]
+        excl[i] = out[14][0]
         if k % stride == 0:
             ucmd[j] = out[0][0]
             u[j] = out[1][0]
