@@ -238,7 +238,9 @@ def _open(path: Path, dt: float | None, logmap: LogMap | None) -> _Source:
     if logmap is not None:
         raise ConfigError(f"{path}: --map is for a bag; a CSV or Parquet log names its columns")
     log = read_log(path, dt)
-    T = log.dt if log.dt is not None else (dt if dt is not None else 0.001)
+    T = log.dt if log.dt is not None else dt
+    if T is None:
+        raise ConfigError(f"{path}: one sample has no period (give --scenario)")
     it = chunked(log.t, log.readings, log.torque, log.x_ref, log.u_ref)
     first = next(it)
     kind = "parquet" if _is_parquet(path) else "csv"
@@ -296,6 +298,12 @@ def diagnose(path: str | Path, scenario: Scenario | None = None, *,
     """
     p = Path(path)
     src = _open(p, None if scenario is None else scenario.simulation.dt, logmap)
+    return _replay_source(src, scenario, params, str(p))
+
+
+def _replay_source(src: _Source, scenario: Scenario | None, params: ManipulatorParams,
+                   where: str) -> Diagnosis:
+    """Build the monitor (the scenario's, or the log's default) and replay the source."""
     first = src.first
     try:
         if scenario is not None:
@@ -303,14 +311,14 @@ def diagnose(path: str | Path, scenario: Scenario | None = None, *,
             chunks = _with_reference(itertools.chain([first], src.chunks), monitor)
             assumed: list[str] = [f"scenario {sc.name}: its configuration and initial set"]
         else:
-            y2 = first.readings[:2]
             x_ref0 = None if first.x_ref is None else first.x_ref[0]
-            monitor, assumed = monitor_for_log(y2, src.info.dt, readmit=src.readmit_hint,
-                                               x_ref0=x_ref0, params=params)
+            monitor, assumed = monitor_for_log(first.readings[:2], src.info.dt,
+                                               readmit=src.readmit_hint, x_ref0=x_ref0,
+                                               params=params)
             sc = monitor.setup.scenario
             chunks = itertools.chain([first], src.chunks)
     except DesignInfeasibleError as exc:
-        raise ConfigError(f"{p}: no observer design for the log's period "
+        raise ConfigError(f"{where}: no observer design for the log's period "
                           f"{src.info.dt * 1e3:g} ms: {exc}".splitlines()[0]) from None
     rep = replay_stream(monitor, chunks, steps=src.info.steps)
     info = src.info
@@ -341,24 +349,4 @@ def diagnose_log(log: ArmLog, scenario: Scenario | None = None, *,
     first = next(it)
     info = LogInfo(source, "memory", float(dt), log.steps, log.missing, log.x_ref is not None)
     src = _Source(info, it, first, log.missing > 0 or bool(np.isnan(log.readings).any()), None)
-    if scenario is not None:
-        sc, monitor = _scenario_monitor(scenario, src, params)
-        chunks = _with_reference(itertools.chain([first], it), monitor)
-        assumed = [f"scenario {sc.name}: its configuration and initial set"]
-    else:
-        x_ref0 = None if first.x_ref is None else first.x_ref[0]
-        monitor, assumed = monitor_for_log(first.readings[:2], dt, readmit=src.readmit_hint,
-                                           x_ref0=x_ref0, params=params)
-        sc = monitor.setup.scenario
-        chunks = itertools.chain([first], it)
-    rep = replay_stream(monitor, chunks, steps=log.steps)
-    setup = dataclasses.replace(monitor.setup, faults=())
-    P, n = len(rep.pairs), rep.steps
-    events = build_events(setup, alarm=rep.alarm[:, :P], joint_alarm=rep.alarm[:, P:P + 2],
-                          sensor_alarm=rep.alarm[:, P + 2:], isolated=rep.isolated,
-                          available=rep.available, selected=rep.selected,
-                          at_limit=np.zeros((n, 2), dtype=bool), guard=rep.guard,
-                          horizon=rep.horizon, accel=rep.accel, stop=rep.stop, t=rep.t,
-                          latched=rep.latched, excluded=rep.excluded)
-    return Diagnosis(scenario=sc, log=info, replay=rep, events=events, assumed=tuple(assumed),
-                     scenario_given=scenario is not None)
+    return _replay_source(src, scenario, params, source or "log")
