@@ -250,7 +250,7 @@ S2E = {{ topic = "{topic}", field = "measured_joint_state", joint = "fr3_joint4"
 def test_a_log_starting_in_motion_without_reference_raises_no_alarm(run, tmp_path):
     d, sim = run
     a, b = 150, 480  # healthy, joints moving at the log's start (before the fault)
-    assert np.abs(np.diff(sim.x[a:a + 2, 2:], axis=0)).max() >= 0 and abs(sim.x[a, 2]) > 0.2
+    assert abs(sim.x[a, 2]) > 0.2 and abs(sim.x[a, 3]) > 0.2  # both joints moving [rad/s]
     log = ArmLog(t=sim.t[a:b], readings=sim.readings[a:b], torque=sim.u[a:b])
     p = tmp_path / "moving.csv"
     write_log(log, p)
@@ -407,3 +407,23 @@ def test_a_log_at_2_ms_replays_with_designs_for_its_period_without_alarm(tmp_pat
     assert s["isolated_sensors"] == [] and not s["stopped"]
     sim = SimulationResult.load(tmp_path / "run")
     assert sim.summary()["false_alarms"] == 0
+
+
+def test_the_period_of_jittered_stamps_is_recovered():
+    from zonoftc.io.timebase import estimate_period
+
+    rng = np.random.default_rng(1)
+    for T in (0.001, 0.002, 0.004):
+        s = 3.0 + np.arange(5000) * T + rng.uniform(-0.09, 0.09, 5000) * T
+        s = np.delete(s, [10, 11, 400])  # missing samples count as samples
+        assert estimate_period(s, "x") == pytest.approx(T, abs=1e-12)
+
+
+def test_export_bag_refuses_an_existing_directory(tmp_path):
+    dump_scenario(Scenario.from_dict(SCENARIO), tmp_path / "s.toml")
+    (tmp_path / "bag").mkdir()
+    res = runner.invoke(app, ["run", str(tmp_path / "s.toml"), "--out", str(tmp_path / "run"),
+                              "--no-plots", "-q", "--export-bag", str(tmp_path / "bag")])
+    assert res.exit_code == 2
+    assert "exists; a bag is written to a new directory" in _one_error_line(res)
+    assert not (tmp_path / "run").exists()
