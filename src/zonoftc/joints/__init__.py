@@ -13,4 +13,13 @@ from zonoftc.joints.observer import (
     sample_qdd_bound,
 )
 
-__all__ = ["BankState", "JointObserverBank", "JointSensor", "ObserverOptions", "sample_qdd_bound"]
+from zonoftc.joints.layout import KINDS, SensorKind, SensorLayout, default_layout
+from zonoftc.joints.scheme import JointEvent, JointScheme, SchemeOptions, SchemeState
+from zonoftc.joints.control import ComputedTorque, ModelPlant, SineReference
+from zonoftc.joints.loop import JointFault, JointRunResult, LoopData, LoopModel, simulate
+
+__all__ = ["KINDS", "BankState", "ComputedTorque", "JointEvent", "JointFault",
+           "JointObserverBank", "JointRunResult", "JointScheme", "JointSensor", "LoopData",
+           "LoopModel", "ModelPlant", "ObserverOptions", "SchemeOptions", "SchemeState",
+           "SensorKind", "SensorLayout", "SineReference", "default_layout", "sample_qdd_bound",
+           "simulate"]
