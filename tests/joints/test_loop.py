@@ -1,0 +1,162 @@
+"""The per-joint scheme in closed loop: healthy runs on the Panda and the UR5, sensor faults
+on the Panda, the same scheme on the CRS A465.
+
+Readings at the noise bounds' extremes a third of the time each and the plant's stiffness at
+an extreme of its tolerance (the boundary, where a wrong set or bound would show); the true
+state is checked against every sensor's set at every sample with an exact 2-D membership test.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from zonoftc.errors import ConfigError
+from zonoftc.joints import JointFault, SineReference, default_layout, simulate
+from zonoftc.robots import load_robot
+
+
+def _contains_2d(c, G, p) -> bool:
+    """Exact membership of p in the zonotope (c, G), G (2, g): facet normals and the axes."""
+    d = p - c
+    normals = np.vstack([np.c_[-G[1], G[0]], np.eye(2)])
+    for nrm in normals:
+        s = float(np.abs(nrm @ G).sum())
+        if s == 0.0:
+            continue
+        if abs(nrm @ d) > s * (1 + 1e-9) + 1e-15:
+            return False
+    return True
+
+
+def _reference(robot, rng):
+    n = robot.n
+    return SineReference(robot, rng.uniform(0.1, 0.3, n), rng.uniform(0.5, 2.0, n),
+                         rng.uniform(0, 2 * np.pi, n))
+
+
+@pytest.mark.parametrize(("name", "seed", "from_rest"),
+                         [("panda", 1, True), ("panda", 2, False), ("ur5", 3, True),
+                          ("ur5", 4, False)])
+def test_healthy_runs(name, seed, from_rest):
+    """2 s: no event at all, the true state in all 2n sets at every sample, tracking."""
+    robot = load_robot(name)
+    lay = default_layout(robot)
+    rng = np.random.default_rng(seed)
+    res = simulate(robot, lay, _reference(robot, rng), [], 2.0, rng, from_rest=from_rest,
+                   log_sets=True)
+    assert res.events == () and res.stop == ""
+    assert len(res.t) == 2001
+    lost = 0
+    for k in range(len(res.t)):
+        for s in range(len(lay)):
+            j = lay.joint[s]
+            ng = int(np.count_nonzero(np.any(res.generators[k, s] != 0, axis=0)))
+            G = res.generators[k, s][:, :max(ng, 1)]
+            if not _contains_2d(res.centers[k, s], G, np.array([res.q[k, j], res.qd[k, j]])):
+                lost += 1
+    assert lost == 0
+    # the healthy cross-check uses its bound: the largest disagreement reaches a good part of
+    # V_a + V_b (a bound far too loose would show here)
+    a, b = np.arange(0, len(lay), 2), np.arange(1, len(lay), 2)
+    tau_prev = np.vstack([np.zeros(robot.n), res.tau[:-1]])
+    yc = res.readings - np.where(lay.motor_side, (tau_prev / lay.stiffness)[:, lay.joint], 0.0)
+    ratio = np.abs(yc[:, a] - yc[:, b]) / (lay.bounds[a] + lay.bounds[b])
+    assert ratio.max() <= 1.0 and ratio.max() > 0.3
+    # tracking after the start-up transient (from rest: 0.5 s)
+    late = res.t >= (0.5 if from_rest else 0.0)
+    assert np.abs(res.q - res.q_ref)[late].max() < 0.01
+
+
+def _fast_reference(robot):
+    """0.3 sin(2 t) on every joint: |qd_ref| >= 0.4 rad/s for t in [0, 0.42] s."""
+    n = robot.n
+    return SineReference(robot, np.full(n, 0.3), np.full(n, 2.0), np.zeros(n))
+
+
+@pytest.mark.parametrize("joint", [2, 6])
+def test_frozen_link_encoder_is_isolated_and_the_joint_tracks_on(joint):
+    robot = load_robot("panda")
+    lay = default_layout(robot)
+    t_f = 0.2
+    res = simulate(robot, lay, _fast_reference(robot), [JointFault(f"S{joint}L", "outage", t_f)],
+                   1.0, np.random.default_rng(joint), from_rest=False)
+    j = joint - 1
+    assert abs(res.qd[int(t_f / 1e-3), j]) >= 0.2
+    iso = res.events_of("isolation")
+    assert [e.subject for e in iso] == [f"S{joint}L"]
+    assert iso[0].t - t_f <= 5e-3 + 1e-9
+    assert [(e.subject, e.detail) for e in res.events_of("switch")] == [(f"joint {joint}",
+                                                                          f"S{joint}M")]
+    assert res.stop == ""
+    after = res.t > t_f
+    assert np.abs(res.q - res.q_ref)[after, j].max() <= 0.01
+    assert np.all(res.selected[after, j] == lay.index(f"S{joint}M"))
+
+
+@pytest.mark.parametrize(("sensor", "value"), [("S4L", 1e-3), ("S3M", 2e-3)])
+def test_bias_is_isolated(sensor, value):
+    robot = load_robot("panda")
+    lay = default_layout(robot)
+    res = simulate(robot, lay, _fast_reference(robot), [JointFault(sensor, "bias", 0.2, value)],
+                   0.6, np.random.default_rng(7), from_rest=False)
+    assert [e.subject for e in res.events_of("isolation")] == [sensor]
+    assert res.events_of("isolation")[0].t <= 0.2 + 5e-3
+    assert res.stop == ""
+    j = int(sensor[1]) - 1
+    assert np.abs(res.q - res.q_ref)[res.t > 0.2, j].max() <= 0.01
+
+
+def test_slow_drift_that_no_test_isolates_stops():
+    """1e-3 rad/s on a link encoder: the cross-check sees it, the observer test cannot tell
+    which sensor: the fail-safe stop after the isolation window, never a wrong isolation."""
+    robot = load_robot("panda")
+    lay = default_layout(robot)
+    res = simulate(robot, lay, _fast_reference(robot), [JointFault("S1L", "drift", 0.2, 1e-3)],
+                   1.0, np.random.default_rng(8), from_rest=False)
+    assert res.stop == "unisolated disagreement on joint 1"
+    alarms = res.events_of("alarm")
+    assert [(e.subject, e.detail) for e in alarms] == [("joint_consistency", "S1L S1M")]
+    assert res.events_of("isolation") == []
+    # the disagreement exceeds V_L + V_M = 2.8e-4 rad only after ~0.28 s of drift
+    assert 0.2 + 0.2 < alarms[0].t < 0.2 + 0.35
+    assert res.events_of("stop")[0].t == pytest.approx(alarms[0].t + 0.020, abs=1e-9)
+
+
+@pytest.mark.parametrize("fault", [JointFault("S1E", "outage", 0.3),
+                                   JointFault("S2H", "bias", 0.3, 0.05),
+                                   JointFault("S2E", "stuck", 0.3, 0.0)])
+def test_crs_a465_runs_the_same_scheme(fault):
+    robot = load_robot("crs_a465")
+    lay = default_layout(robot)
+    ref = SineReference(robot, [0.5, 0.5], [2.0, 2.0], [0.0, 0.0])
+    res = simulate(robot, lay, ref, [fault], 0.8, np.random.default_rng(5), from_rest=False)
+    iso = res.events_of("isolation")
+    assert [e.subject for e in iso] == [fault.sensor]
+    assert iso[0].t <= 0.3 + 5e-3
+    assert res.stop == ""
+    # an isolated encoder leaves the joint on its hall sensor: hall-level tracking
+    assert np.abs(res.q - res.q_ref)[res.t > 0.3].max() <= 0.02
+
+
+def test_crs_a465_healthy():
+    robot = load_robot("crs_a465")
+    lay = default_layout(robot)
+    rng = np.random.default_rng(6)
+    ref = SineReference(robot, [0.6, 0.8], [1.5, 2.5], [0.3, 1.0])
+    res = simulate(robot, lay, ref, [], 2.0, rng)
+    assert res.events == () and res.stop == ""
+
+
+def test_bad_input():
+    robot = load_robot("panda")
+    lay = default_layout(robot)
+    with pytest.raises(ConfigError, match="joint 4: offset ± amplitude"):
+        SineReference(robot, [0.1, 0.1, 0.1, 2.0, 0.1, 0.1, 0.1], np.ones(7))
+    with pytest.raises(ConfigError, match="'S9L' is not in the layout"):
+        simulate(robot, lay, _fast_reference(robot), [JointFault("S9L", "bias", 0.1, 1e-3)],
+                 0.01, np.random.default_rng(0))
+    with pytest.raises(ConfigError, match="fault.kind must be one of"):
+        JointFault("S1L", "melt", 0.1)
+    with pytest.raises(ConfigError, match="needs a finite value"):
+        JointFault("S1L", "bias", 0.1)
