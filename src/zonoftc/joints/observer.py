@@ -35,17 +35,23 @@ of the acceleration, where the nonlinearity is, is outward rounded.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numba import njit
 
+from zonoftc import jitcache
 from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
 from zonoftc.robots.base import Robot
 from zonoftc.robots.enclosure import QddEnclosure, enclose_box, tape_rows
 from zonoftc.sets import Zonotope
 
 __all__ = ["BankState", "JointObserverBank", "JointSensor", "ObserverOptions", "sample_qdd_bound"]
+
+# _sample_bound and _bank_step compile the enclosure (and its affine primitives) in
+_PKG = Path(__file__).parents[1]
+jitcache.depends_on(__file__, _PKG / "robots" / "enclosure.py", _PKG / "sets" / "affine.py")
 
 
 @dataclass(frozen=True)

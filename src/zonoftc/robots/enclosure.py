@@ -49,11 +49,13 @@ tape (tests/robots/test_enclosure.py compares the two).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numba import njit
 
+from zonoftc import jitcache
 from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
 from zonoftc.robots.base import SerialChain
 from zonoftc.sets.affine import (
@@ -69,6 +71,9 @@ from zonoftc.sets.affine import (
 )
 
 __all__ = ["QddEnclosure", "enclose_box", "tape_rows"]
+
+# the kernels below compile sets/affine.py's primitives in: their cache follows both files
+jitcache.depends_on(__file__, Path(__file__).parents[1] / "sets" / "affine.py")
 
 # rows of body i's block of the tape (block size _B)
 _R, _Z, _O, _D, _E, _I, _W, _WD, _A, _F, _N, _J, _S, _SN, _CS = (
