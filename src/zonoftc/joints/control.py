@@ -100,7 +100,12 @@ class ModelPlant:
     def step(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
              dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(q, qd) after dt [s] with tau held."""
-        f = self.robot.aba
+        # the inputs are checked once here; the 4 substeps' calls skip Robot.aba's checks
+        # (the loop's own arrays; the checks were half of the loop's CPU time)
+        q = self.robot._vec("q", q)
+        qd = self.robot._vec("qd", qd)
+        tau = self.robot._vec("tau", tau)
+        f = self.robot._aba
         h = dt / self.substeps
         for _ in range(self.substeps):
             k1q, k1v = qd, f(q, qd, tau)
