@@ -80,8 +80,16 @@ def test_frozen_link_encoder_is_isolated_and_the_joint_tracks_on(joint):
     lay = default_layout(robot)
     t_f = 0.2
     res = simulate(robot, lay, _fast_reference(robot), [JointFault(f"S{joint}L", "outage", t_f)],
-                   1.0, np.random.default_rng(joint), from_rest=False)
+                   1.0, np.random.default_rng(joint), from_rest=False, log_sets=True)
     j = joint - 1
+    # every healthy sensor's set holds the true state at every sample, also after the fault
+    faulty = lay.index(f"S{joint}L")
+    for k in range(0, len(res.t), 3):
+        for s in range(len(lay)):
+            if s == faulty:
+                continue
+            p = np.array([res.q[k, lay.joint[s]], res.qd[k, lay.joint[s]]])
+            assert _contains_2d(res.centers[k, s], res.generators[k, s], p), (k, s)
     assert abs(res.qd[int(t_f / 1e-3), j]) >= 0.2
     iso = res.events_of("isolation")
     assert [e.subject for e in iso] == [f"S{joint}L"]
@@ -160,3 +168,32 @@ def test_bad_input():
         JointFault("S1L", "melt", 0.1)
     with pytest.raises(ConfigError, match="needs a finite value"):
         JointFault("S1L", "bias", 0.1)
+
+
+def test_acceleration_test_at_its_boundary():
+    """The second-difference test passes at T^2 a_hi + 4 V (the worst healthy case: readings at
+    +V, -V, +V and the largest acceleration) and isolates just beyond it."""
+    from zonoftc.joints import JointScheme, SchemeOptions
+
+    robot = load_robot("crs_a465")
+    lay = default_layout(robot)
+    sch = JointScheme(lay, SchemeOptions())
+    T, V = 1e-3, lay.bounds
+    a_lo, a_hi = np.array([-2.0, -1.0]), np.array([3.0, 1.0])
+    q = np.array([0.1, 0.1, -0.2, -0.2])
+    y0, y1 = q + V, q - V
+    st = sch.initial_state(y0)
+    st, ev = sch.decide(st, y1, np.ones(4, bool), (a_lo, a_hi), T, 1, T)
+    assert ev == []
+    y2 = q + V + T * T * a_hi[lay.joint]  # d2 = 4 V + T^2 a_hi exactly
+    st2, ev = sch.decide(st, y2, np.ones(4, bool), (a_lo, a_hi), T, 2, 2 * T)
+    assert [e.kind for e in ev] == [] and not st2.isolated.any()
+    y3 = y2.copy()
+    y3[1] += 1e-9  # S1E beyond its slack (4 V = 6.3e-5 rad, rounding allowance 1e-12)
+    y3[0] += 1e-9  # S1H and S1E still agree
+    st3, ev = sch.decide(st, y3, np.ones(4, bool), (a_lo, a_hi), T, 2, 2 * T)
+    assert st3.isolated.tolist() == [True, True, False, False]
+    assert [(e.kind, e.subject, e.detail) for e in ev][:3] == [
+        ("alarm", "acceleration", "S1H"), ("isolation", "S1H", "acceleration"),
+        ("alarm", "acceleration", "S1E")]
+    assert st3.stop == "no healthy sensor on joint 1"

@@ -21,7 +21,7 @@ apart, as Pinocchio's ``model`` and ``data``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -93,7 +93,7 @@ class LoopData:
     tau: np.ndarray
     stiffness: np.ndarray
     bank: BankState | None
-    scheme: SchemeState
+    scheme: SchemeState | None
     held: np.ndarray
 
 
@@ -104,7 +104,8 @@ class JointRunResult:
     t (N,), q, qd (N, n) truth; q_ref (N, n); q_hat, qd_hat (N, n) the estimates the control
     used; tau (N, n); readings (N, S) raw (faults included); selected (N, n) the sensor index
     per joint; centers (N, S, 2), generators (N, S, 2, g) the sets when ``log_sets``; events;
-    stop ("" if none), seed (the entropy of the run's generator, or None).
+    stop ("" if none), seed (the entropy of the run's generator, or None). A run that stops
+    ends at the stop's sample, whose control logs (q_hat, qd_hat, tau, selected) are NaN / 0.
     """
 
     sensors: tuple[str, ...]
@@ -194,8 +195,7 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
     k_true = layout.stiffness * (1.0 + eps * rng.choice([-1.0, 1.0], size=n))
     qr0, vr0, _ = reference.at(0.0)
     qd0 = np.zeros(n) if from_rest else vr0.copy()
-    data = LoopData(qr0.copy(), qd0.copy(), np.zeros(n), k_true, None,
-                    model.scheme.initial_state(), np.zeros(S))
+    data = LoopData(qr0.copy(), qd0.copy(), np.zeros(n), k_true, None, None, np.zeros(S))
     N = int(round(duration / dt)) + 1
     logs = {name: np.full((N, n), np.nan) for name in ("q", "qd", "q_ref", "q_hat", "qd_hat",
                                                        "tau")}
@@ -217,25 +217,25 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
         if data.bank is None:
             data.bank = model.bank.initial_state(yc, qd0 - initial_speed_bound,
                                                  qd0 + initial_speed_bound)
+            data.scheme = model.scheme.initial_state(yc)
         else:
             try:
-                data.bank, ok, _ = model.bank.step(data.bank, data.tau, yc, use)
+                data.bank, ok, a_bound = model.bank.step(data.bank, data.tau, yc, use)
             except NonFiniteError:
-                data.scheme = SchemeState(data.scheme.isolated, data.scheme.selected,
-                                          data.scheme.alarm_since, "no acceleration bound")
+                data.scheme = replace(data.scheme, stop="no acceleration bound")
                 events.append(JointEvent(t, "stop", "no acceleration bound"))
                 last = k - 1
                 break
-            data.scheme, ev = model.scheme.decide(data.scheme, yc, ok, k, t)
+            data.scheme, ev = model.scheme.decide(data.scheme, yc, ok, a_bound, dt, k, t)
             events.extend(ev)
             use = ~data.scheme.isolated
         if log_sets:
             centers[k] = data.bank.centers
             gens[k] = data.bank.generators
         if data.scheme.stop:
-            last = k
+            last = k  # the stop's sample: truth and reference logged, no control (NaN)
             logs["q"][k], logs["qd"][k] = data.q, data.qd
-            readings[k] = y
+            logs["q_ref"][k] = reference.at(t)[0]
             break
         sel = data.scheme.selected
         q_hat, qd_hat = data.bank.centers[sel, 0], data.bank.centers[sel, 1]

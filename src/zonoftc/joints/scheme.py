@@ -13,6 +13,12 @@ Per joint j with sensors a and b (compensated readings ``y_a, y_b`` of q_j with 
   union of each joint's not-yet-isolated sensors' sets, which holds the true state while every
   joint keeps one healthy sensor (by induction over the samples). An isolated sensor is latched
   out of the union and of the selection;
+- **isolation** (acceleration, the second difference of one sensor's readings): for samples
+  k-2, k-1, k, ``q_k - 2 q_{k-1} + q_{k-2} = T^2 a`` with ``a`` a weighted mean (hat kernel) of
+  qdd over ``[t_{k-2}, t_k]``, so ``a`` lies in the hull of the two samples' acceleration
+  enclosures and ``|y_k - 2 y_{k-1} + y_{k-2} - T^2 a| <= 4 V_s``; a second difference outside
+  ``T^2 [a_lo, a_hi] ± 4 V_s`` proves sensor s faulty (memoryless: it does not depend on the
+  sensor's observer having followed the reading);
 - **selection**: each joint closes its loop through its preferred (smaller bound) healthy
   sensor; a change is a ``switch`` event;
 - **stop**: a joint with both sensors isolated, or a detection that no isolation explains
@@ -60,19 +66,27 @@ class SchemeOptions:
             raise ConfigError(f"isolation_window must be >= 0, got {self.isolation_window}")
 
 
+# Allowance for the float rounding of readings and their compensation (|y| <= 2 pi, a few
+# operations at u = 1.1e-16 each): 1e-12 rad, seven orders below the smallest bound (1.6e-5).
+ROUNDING = 1e-12
+
+
 @dataclass(frozen=True, eq=False)
 class SchemeState:
     """The scheme's latched state: isolated (S,) bool, selected (n,) sensor index per joint,
     alarm_since (n,) sample of the first unexplained consistency alarm (-1: none), stop reason
-    ("" while running)."""
+    ("" while running); y_prev (2, S) the last two compensated readings (row 0 the latest),
+    a_prev (2, n) the last sample's acceleration bound (lo, hi) (NaN before the first)."""
 
     isolated: np.ndarray
     selected: np.ndarray
     alarm_since: np.ndarray
+    y_prev: np.ndarray
+    a_prev: np.ndarray
     stop: str = ""
 
     def __post_init__(self) -> None:
-        for name in ("isolated", "selected", "alarm_since"):
+        for name in ("isolated", "selected", "alarm_since", "y_prev", "a_prev"):
             getattr(self, name).flags.writeable = False
 
 
@@ -87,28 +101,49 @@ class JointScheme:
         rank = layout.preferred()
         self._order = np.array([p[np.argsort(rank[p], kind="stable")] for p in self._pair])
 
-    def initial_state(self) -> SchemeState:
+    def initial_state(self, y0: np.ndarray) -> SchemeState:
+        """The state at the first sample, with its compensated readings y0 (S,)."""
         S, n = len(self.layout), self.layout.n
+        y_prev = np.full((2, S), np.nan)
+        y_prev[0] = y0
         return SchemeState(np.zeros(S, dtype=np.bool_), self._order[:, 0].copy(),
-                           np.full(n, -1, dtype=np.int64))
+                           np.full(n, -1, dtype=np.int64), y_prev, np.full((2, n), np.nan))
 
     def consistency(self, y: np.ndarray) -> np.ndarray:
         """(n,) True where the joint's two compensated readings agree within their bounds."""
         a, b = self._pair[:, 0], self._pair[:, 1]
         V = self.layout.bounds
-        return np.abs(y[a] - y[b]) <= V[a] + V[b]
+        return np.abs(y[a] - y[b]) <= V[a] + V[b] + ROUNDING
 
-    def decide(self, state: SchemeState, y: np.ndarray, observer_ok: np.ndarray, k: int,
+    def acceleration(self, state: SchemeState, y: np.ndarray, a_lo: np.ndarray,
+                     a_hi: np.ndarray, dt: float) -> np.ndarray:
+        """(S,) True where the second difference of the sensor's readings is consistent with
+        the acceleration bounds of the last two samples (True while there is no history)."""
+        j = self.layout.joint
+        d2 = y - 2.0 * state.y_prev[0] + state.y_prev[1]
+        lo = np.minimum(a_lo, state.a_prev[0])[j]
+        hi = np.maximum(a_hi, state.a_prev[1])[j]
+        slack = 4.0 * self.layout.bounds + ROUNDING
+        bad = (d2 < dt * dt * lo - slack) | (d2 > dt * dt * hi + slack)
+        return ~(bad & np.isfinite(d2) & np.isfinite(lo) & np.isfinite(hi))
+
+    def decide(self, state: SchemeState, y: np.ndarray, observer_ok: np.ndarray,
+               a_bound: tuple[np.ndarray, np.ndarray], dt: float, k: int,
                t: float) -> tuple[SchemeState, list[JointEvent]]:
-        """One sample's decisions from the compensated readings y (S,) and the bank's
-        consistency flags (S,); returns the new state and the events of the sample."""
+        """One sample's decisions from the compensated readings y (S,), the bank's consistency
+        flags (S,) and its acceleration bound over the last sample ((n,), (n,)); returns the new
+        state and the events of the sample."""
         names = self.layout.names
         events: list[JointEvent] = []
         isolated = state.isolated.copy()
-        for s in np.flatnonzero(~observer_ok & ~isolated):
+        accel_ok = self.acceleration(state, y, a_bound[0], a_bound[1], dt)
+        for s in np.flatnonzero(~isolated & ~(observer_ok & accel_ok)):
             isolated[s] = True
-            events.append(JointEvent(t, "alarm", "observer", names[s]))
-            events.append(JointEvent(t, "isolation", names[s], "observer"))
+            tests = [name for name, ok in (("observer", observer_ok[s]),
+                                           ("acceleration", accel_ok[s])) if not ok]
+            for test in tests:
+                events.append(JointEvent(t, "alarm", test, names[s]))
+            events.append(JointEvent(t, "isolation", names[s], " ".join(tests)))
         agree = self.consistency(y)
         alarm_since = state.alarm_since.copy()
         selected = state.selected.copy()
@@ -133,6 +168,8 @@ class JointScheme:
                 stop = stop or f"unisolated disagreement on joint {j + 1}"
         if stop:
             events.append(JointEvent(t, "stop", stop))
+        y_prev = np.vstack([y, state.y_prev[0]])
+        a_prev = np.vstack([a_bound[0], a_bound[1]])
         new = replace(state, isolated=isolated, selected=selected, alarm_since=alarm_since,
-                      stop=stop)
+                      y_prev=y_prev, a_prev=a_prev, stop=stop)
         return new, events
