@@ -197,3 +197,46 @@ def test_acceleration_test_at_its_boundary():
         ("alarm", "acceleration", "S1H"), ("isolation", "S1H", "acceleration"),
         ("alarm", "acceleration", "S1E")]
     assert st3.stop == "no healthy sensor on joint 1"
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_mujoco_plant_agrees_with_the_model_plant(name):
+    """MuJoCo's RK4 on the robot's URDF (armature set) against Pinocchio's ABA by RK4: the same
+    step to 1e-12 while the state moves by far more."""
+    pytest.importorskip("mujoco")
+    from zonoftc.joints import ModelPlant
+    from zonoftc.joints.mujoco_plant import MujocoPlant
+
+    robot = load_robot(name)
+    mj, model = MujocoPlant(robot), ModelPlant(robot)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        q = rng.uniform(robot.q_min, robot.q_max)
+        qd = rng.uniform(-1, 1, robot.n)
+        tau = robot.bias(q, qd) + rng.uniform(-0.2, 0.2, robot.n) * robot.tau_max
+        (q1, v1), (q2, v2) = mj.step(q, qd, tau, 1e-3), model.step(q, qd, tau, 1e-3)
+        assert np.abs(v2 - qd).max() > 1e-3
+        np.testing.assert_allclose(q1, q2, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v1, v2, rtol=0, atol=1e-12)
+
+
+def test_healthy_panda_on_the_mujoco_plant():
+    pytest.importorskip("mujoco")
+    robot = load_robot("panda")
+    lay = default_layout(robot)
+    rng = np.random.default_rng(9)
+    res = simulate(robot, lay, _reference(robot, rng), [], 1.0, rng, plant="mujoco",
+                   log_sets=True)
+    assert res.events == () and res.stop == ""
+    for k in range(0, len(res.t), 2):
+        for s in range(len(lay)):
+            p = np.array([res.q[k, lay.joint[s]], res.qd[k, lay.joint[s]]])
+            assert _contains_2d(res.centers[k, s], res.generators[k, s], p), (k, s)
+
+
+def test_mujoco_plant_needs_a_model_file():
+    pytest.importorskip("mujoco")
+    robot = load_robot("crs_a465")
+    with pytest.raises(ConfigError, match="needs a robot read from a URDF or MJCF file"):
+        simulate(robot, default_layout(robot), SineReference(robot, [0.1, 0.1], [1.0, 1.0]),
+                 [], 0.01, np.random.default_rng(0), plant="mujoco")

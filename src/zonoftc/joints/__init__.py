@@ -16,10 +16,11 @@ from zonoftc.joints.observer import (
 from zonoftc.joints.layout import KINDS, SensorKind, SensorLayout, default_layout
 from zonoftc.joints.scheme import JointEvent, JointScheme, SchemeOptions, SchemeState
 from zonoftc.joints.control import ComputedTorque, ModelPlant, SineReference
+from zonoftc.joints.mujoco_plant import MujocoPlant
 from zonoftc.joints.loop import JointFault, JointRunResult, LoopData, LoopModel, simulate
 
 __all__ = ["KINDS", "BankState", "ComputedTorque", "JointEvent", "JointFault",
            "JointObserverBank", "JointRunResult", "JointScheme", "JointSensor", "LoopData",
-           "LoopModel", "ModelPlant", "ObserverOptions", "SchemeOptions", "SchemeState",
+           "LoopModel", "ModelPlant", "MujocoPlant", "ObserverOptions", "SchemeOptions", "SchemeState",
            "SensorKind", "SensorLayout", "SineReference", "default_layout", "sample_qdd_bound",
            "simulate"]

@@ -28,6 +28,7 @@ import numpy as np
 from zonoftc.errors import ConfigError, NonFiniteError
 from zonoftc.joints.control import ComputedTorque, ModelPlant, SineReference
 from zonoftc.joints.layout import SensorLayout
+from zonoftc.joints.mujoco_plant import MujocoPlant
 from zonoftc.joints.observer import BankState, JointObserverBank, ObserverOptions
 from zonoftc.joints.scheme import JointEvent, JointScheme, SchemeOptions, SchemeState
 from zonoftc.robots.base import Robot
@@ -75,7 +76,7 @@ class LoopModel:
     scheme: JointScheme
     control: ComputedTorque
     reference: SineReference
-    plant: ModelPlant
+    plant: ModelPlant | MujocoPlant
     dt: float
 
 
@@ -154,11 +155,19 @@ def _apply_faults(y: np.ndarray, faults: tuple[tuple[int, JointFault], ...], t: 
     return y
 
 
+def _plant(robot: Robot, kind: str, substeps: int) -> ModelPlant | MujocoPlant:
+    if kind == "model":
+        return ModelPlant(robot, substeps)
+    if kind == "mujoco":
+        return MujocoPlant(robot, substeps)
+    raise ConfigError(f"plant must be 'model' or 'mujoco', got {kind!r}")
+
+
 def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
              faults: tuple[JointFault, ...] | list[JointFault], duration: float,
              rng: np.random.Generator, *, from_rest: bool = True, dt: float = 1e-3,
              control: ComputedTorque | None = None, observer: ObserverOptions | None = None,
-             scheme: SchemeOptions | None = None, substeps: int = 4,
+             scheme: SchemeOptions | None = None, substeps: int = 4, plant: str = "model",
              initial_speed_bound: float = 0.05, log_sets: bool = False) -> JointRunResult:
     """Run the per-joint scheme in closed loop on ``robot``.
 
@@ -171,6 +180,9 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
     from_rest : start at rest at q_ref(0) (else on the reference, q_ref(0), qd_ref(0)).
     initial_speed_bound : the a-priori bound on |qd(0) - qd0| the controller is given [rad/s]
         (qd0 = 0 from rest, qd_ref(0) on the reference).
+    plant : ``"model"`` (the robot's own dynamics by RK4, :class:`ModelPlant`) or ``"mujoco"``
+        (MuJoCo on the robot's file, :class:`~zonoftc.joints.mujoco_plant.MujocoPlant`), with
+        ``substeps`` RK4 steps per sample.
     log_sets : keep every sensor's set at every sample (memory: N S 2 (g + 1) floats).
 
     Returns
@@ -187,7 +199,7 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
     model = LoopModel(robot, layout, JointObserverBank(robot, layout.sensors, obs),
                       JointScheme(layout, SchemeOptions() if scheme is None else scheme),
                       ComputedTorque(robot) if control is None else control, reference,
-                      ModelPlant(robot, substeps), dt)
+                      _plant(robot, plant, substeps), dt)
     fault_at = tuple((layout.index(f.sensor), f) for f in faults)
     n, S = robot.n, len(layout)
     noise_bound = np.array([k.noise for k in layout.kinds])
