@@ -5,7 +5,7 @@ the process (time.process_time) for the run after a 0.2 s warm-up run (compile /
 Prints the real-time factor (simulated time / CPU time) and the CPU time per sample, and a
 breakdown by cProfile of a 2 s run (``--profile``).
 
-    PYTHONPATH=src python benchmarks/bench_joint_loop.py [--robot panda] [--duration 10]
+    PYTHONPATH=src python benchmarks/bench_joint_loop.py [--robot panda] [--duration 10] [--plant model|mujoco]
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--robot", default="panda")
     ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--plant", default="model", choices=("model", "mujoco"))
     ap.add_argument("--profile", action="store_true")
     a = ap.parse_args()
     robot = load_robot(a.robot)
@@ -33,12 +34,13 @@ def main() -> None:
     n = robot.n
     ref = SineReference(robot, rng.uniform(0.1, 0.3, n), rng.uniform(0.5, 2.0, n),
                         rng.uniform(0, 2 * np.pi, n))
-    simulate(robot, lay, ref, [], 0.2, np.random.default_rng(0), from_rest=False)
+    simulate(robot, lay, ref, [], 0.2, np.random.default_rng(0), from_rest=False, plant=a.plant)
     t0 = time.process_time()
-    res = simulate(robot, lay, ref, [], a.duration, np.random.default_rng(2), from_rest=False)
+    res = simulate(robot, lay, ref, [], a.duration, np.random.default_rng(2), from_rest=False,
+                   plant=a.plant)
     cpu = time.process_time() - t0
     N = len(res.t)
-    print(f"{a.robot}: {a.duration:g} s simulated, {N} samples, CPU {cpu:.2f} s, "
+    print(f"{a.robot} ({a.plant} plant): {a.duration:g} s simulated, {N} samples, CPU {cpu:.2f} s, "
           f"real-time factor {a.duration / cpu:.2f}x, {1e6 * cpu / N:.0f} us per sample, "
           f"events {len(res.events)}")
     if a.profile:
