@@ -240,3 +240,15 @@ def test_mujoco_plant_needs_a_model_file():
     with pytest.raises(ConfigError, match="needs a robot read from a URDF or MJCF file"):
         simulate(robot, default_layout(robot), SineReference(robot, [0.1, 0.1], [1.0, 1.0]),
                  [], 0.01, np.random.default_rng(0), plant="mujoco")
+
+
+def test_seed_is_recorded_and_runs_repeat():
+    robot = load_robot("ur5")
+    lay = default_layout(robot)
+    ss = np.random.SeedSequence(77).spawn(3)[2]
+    ref = _fast_reference(robot)
+    a = simulate(robot, lay, ref, [], 0.05, np.random.default_rng(ss))
+    b = simulate(robot, lay, ref, [], 0.05, np.random.default_rng(ss))
+    assert a.seed == (77, (2,))
+    np.testing.assert_array_equal(a.readings, b.readings)
+    np.testing.assert_array_equal(a.q, b.q)

@@ -105,7 +105,9 @@ class JointRunResult:
     t (N,), q, qd (N, n) truth; q_ref (N, n); q_hat, qd_hat (N, n) the estimates the control
     used; tau (N, n); readings (N, S) raw (faults included); selected (N, n) the sensor index
     per joint; centers (N, S, 2), generators (N, S, 2, g) the sets when ``log_sets``; events;
-    stop ("" if none), seed (the entropy of the run's generator, or None). A run that stops
+    stop ("" if none), seed ``(entropy, spawn_key)`` of the run's generator's SeedSequence
+    (None if it
+    has none). A run that stops
     ends at the stop's sample, whose control logs (q_hat, qd_hat, tau, selected) are NaN / 0.
     """
 
@@ -265,6 +267,6 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
         sensors=layout.names, t=np.arange(last + 1) * dt,
         **{name: v[cut] for name, v in logs.items()}, readings=readings[cut],
         selected=selected[cut], events=tuple(events), stop=data.scheme.stop,
-        seed=getattr(seed, "entropy", None),
+        seed=None if seed is None else (seed.entropy, tuple(seed.spawn_key)),
         centers=None if centers is None else centers[cut],
         generators=None if gens is None else gens[cut], faults=tuple(f for _, f in fault_at))
