@@ -106,9 +106,8 @@ class JointRunResult:
     used; tau (N, n); readings (N, S) raw (faults included); selected (N, n) the sensor index
     per joint; centers (N, S, 2), generators (N, S, 2, g) the sets when ``log_sets``; events;
     stop ("" if none), seed ``(entropy, spawn_key)`` of the run's generator's SeedSequence
-    (None if it
-    has none). A run that stops
-    ends at the stop's sample, whose control logs (q_hat, qd_hat, tau, selected) are NaN / 0.
+    (None if it has none). A run that stops ends at the stop's sample, whose control logs
+    (q_hat, qd_hat, tau, selected) are NaN / 0.
     """
 
     sensors: tuple[str, ...]
