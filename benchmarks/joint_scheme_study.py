@@ -6,7 +6,7 @@ samples where the true state left a sensor's set (exact 2-D membership), trackin
 >= 0.2 rad/s: isolation delay, stops, tracking error after the fault on the motor-side sensor.
 Run i uses SeedSequence(root).spawn(N)[i].
 
-    PYTHONPATH=src python benchmarks/joint_scheme_study.py [--runs 10] [--duration 3]
+    PYTHONPATH=src python benchmarks/joint_scheme_study.py [--runs 10] [--duration 3] [--faults-only]
 """
 
 from __future__ import annotations
@@ -64,10 +64,11 @@ def frozen(runs, root):
     for i, ss in enumerate(np.random.SeedSequence(root).spawn(runs * n)):
         rng = np.random.default_rng(ss)
         j = i % n
-        ref = SineReference(robot, np.full(n, 0.3), rng.uniform(1.0, 2.0, n),
+        ref = SineReference(robot, np.full(n, 0.3), rng.uniform(1.5, 2.0, n),
                             rng.uniform(0, 2 * np.pi, n))
-        # a fault instant in [0.3, 1.3] s where the reference speed of joint j is >= 0.25
-        ts = np.arange(0.3, 1.3, 1e-3)
+        # a fault instant in [0.3, 2.3] s (more than half a period) where the reference speed
+        # of joint j is >= 0.25 rad/s
+        ts = np.arange(0.3, 2.3, 1e-3)
         w, ph = ref.angular_frequency[j], ref.phase[j]
         speed = np.abs(0.3 * w * np.cos(w * ts + ph))
         t_f = float(rng.choice(ts[speed >= 0.25]))
@@ -91,7 +92,11 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=10)
     ap.add_argument("--duration", type=float, default=3.0)
+    ap.add_argument("--faults-only", action="store_true")
     a = ap.parse_args()
+    if a.faults_only:
+        frozen(max(1, a.runs // 2), 106)
+        return
     healthy("panda", a.runs, a.duration, True, "model", 101)
     healthy("panda", a.runs, a.duration, False, "model", 102)
     healthy("ur5", a.runs, a.duration, True, "model", 103)
