@@ -1,6 +1,7 @@
 """Cold and cached cost of the proven model-error bounds and of the model-derived Ω.
 
     PYTHONPATH=src python benchmarks/bench_bounds.py [--cells 32 64 4 4]
+    PYTHONPATH=src python benchmarks/bench_bounds.py --smoke   # 16 cells: does the script run
 
 Cold: computed into an empty temporary cache directory. Cached: loaded from that directory by
 a fresh call (in-memory memo cleared), median of 20 loads, and once in a new process
@@ -27,8 +28,11 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cells", type=int, nargs=4, default=list(mb.DEFAULT_CELLS))
     ap.add_argument("--shrink", action="store_true", help="also the cell-count study")
+    ap.add_argument("--smoke", action="store_true",
+                    help="2 x 2 x 2 x 2 cells, 3 loads: check that the script runs")
     args = ap.parse_args()
-    cells = tuple(args.cells)
+    cells = (2, 2, 2, 2) if args.smoke else tuple(args.cells)
+    n_loads = 3 if args.smoke else 20
     with tempfile.TemporaryDirectory() as d:
         t = time.perf_counter()
         mb.envelope_bounds(CRS_A465, cells, cache_dir=d)
@@ -38,7 +42,7 @@ def main() -> None:
         t_om = time.perf_counter() - t
         print(f"cold: envelope bounds {cells} {t_env:.1f} s, model Omega {t_om:.1f} s")
         loads = []
-        for _ in range(20):
+        for _ in range(n_loads):
             mb._MEMO.clear()
             t = time.perf_counter()
             mb.envelope_bounds(CRS_A465, cells, cache_dir=d)

@@ -17,6 +17,7 @@ A baseline is any other checkout's ``src``, e.g. the code before issue 13::
     python benchmarks/bench_campaign.py --baseline /tmp/base/src [--runs 400] [--repeats 3]
 
 (the baseline's numba kernels compile on its first use: run it once before timing).
+``--smoke``: 4 runs, one repeat (checks that the script runs; the rate means nothing).
 """
 
 from __future__ import annotations
@@ -74,7 +75,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--baseline", type=Path, default=None,
                     help="src directory of the code to compare with")
+    ap.add_argument("--smoke", action="store_true", help="4 runs, 1 repeat: does it run")
     args = ap.parse_args()
+    if args.smoke:
+        args.runs, args.repeats = 4, 1
     versions = {"this code": REPO / "src"}
     if args.baseline is not None:
         versions["baseline"] = args.baseline.resolve()

@@ -9,13 +9,15 @@ Run it for two versions to compare::
 
     PYTHONPATH=src python benchmarks/bench_campaign_overhead.py 60
     PYTHONPATH=BASE/src python benchmarks/bench_campaign_overhead.py 60
+
+``--smoke``: 2 runs (checks that the script runs).
 """
 
 from __future__ import annotations
 
+import argparse
 import functools
 import json
-import sys
 import time
 
 from zonoftc.experiments import campaign as C
@@ -23,7 +25,11 @@ from zonoftc.sim import fast as F
 
 
 def main() -> None:
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 60
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("n", nargs="?", type=int, default=60, help="runs timed")
+    ap.add_argument("--smoke", action="store_true", help="2 runs: does the script run")
+    args = ap.parse_args()
+    n = 2 if args.smoke else args.n
     loop = [0.0]
     orig = F.FastInputs.run
 

@@ -1,7 +1,7 @@
 """Cold design time of all gains vs cache load time, plus the fastest feasible rates.
 
 Run: ``python benchmarks/bench_design.py [--repeats 3]``. Numbers go to docs/performance.md, never into
-assertions.
+assertions. ``--smoke``: one repeat, no rate bisections (checks that the script runs).
 """
 
 from __future__ import annotations
@@ -44,7 +44,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-rates", action="store_true", help="skip the rate bisections")
+    ap.add_argument("--smoke", action="store_true", help="1 repeat, no rates: does it run")
     args = ap.parse_args()
+    if args.smoke:
+        args.repeats, args.no_rates = 1, True
     cold, load = [], []
     for _ in range(args.repeats):
         with tempfile.TemporaryDirectory() as d:

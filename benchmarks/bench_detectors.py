@@ -2,6 +2,7 @@
 four-pair sim 2 (`scenarios/sim2_four_pairs.toml`), five repetitions, medians.
 
     python benchmarks/bench_detectors.py [--repeats 5] [--baseline /tmp/base/src] [--rounds 3]
+    python benchmarks/bench_detectors.py --smoke   # 0.3 s runs, once: does the script run
 
 With ``--baseline``, each version runs in its own processes (``PYTHONPATH`` = its ``src``),
 ``--rounds`` processes per version alternated, each timing every detector set ``--repeats``
@@ -26,13 +27,16 @@ VARIANTS = (("residual",), ("residual", "horizon"), ("residual", "acceleration")
             ("residual", "horizon", "acceleration"))
 
 
-def measure(repeats: int) -> dict[str, list[float]]:
-    """Loop CPU times [s] per detector set in this process (the code on ``sys.path``)."""
+def measure(repeats: int, duration: float | None = None) -> dict[str, list[float]]:
+    """Loop CPU times [s] per detector set in this process (the code on ``sys.path``);
+    ``duration``: runs of that length instead of the scenario's."""
     from zonoftc.scenario import load_scenario
     from zonoftc.sim.fast import FastInputs
     from zonoftc.sim.setup import prepare
 
     sc = load_scenario(REPO / SCENARIO)
+    if duration is not None:
+        sc = sc.with_overrides({"simulation.duration": duration, "faults": []})
     setups = {"+".join(d): prepare(sc.with_overrides({"diagnosis": {"detectors": list(d)}}))
               for d in VARIANTS}
     cpu: dict[str, list[float]] = {k: [] for k in setups}
@@ -73,11 +77,15 @@ def main() -> None:
                     help="src directory of the code to compare with")
     ap.add_argument("--rounds", type=int, default=3, help="processes per version (--baseline)")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--smoke", action="store_true", help="0.3 s runs, once: does it run")
     args = ap.parse_args()
     if args.child:
         print(json.dumps(measure(args.repeats)))
         return
     duration = 20.0  # scenarios/sim2_four_pairs.toml
+    if args.smoke:
+        _report(measure(1, 0.3), 0.3)
+        return
     print(f"{SCENARIO}: load average at the start {os.getloadavg()[0]:.1f} on "
           f"{os.cpu_count()} CPUs")
     if args.baseline is None:

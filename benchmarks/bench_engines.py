@@ -16,8 +16,10 @@ No assertions: the numbers go to docs/performance.md. Sections:
       are precomputed as sparse matrices once, so its time is a LOWER bound of the same step
       (the numpy and fast paths evaluate the scheduled model, eq. 8, and the model-error terms
       every step). ZonoOpt's ``reduce_order`` uses its own method, not Combastel's.
-(b) Realtime factor (simulated s / wall s) of the 20 s paper simulation 1 with 2 and 4 pairs and
-    of sim2_four_pairs (the default detectors): reference once; fast in new processes, this
+(b) Realtime factor (simulated s / wall s) of the 20 s paper simulation 1 with 2 and 4 pairs (the
+    paper's preset: eq. 19 alone) and of the default configuration (``sim2_four_pairs``: the
+    residual, horizon and acceleration tests and the fail-safe layer, with its four pairs and
+    with two, S1H-S2E and S1E-S2E): reference once; fast in new processes, this
     code and (``--baseline SRC``) other code, alternated, each the median of 3 runs after a
     warm-up; the loop alone and the whole ``run_fast`` call.
 (c) Compile and cache: a new process imports zonoftc and runs a 0.1 s scenario with the fast
@@ -27,6 +29,10 @@ No assertions: the numbers go to docs/performance.md. Sections:
     and the baseline (2 workers), new processes (``bench_campaign.py``'s measurement).
 
 Run: python benchmarks/bench_engines.py [--reps 3000] [--skip-reference] [--baseline SRC]
+
+``--smoke``: every section on a tiny case (0.3 s runs, few repetitions, four campaign runs, the
+compile section on the current numba cache only), to check that the script runs; its numbers
+mean nothing.
 
 e.g. today's engine side by side: ``git archive 7f0bc85 src scenarios | tar -x -C /tmp/base``,
 then ``--baseline /tmp/base/src`` (run the baseline once before, so that its numba kernels are
@@ -62,6 +68,7 @@ numba = F.numba
 
 REPO = Path(__file__).resolve().parents[1]
 SIM1 = REPO / "scenarios" / "paper_sim1.toml"
+SIM2_FOUR = REPO / "scenarios" / "sim2_four_pairs.toml"
 ALL_PAIRS = ["S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E"]
 BLOCK = 100
 
@@ -203,10 +210,16 @@ def _time_calls(fn, reps: int) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- (b) realtime factor
-#: (label, scenario, pairs or None for the scenario's own) of section (b)
-RT_CASES = (("paper sim 1, 2 pairs", SIM1, None), ("paper sim 1, 4 pairs", SIM1, ALL_PAIRS),
-            ("sim2_four_pairs (default detectors), 4 pairs",
-             REPO / "scenarios" / "sim2_four_pairs.toml", None))
+#: (label, scenario, pairs or None for the scenario's own) of section (b): the paper's preset
+#: and the default configuration (what a scenario gets when it does not say otherwise)
+RT_CASES = (("paper preset: sim 1, 2 pairs", SIM1, None),
+            ("paper preset: sim 1, 4 pairs", SIM1, ALL_PAIRS),
+            ("default configuration: sim2_four_pairs, 4 pairs", SIM2_FOUR, None),
+            ("default configuration: sim2_four_pairs, 2 pairs", SIM2_FOUR,
+             ["S1H-S2E", "S1E-S2E"]))
+#: loop targets of section (b)
+RT_TARGETS = {RT_CASES[0][0]: "500x", RT_CASES[1][0]: "300x", RT_CASES[2][0]: "500x",
+              RT_CASES[3][0]: "800x"}
 
 _RT_CHILD = r"""
 import json, statistics, sys, time
@@ -214,10 +227,13 @@ from zonoftc.scenario import load_scenario
 from zonoftc.sim import fast as F
 from zonoftc.sim.setup import prepare
 out = {}
+duration = float(sys.argv[3])
 for label, path, pairs in json.loads(sys.argv[1]):
     sc = load_scenario(path)
     if pairs is not None:
         sc = sc.with_overrides({"estimators.pairs": pairs})
+    if duration > 0:
+        sc = sc.with_overrides({"simulation.duration": duration, "faults": []})
     setup = prepare(sc)
     F.run_fast(setup)  # warm-up: numba cache load (or compile)
     calls, loops = [], []
@@ -232,24 +248,28 @@ print(json.dumps(out))
 """
 
 
-def _rt_child(src: Path, runs: int) -> dict[str, dict[str, float]]:
-    """Section (b) in a new process with ``PYTHONPATH=src``: medians of `runs` runs per case."""
+def _rt_child(src: Path, runs: int, duration: float = 0.0) -> dict[str, dict[str, float]]:
+    """Section (b) in a new process with ``PYTHONPATH=src``: medians of `runs` runs per case
+    (``duration`` > 0: runs of that length, without faults)."""
     cases = json.dumps([(label, str(path), pairs) for label, path, pairs in RT_CASES])
     env = {**os.environ, "PYTHONPATH": str(src)}
-    res = subprocess.run([sys.executable, "-c", _RT_CHILD, cases, str(runs)], env=env,
+    res = subprocess.run([sys.executable, "-c", _RT_CHILD, cases, str(runs), str(duration)],
+                         env=env,
                          capture_output=True, text=True, check=False, cwd=REPO)
     if res.returncode != 0:
         raise SystemExit(f"{src}: {res.stderr.strip().splitlines()[-1:]}")
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
-def bench_realtime(versions: dict[str, Path], rounds: int, skip_reference: bool):
+def bench_realtime(versions: dict[str, Path], rounds: int, skip_reference: bool,
+                   runs: int = 3, duration: float = 0.0):
     """Realtime factors per case and version (medians over `rounds` alternated processes, each
-    the median of 3 runs after a warm-up), and the reference engine's (one run, in-process)."""
+    the median of `runs` runs after a warm-up), and the reference engine's (one run,
+    in-process)."""
     per: dict[str, list[dict[str, dict[str, float]]]] = {v: [] for v in versions}
     for _ in range(rounds):
         for name, src in versions.items():
-            per[name].append(_rt_child(src, 3))
+            per[name].append(_rt_child(src, runs, duration))
     fast = {name: {label: {key: statistics.median(r[label][key] for r in rs)
                            for key in ("simulated", "call", "loop")}
                    for label, _, _ in RT_CASES}
@@ -292,7 +312,12 @@ def _child(engine: str, cache_dir: str) -> tuple[float, float, float]:
     return total, imp, run
 
 
-def bench_compile() -> dict[str, tuple[float, float, float]]:
+def bench_compile(smoke: bool = False) -> dict[str, tuple[float, float, float]]:
+    """The rows of section (c); ``smoke``: the cached row only, on this process's numba cache
+    (no compile)."""
+    if smoke:
+        cache = os.environ["NUMBA_CACHE_DIR"]
+        return {"reference": _child("reference", cache), "fast, cached": _child("fast", cache)}
     with tempfile.TemporaryDirectory() as cache:
         baseline = _child("reference", cache)
         first = _child("fast", cache)
@@ -330,7 +355,14 @@ def main(argv: list[str] | None = None) -> None:
                     help="alternated processes per version in (b)")
     ap.add_argument("--campaign-runs", type=int, default=300)
     ap.add_argument("--campaign-repeats", type=int, default=2)
+    ap.add_argument("--smoke", action="store_true",
+                    help="tiny cases: check that the script runs (numbers meaningless)")
     args = ap.parse_args(argv)
+    duration, rt_runs = 0.0, 3
+    if args.smoke:
+        args.reps, args.rounds, args.skip_reference = 200, 1, True
+        args.campaign_runs, args.campaign_repeats = 4, 1
+        duration, rt_runs = 0.3, 1
     versions = {"this code": REPO / "src"}
     if args.baseline is not None:
         versions["baseline"] = args.baseline.resolve()
@@ -358,15 +390,17 @@ def main(argv: list[str] | None = None) -> None:
           f"of blocks of {BLOCK} steps; zonoopt: set operations only, matrices precomputed, a "
           "lower bound)\n")
 
-    fast, ref = bench_realtime(versions, args.rounds, args.skip_reference)
-    print("### (b) realtime factor, 20 s runs (simulated s / wall s, one core)\n")
-    print(f"fast: each version in {args.rounds} alternated new processes, each the median of 3 "
+    fast, ref = bench_realtime(versions, args.rounds, args.skip_reference, rt_runs, duration)
+    length = f"{duration:g} s runs (smoke)" if duration else "20 s runs"
+    print(f"### (b) realtime factor, {length} (simulated s / wall s, one core)\n")
+    print(f"fast: each version in {args.rounds} alternated new processes, each the median of "
+          f"{rt_runs} "
           "runs after a warm-up; `loop` = the compiled loop (summary.json `wall_time_s`), "
           "`call` = the whole `run_fast` (inputs, loop, events, result). Reference engine: one "
           "run, in-process.\n")
     names = list(versions)
     head = " | ".join(f"{n}: loop / call" for n in names)
-    print(f"| case | reference | {head} | target (loop, issue 13) |")
+    print(f"| case | reference | {head} | target (loop) |")
     print("|---|---:|" + "---:|" * len(names) + "---:|")
     for label, _, _ in RT_CASES:
         r = ref.get(label)
@@ -374,7 +408,7 @@ def main(argv: list[str] | None = None) -> None:
         for n in names:
             v = fast[n][label]
             cells.append(f"{v['simulated'] / v['loop']:.0f}x / {v['simulated'] / v['call']:.0f}x")
-        target = {"paper sim 1, 2 pairs": "500x", "paper sim 1, 4 pairs": "300x"}.get(label, "-")
+        target = RT_TARGETS.get(label, "-")
         r_s = f"{r:.2f}x" if r else ("-" if label not in ref else "skipped")
         print(f"| {label} | {r_s} | {' | '.join(cells)} | {target} |")
     if "baseline" in fast:
@@ -382,7 +416,7 @@ def main(argv: list[str] | None = None) -> None:
             f"{label} {fast['baseline'][label]['loop'] / fast['this code'][label]['loop']:.2f}x"
             for label, _, _ in RT_CASES))
 
-    comp = bench_compile()
+    comp = bench_compile(args.smoke)
     print("\n### (c) new process: import + 0.1 s scenario [s]\n")
     print("| run | process wall | import | simulate | overhead vs reference |")
     print("|---|---:|---:|---:|---:|")

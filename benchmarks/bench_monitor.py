@@ -12,6 +12,7 @@ Also timed, as a breakdown: the compiled kernel alone on the monitor's struct
 simulation's per-sample cost (``run_fast``, controller and plant) for the same pairs.
 
 Run: python benchmarks/bench_monitor.py [--pairs 4] [--seconds 5] [--block 1000]
+(``--smoke``: 0.5 s in blocks of 100, one pass: checks that the script runs)
 """
 
 from __future__ import annotations
@@ -50,7 +51,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds replayed")
     ap.add_argument("--block", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=3, help="passes over the log")
+    ap.add_argument("--smoke", action="store_true", help="0.5 s, 1 pass: does it run")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.seconds, args.block, args.repeats = 0.5, 100, 1
 
     pairs = ALL_PAIRS[: args.pairs]
     sc = load_scenario(REPO / "scenarios" / "paper_sim1.toml").with_overrides(

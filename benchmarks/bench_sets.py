@@ -4,7 +4,7 @@ The step mirrors eq. (18) of [Seed]: a 4x4 map of a 26-generator zonotope, the s
 2-generator (L_i V_i) and a 4-generator (E Omega) zonotope, translation by the known input
 terms, reduction back to 20 generators, and the interval hull used by the 0 in box(R) test.
 
-Run: python benchmarks/bench_sets.py [--reps 20000]
+Run: python benchmarks/bench_sets.py [--reps 20000]   (``--smoke``: 300 repetitions)
 """
 
 from __future__ import annotations
@@ -49,7 +49,10 @@ def _time(fn, reps: int) -> np.ndarray:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reps", type=int, default=20000)
+    parser.add_argument("--smoke", action="store_true", help="300 repetitions: does it run")
     args = parser.parse_args(argv)
+    if args.smoke:
+        args.reps = 300
     print(f"machine: {platform.platform()} | {platform.processor() or platform.machine()}")
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
     print(f"observer step n=4, 26 -> 32 -> 20 generators, {args.reps} repetitions")

@@ -13,6 +13,7 @@ wrapper), from the repository root, output into a temporary directory.
 
     python benchmarks/bench_startup.py [--repeats 5] [--baseline /tmp/base/src]
         [--only run-noplots run reproduce-noplots reproduce]
+    python benchmarks/bench_startup.py --smoke   # `run --no-plots` once: does the script run
 """
 
 from __future__ import annotations
@@ -68,7 +69,10 @@ def main() -> None:
     ap.add_argument("--baseline", type=Path, default=None,
                     help="src directory of the code to compare with")
     ap.add_argument("--only", nargs="+", choices=list(COMMANDS), default=list(COMMANDS))
+    ap.add_argument("--smoke", action="store_true", help="run-noplots once: does it run")
     args = ap.parse_args()
+    if args.smoke:
+        args.repeats, args.only = 1, ["run-noplots"]
     versions = {"this code": REPO / "src"}
     if args.baseline is not None:
         versions["baseline"] = args.baseline.resolve()

@@ -1,6 +1,7 @@
 """Where the two engines part over a full-length run, and whether their decisions agree.
 
     python benchmarks/engines_agreement.py paper_sim2        # or paper_sim1; optional duration
+    python benchmarks/engines_agreement.py --smoke           # paper_sim1 for 0.2 s
 
 Prints, per logged array, the first sample where the engines differ at all and where they
 differ by more than 1e-12, the largest difference, the samples with different alarm flags and
@@ -8,7 +9,7 @@ selected pairs, and whether the event lists are equal (docs/assumptions.md, "Eng
 runs"; the invariants are tested in tests/sim/test_engines_full_length.py).
 """
 
-import sys
+import argparse
 import time
 
 import numpy as np
@@ -47,4 +48,9 @@ def main(name: str, duration: float | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], float(sys.argv[2]) if len(sys.argv) > 2 else None)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("name", nargs="?", default="paper_sim2", help="scenarios/NAME.toml")
+    ap.add_argument("duration", nargs="?", type=float, default=None, help="[s]")
+    ap.add_argument("--smoke", action="store_true", help="paper_sim1 for 0.2 s: does it run")
+    a = ap.parse_args()
+    main("paper_sim1", 0.2) if a.smoke else main(a.name, a.duration)

@@ -6,13 +6,14 @@ relative hull the guard uses is inside it). Usage::
 
     python benchmarks/hull_extent.py scenarios/healthy.toml 40
     python benchmarks/hull_extent.py scenarios/healthy_rest.toml 40
+    python benchmarks/hull_extent.py --smoke   # healthy.toml, 2 runs: does the script run
 
 Prints per pair the largest excess over (q_min, q_max, ±qd_max) and the smallest margin to
 :func:`zonoftc.estimation.model_bounds.bounds_envelope` (negative: the guard would trip).
 """
 
+import argparse
 import json
-import sys
 
 import numpy as np
 
@@ -49,4 +50,9 @@ def main(path: str, n: int) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 40)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("path", nargs="?", default="scenarios/healthy.toml", help="a campaign")
+    ap.add_argument("n", nargs="?", type=int, default=40, help="its first n runs")
+    ap.add_argument("--smoke", action="store_true", help="healthy.toml, 2 runs: does it run")
+    a = ap.parse_args()
+    main("scenarios/healthy.toml", 2) if a.smoke else main(a.path, a.n)

@@ -1,6 +1,7 @@
 """Residual radii of every pair and the sim 2 detection delay, paper Ω against derived Ω.
 
     PYTHONPATH=src python benchmarks/omega_radii.py
+    PYTHONPATH=src python benchmarks/omega_radii.py --smoke   # healthy runs of 2 s
 
 Healthy version of paper_sim2 (no fault, all four pairs, 20 s, fast engine): median and
 maximum over t >= 1 s of the residual radius (half-width of □R, eq. 19) per pair and joint
@@ -9,6 +10,8 @@ docs/assumptions.md ("Model-derived Ω").
 """
 
 from __future__ import annotations
+
+import argparse
 
 import numpy as np
 
@@ -20,7 +23,8 @@ from zonoftc.sim.engine import simulate
 PAIRS4 = ["S1H-S2H", "S1H-S2E", "S1E-S2H", "S1E-S2E"]
 
 
-def main() -> None:
+def main(healthy_duration: float | None = None) -> None:
+    """``healthy_duration``: the healthy runs' length [s] instead of the scenario's."""
     base = load_scenario("scenarios/paper_sim2.toml")
     sim = base.simulation
     om = model_omega(CRS_A465, sim.dt, sim.substeps, 6)
@@ -29,6 +33,8 @@ def main() -> None:
     for label, omega in (("paper", list(PAPER_OMEGA)), ("model", "model")):
         sc = base.with_overrides({"faults": [], "estimators.pairs": PAIRS4,
                                   "noise.omega": omega})
+        if healthy_duration is not None:
+            sc = sc.with_overrides({"simulation.duration": healthy_duration})
         res = simulate(sc, engine="fast")
         keep = res.t >= 1.0
         rad = 0.5 * (res.R_upper - res.R_lower)[keep]  # (N, P, 2)
@@ -52,4 +58,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--smoke", action="store_true", help="healthy runs of 2 s: does it run")
+    main(2.0 if ap.parse_args().smoke else None)

@@ -13,6 +13,9 @@ the shares are approximate, the ranking is what to read. Needs ``perf`` and ``ad
 (binutils) on the PATH; nothing of this script is imported by zonoftc.
 
 Run: python benchmarks/profile_loop.py [SCENARIO] [--runs 200] [--pairs 4] [--top 25]
+
+``--smoke``: the shipped loop (no line tables, its numba cache: no build), two runs profiled;
+checks that the script and its tools work, every sample of the loop then reads "no source line".
 """
 
 from __future__ import annotations
@@ -54,13 +57,12 @@ def _child(scenario: str, runs: int, pairs: int, out: Path) -> None:
     (cres,) = kernel.overloads.values()
     addr = cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name)
     (out / "addr").write_text(f"{addr:x}\n")
-    obj = Path(os.environ["NUMBA_CACHE_DIR"]) / f"{kernel.py_func.__qualname__}.o"
-    try:  # the object code exists only in the process that compiled the loop
+    obj = out / f"{kernel.py_func.__qualname__}.o"
+    try:  # numba keeps the object code, also of a loop loaded from its cache
         obj.write_bytes(cres.library.serialize_using_object_code()[2][0])
     except RuntimeError:
-        if not obj.exists():
-            sys.exit(f"profile_loop: the loop came from numba's cache without its object code; "
-                     f"remove {os.environ['NUMBA_CACHE_DIR']} and run again")
+        sys.exit(f"profile_loop: the loop came from numba's cache without its object code; "
+                 f"remove {os.environ['NUMBA_CACHE_DIR']} and run again")
     (out / "obj").write_text(str(obj))
 
 
@@ -118,6 +120,8 @@ def main(argv: list[str] | None = None) -> None:
                     help="4: all four sensor pairs; 0: the scenario's")
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--child", help=argparse.SUPPRESS)
+    ap.add_argument("--smoke", action="store_true",
+                    help="the shipped loop, 2 runs: do the script and its tools work")
     a = ap.parse_args(argv)
     if a.child:
         _child(a.scenario, a.runs, a.pairs, Path(a.child))
@@ -125,14 +129,24 @@ def main(argv: list[str] | None = None) -> None:
     for tool in ("perf", "addr2line", "nm"):
         if shutil.which(tool) is None:
             sys.exit(f"profile_loop: needs {tool} on the PATH")
+    with tempfile.TemporaryDirectory() as tmp:  # perf may be present but not allowed to record
+        probe = subprocess.run(["perf", "record", "-q", "-o", f"{tmp}/probe.data", "--", "true"],
+                               capture_output=True, text=True, check=False)
+    if probe.returncode != 0:
+        why = (probe.stderr.strip().splitlines() or ["no message"])[0]
+        sys.exit(f"profile_loop: perf cannot record here ({why}); see "
+                 f"/proc/sys/kernel/perf_event_paranoid")
     from zonoftc.sim.fast import _kernel_sources_digest  # the shipped cache's key
 
     cache = Path.home() / ".cache" / "zonoftc" / "numba-debuginfo" / _kernel_sources_digest()
     env = dict(os.environ, NUMBA_DEBUGINFO="1", NUMBA_BOUNDSCHECK="0", NUMBA_CACHE_DIR=str(cache))
+    if a.smoke:  # the shipped cache (this process's, set by zonoftc.sim.fast)
+        env, a.runs = dict(os.environ), 2
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         child = [sys.executable, __file__, a.scenario, "--pairs", str(a.pairs), "--child", tmp]
-        print("building the loop with line tables (6-8 min on a cold cache)...", flush=True)
+        print("building the loop with line tables (6-8 min on a cold cache)..." if not a.smoke
+              else "loading the shipped loop...", flush=True)
         subprocess.run([*child, "--runs", "1"], env=env, check=True)  # the compile, unprofiled
         print(f"profiling {a.runs} runs...", flush=True)
         subprocess.run(["perf", "record", "-q", "-F", "2000", "-o", str(out / "perf.data"),

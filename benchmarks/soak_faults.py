@@ -19,6 +19,7 @@ Rows that a damaged WAL destroyed are counted apart: they were committed, then l
 log, and the resume computed them again.
 
     python benchmarks/soak_faults.py [--campaigns 50] [--runs 20] [--seed 0] [--keep DIR]
+    python benchmarks/soak_faults.py --smoke   # one campaign of 4 runs: does the script run
 
 Exits 1 if any campaign lost, duplicated or changed a row, or a command misbehaved.
 """
@@ -167,7 +168,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--keep", type=Path, default=None, help="Keep the directories here.")
+    ap.add_argument("--smoke", action="store_true", help="1 campaign of 4 runs: does it run")
     args = ap.parse_args()
+    if args.smoke:
+        args.campaigns, args.runs = 1, 4
     root = Path(tempfile.mkdtemp(prefix="zonoftc-soak-")) if args.keep is None else args.keep
     root.mkdir(parents=True, exist_ok=True)
     toml = campaign_toml(root / "soak.toml", args.runs)

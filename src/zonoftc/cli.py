@@ -84,11 +84,24 @@ def ignore_file_size_signal() -> None:
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 
 
+def _notice_line(message: str) -> None:
+    """A compile notice as one line on stderr (no progress bar to show it in)."""
+    print(f"zonoftc: {message}...", file=sys.stderr, flush=True)
+
+
 @contextmanager
 def progress_bar(label: str, quiet: bool) -> Iterator[Callable[[int, int], None] | None]:
-    """A rich progress bar on stderr (off when quiet or when stderr is not a terminal)."""
+    """A rich progress bar on stderr (off when quiet or when stderr is not a terminal).
+
+    While the compiled engine compiles its kernels (once a machine,
+    :mod:`zonoftc.sim.compile_cache`), the bar's label says so and its clock counts; without a
+    bar, one line on stderr says so. Nothing is shown when the kernels load from the cache.
+    """
+    from zonoftc.sim.compile_cache import compile_notice
+
     if quiet or not sys.stderr.isatty():
-        yield None
+        with compile_notice(_notice_line):
+            yield None
         return
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
@@ -101,9 +114,13 @@ def progress_bar(label: str, quiet: bool) -> Iterator[Callable[[int, int], None]
         task = prog.add_task(label, total=1)
 
         def update(done: int, total: int) -> None:
-            prog.update(task, completed=done, total=total)
+            prog.update(task, completed=done, total=total, description=label)
 
-        yield update
+        def notice(message: str) -> None:
+            prog.update(task, description=f"{label}: {message}")
+
+        with compile_notice(notice):
+            yield update
 
 
 def _params(path: Path | None):

@@ -282,15 +282,15 @@ class Monitor:
     def _first_call(self, k: int, use_ref: bool, st) -> int:
         """The step kernel through numba's dispatcher (it compiles or loads the code), after
         which :meth:`step` calls the compiled entry point directly."""
-        rc = F._monitor_sample(k, use_ref, st)
-        self._kernel = F.monitor_entry(st)
-        return rc
+        self._kernel = F.monitor_entry(st)  # compiles or loads, once a machine
+        return F._monitor_sample(k, use_ref, st)
 
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the step kernel, on throwaway buffers: the
         monitor's state is not touched."""
         st = self._struct(F.controller_state(self._setup, self._x0, F.LANES), *self._buffers(),
                           self._y_hold.copy())
+        F.monitor_entry(st)  # compiles or loads, once a machine (fast.monitor_entry)
         F._monitor_sample(0, False, st)
         F._monitor_sample(0, True, st)
         self._kernel = F.monitor_entry(self._st)

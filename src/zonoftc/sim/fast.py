@@ -89,9 +89,10 @@ def _kernel_sources_digest() -> str:
     return h.hexdigest()[:16]
 
 
+_SOURCES_DIGEST = _kernel_sources_digest()
 os.environ.setdefault(
     "NUMBA_CACHE_DIR",
-    str(Path.home() / ".cache" / "zonoftc" / "numba" / _kernel_sources_digest()),
+    str(Path.home() / ".cache" / "zonoftc" / "numba" / _SOURCES_DIGEST),
 )
 
 import functools
@@ -137,6 +138,7 @@ from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
 from zonoftc.sensors import JOINT_OF, TIME_EPS
 from zonoftc.sets.zonotope import BOX_MARGIN_ULPS
 from zonoftc.sim import simd
+from zonoftc.sim.compile_cache import compiling
 from zonoftc.sim.results import SimulationResult
 from zonoftc.sim.setup import (
     BRAKE_DECELERATION,
@@ -1732,7 +1734,8 @@ def monitor_entry(st: MonitorBuffers):
     """
     sig = (numba.types.int64, numba.types.boolean, numba.typeof(st))
     if sig not in _monitor_sample.overloads:
-        _monitor_sample.compile(sig)
+        with compiling(_monitor_sample.py_func.__qualname__, _SOURCES_DIGEST):  # once a machine
+            _monitor_sample.compile(sig)
     return _monitor_sample.overloads[sig].entry_point
 
 
@@ -2175,12 +2178,15 @@ class FastInputs:
         """Type the loop's arguments and load its machine code (numba's on-disk cache, or a
         compile), without running a sample: what the first :meth:`run` would pay, paid before
         the loop's timer starts (``realtime_factor`` is the loop alone). Once per
-        process: later runs (a campaign worker's) find the loaded code and skip the typing."""
+        process: later runs (a campaign worker's) find the loaded code and skip the typing.
+        Processes that warm at once compile once (:func:`compile_cache.compiling`: the others
+        wait, then load the code from the cache)."""
         if self._kernel.signatures:
             return
         args = (0, 0, 0, self.ctrl, self.plant, self.cstate, self.pstate, self.out,
                 self.sim_logs, self.scr, self.lscr)
-        self._kernel.compile(tuple(numba.typeof(a) for a in args))
+        with compiling(self._kernel.py_func.__qualname__, _SOURCES_DIGEST):
+            self._kernel.compile(tuple(numba.typeof(a) for a in args))
 
     def run(self, k0: int, k1: int, rb: int = 0) -> None:
         """Advance the loop over samples k0..k1-1, sample k in row k − rb (:func:`_run_chunk`)."""
