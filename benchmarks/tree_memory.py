@@ -5,11 +5,13 @@ compile side by side, so what the machine must hold is the sum over the tree at 
 This script starts the command, samples the resident set size of the command and all its
 descendants (psutil) every ``--interval`` seconds, and prints the wall time, the peak of the
 tree's summed RSS, the peak of its largest process, the most processes seen at once and the
-load average before and after (the machine may be shared: say so beside the numbers).
+load average before and after (the machine may be shared: say so beside the numbers), and the
+CPU time (user + sys) of the whole tree, which depends much less on the other load.
 
 ``--cold`` gives the command new, empty numba and design caches (``NUMBA_CACHE_DIR``,
 ``ZONOFTC_CACHE_DIR`` in a temporary directory, removed afterwards): a first run on a fresh
-install. ``--count-compiles`` counts the compiles of the simulation loop's kernel the command's
+install (``--numba-cache DIR``: that numba cache instead, kept afterwards: give a new
+directory). ``--count-compiles`` counts the compiles of the simulation loop's kernel the command's
 processes logged (``zonoftc.sim.compile_cache``'s ``ZONOFTC_COMPILE_LOG``).
 
     python benchmarks/tree_memory.py [--cold] [--count-compiles] [--json] -- zonoftc reproduce --no-plots -q -o /tmp/out
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -52,6 +55,7 @@ def tree_rss(proc: psutil.Process) -> tuple[int, int, int]:
 def measure(cmd: list[str], env: dict[str, str], interval: float = 0.2) -> dict:
     """Run ``cmd`` to its end; the tree's peaks, the wall time and the exit code."""
     load0 = os.getloadavg()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, env=env)
     ps = psutil.Process(proc.pid)
@@ -62,7 +66,10 @@ def measure(cmd: list[str], env: dict[str, str], interval: float = 0.2) -> dict:
         peak_n = max(peak_n, n)
         time.sleep(interval)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the tree's reaped processes
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return {"command": cmd, "returncode": proc.returncode, "wall_s": round(wall, 2),
+            "cpu_s": round(cpu, 2),
             "peak_tree_rss_mb": round(peak_total / 1e6), "peak_process_rss_mb":
             round(peak_largest / 1e6), "max_processes": peak_n,
             "load_before": [round(v, 2) for v in load0],
@@ -72,6 +79,8 @@ def measure(cmd: list[str], env: dict[str, str], interval: float = 0.2) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cold", action="store_true", help="new empty numba and design caches")
+    ap.add_argument("--numba-cache", type=Path, default=None,
+                    help="with --cold: this numba cache directory (kept)")
     ap.add_argument("--count-compiles", action="store_true",
                     help="count the loop compiles the processes log")
     ap.add_argument("--interval", type=float, default=0.2, help="sampling period [s]")
@@ -89,7 +98,7 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="zonoftc-tree-"))
     try:
         if args.cold:
-            env["NUMBA_CACHE_DIR"] = str(tmp / "numba")
+            env["NUMBA_CACHE_DIR"] = str(args.numba_cache or tmp / "numba")
             env["ZONOFTC_CACHE_DIR"] = str(tmp / "designs")
         log = tmp / "compiles.log"
         if args.count_compiles:

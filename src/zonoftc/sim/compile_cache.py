@@ -15,6 +15,17 @@ side by side while the same kernel compiles once. ``<digest>`` is the kernels' s
 releases its lock when the holder ends, also when it is killed, so a crashed compile never blocks
 another process: the next one compiles.
 
+The compile's memory: numba inlines the ``inline="always"`` kernels into the loop at the level
+of its IR, and to inline a callee it deep-copies the callee's IR block by block, each block with
+a copy of the callee's whole variable scope (every variable of the function): blocks times
+variables objects per inlined call, twice (numba keeps an unmodified copy too), for callees that
+hold hundreds of inlined kernels themselves. Measured (numba's ``run_pass`` events, a cold compile
+of the loop with two pairs): that pass held 3.7 of the 4.0 GB peak and 186 of 277 s. While
+:func:`compiling` runs, the blocks copied from one scope share one copy of it
+(:class:`_ScopeSharingCopy`), the way the callee's own blocks share one scope and the inlined
+blocks are then given the caller's: the same IR, so the same machine code, at a fraction of
+the memory.
+
 A caller may be told when a process really compiles (not when it loads from the cache or the code
 is already in the process): :func:`compile_notice` installs a callback that receives
 :data:`COMPILE_MESSAGE` (or :data:`WAIT_MESSAGE` while another process holds the lock); the
@@ -29,6 +40,7 @@ import fcntl
 import os
 import time
 import warnings
+import weakref
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -124,10 +136,63 @@ def compiling(kernel: str, digest: str) -> Iterator[None]:
             except BlockingIOError:
                 _notify(WAIT_MESSAGE)
                 fcntl.flock(fd, fcntl.LOCK_EX)
-        with event.install_listener("numba:compile", seen):
+        with event.install_listener("numba:compile", seen), _shared_scope_copies():
             yield
         _log(kernel, seen.compiled, time.perf_counter() - t0)
     finally:
         if fd >= 0:
             fcntl.flock(fd, fcntl.LOCK_UN)
             os.close(fd)
+
+
+class _ScopeSharingCopy:
+    """The ``copy`` module as numba's inliner (``numba.core.inline_closurecall``) sees it while
+    :func:`compiling` runs: ``deepcopy(block)`` of an IR block copies the block with its scope
+    copied once per source scope (shared by every block copied from that scope) instead of
+    once per block; everything else is the real ``copy``.
+
+    numba's ``InlineWorker.inline_ir`` copies a callee's IR with one ``copy.deepcopy`` per
+    block, and an ``ir.Var`` deep-copies its ``scope``, which holds every variable of the
+    function: a scope copy per block. Only the first block's copy is then used (the inliner
+    asserts one scope, renames the callee's variables in it and finally points every inlined
+    block at the caller's scope), so sharing one copy gives the same IR. The copy of a scope is
+    dropped when the scope it was made from is freed.
+    """
+
+    def __init__(self, real) -> None:
+        self._real = real
+        self._scopes: dict[int, tuple] = {}
+
+    def __getattr__(self, name: str):
+        return getattr(self._real, name)
+
+    def deepcopy(self, x, memo=None, _nil=()):
+        from numba.core import ir
+
+        if memo is not None or type(x) is not ir.Block:
+            return self._real.deepcopy(x, memo)
+        scope = x.scope
+        key = id(scope)
+        entry = self._scopes.get(key)
+        if entry is None or entry[0]() is not scope:
+            ref = weakref.ref(scope, lambda _r, k=key, s=self._scopes: s.pop(k, None))
+            entry = (ref, self._real.deepcopy(scope))
+            self._scopes[key] = entry
+        return self._real.deepcopy(x, {key: entry[1]})
+
+
+@contextlib.contextmanager
+def _shared_scope_copies() -> Iterator[None]:
+    """:class:`_ScopeSharingCopy` in numba's inliner for the duration (numba compiles under its
+    own global lock, so no other compile sees it)."""
+    from numba.core import inline_closurecall as icc
+
+    real = icc.copy
+    if isinstance(real, _ScopeSharingCopy):  # nested: already in place
+        yield
+        return
+    icc.copy = _ScopeSharingCopy(real)
+    try:
+        yield
+    finally:
+        icc.copy = real
