@@ -1,7 +1,7 @@
 """Cold and cached cost of the proven model-error bounds and of the model-derived Ω.
 
     PYTHONPATH=src python benchmarks/bench_bounds.py [--cells 32 64 4 4]
-    PYTHONPATH=src python benchmarks/bench_bounds.py --smoke   # 16 cells: does the script run
+    PYTHONPATH=src python benchmarks/bench_bounds.py --smoke   # 16 cells, Ω from the user's cache
 
 Cold: computed into an empty temporary cache directory. Cached: loaded from that directory by
 a fresh call (in-memory memo cleared), median of 20 loads, and once in a new process
@@ -38,7 +38,8 @@ def main() -> None:
         mb.envelope_bounds(CRS_A465, cells, cache_dir=d)
         t_env = time.perf_counter() - t
         t = time.perf_counter()
-        om = mb.model_omega(CRS_A465, 1e-3, 4, 6, cache_dir=d)
+        om_dir = None if args.smoke else d  # smoke: Ω from the user's cache (25 s cold)
+        om = mb.model_omega(CRS_A465, 1e-3, 4, 6, cache_dir=om_dir)
         t_om = time.perf_counter() - t
         print(f"cold: envelope bounds {cells} {t_env:.1f} s, model Omega {t_om:.1f} s")
         loads = []
@@ -46,14 +47,14 @@ def main() -> None:
             mb._MEMO.clear()
             t = time.perf_counter()
             mb.envelope_bounds(CRS_A465, cells, cache_dir=d)
-            mb.model_omega(CRS_A465, 1e-3, 4, 6, cache_dir=d)
+            mb.model_omega(CRS_A465, 1e-3, 4, 6, cache_dir=om_dir)
             loads.append(time.perf_counter() - t)
         print(f"cached (both, in process): median {1e3 * np.median(loads):.1f} ms")
         code = ("import time; t=time.perf_counter(); "
                 "from zonoftc.estimation import model_bounds as mb; "
                 "from zonoftc.robot.params import CRS_A465; "
                 f"mb.envelope_bounds(CRS_A465, {cells!r}, cache_dir={d!r}); "
-                f"mb.model_omega(CRS_A465, 1e-3, 4, 6, cache_dir={d!r}); "
+                f"mb.model_omega(CRS_A465, 1e-3, 4, 6, cache_dir={om_dir!r}); "
                 "print(f'{1e3*(time.perf_counter()-t):.1f}')")
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                              env=os.environ.copy(), check=True).stdout.strip()

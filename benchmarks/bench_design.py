@@ -1,7 +1,8 @@
 """Cold design time of all gains vs cache load time, plus the fastest feasible rates.
 
 Run: ``python benchmarks/bench_design.py [--repeats 3]``. Numbers go to docs/performance.md, never into
-assertions. ``--smoke``: one repeat, no rate bisections (checks that the script runs).
+assertions. ``--smoke``: one pair's design from the user's design cache (no cold design), no
+observer/feedback listing and no rate bisections (checks that the script runs).
 """
 
 from __future__ import annotations
@@ -46,16 +47,18 @@ def main() -> None:
     ap.add_argument("--no-rates", action="store_true", help="skip the rate bisections")
     ap.add_argument("--smoke", action="store_true", help="1 repeat, no rates: does it run")
     args = ap.parse_args()
+    pairs = PAIRS
     if args.smoke:
-        args.repeats, args.no_rates = 1, True
+        args.repeats, args.no_rates, pairs = 1, True, PAIRS[-1:]
     cold, load = [], []
     for _ in range(args.repeats):
-        with tempfile.TemporaryDirectory() as d:
+        with tempfile.TemporaryDirectory() as tmp:
+            d = None if args.smoke else tmp  # smoke: the user's cache (load_or_design's default)
             t0 = time.perf_counter()
-            load_or_design(CRS_A465, T, PAIRS, cache_dir=d)
+            load_or_design(CRS_A465, T, pairs, cache_dir=d)
             cold.append(time.perf_counter() - t0)
             t0 = time.perf_counter()
-            load_or_design(CRS_A465, T, PAIRS, cache_dir=d)
+            load_or_design(CRS_A465, T, pairs, cache_dir=d)
             load.append(time.perf_counter() - t0)
     print(
         f"cold design (polytope + observer + feedback, verified): "
@@ -65,6 +68,8 @@ def main() -> None:
         f"cache load: median {1e3 * statistics.median(load):.1f} ms "
         f"(ratio cold/load {statistics.median(cold) / statistics.median(load):.0f}x)"
     )
+    if args.smoke:
+        return
     poly = PolytopicModel.build(CRS_A465, T)
     print(
         f"polytope: 12 -> r = {poly.r} parameters, {poly.n_vertices} vertices, "

@@ -22,8 +22,9 @@ from zonoftc.sim.setup import prepare
 
 def main(name: str, duration: float | None = None) -> None:
     sc = load_scenario(f"scenarios/{name}.toml")
-    if duration is not None:
-        sc = sc.with_overrides({"simulation.duration": duration})
+    if duration is not None:  # faults after the end are dropped
+        faults = [f for f in sc.to_dict().get("faults", []) if f.get("time", 0.0) < duration]
+        sc = sc.with_overrides({"simulation.duration": duration, "faults": faults})
     setup = prepare(sc)
     t0 = time.perf_counter()
     ref = run_reference(setup)

@@ -14,8 +14,10 @@ the shares are approximate, the ranking is what to read. Needs ``perf`` and ``ad
 
 Run: python benchmarks/profile_loop.py [SCENARIO] [--runs 200] [--pairs 4] [--top 25]
 
-``--smoke``: the shipped loop (no line tables, its numba cache: no build), two runs profiled;
-checks that the script and its tools work, every sample of the loop then reads "no source line".
+``--smoke``: the shipped loop (no line tables, its numba cache: no build), two runs recorded by
+``perf`` and the samples counted; checks that the script, the child and the tools work. The
+mapping to source lines needs the loop's object code, which numba has only in the process that
+compiled it: not done in a smoke run.
 """
 
 from __future__ import annotations
@@ -58,9 +60,11 @@ def _child(scenario: str, runs: int, pairs: int, out: Path) -> None:
     addr = cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name)
     (out / "addr").write_text(f"{addr:x}\n")
     obj = out / f"{kernel.py_func.__qualname__}.o"
-    try:  # numba keeps the object code, also of a loop loaded from its cache
+    try:  # the object code exists only in the process that compiled the loop
         obj.write_bytes(cres.library.serialize_using_object_code()[2][0])
     except RuntimeError:
+        if os.environ.get("ZONOFTC_PROFILE_SMOKE") == "1":
+            return  # a smoke run: the samples are counted, not mapped
         sys.exit(f"profile_loop: the loop came from numba's cache without its object code; "
                  f"remove {os.environ['NUMBA_CACHE_DIR']} and run again")
     (out / "obj").write_text(str(obj))
@@ -141,7 +145,7 @@ def main(argv: list[str] | None = None) -> None:
     cache = Path.home() / ".cache" / "zonoftc" / "numba-debuginfo" / _kernel_sources_digest()
     env = dict(os.environ, NUMBA_DEBUGINFO="1", NUMBA_BOUNDSCHECK="0", NUMBA_CACHE_DIR=str(cache))
     if a.smoke:  # the shipped cache (this process's, set by zonoftc.sim.fast)
-        env, a.runs = dict(os.environ), 2
+        env, a.runs = dict(os.environ, ZONOFTC_PROFILE_SMOKE="1"), 2
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         child = [sys.executable, __file__, a.scenario, "--pairs", str(a.pairs), "--child", tmp]
@@ -151,6 +155,11 @@ def main(argv: list[str] | None = None) -> None:
         print(f"profiling {a.runs} runs...", flush=True)
         subprocess.run(["perf", "record", "-q", "-F", "2000", "-o", str(out / "perf.data"),
                         *child, "--runs", str(a.runs)], env=env, check=True)
+        if a.smoke and not (out / "obj").exists():
+            script = subprocess.run(["perf", "script", "-i", str(out / "perf.data"), "-F", "ip"],
+                                    capture_output=True, text=True, check=True).stdout
+            print(f"smoke: {len(script.splitlines())} samples recorded (not mapped to lines)")
+            return
         print("reading the samples (perf script, addr2line: a minute or two)...", flush=True)
         _report(out, a.top)
 

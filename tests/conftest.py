@@ -37,9 +37,9 @@ ENGINE_MODULES = (
     "sim/test_fail_safe.py", "sim/test_fast_engine.py", "sim/test_engines_full_length.py",
     "sim/test_longrun.py", "sim/test_startup.py", "test_cli.py", "test_cli_basic.py",
     "test_cli_faults.py", "test_detectability.py", "test_horizon.py", "test_diagnose.py",
-    "test_monitor.py",
+    "test_monitor.py", "test_benchmarks_smoke.py",
 )
-MONITOR_MODULES = ("test_diagnose.py", "test_monitor.py")
+MONITOR_MODULES = ("test_diagnose.py", "test_monitor.py", "test_benchmarks_smoke.py")
 _WARM_DIR = "ZONOFTC_TEST_WARM_DIR"  # inherited by xdist's workers
 _warm_procs: list[subprocess.Popen] = []
 _waited: set[str] = set()

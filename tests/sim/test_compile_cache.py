@@ -188,3 +188,51 @@ def test_command_line_shows_the_notice_as_one_line(capsys):
     assert capsys.readouterr().err == f"zonoftc: {cc.COMPILE_MESSAGE}...\n"
     cc._notify(cc.COMPILE_MESSAGE)  # the command's notice is gone with it
     assert capsys.readouterr().err == ""
+
+
+def _branchy(x, n):
+    s = 0.0
+    for i in range(n):
+        if x[i] > 0.0:
+            s += x[i]
+        else:
+            s -= 2.0 * x[i]
+    return s
+
+
+def test_inliner_block_copies_share_one_scope_copy():
+    import copy
+
+    from numba.core import compiler, ir
+
+    func_ir = compiler.run_frontend(_branchy)
+    blocks = list(func_ir.blocks.values())
+    assert len(blocks) > 3 and len({id(b.scope) for b in blocks}) == 1
+    # numba's inliner copies block by block: one copy of the scope per block
+    plain = [copy.deepcopy(b) for b in blocks]
+    assert len({id(b.scope) for b in plain}) == len(blocks)
+    stand_in = cc._ScopeSharingCopy(copy)  # one for a compile
+    shared = [stand_in.deepcopy(b) for b in blocks]
+    scope = shared[0].scope
+    assert all(b.scope is scope for b in shared)  # one copy, as the source has one scope
+    assert scope is not blocks[0].scope and scope == blocks[0].scope  # a copy, equal content
+    for src, new in zip(blocks, shared, strict=True):
+        assert [str(s) for s in new.body] == [str(s) for s in src.body]
+        for stmt in new.body:
+            for var in stmt.list_vars():
+                assert var.scope is scope  # every variable of the copy in the shared copy
+        assert all(a is not b for a, b in zip(new.body, src.body, strict=True))  # deep
+    assert cc._ScopeSharingCopy(copy).deepcopy([1, [2]]) == [1, [2]]  # not a block: real copy
+
+
+def test_inliner_stand_in_is_in_place_only_while_compiling(monkeypatch, tmp_path: Path):
+    from numba.core import inline_closurecall as icc
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    real = icc.copy
+    with cc.compiling("kernel", "test"):
+        assert isinstance(icc.copy, cc._ScopeSharingCopy)
+        with cc.compiling("other", "test"):  # nested: still the one stand-in
+            assert isinstance(icc.copy, cc._ScopeSharingCopy)
+        assert isinstance(icc.copy, cc._ScopeSharingCopy)
+    assert icc.copy is real
