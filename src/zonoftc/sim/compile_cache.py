@@ -183,8 +183,8 @@ class _ScopeSharingCopy:
 
 @contextlib.contextmanager
 def _shared_scope_copies() -> Iterator[None]:
-    """:class:`_ScopeSharingCopy` in numba's inliner for the duration (numba compiles under its
-    own global lock, so no other compile sees it)."""
+    """:class:`_ScopeSharingCopy` in numba's inliner for the duration (another thread's
+    compile meanwhile sees it too: harmless, it is a correct ``copy``)."""
     from numba.core import inline_closurecall as icc
 
     real = icc.copy
