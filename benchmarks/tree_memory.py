@@ -14,7 +14,8 @@ install (``--numba-cache DIR``: that numba cache instead, kept afterwards: give 
 directory). ``--count-compiles`` counts the compiles of the simulation loop's kernel the command's
 processes logged (``zonoftc.sim.compile_cache``'s ``ZONOFTC_COMPILE_LOG``).
 
-    python benchmarks/tree_memory.py [--cold] [--count-compiles] [--json] -- zonoftc reproduce --no-plots -q -o /tmp/out
+    python benchmarks/tree_memory.py [--cold] [--count-compiles] [--json] \
+        -- zonoftc reproduce --no-plots -q -o /tmp/out
     python benchmarks/tree_memory.py --smoke   # a tiny command (the benchmark smoke test)
 """
 

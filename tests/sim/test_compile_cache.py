@@ -203,7 +203,7 @@ def _branchy(x, n):
 def test_inliner_block_copies_share_one_scope_copy():
     import copy
 
-    from numba.core import compiler, ir
+    from numba.core import compiler
 
     func_ir = compiler.run_frontend(_branchy)
     blocks = list(func_ir.blocks.values())
