@@ -187,8 +187,10 @@ def _shared_scope_copies() -> Iterator[None]:
     compile meanwhile sees it too: harmless, it is a correct ``copy``)."""
     from numba.core import inline_closurecall as icc
 
-    real = icc.copy
-    if isinstance(real, _ScopeSharingCopy):  # nested: already in place
+    real = getattr(icc, "copy", None)
+    # a numba whose inliner no longer reaches ``copy`` through this module attribute compiles
+    # with its own copies (correct, only the memory saving is lost)
+    if real is None or not hasattr(real, "deepcopy") or isinstance(real, _ScopeSharingCopy):
         yield
         return
     icc.copy = _ScopeSharingCopy(real)
