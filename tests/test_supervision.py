@@ -259,25 +259,59 @@ def test_a_later_fault_is_isolated_although_an_earlier_one_keeps_its_tests_latch
     assert sv.isolate_common(latched, mask, isolated) == 3 and isolated[3]
 
 
+def _supervise(x_hat, x_ref=(0.0, 0.0, 0.0, 0.0), armed=True, yy=None, radius=0.0,
+               tol=0.02, read_bound=(0.011, 3.2e-5, 0.011, 3.2e-5)):
+    x_hat = np.asarray(x_hat, float)
+    r = np.full(4, radius)
+    return sv.supervise(x_hat, x_hat - r, x_hat + r, np.asarray(x_ref, float),
+                        np.zeros(4) if yy is None else yy, np.ones(4, dtype=bool),
+                        np.asarray(read_bound), np.array([0, 0, 1, 1]), CRS_A465.q_min,
+                        CRS_A465.q_max, SLS, np.full(2, tol), np.array([0.1, 0.1]), armed,
+                        CRS_A465.qdd_max, 1e-3)
+
+
 def test_supervision_trips_on_speed_position_and_following_error():
-    q_min, q_max = CRS_A465.q_min, CRS_A465.q_max
-    dec = CRS_A465.qdd_max
-    fe = np.array([0.1, 0.1])
-    ok = np.ones(4, dtype=bool)
-    joint_of = np.array([0, 0, 1, 1])
-    y = np.zeros(4)
-
-    def run(x_hat, x_ref=(0.0, 0.0, 0.0, 0.0), armed=True, yy=y):
-        return sv.supervise(np.asarray(x_hat, float), np.asarray(x_ref, float), yy, ok, joint_of,
-                            q_min, q_max, SLS, 0.05, fe, armed, dec)
-
+    run = _supervise
     assert run([0, 0, 0, 0]) == (sv.STOP_NONE, -1)
     assert run([0, 0, 0, 1.3 * CRS_A465.qd_max[1]]) == (sv.STOP_SPEED, 1)
     # 1.4 rad at 2.5 rad/s: a brake at 12.566 rad/s^2 ends 0.25 rad further, beyond the range
     assert run([1.4, 1.4, 2.5, 2.5], [1.4, 1.4, 2.5, 2.5]) == (sv.STOP_POSITION, 0)
     assert run([0.2, 0.2, 0, 0]) == (sv.STOP_FOLLOWING, 0)
     assert run([0.2, 0.2, 0, 0], armed=False) == (sv.STOP_NONE, -1)
+    # a reading whose error interval reaches the stop: the joint may be on it
     assert run([0, 0, 0, 0], yy=np.array([0, 0, 0, 2.0])) == (sv.STOP_POSITION, 1)
+    assert run([0, 0, 0, 0], yy=np.array([0, 0, 1.9199 - 0.0105, 0])) == (sv.STOP_POSITION, 1)
+    assert run([0, 0, 0, 0], yy=np.array([0, 0, 1.9199 - 0.0115, 0])) == (sv.STOP_NONE, -1)
+    assert run([np.nan, 0, 0, 0])[0] != sv.STOP_NONE  # NaN trips
+
+
+@pytest.mark.parametrize("joint", [0, 1])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+@pytest.mark.parametrize("radius", [0.0, 0.01])
+def test_slp_predicts_the_stop_before_the_end_stop(joint, sign, radius):
+    """The boundary of the SLP: at rated speed toward a stop, the last position that does not
+    trip is the one whose brake (braking distance + estimate radius + brake tolerance + one
+    sample's growth) ends exactly on the stop, and one more micro-radian trips."""
+    v = sign * CRS_A465.qd_max[joint]
+    a = CRS_A465.qdd_max[joint]
+    stop = CRS_A465.q_max[joint] if sign > 0 else CRS_A465.q_min[joint]
+    tol, dt = 0.02, 1e-3
+    r_q = radius if joint == 0 else 2 * radius  # joint 2 adds both absolute radii
+    s = abs(v)  # the brake runs on the estimate: its speed's radius moves no true stop
+    keep = r_q + tol + 2 * dt * s + s * s / (2 * a)
+    q_edge = stop - sign * keep
+
+    def x_at(q):
+        rel_q, rel_v = [0.0, 0.0], [0.0, 0.0]
+        rel_q[joint], rel_v[joint] = q, v
+        return [rel_q[0], rel_q[0] + rel_q[1], rel_v[0], rel_v[0] + rel_v[1]]
+
+    ok = _supervise(x_at(q_edge - sign * 1e-6), x_at(q_edge - sign * 1e-6), radius=radius)
+    trip = _supervise(x_at(q_edge + sign * 1e-6), x_at(q_edge + sign * 1e-6), radius=radius)
+    assert ok == (sv.STOP_NONE, -1)
+    assert trip == (sv.STOP_POSITION, joint)
+    # the braking distance alone is 0.39 rad (joint at pi rad/s): the prediction is far ahead
+    assert abs(stop - q_edge) > v * v / (2 * a)
 
 
 def test_a_healthy_sine_within_the_limits_never_trips_the_position_monitor():
@@ -287,6 +321,76 @@ def test_a_healthy_sine_within_the_limits_never_trips_the_position_monitor():
     q, v = a * np.sin(w * t), a * w * np.cos(w * t)
     reach = q + v * np.abs(v) / (2 * 12.566)
     assert np.all(np.abs(reach) <= a + 1e-12)
+
+
+@pytest.mark.parametrize("w2", [0.2, 1.0, 3.0])
+def test_a_reference_inside_the_margin_never_trips_the_slp(w2):
+    """A sine on the edge of the validated range (end stop minus the default reference margin),
+    tracked exactly with the power-on estimate radius 0.01 rad, never trips the SLP: the
+    margin covers the radius, the brake tolerance and the speed and one-sample terms."""
+    from zonoftc.scenario import DEFAULT_POSITION_TOLERANCE, DEFAULT_REFERENCE_MARGIN
+
+    q_max = CRS_A465.q_max[1]
+    amp = q_max - DEFAULT_REFERENCE_MARGIN
+    w2 = min(w2, CRS_A465.qd_max[1] / amp, np.sqrt(CRS_A465.qdd_max[1] / amp))
+    t = np.linspace(0.0, 2 * np.pi / w2, 20001)
+    for q, v in zip(amp * np.sin(w2 * t), amp * w2 * np.cos(w2 * t), strict=True):
+        x = [0.0, q, 0.0, v]
+        assert _supervise(x, x, radius=0.005, tol=DEFAULT_POSITION_TOLERANCE) == (
+            sv.STOP_NONE, -1)
+
+
+def _pair_mask():
+    pairs = [("S1H", "S2H"), ("S1H", "S2E"), ("S1E", "S2H"), ("S1E", "S2E")]
+    tests = pairs + [("S1H", "S1E"), ("S2H", "S2E")] + [(s,) for s in SENSORS]
+    return _mask(tests)
+
+
+def test_contact_needs_every_estimate_of_the_joint_and_no_common_sensor():
+    mask = _pair_mask()
+    joint_of = np.array([0, 0, 1, 1])
+    quiet = np.zeros(2, dtype=bool)
+    latched = np.zeros(10, dtype=bool)
+    assert sv.contact_joints(latched, quiet, mask, 4, joint_of) == 0
+    # one sensor's two pairs (an S2E fault): explained by S2E, no contact
+    latched[[1, 3]] = True
+    assert sv.contact_joints(latched, quiet, mask, 4, joint_of) == 0
+    # a third pair without S2E: no single sensor explains the three
+    latched[2] = True
+    assert sv.contact_joints(latched, quiet, mask, 4, joint_of) == 0b11
+    # a joint whose two sensors disagree is a sensor fault there, not a contact
+    assert sv.contact_joints(latched, np.array([False, True]), mask, 4, joint_of) == 0b01
+    assert sv.contact_joints(latched, np.array([True, True]), mask, 4, joint_of) == 0
+    # the joint and kinematic tests (beyond n_est) never count as estimates leaving
+    latched[:] = False
+    latched[4:] = True
+    assert sv.contact_joints(latched, quiet, mask, 4, joint_of) == 0
+
+
+def test_contact_in_a_per_joint_scheme_names_the_joint():
+    # one estimate per sensor (the n-DOF scheme): tests 0..3 hold S1H, S1E, S2H, S2E
+    mask = _mask([(s,) for s in SENSORS])
+    joint_of = np.array([0, 0, 1, 1])
+    latched = np.array([False, False, True, True])
+    assert sv.contact_joints(latched, np.zeros(2, dtype=bool), mask, 4, joint_of) == 0b10
+    latched = np.array([False, False, True, False])  # one estimate: a sensor fault
+    assert sv.contact_joints(latched, np.zeros(2, dtype=bool), mask, 4, joint_of) == 0
+
+
+def test_tentative_isolations_are_withdrawn_by_a_contact_and_confirmed_otherwise():
+    isolated = np.array([False, False, False, True])
+    tent = np.array([-1, -1, -1, 10])
+    out = np.zeros(4, dtype=np.int64)
+    sv.settle_isolations(12, isolated, tent, 20, False, False, out)
+    assert out.tolist() == [-1] * 4 and tent[3] == 10 and isolated[3]
+    sv.settle_isolations(30, isolated, tent, 20, False, False, out)
+    assert out.tolist() == [-1, -1, -1, 10] and tent[3] == -1 and isolated[3]
+    tent[3] = 40
+    sv.settle_isolations(41, isolated, tent, 20, True, False, out)  # a contact
+    assert not isolated[3] and tent[3] == -1 and out.tolist() == [-1] * 4
+    isolated[1], tent[1] = True, 50
+    sv.settle_isolations(51, isolated, tent, 20, False, True, out)  # a stop: final
+    assert out.tolist() == [-1, 50, -1, -1] and isolated[1]
 
 
 def test_stop_reference_decelerates_from_the_estimate_and_holds():

@@ -13,6 +13,8 @@ disturbance bounds, the safety stop, and the injected sensor faults. Schema::
     substeps = 4                        # optional, int >= 1 (plant RK4 substeps per dt)
     initial_state = "rest"              # optional: "rest" | "reference"
     plant = "model"                     # optional: "model" (eq. 3, zonoftc's RK4) | "mujoco"
+    external_torque = [0.0, 30.0]       # optional, N m per joint on top of the drive (a push)
+    external_torque_window = [1.0, 2.0] #   s, [t0, t1) of it
     [trajectory]
     kind = "sine"                       # required, only "sine"
     amplitude = [1.0, 1.0]              # required, rad (relative joint angles q1, q2)
@@ -44,7 +46,10 @@ disturbance bounds, the safety stop, and the injected sensor faults. Schema::
     [safety]                            # optional table: the fail-safe layer (zonoftc.supervision)
     enabled = true                      # false: the paper's scheme as printed
     speed_limit = [3.927, 3.927]        # rad/s, SLS; default 1.25 x the rated joint speeds
-    position_tolerance = 0.05           # rad, SLP tolerance beyond the joint range
+    position_tolerance = 0.02           # rad, SLP: bound of the brake's following error, kept
+                                        # from the end stop with the braking distance
+    reference_margin = 0.05             # rad, references stay this far inside the end stops
+    startup = 0.5                       # s, start-up time from rest (default: from the sine)
     following_error = [0.1, 0.1]        # rad, following-error limit per joint
     following_error_after = 0.5         # s, the following-error monitor is armed from then on
     stop_deceleration = [12.566, 12.566]  # rad/s^2, category-1 brake; default the accel. limits
@@ -83,7 +88,7 @@ from typing import Any
 import tomli_w
 
 from zonoftc.atomic import atomic_write
-from zonoftc.controller.reference import SineTrajectory
+from zonoftc.controller.reference import SineTrajectory, startup_time
 from zonoftc.errors import ConfigError
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.sensors import PAIRS, SENSORS, NoiseBounds, SensorFault
@@ -228,6 +233,12 @@ class SimulationConfig:
     log_every : int
         Keep every ``log_every``-th sample of the logs, >= 1 (issue 13, long runs; the events
         and the summary stay at full resolution). Default 1: every sample.
+    external_torque : (float, float) or None
+        A torque [N m] per joint (relative joints, eq. 3's input) that the plant receives on top
+        of the drive's torque while the power is on, during ``external_torque_window``: a push
+        or a collision for tests and studies (the controller does not know it).
+    external_torque_window : (float, float) or None
+        ``[t0, t1)`` [s], 0 <= t0 < t1, of the external torque (required with it).
     """
 
     duration: float
@@ -237,6 +248,8 @@ class SimulationConfig:
     initial_state: str = "rest"
     plant: str = "model"
     log_every: int = 1
+    external_torque: tuple[float, float] | None = None
+    external_torque_window: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         p = "simulation"
@@ -267,6 +280,16 @@ class SimulationConfig:
         for k, v in (("duration", duration), ("dt", dt), ("seed", seed), ("substeps", substeps),
                      ("log_every", log_every)):
             object.__setattr__(self, k, v)
+        if (self.external_torque is None) != (self.external_torque_window is None):
+            raise ConfigError(f"{p}.external_torque and {p}.external_torque_window go together")
+        if self.external_torque is not None:
+            tau = _numbers(f"{p}.external_torque", self.external_torque, 2)
+            win = _numbers(f"{p}.external_torque_window", self.external_torque_window, 2)
+            if not 0.0 <= win[0] < win[1]:
+                raise ConfigError(f"{p}.external_torque_window must be [t0, t1] with "
+                                  f"0 <= t0 < t1, got {list(win)}")
+            object.__setattr__(self, "external_torque", (tau[0], tau[1]))
+            object.__setattr__(self, "external_torque_window", (win[0], win[1]))
 
     @property
     def n_steps(self) -> int:
@@ -281,6 +304,9 @@ class SimulationConfig:
              "plant": self.plant}
         if self.log_every != 1:
             d["log_every"] = self.log_every
+        if self.external_torque is not None:
+            d["external_torque"] = list(self.external_torque)
+            d["external_torque_window"] = list(self.external_torque_window)
         return d
 
     @classmethod
@@ -581,9 +607,18 @@ class DiagnosisConfig:
 #: docs/assumptions.md "Fail-safe layer"): drives set the safely-limited speed above the fastest
 #: planned motion; references are validated against qd_max, estimates add their error.
 DEFAULT_SPEED_LIMIT_FACTOR = 1.25
-#: Default SLP tolerance beyond the joint range [rad]: above the largest healthy estimation error
-#: of a hall pair (~0.03 rad measured), so a healthy arm on the edge of its range never trips.
-DEFAULT_POSITION_TOLERANCE = 0.05
+#: Default SLP brake tolerance [rad]: the bound of the category-1 brake's following error (the
+#: true joint angle against the decelerating brake reference), kept from the end stop together
+#: with the braking distance and the estimate's radius (supervision.supervise; derivation in
+#: docs/assumptions.md, "End stops: start-up, SLP before the stop, contact").
+DEFAULT_POSITION_TOLERANCE = 0.02
+#: Default reference margin [rad]: a reference (offset +- amplitude) stays this far inside each
+#: end stop, so that a healthy arm never trips the SLP (docs/assumptions.md, same section):
+#: estimate radius at power-on 0.01 + brake tolerance 0.02 + speed-uncertainty and one-sample
+#: terms at the turning point <= 0.006 + healthy tracking error after a smooth start-up
+#: (< 0.005 measured) < 0.05; the readings' SLP needs 2 x the hall bound (0.022) + the same
+#: tracking error. The issue allows at most 0.1 rad of amplitude lost.
+DEFAULT_REFERENCE_MARGIN = 0.05
 #: Default following-error limit [rad] per joint (estimate − reference): the runaway criterion of
 #: the fail-safe studies is 0.1 rad of true tracking error; healthy runs stay far below (measured
 #: in docs/assumptions.md).
@@ -617,7 +652,14 @@ class SafetyConfig:
     speed_limit : (float, float) or None
         SLS limits [rad/s]; None = 1.25 x the robot's rated speeds qd_max.
     position_tolerance : float
-        SLP tolerance beyond the joint range [rad], > 0.
+        SLP brake tolerance [rad], > 0: the bound of the brake's following error that the
+        predicted stopping position keeps from the end stop (:func:`zonoftc.supervision.supervise`).
+    reference_margin : float
+        [rad], >= 0: references (offset +- amplitude) must stay this far inside the end stops.
+    startup : float or None
+        Start-up time [s] >= 0 of a run from rest (0: none, the reference starts at speed);
+        None: :func:`zonoftc.controller.reference.startup_time`. Runs from the reference have
+        no start-up.
     following_error : (float, float)
         Following-error limits [rad], > 0.
     following_error_after : float
@@ -636,6 +678,8 @@ class SafetyConfig:
     following_error_after: float = DEFAULT_FOLLOWING_ERROR_AFTER
     stop_deceleration: tuple[float, float] | None = None
     hold_samples: int = DEFAULT_HOLD_SAMPLES
+    reference_margin: float = DEFAULT_REFERENCE_MARGIN
+    startup: float | None = None
 
     def __post_init__(self) -> None:
         p = "safety"
@@ -662,6 +706,15 @@ class SafetyConfig:
         if hold < 1:
             raise ConfigError(f"{p}.hold_samples must be >= 1, got {hold}")
         object.__setattr__(self, "hold_samples", hold)
+        margin = _number(f"{p}.reference_margin", self.reference_margin)
+        if margin < 0.0:
+            raise ConfigError(f"{p}.reference_margin must be >= 0 rad, got {margin}")
+        object.__setattr__(self, "reference_margin", margin)
+        if self.startup is not None:
+            ts = _number(f"{p}.startup", self.startup)
+            if ts < 0.0:
+                raise ConfigError(f"{p}.startup must be >= 0 s, got {ts}")
+            object.__setattr__(self, "startup", ts)
 
     def resolved(self, params: ManipulatorParams) -> tuple[tuple[float, float],
                                                            tuple[float, float]]:
@@ -678,6 +731,10 @@ class SafetyConfig:
                              "following_error": list(self.following_error),
                              "following_error_after": self.following_error_after,
                              "hold_samples": self.hold_samples}
+        if self.reference_margin != DEFAULT_REFERENCE_MARGIN:
+            d["reference_margin"] = self.reference_margin
+        if self.startup is not None:
+            d["startup"] = self.startup
         if self.speed_limit is not None:
             d["speed_limit"] = list(self.speed_limit)
         if self.stop_deceleration is not None:
@@ -816,7 +873,12 @@ class Scenario:
         """
         if not isinstance(params, ManipulatorParams):
             raise TypeError(f"params must be ManipulatorParams, got {type(params).__name__}")
-        self.trajectory.validate(params, duration=self.simulation.duration)
+        if self.safety.enabled:
+            m = self.safety.reference_margin
+            self.reference_trajectory(params).validate(params, duration=self.simulation.duration,
+                                                       margin=(m, m))
+        else:
+            self.trajectory.validate(params, duration=self.simulation.duration)
         for key, res in (("hall_bound", params.hall_resolution),
                          ("encoder_bound", params.encoder_resolution)):
             bound = getattr(self.noise, key)
@@ -827,6 +889,20 @@ class Scenario:
                     f"noise.{key} = {bound:.6g} rad is below the sensor resolution "
                     f"{worst:.6g} rad: healthy readings would raise false alarms"
                 )
+
+    def reference_trajectory(self, params: ManipulatorParams = CRS_A465) -> SineTrajectory:
+        """The reference the run follows: ``[trajectory]`` with the start-up of a run from rest
+        when the fail-safe layer is on (``[safety] startup``, default
+        :func:`zonoftc.controller.reference.startup_time`), else ``[trajectory]`` as it is
+        (runs from the reference, and the paper's scheme, start on the sine at speed)."""
+        if not self.safety.enabled or self.simulation.initial_state != "rest":
+            return self.trajectory
+        ts = self.safety.startup
+        if ts is None:
+            ts = startup_time(self.trajectory, params)
+        if ts <= 0.0:
+            return self.trajectory
+        return dataclasses.replace(self.trajectory, startup=ts)
 
     # -- (de)serialisation --------------------------------------------------------------------
 

@@ -17,9 +17,13 @@ meanwhile. This module holds what the controller adds so that it fails safe
   that holds its value while the other one counts is the failed one (the outage signature).
 - **Suspension** (:func:`pair_availability`): a pair holding a sensor implicated by a latched test
   that no isolated sensor explains leaves eq. (20) at once.
-- **Supervision** (:func:`supervise`): safely-limited speed (SLS), safely-limited position (SLP,
-  with the braking distance) and following-error monitoring on the estimate in the loop and the
-  readings of the sensors not under suspicion.
+- **Supervision** (:func:`supervise`): safely-limited speed (SLS), safely-limited position (SLP:
+  the predicted stopping position, with the braking distance, the estimate's radius and the
+  brake's following-error bound, inside the end stops) and following-error monitoring on the
+  estimate in the loop and the readings of the sensors not under suspicion.
+- **Contact** (:func:`contact_joints`): the estimates of a joint all leave while its two sensors
+  agree, which no single sensor fault explains: a force outside the model (a contact), a
+  category-0 stop with no sensor blamed.
 - **Category-1 stop** (:func:`stop_reference`): a controlled brake along a decelerating reference
   on a pair's estimate, then power off; :func:`inverse_dynamics` gives its feed-forward torque.
 - **End stops** (:func:`end_stops`): the plant's hard stops at the joint range.
@@ -54,6 +58,8 @@ __all__ = [
     "brake_start",
     "commutation_check",
     "commutation_gate",
+    "contact_joints",
+    "settle_isolations",
     "end_stops",
     "exclude_unread",
     "gate_readings",
@@ -89,18 +95,21 @@ STOP_SPEED = 6  # safely-limited speed
 STOP_POSITION = 7  # safely-limited position
 STOP_FOLLOWING = 8  # following error
 STOP_ESCALATED = 9  # a category-1 brake whose pair became faulty: category 0
+STOP_CONTACT = 10  # a contact (a force outside the model, contact_joints): category 0
 
 STOP_CODES = {
     "hall": STOP_HALL, "no_pair": STOP_NO_PAIR, "torque": STOP_TORQUE,
     "commutation": STOP_COMMUTATION, "suspended": STOP_SUSPENDED, "speed": STOP_SPEED,
     "position": STOP_POSITION, "following": STOP_FOLLOWING, "escalated": STOP_ESCALATED,
+    "contact": STOP_CONTACT,
 }
 
 #: Stop category per code (IEC 60204-1): 0 = power off at once and brake; 1 = controlled brake on
 #: a healthy estimate, then power off. A motor without commutation cannot be driven (0); a torque
 #: stop means the estimate in the loop is not trusted (0); the supervision trips and the loss of
-#: every unsuspected pair leave an estimate that no latched test contradicts (1).
-STOP_CATEGORY = np.array([-1, 0, 0, 0, 0, 1, 1, 1, 1, 0], dtype=np.int64)
+#: every unsuspected pair leave an estimate that no latched test contradicts (1); a contact leaves
+#: no estimate the model explains (0).
+STOP_CATEGORY = np.array([-1, 0, 0, 0, 0, 1, 1, 1, 1, 0, 0], dtype=np.int64)
 
 
 # ----------------------------------------------------------------------------- proven bound
@@ -410,43 +419,139 @@ def isolate_common(latched, test_mask, isolated):
     return found
 
 
-def supervise(x_hat, x_ref, y, sensor_ok, joint_of, q_min, q_max, speed_limit, pos_tol,
-              fe_limit, fe_armed, decel):
+def supervise(x_hat, x_lo, x_hi, x_ref, y, sensor_ok, read_bound, joint_of, q_min, q_max,
+              speed_limit, brake_tol, fe_limit, fe_armed, decel, dt):
     """IEC 61800-5-2 style monitors on what the controller knows; returns (code, joint) or (0, -1).
 
-    On the estimate in the loop (absolute x_hat (4,)), in relative joint coordinates:
-    SLS ``|q̇̂_j| > speed_limit_j``; SLP ``q̂_j + q̇̂_j |q̇̂_j| / (2 decel_j)`` (where a brake at
-    ``decel_j`` would stop) outside ``[q_min − tol, q_max + tol]``; following error
-    ``|q̂_j − q_ref,j| > fe_limit_j`` (once ``fe_armed``). And SLP on the readings y (4,) of
-    every sensor not under
-    suspicion (``sensor_ok``): a reading outside the tolerant range.
+    On the estimate in the loop (absolute centre x_hat (4,), interval hull [x_lo, x_hi] (4,)
+    of its set), in relative joint coordinates with the position radius ``r_q`` of the hull
+    (joint 2: the sum of the two absolute radii):
+
+    - SLS: ``|q̇̂_j| > speed_limit_j``;
+    - SLP before the stop: the predicted stopping position of a category-1 brake started now,
+      ``q̂_j + r_q + tol_j + 2 T s + s² / (2 a_j)`` with ``s = max(q̇̂_j, 0)`` (mirrored for the
+      lower stop), must lie inside the end stops ``(q_min_j, q_max_j)``. The brake is closed on
+      the estimate: its reference starts at (q̂, q̇̂) and ends ``s² / (2 a_j)`` further at the
+      category-1 deceleration ``a_j = decel_j``, the estimate follows it within the brake's
+      following error ``tol_j = brake_tol_j``, and the true angle stays within ``r_q`` of the
+      estimate (a sound set): the velocity's uncertainty moves the estimate's brake, not the
+      truth's distance from it. ``2 T s``: the growth of the prediction over one sample while
+      ``|q̈_j| <= a_j`` (``d/dt (q + q̇²/2a) = q̇ (1 + q̈/a)``), so that the first sample whose
+      prediction reaches the stop still brakes short of it (derivation: docs/assumptions.md,
+      "End stops: start-up, SLP before the stop, contact");
+    - following error ``|q̂_j − q_ref,j| > fe_limit_j`` (once ``fe_armed``);
+    - SLP on the readings y (4,) of every sensor not under suspicion (``sensor_ok``): the
+      reading's error interval ``y_s ± read_bound_s`` reaches an end stop.
+
+    Every comparison is written so that a NaN trips it.
     """
-    qh0 = x_hat[0]
-    qh1 = x_hat[1] - x_hat[0]
-    vh0 = x_hat[2]
-    vh1 = x_hat[3] - x_hat[2]
-    qr0 = x_ref[0]
-    qr1 = x_ref[1] - x_ref[0]
     for j in range(2):
-        q = qh0 if j == 0 else qh1
-        v = vh0 if j == 0 else vh1
+        if j == 0:
+            q = x_hat[0]
+            v = x_hat[2]
+            rq = 0.5 * (x_hi[0] - x_lo[0])
+        else:
+            q = x_hat[1] - x_hat[0]
+            v = x_hat[3] - x_hat[2]
+            rq = 0.5 * ((x_hi[0] - x_lo[0]) + (x_hi[1] - x_lo[1]))
         if not (abs(v) <= speed_limit[j]):
             return STOP_SPEED, j
-        reach = q + v * abs(v) / (2.0 * decel[j])
-        if not (q_min[j] - pos_tol <= reach <= q_max[j] + pos_tol):
+        keep = rq + brake_tol[j]
+        s_up = max(v, 0.0)
+        s_dn = max(-v, 0.0)
+        hi = q + keep + 2.0 * dt * s_up + s_up * s_up / (2.0 * decel[j])
+        lo = q - keep - 2.0 * dt * s_dn - s_dn * s_dn / (2.0 * decel[j])
+        if not (hi < q_max[j] and lo > q_min[j]):
             return STOP_POSITION, j
     for s in range(4):
         if sensor_ok[s]:
             j = joint_of[s]
-            if not (q_min[j] - pos_tol <= y[s] <= q_max[j] + pos_tol):
+            if not (y[s] + read_bound[s] < q_max[j] and y[s] - read_bound[s] > q_min[j]):
                 return STOP_POSITION, j
     if fe_armed:
         for j in range(2):
-            q = qh0 if j == 0 else qh1
-            qr = qr0 if j == 0 else qr1
+            q = x_hat[0] if j == 0 else x_hat[1] - x_hat[0]
+            qr = x_ref[0] if j == 0 else x_ref[1] - x_ref[0]
             if not (abs(q - qr) <= fe_limit[j]):
                 return STOP_FOLLOWING, j
     return STOP_NONE, -1
+
+
+def contact_joints(latched, joint_alarm_now, test_mask, n_est, joint_of):
+    """The contact rule per joint: a bitmask (bit j: joint j) of the joints whose estimates have
+    all left while their two sensors agree; 0 = none. Decided from the tests alone (readings and
+    torques), never from the plant's state.
+
+    Joint j is in contact when (a) its joint-consistency test does not alarm
+    (``joint_alarm_now[j]`` False: its two sensors agree within their bounds), (b) each of its
+    sensors is held by a latched estimate test (the first ``n_est`` tests of ``latched`` (T,)
+    and ``test_mask`` (T, 4): the pair tests here, one test per sensor in a per-joint scheme),
+    and (c) no single sensor is common to all latched estimate tests. Under the single-fault
+    assumption a faulty sensor makes only the tests that hold it alarm, and a sound test of an
+    estimate without it never alarms, so (c) cannot come from one sensor fault: the model
+    itself was left (a force outside it: a contact, a collision, a push). With one estimate
+    per sensor and joint (the n-DOF scheme) (b) is the joint's two estimates leaving and (c)
+    follows from (b). A pair holds a sensor of each joint, so the pair scheme names every
+    joint that meets the rule (it cannot tell them apart). ``joint_of`` (4,): each sensor's
+    joint.
+    """
+    for s in range(4):
+        common = True
+        seen = False
+        for t in range(n_est):
+            if latched[t]:
+                seen = True
+                if not test_mask[t, s]:
+                    common = False
+        if seen and common:
+            return 0
+    mask = 0
+    for j in range(2):
+        if joint_alarm_now[j]:
+            continue
+        both = True
+        for s in range(4):
+            if joint_of[s] != j:
+                continue
+            held = False
+            for t in range(n_est):
+                if latched[t] and test_mask[t, s]:
+                    held = True
+            if not held:
+                both = False
+        if both:
+            mask |= 1 << j
+    return mask
+
+
+#: Samples a new isolation stays tentative [samples] (docs/assumptions.md, "End stops: start-up,
+#: SLP before the stop, contact"): it acts at once (the sensor is out of eq. (20) and explains
+#: its tests), but a contact decided within this window withdraws it, since the tests that
+#: pointed at the sensor were the first of a contact's. Measured: the estimate tests of the
+#: encoder pairs leave within 2-3 samples of each other under a push into an end stop; 20
+#: samples leaves room for gentler pushes. A confirmed isolation is logged from its sample on.
+TENTATIVE_SAMPLES = 20
+
+
+def settle_isolations(k, isolated, tentative_k, window, contact, final, confirmed_from):
+    """Tentative isolations (``tentative_k[s]``: the sample sensor s was isolated, -1: none)
+    at the end of sample k's diagnosis: withdrawn (``isolated[s]`` cleared) when ``contact``;
+    confirmed after ``window`` samples or when ``final`` (the controller stops: no later
+    sample can decide a contact). ``confirmed_from[s]`` receives the first sample of each
+    confirmed isolation (its log rows from there on are set), else -1. A sensor re-admitted
+    meanwhile (``isolated`` cleared) drops its tentative mark."""
+    for s in range(4):
+        confirmed_from[s] = -1
+        if tentative_k[s] < 0:
+            continue
+        if not isolated[s]:
+            tentative_k[s] = -1
+        elif contact:
+            isolated[s] = False
+            tentative_k[s] = -1
+        elif final or k - tentative_k[s] >= window:
+            confirmed_from[s] = tentative_k[s]
+            tentative_k[s] = -1
 
 
 def brake_start(x_hat, decel, settle, dt, q0, v0):

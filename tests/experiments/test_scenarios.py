@@ -79,7 +79,7 @@ def test_dict_round_trip_and_canonical_defaults():
                               "detectors": ["residual", "horizon", "acceleration"],
                               "horizon": 40}
     # the fail-safe layer is on by default; the robot-dependent limits stay unset
-    assert d["safety"] == {"enabled": True, "position_tolerance": 0.05,
+    assert d["safety"] == {"enabled": True, "position_tolerance": 0.02,
                            "following_error": [0.1, 0.1], "following_error_after": 0.5,
                            "hold_samples": 5}
     assert Scenario.from_dict(d) == s
@@ -270,3 +270,64 @@ def test_omega_defaults_to_the_model_derived_bound_and_vectors_still_work():
     assert v.noise.omega == (1e-6, 1e-6, 7e-5, 7e-5)
     assert s.with_overrides({"noise.omega": [1e-6, 1e-6, 7e-5, 7e-5]}).noise.omega == v.noise.omega
     assert v.with_overrides({"noise.omega": "model"}).noise.omega == "model"
+
+
+def _ref_scenario(**over):
+    d = {"name": "m", "simulation": {"duration": 2.0, "dt": 0.001, "seed": 1},
+         "trajectory": {"kind": "sine", "amplitude": [1.0, 1.0], "angular_frequency": [1.0, 1.0]},
+         "estimators": {"pairs": ["S1E-S2E"]}}
+    for k, v in over.items():
+        table, key = k.split(".")
+        d.setdefault(table, {})[key] = v
+    return Scenario.from_dict(d)
+
+
+def test_references_are_validated_against_the_end_stops_minus_the_margin():
+    """The default margin 0.05 rad: joint 2's end stop 1.9199 rad leaves 1.8699 rad; the
+    message is one line naming the joint, the end stop and the margin."""
+    _ref_scenario(**{"trajectory.amplitude": [1.0, 1.8699]})
+    with pytest.raises(ConfigError) as exc:
+        _ref_scenario(**{"trajectory.amplitude": [1.0, 1.8701]})
+    msg = str(exc.value)
+    assert "\n" not in msg
+    assert "joint 2 end stop 1.9199 rad" in msg and "margin 0.05 rad" in msg
+    with pytest.raises(ConfigError, match="joint 1 end stop -1.5708 rad"):
+        _ref_scenario(**{"trajectory.amplitude": [0.6, 1.0], "trajectory.offset": [-0.93, 0.0]})
+    # the paper's scheme keeps the joint range itself
+    _ref_scenario(**{"trajectory.amplitude": [1.0, 1.9], "safety.enabled": False})
+    # the margin is a setting; it shrinks the amplitude by at most itself
+    _ref_scenario(**{"trajectory.amplitude": [1.0, 1.9], "safety.reference_margin": 0.01})
+    with pytest.raises(ConfigError, match="reference_margin must be >= 0"):
+        _ref_scenario(**{"safety.reference_margin": -0.1})
+
+
+def test_a_run_from_rest_gets_a_start_up_and_a_run_on_the_reference_none():
+    from zonoftc.controller.reference import STARTUP_FACTOR, STARTUP_MIN_TIME
+
+    s = _ref_scenario(**{"simulation.initial_state": "rest",
+                         "trajectory.angular_frequency": [3.0, 1.0]})
+    ts = s.reference_trajectory().startup
+    assert ts == pytest.approx(max(STARTUP_MIN_TIME, STARTUP_FACTOR * 3.0 / 12.566))
+    assert s.to_dict()["trajectory"] == s.trajectory.to_dict()  # the file's trajectory
+    assert "startup" not in s.to_dict()["trajectory"]
+    assert _ref_scenario(**{"simulation.initial_state": "reference"}).reference_trajectory(
+        ).startup == 0.0
+    off = _ref_scenario(**{"simulation.initial_state": "rest", "safety.enabled": False})
+    assert off.reference_trajectory().startup == 0.0  # the paper's scheme: as printed
+    fixed = _ref_scenario(**{"simulation.initial_state": "rest", "safety.startup": 0.8})
+    assert fixed.reference_trajectory().startup == 0.8
+    assert fixed.to_dict()["safety"]["startup"] == 0.8
+    none = _ref_scenario(**{"simulation.initial_state": "rest", "safety.startup": 0.0})
+    assert none.reference_trajectory().startup == 0.0
+
+
+def test_external_torque_needs_its_window():
+    with pytest.raises(ConfigError, match="go together"):
+        _ref_scenario(**{"simulation.external_torque": [0.0, 1.0]})
+    with pytest.raises(ConfigError, match="external_torque_window"):
+        _ref_scenario(**{"simulation.external_torque": [0.0, 1.0],
+                         "simulation.external_torque_window": [1.0, 0.5]})
+    s = _ref_scenario(**{"simulation.external_torque": [0.0, 1.0],
+                         "simulation.external_torque_window": [0.5, 1.0]})
+    assert s.to_dict()["simulation"]["external_torque"] == [0.0, 1.0]
+    assert Scenario.from_dict(s.to_dict()) == s

@@ -25,7 +25,23 @@ from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
 from zonoftc.robot.dynamics import Manipulator
 from zonoftc.robot.params import ManipulatorParams
 
-__all__ = ["TORQUE_CHECK_STEP", "SineTrajectory", "reference_inputs"]
+__all__ = ["STARTUP_FACTOR", "STARTUP_MIN_TIME", "TORQUE_CHECK_STEP", "SineTrajectory",
+           "reference_inputs", "startup_time"]
+
+#: Start-up from rest (docs/assumptions.md, "End stops: start-up, SLP before the stop,
+#: contact"): the sine is entered along a time warp ``s(t)`` whose rate ``ds/dt`` rises from 0 to
+#: 1 as the smoothstep ``3 tau^2 - 2 tau^3`` (tau = t / T_s) over the start-up time T_s. The path
+#: of each joint is the sine's own path (so the sine's range check covers the start-up), the speed
+#: at a position never exceeds the sine's speed there, and the reference starts with zero speed
+#: and zero acceleration on the pose the arm rests on. T_s = max(STARTUP_MIN_TIME,
+#: STARTUP_FACTOR * max_j A_j omega_j / qdd_max_j): measured over amplitude, frequency and phase
+#: (every sine within the speed and acceleration limits), a factor 2 keeps the start-up's
+#: acceleration within the sine's own limit qdd_max and 1.5 does not (peak 1.05 qdd_max); 2.5
+#: leaves a margin. The validation samples the start-up's accelerations and torques anyway.
+STARTUP_FACTOR = 2.5
+STARTUP_MIN_TIME = 0.25  # s
+#: Samples of the start-up window in the acceleration check of :meth:`SineTrajectory.validate`.
+STARTUP_CHECK_SAMPLES = 2001
 
 # Decision (gap: the paper does not say how the torque limit is checked): u_ref is sampled every
 # TORQUE_CHECK_STEP seconds over the checked horizon. u_ref is smooth; between samples it can
@@ -82,6 +98,11 @@ class SineTrajectory:
         [rad].
     offset : array_like, shape (2,)
         [rad].
+    startup : float
+        Start-up time T_s [s], >= 0 (0: none, the sine from t = 0). With T_s > 0 the joints
+        follow ``offset + A sin(omega s(t) + phase)`` with the time warp ``s`` of
+        :data:`STARTUP_FACTOR`: from rest at t = 0 onto the sine delayed by T_s / 2 from
+        t = T_s on (:func:`startup_time` gives the default of a run from rest).
 
     Raises
     ------
@@ -100,10 +121,20 @@ class SineTrajectory:
     angular_frequency: Any
     phase: Any = (0.0, 0.0)
     offset: Any = (0.0, 0.0)
+    startup: Any = 0.0
 
     def __post_init__(self) -> None:
         for name in ("amplitude", "angular_frequency", "phase", "offset"):
             object.__setattr__(self, name, _vec2(name, getattr(self, name)))
+        try:
+            ts = float(self.startup)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"trajectory.startup must be a number, got {self.startup!r}"
+                              ) from exc
+        if isinstance(self.startup, bool) or not math.isfinite(ts) or ts < 0.0:
+            raise ConfigError(f"trajectory.startup must be finite and >= 0 s, got "
+                              f"{self.startup!r}")
+        object.__setattr__(self, "startup", ts)
         for name in ("amplitude", "angular_frequency"):
             arr = getattr(self, name)
             for j in range(2):
@@ -111,8 +142,8 @@ class SineTrajectory:
                     raise ConfigError(f"trajectory.{name}[{j}] must be >= 0, got {arr[j]}")
 
     def _key(self) -> tuple:
-        return tuple(tuple(getattr(self, n).tolist()) for n in
-                     ("amplitude", "angular_frequency", "phase", "offset"))
+        return (*(tuple(getattr(self, n).tolist()) for n in
+                  ("amplitude", "angular_frequency", "phase", "offset")), self.startup)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, SineTrajectory):
@@ -123,15 +154,20 @@ class SineTrajectory:
         return hash(self._key())
 
     def __repr__(self) -> str:
-        a, w, p, o = self._key()
+        a, w, p, o, ts = self._key()
+        tail = f", startup={ts}" if ts > 0.0 else ""
         return (f"SineTrajectory(amplitude={list(a)}, angular_frequency={list(w)}, "
-                f"phase={list(p)}, offset={list(o)})")
+                f"phase={list(p)}, offset={list(o)}{tail})")
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain mapping with ``kind = "sine"`` and lists of floats."""
-        a, w, p, o = self._key()
-        return {"kind": "sine", "amplitude": list(a), "angular_frequency": list(w),
-                "phase": list(p), "offset": list(o)}
+        """Plain mapping with ``kind = "sine"`` and lists of floats (``startup`` only when
+        > 0)."""
+        a, w, p, o, ts = self._key()
+        d: dict[str, Any] = {"kind": "sine", "amplitude": list(a), "angular_frequency": list(w),
+                             "phase": list(p), "offset": list(o)}
+        if ts > 0.0:
+            d["startup"] = ts
+        return d
 
     # -- evaluation ---------------------------------------------------------------------------
 
@@ -149,11 +185,24 @@ class SineTrajectory:
             [rad], [rad/s], [rad/s^2].
         """
         t = _times(t)
-        psi = t[:, None] * self.angular_frequency + self.phase
+        A, w = self.amplitude, self.angular_frequency
+        ts = self.startup
+        if ts <= 0.0:
+            psi = t[:, None] * w + self.phase
+            s = np.sin(psi)
+            c = np.cos(psi)
+            return self.offset + A * s, (A * w) * c, -(A * w * w) * s
+        # the start-up time warp (STARTUP_FACTOR): ds/dt = 3 tau^2 - 2 tau^3, tau = t / T_s
+        tau = np.clip(t / ts, 0.0, 1.0)
+        on = t < ts
+        warp = np.where(on, ts * (tau**3 - 0.5 * tau**4), t - 0.5 * ts)[:, None]  # s(t)
+        rate = (tau * tau * (3.0 - 2.0 * tau))[:, None]  # ds/dt
+        rate2 = np.where(on, 6.0 * tau * (1.0 - tau) / ts, 0.0)[:, None]  # d2s/dt2
+        psi = warp * w + self.phase
         s = np.sin(psi)
         c = np.cos(psi)
-        A, w = self.amplitude, self.angular_frequency
-        return self.offset + A * s, (A * w) * c, -(A * w * w) * s
+        return (self.offset + A * s, (A * w) * c * rate,
+                -(A * w * w) * s * rate * rate + (A * w) * c * rate2)
 
     def _absolute(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         x = np.empty((q.shape[0], 4))
@@ -197,12 +246,15 @@ class SineTrajectory:
 
     # -- limits -------------------------------------------------------------------------------
 
-    def validate(self, params: ManipulatorParams, duration: float | None = None) -> None:
+    def validate(self, params: ManipulatorParams, duration: float | None = None,
+                 margin: Any = None) -> None:
         """Check the trajectory against the joint, speed, acceleration and torque limits.
 
-        - range: ``offset_j +- amplitude_j`` within ``[q_min_j, q_max_j]``;
+        - range: ``offset_j +- amplitude_j`` within ``[q_min_j + m_j, q_max_j - m_j]`` (the end
+          stops minus the margins ``m``; the start-up visits only the sine's own positions);
         - speed: ``amplitude_j omega_j <= qd_max_j``;
-        - acceleration: ``amplitude_j omega_j^2 <= qdd_max_j``;
+        - acceleration: ``amplitude_j omega_j^2 <= qdd_max_j``, and the start-up's sampled
+          accelerations too;
         - torque: ``|u_ref_j| <= tau_max_j`` (inverse dynamics, eq. 3) over ``[0, duration]``
           sampled every :data:`TORQUE_CHECK_STEP`, or, with ``duration=None``, over every
           combination of the two joints' sine phases (valid for any duration).
@@ -213,6 +265,9 @@ class SineTrajectory:
             Limits and dynamics.
         duration : float, optional
             Horizon of the torque check [s], finite and > 0.
+        margin : array_like, shape (2,), optional
+            Margins m_j [rad] >= 0 kept from the end stops (default 0: the joint range). The
+            message of a reference beyond them names the joint, the end stop and the margin.
 
         Raises
         ------
@@ -222,17 +277,24 @@ class SineTrajectory:
         if not isinstance(params, ManipulatorParams):
             raise TypeError(f"params must be ManipulatorParams, got {type(params).__name__}")
         A, w, o = self.amplitude, self.angular_frequency, self.offset
+        m = np.zeros(2) if margin is None else np.asarray(margin, dtype=float)
         for j in range(2):
             hi, lo = o[j] + A[j], o[j] - A[j]
-            if hi > params.q_max[j]:
+            if m[j] > 0.0:
+                where_ = (f"the joint {j + 1} end stop {{:.6g}} rad minus the margin "
+                          f"{m[j]:.6g} rad (following-error and start-up bounds)")
+            else:
+                where_ = (f"the joint {j + 1} range [{params.q_min[j]:.6g}, "
+                          f"{params.q_max[j]:.6g}] rad")
+            if hi > params.q_max[j] - m[j]:
                 raise ConfigError(
-                    f"trajectory.amplitude[{j}] + offset[{j}] = {hi:.6g} rad exceeds the joint "
-                    f"{j + 1} range [{params.q_min[j]:.6g}, {params.q_max[j]:.6g}] rad"
+                    f"trajectory.amplitude[{j}] + offset[{j}] = {hi:.6g} rad exceeds "
+                    + where_.format(params.q_max[j])
                 )
-            if lo < params.q_min[j]:
+            if lo < params.q_min[j] + m[j]:
                 raise ConfigError(
-                    f"trajectory.offset[{j}] - amplitude[{j}] = {lo:.6g} rad exceeds the joint "
-                    f"{j + 1} range [{params.q_min[j]:.6g}, {params.q_max[j]:.6g}] rad"
+                    f"trajectory.offset[{j}] - amplitude[{j}] = {lo:.6g} rad exceeds "
+                    + where_.format(params.q_min[j])
                 )
             v = A[j] * w[j]
             if v > params.qd_max[j]:
@@ -246,6 +308,16 @@ class SineTrajectory:
                     f"trajectory.amplitude[{j}] * angular_frequency[{j}]^2 = {a:.6g} rad/s^2 "
                     f"exceeds the joint {j + 1} acceleration limit {params.qdd_max[j]:.6g} rad/s^2"
                 )
+        if self.startup > 0.0:
+            _, _, qdd = self.evaluate(np.linspace(0.0, self.startup, STARTUP_CHECK_SAMPLES))
+            peak_a = np.max(np.abs(qdd), axis=0)
+            for j in range(2):
+                if peak_a[j] > params.qdd_max[j] * (1.0 + 1e-9):
+                    raise ConfigError(
+                        f"trajectory: the start-up over {self.startup:.6g} s reaches "
+                        f"{peak_a[j]:.6g} rad/s^2 on joint {j + 1}, exceeding its acceleration "
+                        f"limit {params.qdd_max[j]:.6g} rad/s^2"
+                    )
         if duration is not None:
             if isinstance(duration, bool):
                 raise ConfigError(f"duration must be a number, got {duration!r}")
@@ -280,7 +352,13 @@ def _torque_peak(
         psi = np.stack([p1.ravel(), p2.ravel()], axis=1)
         s, c = np.sin(psi), np.cos(psi)
         q, qd, qdd = o + A * s, (A * w) * c, -(A * w * w) * s
-        return _peak_of(ref, params, q, qd, qdd, None)
+        peak, _ = _peak_of(ref, params, q, qd, qdd, None)
+        if ref.startup > 0.0:  # the start-up is not on the torus: sampled on its own
+            q, qd, qdd = ref.evaluate(np.arange(0.0, ref.startup + TORQUE_CHECK_STEP,
+                                                TORQUE_CHECK_STEP))
+            sp, _ = _peak_of(ref, params, q, qd, qdd, None)
+            peak = (max(peak[0], sp[0]), max(peak[1], sp[1]))
+        return peak, None
     n = math.ceil(duration / TORQUE_CHECK_STEP) + 1
     best: list[tuple[float, float]] = [(-1.0, 0.0), (-1.0, 0.0)]
     for i0 in range(0, n, TORQUE_CHECK_BLOCK):  # np.linspace(0, duration, n), block by block
@@ -294,6 +372,14 @@ def _torque_peak(
             if peak[j] > best[j][0]:
                 best[j] = (peak[j], at[j] if at is not None else 0.0)
     return (best[0][0], best[1][0]), (best[0][1], best[1][1])
+
+
+def startup_time(trajectory: SineTrajectory, params: ManipulatorParams) -> float:
+    """The start-up time T_s [s] of a run from rest on ``trajectory`` (:data:`STARTUP_FACTOR`):
+    ``max(STARTUP_MIN_TIME, STARTUP_FACTOR max_j A_j omega_j / qdd_max_j)``."""
+    v = trajectory.amplitude * trajectory.angular_frequency
+    return max(STARTUP_MIN_TIME,
+               STARTUP_FACTOR * float(np.max(v / np.asarray(params.qdd_max, dtype=float))))
 
 
 def _peak_of(ref: SineTrajectory, params: ManipulatorParams, q: np.ndarray, qd: np.ndarray,

@@ -394,6 +394,7 @@ class CampaignConfig:
             classical_json = json.dumps(_classical(d["classical"], tuple(raw_pairs)),
                                         sort_keys=True)
 
+        _check_reachable(sample, grid, scen)
         return cls(
             name=name,
             runs=runs,
@@ -559,6 +560,46 @@ def _sensor_name(key: str, v: Any) -> str:
     if v not in (*SENSORS, "none"):
         raise ConfigError(f"{key} must be one of {', '.join(SENSORS)} or 'none', got {v!r}")
     return str(v)
+
+
+def _check_reachable(sample: Sequence[tuple[str, Any]], grid: Sequence[tuple[str, Any]],
+                     scen: Mapping[str, Any]) -> None:
+    """Refuse a campaign whose ``[sample]`` / ``[grid]`` trajectories all lie outside the
+    validated range of some joint (the end stops minus ``[safety] reference_margin`` with the
+    fail-safe layer on, the joint range without it): every draw would be redrawn and rejected.
+    The smallest excursion a draw can have is ``min |offset| + min amplitude`` over the ranges
+    (a range spanning 0 gives offset 0).
+
+    Raises
+    ------
+    ConfigError
+        Naming the joint, the smallest excursion, the end stop and the margin.
+    """
+    from zonoftc.robot.params import CRS_A465
+    from zonoftc.scenario import DEFAULT_REFERENCE_MARGIN
+
+    safety = scen.get("safety", {}) if isinstance(scen.get("safety", {}), Mapping) else {}
+    on = safety.get("enabled", True) is not False
+    margin = float(safety.get("reference_margin", DEFAULT_REFERENCE_MARGIN)) if on else 0.0
+    ranges: dict[str, list[tuple[float, float]]] = {}
+    for fname, v in sample:
+        if fname in ("amplitude", "offset"):
+            ranges[fname] = [(float(lo), float(hi)) for lo, hi in v]
+    for fname, values in grid:
+        if fname in ("amplitude", "offset"):
+            vals = np.array([[float(x) for x in val] for val in values])
+            ranges[fname] = [(float(vals[:, j].min()), float(vals[:, j].max())) for j in range(2)]
+    for j in range(2):
+        a_lo = ranges["amplitude"][j][0] if "amplitude" in ranges else 0.0
+        o_lo, o_hi = ranges["offset"][j] if "offset" in ranges else (0.0, 0.0)
+        o_min = 0.0 if o_lo <= 0.0 <= o_hi else min(abs(o_lo), abs(o_hi))
+        least = o_min + a_lo
+        stop = min(float(CRS_A465.q_max[j]), -float(CRS_A465.q_min[j]))
+        if least > stop - margin:
+            raise ConfigError(
+                f"sample: every trajectory of joint {j + 1} reaches at least {least:.6g} rad, "
+                f"beyond its end stop {stop:.6g} rad minus the margin {margin:.6g} rad "
+                "([safety] reference_margin): no draw can pass the validation")
 
 
 def load_campaign(path: str | Path) -> CampaignConfig:

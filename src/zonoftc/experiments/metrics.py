@@ -172,6 +172,10 @@ def metric_columns(pairs: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
         # the fail-safe layer (zonoftc.supervision)
         ("max_error_after_fault", "REAL"),
         ("joint_limit_hits", "INTEGER"),
+        # the end stops (plant truth, metrics only): the smallest distance of a joint to its stop
+        # over the run [rad], and the contacts the controller decided (supervision.contact_joints)
+        ("end_stop_clearance", "REAL"),
+        ("contact_events", "INTEGER"),
         ("max_speed", "REAL"),
         ("max_speed_ratio", "REAL"),
         ("suspended", "INTEGER"),
@@ -423,6 +427,11 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     after = r.max_error_after_fault()
     out["max_error_after_fault"] = None if after is None else _f(max(after))
     out["joint_limit_hits"] = len(r.events_of("joint_limit"))
+    q_true = np.stack([r.x[:, 0], r.x[:, 1] - r.x[:, 0]], axis=1)
+    q_hi = np.asarray(CRS_A465.q_max, dtype=float)
+    q_lo = np.asarray(CRS_A465.q_min, dtype=float)
+    out["end_stop_clearance"] = _f(min(float(np.min(q_hi - q_true)), float(np.min(q_true - q_lo))))
+    out["contact_events"] = len(r.events_of("contact"))
     qd_max = np.asarray(r.extra.get("rated_speed", CRS_A465.qd_max), dtype=float)
     speed = np.array([np.max(np.abs(qd[:, jj])) for jj in range(2)])  # per joint (exact)
     out["max_speed"] = _f(np.max(speed))

@@ -382,6 +382,31 @@ def _plot_safety(out: Path, rows: list[dict[str, Any]]) -> list[str]:
     return ["safety_error_vs_speed.png"]
 
 
+def _redraw_line(rows: list[dict[str, Any]]) -> str:
+    """The redraws of limit-breaking trajectories and their fraction of all draws (each run's
+    accepted or last draw plus its redraws)."""
+    n = sum(r["redraws"] or 0 for r in rows)
+    draws = n + len(rows)
+    frac = f" ({100.0 * n / draws:.1f} % of {draws} draws)" if draws else ""
+    return f"- redraws of limit-breaking trajectories: {n}{frac}"
+
+
+def _end_stop_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """The largest excursion toward the end stops (the smallest clearance of any joint to its
+    stop over a run, plant truth) and the contact events the controller decided."""
+    if "end_stop_clearance" not in rows[0]:
+        return []
+    clear = [(r["end_stop_clearance"], r["run_id"]) for r in rows
+             if r.get("end_stop_clearance") is not None]
+    if not clear:
+        return []
+    worst, run_id = min(clear)
+    contacts = sum(r.get("contact_events") or 0 for r in rows)
+    return [f"- largest excursion toward the end stops: clearance {_fmt(worst, ' rad')} (run "
+            f"{run_id}); median smallest clearance "
+            f"{_fmt(_median([c for c, _ in clear]), ' rad')}; contact events {contacts}"]
+
+
 def _safety_lines(rows: list[dict[str, Any]], safety_on: bool) -> list[str]:
     """The Safety section: runaways (with the worst runs), availability, time to a safe state."""
     if not rows or "runaway" not in rows[0]:
@@ -402,6 +427,7 @@ def _safety_lines(rows: list[dict[str, Any]], safety_on: bool) -> list[str]:
         f"joint speed > {RUNAWAY_SPEED_RATIO} x its rated speed): **{len(run)} of {len(rows)}**; "
         f"end-stop hits {sum(r['joint_limit_hits'] or 0 for r in rows)}; largest speed "
         f"{_fmt(max((r['max_speed_ratio'] or 0) for r in rows))} x rated",
+        *_end_stop_lines(rows),
         f"- availability (ran to the end without a stop): **{n_av} of {len(rows)}** "
         f"({100.0 * n_av / len(rows):.1f} %)",
     ]
@@ -486,7 +512,7 @@ def report(out_dir: str | Path, *, partial: bool = False) -> Path:
         "",
         f"- runs: {len(rows)} of {planned} planned; "
         + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())),
-        f"- redraws of limit-breaking trajectories: {sum(r['redraws'] or 0 for r in rows)}",
+        _redraw_line(rows),
         f"- duration {config['duration']} s, dt {dt} s, seed {config['seed']}, "
         f"pairs {', '.join(config['estimators']['pairs'])}",
         f"- zonoftc {manifest.get('package_version')} (git {manifest.get('git_sha')}), "

@@ -171,6 +171,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
     excluded = np.zeros(4, dtype=bool)
     since = np.zeros(4, dtype=np.int64)
     readmitted = np.zeros(4, dtype=bool)
+    tentative = np.full(4, -1, dtype=np.int64)  # supervision.settle_isolations
+    confirmed_from = np.full(4, -1, dtype=np.int64)
     oo = np.zeros(4, dtype=bool)
     excl_log = np.zeros((n, 4), dtype=bool)
     tl_log = np.zeros((n, T_tests), dtype=bool)
@@ -266,13 +268,20 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             sv.shift_history(y_all, y_prev, y_prev2)
             sv.mask_unread(alarm[k], test_mask, unread, valid_run, P + 2 if sf.enabled else -1)
             sv.exclude_unread(unread, excluded, since, k)
-            if sv.latch_tests(k, alarm[k], latched_t, latch_k, pass_run):
+            new_alarm = sv.latch_tests(k, alarm[k], latched_t, latch_k, pass_run)
+            contact = 0
+            if sf.enabled:  # a force outside the model, before any sensor is blamed for it
+                contact = sv.contact_joints(latched_t, alarm[k, P : P + 2], test_mask, P,
+                                            JOINT_OF_ARR)
+            if new_alarm and contact == 0:
                 sv.out_of_loop(isolated, excluded, oo)
                 r = sv.isolate_common(latched_t, test_mask, oo)
                 if r >= 0:
                     isolated[r] = True
                     since[r] = k
-            if sf.enabled:  # held-value isolation after a latched joint test
+                    if sf.enabled:
+                        tentative[r] = k
+            if sf.enabled and contact == 0:  # held-value isolation after a latched joint test
                 for j in range(2):
                     h, e = int(JOINT_HALL[j]), int(JOINT_ENC[j])
                     if latched_t[P + j] and not (isolated[h] or excluded[h]) \
@@ -282,11 +291,18 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                         if r >= 0:
                             isolated[r] = True
                             since[r] = k
+                            tentative[r] = k
             if swp.readmit:
                 sv.readmission_step(k, alarm[k], latched_t, pass_run, latch_k, test_mask,
                                     swp.readmit_samples, last_change, isolated, excluded,
                                     since, valid_run, bad_step, unread, released, readmitted)
-            iso_log[k] = isolated
+            if sf.enabled:  # a contact withdraws the isolations it caused (TENTATIVE_SAMPLES)
+                sv.settle_isolations(k, isolated, tentative, sv.TENTATIVE_SAMPLES,
+                                     contact != 0, False, confirmed_from)
+                for s_ in range(4):
+                    if confirmed_from[s_] >= 0:
+                        iso_log[confirmed_from[s_] : k, s_] = True
+            iso_log[k] = isolated & (tentative < 0)
             excl_log[k] = excluded
             tl_log[k] = latched_t
             sv.out_of_loop(isolated, excluded, oo)
@@ -300,7 +316,9 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                                 JOINT_HALL, JOINT_ENC)
             code, subject = sv.STOP_NONE, -1
             hall = [s for s in range(4) if IS_HALL[s] and isolated[s]]  # not a missing reading
-            if hall:
+            if contact != 0:
+                code, subject = sv.STOP_CONTACT, contact  # the joints' bitmask
+            elif hall:
                 code, subject = sv.STOP_HALL, hall[0]
             for j in range(2):
                 if code == sv.STOP_NONE and comm[j]:
@@ -323,10 +341,10 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                 if code == sv.STOP_NONE and sf.enabled:
                     sensor_ok = ~oo & ~implicated  # the sensors not under suspicion
                     code, subject = sv.supervise(
-                        xh_log[k, sel], setup.x_ref[k], y_all, sensor_ok,
-                        JOINT_OF_ARR, sf.q_min, sf.q_max, sf.speed_limit,
-                        sf.position_tolerance, sf.following_error,
-                        k >= sf.following_error_from, sf.stop_deceleration)
+                        xh_log[k, sel], xl_log[k, sel], xu_log[k, sel], setup.x_ref[k], y_all,
+                        sensor_ok, sf.read_bound, JOINT_OF_ARR, sf.q_min, sf.q_max,
+                        sf.speed_limit, np.full(2, sf.position_tolerance), sf.following_error,
+                        k >= sf.following_error_from, sf.stop_deceleration, dt)
                 if code == sv.STOP_NONE:
                     sw.cancel_blend(blend_state, available)
                     prev_ok = prev_sel >= 0 and bool(available[prev_sel])
@@ -372,6 +390,12 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                     u_cmd = ctrl.command(u_ref_s, xh_log[k, brake_pair] - xs)  # eqs. (21)-(22)
                     u_cmd_log[k] = u_cmd
                     selected[k] = brake_pair
+            if mode == MODE_OFF and sf.enabled:  # no later decision: the tentative ones stand
+                sv.settle_isolations(k, isolated, tentative, sv.TENTATIVE_SAMPLES, False, True,
+                                     confirmed_from)
+                for s_ in range(4):
+                    if confirmed_from[s_] >= 0:
+                        iso_log[confirmed_from[s_] : k + 1, s_] = True
             if mode != MODE_OFF:
                 u = ctrl.saturate(u_cmd)
                 u_log[k] = u
@@ -394,7 +418,8 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
                         H[i] = X[i]
                         h_age[i] = 0
                         h_live[i] = True
-                x = plant.step(x, u)  # model RK4 or MuJoCo, torque held over dt
+                tau_ext = setup.external_torque_at(k)  # a push the controller does not know
+                x = plant.step(x, u if tau_ext is None else u + tau_ext)  # RK4 or MuJoCo
         else:
             iso_log[k] = iso_log[k - 1]
             excl_log[k] = excl_log[k - 1]

@@ -168,6 +168,9 @@ _TINY = float(np.finfo(np.float64).smallest_subnormal)
 # integer state carried between chunks
 (_I_PREV_SEL, _I_MODE, _I_STOP_K, _I_STOP_CODE, _I_STOP_SUBJ, _I_ESC_K, _I_ESC_CODE, _I_ESC_SUBJ,
  _I_OFF_K, _I_BRAKE_PAIR, _I_BRAKE_LEN, _I_SINCE_SWITCH) = range(12)
+# istate[_I_TENT:_I_TENT + 4]: the tentative isolations (supervision.settle_isolations);
+# istate[_I_CONF:_I_CONF + 4]: its confirmed_from output
+_I_TENT, _I_CONF, _N_ISTATE = 12, 16, 20
 _MODE_RUN, _MODE_BRAKE, _MODE_OFF = 0, 1, 2  # setup.MODE_*
 
 # error_model="numpy": a float division by zero gives inf / nan as in the reference's numpy
@@ -1162,6 +1165,23 @@ _held_value_resolve = _jit(sv.held_value_resolve)
 _isolate_common = _jit(sv.isolate_common)
 _pair_availability = _jit_inline(sv.pair_availability)
 _supervise = _jit_inline(sv.supervise)
+_contact_joints = _jit(sv.contact_joints)
+_settle_isolations = _jit(sv.settle_isolations)
+
+
+@_jit
+def _backfill_isolations(k, r, confirmed_from, iso_log):
+    """Log a confirmed isolation from its sample on (supervision.settle_isolations): rows
+    ``r − (k − f) .. r`` of sensor s with ``f = confirmed_from[s] >= 0``; sample k is row r
+    (rows before 0, an earlier chunk's buffer, are already written out)."""
+    for s in range(4):
+        f = confirmed_from[s]
+        if f < 0:
+            continue
+        for kk in range(f, k + 1):
+            row = r - (k - kk)
+            if row >= 0:
+                iso_log[row, s] = True
 _brake_start = _jit(sv.brake_start)
 _stop_reference = _jit(sv.stop_reference)
 _inverse_dynamics = _jit(sv.inverse_dynamics)
@@ -1311,7 +1331,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     (b, dt, _T3, _taylor_order, _theta_mean, _theta_scale, _W, _rho_lo, _rho_hi, _bits, _L_vertices,
      _basis, _basis_inv, v_bound, _omega, _M0, _Mtau, _H0, _Htau, _s, _method, K, P_w, tau_max,
      stop_limit, pair_sensor_idx, is_hall, joint_idx, joint_w, res, test_mask, safety_on,
-     kin_threshold, speed_limit, pos_tol, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
+     kin_threshold, speed_limit, slp, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
      torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
      policy, hyst, dwell_n, blend_n, readmit, n_r, rank, env_lo, env_hi, n_h, acc_on,
      acc_w, _F0a, _Ftau_a, _lanes) = ctrl
@@ -1396,13 +1416,19 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
         _mask_unread(alarm[r], test_mask, unread, valid_run, P + 2 if safety_on else -1)
         _exclude_unread(unread, excluded, since, k)
         new_alarm = _latch_tests(k, alarm[r], latched, latch_k, pass_run)
-        if new_alarm:
+        contact = 0
+        tent = istate[_I_TENT:_I_TENT + 4]
+        if safety_on:  # a force outside the model, before any sensor is blamed for it
+            contact = _contact_joints(latched, alarm[r, P:P + 2], test_mask, P, joint_of)
+        if new_alarm and contact == 0:
             _out_of_loop(isolated, excluded, oo)
             rr = _isolate_common(latched, test_mask, oo)
             if rr >= 0:
                 isolated[rr] = True
                 since[rr] = k
-        if safety_on:  # held-value isolation after a latched joint test
+                if safety_on:
+                    tent[rr] = k
+        if safety_on and contact == 0:  # held-value isolation after a latched joint test
             for j in range(2):
                 h = joint_hall[j]
                 e = joint_enc[j]
@@ -1413,12 +1439,17 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                     if rr >= 0:
                         isolated[rr] = True
                         since[rr] = k
+                        tent[rr] = k
         if readmit:
             _readmission_step(k, alarm[r], latched, pass_run, latch_k, test_mask, n_r,
                               last_change, isolated, excluded, since, valid_run, bad_step,
                               unread, released, readmitted)
+        if safety_on:
+            _settle_isolations(k, isolated, tent, sv.TENTATIVE_SAMPLES, contact != 0, False,
+                               istate[_I_CONF:_I_CONF + 4])
+            _backfill_isolations(k, r, istate[_I_CONF:_I_CONF + 4], iso_log)
         for j in range(4):
-            iso_log[r, j] = isolated[j]
+            iso_log[r, j] = isolated[j] and tent[j] < 0
             excl_log[r, j] = excluded[j]
         for i in range(T_tests):
             tl_log[r, i] = latched[i]
@@ -1433,6 +1464,9 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                           joint_hall, joint_enc)
         code = sv.STOP_NONE
         subject = -1
+        if contact != 0:
+            code = sv.STOP_CONTACT
+            subject = contact  # the joints' bitmask
         for j in range(4):
             if code == sv.STOP_NONE and is_hall[j] and isolated[j]:
                 code = sv.STOP_HALL
@@ -1463,9 +1497,10 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
             if code == sv.STOP_NONE and safety_on:
                 for j in range(4):
                     sensor_ok[j] = not oo[j] and not implicated[j]
-                code, subject = _supervise(xh_log[r, sel], x_ref[kr], y_all, sensor_ok,
-                                           joint_of, q_min, q_max, speed_limit, pos_tol,
-                                           fe_limit, k >= fe_from, stop_decel)
+                code, subject = _supervise(xh_log[r, sel], xl_log[r, sel], xu_log[r, sel],
+                                           x_ref[kr], y_all, sensor_ok, slp[2:], joint_of,
+                                           q_min, q_max, speed_limit, slp[:2], fe_limit,
+                                           k >= fe_from, stop_decel, dt)
             if code == sv.STOP_NONE:
                 prev = istate[_I_PREV_SEL]
                 _cancel_blend(blend_state, available)
@@ -1524,6 +1559,10 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                 u_cmd_log[r, 1] = u_cmd[1]
                 selected[r] = bp
         istate[_I_MODE] = mode
+        if mode == _MODE_OFF and safety_on:  # no later decision: the tentative ones stand
+            _settle_isolations(k, isolated, tent, sv.TENTATIVE_SAMPLES, False, True,
+                               istate[_I_CONF:_I_CONF + 4])
+            _backfill_isolations(k, r, istate[_I_CONF:_I_CONF + 4], iso_log)
         if mode != _MODE_OFF:
             for j in range(2):
                 u[j] = min(max(u_cmd[j], -tau_max[j]), tau_max[j])  # saturation
@@ -1945,7 +1984,9 @@ def controller_data(setup, lanes: int | None = None) -> tuple:
         float(sc.noise.bounds.hall + sc.noise.bounds.encoder),
         arr(setup.safety.resolution),
         arr(setup.test_mask, np.bool_), bool(sf.enabled), arr(sf.kin_threshold),
-        arr(sf.speed_limit), float(sf.position_tolerance), arr(sf.following_error),
+        arr(sf.speed_limit),
+        arr(np.concatenate([np.full(2, sf.position_tolerance), sf.read_bound])),  # slp
+        arr(sf.following_error),
         int(sf.following_error_from), arr(sf.stop_deceleration), int(sf.hold_samples),
         arr(sf.q_min), arr(sf.q_max),
         bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
@@ -2040,7 +2081,7 @@ def controller_state(setup, x0: np.ndarray | None = None, lanes: int | None = No
             BC[:, lane] = Z.center
             BG[:, lane].reshape(4, s)[:, :m] = Z.generators
             BM[lane] = m
-    istate = np.full(12, -1, dtype=np.int64)
+    istate = np.full(_N_ISTATE, -1, dtype=np.int64)
     istate[_I_PREV_SEL] = -2
     istate[_I_MODE] = _MODE_RUN
     istate[_I_STOP_CODE] = 0
@@ -2155,6 +2196,7 @@ class FastInputs:
         self.scr = control_scratch(self.ctrl, P, T_tests)  # the loop allocates nothing
         self.lscr = (np.empty(2), np.empty(4), np.zeros(2, dtype=np.bool_))
         self._kernel = kernels_at(self.lanes)["_run_chunk"]
+        self.external_torque_at = setup.external_torque_at  # a plant option: the Python step
         widths = {lanes_of(self.ctrl), self.cstate[0].shape[1], self.scr[-1].shape[1]}
         if widths != {self.lanes}:  # ld/st do not check bounds: never a kernel on other arrays
             raise AssertionError(f"observer bank arrays of {widths} lanes, kernel {self.lanes}")
@@ -2205,7 +2247,9 @@ class FastInputs:
             self.run(k, k + 1, rb)
             if istate[_I_MODE] != _MODE_OFF:
                 r = k - rb
-                x[:] = plant.step(x_log[r], u_log[r])  # the kernel's own RK4 step is discarded
+                tau_ext = self.external_torque_at(k)
+                u_k = u_log[r] if tau_ext is None else u_log[r] + tau_ext
+                x[:] = plant.step(x_log[r], u_k)  # the kernel's own RK4 step is discarded
                 sv.end_stops(x, q_min, q_max, hit)
                 limit_log[r] = hit
 
@@ -2255,7 +2299,9 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK,
     fi = FastInputs(setup, lanes=lanes)
     fi.warm()  # numba dispatch and cache load: set-up, not loop
     n = fi.steps
-    plant = None if setup.plant.name == "model" else setup.plant  # model: the compiled RK4
+    # model: the compiled RK4; an external torque (a plant option) or MuJoCo: the Python step
+    plant = (None if setup.plant.name == "model" and setup.scenario.simulation.external_torque
+             is None else setup.plant)
     loop_start = time.perf_counter()
     for k0 in range(0, n, chunk):
         k1 = min(k0 + chunk, n)

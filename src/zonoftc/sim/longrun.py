@@ -233,7 +233,8 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
     dt = float(sc.simulation.dt)
     fi = FastInputs(setup, rows=chunk, lanes=lanes)
     fi.warm()
-    plant = None if setup.plant.name == "model" else setup.plant  # model: the compiled RK4
+    plant = (None if setup.plant.name == "model" and setup.scenario.simulation.external_torque
+             is None else setup.plant)  # model: the compiled RK4; else the Python step
     t_buf, xr_buf, ur_buf = fi.plant[1], fi.plant[15], fi.plant[16]
     (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
      selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, excl_log,

@@ -36,7 +36,7 @@ from zonoftc.errors import DimensionError, IncompleteResultError
 
 #: Event kinds recorded by the simulator.
 EVENT_KINDS = ("fault", "alarm", "guard", "isolation", "readmission", "suspension", "release",
-               "switch", "stop", "joint_limit")
+               "switch", "stop", "joint_limit", "contact")
 
 _ARRAY_FIELDS = (
     "t",
@@ -96,7 +96,8 @@ class Event:
     subject : str
         The sensor (fault, isolation), the test (alarm), the pair (switch, suspension, release),
         the sensor or pair that came back (readmission),
-        the stop reason (stop) or the joint ``"q1"``/``"q2"`` (joint_limit).
+        the stop reason (stop) or the joint ``"q1"``/``"q2"`` (joint_limit: the plant's end stop,
+        a metric; contact: decided by the controller, zonoftc.supervision.contact_joints).
     detail : str
         Why, where the kind has a reason (a suspension: the isolated sensor or the latched tests
         that implicate the pair); "" otherwise.

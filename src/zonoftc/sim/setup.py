@@ -19,6 +19,7 @@ import numpy as np
 
 from zonoftc import supervision as sv
 from zonoftc.controller.switching import POLICY_CODES, SwitchingController, precision_rank
+from zonoftc.controller.reference import SineTrajectory
 from zonoftc.design.gains import DesignOptions, Designs, load_or_design
 from zonoftc.design.lmi import ObserverLMIOptions
 from zonoftc.diagnosis import (
@@ -71,7 +72,7 @@ class SafetyParams:
 
     enabled: bool
     speed_limit: np.ndarray  # (2,) rad/s
-    position_tolerance: float  # rad
+    position_tolerance: float  # rad, SLP: bound of the brake's following error
     following_error: np.ndarray  # (2,) rad
     following_error_from: int  # first sample at which the following-error monitor is armed
     stop_deceleration: np.ndarray  # (2,) rad/s^2
@@ -82,6 +83,7 @@ class SafetyParams:
     q_max: np.ndarray  # (2,)
     resolution: np.ndarray  # (4,) counter widths w_s
     torque_stop_deviation: bool  # the torque stop tests |u_cmd - u_ref| (else |u_cmd|)
+    read_bound: np.ndarray  # (4,) rad, the noise bound of each sensor's reading (SLP on readings)
 
 
 @dataclass(frozen=True)
@@ -189,7 +191,7 @@ class SimulationSetup:
             raise ValueError(f"samples {k0}..{k1} outside 0..{self.steps}")
         dt = self.scenario.simulation.dt
         t = np.arange(k0, k1) * dt
-        x_ref, u_ref = self.scenario.trajectory.reference(self.manipulator, t)
+        x_ref, u_ref = self.reference_trajectory.reference(self.manipulator, t)
         lead = 1 if k0 > 0 else 0  # the sample before the chunk, for a spike's first sample
         t_ext = np.arange(k0 - lead, k1) * dt
         sensor_healthy = np.ones((k1 - k0, 4), dtype=bool)
@@ -206,6 +208,33 @@ class SimulationSetup:
         P = len(self.pairs)
         return SampleSeries(t, x_ref, u_ref, test_healthy[:, :P], test_healthy[:, P : P + 2],
                             sensor_healthy)
+
+    @cached_property
+    def _external_window(self) -> tuple[int, int, np.ndarray] | None:
+        sim = self.scenario.simulation
+        if sim.external_torque is None:
+            return None
+        t0, t1 = sim.external_torque_window
+        k0 = math.ceil(t0 / sim.dt - 1e-9)
+        k1 = math.ceil(t1 / sim.dt - 1e-9)
+        tau = np.array(sim.external_torque, dtype=float)
+        tau.setflags(write=False)
+        return k0, k1, tau
+
+    def external_torque_at(self, k: int) -> np.ndarray | None:
+        """The plant's external torque (2,) [N m] at sample k (``[simulation]
+        external_torque`` during its window ``[t0, t1)``), or None (none at this sample).
+        The plant's truth: no decision reads it."""
+        w = self._external_window
+        if w is None or not w[0] <= k < w[1]:
+            return None
+        return w[2]
+
+    @cached_property
+    def reference_trajectory(self) -> SineTrajectory:
+        """The reference of the run (:meth:`zonoftc.scenario.Scenario.reference_trajectory`:
+        with the start-up of a run from rest when the fail-safe layer is on)."""
+        return self.scenario.reference_trajectory(self.params)
 
     @cached_property
     def _series(self) -> SampleSeries:
@@ -384,6 +413,8 @@ def safety_params(scenario: Scenario, params: ManipulatorParams) -> SafetyParams
         q_max=np.asarray(params.q_max, dtype=float),
         resolution=res,
         torque_stop_deviation=scenario.controller.torque_stop_on == "deviation",
+        read_bound=np.array([scenario.noise.bounds.hall if IS_HALL[s] else
+                             scenario.noise.bounds.encoder for s in range(4)]),
     )
 
 
@@ -422,7 +453,7 @@ def prepare(
         )
     manipulator = Manipulator(params)
     plant = make_plant(scenario, manipulator)  # per run: a MuJoCo plant holds its state
-    traj = scenario.trajectory
+    traj = scenario.reference_trajectory(params)
     x_ref = traj.reference_states(np.zeros(1))  # t_0 = 0: the reference's initial state
     if sim.initial_state == "rest":
         x0 = np.array([x_ref[0, 0], x_ref[0, 1], 0.0, 0.0])
@@ -599,6 +630,10 @@ def stop_message(code: int, subject: int, pairs: tuple[str, ...]) -> str:
         return f"following error exceeded on {joint}"
     if code == sv.STOP_ESCALATED:
         return f"the braking pair {pairs[subject]} became faulty"
+    if code == sv.STOP_CONTACT:
+        joints = " and ".join(str(j + 1) for j in range(2) if subject >> j & 1)
+        return (f"contact on joint {joints}: the estimates left the model while the joint's "
+                "sensors agree (a force outside the model, not a sensor fault)")
     raise ValueError(f"unknown stop code {code}")
 
 
@@ -754,6 +789,14 @@ def build_events(setup: SimulationSetup, *, alarm: np.ndarray, joint_alarm: np.n
         msg = stop_message(stop.escalation_code, stop.escalation_subject, setup.pairs)
         add(stop.escalation_k, 6, 1, Event(float(t[stop.escalation_k]), "stop",
                                            "brake escalated to category 0: " + msg))
+    for k_c, code, subj in ((stop.k, stop.code, stop.subject),
+                            (stop.escalation_k, stop.escalation_code, stop.escalation_subject)):
+        if k_c >= 0 and code == sv.STOP_CONTACT:  # decided from the tests (contact_joints)
+            for j in range(2):
+                if subj >> j & 1:
+                    add(k_c, 5, 1 + j, Event(float(t[k_c]), "contact", f"q{j + 1}",
+                                             "estimates left the model while the joint's "
+                                             "sensors agree"))
     for j in range(2):
         col = at_limit[:, j]
         onset = np.flatnonzero(col & ~np.concatenate(([False], col[:-1])))
