@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 from zonoftc.controller.reference import SineTrajectory, reference_inputs
 from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
@@ -192,3 +193,49 @@ def test_reference_is_the_states_and_inputs_from_one_evaluation():
         np.testing.assert_array_equal(x_ref, traj.reference_states(t))
         np.testing.assert_array_equal(u_ref, traj.reference_inputs(ROBOT, t))
         assert x_ref.shape == (301, 4) and u_ref.shape == (301, 2)
+
+
+# ----------------------------------------------------------------------------- start-up warp
+def _warped(amp, w, ph, params=CRS_A465):
+    from zonoftc.controller.reference import startup_time
+
+    base = SineTrajectory(amp, w, ph)
+    return base, SineTrajectory(amp, w, ph, startup=startup_time(base, params))
+
+
+@pytest.mark.parametrize("w", [0.3, 1.5, 2.0, 2.8])
+@pytest.mark.parametrize("ph", [0.0, 1.0, np.pi / 2, 4.0])
+def test_the_start_up_starts_at_rest_and_joins_the_delayed_sine(w, ph):
+    amp = [min(1.5, CRS_A465.qd_max[0] / w, CRS_A465.qdd_max[0] / w**2),
+           min(1.85, CRS_A465.qd_max[1] / w, CRS_A465.qdd_max[1] / w**2)]
+    base, warped = _warped(amp, [w, w], [ph, ph])
+    ts = warped.startup
+    q, qd, qdd = warped.evaluate(np.array([0.0]))
+    q0, _, _ = base.evaluate(np.array([0.0]))
+    assert_allclose(q, q0, rtol=0, atol=1e-15)  # the pose the arm rests on
+    assert np.all(qd == 0.0) and np.all(qdd == 0.0)
+    t = np.linspace(0.0, ts + 1.0, 40001)
+    q, qd, qdd = warped.evaluate(t)
+    # the path of each joint is the sine's: never beyond its extremes
+    assert np.all(np.abs(q) <= np.array(amp) * (1 + 1e-12))
+    # speeds and accelerations within the robot's limits during the start-up
+    assert np.all(np.abs(qd) <= CRS_A465.qd_max * (1 + 1e-12))
+    assert np.all(np.abs(qdd) <= CRS_A465.qdd_max * (1 + 1e-9))
+    # derivatives consistent (finite differences of the warp)
+    h = t[1] - t[0]
+    assert_allclose(np.gradient(q, h, axis=0)[1:-1], qd[1:-1], atol=5e-4)
+    # from T_s on: the sine delayed by T_s / 2
+    late = t[t >= ts]
+    qa, qda, _ = warped.evaluate(late)
+    qb, qdb, _ = base.evaluate(late - ts / 2)
+    assert_allclose(qa, qb, atol=1e-12)
+    assert_allclose(qda, qdb, atol=1e-12)
+    warped.validate(CRS_A465, duration=3.0)
+
+
+def test_the_start_up_is_not_part_of_the_file_trajectory():
+    base, warped = _warped([1.0, 1.0], [1.0, 1.0], [0.0, 0.0])
+    assert "startup" not in base.to_dict() and warped.to_dict()["startup"] == warped.startup
+    assert warped != base
+    with pytest.raises(ConfigError, match="startup"):
+        SineTrajectory([1.0, 1.0], [1.0, 1.0], startup=-1.0)

@@ -24,3 +24,30 @@ def test_one_run_planned_alone_equals_its_row_of_the_plan():
     assert [plan_run(c, i, validate=kinematic_validate) for i in range(12)] == full
     seen = {tuple(sorted(grid_point(c, i)[1].items())) for i in range(0, 12, 2)}
     assert len(seen) == 6  # every grid point once per sample
+
+
+def test_a_sample_wholly_beyond_the_validated_range_is_refused_at_load():
+    import pytest
+
+    from zonoftc.errors import ConfigError
+
+    sample = {"amplitude": [[0.2, 1.4], [1.88, 1.9]],
+              "angular_frequency": [[0.3, 2.0], [0.3, 2.0]], "phase": [[0.0, 1.0], [0.0, 1.0]]}
+    with pytest.raises(ConfigError) as exc:
+        cfg(sample=sample)
+    msg = str(exc.value)
+    assert "joint 2" in msg and "1.88 rad" in msg and "1.9199 rad" in msg and "0.05 rad" in msg
+    # partly inside: redrawn, not refused; the paper's scheme keeps the whole range
+    cfg(sample={**sample, "amplitude": [[0.2, 1.4], [1.8, 1.9]]})
+    cfg(sample=sample, scenario={"safety": {"enabled": False}})
+    # an offset range away from zero adds its least magnitude
+    with pytest.raises(ConfigError, match="joint 1"):
+        cfg(sample={**sample, "amplitude": [[0.6, 0.7], [0.2, 1.0]],
+                    "offset": [[0.95, 1.0], [0.0, 0.0]]})
+
+
+def test_the_report_gives_the_fraction_of_redrawn_samples():
+    from zonoftc.experiments.report import _redraw_line
+
+    rows = [{"redraws": 0}, {"redraws": 3}, {"redraws": None}, {"redraws": 1}]
+    assert _redraw_line(rows) == "- redraws of limit-breaking trajectories: 4 (50.0 % of 8 draws)"

@@ -102,6 +102,11 @@ import types
 import numba
 import numpy as np
 
+# numba reads NUMBA_CACHE_DIR when it is first imported: a module that imported it before this
+# one (accel_test, estimation.classical) left the default, the __pycache__ next to each source,
+# keyed by this file alone, so a changed supervision kernel loaded stale machine code
+numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+
 
 def _load_numba_numpy_layer() -> None:
     """Import numba's numpy layer (``numba.np.arraymath``) without SciPy's BLAS.
