@@ -56,10 +56,7 @@ def _joint_angles(r):
 @pytest.mark.parametrize("sign", [1.0, -1.0], ids=["upper", "lower"])
 @pytest.mark.parametrize("joint", [0, 1])
 def test_a_joint_at_rated_speed_toward_its_stop_brakes_short_of_it(joint, sign, lead, pairs):
-    # the readable engine for the single pair (its compiled bank of four lanes disagreed with
-    # it on this hand-built set-up: docs/studies_end_stops.md, "Open")
-    run = run_fast if pairs == ALL_PAIRS else run_reference
-    r = run(_into_the_stop(pairs, joint, sign, lead))
+    r = run_fast(_into_the_stop(pairs, joint, sign, lead))
     q = _joint_angles(r)[:, joint]
     stop = CRS_A465.q_max[joint] if sign > 0 else CRS_A465.q_min[joint]
     assert r.stop_reason == f"safely-limited position exceeded on joint {joint + 1}"
@@ -75,8 +72,9 @@ def test_a_joint_at_rated_speed_toward_its_stop_brakes_short_of_it(joint, sign, 
     assert not r.events_of("isolation") and not r.events_of("contact")
 
 
-def test_the_slp_agrees_between_the_engines():
-    setup = _into_the_stop(ALL_PAIRS, 1, 1.0)
+@pytest.mark.parametrize("pairs", [ALL_PAIRS, ["S1H-S2H"]], ids=["encoders", "halls"])
+def test_the_slp_agrees_between_the_engines(pairs):
+    setup = _into_the_stop(pairs, 1, 1.0)
     fast, ref = run_fast(setup), run_reference(setup)
     assert fast.stop_time == ref.stop_time and fast.stop_reason == ref.stop_reason
     assert_array_equal(fast.selected, ref.selected)
