@@ -340,6 +340,9 @@ def test_a_reference_inside_the_margin_never_trips_the_slp(w2):
             sv.STOP_NONE, -1)
 
 
+NONE = np.zeros(4, dtype=bool)
+
+
 def _pair_mask():
     pairs = [("S1H", "S2H"), ("S1H", "S2E"), ("S1E", "S2H"), ("S1E", "S2E")]
     tests = pairs + [("S1H", "S1E"), ("S2H", "S2E")] + [(s,) for s in SENSORS]
@@ -351,20 +354,26 @@ def test_contact_needs_every_estimate_of_the_joint_and_no_common_sensor():
     joint_of = np.array([0, 0, 1, 1])
     quiet = np.zeros(2, dtype=bool)
     latched = np.zeros(10, dtype=bool)
-    assert sv.contact_joints(latched, quiet, mask, 4, joint_of) == 0
+    assert sv.contact_joints(latched, quiet, mask, 4, joint_of, NONE) == 0
     # one sensor's two pairs (an S2E fault): explained by S2E, no contact
     latched[[1, 3]] = True
-    assert sv.contact_joints(latched, quiet, mask, 4, joint_of) == 0
+    assert sv.contact_joints(latched, quiet, mask, 4, joint_of, NONE) == 0
     # a third pair without S2E: no single sensor explains the three
     latched[2] = True
-    assert sv.contact_joints(latched, quiet, mask, 4, joint_of) == 0b11
+    assert sv.contact_joints(latched, quiet, mask, 4, joint_of, NONE) == 0b11
     # a joint whose two sensors disagree is a sensor fault there, not a contact
-    assert sv.contact_joints(latched, np.array([False, True]), mask, 4, joint_of) == 0b01
-    assert sv.contact_joints(latched, np.array([True, True]), mask, 4, joint_of) == 0
+    assert sv.contact_joints(latched, np.array([False, True]), mask, 4, joint_of, NONE) == 0b01
+    assert sv.contact_joints(latched, np.array([True, True]), mask, 4, joint_of, NONE) == 0
     # the joint and kinematic tests (beyond n_est) never count as estimates leaving
     latched[:] = False
     latched[4:] = True
-    assert sv.contact_joints(latched, quiet, mask, 4, joint_of) == 0
+    assert sv.contact_joints(latched, quiet, mask, 4, joint_of, NONE) == 0
+    # a second fault beside a first one that is explained (S1H out: its two pairs are its own)
+    latched[:] = False
+    latched[[0, 1, 3]] = True  # S1H-S2H, S1H-S2E, then S1E-S2E
+    assert sv.contact_joints(latched, quiet, mask, 4, joint_of, NONE) == 0b11
+    s1h_out = np.array([True, False, False, False])
+    assert sv.contact_joints(latched, quiet, mask, 4, joint_of, s1h_out) == 0
 
 
 def test_contact_in_a_per_joint_scheme_names_the_joint():
@@ -372,9 +381,9 @@ def test_contact_in_a_per_joint_scheme_names_the_joint():
     mask = _mask([(s,) for s in SENSORS])
     joint_of = np.array([0, 0, 1, 1])
     latched = np.array([False, False, True, True])
-    assert sv.contact_joints(latched, np.zeros(2, dtype=bool), mask, 4, joint_of) == 0b10
+    assert sv.contact_joints(latched, np.zeros(2, dtype=bool), mask, 4, joint_of, NONE) == 0b10
     latched = np.array([False, False, True, False])  # one estimate: a sensor fault
-    assert sv.contact_joints(latched, np.zeros(2, dtype=bool), mask, 4, joint_of) == 0
+    assert sv.contact_joints(latched, np.zeros(2, dtype=bool), mask, 4, joint_of, NONE) == 0
 
 
 def test_tentative_isolations_are_withdrawn_by_a_contact_and_confirmed_otherwise():

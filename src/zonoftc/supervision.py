@@ -477,7 +477,7 @@ def supervise(x_hat, x_lo, x_hi, x_ref, y, sensor_ok, read_bound, joint_of, q_mi
     return STOP_NONE, -1
 
 
-def contact_joints(latched, joint_alarm_now, test_mask, n_est, joint_of):
+def contact_joints(latched, joint_alarm_now, test_mask, n_est, joint_of, explained):
     """The contact rule per joint: a bitmask (bit j: joint j) of the joints whose estimates have
     all left while their two sensors agree; 0 = none. Decided from the tests alone (readings and
     torques), never from the plant's state.
@@ -493,13 +493,20 @@ def contact_joints(latched, joint_alarm_now, test_mask, n_est, joint_of):
     per sensor and joint (the n-DOF scheme) (b) is the joint's two estimates leaving and (c)
     follows from (b). A pair holds a sensor of each joint, so the pair scheme names every
     joint that meets the rule (it cannot tell them apart). ``joint_of`` (4,): each sensor's
-    joint.
+    joint. A latched test that holds a sensor in ``explained`` (4,): excluded for missing
+    readings or isolated for good (not a tentative isolation, which a contact may withdraw)
+    is that sensor's and does not count (faults one at a time: a second fault's tests beside
+    a first one's are not a contact).
     """
     for s in range(4):
         common = True
         seen = False
         for t in range(n_est):
-            if latched[t]:
+            counts = latched[t]  # latched and holding no sensor in `explained`
+            for s2 in range(4):
+                if test_mask[t, s2] and explained[s2]:
+                    counts = False
+            if counts:
                 seen = True
                 if not test_mask[t, s]:
                     common = False
@@ -515,7 +522,11 @@ def contact_joints(latched, joint_alarm_now, test_mask, n_est, joint_of):
                 continue
             held = False
             for t in range(n_est):
-                if latched[t] and test_mask[t, s]:
+                counts = latched[t] and test_mask[t, s]
+                for s2 in range(4):
+                    if test_mask[t, s2] and explained[s2]:
+                        counts = False
+                if counts:
                     held = True
             if not held:
                 both = False

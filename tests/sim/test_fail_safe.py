@@ -88,7 +88,9 @@ def test_the_fail_safe_layer_suspends_the_frozen_encoder_at_the_joint_alarm(slow
 
 def test_sim2_with_the_default_configuration_switches_at_the_joint_alarm():
     paper = simulate(_scenario("paper_sim2"), engine="fast")
-    safe = simulate(_scenario("paper_sim2", **{"safety.enabled": True}), engine="fast")
+    # the paper's reference from rest (no start-up warp): the fault comes when joint 1 is slow
+    safe = simulate(_scenario("paper_sim2", **{"safety.enabled": True, "safety.startup": 0.0}),
+                    engine="fast")
     t_joint = safe.joint_detections()["S1H-S1E"]
     assert 0.0 < t_joint - 7.855 < 0.2
     assert [(e.subject, e.t) for e in safe.events_of("isolation")] == [("S1E", t_joint)]

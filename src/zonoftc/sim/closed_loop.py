@@ -271,8 +271,9 @@ def run_reference(setup: SimulationSetup, progress: ProgressFn | None = None) ->
             new_alarm = sv.latch_tests(k, alarm[k], latched_t, latch_k, pass_run)
             contact = 0
             if sf.enabled:  # a force outside the model, before any sensor is blamed for it
+                explained = excluded | (isolated & (tentative < 0))
                 contact = sv.contact_joints(latched_t, alarm[k, P : P + 2], test_mask, P,
-                                            JOINT_OF_ARR)
+                                            JOINT_OF_ARR, explained)
             if new_alarm and contact == 0:
                 sv.out_of_loop(isolated, excluded, oo)
                 r = sv.isolate_common(latched_t, test_mask, oo)

@@ -1424,7 +1424,9 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
         contact = 0
         tent = istate[_I_TENT:_I_TENT + 4]
         if safety_on:  # a force outside the model, before any sensor is blamed for it
-            contact = _contact_joints(latched, alarm[r, P:P + 2], test_mask, P, joint_of)
+            for j in range(4):  # oo as scratch: the sensors that explain their tests
+                oo[j] = excluded[j] or (isolated[j] and tent[j] < 0)
+            contact = _contact_joints(latched, alarm[r, P:P + 2], test_mask, P, joint_of, oo)
         if new_alarm and contact == 0:
             _out_of_loop(isolated, excluded, oo)
             rr = _isolate_common(latched, test_mask, oo)
