@@ -81,7 +81,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--calls", type=int, default=2000)
     ap.add_argument("--cold", action="store_true")
+    ap.add_argument("--smoke", action="store_true", help="a tiny case: 20 calls per robot")
     args = ap.parse_args()
+    if args.smoke:
+        args.calls = 20
     for name in ("panda", "ur5"):
         bench(name, args.calls)
     if args.cold:

@@ -26,7 +26,10 @@ from zonoftc.joints import observer  # noqa: E402
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=600)
+    ap.add_argument("--smoke", action="store_true", help="a tiny case: 30 steps")
     args = ap.parse_args()
+    if args.smoke:
+        args.steps = 30
     times: list[float] = []
     step = observer.JointObserverBank.step
 

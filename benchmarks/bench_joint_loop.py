@@ -27,7 +27,10 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--plant", default="model", choices=("model", "mujoco"))
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--smoke", action="store_true", help="a tiny case: a 0.05 s run")
     a = ap.parse_args()
+    if a.smoke:
+        a.duration = 0.05
     robot = load_robot(a.robot)
     lay = default_layout(robot)
     rng = np.random.default_rng(1)

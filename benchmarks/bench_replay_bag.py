@@ -30,7 +30,11 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3600.0)
     ap.add_argument("--work", type=Path, default=Path("/tmp/zonoftc_bench_bag"))
+    ap.add_argument("--smoke", action="store_true", help="a tiny case: a 2 s bag")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.seconds = 2.0
+        args.work = args.work.with_name(args.work.name + "_smoke")
     w = args.work
     shutil.rmtree(w, ignore_errors=True)
     w.mkdir(parents=True)

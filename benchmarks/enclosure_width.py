@@ -10,17 +10,26 @@ enclosure.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "robots"))
+import test_enclosure  # noqa: E402
 from test_enclosure import ROBOTS, _run  # noqa: E402
 
 
 def main() -> None:
-    for spec in ROBOTS:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--smoke", action="store_true", help="a tiny case: 2 boxes of the Panda")
+    args = ap.parse_args()
+    robots = ROBOTS
+    if args.smoke:
+        test_enclosure.BOXES = 2  # _run reads the module's box count
+        robots = ["panda"]
+    for spec in robots:
         _, rows = _run(spec)
         ratios = [(hi - lo) / (A.max(0) - A.min(0)) for lo, hi, A in rows]
         allr = np.concatenate(ratios)

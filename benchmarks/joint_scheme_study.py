@@ -93,7 +93,10 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=10)
     ap.add_argument("--duration", type=float, default=3.0)
     ap.add_argument("--faults-only", action="store_true")
+    ap.add_argument("--smoke", action="store_true", help="a tiny case: 1 run of 0.6 s each")
     a = ap.parse_args()
+    if a.smoke:
+        a.runs, a.duration = 1, 0.6
     if a.faults_only:
         frozen(max(1, a.runs // 2), 106)
         return
