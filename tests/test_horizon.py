@@ -33,8 +33,11 @@ def _scenario(detectors=("residual", "horizon", "acceleration"), duration=1.2,
               faults=TURN_FAULT):
     sc = load_scenario(SCENARIOS / "sim2_four_pairs.toml")
     sim = {**sc.to_dict()["simulation"], "duration": duration}
+    # startup = 0: the paper's sine from t = 0 (no start-up from rest), so that the fault falls
+    # where joint 1 turns, as in sim 2
+    safety = {**sc.to_dict().get("safety", {}), "startup": 0.0}
     return sc.with_overrides({"name": "s1e_turn", "simulation": sim, "faults": faults,
-                              "diagnosis": {"detectors": list(detectors)}})
+                              "diagnosis": {"detectors": list(detectors)}, "safety": safety})
 
 
 def _first_alarm(r, pair):

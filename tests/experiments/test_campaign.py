@@ -259,15 +259,26 @@ def test_limit_breaking_trajectories_are_redrawn_from_the_run_stream() -> None:
     assert plan == plan_runs(c, validate=kinematic_validate)  # deterministic
 
 
-def test_unsatisfiable_runs_are_rejected_not_run(tmp_path: Path) -> None:
+def _reject_all(s: dict[str, Any]) -> dict[str, Any]:
+    raise ConfigError("trajectory joint 1 breaks the limits")
+
+
+def test_sample_ranges_wholly_outside_the_validated_range_are_refused_at_load() -> None:
     sample = {**BASE["sample"], "amplitude": [[1.6, 1.7], [0.2, 0.3]]}  # |q1| > 1.5708
-    c = cfg(runs=3, max_redraws=5, sample=sample)
-    plan = plan_runs(c, validate=kinematic_validate)
+    with pytest.raises(ConfigError, match="joint 1 .* no draw can pass the validation"):
+        cfg(runs=3, max_redraws=5, sample=sample)
+
+
+def test_unsatisfiable_runs_are_rejected_not_run(tmp_path: Path) -> None:
+    # ranges that overlap the validated range, a validation that refuses every draw: each run
+    # is redrawn max_redraws times, then rejected, and never executed
+    c = cfg(runs=3, max_redraws=5)
+    plan = plan_runs(c, validate=_reject_all)
     assert all(p.status == "rejected" for p in plan)
     assert all(dict(p.inputs)["redraws"] == 5 for p in plan)
     assert "joint 1 breaks the limits" in plan[0].error
     s = run_campaign(
-        c, tmp_path, executor=SerialExecutor(), run_fn=failing_run, validate=kinematic_validate
+        c, tmp_path, executor=SerialExecutor(), run_fn=failing_run, validate=_reject_all
     )
     assert (s.rejected, s.ok, s.executed) == (3, 0, 0)
     assert set(read_runs(tmp_path).column("status")) == {"rejected"}
