@@ -347,8 +347,10 @@ def replay_stream(monitor: Monitor, chunks: Iterable[LogChunk], *, steps: int | 
     k_next = 0
     # load (or compile) the chunk loop outside the replay's wall time: a call with no rows
     e2, e4 = np.zeros((0, 2)), np.zeros((0, 4))
+    tent = np.zeros((0, 4), dtype=np.int64)
     _replay_rows(0, e4, e2, e4, e2, st, stride, 0, tuple(f.a[:0] for f in flags),
-                 sel64[:0], tuple(f.a[:0] for f in floats))
+                 sel64[:0], tuple(f.a[:0] for f in floats), tent)
+    iso = flags[_FLAGS.index("isolated")]
     start = time.perf_counter()
     for c in chunks:
         n = c.t.shape[0]
@@ -374,9 +376,12 @@ def replay_stream(monitor: Monitor, chunks: Iterable[LogChunk], *, steps: int | 
             sel64 = np.empty(n, dtype=np.int64)
         m = len(range(-(-c.k0 // stride) * stride, c.k0 + n, stride))
         fr = tuple(f.take(m) for f in floats)
-        done = _replay_rows(c.k0, Y, TP, XR, UR, st, stride, 0, fl, sel64[:n], fr)
+        if tent.shape[0] < n:
+            tent = np.empty((n, 4), dtype=np.int64)
+        done = _replay_rows(c.k0, Y, TP, XR, UR, st, stride, 0, fl, sel64[:n], fr, tent)
         if done != n:  # cannot happen: the torque was checked finite above
             raise ConfigError(f"torque at t = {float(c.t[done]):.6f} s is not finite")
+        _backfill_confirmed(iso.a, c.k0, n, tent)
         sel.take(n)[:] = sel64[:n]
         tt.take(n)[:] = c.t
         k_next += n
@@ -390,6 +395,18 @@ def replay_stream(monitor: Monitor, chunks: Iterable[LogChunk], *, steps: int | 
     return StreamReplay(pairs=monitor.pairs, test_names=monitor.test_names, t=tt.done(),
                         selected=sel.done(), stride=stride, k_float=k_float,
                         stop=monitor.stop_record(), wall_time_s=wall, **arrays)
+
+
+def _backfill_confirmed(iso: np.ndarray, k0: int, n: int, tent: np.ndarray) -> None:
+    """Log each isolation confirmed in samples k0 .. k0 + n − 1 from its tentative sample on,
+    as the simulation logs it (supervision.settle_isolations; the monitor, one sample a call,
+    sets only the sample of the confirmation). ``iso`` holds every sample's flags from 0,
+    ``tent[i]`` the tentative isolations before sample k0 + i."""
+    rows = iso[k0:k0 + n]
+    before = np.vstack([iso[k0 - 1:k0] if k0 > 0 else np.zeros((1, 4), dtype=iso.dtype),
+                        rows[:-1]])
+    for i, s in zip(*np.nonzero(rows & ~before & (tent[:n] >= 0)), strict=True):
+        iso[int(tent[i, s]):k0 + i, s] = True
 
 
 def chunked(t, readings, torque, x_ref=None, u_ref=None, *,

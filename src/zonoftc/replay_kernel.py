@@ -12,11 +12,13 @@ __all__ = ["replay_rows"]
 
 
 @numba.njit(cache=True, nogil=True)
-def replay_rows(k0, Y, TP, XR, UR, st, stride, kd, flags, sel, floats):  # pragma: no cover
+def replay_rows(k0, Y, TP, XR, UR, st, stride, kd, flags, sel, floats, tent):  # pragma: no cover
     """Samples k0 .. k0 + n − 1 through :func:`zonoftc.sim.fast._monitor_sample` with the
     reference of each sample; row i of the flags and ``sel`` gets sample k0 + i's decisions,
-    the float rows the samples k with k % stride == 0 (from row ``kd``). Returns the number
-    of rows done (n, or the row of a non-finite torque)."""
+    the float rows the samples k with k % stride == 0 (from row ``kd``); row i of ``tent``
+    (n, 4) the tentative isolations before sample k0 + i (supervision.settle_isolations: a
+    confirmed one is logged from its own sample on, which the caller backfills). Returns the
+    number of rows done (n, or the row of a non-finite torque)."""
     alarm, latched, iso, drop, avail, guard, hor, acc, excl = flags
     ucmd, u, xh, xl, xu, rl, ru, jl, ju, hr, ha = floats
     out = st.out
@@ -28,6 +30,7 @@ def replay_rows(k0, Y, TP, XR, UR, st, stride, kd, flags, sel, floats):  # pragm
         st.tau_in[:] = TP[i]
         st.ref_x[0, :] = XR[i]
         st.ref_u[0, :] = UR[i]
+        tent[i, :] = st.cst[5][F._I_TENT:F._I_TENT + 4]
         if F._monitor_sample(k, True, st):
             return i
         alarm[i] = out[7][0]

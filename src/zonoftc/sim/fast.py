@@ -2242,6 +2242,12 @@ class FastInputs:
         self._kernel(k0, k1, rb, self.ctrl, self.plant, self.cstate, self.pstate, self.out,
                      self.sim_logs, self.scr, self.lscr)
 
+    def tentative_isolations(self) -> np.ndarray:
+        """The sample of each sensor's tentative isolation (supervision.settle_isolations),
+        -1 where none is pending, as a copy: a confirmed one is logged from that sample on,
+        which a chunked run must carry across its chunk boundary."""
+        return self.cstate[5][_I_TENT:_I_TENT + 4].copy()
+
     def run_with_plant(self, k0: int, k1: int, plant, rb: int = 0) -> None:
         """Advance over samples k0..k1-1 with an external plant (``plant.step(x, u) -> x+``),
         sample k in row k − rb.

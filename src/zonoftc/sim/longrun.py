@@ -129,6 +129,7 @@ class _Record:
         self.P, self.T = n_pairs, n_tests
         self.anchors = anchors
         self.rows: list[np.ndarray] = []
+        self.k0s: list[int] = []  # the first sample of each chunk added
         self.t: list[np.ndarray] = []
         self.flags: list[np.ndarray] = []
         self.sel: list[np.ndarray] = []
@@ -157,6 +158,7 @@ class _Record:
             if k0 <= k < k0 + m:
                 keep[k - k0] = True
         idx = np.flatnonzero(keep)
+        self.k0s.append(k0)
         self.rows.append(k0 + idx)
         self.t.append(t[idx])
         self.flags.append(flags[idx])
@@ -165,6 +167,30 @@ class _Record:
         ph = ser.pair_healthy
         self.in_hull += np.count_nonzero(in_hull & ph, axis=0)
         self.healthy += np.count_nonzero(ph, axis=0)
+
+    def patch_isolated(self, s: int, lo: int, hi: int, t_lo: float) -> None:
+        """Sensor ``s`` isolated over samples ``lo .. hi - 1`` of the chunks added: a tentative
+        isolation confirmed in a later chunk is logged from its own sample on
+        (supervision.settle_isolations), rows that chunk cannot reach. A row is added at ``lo``
+        (time ``t_lo``) where none was kept, since the isolation changes there."""
+        col = 2 * self.T + s
+        c = int(np.searchsorted(self.k0s, lo, side="right")) - 1  # the chunk of sample lo
+        rows = self.rows[c]
+        p = int(np.searchsorted(rows, lo))
+        if p == rows.shape[0] or rows[p] != lo:
+            if p > 0:
+                base, base_sel = self.flags[c][p - 1], self.sel[c][p - 1]
+            else:  # the state at lo is an earlier chunk's last kept row (sample 0 is a row)
+                i = max(i for i in range(c) if self.flags[i].shape[0])
+                base, base_sel = self.flags[i][-1], self.sel[i][-1]
+            self.rows[c] = np.insert(rows, p, lo)
+            self.flags[c] = np.insert(self.flags[c], p, base, axis=0)
+            self.t[c] = np.insert(self.t[c], p, t_lo)
+            self.sel[c] = np.insert(self.sel[c], p, base_sel)
+        for i in range(c, len(self.rows)):
+            self.flags[i][(self.rows[i] >= lo) & (self.rows[i] < hi), col] = True
+        if self.prev is not None:
+            self.prev[0][col] = True  # the last chunk's last sample (hi - 1) is isolated too
 
     def finish(self, setup: SimulationSetup, stop: Any, stop_time: float | None,
                n: int) -> tuple[tuple, DecisionRecord]:
@@ -251,6 +277,12 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
     layout = log_layout(n_rows, P)
     sink = _MemorySink(layout) if stream is None else _StreamSink(Path(stream), layout, L)
     loop_start = time.perf_counter()
+    # the tentative isolations after the last chunk and the isolated rows of samples
+    # hist_k0 .. k0 - 1: a tentative isolation confirmed in a later chunk is logged from its own
+    # sample on (supervision.settle_isolations), up to TENTATIVE_SAMPLES back, across chunks
+    pending = None
+    hist = np.zeros((0, 4), dtype=bool)
+    hist_k0 = 0
     try:
         for k0 in range(0, n, chunk):
             k1 = min(k0 + chunk, n)
@@ -277,6 +309,19 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
             else:
                 fi.run_with_plant(k0, k1, plant, k0 - 1)
             st = fi.stop_record()
+            if pending is not None:
+                for s_ in np.flatnonzero((pending >= 0) & iso_log[1]):
+                    lo = int(pending[s_])  # >= hist_k0: hist reaches back to every pending one
+                    hist[lo - hist_k0:, s_] = True
+                    rec.patch_isolated(int(s_), lo, k0, sample_time(setup, lo))
+                    first_lo = -(-lo // L) * L
+                    if first_lo < k0:
+                        sink.write(first_lo // L, {
+                            "isolated": hist[first_lo - hist_k0 : k0 - hist_k0 : L]})
+            pending = fi.tentative_isolations()
+            keep_from = int(pending[pending >= 0].min()) if np.any(pending >= 0) else k0 + m
+            hist = np.concatenate([hist, iso_log[rows]])[max(0, keep_from - hist_k0):]
+            hist_k0 = max(hist_k0, keep_from)
             rec.add(k0, ser, selected[rows], in_hull[rows], np.concatenate(
                 [alarm[rows], tl_log[rows], iso_log[rows], excl_log[rows], avail_log[rows],
                  limit_log[rows], guard_log[rows], ~np.isfinite(y_log[rows]), ser.pair_healthy,
