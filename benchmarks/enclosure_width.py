@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "robots"))
-import test_enclosure  # noqa: E402
-from test_enclosure import ROBOTS, _run  # noqa: E402
+import test_enclosure
+from test_enclosure import ROBOTS, _run
 
 
 def main() -> None:

@@ -17,15 +17,7 @@ import numpy as np
 
 from zonoftc.joints import JointFault, SineReference, default_layout, simulate
 from zonoftc.robots import load_robot
-
-
-def _inside(c, G, p) -> bool:
-    d = p - c
-    for nrm in np.vstack([np.c_[-G[1], G[0]], np.eye(2)]):
-        s = float(np.abs(nrm @ G).sum())
-        if s > 0 and abs(nrm @ d) > s * (1 + 1e-9) + 1e-15:
-            return False
-    return True
+from zonoftc.sets.zonotope import planar_contains
 
 
 def _ref(robot, rng):
@@ -48,7 +40,7 @@ def healthy(name, runs, duration, from_rest, plant, root):
             for s in range(len(lay)):
                 j = lay.joint[s]
                 checks += 1
-                lost += not _inside(res.centers[k, s], res.generators[k, s],
+                lost += not planar_contains(res.centers[k, s], res.generators[k, s],
                                     np.array([res.q[k, j], res.qd[k, j]]))
         worst = max(worst, float(np.abs(res.q - res.q_ref)[res.t >= 0.5].max()))
     print(f"healthy {name} {'rest' if from_rest else 'reference'} {plant}: {runs} runs x "

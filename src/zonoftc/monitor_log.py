@@ -28,10 +28,10 @@ import numpy as np
 
 from zonoftc.errors import ConfigError
 from zonoftc.monitor import Monitor
+from zonoftc.replay_kernel import replay_rows as _replay_rows
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.scenario import DEFAULT_INITIAL_RADIUS, Scenario
 from zonoftc.sensors import PAIRS
-from zonoftc.replay_kernel import replay_rows as _replay_rows
 from zonoftc.sim.setup import StopRecord, prepare, safety_params
 from zonoftc.supervision import acceleration_bound
 

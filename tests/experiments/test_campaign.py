@@ -265,7 +265,7 @@ def _reject_all(s: dict[str, Any]) -> dict[str, Any]:
 
 def test_sample_ranges_wholly_outside_the_validated_range_are_refused_at_load() -> None:
     sample = {**BASE["sample"], "amplitude": [[1.6, 1.7], [0.2, 0.3]]}  # |q1| > 1.5708
-    with pytest.raises(ConfigError, match="joint 1 .* no draw can pass the validation"):
+    with pytest.raises(ConfigError, match=r"joint 1 .* no draw can pass the validation"):
         cfg(runs=3, max_redraws=5, sample=sample)
 
 

@@ -16,24 +16,11 @@ from zonoftc.errors import ConfigError
 from zonoftc.joints import JointObserverBank, JointSensor, ObserverOptions
 from zonoftc.robots import load_robot
 from zonoftc.sets import Zonotope, reduce_order
+from zonoftc.sets.zonotope import planar_contains
 
 DT = 1e-3
 SUBSTEPS = 4
 V_LINK, V_MOTOR = 2e-5, 1e-4
-
-
-def _contains_2d(X: Zonotope, p: np.ndarray) -> bool:
-    """Exact membership in a 2-D zonotope: every facet normal (⊥ a generator) and the axes."""
-    G = X.generators
-    d = p - X.center
-    normals = np.vstack([np.c_[-G[1], G[0]], np.eye(2)])
-    for nrm in normals:
-        s = float(np.abs(nrm @ G).sum())
-        if s == 0.0:
-            continue
-        if abs(nrm @ d) > s * (1 + 1e-9) + 1e-15:
-            return False
-    return True
 
 
 def _rk4(robot, q, qd, tau, dt, substeps):
@@ -92,7 +79,7 @@ def _simulate(seed: int, steps: int, from_rest: bool, name: str = "panda",
         assert ok.all(), f"step {k}: a healthy reading was found inconsistent"
         sets = state.sets()
         for s, X in zip(sensors, sets, strict=True):
-            if not _contains_2d(X, np.array([q[s.joint], qd[s.joint]])):
+            if not planar_contains(X.center, X.generators, np.array([q[s.joint], qd[s.joint]])):
                 lost += 1
         hulls = [X.interval_hull() for X in sets]
         if k > steps // 2:

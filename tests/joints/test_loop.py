@@ -14,19 +14,7 @@ import pytest
 from zonoftc.errors import ConfigError
 from zonoftc.joints import JointFault, SineReference, default_layout, simulate
 from zonoftc.robots import load_robot
-
-
-def _contains_2d(c, G, p) -> bool:
-    """Exact membership of p in the zonotope (c, G), G (2, g): facet normals and the axes."""
-    d = p - c
-    normals = np.vstack([np.c_[-G[1], G[0]], np.eye(2)])
-    for nrm in normals:
-        s = float(np.abs(nrm @ G).sum())
-        if s == 0.0:
-            continue
-        if abs(nrm @ d) > s * (1 + 1e-9) + 1e-15:
-            return False
-    return True
+from zonoftc.sets.zonotope import planar_contains
 
 
 def _reference(robot, rng):
@@ -53,7 +41,7 @@ def test_healthy_runs(name, seed, from_rest):
             j = lay.joint[s]
             ng = int(np.count_nonzero(np.any(res.generators[k, s] != 0, axis=0)))
             G = res.generators[k, s][:, :max(ng, 1)]
-            if not _contains_2d(res.centers[k, s], G, np.array([res.q[k, j], res.qd[k, j]])):
+            if not planar_contains(res.centers[k, s], G, np.array([res.q[k, j], res.qd[k, j]])):
                 lost += 1
     assert lost == 0
     # the healthy cross-check uses its bound: the largest disagreement reaches a good part of
@@ -89,7 +77,7 @@ def test_frozen_link_encoder_is_isolated_and_the_joint_tracks_on(joint):
             if s == faulty:
                 continue
             p = np.array([res.q[k, lay.joint[s]], res.qd[k, lay.joint[s]]])
-            assert _contains_2d(res.centers[k, s], res.generators[k, s], p), (k, s)
+            assert planar_contains(res.centers[k, s], res.generators[k, s], p), (k, s)
     assert abs(res.qd[int(t_f / 1e-3), j]) >= 0.2
     iso = res.events_of("isolation")
     assert [e.subject for e in iso] == [f"S{joint}L"]
@@ -231,7 +219,7 @@ def test_healthy_panda_on_the_mujoco_plant():
     for k in range(0, len(res.t), 2):
         for s in range(len(lay)):
             p = np.array([res.q[k, lay.joint[s]], res.qd[k, lay.joint[s]]])
-            assert _contains_2d(res.centers[k, s], res.generators[k, s], p), (k, s)
+            assert planar_contains(res.centers[k, s], res.generators[k, s], p), (k, s)
 
 
 def test_mujoco_plant_needs_a_model_file():

@@ -41,6 +41,7 @@ __all__ = [
     "CONTAINS_GAUGE_TOL",
     "Box",
     "Zonotope",
+    "planar_contains",
 ]
 
 _EPS = float(np.finfo(np.float64).eps)
@@ -586,3 +587,43 @@ class Zonotope:
         if res.status != 0:
             raise RuntimeError(f"membership LP failed: status {res.status}, {res.message}")
         return bool(res.x[-1] <= 1.0 + CONTAINS_GAUGE_TOL)
+
+
+#: Relative and absolute slack of :func:`planar_contains` (the rounding of c + G beta).
+PLANAR_RTOL, PLANAR_ATOL = 1e-9, 1e-15
+
+
+def planar_contains(center: ArrayLike, generators: ArrayLike, point: ArrayLike) -> bool:
+    """Exact membership of ``point`` in the 2-D zonotope (``center``, ``generators``), without
+    a linear program: a planar zonotope is the intersection of the strips
+    ``|n·(p − c)| ≤ Σ_j |n·g_j|`` over the normals n of its generators (its edges) and the two
+    axes, so ``point`` is inside iff it lies in every strip, each widened by
+    ``PLANAR_RTOL · Σ_j |n·g_j| + PLANAR_ATOL`` for the rounding of a point computed as
+    ``c + G beta``. Zero generator columns (padding) are allowed. For the per-sample checks of
+    many small sets, where :meth:`Zonotope.contains` (an LP each) is too slow.
+
+    Parameters
+    ----------
+    center : array_like, shape (2,)
+    generators : array_like, shape (2, m)
+    point : array_like, shape (2,)
+
+    Raises
+    ------
+    DimensionError
+        If the shapes are not (2,), (2, m), (2,).
+    """
+    c = _float_array(center, "center")
+    G = _float_array(generators, "generators")
+    p = _float_array(point, "point")
+    if c.shape != (2,) or p.shape != (2,) or G.ndim != 2 or G.shape[0] != 2:
+        raise DimensionError(f"center, generators, point must be (2,), (2, m), (2,); got "
+                             f"{c.shape}, {G.shape}, {p.shape}")
+    d = p - c
+    for nrm in np.vstack([np.c_[-G[1], G[0]], np.eye(2)]):
+        width = float(np.abs(nrm @ G).sum())
+        if width == 0.0:  # a zero column's normal, or an axis the set has no extent along
+            continue
+        if abs(float(nrm @ d)) > width * (1 + PLANAR_RTOL) + PLANAR_ATOL:
+            return False
+    return True
