@@ -55,7 +55,7 @@ from pathlib import Path
 import numpy as np
 import scipy
 
-from zonoftc.diagnosis import detect
+from zonoftc.detection.residual import detect
 from zonoftc.scenario import load_scenario
 from zonoftc.sets import Zonotope
 from zonoftc.sim import fast as F

@@ -230,7 +230,7 @@ def test_suspension_removes_implicated_pairs_until_an_isolation_explains_the_ala
 
 
 def test_isolate_common_agrees_with_the_set_rule():
-    from zonoftc.diagnosis import isolate
+    from zonoftc.detection.isolation import isolate
 
     tests = [frozenset(t) for t in (("S1H", "S2E"), ("S1E", "S2E"), ("S1H", "S1E"),
                                     ("S2H", "S2E"), ("S1E",))]

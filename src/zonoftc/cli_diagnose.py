@@ -1,5 +1,5 @@
-"""The ``zonoftc diagnose`` command (it only parses and calls :mod:`zonoftc.diagnose`), and the
-``--export-log`` / ``--export-bag`` writers of ``zonoftc run``.
+"""The ``zonoftc diagnose`` command (it only parses and calls :mod:`zonoftc.logs.diagnose`), and
+the ``--export-log`` / ``--export-bag`` writers of ``zonoftc run``.
 
 ``register(app)`` adds the command to the main typer app (called from :mod:`zonoftc.cli`).
 """
@@ -73,7 +73,7 @@ def register(app: typer.Typer) -> None:
         if not log.exists():
             raise fail(f"{log}: no such log file")
         with user_errors():
-            from zonoftc.diagnose import diagnose
+            from zonoftc.logs.diagnose import diagnose
             from zonoftc.io.logmap import load_map
             from zonoftc.robot.params import CRS_A465, ManipulatorParams
             from zonoftc.scenario import load_scenario

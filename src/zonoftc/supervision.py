@@ -387,7 +387,7 @@ def pair_availability(latched, test_mask, isolated, pair_sensor_idx, suspend,
 def isolate_common(latched, test_mask, isolated):
     """The sensor common to every latched test that no isolated sensor explains, newly
     isolated (index), or -1; updates ``isolated``. The rule of
-    :func:`zonoftc.diagnosis.isolate` on a test mask (T, 4), applied to the tests a sensor
+    :func:`zonoftc.detection.isolation.isolate` on a test mask (T, 4), applied to the tests a sensor
     already out (``isolated`` (4,): isolated or excluded) does not explain: faults come one at a
     time (the single-fault assumption of :func:`pair_availability`), so a test still latched
     by an earlier fault does not hide a later one (with re-admission an earlier fault's tests

@@ -26,3 +26,25 @@ def test_a_worker_keeps_the_designs_its_runs_request(monkeypatch):
     assert again is not first
     assert again.key == load_or_design(CRS_A465, *design_request(other_pairs, CRS_A465)).key
     assert len(campaign_exec._DESIGNS) == 2
+
+
+def test_the_worker_key_is_the_design_request(monkeypatch):
+    """Two scenarios share a kept copy exactly when their design requests are equal: a field
+    that the request reads (here the noise bounds, which shape each pair's LMI) separates them,
+    one that it does not read (the seed, the trajectory) does not."""
+    import zonoftc.design.gains as gains
+
+    loads = []
+    monkeypatch.setattr(campaign_exec, "_DESIGNS", {})
+    monkeypatch.setattr(gains, "load_or_design",
+                        lambda params, *request: loads.append(request) or object())
+    base = load_scenario(SCENARIOS / "paper_sim2.toml")
+    noisier = base.with_overrides({"noise.encoder_bound": 2 * base.noise.encoder_bound})
+    other_run = base.with_overrides({"trajectory.amplitude": [0.5, 0.4], "simulation.seed": 7})
+    assert design_request(noisier, CRS_A465) != design_request(base, CRS_A465)
+    first = campaign_exec.worker_designs(base, CRS_A465)
+    assert campaign_exec.worker_designs(other_run, CRS_A465) is first
+    assert campaign_exec.worker_designs(noisier, CRS_A465) is not first
+    assert loads == [design_request(base, CRS_A465), design_request(noisier, CRS_A465)]
+    assert set(campaign_exec._DESIGNS) == {(CRS_A465, *design_request(s, CRS_A465))
+                                           for s in (base, noisier)}

@@ -6,10 +6,11 @@ draw and the scenario validation), simulates it and computes its metrics
 run_campaign`). Everything here is top level, hence picklable for process pools and Dask.
 
 Per-process cache (campaign throughput): the LPV designs a scenario needs are kept in
-the worker, keyed by what :func:`zonoftc.sim.setup.design_request` reads (parameters, dt, pairs,
-noise bounds, the design's Ω), so that only a worker's first run reads them from the on-disk
-cache. The designs are
-immutable values, so a kept copy is the loaded one; results do not depend on it.
+the worker, keyed by the request itself (the robot and the arguments
+:func:`zonoftc.sim.setup.design_request` returns for :func:`zonoftc.design.gains.load_or_design`),
+so that only a worker's first run reads them from the on-disk cache and two scenarios share a
+copy exactly when they ask for the same designs. The designs are immutable values, so a kept
+copy is the loaded one; results do not depend on it.
 """
 
 from __future__ import annotations
@@ -39,17 +40,17 @@ def worker_designs(scenario: Any, params: Any) -> Any:
     """The :class:`~zonoftc.design.gains.Designs` of ``scenario`` from this process's copy, or
     loaded (on-disk cache, designed once if absent) and kept."""
     from zonoftc.design.gains import load_or_design
-    from zonoftc.sim.setup import design_omega, design_request
+    from zonoftc.sim.setup import design_request
 
-    # what design_request reads, and nothing else: the same key gives the same request
-    noise = scenario.noise
-    key = (params, scenario.simulation.dt, tuple(scenario.estimators.pairs), noise.bounds,
-           design_omega(noise))
+    # the request is the key: (T, pairs, options) are hashable values, so whatever a future
+    # design_request reads from the scenario is in the key without a list kept by hand
+    request = design_request(scenario, params)
+    key = (params, *request)
     designs = _DESIGNS.get(key)
     if designs is None:
         if len(_DESIGNS) >= _DESIGNS_MAX:
             _DESIGNS.clear()
-        designs = _DESIGNS[key] = load_or_design(params, *design_request(scenario, params))
+        designs = _DESIGNS[key] = load_or_design(params, *request)
     return designs
 
 

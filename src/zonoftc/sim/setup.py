@@ -22,10 +22,8 @@ from zonoftc.controller.switching import POLICY_CODES, SwitchingController, prec
 from zonoftc.controller.reference import SineTrajectory
 from zonoftc.design.gains import DesignOptions, Designs, load_or_design
 from zonoftc.design.lmi import ObserverLMIOptions
-from zonoftc.diagnosis import (
-    JOINT_TESTS,
-    fault_test_sensors,
-)
+from zonoftc.detection.isolation import fault_test_sensors
+from zonoftc.detection.joint_consistency import JOINT_TESTS
 from zonoftc.errors import ConfigError
 from zonoftc.estimation.model_bounds import model_omega
 from zonoftc.estimation.observer import ScheduledModel
