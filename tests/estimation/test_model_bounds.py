@@ -14,6 +14,7 @@ from scipy.optimize import minimize
 
 from zonoftc.errors import ConfigError
 from zonoftc.estimation import model_bounds as mb
+from zonoftc.estimation.jets import model_derivatives
 from zonoftc.estimation.set_observer import model_error_bound
 from zonoftc.lpv.model import QuasiLPVModel, sample_envelope
 from zonoftc.robot.dynamics import joint_to_absolute
@@ -40,7 +41,7 @@ def _starts(rng, n):
 
 def _values(name, X):
     """|quantity| (entries..., N) at relative states X (N, 4), for the bounded arrays."""
-    d = mb.model_derivatives(P.b, X.T)
+    d = model_derivatives(P.b, X.T)
     return {"M0": d["J0mA"], "Mtau": d["Jtau"], "H0": d["H0"], "Htau": d["Htau"]}[name]
 
 
@@ -89,7 +90,7 @@ def test_adversarial_search_never_exceeds_the_proven_bound(env, name):
 def test_envelope_ranges_and_accelerations_hold(env):
     rng = np.random.default_rng(3)
     X = LO + rng.uniform(size=(3000, 4)) * (HI - LO)
-    d = mb.model_derivatives(P.b, X.T)
+    d = model_derivatives(P.b, X.T)
     assert np.all(d["A"] >= env.A_lo[..., None]) and np.all(d["A"] <= env.A_hi[..., None])
     assert np.all(np.abs(d["NA"]) <= env.NA[..., None])
     assert np.all(np.abs(d["f0"]) <= env.F0[:, None])
@@ -102,7 +103,7 @@ def test_jets_are_the_analytic_jacobian_and_the_lpv_matrices():
     for xr in LO + rng.uniform(size=(20, 4)) * (HI - LO):
         x = joint_to_absolute(xr[:2], xr[2:])
         u = rng.uniform(-1, 1, 2) * P.tau_max
-        d = mb.model_derivatives(P.b, xr)
+        d = model_derivatives(P.b, xr)
         J = d["J0"] + u[0] * d["Jtau"][0] + u[1] * d["Jtau"][1]
         np.testing.assert_allclose(J, lpv.jacobian(x, u)[2:], rtol=0, atol=1e-12)
         A, B = lpv.matrices(x)

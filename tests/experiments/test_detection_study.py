@@ -16,7 +16,8 @@ from test_campaign import SerialExecutor
 from zonoftc.errors import ConfigError
 from zonoftc.estimation import classical as cl
 from zonoftc.experiments.campaign import campaign_columns, run_campaign
-from zonoftc.experiments.campaign_plan import CampaignConfig, load_campaign, plan_runs
+from zonoftc.experiments.campaign_config import CampaignConfig, load_campaign
+from zonoftc.experiments.campaign_plan import plan_runs
 from zonoftc.experiments.detection_study import (
     detection_report,
     study_rows,

@@ -3,10 +3,11 @@
 The public entry points (:func:`run_campaign`, :func:`load_campaign`, :func:`plan_runs`, ...)
 live here; the work is split by job:
 
-- :mod:`zonoftc.experiments.campaign_plan`: the campaign schema (TOML), :class:`CampaignConfig`
-  and the seeded expansion into runs (:func:`plan_runs`, :func:`plan_run`). Run ``i`` draws
-  everything it needs from its own stream ``SeedSequence(seed).spawn(N)[i]``, so the plan and
-  every result are independent of the worker count and of the completion order.
+- :mod:`zonoftc.experiments.campaign_config`: the campaign schema (TOML), :class:`CampaignConfig`.
+- :mod:`zonoftc.experiments.campaign_plan`: the seeded expansion into runs (:func:`plan_runs`,
+  :func:`plan_run`). Run ``i`` draws everything it needs from its own stream
+  ``SeedSequence(seed).spawn(N)[i]``, so the plan and every result are independent of the
+  worker count and of the completion order.
 - :mod:`zonoftc.experiments.campaign_exec`: what a worker runs for one run (plan it, simulate,
   compute its metrics), with the worker's copy of the designs.
 - this module, the store binding: :func:`run_campaign` submits the runs that have no row in the
@@ -14,7 +15,7 @@ live here; the work is split by job:
   executor of a ``dask.distributed.Client`` when a scheduler address is given) and writes one row
   per completed future from the parent process, committed at once.
 
-The campaign schema is in :mod:`zonoftc.experiments.campaign_plan`.
+The campaign schema is in :mod:`zonoftc.experiments.campaign_config`.
 """
 
 from __future__ import annotations
@@ -30,6 +31,13 @@ from pathlib import Path
 from typing import Any
 
 from zonoftc.errors import ConfigError
+from zonoftc.experiments.campaign_config import (
+    FAULT_KINDS,
+    PAIRS,
+    SENSORS,
+    CampaignConfig,
+    load_campaign,
+)
 from zonoftc.experiments.campaign_exec import (
     dask_executor,
     execute_run,
@@ -37,12 +45,7 @@ from zonoftc.experiments.campaign_exec import (
     simulate_scenario,
 )
 from zonoftc.experiments.campaign_plan import (
-    FAULT_KINDS,
-    PAIRS,
-    SENSORS,
-    CampaignConfig,
     PlannedRun,
-    load_campaign,
     plan_run,
     plan_runs,
     validate_scenario,
@@ -241,57 +244,13 @@ def run_campaign(
             mark_campaign_complete(out, store, complete=False)
         # this module's name, looked up now (tests and users may replace it)
         check = validate_scenario if validate is None else validate
-        redraws = 0
-        executed = 0
         counts = store.status_counts()
         failures = counts.get("error", 0) + counts.get("rejected", 0)
+        executed, redraws = 0, 0
         if todo:
-            own_executor = executor is None
-            client = None
-            pool: cf.Executor
-            if executor is not None:
-                pool = executor
-            elif scheduler is not None:
-                client, pool = dask_executor(scheduler)
-            else:
-                pool = cf.ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1)
-            show = progress and sys.stderr.isatty()
-            bar = _Progress(show, config.planned_runs, config.planned_runs - len(todo), config.name)
-            futures: dict[cf.Future[Any], int] = {}
-            try:
-                # the workers plan their own runs (campaign_exec.plan_and_execute): the parent
-                # draws and validates nothing, it writes the rows
-                for rid in todo:
-                    futures[pool.submit(plan_and_execute, config, rid, run_fn, check)] = rid
-                for fut in cf.as_completed(futures):
-                    res = fut.result()
-                    p: PlannedRun = res["plan"]
-                    redraws += int(dict(p.inputs)["redraws"])
-                    if p.status == "rejected":
-                        store.insert_run({**p.row(), "status": "rejected", "error": p.error})
-                        failures += 1
-                        bar.advance(failures)
-                        continue
-                    row = {
-                        **p.row(),
-                        "status": res["status"],
-                        "error": res["error"],
-                        "wall_time": res["wall_time"],
-                        **res["metrics"],
-                    }
-                    store.insert_run(row)
-                    executed += 1
-                    failures += res["status"] != "ok"
-                    bar.advance(failures)
-            finally:
-                bar.stop()
-                for fut in futures:
-                    fut.cancel()
-                if own_executor:
-                    # pending futures are cancelled above; (dask's executor has no cancel_futures)
-                    pool.shutdown(wait=True)
-                if client is not None:
-                    client.close()
+            executed, redraws = _run_missing(store, config, todo, run_fn, check, failures,
+                                             executor=executor, scheduler=scheduler,
+                                             workers=workers, progress=progress)
         counts = store.status_counts()
         summary = CampaignSummary(
             name=config.name,
@@ -310,3 +269,70 @@ def run_campaign(
             store.set_manifest({"end_time": utc_now()})
             mark_campaign_complete(out, store, complete=True)
     return summary
+
+
+def _run_missing(
+    store: ResultStore,
+    config: CampaignConfig,
+    todo: list[int],
+    run_fn: Callable[[dict[str, Any]], Any],
+    check: Callable[[Mapping[str, Any]], Mapping[str, Any]],
+    failures: int,
+    *,
+    executor: cf.Executor | None,
+    scheduler: str | None,
+    workers: int | None,
+    progress: bool,
+) -> tuple[int, int]:
+    """Submit the runs ``todo`` and write each row as its future completes (the parent is the
+    only writer); returns (runs executed, trajectory redraws). Without ``executor`` a process
+    pool (or, with ``scheduler``, the Dask executor) is made and shut down here."""
+    redraws = 0
+    executed = 0
+    own_executor = executor is None
+    client = None
+    pool: cf.Executor
+    if executor is not None:
+        pool = executor
+    elif scheduler is not None:
+        client, pool = dask_executor(scheduler)
+    else:
+        pool = cf.ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1)
+    show = progress and sys.stderr.isatty()
+    bar = _Progress(show, config.planned_runs, config.planned_runs - len(todo), config.name)
+    futures: dict[cf.Future[Any], int] = {}
+    try:
+        # the workers plan their own runs (campaign_exec.plan_and_execute): the parent
+        # draws and validates nothing, it writes the rows
+        for rid in todo:
+            futures[pool.submit(plan_and_execute, config, rid, run_fn, check)] = rid
+        for fut in cf.as_completed(futures):
+            res = fut.result()
+            p: PlannedRun = res["plan"]
+            redraws += int(dict(p.inputs)["redraws"])
+            if p.status == "rejected":
+                store.insert_run({**p.row(), "status": "rejected", "error": p.error})
+                failures += 1
+                bar.advance(failures)
+                continue
+            row = {
+                **p.row(),
+                "status": res["status"],
+                "error": res["error"],
+                "wall_time": res["wall_time"],
+                **res["metrics"],
+            }
+            store.insert_run(row)
+            executed += 1
+            failures += res["status"] != "ok"
+            bar.advance(failures)
+    finally:
+        bar.stop()
+        for fut in futures:
+            fut.cancel()
+        if own_executor:
+            # pending futures are cancelled above; (dask's executor has no cancel_futures)
+            pool.shutdown(wait=True)
+        if client is not None:
+            client.close()
+    return executed, redraws

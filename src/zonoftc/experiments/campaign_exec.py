@@ -20,7 +20,8 @@ import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from zonoftc.experiments.campaign_plan import CampaignConfig, PlannedRun, plan_run
+from zonoftc.experiments.campaign_config import CampaignConfig
+from zonoftc.experiments.campaign_plan import PlannedRun, plan_run
 from zonoftc.experiments.metrics import FaultSpec, classical_metrics, compute_metrics
 
 __all__ = [

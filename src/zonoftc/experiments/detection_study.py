@@ -39,7 +39,8 @@ import numpy as np
 
 from zonoftc.atomic import make_dir, save_figure, write_text
 from zonoftc.errors import ConfigError
-from zonoftc.experiments.campaign_plan import CampaignConfig, grid_point
+from zonoftc.experiments.campaign_config import CampaignConfig
+from zonoftc.experiments.campaign_plan import grid_point
 from zonoftc.experiments.metrics import pair_column
 from zonoftc.experiments.report import false_alarm_upper_bound
 from zonoftc.experiments.store import read_config, read_runs
@@ -277,15 +278,26 @@ def detection_report(
     healthy = _ok_rows(healthy_dir) if healthy_dir is not None else []
     if healthy and any(r["fault_sensor"] != "none" for r in healthy):
         raise ConfigError(f"{healthy_dir}: the false-alarm campaign must be healthy")
-    sources = {"det": det, "res": res}
-    # the twin studies share their draws: a run_id is the same fault in both
-    det_by_id = {r["run_id"]: r for r in det}
     lines = [f"# Detection study: {config.name}", "",
              f"{len(det)} completed runs of {config.planned_runs} planned "
              f"({config.runs} per cell; sensors x faults x speed bands), duration "
              f"{config.duration:g} s, fault time in {list(config.fault_time or [])} s.", ""]
 
-    # ------------------------------------------------------------------ the comparison table
+    lines += _methods_section(config, det, res, healthy)
+    lines += _guarantees_section(det, res)
+    lines += _rate_section(config, det, res)
+    lines += _worst_runs_section(det)
+    lines += _figures_section(config, det, res, out)
+    return write_text(out / "report.md", "\n".join(lines))
+
+
+def _methods_section(config: CampaignConfig, det: list[dict[str, Any]], res: list[dict[str, Any]],
+                     healthy: list[dict[str, Any]]) -> list[str]:
+    """The methods side by side: false alarms on the healthy study, detection rates, delays."""
+    sources = {"det": det, "res": res}
+    # the twin studies share their draws: a run_id is the same fault in both
+    det_by_id = {r["run_id"]: r for r in det}
+    lines: list[str] = []
     lines += ["## Methods side by side", "",
               "| method | false-alarm runs on the healthy study | 95 % upper bound per run | "
               "detected | encoder faults detected | hall faults detected (runs not stopped "
@@ -320,8 +332,12 @@ def detection_report(
               "sensor before any pair test alarmed (a hall fault: the drive's commutation check "
               "or the isolation of the hall sensor, docs/assumptions.md \"Hall outage and safe "
               "stop\"), and no method can detect after it.", ""]
+    return lines
 
-    # ------------------------------------------------------------------ guarantees
+
+def _guarantees_section(det: list[dict[str, Any]], res: list[dict[str, Any]]) -> list[str]:
+    """The faults above their guaranteed minimum, and any missed guarantee (must be none)."""
+    lines: list[str] = []
     lines += ["## Guarantees", ""]
     for name, rows in (("default detectors", det), ("eq. (19) alone", res)):
         if not rows:
@@ -336,8 +352,13 @@ def detection_report(
                          f"band {r['cell_band']}, guaranteed {_ms(r['guarantee_delay'])}, "
                          f"detected {_ms(r['delay'])}")
     lines.append("")
+    return lines
 
-    # ------------------------------------------------------------------ per kind
+
+def _rate_section(config: CampaignConfig, det: list[dict[str, Any]], res: list[dict[str, Any]]
+                  ) -> list[str]:
+    """The detection rate per sensor and fault."""
+    lines: list[str] = []
     lines += ["## Detection rate per sensor and fault (default detectors; eq. (19) alone in "
               "brackets; \"+n stop\": runs of the default detectors the arm stopped on the "
               "faulty sensor before a pair test alarmed)", "",
@@ -358,8 +379,12 @@ def detection_report(
             cells.append(txt)
         lines.append(f"| {f} | " + " | ".join(cells) + " |")
     lines.append("")
+    return lines
 
-    # ------------------------------------------------------------------ worst runs
+
+def _worst_runs_section(det: list[dict[str, Any]]) -> list[str]:
+    """The cells with missed faults, and the slowest detections."""
+    lines: list[str] = []
     missed = [r for r in det if r["detected"] != 1 and not _stopped_first(r)]
     cells: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
     for r in missed:
@@ -387,8 +412,13 @@ def detection_report(
             f"{_num(r['speed_at_fault'])} | {_ms(r['delay'])} | {r['detected_by'] or '-'} | "
             f"{_ms(r['guarantee_delay'])} | {_num(r['max_error_after_fault'])} |")
     lines.append("")
+    return lines
 
-    # ------------------------------------------------------------------ figures
+
+def _figures_section(config: CampaignConfig, det: list[dict[str, Any]], res: list[dict[str, Any]],
+                     out: Path) -> list[str]:
+    """The delay heat maps and the rate against magnitude, written next to the report."""
+    lines: list[str] = []
     figs = [_heatmap(config, det, "default detectors", out / "delay_heatmap_default.png")]
     if res:
         figs.append(_heatmap(config, res, "eq. (19) alone", out / "delay_heatmap_residual.png"))
@@ -400,7 +430,7 @@ def detection_report(
         series["eq. (19)"] = (res, "detected")
     figs.append(_rate_plot(config, series, out / "rate_vs_magnitude.png"))
     lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figs] + [""]
-    return write_text(out / "report.md", "\n".join(lines))
+    return lines
 
 
 def _false_alarm(row: Mapping[str, Any], column: str, config: CampaignConfig) -> int | None:

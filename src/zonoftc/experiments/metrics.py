@@ -282,21 +282,34 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
         Column -> scalar or None. See the module docstring for the definitions.
     """
     r = result
-    t = r.t
-    n = r.steps
-    pairs = r.pairs
-    e = r.tracking_error
+    k_f = _fault_sample(r, fault)
     qd = np.column_stack([r.x[:, 2], r.x[:, 3] - r.x[:, 2]])  # relative joint speeds
-    out: dict[str, Any] = {}
+    detection, k_d = _detection_metrics(r, fault, k_f, qd)
+    tracking, envelope = _tracking_metrics(r, fault.joint, k_f, k_d)
+    out: dict[str, Any] = {**detection, **tracking}
+    out["time_to_recover"] = _time_to_recover(r, k_d, envelope)
+    out.update(_event_metrics(r))
+    out.update(_safety_metrics(r, k_f, qd))
+    out.update(_switching_metrics(r))
+    return {c: out[c] for c, _ in metric_columns(r.pairs)}  # column order
 
+
+def _fault_sample(r: SimulationResult, fault: FaultSpec) -> int:
+    """k_f: the first sample at or after t_f (a fault time on the grid maps to its sample), or
+    the run's length for a healthy run (every sample is "pre-fault")."""
+    n = r.steps
     if fault.sensor is not None and fault.time is not None:
-        # first sample at or after t_f (tolerance: a fault time on the grid maps to its sample)
-        k_f = int(np.searchsorted(t, fault.time - 1e-9 * r.dt, side="left"))
-        k_f = min(k_f, n - 1)
-    else:
-        k_f = n  # no fault: every sample is "pre-fault"
+        k_f = int(np.searchsorted(r.t, fault.time - 1e-9 * r.dt, side="left"))
+        return min(k_f, n - 1)
+    return n
 
-    # ---------------------------------------------------------------- detections per pair
+
+def _detection_metrics(r: SimulationResult, fault: FaultSpec, k_f: int, qd: np.ndarray
+                       ) -> tuple[dict[str, Any], int | None]:
+    """Detections per pair, the run's detection (its sample k_d, the test, the guarantee) and
+    the situation at t_f; returns the columns and k_d."""
+    t, n, pairs = r.t, r.steps, r.pairs
+    out: dict[str, Any] = {}
     det_k: dict[str, int | None] = {}
     for i, p in enumerate(pairs):
         start = k_f if k_f < n else 0
@@ -314,6 +327,9 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
         out[f"delay_{c}"] = None if (k is None or k_f >= n) else float(t[k] - t[k_f])
         s = slack[:, i][r.pair_healthy[:, i]]
         out[f"min_slack_{c}"] = _f(np.nanmin(s)) if np.any(~np.isnan(s)) else None
+    slacks = [out[f"min_slack_{pair_column(p)}"] for p in pairs]
+    slacks = [s for s in slacks if s is not None]
+    out["min_slack"] = min(slacks) if slacks else None
 
     ks = [det_k[p] for p in faulty_pairs if det_k[p] is not None]
     k_d = min(ks) if ks else None  # type: ignore[type-var]
@@ -359,8 +375,15 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     else:
         out["faulty_pair_used_undetected"] = None
     out["false_alarms"] = r.false_alarms()
+    return out, k_d
 
-    # ---------------------------------------------------------------- tracking windows
+
+def _tracking_metrics(r: SimulationResult, j: int | None, k_f: int, k_d: int | None
+                      ) -> tuple[dict[str, Any], list[float]]:
+    """Tracking errors before the fault, while it is undetected and after the detection, the
+    jumps of the faulty joint; returns the columns and the recovery envelope per joint."""
+    t, n, e = r.t, r.steps, r.tracking_error
+    out: dict[str, Any] = {}
     pre = (t >= T_TRANSIENT) & (np.arange(n) < k_f)
     end_undetected = k_d if k_d is not None else n
     undetected = (np.arange(n) >= k_f) & (np.arange(n) < end_undetected)
@@ -390,18 +413,27 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     else:
         out["err_jump"] = None
         out["torque_jump"] = None
+    return out, envelope
 
-    # ---------------------------------------------------------------- recovery
-    out["time_to_recover"] = None
-    if k_d is not None:
-        outside = (np.abs(e[k_d:, 0]) > envelope[0]) | (np.abs(e[k_d:, 1]) > envelope[1])
-        idx = np.flatnonzero(outside)
-        if idx.size == 0:
-            out["time_to_recover"] = 0.0
-        elif idx[-1] + k_d < n - 1:
-            out["time_to_recover"] = float(t[idx[-1] + k_d + 1] - t[k_d])
 
-    # ---------------------------------------------------------------- events, FD margin
+def _time_to_recover(r: SimulationResult, k_d: int | None, envelope: list[float]
+                     ) -> float | None:
+    """Time from the detection until the tracking error stays inside the envelope."""
+    if k_d is None:
+        return None
+    e, n = r.tracking_error, r.steps
+    outside = (np.abs(e[k_d:, 0]) > envelope[0]) | (np.abs(e[k_d:, 1]) > envelope[1])
+    idx = np.flatnonzero(outside)
+    if idx.size == 0:
+        return 0.0
+    if idx[-1] + k_d < n - 1:
+        return float(r.t[idx[-1] + k_d + 1] - r.t[k_d])
+    return None
+
+
+def _event_metrics(r: SimulationResult) -> dict[str, Any]:
+    """Stops, switches and isolations, the state inside the hulls, the largest errors."""
+    out: dict[str, Any] = {}
     out["stopped"] = int(r.stop_time is not None)
     out["stop_time"] = _f(r.stop_time)
     out["stop_reason"] = r.stop_reason
@@ -409,21 +441,23 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     out["switches"] = len(r.events_of("switch"))
     iso = [f"{ev.subject}@{ev.t:.3f}" for ev in r.events_of("isolation")]
     out["isolated_sensors"] = ";".join(iso) if iso else None
-    slacks = [out[f"min_slack_{pair_column(p)}"] for p in pairs]
-    slacks = [s for s in slacks if s is not None]
-    out["min_slack"] = min(slacks) if slacks else None
     fractions = []
-    for i in range(len(pairs)):
+    for i in range(len(r.pairs)):
         healthy = r.pair_healthy[:, i]
         n_healthy = int(np.count_nonzero(healthy))
         if n_healthy:  # the mean of the flags: an exact count over a count, correctly rounded
             fractions.append(int(np.count_nonzero(r.state_in_hull[:, i] & healthy)) / n_healthy)
     out["min_state_in_hull"] = min(fractions) if fractions else None
-    peak_all = _peak(e, np.ones(n, dtype=bool))
+    peak_all = _peak(r.tracking_error, np.ones(r.steps, dtype=bool))
     out["max_abs_error_q1"], out["max_abs_error_q2"] = peak_all
     out["sim_wall_time"] = _f(r.wall_time_s)
+    return out
 
-    # ---------------------------------------------------------------- safety
+
+def _safety_metrics(r: SimulationResult, k_f: int, qd: np.ndarray) -> dict[str, Any]:
+    """The fail-safe layer's outcome: errors after the fault, end stops, speeds, suspensions,
+    the stop, faulty data in the loop, runaway."""
+    out: dict[str, Any] = {}
     after = r.max_error_after_fault()
     out["max_error_after_fault"] = None if after is None else _f(max(after))
     out["joint_limit_hits"] = len(r.events_of("joint_limit"))
@@ -441,7 +475,7 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     cat = r.extra.get("stop_category")
     out["stop_category"] = None if cat is None else int(cat)
     out["time_to_safe_state"] = _f(r.time_to_safe_state())
-    if k_f < n:
+    if k_f < r.steps:
         sel = r.selected[k_f:]
         closed = sel >= 0
         bad = np.zeros(sel.shape[0], dtype=bool)
@@ -455,6 +489,12 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
         or out["joint_limit_hits"] > 0
         or (out["max_speed_ratio"] is not None and out["max_speed_ratio"] > RUNAWAY_SPEED_RATIO)
     )
+    return out
+
+
+def _switching_metrics(r: SimulationResult) -> dict[str, Any]:
+    """Switching and torque smoothness, re-admissions, time on each pair."""
+    out: dict[str, Any] = {}
     sm = r.switching_metrics()
     out["switches_per_s"] = _f(sm["switches_per_s"])
     for jj, name in enumerate(_JOINTS):
@@ -469,13 +509,13 @@ def compute_metrics(result: SimulationResult, fault: FaultSpec) -> dict[str, Any
     # reference that starts at speed) is the largest step of most healthy runs under every
     # switching policy; after it, the steps are the policy's
     closed = r.selected >= 0
-    both = closed[1:] & closed[:-1] & (t[:-1] >= T_TRANSIENT - 1e-9 * r.dt)
+    both = closed[1:] & closed[:-1] & (r.t[:-1] >= T_TRANSIENT - 1e-9 * r.dt)
     du = np.abs(np.diff(r.u, axis=0))[both]
     for jj, name in enumerate(_JOINTS):
         out[f"torque_jump_max_after_startup_{name}"] = _f(du[:, jj].max()) if du.size else None
-    for p in pairs:
+    for p in r.pairs:
         out[f"time_on_{pair_column(p)}"] = _f(sm["time_on_pair"][p])
-    return {c: out[c] for c, _ in metric_columns(pairs)}  # column order
+    return out
 
 
 # ===================================================================== classical tests

@@ -120,6 +120,54 @@ def assess_conclusions(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list
     -------
     (numbers, verdicts)
     """
+    nums = _conclusion_numbers(rows)
+    trend = (
+        nums["spearman_rho"] is not None and nums["spearman_rho"] < 0 and nums["spearman_p"] < 0.05
+    )
+    trend_txt = (
+        f"Spearman rho(speed, delay) = {_fmt(nums['spearman_rho'])} "
+        f"(p = {_fmt(nums['spearman_p'], digits=2)}, {nums['detected']} detected runs)"
+    )
+    verdicts = _conclusion_verdicts(nums, trend_txt)
+    nums["trend_supported"] = bool(trend)
+    nums["trend_text"] = trend_txt
+    return nums, verdicts
+
+
+def _group(rows: list[dict[str, Any]], slow: bool | None, in_use: bool | None
+           ) -> list[dict[str, Any]]:
+    """The runs of a speed class (None: all speeds) and use of the faulty pair (None: both)."""
+    out = []
+    for r in rows:
+        v = r["speed_at_fault"]
+        if slow is True and not v <= SLOW_SPEED:
+            continue
+        if slow is False and not v >= FAST_SPEED:
+            continue
+        if in_use is not None and bool(r["faulty_pair_in_use"]) != in_use:
+            continue
+        out.append(r)
+    return out
+
+
+def _delays(g: list[dict[str, Any]]) -> list[float]:
+    return [r["delay"] for r in g if r["delay"] is not None]
+
+
+def _jumps(g: list[dict[str, Any]]) -> list[float]:
+    return [r["err_jump"] for r in g if r["err_jump"] is not None]
+
+
+def _recovered(g: list[dict[str, Any]]) -> float | None:
+    if not g:
+        return None
+    ok = [r for r in g if r["time_to_recover"] is not None or r["stopped"]]
+    return len(ok) / len(g)
+
+
+def _conclusion_numbers(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The numbers of :func:`assess_conclusions`: the trend, and delays, jumps, detection and
+    recovery per group of speed and use."""
     from scipy.stats import mannwhitneyu, spearmanr
 
     speed = np.array([r["speed_at_fault"] for r in rows], dtype=float)
@@ -135,43 +183,18 @@ def assess_conclusions(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list
     nums["speed_split"] = (SLOW_SPEED, FAST_SPEED)
     nums["n_between"] = int(np.count_nonzero((speed > SLOW_SPEED) & (speed < FAST_SPEED)))
 
-    def group(slow: bool | None, in_use: bool | None) -> list[dict[str, Any]]:
-        out = []
-        for r in rows:
-            v = r["speed_at_fault"]
-            if slow is True and not v <= SLOW_SPEED:
-                continue
-            if slow is False and not v >= FAST_SPEED:
-                continue
-            if in_use is not None and bool(r["faulty_pair_in_use"]) != in_use:
-                continue
-            out.append(r)
-        return out
-
-    def delays(g: list[dict[str, Any]]) -> list[float]:
-        return [r["delay"] for r in g if r["delay"] is not None]
-
-    def jumps(g: list[dict[str, Any]]) -> list[float]:
-        return [r["err_jump"] for r in g if r["err_jump"] is not None]
-
-    def recovered(g: list[dict[str, Any]]) -> float | None:
-        if not g:
-            return None
-        ok = [r for r in g if r["time_to_recover"] is not None or r["stopped"]]
-        return len(ok) / len(g)
-
     for name, slow in (("slow", True), ("fast", False)):
-        nums[f"median_delay_{name}"] = _median(delays(group(slow, None)))
+        nums[f"median_delay_{name}"] = _median(_delays(_group(rows, slow, None)))
         for use_name, use in (("in_use", True), ("not_in_use", False)):
-            g = group(slow, use)
+            g = _group(rows, slow, use)
             nums[f"n_{name}_{use_name}"] = len(g)
-            nums[f"median_delay_{name}_{use_name}"] = _median(delays(g))
-            nums[f"median_jump_{name}_{use_name}"] = _median(jumps(g))
+            nums[f"median_delay_{name}_{use_name}"] = _median(_delays(g))
+            nums[f"median_jump_{name}_{use_name}"] = _median(_jumps(g))
             nums[f"detected_{name}_{use_name}"] = (
-                len(delays(g)) / len(g) if g else None
+                len(_delays(g)) / len(g) if g else None
             )
-            nums[f"recovered_{name}_{use_name}"] = recovered(g)
-    j_in, j_out = jumps(group(None, True)), jumps(group(None, False))
+            nums[f"recovered_{name}_{use_name}"] = _recovered(g)
+    j_in, j_out = _jumps(_group(rows, None, True)), _jumps(_group(rows, None, False))
     nums["median_jump_in_use"], nums["median_jump_not_in_use"] = _median(j_in), _median(j_out)
     # the mechanism of conclusion (3): a faulty estimate drove the loop before the detection
     j_used = [r["err_jump"] for r in rows
@@ -190,13 +213,12 @@ def assess_conclusions(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list
         nums["jump_mwu_p"] = None
     nums["stops"] = sum(1 for r in rows if r["stopped"])
 
-    trend = (
-        nums["spearman_rho"] is not None and nums["spearman_rho"] < 0 and nums["spearman_p"] < 0.05
-    )
-    trend_txt = (
-        f"Spearman rho(speed, delay) = {_fmt(nums['spearman_rho'])} "
-        f"(p = {_fmt(nums['spearman_p'], digits=2)}, {nums['detected']} detected runs)"
-    )
+    return nums
+
+
+def _conclusion_verdicts(nums: dict[str, Any], trend_txt: str) -> list[Verdict]:
+    """The verdict on each of conclusions (1)-(4) from the numbers, by the criteria of
+    :func:`assess_conclusions`."""
     verdicts: list[Verdict] = []
     floor = ENVELOPE_FLOOR
     md_slow, md_fast = nums["median_delay_slow"], nums["median_delay_fast"]
@@ -253,9 +275,7 @@ def assess_conclusions(rows: list[dict[str, Any]]) -> tuple[dict[str, Any], list
                 f"recovered or stopped {_fmt(None if rec is None else 100 * rec, ' %')}"
             )
         verdicts.append(Verdict(c, "supported" if ok else "not supported", head + why))
-    nums["trend_supported"] = bool(trend)
-    nums["trend_text"] = trend_txt
-    return nums, verdicts
+    return verdicts
 
 
 # ===================================================================== plots
