@@ -21,41 +21,31 @@ from pathlib import Path
 
 import pytest
 
+from _source_graph import kernels_of
+
 # ---------------------------------------------------------------- numba kernels, compiled aside
 # A cold checkout compiles the simulation's loop (~1.5 min for each of its two lane widths) and
 # the monitor's step (~1 min) the first time a test needs them. All are compiled when the session
 # starts, in processes of their own (tests/_warm_kernels.py: the engine's two widths side by
 # side, then the monitor; started by the main process or pytest-xdist's controller), while the
-# tests that need no compiled code run first; a test of a
-# module below waits
-# for its kernels (a file the compile writes when it ends) before its fixtures run, then loads
-# them from numba's on-disk cache. A module missing here is still correct: it compiles in its
-# own process when it runs. ZONOFTC_TEST_WARM=0 turns this off.
+# tests that need no compiled code run first; a test of a module that needs a kernel waits for
+# it (a file the compile writes when it ends) before its fixtures run, then loads it from
+# numba's on-disk cache. Which modules need which kernel is read from their code
+# (tests/_source_graph.py: what they import, the commands of the app they invoke, their
+# directories' conftest.py), not listed by hand; tests/test_architecture.py checks the reading.
+# A module the reading missed is still correct: it compiles in its own process when it runs.
+# ZONOFTC_TEST_WARM=0 turns this off.
 TESTS = Path(__file__).resolve().parent
-ENGINE_MODULES = (
-    "experiments/", "robot/test_mujoco_plant.py", "sim/test_closed_loop.py",
-    "sim/test_fail_safe.py", "sim/test_fast_engine.py", "sim/test_engines_full_length.py",
-    "sim/test_longrun.py", "sim/test_startup.py", "test_cli.py", "test_cli_basic.py",
-    "test_cli_faults.py", "test_detectability.py", "test_horizon.py", "test_diagnose.py",
-    "test_monitor.py", "test_benchmarks_smoke.py",
-)
-MONITOR_MODULES = ("test_diagnose.py", "test_monitor.py", "test_benchmarks_smoke.py")
 _WARM_DIR = "ZONOFTC_TEST_WARM_DIR"  # inherited by xdist's workers
 _warm_procs: list[subprocess.Popen] = []
 _waited: set[str] = set()
 
 
 def _kernels_of(item: pytest.Item) -> tuple[str, ...]:
-    try:
-        rel = item.path.resolve().relative_to(TESTS).as_posix()
-    except ValueError:
+    path = item.path.resolve()
+    if TESTS not in path.parents or not path.name.startswith("test_"):
         return ()
-    out = []
-    if any(rel == m or (m.endswith("/") and rel.startswith(m)) for m in ENGINE_MODULES):
-        out.append("engine")
-    if rel in MONITOR_MODULES:
-        out.append("monitor")
-    return tuple(out)
+    return tuple(sorted(kernels_of(path)))
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -17,75 +17,24 @@ test needs no compiled kernel.
 from __future__ import annotations
 
 import ast
+import functools
 import re
+import textwrap
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-SRC = ROOT / "src"
-PACKAGE = "zonoftc"
-
+from _source_graph import (
+    KERNEL_MODULES,
+    PACKAGE,
+    ROOT,
+    SRC,
+    import_graph,
+    kernels_of,
+    kernels_of_source,
+)
+from _source_graph import resolve as _resolve
 
 # -- (a) the module graph ---------------------------------------------------------------------
-
-
-def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(SRC).with_suffix("").parts)
-    if parts[-1] == "__init__":
-        parts.pop()
-    return ".".join(parts)
-
-
-def _modules() -> dict[str, Path]:
-    return {_module_name(p): p for p in sorted((SRC / PACKAGE).rglob("*.py"))}
-
-
-def _resolve(base: str, level: int, module: str | None, is_package: bool) -> str:
-    """The absolute dotted name of ``from <level dots><module> import ...`` in module ``base``."""
-    if level == 0:
-        return module or ""
-    parts = base.split(".")
-    # a package's own name is its __init__'s: one dot means the package itself
-    anchor = parts if is_package else parts[:-1]
-    anchor = anchor[: len(anchor) - (level - 1)]
-    return ".".join(anchor + ([module] if module else []))
-
-
-def _target(name: str, modules: dict[str, Path]) -> str | None:
-    """The most specific zonoftc module that ``import name`` executes, or None if outside."""
-    parts = name.split(".")
-    while parts:
-        candidate = ".".join(parts)
-        if candidate in modules:
-            return candidate
-        parts.pop()
-    return None
-
-
-def import_graph() -> dict[str, set[str]]:
-    """Edges module -> the zonoftc modules it imports, anywhere in its body.
-
-    ``from pkg import sub`` counts as an import of ``pkg.sub`` when that is a module, else of
-    ``pkg``; ``import a.b.c`` counts as an import of the deepest module of the name.
-    """
-    modules = _modules()
-    graph: dict[str, set[str]] = {name: set() for name in modules}
-    for name, path in modules.items():
-        is_package = path.name == "__init__.py"
-        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-        for node in ast.walk(tree):
-            targets: list[str] = []
-            if isinstance(node, ast.Import):
-                targets = [alias.name for alias in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                origin = _resolve(name, node.level, node.module, is_package)
-                for alias in node.names:
-                    sub = f"{origin}.{alias.name}"
-                    targets.append(sub if sub in modules else origin)
-            for target in targets:
-                resolved = _target(target, modules)
-                if resolved is not None and resolved != name:
-                    graph[name].add(resolved)
-    return graph
+# read by tests/_source_graph.py (also what tests/conftest.py asks which kernels a module needs)
 
 
 def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
@@ -99,7 +48,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
         stack.append(node)
         for succ in sorted(graph[node]):
             if colour[succ] == GREY:
-                return stack[stack.index(succ) :] + [succ]
+                return [*stack[stack.index(succ) :], succ]
             if colour[succ] == WHITE:
                 found = visit(succ)
                 if found:
@@ -160,7 +109,7 @@ NARRATION = [
     # a commit hash used as a reference point: "commit 19ff2ee", "baseline 3e05999",
     # "main (d8a8ae6)", "on 8d1cdd1"
     re.compile(rf"\b{_HASH_WORDS}\s*\(?\s*[0-9a-f]{{7,40}}\b", re.IGNORECASE),
-    re.compile(rf"\b[0-9a-f]{{7,40}}\)?(?:'s)?\s+(?:baseline|commit|engine)\b", re.IGNORECASE),
+    re.compile(r"\b[0-9a-f]{7,40}\)?(?:'s)?\s+(?:baseline|commit|engine)\b", re.IGNORECASE),
     re.compile(r"\bgit archive\s+[0-9a-f]{7,40}\b", re.IGNORECASE),
 ]
 
@@ -277,3 +226,207 @@ def test_the_slug_is_githubs():
     assert _slug("The paper's conclusions") == "the-papers-conclusions"
     assert _slug("Intermittent faults, dropouts and re-admission") == \
         "intermittent-faults-dropouts-and-re-admission"
+
+
+# -- (e) the compiled kernels a test module needs (tests/conftest.py) ---------------------------
+# tests/_source_graph.py reads them from the code; here the reading is checked against a second,
+# independent reading: a test module that calls an entry point of a kernel's module (a name of
+# the ``__all__`` of the engine's front, its compiled loop, the monitor) must have been found to
+# need that kernel.
+
+#: kernel -> the modules whose public callables run it
+ENTRY_MODULES = {"engine": (f"{PACKAGE}.sim.engine", KERNEL_MODULES["engine"]),
+                 "monitor": (KERNEL_MODULES["monitor"],)}
+
+
+@functools.cache
+def _public_names(module: str) -> frozenset[str]:
+    path = SRC / (module.replace(".", "/") + ".py")
+    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "__all__"
+                                                for t in node.targets):
+            return frozenset(ast.literal_eval(node.value))
+    return frozenset()
+
+
+def _entry_calls(text: str) -> dict[str, set[str]]:
+    """kernel -> the entry points of its modules that ``text`` calls (``f(...)``, ``m.f(...)``),
+    except through a name that an import statement bound to something else (``from
+    zonoftc.joints import simulate`` is the n-DOF loop, not the engine's)."""
+    tree = ast.parse(text)
+    bound: dict[str, str] = {}  # name -> the dotted path an import statement bound it to
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            for a in node.names:
+                bound[a.asname or a.name] = f"{node.module}.{a.name}"
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                top = a.name.split(".")[0]
+                bound[a.asname or top] = a.name if a.asname else top
+    calls: dict[str, set[str]] = {k: set() for k in ENTRY_MODULES}
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Call):
+            continue
+        f = node.func
+        if isinstance(f, ast.Name):
+            name, path = f.id, bound.get(f.id)
+        elif isinstance(f, ast.Attribute):
+            base = bound.get(f.value.id) if isinstance(f.value, ast.Name) else None
+            name, path = f.attr, None if base is None else f"{base}.{f.attr}"
+        else:
+            continue
+        for kernel, mods in ENTRY_MODULES.items():
+            if path is None:  # not bound by an import: judged by its name
+                hit = any(name in _public_names(m) for m in mods)
+            else:
+                hit = any(path == f"{m}.{name}" and name in _public_names(m) for m in mods)
+            if hit:
+                calls[kernel].add(name)
+    return calls
+
+
+def undetected_kernel_users(files: dict[str, str], found) -> list[str]:
+    """The modules of ``files`` (name -> source) that call a kernel's entry point while
+    ``found(name)`` (the kernels read for them) does not hold that kernel."""
+    bad = []
+    for name, text in files.items():
+        for kernel, calls in _entry_calls(text).items():
+            if calls and kernel not in found(name):
+                bad.append(f"{name}: calls {sorted(calls)} but is not read as needing {kernel}")
+    return bad
+
+
+def test_the_kernel_reading_sees_imports_commands_subprocesses_and_conftests():
+    engine, monitor = frozenset({"engine"}), frozenset({"engine", "monitor"})
+    assert kernels_of_source("from zonoftc.sim.engine import simulate\n") == engine
+    assert kernels_of_source("def test_x():\n    from zonoftc.sim import fast\n") == engine
+    assert kernels_of_source("code = 'import zonoftc.sets, zonoftc.monitor'\n") == monitor
+    assert kernels_of_source("from zonoftc.cli import app\n"
+                             "def test_run(runner):\n    runner.invoke(app, ['run', 's.toml'])\n"
+                             ) == engine
+    assert kernels_of_source("from zonoftc.cli import app\n"
+                             "def test_d(runner):\n    runner.invoke(app, ['diagnose', 'x'])\n"
+                             ) == monitor
+    # the app imported for --version, and the set library, compile nothing
+    assert kernels_of_source("from zonoftc.cli import app\nrunner.invoke(app, ['--version'])\n"
+                             ) == frozenset()
+    assert kernels_of_source("from zonoftc.sets import Zonotope\n") == frozenset()
+    # the suite: a recorded log replayed by `zonoftc diagnose`; the campaign tests through the
+    # fixture of their directory's conftest.py
+    tests = ROOT / "tests"
+    assert kernels_of(tests / "io" / "test_recorded.py") == monitor
+    assert kernels_of(tests / "experiments" / "test_store.py") == engine
+    assert kernels_of(tests / "sets" / "test_zonotope.py") == frozenset()
+
+
+def test_a_kernel_user_the_reading_misses_fails_the_check():
+    # an engine reached without an import statement: the reading misses it, the check does not
+    hidden = ("import importlib\n"
+              "def test_hidden(sc):\n"
+              "    importlib.import_module('zonoftc.sim.engine').simulate(sc)\n")
+    files = {"hidden": hidden, "plain": "from zonoftc.sim.engine import simulate\nsimulate(1)\n"}
+    read = {name: kernels_of_source(text) for name, text in files.items()}
+    assert read["hidden"] == frozenset()
+    bad = undetected_kernel_users(files, read.__getitem__)
+    assert len(bad) == 1 and bad[0].startswith("hidden: calls ['simulate']"), bad
+
+
+def test_every_test_module_that_runs_a_kernel_is_read_as_needing_it():
+    tests = ROOT / "tests"
+    files = {p.relative_to(tests).as_posix(): p.read_text(encoding="utf-8")
+             for p in sorted(tests.rglob("test_*.py"))}
+    bad = undetected_kernel_users(files, lambda name: kernels_of(tests / name))
+    assert not bad, "\n".join(bad)
+
+
+# -- (f) sizes: no src file over 800 lines, no function over 150 -------------------------------
+MAX_FILE_LINES = 800
+MAX_FUNCTION_LINES = 150
+#: Over the limits today, each in a room another piece of work rebuilds; trimmed as they land.
+#: Nothing else belongs here.
+FILE_ALLOW = {
+    "zonoftc/sim/fast.py",  # the compiled engine: the loop written once replaces it
+    "zonoftc/sim/results.py",  # the engine's result and log layout (same work)
+    "zonoftc/sim/setup.py",  # the engine's set-up (same work)
+    "zonoftc/supervision.py",  # the fail-safe kernels the engines compile (same work)
+    "zonoftc/sensors.py",  # the sensor room: the fault library is being generalised
+}
+FUNCTION_ALLOW = {
+    "zonoftc/sim/closed_loop.py::run_reference",  # the readable engine (the loop written once)
+    "zonoftc/sim/fast.py::_bank_step",  # the compiled engine (same work)
+    "zonoftc/sim/fast.py::_decide",  # the compiled engine (same work)
+    "zonoftc/sim/longrun.py::run_chunked",  # the chunked engine (same work)
+    "zonoftc/sim/setup.py::build_events",  # the events of both engines (same work)
+    "zonoftc/robots/enclosure.py::_enclose",  # the n-DOF robot room's interval enclosure
+}
+
+
+def _function_lengths(tree: ast.AST, offset: int = 0):
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            yield node.name, offset + node.lineno, node.end_lineno - node.lineno + 1
+
+
+def _generated_functions(tree: ast.AST):
+    """Functions written as source in string constants (code generated at run time counts
+    like written code): each string that parses as Python once its ``{...}`` placeholders
+    are names."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) \
+                and "def " in node.value and node.value.count("\n") > 2:
+            text = re.sub(r"\{[^{}\n]*\}", "_x", textwrap.dedent(node.value))
+            try:
+                sub = ast.parse(text)
+            except SyntaxError:
+                continue
+            yield from _function_lengths(sub, node.lineno - 1)
+
+
+def size_violations(src: Path = SRC) -> list[str]:
+    found = []
+    for path in sorted((src / PACKAGE).rglob("*.py")):
+        rel = path.relative_to(src).as_posix()
+        text = path.read_text(encoding="utf-8")
+        lines = text.count("\n")
+        if lines > MAX_FILE_LINES and rel not in FILE_ALLOW:
+            found.append(f"{rel}: {lines} lines (> {MAX_FILE_LINES})")
+        tree = ast.parse(text)
+        for name, lineno, length in [*_function_lengths(tree), *_generated_functions(tree)]:
+            if length > MAX_FUNCTION_LINES and f"{rel}::{name}" not in FUNCTION_ALLOW:
+                found.append(f"{rel}:{lineno} {name}: {length} lines (> {MAX_FUNCTION_LINES})")
+    return found
+
+
+def test_the_size_check_sees_long_files_long_functions_and_generated_ones(tmp_path):
+    pkg = tmp_path / PACKAGE
+    pkg.mkdir()
+    body = "".join(f"    x{i} = {i}\n" for i in range(MAX_FUNCTION_LINES))
+    (pkg / "long_function.py").write_text(f"def f():\n{body}")
+    (pkg / "long_file.py").write_text("x = 1\n" * (MAX_FILE_LINES + 1))
+    (pkg / "generated.py").write_text(f'TEMPLATE = """\ndef {{name}}():\n{body}"""\n')
+    (pkg / "fine.py").write_text("def g():\n    return 1\n")
+    found = size_violations(tmp_path)
+    assert any(v.startswith("zonoftc/long_function.py:1 f: 151 lines") for v in found), found
+    assert any(v.startswith("zonoftc/long_file.py: 801 lines") for v in found), found
+    assert any(v.startswith("zonoftc/generated.py:2 _x: 151 lines") for v in found), found
+    assert not any("fine.py" in v for v in found), found
+
+
+def test_no_src_file_over_800_lines_and_no_function_over_150():
+    found = size_violations()
+    assert not found, "split by job:\n" + "\n".join(found)
+
+
+def test_the_allow_lists_hold_only_what_is_still_over():
+    """An entry that is no longer over its limit leaves the list (so the list only shrinks)."""
+    stale = []
+    for rel in FILE_ALLOW:
+        if (SRC / rel).read_text(encoding="utf-8").count("\n") <= MAX_FILE_LINES:
+            stale.append(rel)
+    for entry in FUNCTION_ALLOW:
+        rel, name = entry.split("::")
+        tree = ast.parse((SRC / rel).read_text(encoding="utf-8"))
+        if all(length <= MAX_FUNCTION_LINES for n, _, length in _function_lengths(tree)
+               if n == name):
+            stale.append(entry)
+    assert not stale, f"no longer over the limit, remove from the allow-list: {stale}"
