@@ -6,9 +6,14 @@ Properties that no functional test sees and that decay unless checked:
   deferred into a function body hides a cycle from the interpreter, not from the design);
 - README.md, docs/*.md and src/ describe what the code does, never how or when it was
   developed (rounds of work, sessions, tracker issue numbers, commit hashes as baselines);
+  nor do the comments of pyproject.toml and scenarios/*.toml, nor the tests' docstrings;
   CHANGELOG.md is the place for history and is exempt;
 - no product module is named like a test (pytest would collect it, a reader would skip it);
-- README.md stays a short manual (<= 200 lines) that shows the command .ci/run runs.
+- README.md stays a short manual (<= 200 lines) that shows the command .ci/run runs;
+- the kernels tests/conftest.py compiles aside for a test module are read from its code
+  (tests/_source_graph.py), checked against the entry points the module calls;
+- no src file is over 800 lines and no function (also one generated from a source string)
+  over 150, but for a commented allow-list of rooms being rebuilt.
 
 Everything is read from the source tree with ``ast`` and ``re``; nothing is imported, so the
 test needs no compiled kernel.
@@ -140,6 +145,49 @@ def _documents() -> list[Path]:
     return [f for f in files if f.name != "CHANGELOG.md" and f.exists()]
 
 
+def toml_comments(text: str) -> str:
+    """The comments of a TOML file, each on its line (a ``#`` outside a string starts one)."""
+    out = []
+    for line in text.splitlines():
+        quote, comment = None, ""
+        for i, ch in enumerate(line):
+            if quote:
+                quote = None if ch == quote else quote
+            elif ch in "\"'":
+                quote = ch
+            elif ch == "#":
+                comment = line[i + 1 :]
+                break
+        out.append(comment)
+    return "\n".join(out)
+
+
+def docstrings(text: str) -> str:
+    """The docstrings of a Python module (module, classes, functions), each at its line."""
+    lines = [""] * (text.count("\n") + 1)
+    tree = ast.parse(text)
+    for node in [tree, *ast.walk(tree)]:
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) \
+                and node.body and isinstance(node.body[0], ast.Expr) \
+                and isinstance(node.body[0].value, ast.Constant) \
+                and isinstance(node.body[0].value.value, str):
+            doc = node.body[0].value
+            for k, line in enumerate(doc.value.splitlines()):
+                if doc.lineno - 1 + k < len(lines):
+                    lines[doc.lineno - 1 + k] = line
+    return "\n".join(lines)
+
+
+def _other_texts() -> list[tuple[Path, str]]:
+    """pyproject.toml's and the scenarios' comments, the tests' docstrings."""
+    texts = [(ROOT / "pyproject.toml", toml_comments((ROOT / "pyproject.toml").read_text()))]
+    texts += [(p, toml_comments(p.read_text(encoding="utf-8")))
+              for p in sorted((ROOT / "scenarios").rglob("*.toml"))]
+    texts += [(p, docstrings(p.read_text(encoding="utf-8")))
+              for p in sorted((ROOT / "tests").rglob("*.py"))]
+    return texts
+
+
 def test_the_narration_patterns_catch_what_they_are_for():
     for text in (
         "measured this round on the final code",
@@ -168,6 +216,22 @@ def test_readme_docs_and_src_do_not_narrate_development():
     found = []
     for path in _documents():
         for hit in narration_hits(path.read_text(encoding="utf-8")):
+            found.append(f"{path.relative_to(ROOT)}:{hit}")
+    assert not found, "text that narrates development:\n" + "\n".join(found)
+
+
+def test_the_comments_and_docstrings_readers_take_what_they_should():
+    assert toml_comments('a = "x # not a comment"  # issue 5\n# b\nc = 1').split("\n") == \
+        [" issue 5", " b", ""]
+    text = '"""Module (issue 5)."""\n\ndef f():\n    """Doc."""\n    return "issue 6"\n'
+    assert narration_hits(docstrings(text)) and "issue 6" not in docstrings(text)
+    assert docstrings(text).splitlines()[3].strip() == "Doc."
+
+
+def test_comments_of_pyproject_and_scenarios_and_test_docstrings_do_not_narrate():
+    found = []
+    for path, text in _other_texts():
+        for hit in narration_hits(text):
             found.append(f"{path.relative_to(ROOT)}:{hit}")
     assert not found, "text that narrates development:\n" + "\n".join(found)
 

@@ -25,7 +25,7 @@ def _bad(tmp_path, old, new):
         ("duration = 20.0", "duration = -1.0", "duration"),
         ('sensor = "S1E"', 'sensor = "S9X"', "sensor"),
         ("seed = 0", "seed = 0\nseeed = 1", "seeed"),
-        # the [safety] table (issue 9): unknown keys, non-positive limits, NaN, wrong types
+        # the [safety] table: unknown keys, non-positive limits, NaN, wrong types
         ("enabled = false ", "enabled = false\nspeed_limt = [1.0, 1.0] ", "safety.speed_limt"),
         ("enabled = false ", "enabled = true\nspeed_limit = [1.0, 0.0] ", "safety.speed_limit[1]"),
         ("enabled = false ", "enabled = true\nposition_tolerance = nan ", "safety.position_tol"),

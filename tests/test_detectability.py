@@ -1,4 +1,4 @@
-"""Guaranteed detection (issue 11, item 2): zonoftc.experiments.detectability, its campaign
+"""Guaranteed detection: zonoftc.experiments.detectability, its campaign
 columns and the ``zonoftc detectability`` command."""
 
 from __future__ import annotations

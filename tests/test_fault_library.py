@@ -1,4 +1,4 @@
-"""The fault library of issue 12: intermittent, stuck, spike, dropout and hall_invalid faults at
+"""The fault library: intermittent, stuck, spike, dropout and hall_invalid faults at
 the sensor boundary (both engines' counters), and their validation (one line naming the field)."""
 
 import math

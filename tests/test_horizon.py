@@ -1,4 +1,4 @@
-"""The detectors of issue 11 in the closed loop: the horizon test (an open-loop predictor per pair,
+"""The detectors in the closed loop: the horizon test (an open-loop predictor per pair,
 eq. 18 with L = 0, restarted from the set observer's X̂ every N samples and tested with eq. 19)
 and the acceleration test (zonoftc.detection.acceleration; its kernels in
 tests/detection/test_acceleration.py).

@@ -1,7 +1,7 @@
 """The online monitor (zonoftc.monitor) runs the simulation's controller kernels: fed with a
 simulation's readings and applied torques, one step per sample, it takes the simulation's
 decisions exactly (alarms, latches, isolations, availability, selected pair, command, stop);
-a dropout (NaN reading) excludes the sensor (issue 12's driver boundary, as in the simulation)
+a dropout (NaN reading) excludes the sensor (the driver boundary, as in the simulation)
 and never reaches the estimates; bad input fails
 loudly without changing the state."""
 

@@ -1,4 +1,4 @@
-"""Re-admission and the driver boundary (zonoftc.supervision, issue 12): decided from readings
+"""Re-admission and the driver boundary (zonoftc.supervision): decided from readings
 only; a sensor that does not count is never re-admitted; missing readings go no further."""
 
 import numpy as np

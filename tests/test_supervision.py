@@ -62,7 +62,7 @@ def test_a_bound_that_is_not_finite_is_a_config_error(monkeypatch, tmp_path):
 
 
 def test_the_stored_bound_is_the_computed_one_and_is_read_back(monkeypatch, tmp_path):
-    """Start-up (issue 13): the bound is stored next to the designs, bit for bit, and a new
+    """Start-up: the bound is stored next to the designs, bit for bit, and a new
     process (an empty in-process cache) reads it instead of evaluating the intervals again."""
     monkeypatch.setenv("ZONOFTC_CACHE_DIR", str(tmp_path))
     sv._acceleration_bound_stored.cache_clear()

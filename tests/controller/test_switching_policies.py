@@ -1,4 +1,4 @@
-"""The switching kernels of issue 12 (zonoftc.controller.switching): the policies' invariants
+"""The switching kernels (zonoftc.controller.switching): the policies' invariants
 and the bumpless transfer, as plain Python (the compiled engine compiles these very functions;
 tests/sim/test_fast_engine.py holds the engines equal)."""
 

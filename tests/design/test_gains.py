@@ -194,7 +194,7 @@ def test_key_versions_are_the_solver_packages_own() -> None:
 
 
 def test_a_cached_run_imports_no_solver_or_plotting_library(tmp_path) -> None:
-    """Start-up (issue 13): a run from cached designs imports neither cvxpy nor matplotlib,
+    """Start-up: a run from cached designs imports neither cvxpy nor matplotlib,
     dask, scipy.optimize, scipy.linalg nor scipy.stats (each would cost 0.1-4 s per process)."""
     import subprocess
     import sys

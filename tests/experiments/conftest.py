@@ -1,7 +1,7 @@
 """Campaign tests start worker processes (process pools, the CLI in a subprocess). In a cold
 checkout each worker would compile the fast engine on its own (numba's on-disk cache is empty
-until a process has compiled it; two workers: twice the ~3 min of CPU). This session fixture
-compiles it once in the test process first, so that the workers load it from the cache."""
+until a process has compiled it; two workers: twice the ~3 min of CPU). This fixture (session
+scope) compiles it once in the test process first, so that the workers load it from the cache."""
 
 from __future__ import annotations
 

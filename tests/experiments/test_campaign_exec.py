@@ -1,4 +1,4 @@
-"""A campaign worker's copy of the designs (issue 13): the designs ``prepare`` would load, read
+"""A campaign worker's copy of the designs: the designs ``prepare`` would load, read
 from the on-disk cache once per worker and kept by what their request reads."""
 
 from __future__ import annotations

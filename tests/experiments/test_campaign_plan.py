@@ -1,4 +1,4 @@
-"""Planning one run in a worker (issue 13) gives exactly the plan of the whole campaign."""
+"""Planning one run in a worker gives exactly the plan of the whole campaign."""
 
 from __future__ import annotations
 

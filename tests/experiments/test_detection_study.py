@@ -1,4 +1,4 @@
-"""The detection study of issue 11 (items 3-4): the campaign grid of faults and speed bands, the
+"""The detection study: the campaign grid of faults and speed bands, the
 classical baselines (fixed threshold, Kalman χ²), the calibration of the thresholds and the
 report."""
 

@@ -1,6 +1,6 @@
 """Campaign stores under faults: damaged or foreign files, a second writer, full, read-only disks.
 
-Every test injects one fault and checks what issue 14 asks: no traceback, one line, the stated
+Every test injects one fault and checks what a user must see: no traceback, one line, the stated
 exit code (2: the directory must change; 1: the environment failed, the same command resumes),
 no committed run lost, no completion marker on an incomplete campaign, and a resume that ends
 with exactly the planned rows, equal to those of an undisturbed campaign. The runs are the

@@ -37,7 +37,7 @@ def _moving(duration, faults, **overrides):
 
 
 # the full-length paper runs use the compiled engine (the reference takes about a minute each;
-# the engines agree on the short cases of test_fast_engine.py; over 20 s they part, issue 10)
+# the engines agree on the short cases of test_fast_engine.py; over 20 s they part)
 @pytest.fixture(scope="module")
 def sim1():
     return simulate(_scenario("paper_sim1"), engine="fast")
@@ -85,7 +85,7 @@ def test_sim2_detection_is_delayed_near_a_velocity_zero(sim2):
 
 
 def test_sim2_with_the_model_derived_omega_detects_within_100_ms():
-    """Issue 10: with Ω derived from the model (designs unchanged) the encoder pair's residual
+    """With Ω derived from the model (designs unchanged) the encoder pair's residual
     shrinks (docs/assumptions.md, "Model-derived Ω") and the slow-joint outage of sim 2 is
     detected within 100 ms, still without a false alarm and with x in every healthy hull."""
     r = simulate(_scenario("paper_sim2", **{"noise.omega": "model"}), engine="fast")

@@ -1,4 +1,4 @@
-"""The fail-safe layer in the closed loop (issue 9): a slow encoder freeze that the paper's scheme
+"""The fail-safe layer in the closed loop: a slow encoder freeze that the paper's scheme
 lets run away into an end stop is isolated and suspended at the joint test's alarm; supervision
 trips end in a category-1 brake on a healthy estimate; no pair left ends in a stop; the plant
 never leaves its range; healthy runs see none of it."""

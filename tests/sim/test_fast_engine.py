@@ -42,7 +42,7 @@ CASES = {
                     "faults": []},
     "girard": {"simulation.duration": 1.0, "estimators.reduction_method": "girard",
                "faults": [{"sensor": "S2E", "kind": "outage", "time": 0.5}]},
-    # the fail-safe layer (issue 9): held-value isolation and suspension, the end stop of the
+    # the fail-safe layer: held-value isolation and suspension, the end stop of the
     # paper's scheme, a category-1 brake, a brake on a suspended pair
     "safe_slow_freeze": {**SLOW_FREEZE, "simulation.duration": 0.6, "safety.enabled": True},
     "runaway_end_stop": {**SLOW_FREEZE, "simulation.duration": 1.4},
@@ -50,7 +50,7 @@ CASES = {
                               "safety.enabled": True, "safety.following_error": [1e-5, 1e-5],
                               "safety.following_error_after": 0.5, "faults": []},
     "suspended_brake": {**SUSPENDED_BRAKE, "simulation.duration": 0.6},
-    # the MuJoCo plant (issue 10, item 4): stepped from Python around the compiled control step,
+    # the MuJoCo plant: stepped from Python around the compiled control step,
     # healthy with four pairs, and through a category-0 stop (the compiled brakes after power-off)
     "mujoco_four_pairs": {"simulation.duration": 0.5, "simulation.plant": "mujoco",
                           "simulation.substeps": 10, "estimators.pairs": ALL_PAIRS, "faults": []},

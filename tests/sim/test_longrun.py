@@ -1,4 +1,4 @@
-"""Long runs in bounded memory (issue 13): a run that keeps every L-th sample, in memory or
+"""Long runs in bounded memory: a run that keeps every L-th sample, in memory or
 streamed to HDF5, holds exactly the full run's rows of those samples, the full run's events
 and its summary metrics; a run whose logs would not fit is refused before it starts."""
 
@@ -44,7 +44,7 @@ L = 3
 LONG_CASES = ("encoder_outage", "hall_outage_stop", "following_error_brake",
               "intermittent_readmit", "spike_stuck", "mujoco_hall_outage_stop", "torque_stop",
               "all_detectors")
-#: ... and the horizon and acceleration tests of issue 11 (off in the paper presets)
+#: ... and the horizon and acceleration tests (off in the paper presets)
 CASES = {**CASES, "all_detectors": {
     **CASES["encoder_outage"], "estimators.pairs": ["S1H-S2E", "S1E-S2E", "S1E-S2H"],
     "diagnosis.detectors": ["residual", "horizon", "acceleration"]}}

@@ -1,4 +1,4 @@
-"""Start-up accounting of a run (issue 13): ``setup_s`` is everything before the loop and
+"""Start-up accounting of a run: ``setup_s`` is everything before the loop and
 ``wall_time_s`` (the basis of ``realtime_factor``) the loop alone, on both engines."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The fault-window metrics of issue 12 (zonoftc.sim.results.DecisionMetrics): a window is
+"""The fault-window metrics (zonoftc.sim.results.DecisionMetrics): a window is
 detected by an alarm of a test holding its sensor in the window or at the first sample after
 it; it is re-admitted when the sensor left eq. (20) — isolated, excluded or only suspended —
 and a pair holding it is available again after the window; a release of a pair holding a

@@ -63,7 +63,7 @@ def test_switching_figure_labels_the_pairs(result):
 
 
 def test_decimated_series_keep_every_extreme_and_cover_every_sample():
-    """The figures draw long runs through per-bin extremes (issue 13, start-up): the line keeps
+    """The figures draw long runs through per-bin extremes (start-up): the line keeps
     each bin's first, lowest, highest and last sample, the band covers every sample's interval."""
     from zonoftc.viz import figures as F
 
@@ -91,7 +91,7 @@ def test_decimated_series_keep_every_extreme_and_cover_every_sample():
 
 
 def test_forked_drawing_writes_the_serial_files(result, tmp_path):
-    """Two processes (issue 13, start-up) write the very PNG bytes one process writes."""
+    """Two processes (start-up) write the very PNG bytes one process writes."""
     import os
 
     if not hasattr(os, "fork"):
