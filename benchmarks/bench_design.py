@@ -1,7 +1,7 @@
 """Cold design time of all gains vs cache load time, plus the fastest feasible rates.
 
-Run: ``python benchmarks/bench_design.py [--repeats 3]``. Numbers go to docs/performance.md, never into
-assertions. ``--smoke``: one pair's design from the user's design cache (no cold design), no
+Run: ``python benchmarks/bench_design.py [--repeats 3]``. Numbers go to docs/performance.md, never
+into assertions. ``--smoke``: one pair's design from the user's design cache (no cold design), no
 observer/feedback listing and no rate bisections (checks that the script runs).
 """
 

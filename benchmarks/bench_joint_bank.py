@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "joints"))
-import test_joint_observer as loop  # noqa: E402
+import test_joint_observer as loop
 
-from zonoftc.joints import observer  # noqa: E402
+from zonoftc.joints import observer
 
 
 def main() -> None:

@@ -1,4 +1,5 @@
-"""Time one observer-shaped zonotope step at n = 4 (no assertions; numbers go to docs/performance.md).
+"""Time one observer-shaped zonotope step at n = 4 (no assertions; numbers go to
+docs/performance.md).
 
 The step mirrors eq. (18) of [Seed]: a 4x4 map of a 26-generator zonotope, the sum with a
 2-generator (L_i V_i) and a 4-generator (E Omega) zonotope, translation by the known input

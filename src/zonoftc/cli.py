@@ -23,7 +23,7 @@ import typer
 
 from zonoftc import __version__
 from zonoftc.cli_campaign import register as register_campaign_commands
-from zonoftc.cli_common import fail, scenario_dir, user_errors
+from zonoftc.cli_common import scenario_dir, user_errors
 from zonoftc.cli_detectability import register as register_detectability_command
 from zonoftc.cli_diagnose import register as register_diagnose_command
 

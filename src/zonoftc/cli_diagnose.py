@@ -73,8 +73,8 @@ def register(app: typer.Typer) -> None:
         if not log.exists():
             raise fail(f"{log}: no such log file")
         with user_errors():
-            from zonoftc.logs.diagnose import diagnose
             from zonoftc.io.logmap import load_map
+            from zonoftc.logs.diagnose import diagnose
             from zonoftc.robot.params import CRS_A465, ManipulatorParams
             from zonoftc.scenario import load_scenario
 

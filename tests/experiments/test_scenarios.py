@@ -291,7 +291,7 @@ def test_references_are_validated_against_the_end_stops_minus_the_margin():
     msg = str(exc.value)
     assert "\n" not in msg
     assert "joint 2 end stop 1.9199 rad" in msg and "margin 0.05 rad" in msg
-    with pytest.raises(ConfigError, match="joint 1 end stop -1.5708 rad"):
+    with pytest.raises(ConfigError, match=r"joint 1 end stop -1.5708 rad"):
         _ref_scenario(**{"trajectory.amplitude": [0.6, 1.0], "trajectory.offset": [-0.93, 0.0]})
     # the paper's scheme keeps the joint range itself
     _ref_scenario(**{"trajectory.amplitude": [1.0, 1.9], "safety.enabled": False})

@@ -99,7 +99,7 @@ def test_the_exported_bag_is_read_by_an_independent_mcap_reader(run):
     (f,) = (d / "bag").glob("*.mcap")
     enc = []
     with f.open("rb") as fh:
-        for _, channel, _, msg in make_reader(fh, decoder_factories=[DecoderFactory()]) \
+        for _, _channel, _, msg in make_reader(fh, decoder_factories=[DecoderFactory()]) \
                 .iter_decoded_messages(topics=["/zonoftc/encoder"]):
             enc.append((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
                         list(msg.position), list(msg.effort)))
@@ -129,7 +129,7 @@ def test_a_sqlite3_bag_laid_out_otherwise_with_jitter_gives_the_simulations_deci
         run, tmp_path):
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    d, sim = run
+    _d, sim = run
     ts = _typestore()
     rng = np.random.default_rng(7)
     n = sim.t.shape[0]
@@ -166,7 +166,7 @@ S1E = { topic = "/arm/encoders", joint = "shoulder" }
 S2H = { topic = "/arm/halls", joint = "elbow" }
 S2E = { topic = "/arm/encoders", joint = "elbow" }
 ''')
-    res, s = _diagnose([bag, "--map", mp], tmp_path / "o")
+    _res, s = _diagnose([bag, "--map", mp], tmp_path / "o")
     ref = sim.summary()
     assert s["reference"] == "none" and s["missing_samples"] == 0
     # the grid through jittered stamps: its origin within a microsecond of the robot's 5 s
@@ -192,7 +192,7 @@ def test_a_franka_style_robot_state_message_is_read_through_its_map(run, tmp_pat
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_types_from_msg
 
-    d, sim = run
+    _d, sim = run
     ts = _typestore()
     name = "franka_msgs/msg/FrankaRobotState"
     ts.register(get_types_from_msg(FRANKA_MSG, name))
@@ -204,7 +204,7 @@ def test_a_franka_style_robot_state_message_is_read_through_its_map(run, tmp_pat
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         c = w.add_connection("/franka_robot_state_broadcaster/robot_state", name, typestore=ts)
         for k in range(n):
-            ns = int(round(sim.t[k] * 1e9))
+            ns = round(sim.t[k] * 1e9)
             y = sim.readings[k]
             js = ["fr3_joint2", "fr3_joint4"]
             msg = F(header=H(stamp=Tm(sec=0, nanosec=ns), frame_id=""),
@@ -248,13 +248,13 @@ S2E = {{ topic = "{topic}", field = "measured_joint_state", joint = "fr3_joint4"
 
 
 def test_a_log_starting_in_motion_without_reference_raises_no_alarm(run, tmp_path):
-    d, sim = run
+    _d, sim = run
     a, b = 150, 480  # healthy, joints moving at the log's start (before the fault)
     assert abs(sim.x[a, 2]) > 0.2 and abs(sim.x[a, 3]) > 0.2  # both joints moving [rad/s]
     log = ArmLog(t=sim.t[a:b], readings=sim.readings[a:b], torque=sim.u[a:b])
     p = tmp_path / "moving.csv"
     write_log(log, p)
-    res, s = _diagnose([p], tmp_path / "o")
+    _res, s = _diagnose([p], tmp_path / "o")
     assert s["reference"] == "none"
     assert all(v is None for v in s["detections"].values())
     assert all(v is None for v in s["joint_detections"].values())
@@ -264,7 +264,7 @@ def test_a_log_starting_in_motion_without_reference_raises_no_alarm(run, tmp_pat
 
 
 def test_missing_rows_are_dropouts_with_readmission(run, tmp_path):
-    d, sim = run
+    _d, sim = run
     keep = np.ones(400, bool)
     keep[[100, 101, 250]] = False  # three samples the recorder lost
     log = ArmLog(t=sim.t[:400][keep], readings=sim.readings[:400][keep],
@@ -272,7 +272,7 @@ def test_missing_rows_are_dropouts_with_readmission(run, tmp_path):
                  u_ref=sim.u_ref[:400][keep])
     p = tmp_path / "gaps.csv"
     write_log(log, p)
-    res, s = _diagnose([p], tmp_path / "o")
+    _res, s = _diagnose([p], tmp_path / "o")
     assert s["missing_samples"] == 3
     assert s["dropouts"]["S1E"] == {"samples": 3, "first": float(sim.t[100])}
     assert any("re-admission on" in a for a in s["assumed"])
@@ -285,7 +285,7 @@ def test_missing_rows_are_dropouts_with_readmission(run, tmp_path):
     y[[100, 101, 250], 1] = np.nan
     write_log(ArmLog(t=sim.t[:400], readings=y, torque=sim.u[:400], x_ref=sim.x_ref[:400],
                      u_ref=sim.u_ref[:400]), p)
-    res, s = _diagnose([p], tmp_path / "o2")
+    _res, s = _diagnose([p], tmp_path / "o2")
     assert s["missing_samples"] == 0 and s["dropouts"]["S1E"]["samples"] == 3
     assert any("re-admission on" in a for a in s["assumed"])
     assert s["isolated_sensors"] == [] and not s["stopped"]
@@ -385,7 +385,7 @@ def test_grid_puts_jittered_stamps_on_their_samples_and_refuses_the_rest():
     g = Grid(t0=1.0, dt=0.002)
     s = 1.0 + 0.002 * np.array([0, 1, 2, 4]) + np.array([0.0, 1.9e-4, -1.9e-4, 0.0])
     np.testing.assert_array_equal(g.index(s, "x"), [0, 1, 2, 4])
-    with pytest.raises(ConfigError, match="x: stamp at t = 1.002210 s is 11 %"):
+    with pytest.raises(ConfigError, match=r"x: stamp at t = 1.002210 s is 11 %"):
         g.index(np.array([1.0, 1.00221]), "x")
     with pytest.raises(ConfigError, match="out of order"):
         g.index(np.array([1.002]), "x", previous=1)

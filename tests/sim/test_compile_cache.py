@@ -105,7 +105,7 @@ def test_processes_starting_together_compile_once(tmp_path: Path):
     log = (tmp_path / "compiles.log").read_text().splitlines()
     words = sorted(line.split()[4] for line in log)
     assert words == ["compiled", "loaded", "loaded"], log
-    notes = [eval(o[0].strip().splitlines()[-1]) for o in outs]  # noqa: S307 (our own repr)
+    notes = [eval(o[0].strip().splitlines()[-1]) for o in outs]  # our own repr
     # the compiling process was told it compiles; a loading one at most that it waited
     assert sum(cc.COMPILE_MESSAGE in n for n in notes) == 1, notes
     assert all(set(n) <= {cc.COMPILE_MESSAGE, cc.WAIT_MESSAGE} for n in notes), notes

@@ -193,7 +193,7 @@ class BagLog:
             by_topic.setdefault(c.topic, []).append(c)
         wants: dict[tuple[str, str], list[tuple[str, str]]] = {}
         self._sensor_col: list[tuple[tuple[str, str], int]] = []
-        for name, ch in m.sensors:
+        for _name, ch in m.sensors:
             w = wants.setdefault((ch.topic, ch.field), [])
             self._sensor_col.append(((ch.topic, ch.field), len(w)))
             w.append(("position", ch.joints[0]))
@@ -241,7 +241,7 @@ class BagLog:
         # known exactly after the last chunk (:attr:`steps`)
         last = (self._reader.end_time - 1) * 1e-9
         #: Samples on the grid, estimated from the bag's end.
-        self.steps_estimate = max(1, int(round((last - self.grid.t0) / self.dt)) + 1)
+        self.steps_estimate = max(1, round((last - self.grid.t0) / self.dt) + 1)
         #: A stream has fewer messages than the grid has samples (less one: a receive time
         #: may lag its stamp by a period): the replay's re-admission is then on.
         self.has_gaps = any(n < self.steps_estimate - 1 for n in counts.values())

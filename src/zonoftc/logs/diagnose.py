@@ -4,7 +4,8 @@
 (:mod:`zonoftc.io.bag`, through its map), its stamps put on the grid of its period
 (:mod:`zonoftc.io.timebase`). With a scenario it builds the scenario's
 :class:`zonoftc.monitor.Monitor`; without one, the log's default configuration and initial set
-(:mod:`zonoftc.monitor_log`). The log is replayed in chunks (:func:`zonoftc.monitor_log.replay_stream`).
+(:mod:`zonoftc.monitor_log`). The log is replayed in chunks
+(:func:`zonoftc.monitor_log.replay_stream`).
 :meth:`Diagnosis.save` writes into a directory (through :mod:`zonoftc.atomic`): ``events.csv``
 (one event per line: time, kind, subject, detail), ``summary.json`` (what was assumed,
 detections, isolations, switches, suspensions, the stop, dropouts, the events),

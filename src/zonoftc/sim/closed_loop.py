@@ -6,10 +6,10 @@ Order of operations at sample k (t_k = k T):
 1. the sensors are read at the plant state x_k (eqs. 12-13) and their reading history advances;
 2. every set-valued observer forms its residual set R_i (eq. 19) and tests 0 ∈ □R_i; the two
    joint-consistency tests (hall vs encoder of one joint,
-   :func:`zonoftc.detection.joint_consistency.joint_consistency`) and, with the safety layer, the four kinematic
-   plausibility tests (:func:`zonoftc.supervision.kinematic_alarms`) run too; alarms latch; a
-   sensor is isolated when it is the only one common to the latched tests, or, with the safety
-   layer, by the held-value rule after a latched joint test; the drive's commutation check
+   :func:`zonoftc.detection.joint_consistency.joint_consistency`) and, with the safety layer,
+   the four kinematic plausibility tests (:func:`zonoftc.supervision.kinematic_alarms`) run
+   too; alarms latch; a sensor is isolated when it is the only one common to the latched
+   tests, or, with the safety layer, by the held-value rule after a latched joint test; the drive's commutation check
    (:func:`zonoftc.supervision.commutation_check`) compares each hall counter with its encoder;
 3. the controller picks, among the available pairs (not latched, holding no isolated sensor and,
    with the safety layer, no sensor implicated by an unexplained latched test), the one
@@ -40,9 +40,9 @@ import time
 
 import numpy as np
 
-from zonoftc.detection import acceleration as at
 from zonoftc import supervision as sv
 from zonoftc.controller import switching as sw
+from zonoftc.detection import acceleration as at
 from zonoftc.detection.joint_consistency import JOINT_TESTS, joint_consistency
 from zonoftc.detection.residual import detect
 from zonoftc.errors import ConfigError

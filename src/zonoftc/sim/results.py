@@ -616,8 +616,9 @@ class SimulationResult(DecisionMetrics):
     index of the pair used by the controller (eq. 20), -1 when none (stopped);
     ``state_in_hull`` (N, P) bool, the true state lies in the interval hull of X_hat;
     ``joint_alarm`` (N, 2) bool, the joint-consistency test of joint j (hall vs encoder,
-    :func:`zonoftc.detection.joint_consistency.joint_consistency`) fails; ``joint_R_lower``/``joint_R_upper``
-    (N, 2) its residual interval [rad]; ``joint_healthy`` (N, 2) bool, ground truth;
+    :func:`zonoftc.detection.joint_consistency.joint_consistency`) fails;
+    ``joint_R_lower``/``joint_R_upper`` (N, 2) its residual interval [rad]; ``joint_healthy``
+    (N, 2) bool, ground truth;
     ``sensor_alarm`` (N, 4) bool, the kinematic plausibility test of each sensor fails
     (:func:`zonoftc.supervision.kinematic_alarms`); ``sensor_healthy`` (N, 4) bool, ground
     truth; ``isolated`` (N, 4) bool, the sensor is isolated; ``available`` (N, P) bool, the pair

@@ -18,8 +18,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from zonoftc import supervision as sv
-from zonoftc.controller.switching import POLICY_CODES, SwitchingController, precision_rank
 from zonoftc.controller.reference import SineTrajectory
+from zonoftc.controller.switching import POLICY_CODES, SwitchingController, precision_rank
 from zonoftc.design.gains import DesignOptions, Designs, load_or_design
 from zonoftc.design.lmi import ObserverLMIOptions
 from zonoftc.detection.isolation import fault_test_sensors
