@@ -331,3 +331,26 @@ def test_external_torque_needs_its_window():
                          "simulation.external_torque_window": [0.5, 1.0]})
     assert s.to_dict()["simulation"]["external_torque"] == [0.0, 1.0]
     assert Scenario.from_dict(s.to_dict()) == s
+
+
+def test_the_tables_of_a_scenario_are_those_registered_in_sections():
+    """SECTIONS is the one list of tables: the canonical mapping holds them in its order (the
+    campaign keys hash that order), each table reads back what it writes, an unknown table is
+    refused naming the registered ones, a missing required one is named, and a value of the
+    wrong type for a table is refused naming the table."""
+    from zonoftc.scenario import SECTIONS
+
+    sc = Scenario.from_dict(MINIMAL)
+    d = sc.to_dict()
+    assert list(d) == ["name", "description", *(sec.key for sec in SECTIONS), "faults"]
+    for sec in SECTIONS:
+        assert sec.read(d[sec.key]) == getattr(sc, sec.key), sec.key
+    with pytest.raises(ConfigError, match="unknown key 'robots'") as err:
+        Scenario.from_dict({**MINIMAL, "robots": {}})
+    assert all(f"'{sec.key}'" in str(err.value) for sec in SECTIONS)
+    for sec in SECTIONS:
+        if sec.required:
+            with pytest.raises(ConfigError, match=f"missing required key '{sec.key}'"):
+                Scenario.from_dict({k: v for k, v in MINIMAL.items() if k != sec.key})
+    with pytest.raises(ConfigError, match="noise must be NoiseConfig, got dict"):
+        sc.replace(noise={})
