@@ -55,6 +55,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from zonoftc import supervision as sv
 from zonoftc.design.gains import Designs
 from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
@@ -494,6 +495,7 @@ def replay(monitor: Monitor, t, readings, torque, x_ref=None, u_ref=None) -> Rep
     drop = np.zeros((n, 4), dtype=bool)
     rows = monitor._out
     zero = np.zeros(2)
+    k_first = monitor.k
     start = time.perf_counter()
     for k in range(n):
         prev = tau[k - 1] if k else zero
@@ -506,11 +508,16 @@ def replay(monitor: Monitor, t, readings, torque, x_ref=None, u_ref=None) -> Rep
         lat[k] = monitor._cst[3]
         drop[k] = monitor._dropout
     wall = time.perf_counter() - start
-    (u_cmd, u, xh, xl, xu, rl, ru, alarm, _lat, selected, jl, ju, iso, avail, _excl,
+    (u_cmd, u, xh, xl, xu, rl, ru, alarm, _lat, selected, jl, ju, iso, avail, excl,
      _tl, guard, horizon, horizon_radius, horizon_age, accel) = logs
+    stop = monitor.stop_record()
+    sv.withdraw_contact_suspensions(  # a contact's suspensions were tentative
+        avail, lat[:, :P], iso | excl, monitor.setup.pair_sensor_idx,
+        sv.contact_sample(stop.code, stop.k, stop.escalation_code, stop.escalation_k),
+        sv.TENTATIVE_SAMPLES, rows=k_first + np.arange(n))
     return Replay(pairs=monitor.pairs, test_names=monitor.test_names, t=t, alarm=alarm,
                   latched=lat, isolated=iso, dropout=drop, available=avail, selected=selected,
                   x_hat=xh, X_hat_lower=xl, X_hat_upper=xu, R_lower=rl, R_upper=ru,
                   joint_R_lower=jl, joint_R_upper=ju, u_cmd=u_cmd, command=u, guard=guard,
                   horizon=horizon, horizon_radius=horizon_radius, horizon_age=horizon_age,
-                  accel=accel, stop=monitor.stop_record(), wall_time_s=wall)
+                  accel=accel, stop=stop, wall_time_s=wall)

@@ -33,7 +33,12 @@ from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.scenario import DEFAULT_INITIAL_RADIUS, Scenario
 from zonoftc.sensors import PAIRS
 from zonoftc.sim.setup import StopRecord, prepare, safety_params
-from zonoftc.supervision import acceleration_bound
+from zonoftc.supervision import (
+    TENTATIVE_SAMPLES,
+    acceleration_bound,
+    contact_sample,
+    withdraw_contact_suspensions,
+)
 
 __all__ = ["FLOAT_ROWS", "LogChunk", "StreamReplay", "default_scenario", "initial_set",
            "monitor_for_log", "replay_stream"]
@@ -390,11 +395,17 @@ def replay_stream(monitor: Monitor, chunks: Iterable[LogChunk], *, steps: int | 
     if k_next == 0:
         raise ConfigError("the log has no samples")
     arrays = dict(zip(_FLAGS, (f.done() for f in flags), strict=True))
+    stop = monitor.stop_record()
+    withdraw_contact_suspensions(  # a contact's suspensions were tentative
+        arrays["available"], arrays["latched"][:, :P], arrays["isolated"] | arrays["excluded"],
+        monitor.setup.pair_sensor_idx,
+        contact_sample(stop.code, stop.k, stop.escalation_code, stop.escalation_k),
+        TENTATIVE_SAMPLES)
     arrays.update(zip(_FLOATS, (f.done() for f in floats), strict=True))
     k_float = np.arange(0, k_next, stride, dtype=np.int64)
     return StreamReplay(pairs=monitor.pairs, test_names=monitor.test_names, t=tt.done(),
                         selected=sel.done(), stride=stride, k_float=k_float,
-                        stop=monitor.stop_record(), wall_time_s=wall, **arrays)
+                        stop=stop, wall_time_s=wall, **arrays)
 
 
 def _backfill_confirmed(iso: np.ndarray, k0: int, n: int, tent: np.ndarray) -> None:

@@ -24,6 +24,8 @@ meanwhile. This module holds what the controller adds so that it fails safe
 - **Contact** (:func:`contact_joints`): the estimates of a joint all leave while its two sensors
   agree, which no single sensor fault explains: a force outside the model (a contact), a
   category-0 stop with no sensor blamed.
+  Its isolations (:func:`settle_isolations`) and suspensions
+  (:func:`withdraw_contact_suspensions`) are tentative: a contact withdraws them.
 - **Category-1 stop** (:func:`stop_reference`): a controlled brake along a decelerating reference
   on a pair's estimate, then power off; :func:`inverse_dynamics` gives its feed-forward torque.
 - **End stops** (:func:`end_stops`): the plant's hard stops at the joint range.
@@ -59,6 +61,7 @@ __all__ = [
     "commutation_check",
     "commutation_gate",
     "contact_joints",
+    "contact_sample",
     "settle_isolations",
     "end_stops",
     "exclude_unread",
@@ -75,6 +78,7 @@ __all__ = [
     "stop_reference",
     "supervise",
     "update_history",
+    "withdraw_contact_suspensions",
 ]
 
 #: Tests after the pairs: the two joint tests, then the four kinematic (single-sensor) tests.
@@ -492,7 +496,11 @@ def contact_joints(latched, joint_alarm_now, test_mask, n_est, joint_of, explain
     itself was left (a force outside it: a contact, a collision, a push). With one estimate
     per sensor and joint (the n-DOF scheme) (b) is the joint's two estimates leaving and (c)
     follows from (b). A pair holds a sensor of each joint, so the pair scheme names every
-    joint that meets the rule (it cannot tell them apart). ``joint_of`` (4,): each sensor's
+    joint that meets the rule, which under a push is both: the force accelerates both joints
+    through the coupled inertia (D(q)⁻¹ of eq. (3) is full), and the residual of eq. (19)
+    leaves 0 in both components, the joint-1 and the joint-2 reading, within a sample of
+    each other (measured for pushes on either joint, tests/sim/test_end_stops_contact.py):
+    which estimates left does not tell which joint took the force. ``joint_of`` (4,): each sensor's
     joint. A latched test that holds a sensor in ``explained`` (4,): excluded for missing
     readings or isolated for good (not a tentative isolation, which a contact may withdraw)
     is that sensor's and does not count (faults one at a time: a second fault's tests beside
@@ -541,6 +549,8 @@ def contact_joints(latched, joint_alarm_now, test_mask, n_est, joint_of, explain
 #: pointed at the sensor were the first of a contact's. Measured: the estimate tests of the
 #: encoder pairs leave within 2-3 samples of each other under a push into an end stop; 20
 #: samples leaves room for gentler pushes. A confirmed isolation is logged from its sample on.
+#: The suspensions that began within the window before a contact are withdrawn the same way
+#: (:func:`withdraw_contact_suspensions`).
 TENTATIVE_SAMPLES = 20
 
 
@@ -563,6 +573,63 @@ def settle_isolations(k, isolated, tentative_k, window, contact, final, confirme
         elif final or k - tentative_k[s] >= window:
             confirmed_from[s] = tentative_k[s]
             tentative_k[s] = -1
+
+
+def contact_sample(code, k, escalation_code, escalation_k):
+    """The sample a contact was decided (the trip or the escalation of a category-1 brake
+    with :data:`STOP_CONTACT`), or -1."""
+    if code == STOP_CONTACT and k >= 0:
+        return k
+    if escalation_code == STOP_CONTACT and escalation_k >= 0:
+        return escalation_k
+    return -1
+
+
+def withdraw_contact_suspensions(available, pair_latched, out, pair_sensor_idx, k_contact,
+                                 window, rows=None):
+    """A contact withdraws the suspensions it caused, in place on the logged ``available``
+    (N, P); returns the number of rows changed.
+
+    A suspension (a pair out of eq. (20) although its own test has not latched and it holds
+    no sensor logged isolated or excluded, ``pair_latched`` (N, P), ``out`` (N, 4)) acts at
+    once: the controller cannot wait for the contact rule, which needs the estimate tests of
+    both sensors of a joint and decides one to a few samples after the first of them. Like an
+    isolation (:data:`TENTATIVE_SAMPLES`, :func:`settle_isolations`) it is tentative: when a
+    contact is decided at ``k_contact`` (:func:`contact_sample`; -1: none, nothing changes),
+    every suspension that began within ``window`` samples before it was the work of the
+    contact's first tests, not of a sensor, and its rows read available again. A suspension
+    that began earlier stands (the single-fault argument of :func:`contact_joints`). The
+    selection log still shows which pair the controller used. ``rows`` (N,): the sample of
+    each row when the rows are a run's change points (default: row i is sample i).
+
+    Plain numpy on a run's logs (after the loop or chunk by chunk), not a kernel: the
+    decisions of the engines and the monitor are unchanged, their logs are rewritten the same.
+    """
+    if k_contact < 0:
+        return 0
+    n_rows = available.shape[0]
+    ks = np.arange(n_rows) if rows is None else np.asarray(rows)
+    last = int(np.searchsorted(ks, k_contact, side="right")) - 1  # the contact's row
+    if last < 0:
+        return 0
+    idx = np.asarray(pair_sensor_idx)
+    held_out = out[:, idx[:, 0]] | out[:, idx[:, 1]]
+    suspended = ~available[: last + 1] & ~pair_latched[: last + 1] & ~held_out[: last + 1]
+    changed = 0
+    for p in range(available.shape[1]):
+        i = last
+        while i >= 0 and ks[i] >= k_contact - window:
+            if not suspended[i, p]:
+                i -= 1
+                continue
+            j = i  # the first row of this suspension
+            while j > 0 and suspended[j - 1, p]:
+                j -= 1
+            if ks[j] >= k_contact - window:
+                available[j : i + 1, p] = True
+                changed += i + 1 - j
+            i = j - 1
+    return changed
 
 
 def brake_start(x_hat, decel, settle, dt, q0, v0):

@@ -2337,6 +2337,10 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK,
      tl_log, guard_log, horizon_log, hr_log, ha_log, acc_log) = fi.logs
     P = fi.P
     stop = fi.stop_record()
+    sv.withdraw_contact_suspensions(  # a contact's suspensions were tentative
+        avail_log, latched, iso_log | excl_log, setup.pair_sensor_idx,
+        sv.contact_sample(stop.code, stop.k, stop.escalation_code, stop.escalation_k),
+        sv.TENTATIVE_SAMPLES)
     arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
                   sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
                   selected=selected, at_limit=limit_log, guard=guard_log)

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from zonoftc import supervision as sv
 from zonoftc.sim.results import (
     _ARRAY_FIELDS,
     DecisionRecord,
@@ -203,6 +204,10 @@ class _Record:
         c = np.cumsum([0, T, T, 4, 4, P, 2, P, 4, P, 2, 4, P, P])
         (alarm, latched, isolated, excluded, available, at_limit, guard, unread, ph, jh,
          sh, horizon, accel) = (f[:, c[i] : c[i + 1]] for i in range(len(c) - 1))
+        sv.withdraw_contact_suspensions(  # a contact's suspensions were tentative
+            available, latched[:, :P], isolated | excluded, setup.pair_sensor_idx,
+            sv.contact_sample(stop.code, stop.k, stop.escalation_code, stop.escalation_k),
+            sv.TENTATIVE_SAMPLES, rows=rows)
 
         def row(k: int) -> int:  # a stop sample is a row
             return int(np.searchsorted(rows, k)) if k >= 0 else -1
@@ -360,6 +365,13 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
         stop_time = sample_time(setup, stop.k) if stop.k >= 0 else None
         stop_reason = stop_message(stop.code, stop.subject, setup.pairs) if stop.k >= 0 else None
         events, decisions = rec.finish(setup, stop, stop_time, n)
+        k_c = sv.contact_sample(stop.code, stop.k, stop.escalation_code, stop.escalation_k)
+        if k_c >= 0:  # the logged rows of the suspensions the contact withdrew
+            first_w = -(-max(0, k_c - sv.TENTATIVE_SAMPLES) // L) * L
+            if first_w <= k_c:
+                at = np.searchsorted(decisions.row_samples, np.arange(first_w, k_c + 1, L),
+                                     side="right") - 1
+                sink.write(first_w // L, {"available": np.asarray(decisions.available)[at]})
         metrics = full_metrics(decisions, stats, stop_reason)
         decision_rows = decisions.steps
         del decisions, rec, buffers
