@@ -36,6 +36,14 @@ With ``y_h`` the healthy reading, ``v = value[s]`` and ``tf = time[s]``::
                   driver reports no reading)
     hall_invalid (10): y = +inf (the hall returns an invalid code: no count, commutation lost)
 
+The fault library applies to any sensor layout: :func:`apply_faults` is the one implementation of
+every kind, called by :class:`SensorArray` (the CRS A465's four counters) and by the per-joint
+loop of :mod:`zonoftc.joints` (sensors ``S<joint><kind>``, kinds H, E, L, M) alike. A fault
+names its sensor; the name is checked against the sensors of the device it is applied to
+(:class:`SensorFault`'s ``sensors``; :class:`FaultSchedule`). For a layout whose readings are
+not counters, the counted displacement of the scale fault is the reading minus the sensor's
+power-on reading, and a spike is ``v`` counts of the sensor's resolution.
+
 Intermittent faults given by ``period`` and ``duty`` are expanded into windows
 ``(tf + n period, tf + (n + duty) period]`` over the run (:meth:`SensorFault.expanded`).
 
@@ -47,11 +55,14 @@ where n = 0, 1, ... counts the faulty samples of that sensor, and the uniform ``
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import types as _nbtypes
+from numba.extending import overload, register_jitable
 
 from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
 from zonoftc.robot.params import ManipulatorParams
@@ -59,6 +70,7 @@ from zonoftc.robot.params import ManipulatorParams
 __all__ = [
     "DEFAULT_PAIRS",
     "FAULT_CODES",
+    "SENSOR_NAME",
     "FAULT_KINDS",
     "HALL_SENSORS",
     "JOINT_OF",
@@ -68,9 +80,11 @@ __all__ = [
     "SENSORS",
     "TIME_EPS",
     "WINDOW_KINDS",
+    "FaultSchedule",
     "NoiseBounds",
     "SensorArray",
     "SensorFault",
+    "apply_faults",
     "commutation_lost",
     "noise_bound",
     "pair_noise_bounds",
@@ -84,6 +98,10 @@ encoder."""
 
 JOINT_OF: tuple[int, ...] = (0, 0, 1, 1)
 """Joint index (0-based) that each sensor of :data:`SENSORS` measures."""
+
+#: A sensor name of any layout: ``S<joint><kind>``, joint from 1, kind hall ``H``, incremental
+#: encoder ``E``, link-side ``L`` or motor-side ``M`` encoder (:mod:`zonoftc.joints.layout`).
+SENSOR_NAME = re.compile(r"^S([1-9][0-9]*)([HELM])$")
 
 HALL_SENSORS: tuple[str, ...] = ("S1H", "S2H")
 """Hall sensors; they also commutate their joint's brushless motor (Sec. 3.1 of [Seed])."""
@@ -151,6 +169,22 @@ def splitmix64_uniform(key: int, n: int) -> float:
     z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK64
     z ^= z >> 31
     return (z >> 11) * (1.0 / 9007199254740992.0)
+
+
+@overload(splitmix64_uniform, jit_options={"cache": True})
+def _splitmix64_uniform_compiled(key, n):
+    """:func:`splitmix64_uniform` in compiled code: uint64 arithmetic (wrapping)."""
+    if not isinstance(key, _nbtypes.Integer):
+        return None
+
+    def impl(key, n):
+        z = np.uint64(key) + np.uint64(n + 1) * np.uint64(0x9E3779B97F4A7C15)
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        z = z ^ (z >> np.uint64(31))
+        return float(z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+    return impl
 
 
 def _check_sensor(name: str, sensor: Any) -> int:
@@ -318,7 +352,7 @@ class SensorFault:
     Parameters
     ----------
     sensor : str
-        One of :data:`SENSORS`.
+        One of ``sensors``.
     kind : str
         ``"outage"`` (counter frozen, eq. 13), ``"bias"`` (constant offset ``value`` [rad]),
         ``"drift"`` (offset growing at ``value`` [rad/s]), ``"scale"`` (counted displacement
@@ -344,6 +378,10 @@ class SensorFault:
         Spike only: the spike times, strictly increasing [s].
     size : float or None
         Spike only: the miscount in pulses (counts), a non-zero whole number.
+    sensors : tuple of str or None, keyword only
+        The sensor names of the device the fault is for (default :data:`SENSORS`, the CRS
+        A465's counters); None accepts any name ``S<joint><kind>`` (:data:`SENSOR_NAME`), to be
+        checked against the layout where the fault is applied (:class:`FaultSchedule`).
 
     Raises
     ------
@@ -360,9 +398,19 @@ class SensorFault:
     duty: float | None = None
     times: tuple[float, ...] | None = None
     size: float | None = None
+    sensors: tuple[str, ...] | None = field(default=SENSORS, kw_only=True, repr=False,
+                                            compare=False)
 
     def __post_init__(self) -> None:
-        _check_sensor("fault.sensor", self.sensor)
+        if self.sensors is None:
+            if not isinstance(self.sensor, str) or SENSOR_NAME.match(self.sensor) is None:
+                raise ConfigError("fault.sensor must be a sensor name S<joint><kind> (kind H, E, "
+                                  f"L or M), got {self.sensor!r}")
+        else:
+            object.__setattr__(self, "sensors", tuple(self.sensors))
+            if not isinstance(self.sensor, str) or self.sensor not in self.sensors:
+                raise ConfigError(f"fault.sensor must be one of {list(self.sensors)}, got "
+                                  f"{self.sensor!r}")
         if not isinstance(self.kind, str) or self.kind not in FAULT_KINDS:
             raise ConfigError(f"fault.kind must be one of {list(FAULT_KINDS)}, got {self.kind!r}")
         kind = self.kind
@@ -371,9 +419,10 @@ class SensorFault:
                        "duty": {"intermittent"}, "times": {"spike"}, "size": {"spike"}}[name]
             if getattr(self, name) is not None and kind not in allowed:
                 raise ConfigError(f"fault.{name} is not used by a {kind!r} fault")
-        if kind == "hall_invalid" and self.sensor not in HALL_SENSORS:
+        if kind == "hall_invalid" and not self.sensor.endswith("H"):
+            halls = [h for h in (self.sensors or ()) if h.endswith("H")]
             raise ConfigError(f"fault.sensor: a 'hall_invalid' fault needs a hall sensor "
-                              f"{list(HALL_SENSORS)}, got {self.sensor!r}")
+                              f"{halls or 'S<joint>H'}, got {self.sensor!r}")
         if self.windows is not None:
             object.__setattr__(self, "windows", _check_windows(self.windows))
         if kind == "intermittent":
@@ -464,7 +513,8 @@ class SensorFault:
                 raise ConfigError(f"fault.period: more than {MAX_WINDOWS} windows in the run")
         if not wins:
             raise ConfigError(f"fault.time = {self.time} s: no window inside the run")
-        return SensorFault(self.sensor, "intermittent", self.time, windows=tuple(wins))
+        return type(self)(self.sensor, "intermittent", self.time, windows=tuple(wins),
+                          sensors=self.sensors)
 
     def check_horizon(self, duration: float, dt: float, key: str = "fault") -> None:
         """Raise ConfigError (naming ``key``) when a window or spike lies outside a run of
@@ -550,6 +600,162 @@ def _check_windows(raw: Any) -> tuple[tuple[float, float], ...]:
     return tuple(out)
 
 
+@register_jitable
+def apply_faults(t, y, disp, base, res, kind, ftime, fval, windows, n_win, noise_key, held,
+                 noise_n, win_i):
+    """Apply every sensor's fault to its healthy reading ``y[s]`` at sample time ``t``, in place.
+
+    The one implementation of the fault kinds of the module docstring, for any layout of S
+    sensors (plain Python on numpy arrays; compiled code calls the same function). Arrays of a
+    :class:`FaultSchedule`: kind (S,) int64 (:data:`FAULT_CODES`), ftime (S,), fval (S,),
+    windows (S, W, 2), n_win (S,) int64, noise_key (S,) uint64; the sensor's resolution res
+    (S,); the scale fault's counted displacement ``disp`` (S,) and its origin ``base`` (S,)
+    (``y = base + (1 + v) disp``); the state, updated in place: held (S,) the latched value of
+    an outage or window, noise_n (S,) int64 the noise samples drawn, win_i (S,) int64 the
+    current or next window (spike). Samples at ``t <= t_f + TIME_EPS`` are healthy.
+    """
+    for s in range(y.shape[0]):
+        code = kind[s]
+        if code == 0:
+            continue
+        tf = ftime[s]
+        if (code == 6 or code == 8 or code == 9) and n_win[s] > 0:  # windows / spikes
+            i = win_i[s]
+            if code == 8:  # spike: the first sample after each spike time
+                hit = False
+                while i < n_win[s] and t > windows[s, i, 0] + TIME_EPS:
+                    hit = True
+                    i += 1
+                win_i[s] = i
+                if hit:
+                    y[s] = y[s] + fval[s] * res[s]
+                continue
+            while i < n_win[s] and t > windows[s, i, 1] + TIME_EPS:
+                i += 1
+            win_i[s] = i
+            if i >= n_win[s]:
+                continue
+            if t <= windows[s, i, 0] + TIME_EPS:
+                held[s] = y[s]  # latch: the value at the window's start
+            elif code == 6:
+                y[s] = held[s]  # intermittent: held inside the window
+            else:
+                y[s] = math.nan  # dropout: no reading
+            continue
+        if t <= tf + TIME_EPS:
+            if code == 1:
+                held[s] = y[s]  # latch: the value the counter holds at t_f
+            continue
+        if code == 1:  # outage, eq. (13)
+            y[s] = held[s]
+        elif code == 2:  # bias
+            y[s] = y[s] + fval[s]
+        elif code == 3:  # drift
+            y[s] = y[s] + fval[s] * (t - tf)
+        elif code == 4:  # scale: disp is the counted displacement
+            y[s] = base[s] + (1.0 + fval[s]) * disp[s]
+        elif code == 5:  # noise
+            u = splitmix64_uniform(noise_key[s], noise_n[s])
+            noise_n[s] += 1
+            y[s] = y[s] + fval[s] * (2.0 * u - 1.0)
+        elif code == 7:  # stuck at a value
+            y[s] = fval[s]
+        elif code == 9:  # dropout from tf on
+            y[s] = math.nan
+        else:  # 10: invalid hall code
+            y[s] = math.inf
+
+
+class FaultSchedule:
+    """The faults of one device's sensors as the arrays of :func:`apply_faults` (constants).
+
+    Parameters
+    ----------
+    names : sequence of str
+        The device's sensor names, in its reading order (S,).
+    faults : iterable of SensorFault
+        At most one per sensor; each fault's sensor must be one of ``names``; intermittent
+        faults by period and duty must be :meth:`SensorFault.expanded` first.
+    noise_key : (S,) uint64
+        The splitmix64 key per sensor of the noise fault.
+
+    Attributes
+    ----------
+    faults : the faults in ``names`` order. kind, time, value (S,), windows (S, W, 2),
+    window_count (S,): the numeric specification (write-protected; module docstring).
+
+    Raises
+    ------
+    ConfigError
+        A fault that is not a SensorFault, on a sensor not in ``names``, two on one sensor, an
+        unexpanded intermittent fault.
+    """
+
+    def __init__(self, names: Sequence[str], faults: Iterable[SensorFault],
+                 noise_key: np.ndarray) -> None:
+        self.names = tuple(names)
+        S = len(self.names)
+        key = np.asarray(noise_key)
+        if key.dtype != np.uint64 or key.shape != (S,):
+            raise DimensionError(f"noise_key must be ({S},) uint64, got {key.shape} {key.dtype}")
+        self.noise_key = _readonly(key.copy())
+        by_sensor: dict[str, SensorFault] = {}
+        for f in faults:
+            if not isinstance(f, SensorFault):
+                raise ConfigError(f"faults must be SensorFault, got {type(f).__name__}")
+            if f.sensor not in self.names:
+                raise ConfigError(f"fault.sensor must be one of {list(self.names)}, got "
+                                  f"{f.sensor!r}")
+            if f.sensor in by_sensor:
+                raise ConfigError(f"faults: more than one fault on sensor {f.sensor!r}")
+            if f.kind == "intermittent" and f.windows is None:
+                raise ConfigError(f"faults: the intermittent fault of {f.sensor} is given by "
+                                  "period and duty; pass SensorFault.expanded(duration)")
+            by_sensor[f.sensor] = f
+        self.faults = tuple(by_sensor[s] for s in self.names if s in by_sensor)
+        kind = np.zeros(S, dtype=np.int64)
+        ftime = np.full(S, np.inf)
+        fval = np.zeros(S)
+        n_win = np.zeros(S, dtype=np.int64)
+        wmax = max([1] + [len(f.windows or f.times or ()) for f in self.faults])
+        windows = np.full((S, wmax, 2), np.inf)
+        for f in self.faults:
+            s = self.names.index(f.sensor)
+            kind[s] = FAULT_CODES[f.kind]
+            ftime[s] = f.time
+            fval[s] = 0.0 if f.value is None else f.value
+            if f.kind == "spike":
+                fval[s] = float(f.size)
+                windows[s, : len(f.times), 0] = f.times
+                windows[s, : len(f.times), 1] = f.times
+                n_win[s] = len(f.times)
+            elif f.windows is not None:
+                windows[s, : len(f.windows)] = np.array(f.windows)
+                n_win[s] = len(f.windows)
+        self.kind = _readonly(kind)
+        self.time = _readonly(ftime)
+        self.value = _readonly(fval)
+        self.windows = _readonly(windows)
+        self.window_count = _readonly(n_win)
+        self.faulty = tuple(self.names.index(f.sensor) for f in self.faults)
+
+    def initial_state(self, held: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The state of :func:`apply_faults` at power-on: (held (S,) the given values, noise_n,
+        win_i (S,) int64 zeros), new arrays."""
+        S = len(self.names)
+        h = np.array(held, dtype=np.float64)
+        if h.shape != (S,):
+            raise DimensionError(f"held must be ({S},), got {h.shape}")
+        return h, np.zeros(S, dtype=np.int64), np.zeros(S, dtype=np.int64)
+
+    def apply(self, t: float, y: np.ndarray, disp: np.ndarray, base: np.ndarray,
+              res: np.ndarray, state: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        """:func:`apply_faults` with this schedule's arrays, in place on y and state."""
+        held, noise_n, win_i = state
+        apply_faults(t, y, disp, base, res, self.kind, self.time, self.value, self.windows,
+                     self.window_count, self.noise_key, held, noise_n, win_i)
+
+
 class SensorArray:
     """The four pulse counters of the arm, with optional faults. Implements eqs. (12)-(13).
 
@@ -598,56 +804,24 @@ class SensorArray:
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be numpy.random.Generator, got {type(rng).__name__}")
         q0 = _vector("q0", q0, 2)
-        faults = tuple(faults)
-        by_sensor: dict[str, SensorFault] = {}
-        for f in faults:
-            if not isinstance(f, SensorFault):
-                raise ConfigError(f"faults must be SensorFault, got {type(f).__name__}")
-            if f.sensor in by_sensor:
-                raise ConfigError(f"faults: more than one fault on sensor {f.sensor!r}")
-            by_sensor[f.sensor] = f
-        self._faults = tuple(by_sensor[s] for s in SENSORS if s in by_sensor)
-
         self._res = _readonly(sensor_resolutions(params).copy())
         self._phase = _readonly(PHASE_MARGIN + (1.0 - 2.0 * PHASE_MARGIN) * rng.random(4))
         self._noise_key = _readonly(rng.integers(0, 2**64, size=4, dtype=np.uint64))
         self._q0 = _readonly(q0.copy())
         self._q0_s = _readonly(q0[list(JOINT_OF)].copy())
-        kind = np.zeros(4, dtype=np.int64)
-        ftime = np.full(4, np.inf)
-        fval = np.zeros(4)
-        n_win = np.zeros(4, dtype=np.int64)
-        wmax = 1
-        for f in self._faults:
-            if f.kind == "intermittent" and f.windows is None:
-                raise ConfigError(f"faults: the intermittent fault of {f.sensor} is given by "
-                                  "period and duty; pass SensorFault.expanded(duration)")
-            wmax = max(wmax, len(f.windows or f.times or ()))
-        windows = np.full((4, wmax, 2), np.inf)
-        for f in self._faults:
-            s = SENSORS.index(f.sensor)
-            kind[s] = FAULT_CODES[f.kind]
-            ftime[s] = f.time
-            fval[s] = 0.0 if f.value is None else f.value
-            if f.kind == "spike":
-                fval[s] = float(f.size)
-                windows[s, : len(f.times), 0] = f.times
-                windows[s, : len(f.times), 1] = f.times
-                n_win[s] = len(f.times)
-            elif f.windows is not None:
-                windows[s, : len(f.windows)] = np.array(f.windows)
-                n_win[s] = len(f.windows)
-        self._kind = _readonly(kind)
-        self._ftime = _readonly(ftime)
-        self._fval = _readonly(fval)
-        self._windows = _readonly(windows)
-        self._n_win = _readonly(n_win)
+        self._schedule = FaultSchedule(SENSORS, faults, self._noise_key)
+        self._faults = self._schedule.faults
+        self._kind = self._schedule.kind
+        self._ftime = self._schedule.time
+        self._fval = self._schedule.value
+        self._windows = self._schedule.windows
+        self._n_win = self._schedule.window_count
         self._joint = np.array(JOINT_OF, dtype=np.intp)
-        self._faulty_idx = tuple(SENSORS.index(f.sensor) for f in self._faults)
-        self._keys = tuple(int(k) for k in self._noise_key)
+        self._faulty_idx = self._schedule.faulty
         # scratch buffers (no allocation per step beyond the output)
         self._d = np.empty(4)
         self._c = np.empty(4)
+        self._disp = np.empty(4)
         self.reset()
 
     # -- numeric specification (for compiled engines) -----------------------------------------
@@ -728,9 +902,8 @@ class SensorArray:
 
     def reset(self) -> None:
         """Return to the power-on state (outage latches at q0, noise counters at 0)."""
-        self._held = self._q0_s.copy()
-        self._noise_n = [0, 0, 0, 0]
-        self._win_i = [0, 0, 0, 0]  # the current or next window (spike) of each sensor
+        # the outage latches, noise counters and window pointers of apply_faults
+        self._state = self._schedule.initial_state(self._q0_s)
         self._last_t = -math.inf
 
     def healthy(self, q: np.ndarray) -> np.ndarray:
@@ -791,55 +964,9 @@ class SensorArray:
         self._last_t = t
         out = np.empty(4)
         self._healthy_into(q, out)
-        for s in self._faulty_idx:
-            tf = self._ftime[s]
-            code = self._kind[s]
-            if code in (6, 8, 9) and self._n_win[s] > 0:  # windows / spikes
-                w = self._windows[s]
-                i = self._win_i[s]
-                if code == 8:  # spike: the first sample after each spike time
-                    hit = False
-                    while i < self._n_win[s] and t > w[i, 0] + TIME_EPS:
-                        hit = True
-                        i += 1
-                    self._win_i[s] = i
-                    if hit:
-                        out[s] = out[s] + self._fval[s] * self._res[s]
-                    continue
-                while i < self._n_win[s] and t > w[i, 1] + TIME_EPS:
-                    i += 1
-                self._win_i[s] = i
-                if i >= self._n_win[s]:
-                    continue
-                if t <= w[i, 0] + TIME_EPS:
-                    self._held[s] = out[s]  # latch: the value at the window's start
-                elif code == 6:
-                    out[s] = self._held[s]  # intermittent: held inside the window
-                else:
-                    out[s] = math.nan  # dropout: no reading
-                continue
-            if t <= tf + TIME_EPS:
-                if code == 1:
-                    self._held[s] = out[s]  # latch: the value the counter holds at t_f
-                continue
-            if code == 1:  # outage, eq. (13)
-                out[s] = self._held[s]
-            elif code == 2:  # bias
-                out[s] = out[s] + self._fval[s]
-            elif code == 3:  # drift
-                out[s] = out[s] + self._fval[s] * (t - tf)
-            elif code == 4:  # scale: res * c is the counted displacement
-                out[s] = self._q0_s[s] + (1.0 + self._fval[s]) * (self._res[s] * self._c[s])
-            elif code == 5:  # noise
-                u = splitmix64_uniform(self._keys[s], self._noise_n[s])
-                self._noise_n[s] += 1
-                out[s] = out[s] + self._fval[s] * (2.0 * u - 1.0)
-            elif code == 7:  # stuck at a value
-                out[s] = self._fval[s]
-            elif code == 9:  # dropout from tf on
-                out[s] = math.nan
-            else:  # 10: invalid hall code
-                out[s] = math.inf
+        if self._faulty_idx:
+            np.multiply(self._res, self._c, out=self._disp)  # res * c: counted displacement
+            self._schedule.apply(t, out, self._disp, self._q0_s, self._res, self._state)
         return out
 
 

@@ -17,9 +17,9 @@ from zonoftc.joints.layout import KINDS, SensorKind, SensorLayout, default_layou
 from zonoftc.joints.scheme import JointEvent, JointScheme, SchemeOptions, SchemeState
 from zonoftc.joints.control import ComputedTorque, ModelPlant, SineReference
 from zonoftc.joints.mujoco_plant import MujocoPlant
-from zonoftc.joints.loop import JointFault, JointRunResult, LoopData, LoopModel, simulate
+from zonoftc.joints.loop import FAULT_KINDS, JointFault, JointRunResult, LoopData, LoopModel, simulate
 
-__all__ = ["KINDS", "BankState", "ComputedTorque", "JointEvent", "JointFault",
+__all__ = ["FAULT_KINDS", "KINDS", "BankState", "ComputedTorque", "JointEvent", "JointFault",
            "JointObserverBank", "JointRunResult", "JointScheme", "JointSensor", "LoopData",
            "LoopModel", "ModelPlant", "MujocoPlant", "ObserverOptions", "SchemeOptions", "SchemeState",
            "SensorKind", "SensorLayout", "SineReference", "default_layout", "sample_qdd_bound",

@@ -4,7 +4,9 @@
 
 1. readings of every sensor from the plant (the sensed angle of
    :meth:`~zonoftc.joints.layout.SensorLayout.sensed` with the torque held over the last
-   sample, bounded noise, quantisation), then the faults (:class:`JointFault`);
+   sample, bounded noise, quantisation), then the faults (:func:`zonoftc.sensors.apply_faults`,
+   the library of every sensor; a reading of no value, NaN, or an invalid one, inf, is not
+   passed to the observers: the scheme isolates its sensor);
 2. the compensated readings (motor side minus the nominal deflection of the applied torque);
 3. the observer bank's step over the last sample (``use`` = the sensors not isolated), the
    scheme's decisions (:class:`~zonoftc.joints.scheme.JointScheme`);
@@ -32,37 +34,25 @@ from zonoftc.joints.mujoco_plant import MujocoPlant
 from zonoftc.joints.observer import BankState, JointObserverBank, ObserverOptions
 from zonoftc.joints.scheme import JointEvent, JointScheme, SchemeOptions, SchemeState
 from zonoftc.robots.base import Robot
+from zonoftc.sensors import FAULT_KINDS as SENSOR_FAULT_KINDS
+from zonoftc.sensors import FaultSchedule, SensorFault
 
 __all__ = ["FAULT_KINDS", "JointFault", "JointRunResult", "LoopData", "LoopModel", "simulate"]
 
-FAULT_KINDS = ("outage", "stuck", "bias", "drift")
+FAULT_KINDS = tuple(k for k in SENSOR_FAULT_KINDS if k != "hall_invalid")
+"""The fault kinds of :mod:`zonoftc.sensors` that a per-joint layout takes (``hall_invalid``
+needs a hall sensor that commutates its motor: only the pair engine models that)."""
 
 
 @dataclass(frozen=True)
-class JointFault:
-    """A fault on one sensor's reading from time ``time`` on (samples at t > time).
+class JointFault(SensorFault):
+    """:class:`zonoftc.sensors.SensorFault` for a per-joint layout: the same class and the same
+    kinds (applied by :func:`zonoftc.sensors.apply_faults`), with any sensor name
+    ``S<joint><kind>`` accepted on construction and checked against the layout by
+    :func:`simulate`."""
 
-    kind : ``"outage"`` (the reading frozen at its last value before the fault), ``"stuck"``
-    (the reading is ``value`` [rad]), ``"bias"`` (plus ``value`` [rad]), ``"drift"`` (plus
-    ``value (t - time)``, value in rad/s). A per-channel version of :mod:`zonoftc.sensors`'
-    fault kinds of the same names (whose SensorFault is bound to the CRS A465's four sensors).
-    """
-
-    sensor: str
-    kind: str
-    time: float
-    value: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.kind not in FAULT_KINDS:
-            raise ConfigError(f"fault.kind must be one of {list(FAULT_KINDS)}, got {self.kind!r}")
-        if not (np.isfinite(self.time) and self.time >= 0):
-            raise ConfigError(f"fault.time must be finite and >= 0, got {self.time}")
-        needs = self.kind != "outage"
-        if needs and (self.value is None or not np.isfinite(self.value)):
-            raise ConfigError(f"fault.value: a {self.kind!r} fault needs a finite value")
-        if not needs and self.value is not None:
-            raise ConfigError("fault.value is not used by an 'outage' fault")
+    sensors: tuple[str, ...] | None = field(default=None, kw_only=True, repr=False,
+                                            compare=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,7 +76,8 @@ class LoopData:
 
     q, qd : plant state (truth) (n,). tau : the torque held over the current sample (n,).
     stiffness : the plant's true joint stiffness (n,). bank : the observers' sets. scheme : the
-    latched decisions. held : (S,) the last reading before each outage.
+    latched decisions. faults : the state of :func:`zonoftc.sensors.apply_faults` (held (S,),
+    noise_n (S,), win_i (S,)). last : (S,) each sensor's last finite compensated reading.
     """
 
     q: np.ndarray
@@ -95,7 +86,8 @@ class LoopData:
     stiffness: np.ndarray
     bank: BankState | None
     scheme: SchemeState | None
-    held: np.ndarray
+    faults: tuple[np.ndarray, np.ndarray, np.ndarray]
+    last: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,7 +117,7 @@ class JointRunResult:
     seed: object
     centers: np.ndarray | None = None
     generators: np.ndarray | None = None
-    faults: tuple[JointFault, ...] = field(default=())
+    faults: tuple[SensorFault, ...] = field(default=())
 
     def events_of(self, kind: str) -> list[JointEvent]:
         return [e for e in self.events if e.kind == kind]
@@ -139,21 +131,21 @@ def _noise(rng: np.random.Generator, bound: np.ndarray) -> np.ndarray:
     return bound * np.where(pick == 0, 1.0, np.where(pick == 1, -1.0, u))
 
 
-def _apply_faults(y: np.ndarray, faults: tuple[tuple[int, JointFault], ...], t: float,
-                  held: np.ndarray) -> np.ndarray:
-    for s, f in faults:
-        if t <= f.time + 1e-12:
-            held[s] = y[s]
-            continue
-        if f.kind == "outage":
-            y[s] = held[s]
-        elif f.kind == "stuck":
-            y[s] = f.value
-        elif f.kind == "bias":
-            y[s] += f.value
-        else:
-            y[s] += f.value * (t - f.time)
-    return y
+def _checked_faults(faults: tuple[SensorFault, ...] | list[SensorFault], layout: SensorLayout,
+                    duration: float, dt: float) -> tuple[SensorFault, ...]:
+    """The faults checked against the layout and the run, intermittent ones expanded."""
+    out = []
+    for f in faults:
+        if not isinstance(f, SensorFault):
+            raise ConfigError(f"faults must be SensorFault, got {type(f).__name__}")
+        layout.index(f.sensor)
+        if f.kind not in FAULT_KINDS:
+            raise ConfigError(f"fault.kind {f.kind!r} does not apply to a per-joint layout "
+                              f"(one of {list(FAULT_KINDS)})")
+        f = f.expanded(duration)
+        f.check_horizon(duration, dt)
+        out.append(f)
+    return tuple(out)
 
 
 def _plant(robot: Robot, kind: str, substeps: int) -> ModelPlant | MujocoPlant:
@@ -165,7 +157,7 @@ def _plant(robot: Robot, kind: str, substeps: int) -> ModelPlant | MujocoPlant:
 
 
 def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
-             faults: tuple[JointFault, ...] | list[JointFault], duration: float,
+             faults: tuple[SensorFault, ...] | list[SensorFault], duration: float,
              rng: np.random.Generator, *, from_rest: bool = True, dt: float = 1e-3,
              control: ComputedTorque | None = None, observer: ObserverOptions | None = None,
              scheme: SchemeOptions | None = None, substeps: int = 4, plant: str = "model",
@@ -175,7 +167,8 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
     Parameters
     ----------
     robot, layout : the arm and its sensors (``layout.robot`` must be ``robot``).
-    reference : the sine per joint. faults : JointFault per sensor (names from the layout).
+    reference : the sine per joint. faults : :class:`~zonoftc.sensors.SensorFault` (or
+        :class:`JointFault`) per sensor, names from the layout, kinds of :data:`FAULT_KINDS`.
     duration : [s] (> 0). rng : the generator of noise and of the plant's true stiffness
         (each joint's at an extreme of ``k (1 ± eps)``).
     from_rest : start at rest at q_ref(0) (else on the reference, q_ref(0), qd_ref(0)).
@@ -201,15 +194,20 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
                       JointScheme(layout, SchemeOptions() if scheme is None else scheme),
                       ComputedTorque(robot) if control is None else control, reference,
                       _plant(robot, plant, substeps), dt)
-    fault_at = tuple((layout.index(f.sensor), f) for f in faults)
     n, S = robot.n, len(layout)
+    N = int(round(duration / dt)) + 1
+    faults = _checked_faults(faults, layout, duration, dt)
     noise_bound = np.array([k.noise for k in layout.kinds])
+    res = np.array([k.resolution for k in layout.kinds])
     eps = layout.stiffness_tolerance
     k_true = layout.stiffness * (1.0 + eps * rng.choice([-1.0, 1.0], size=n))
+    schedule = FaultSchedule(layout.names, faults,
+                             rng.integers(0, 2**64, size=S, dtype=np.uint64))
     qr0, vr0, _ = reference.at(0.0)
     qd0 = np.zeros(n) if from_rest else vr0.copy()
-    data = LoopData(qr0.copy(), qd0.copy(), np.zeros(n), k_true, None, None, np.zeros(S))
-    N = int(round(duration / dt)) + 1
+    data = LoopData(qr0.copy(), qd0.copy(), np.zeros(n), k_true, None, None,
+                    schedule.initial_state(np.zeros(S)), np.zeros(S))
+    base = np.zeros(S)
     logs = {name: np.full((N, n), np.nan) for name in ("q", "qd", "q_ref", "q_hat", "qd_hat",
                                                        "tau")}
     readings = np.full((N, S), np.nan)
@@ -224,16 +222,22 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
         t = k * dt
         theta = layout.sensed(data.q, data.tau, data.stiffness)
         y = layout.quantise(theta, _noise(rng, noise_bound))
-        y = _apply_faults(y, fault_at, t, data.held)
+        if k == 0:
+            base[:] = y  # the power-on readings: the origin of the scale fault's displacement
+        schedule.apply(t, y, y - base, base, res, data.faults)
         readings[k] = y
         yc = layout.compensate(y, data.tau)
+        # a reading of no value (NaN) or an invalid one (inf) never reaches an observer: the
+        # scheme isolates its sensor (reading test); the observer is fed its last finite one
+        finite = np.isfinite(yc)
+        data.last = np.where(finite, yc, data.last)
         if data.bank is None:
             data.bank = model.bank.initial_state(yc, qd0 - initial_speed_bound,
                                                  qd0 + initial_speed_bound)
             data.scheme = model.scheme.initial_state(yc)
         else:
             try:
-                data.bank, ok, a_bound = model.bank.step(data.bank, data.tau, yc, use)
+                data.bank, ok, a_bound = model.bank.step(data.bank, data.tau, data.last, use)
             except NonFiniteError:
                 data.scheme = replace(data.scheme, stop="no acceleration bound")
                 events.append(JointEvent(t, "stop", "no acceleration bound"))
@@ -268,4 +272,4 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
         selected=selected[cut], events=tuple(events), stop=data.scheme.stop,
         seed=None if seed is None else (seed.entropy, tuple(seed.spawn_key)),
         centers=None if centers is None else centers[cut],
-        generators=None if gens is None else gens[cut], faults=tuple(f for _, f in fault_at))
+        generators=None if gens is None else gens[cut], faults=schedule.faults)

@@ -19,6 +19,9 @@ Per joint j with sensors a and b (compensated readings ``y_a, y_b`` of q_j with 
   enclosures and ``|y_k - 2 y_{k-1} + y_{k-2} - T^2 a| <= 4 V_s``; a second difference outside
   ``T^2 [a_lo, a_hi] ± 4 V_s`` proves sensor s faulty (memoryless: it does not depend on the
   sensor's observer having followed the reading);
+- **isolation** (reading): a healthy sensor always delivers a finite reading, so a reading of
+  no value (NaN, a dropout) or an invalid one (inf) proves its sensor faulty at once (latched:
+  the per-joint scheme has no re-admission);
 - **selection**: each joint closes its loop through its preferred (smaller bound) healthy
   sensor; a change is a ``switch`` event;
 - **stop**: a joint with both sensors isolated, or a detection that no isolation explains
@@ -137,9 +140,14 @@ class JointScheme:
         events: list[JointEvent] = []
         isolated = state.isolated.copy()
         accel_ok = self.acceleration(state, y, a_bound[0], a_bound[1], dt)
-        for s in np.flatnonzero(~isolated & ~(observer_ok & accel_ok)):
+        read_ok = np.isfinite(y)
+        # a sensor without a reading is decided by the reading test alone (its observer was fed
+        # its last finite reading, so its other tests say nothing about it)
+        observer_ok = observer_ok | ~read_ok
+        accel_ok = accel_ok | ~read_ok
+        for s in np.flatnonzero(~isolated & ~(observer_ok & accel_ok & read_ok)):
             isolated[s] = True
-            tests = [name for name, ok in (("observer", observer_ok[s]),
+            tests = [name for name, ok in (("reading", read_ok[s]), ("observer", observer_ok[s]),
                                            ("acceleration", accel_ok[s])) if not ok]
             for test in tests:
                 events.append(JointEvent(t, "alarm", test, names[s]))
