@@ -178,13 +178,23 @@ def test_acceleration_test_at_its_boundary():
     assert [e.kind for e in ev] == [] and not st2.isolated.any()
     y3 = y2.copy()
     y3[1] += 1e-9  # S1E beyond its slack (4 V = 6.3e-5 rad, rounding allowance 1e-12)
-    y3[0] += 1e-9  # S1H and S1E still agree
     st3, ev = sch.decide(st, y3, np.ones(4, bool), (a_lo, a_hi), T, 2, 2 * T)
-    assert st3.isolated.tolist() == [True, True, False, False]
-    assert [(e.kind, e.subject, e.detail) for e in ev][:3] == [
-        ("alarm", "acceleration", "S1H"), ("isolation", "S1H", "acceleration"),
-        ("alarm", "acceleration", "S1E")]
-    assert st3.stop == "no healthy sensor on joint 1"
+    assert st3.isolated.tolist() == [False, True, False, False] and st3.stop == ""
+    assert [(e.kind, e.subject, e.detail) for e in ev] == [
+        ("alarm", "acceleration", "S1E"), ("switch", "joint 1", "S1H")]
+    # the isolation is tentative: reported when confirmed, at its own sample's time
+    st4, ev = sch.settle(st3, 2 + sch.options.tentative_samples, T)
+    assert [(e.kind, e.subject, e.detail, e.t) for e in ev] == [
+        ("isolation", "S1E", "acceleration", 2 * T)]
+    assert st4.confirmed.tolist() == [False, True, False, False]
+    # both sensors of a joint beyond their slack while they agree: no sensor fault explains it
+    # (a force outside the model): a contact and a stop, the isolations withdrawn
+    y3[0] += 1e-9
+    st3, ev = sch.decide(st, y3, np.ones(4, bool), (a_lo, a_hi), T, 2, 2 * T)
+    assert st3.isolated.tolist() == [False, False, False, False]
+    assert [e.kind for e in ev] == ["alarm", "alarm", "contact", "stop"]
+    assert ev[2].subject == "q1"
+    assert st3.stop.startswith("contact on joint 1") and st3.contact == (0,)
 
 
 @pytest.mark.parametrize("name", ["panda", "ur5"])

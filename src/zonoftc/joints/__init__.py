@@ -17,10 +17,11 @@ from zonoftc.joints.layout import KINDS, SensorKind, SensorLayout, default_layou
 from zonoftc.joints.scheme import JointEvent, JointScheme, SchemeOptions, SchemeState
 from zonoftc.joints.control import ComputedTorque, ModelPlant, SineReference
 from zonoftc.joints.mujoco_plant import MujocoPlant
+from zonoftc.joints.safety import JointSafety, SafetyOptions
 from zonoftc.joints.loop import FAULT_KINDS, JointFault, JointRunResult, LoopData, LoopModel, simulate
 
 __all__ = ["FAULT_KINDS", "KINDS", "BankState", "ComputedTorque", "JointEvent", "JointFault",
-           "JointObserverBank", "JointRunResult", "JointScheme", "JointSensor", "LoopData",
-           "LoopModel", "ModelPlant", "MujocoPlant", "ObserverOptions", "SchemeOptions", "SchemeState",
+           "JointObserverBank", "JointRunResult", "JointSafety", "JointScheme", "JointSensor", "LoopData",
+           "LoopModel", "ModelPlant", "MujocoPlant", "ObserverOptions", "SafetyOptions", "SchemeOptions", "SchemeState",
            "SensorKind", "SensorLayout", "SineReference", "default_layout", "sample_qdd_bound",
            "simulate"]

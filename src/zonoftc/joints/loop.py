@@ -23,15 +23,26 @@ apart, as Pinocchio's ``model`` and ``data``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from zonoftc import supervision as sv
 from zonoftc.errors import ConfigError, NonFiniteError
 from zonoftc.joints.control import ComputedTorque, ModelPlant, SineReference
 from zonoftc.joints.layout import SensorLayout
 from zonoftc.joints.mujoco_plant import MujocoPlant
 from zonoftc.joints.observer import BankState, JointObserverBank, ObserverOptions
+from zonoftc.joints.safety import (
+    JointSafety,
+    SafetyOptions,
+    brake_reference,
+    brake_samples,
+    brake_step,
+    end_stops,
+    supervise_joint,
+)
 from zonoftc.joints.scheme import JointEvent, JointScheme, SchemeOptions, SchemeState
 from zonoftc.robots.base import Robot
 from zonoftc.sensors import FAULT_KINDS as SENSOR_FAULT_KINDS
@@ -68,6 +79,7 @@ class LoopModel:
     reference: SineReference
     plant: ModelPlant | MujocoPlant
     dt: float
+    safety: JointSafety
 
 
 @dataclass(eq=False)
@@ -97,9 +109,16 @@ class JointRunResult:
     t (N,), q, qd (N, n) truth; q_ref (N, n); q_hat, qd_hat (N, n) the estimates the control
     used; tau (N, n); readings (N, S) raw (faults included); selected (N, n) the sensor index
     per joint; centers (N, S, 2), generators (N, S, 2, g) the sets when ``log_sets``; events;
-    stop ("" if none), seed ``(entropy, spawn_key)`` of the run's generator's SeedSequence
-    (None if it has none). A run that stops ends at the stop's sample, whose control logs
-    (q_hat, qd_hat, tau, selected) are NaN / 0.
+    stop ("" if none: the first stop's reason), seed ``(entropy, spawn_key)`` of the run's
+    generator's SeedSequence (None if it has none).
+
+    A run that stops goes on to ``duration``: after a category-1 stop the arm brakes along the
+    brake reference (q_ref then holds the brake's reference), after power-off (a category-0
+    stop, or the end of the brake) the estimates are NaN, tau 0 and selected -1.
+    stop_k : the stop's sample (-1: none); stop_category : 0 or 1 (-1: none); off_k : the
+    sample of power-off (-1: never); escalation : the category-0 cause that ended a brake ("" if
+    none); mode (N,) int8: 0 running, 1 braking (category 1), 2 power off; at_limit (N, n) the
+    plant at a hard stop (metrics).
     """
 
     sensors: tuple[str, ...]
@@ -118,6 +137,12 @@ class JointRunResult:
     centers: np.ndarray | None = None
     generators: np.ndarray | None = None
     faults: tuple[SensorFault, ...] = field(default=())
+    stop_k: int = -1
+    stop_category: int = -1
+    off_k: int = -1
+    escalation: str = ""
+    mode: np.ndarray | None = None
+    at_limit: np.ndarray | None = None
 
     def events_of(self, kind: str) -> list[JointEvent]:
         return [e for e in self.events if e.kind == kind]
@@ -161,7 +186,9 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
              rng: np.random.Generator, *, from_rest: bool = True, dt: float = 1e-3,
              control: ComputedTorque | None = None, observer: ObserverOptions | None = None,
              scheme: SchemeOptions | None = None, substeps: int = 4, plant: str = "model",
-             initial_speed_bound: float = 0.05, log_sets: bool = False) -> JointRunResult:
+             initial_speed_bound: float = 0.05, log_sets: bool = False,
+             safety: SafetyOptions | None = None,
+             external_torque: tuple[float, float, Any] | None = None) -> JointRunResult:
     """Run the per-joint scheme in closed loop on ``robot``.
 
     Parameters
@@ -178,6 +205,9 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
         (MuJoCo on the robot's file, :class:`~zonoftc.joints.mujoco_plant.MujocoPlant`), with
         ``substeps`` RK4 steps per sample.
     log_sets : keep every sensor's set at every sample (memory: N S 2 (g + 1) floats).
+    safety : the fail-safe layer (:class:`~zonoftc.joints.safety.SafetyOptions`, default on).
+    external_torque : ``(t0, t1, tau)``: a torque tau (n,) [N m] on the plant over
+        ``[t0, t1)`` that the controller does not know (a push, a collision).
 
     Returns
     -------
@@ -190,11 +220,13 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
     obs = ObserverOptions(dt=dt) if observer is None else observer
     if obs.dt != dt:
         raise ConfigError(f"observer.dt {obs.dt} differs from dt {dt}")
+    n, S = robot.n, len(layout)
+    push = _external(external_torque, n)
     model = LoopModel(robot, layout, JointObserverBank(robot, layout.sensors, obs),
                       JointScheme(layout, SchemeOptions() if scheme is None else scheme),
                       ComputedTorque(robot) if control is None else control, reference,
-                      _plant(robot, plant, substeps), dt)
-    n, S = robot.n, len(layout)
+                      _plant(robot, plant, substeps), dt,
+                      JointSafety(robot, SafetyOptions() if safety is None else safety))
     N = int(round(duration / dt)) + 1
     faults = _checked_faults(faults, layout, duration, dt)
     noise_bound = np.array([k.noise for k in layout.kinds])
@@ -211,13 +243,20 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
     logs = {name: np.full((N, n), np.nan) for name in ("q", "qd", "q_ref", "q_hat", "qd_hat",
                                                        "tau")}
     readings = np.full((N, S), np.nan)
-    selected = np.zeros((N, n), dtype=np.int64)
+    selected = np.full((N, n), -1, dtype=np.int64)
+    mode_log = np.zeros(N, dtype=np.int8)
+    at_limit = np.zeros((N, n), dtype=np.bool_)
     g = obs.max_generators
     centers = np.full((N, S, 2), np.nan) if log_sets else None
     gens = np.zeros((N, S, 2, g)) if log_sets else None
     events: list[JointEvent] = []
     use = np.ones(S, dtype=np.bool_)
-    last = N - 1
+    sf = model.safety
+    mode = RUN
+    stop, stop_k, stop_cat, off_k, escalation = "", -1, -1, -1, ""
+    brake_len = 0
+    brake_q0, brake_v0 = np.zeros(n), np.zeros(n)
+    pair = np.array([np.flatnonzero(layout.joint == j) for j in range(n)])
     for k in range(N):
         t = k * dt
         theta = layout.sensed(data.q, data.tau, data.stiffness)
@@ -226,50 +265,120 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
             base[:] = y  # the power-on readings: the origin of the scale fault's displacement
         schedule.apply(t, y, y - base, base, res, data.faults)
         readings[k] = y
-        yc = layout.compensate(y, data.tau)
-        # a reading of no value (NaN) or an invalid one (inf) never reaches an observer: the
-        # scheme isolates its sensor (reading test); the observer is fed its last finite one
-        finite = np.isfinite(yc)
-        data.last = np.where(finite, yc, data.last)
-        if data.bank is None:
-            data.bank = model.bank.initial_state(yc, qd0 - initial_speed_bound,
-                                                 qd0 + initial_speed_bound)
-            data.scheme = model.scheme.initial_state(yc)
-        else:
-            try:
-                data.bank, ok, a_bound = model.bank.step(data.bank, data.tau, data.last, use)
-            except NonFiniteError:
-                data.scheme = replace(data.scheme, stop="no acceleration bound")
-                events.append(JointEvent(t, "stop", "no acceleration bound"))
-                last = k - 1
-                break
-            data.scheme, ev = model.scheme.decide(data.scheme, yc, ok, a_bound, dt, k, t)
-            events.extend(ev)
-            use = ~data.scheme.isolated
-        if log_sets:
-            centers[k] = data.bank.centers
-            gens[k] = data.bank.generators
-        if data.scheme.stop:
-            last = k  # the stop's sample: truth and reference logged, no control (NaN)
-            logs["q"][k], logs["qd"][k] = data.q, data.qd
-            logs["q_ref"][k] = reference.at(t)[0]
-            break
-        sel = data.scheme.selected
-        q_hat, qd_hat = data.bank.centers[sel, 0], data.bank.centers[sel, 1]
+        logs["q"][k], logs["qd"][k] = data.q, data.qd
         q_ref, qd_ref, qdd_ref = reference.at(t)
-        tau = model.control.torque(q_hat, qd_hat, q_ref, qd_ref, qdd_ref)
-        for name, v in (("q", data.q), ("qd", data.qd), ("q_ref", q_ref), ("q_hat", q_hat),
-                        ("qd_hat", qd_hat), ("tau", tau)):
-            logs[name][k] = v
-        selected[k] = sel
-        data.tau = tau
-        data.q, data.qd = model.plant.step(data.q, data.qd, tau, dt)
-    cut = slice(0, last + 1)
+        logs["q_ref"][k] = q_ref
+        cause = ""  # a category-0 cause at this sample
+        if mode != OFF:
+            yc = layout.compensate(y, data.tau)
+            # a reading of no value (NaN) or an invalid one (inf) never reaches an observer:
+            # the scheme isolates its sensor (reading test); the observer is fed its last one
+            data.last = np.where(np.isfinite(yc), yc, data.last)
+            if data.bank is None:
+                data.bank = model.bank.initial_state(yc, qd0 - initial_speed_bound,
+                                                     qd0 + initial_speed_bound)
+                data.scheme = model.scheme.initial_state(yc)
+            else:
+                try:
+                    data.bank, ok, a_bound = model.bank.step(data.bank, data.tau, data.last,
+                                                             use)
+                except NonFiniteError:
+                    cause = "no acceleration bound"
+                    events.append(JointEvent(t, "stop", cause))
+                else:
+                    data.scheme, ev = model.scheme.decide(data.scheme, yc, ok, a_bound, dt, k,
+                                                          t)
+                    events.extend(ev)
+                    use = ~data.scheme.isolated
+                    cause = data.scheme.stop
+            if log_sets:
+                centers[k] = data.bank.centers
+                gens[k] = data.bank.generators
+        if mode == RUN and cause:  # category 0: power off at once
+            stop, stop_k, stop_cat, off_k, mode = cause, k, 0, k, OFF
+        elif mode == BRAKE and cause:  # a category-0 cause during the brake
+            escalation, off_k, mode = cause, k, OFF
+            events.append(JointEvent(t, "stop", "brake escalated to category 0: " + cause))
+        sel = data.scheme.selected
+        if mode == RUN and sf.enabled:
+            code, j = _supervise(model, data, yc, sel, pair, q_ref, t)
+            if code != sv.STOP_NONE:
+                stop = f"{_SUPERVISION[code]} on joint {j + 1}"
+                stop_k, stop_cat, mode = k, 1, BRAKE
+                events.append(JointEvent(t, "stop", stop))
+                brake_q0 = data.bank.centers[sel, 0].copy()
+                brake_v0 = data.bank.centers[sel, 1].copy()
+                brake_len = brake_samples(sf, brake_v0, dt)
+        if mode == BRAKE and k - stop_k >= brake_len:
+            off_k, mode = k, OFF  # the brake's end: power off
+        if mode == BRAKE:
+            q_ref, qd_ref, qdd_ref = brake_reference(sf, brake_q0, brake_v0, (k - stop_k) * dt)
+            logs["q_ref"][k] = q_ref
+        if mode == OFF and k == off_k:  # no later decision: the tentative isolations stand
+            data.scheme, ev = model.scheme.settle(data.scheme, k, dt, final=True)
+            events.extend(ev)
+        mode_log[k] = mode
+        if mode != OFF:
+            q_hat, qd_hat = data.bank.centers[sel, 0], data.bank.centers[sel, 1]
+            tau = model.control.torque(q_hat, qd_hat, q_ref, qd_ref, qdd_ref)
+            logs["q_hat"][k], logs["qd_hat"][k], logs["tau"][k] = q_hat, qd_hat, tau
+            selected[k] = sel
+            data.tau = tau
+            tau_plant = tau if push is None or not (push[0] <= t < push[1]) else tau + push[2]
+            q, qd = model.plant.step(data.q, data.qd, tau_plant, dt)
+        else:
+            data.tau = np.zeros(n)
+            logs["tau"][k] = 0.0
+            q, qd = brake_step(data.q, data.qd, sf.brake_deceleration, dt)
+        data.q, data.qd, at_limit[k] = end_stops(robot, q, qd)
+    if off_k < 0 and data.scheme is not None:
+        data.scheme, ev = model.scheme.settle(data.scheme, N - 1, dt, final=True)
+        events.extend(ev)
+    events.sort(key=lambda e: e.t)  # stable: isolations are reported when confirmed
     seed = getattr(getattr(rng, "bit_generator", None), "seed_seq", None)
     return JointRunResult(
-        sensors=layout.names, t=np.arange(last + 1) * dt,
-        **{name: v[cut] for name, v in logs.items()}, readings=readings[cut],
-        selected=selected[cut], events=tuple(events), stop=data.scheme.stop,
+        sensors=layout.names, t=np.arange(N) * dt, **logs, readings=readings,
+        selected=selected, events=tuple(events), stop=stop,
         seed=None if seed is None else (seed.entropy, tuple(seed.spawn_key)),
-        centers=None if centers is None else centers[cut],
-        generators=None if gens is None else gens[cut], faults=schedule.faults)
+        centers=centers, generators=gens, faults=schedule.faults, stop_k=stop_k,
+        stop_category=stop_cat, off_k=off_k, escalation=escalation, mode=mode_log,
+        at_limit=at_limit)
+
+
+RUN, BRAKE, OFF = 0, 1, 2
+
+_SUPERVISION = {sv.STOP_SPEED: "safely-limited speed exceeded",
+                sv.STOP_POSITION: "safely-limited position exceeded",
+                sv.STOP_FOLLOWING: "following error exceeded"}
+
+
+def _supervise(model: LoopModel, data: LoopData, yc: np.ndarray, sel: np.ndarray,
+               pair: np.ndarray, q_ref: np.ndarray, t: float) -> tuple[int, int]:
+    """The supervision of every joint on its estimate in the loop (the selected sensor's set)
+    and its trusted readings; (code, joint) of the first trip or (STOP_NONE, -1)."""
+    sf, bank = model.safety, data.bank
+    armed = t >= sf.following_error_after
+    V = model.layout.bounds
+    for j in range(model.robot.n):
+        s = sel[j]
+        r_q = float(np.abs(bank.generators[s, 0, : bank.counts[s]]).sum())
+        p = pair[j]
+        code = supervise_joint(sf, j, float(bank.centers[s, 0]), r_q, float(bank.centers[s, 1]),
+                               float(q_ref[j]), yc[p], ~data.scheme.isolated[p], V[p], armed,
+                               model.dt)
+        if code != sv.STOP_NONE:
+            return code, j
+    return sv.STOP_NONE, -1
+
+
+def _external(push: tuple[float, float, Any] | None, n: int
+              ) -> tuple[float, float, np.ndarray] | None:
+    if push is None:
+        return None
+    t0, t1, tau = push
+    tau = np.asarray(tau, dtype=np.float64)
+    if tau.shape != (n,) or not np.all(np.isfinite(tau)):
+        raise ConfigError(f"external_torque must be ({n},) finite, got {tau.tolist()}")
+    if not (0 <= t0 < t1):
+        raise ConfigError(f"external_torque window must satisfy 0 <= t0 < t1, got {t0}, {t1}")
+    return float(t0), float(t1), tau

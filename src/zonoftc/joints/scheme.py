@@ -25,7 +25,15 @@ Per joint j with sensors a and b (compensated readings ``y_a, y_b`` of q_j with 
 - **selection**: each joint closes its loop through its preferred (smaller bound) healthy
   sensor; a change is a ``switch`` event;
 - **stop**: a joint with both sensors isolated, or a detection that no isolation explains
-  within ``SchemeOptions.isolation_window`` samples.
+  within ``SchemeOptions.isolation_window`` samples;
+- **contact** (:func:`zonoftc.joints.safety.contact_on_joint`, the rule of
+  :func:`zonoftc.supervision.contact_joints`): both sensors of a joint isolated by their
+  estimate tests while their readings agree is no single sensor fault but a force outside the
+  model (a push, a collision): a ``contact`` event and a stop, the tentative isolations (of
+  every joint) withdrawn. An
+  isolation is therefore tentative for ``SchemeOptions.tentative_samples`` samples: it acts at
+  once (the sensor leaves the union and the selection) and is reported (the ``isolation``
+  event, at its own sample) when confirmed, after the window or at a stop.
 
 Events are named as the 2-DOF engine's: ``alarm`` (subject: the test), ``isolation`` (the
 sensor), ``switch`` (the joint, detail: the sensor), ``stop`` (the reason).
@@ -37,8 +45,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from zonoftc import supervision as sv
 from zonoftc.errors import ConfigError
 from zonoftc.joints.layout import SensorLayout
+from zonoftc.joints.safety import contact_on_joint
 
 __all__ = ["JointEvent", "JointScheme", "SchemeOptions", "SchemeState"]
 
@@ -63,10 +73,15 @@ class SchemeOptions:
     # encoder cross-checks (NDOF.md); long enough for the observer test to isolate a frozen
     # sensor on a joint moving at 0.2 rad/s (a few samples, tests/joints/test_loop.py).
     isolation_window: int = 20
+    #: samples an isolation stays tentative (a contact withdraws it): the pair engine's
+    #: :data:`zonoftc.supervision.TENTATIVE_SAMPLES`.
+    tentative_samples: int = sv.TENTATIVE_SAMPLES
 
     def __post_init__(self) -> None:
         if self.isolation_window < 0:
             raise ConfigError(f"isolation_window must be >= 0, got {self.isolation_window}")
+        if self.tentative_samples < 0:
+            raise ConfigError(f"tentative_samples must be >= 0, got {self.tentative_samples}")
 
 
 # Allowance for the float rounding of readings and their compensation (|y| <= 2 pi, a few
@@ -79,17 +94,26 @@ class SchemeState:
     """The scheme's latched state: isolated (S,) bool, selected (n,) sensor index per joint,
     alarm_since (n,) sample of the first unexplained consistency alarm (-1: none), stop reason
     ("" while running); y_prev (2, S) the last two compensated readings (row 0 the latest),
-    a_prev (2, n) the last sample's acceleration bound (lo, hi) (NaN before the first)."""
+    a_prev (2, n) the last sample's acceleration bound (lo, hi) (NaN before the first);
+    isolated_at (S,) the sample of each isolation (-1: none), confirmed (S,) bool, by_reading
+    (S,) bool (isolated by the reading test), detail (S,) the tests of each isolation;
+    contact : the joints (0-based) of a contact."""
 
     isolated: np.ndarray
     selected: np.ndarray
     alarm_since: np.ndarray
     y_prev: np.ndarray
     a_prev: np.ndarray
+    isolated_at: np.ndarray
+    confirmed: np.ndarray
+    by_reading: np.ndarray
+    detail: tuple[str, ...]
     stop: str = ""
+    contact: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        for name in ("isolated", "selected", "alarm_since", "y_prev", "a_prev"):
+        for name in ("isolated", "selected", "alarm_since", "y_prev", "a_prev", "isolated_at",
+                     "confirmed", "by_reading"):
             getattr(self, name).flags.writeable = False
 
 
@@ -110,7 +134,9 @@ class JointScheme:
         y_prev = np.full((2, S), np.nan)
         y_prev[0] = y0
         return SchemeState(np.zeros(S, dtype=np.bool_), self._order[:, 0].copy(),
-                           np.full(n, -1, dtype=np.int64), y_prev, np.full((2, n), np.nan))
+                           np.full(n, -1, dtype=np.int64), y_prev, np.full((2, n), np.nan),
+                           np.full(S, -1, dtype=np.int64), np.zeros(S, dtype=np.bool_),
+                           np.zeros(S, dtype=np.bool_), ("",) * S)
 
     def consistency(self, y: np.ndarray) -> np.ndarray:
         """(n,) True where the joint's two compensated readings agree within their bounds."""
@@ -139,6 +165,10 @@ class JointScheme:
         names = self.layout.names
         events: list[JointEvent] = []
         isolated = state.isolated.copy()
+        isolated_at = state.isolated_at.copy()
+        confirmed = state.confirmed.copy()
+        by_reading = state.by_reading.copy()
+        detail = list(state.detail)
         accel_ok = self.acceleration(state, y, a_bound[0], a_bound[1], dt)
         read_ok = np.isfinite(y)
         # a sensor without a reading is decided by the reading test alone (its observer was fed
@@ -147,15 +177,35 @@ class JointScheme:
         accel_ok = accel_ok | ~read_ok
         for s in np.flatnonzero(~isolated & ~(observer_ok & accel_ok & read_ok)):
             isolated[s] = True
+            isolated_at[s] = k
+            by_reading[s] = not read_ok[s]
             tests = [name for name, ok in (("reading", read_ok[s]), ("observer", observer_ok[s]),
                                            ("acceleration", accel_ok[s])) if not ok]
             for test in tests:
                 events.append(JointEvent(t, "alarm", test, names[s]))
-            events.append(JointEvent(t, "isolation", names[s], " ".join(tests)))
+            detail[s] = " ".join(tests)
         agree = self.consistency(y)
+        stop = ""
+        contact = []
+        for j in range(self.layout.n):  # the contact rule, before any stop for want of sensors
+            pair = self._pair[j]
+            latched = isolated[pair] & ~by_reading[pair] & ~confirmed[pair]
+            explained = confirmed[pair] | (isolated[pair] & by_reading[pair])
+            if contact_on_joint(latched, explained, bool(agree[j])):
+                contact.append(j)
+                events.append(JointEvent(t, "contact", f"q{j + 1}", "estimates left the model "
+                                         "while the joint's sensors agree"))
+        if contact:
+            # the tentative isolations were the contact's first tests (on any joint: the push
+            # moves the coupled joints too): withdrawn, as supervision.settle_isolations does
+            tentative = isolated & ~confirmed
+            isolated[tentative] = False
+            isolated_at[tentative] = -1
+            stop = (f"contact on joint {' and '.join(str(j + 1) for j in contact)}: the "
+                    "estimates left the model while the joint's sensors agree (a force outside "
+                    "the model, not a sensor fault)")
         alarm_since = state.alarm_since.copy()
         selected = state.selected.copy()
-        stop = ""
         for j in range(self.layout.n):
             pair = self._pair[j]
             explained = bool(isolated[pair].any())
@@ -179,5 +229,22 @@ class JointScheme:
         y_prev = np.vstack([y, state.y_prev[0]])
         a_prev = np.vstack([a_bound[0], a_bound[1]])
         new = replace(state, isolated=isolated, selected=selected, alarm_since=alarm_since,
-                      y_prev=y_prev, a_prev=a_prev, stop=stop)
-        return new, events
+                      y_prev=y_prev, a_prev=a_prev, isolated_at=isolated_at,
+                      confirmed=confirmed, by_reading=by_reading, detail=tuple(detail),
+                      stop=stop, contact=tuple(contact))
+        return self.settle(new, k, dt, final=bool(stop), events=events)
+
+    def settle(self, state: SchemeState, k: int, dt: float, *, final: bool = False,
+               events: list[JointEvent] | None = None) -> tuple[SchemeState, list[JointEvent]]:
+        """Confirm the tentative isolations ``tentative_samples`` old at sample k (all of them
+        when ``final``: the controller stops deciding), with an ``isolation`` event each at its
+        own sample's time; returns the new state and ``events`` extended."""
+        events = [] if events is None else events
+        confirmed = state.confirmed.copy()
+        window = self.options.tentative_samples
+        for s in np.flatnonzero(state.isolated & ~state.confirmed):
+            if final or k - state.isolated_at[s] >= window:
+                confirmed[s] = True
+                events.append(JointEvent(float(state.isolated_at[s] * dt), "isolation",
+                                         self.layout.names[s], state.detail[s]))
+        return replace(state, confirmed=confirmed), events
