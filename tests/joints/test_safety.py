@@ -114,7 +114,10 @@ def test_supervise_joint_at_its_boundaries(panda):
     y, ok, V = np.zeros(2), np.ones(2, bool), np.full(2, 1e-5)
 
     def sup(q, v, y=y, ok=ok, q_ref=None):
-        return supervise_joint(sf, j, q, r, v, q if q_ref is None else q_ref, y, ok, V, True, T)
+        return supervise_joint(sf.q_min[j], sf.q_max[j], sf.speed_limit[j],
+                               sf.position_tolerance, sf.following_error[j],
+                               sf.stop_deceleration[j], q, r, v, q if q_ref is None else q_ref,
+                               y[0], y[1], bool(ok[0]), bool(ok[1]), V[0], V[1], True, T)
 
     # SLP at rest: the estimate's radius and the brake's tolerance before the stop
     assert sup(qmax - r - tol - 1e-9, 0.0) == sv.STOP_NONE

@@ -23,7 +23,8 @@ apart, as Pinocchio's ``model`` and ``data``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -148,12 +149,101 @@ class JointRunResult:
         return [e for e in self.events if e.kind == kind]
 
 
-def _noise(rng: np.random.Generator, bound: np.ndarray) -> np.ndarray:
+#: Samples per block of pre-drawn noise (and per compiled call).
+BLOCK = 1000
+
+
+class _NoiseBlocks:
     """Noise within ±bound: at +bound, -bound or uniform, a third of the time each (the
-    boundary, where a wrong set or bound would show)."""
-    u = rng.uniform(-1.0, 1.0, bound.shape)
-    pick = rng.integers(3, size=bound.shape)
-    return bound * np.where(pick == 0, 1.0, np.where(pick == 1, -1.0, u))
+    boundary, where a wrong set or bound would show), drawn BLOCK samples at a time, so that
+    both engines read the same values."""
+
+    def __init__(self, rng: np.random.Generator, bound: np.ndarray) -> None:
+        self.rng, self.bound, self.k0 = rng, bound, -BLOCK
+        self.block = np.zeros((BLOCK, bound.shape[0]))
+
+    def row(self, k: int) -> np.ndarray:
+        self.at(k)
+        return self.block[k - self.k0]
+
+    def at(self, k: int) -> None:
+        """Make the block holding sample k current (blocks are drawn in order)."""
+        while k >= self.k0 + BLOCK:
+            shape = (BLOCK, self.bound.shape[0])
+            u = self.rng.uniform(-1.0, 1.0, shape)
+            pick = self.rng.integers(3, size=shape)
+            self.block = self.bound * np.where(pick == 0, 1.0, np.where(pick == 1, -1.0, u))
+            self.k0 += BLOCK
+
+
+def _quiet_runner(model: LoopModel, engine: str, plant: str, push: Any,
+                  schedule: FaultSchedule, data: LoopData, res: np.ndarray, base: np.ndarray,
+                  noise: _NoiseBlocks, logs: dict, readings: np.ndarray, selected: np.ndarray,
+                  at_limit: np.ndarray, centers: np.ndarray | None, gens: np.ndarray | None,
+                  k_true: np.ndarray) -> Callable[[int, int], int] | None:
+    """The compiled block runner (k, N) -> the first sample not run, or None (python)."""
+    if engine not in ("auto", "compiled", "python"):
+        raise ConfigError(f"engine must be 'auto', 'compiled' or 'python', got {engine!r}")
+    able = (plant == "model" and type(model.reference) is SineReference
+            and type(model.control) is ComputedTorque)
+    if engine == "python" or (engine == "auto" and not able):
+        return None
+    if not able:
+        raise ConfigError("engine 'compiled' needs the model plant, a SineReference and "
+                          "ComputedTorque")
+    from zonoftc.joints.compiled import run_quiet
+    from zonoftc.robots.dynamics import workspace
+
+    robot, lay, bank, sch, sf = model.robot, model.layout, model.bank, model.scheme, model.safety
+    n, S, dt = robot.n, len(lay), model.dt
+    f64 = np.float64
+    o = bank.options
+    tau_r = np.ascontiguousarray(np.broadcast_to(robot.friction_bound, (n,)), dtype=f64)
+    bank_args = (bank._W, bank._joint, bank._V, tau_r, float(o.apriori_inflation),
+                 float(o.apriori_floor), int(o.apriori_iterations))
+    fault_args = (schedule.kind, schedule.time, schedule.value, schedule.windows,
+                  schedule.window_count, schedule.noise_key)
+    sensor_base = (lay.joint, lay.motor_side, np.asarray(lay.stiffness, f64), k_true, res, base)
+    from zonoftc.joints.scheme import ROUNDING
+    scheme_args = (sch._pair, int(sch.options.isolation_window),
+                   int(sch.options.tentative_samples), ROUNDING)
+    safety_args = (bool(sf.enabled), sf.q_min, sf.q_max, sf.speed_limit,
+                   float(sf.position_tolerance), sf.following_error, sf.stop_deceleration,
+                   float(sf.following_error_after))
+    ctl, ref = model.control, model.reference
+    control_args = (ref.amplitude, ref.angular_frequency, ref.phase, ref.offset,
+                    float(ctl.omega**2), float(2.0 * ctl.zeta * ctl.omega), robot.tau_max)
+    t0, t1, ptau = push if push is not None else (np.inf, np.inf, np.zeros(n))
+    plant_args = (int(model.plant.substeps), float(t0), float(t1), ptau, workspace(n))
+    log_tuple = (logs["q"], logs["qd"], logs["q_ref"], logs["q_hat"], logs["qd_hat"],
+                 logs["tau"], readings, selected, at_limit)
+    g = bank.options.max_generators
+    set_logs = (centers, gens) if centers is not None else (np.zeros((1, S, 2)),
+                                                            np.zeros((1, S, 2, g)))
+
+    def run(k: int, N: int) -> int:
+        noise.at(k)
+        end = min(N, noise.k0 + BLOCK)
+        st, bs = data.scheme, data.bank
+        scheme_state = tuple(np.array(a) for a in (st.isolated, st.selected, st.alarm_since,
+                                                   st.y_prev, st.a_prev, st.isolated_at,
+                                                   st.confirmed))
+        state = (np.array(data.q, f64), np.array(data.qd, f64), np.array(data.tau, f64),
+                 np.array(bs.centers), np.array(bs.generators), np.array(bs.counts),
+                 np.array(data.last, f64))
+        k_end = run_quiet(k, end, dt, noise.block, bank._args, bank_args, fault_args,
+                          data.faults, sensor_base + (noise.k0,), scheme_args, scheme_state,
+                          safety_args, control_args, plant_args, state, log_tuple,
+                          centers is not None, set_logs)
+        if k_end > k:
+            q, qd, tau, c, G, ng, last = state
+            data.q, data.qd, data.tau, data.last = q, qd, tau, last
+            data.bank = BankState(c, G, ng)
+            data.scheme = replace(st, alarm_since=scheme_state[2], y_prev=scheme_state[3],
+                                  a_prev=scheme_state[4])
+        return k_end
+
+    return run
 
 
 def _checked_faults(faults: tuple[SensorFault, ...] | list[SensorFault], layout: SensorLayout,
@@ -188,7 +278,8 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
              scheme: SchemeOptions | None = None, substeps: int = 4, plant: str = "model",
              initial_speed_bound: float = 0.05, log_sets: bool = False,
              safety: SafetyOptions | None = None,
-             external_torque: tuple[float, float, Any] | None = None) -> JointRunResult:
+             external_torque: tuple[float, float, Any] | None = None, engine: str = "auto",
+             progress: Callable[[int, int], None] | None = None) -> JointRunResult:
     """Run the per-joint scheme in closed loop on ``robot``.
 
     Parameters
@@ -208,6 +299,14 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
     safety : the fail-safe layer (:class:`~zonoftc.joints.safety.SafetyOptions`, default on).
     external_torque : ``(t0, t1, tau)``: a torque tau (n,) [N m] on the plant over
         ``[t0, t1)`` that the controller does not know (a push, a collision).
+    engine : ``"python"`` (every sample in this readable loop, the oracle), ``"compiled"``
+        (the samples at which nothing is decided in one compiled call per block of
+        :data:`BLOCK` samples, :func:`zonoftc.joints.compiled.run_quiet`; needs the model
+        plant, a :class:`SineReference` and :class:`ComputedTorque`) or ``"auto"`` (compiled
+        when it can). Both draw the same noise; the compiled plant and control use
+        :mod:`zonoftc.robots.dynamics` instead of the robot's own (Pinocchio), equal to
+        rounding.
+    progress : called as ``progress(k, N)`` after each compiled block.
 
     Returns
     -------
@@ -257,10 +356,21 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
     brake_len = 0
     brake_q0, brake_v0 = np.zeros(n), np.zeros(n)
     pair = np.array([np.flatnonzero(layout.joint == j) for j in range(n)])
-    for k in range(N):
+    noise = _NoiseBlocks(rng, noise_bound)
+    quiet = _quiet_runner(model, engine, plant, push, schedule, data, res, base, noise, logs,
+                          readings, selected, at_limit, centers, gens, k_true)
+    k = 0
+    while k < N:
+        if quiet is not None and mode == RUN and k > 0:
+            k = quiet(k, N)  # the compiled samples while nothing is decided
+            use = ~data.scheme.isolated
+            if progress is not None:
+                progress(k, N)
+            if k >= N:
+                break
         t = k * dt
         theta = layout.sensed(data.q, data.tau, data.stiffness)
-        y = layout.quantise(theta, _noise(rng, noise_bound))
+        y = layout.quantise(theta, noise.row(k))
         if k == 0:
             base[:] = y  # the power-on readings: the origin of the scale fault's displacement
         schedule.apply(t, y, y - base, base, res, data.faults)
@@ -281,7 +391,7 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
             else:
                 try:
                     data.bank, ok, a_bound = model.bank.step(data.bank, data.tau, data.last,
-                                                             use)
+                                                             use, guess=data.scheme.a_prev)
                 except NonFiniteError:
                     cause = "no acceleration bound"
                     events.append(JointEvent(t, "stop", cause))
@@ -331,6 +441,7 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
             logs["tau"][k] = 0.0
             q, qd = brake_step(data.q, data.qd, sf.brake_deceleration, dt)
         data.q, data.qd, at_limit[k] = end_stops(robot, q, qd)
+        k += 1
     if off_k < 0 and data.scheme is not None:
         data.scheme, ev = model.scheme.settle(data.scheme, N - 1, dt, final=True)
         events.extend(ev)
@@ -363,9 +474,12 @@ def _supervise(model: LoopModel, data: LoopData, yc: np.ndarray, sel: np.ndarray
         s = sel[j]
         r_q = float(np.abs(bank.generators[s, 0, : bank.counts[s]]).sum())
         p = pair[j]
-        code = supervise_joint(sf, j, float(bank.centers[s, 0]), r_q, float(bank.centers[s, 1]),
-                               float(q_ref[j]), yc[p], ~data.scheme.isolated[p], V[p], armed,
-                               model.dt)
+        iso = data.scheme.isolated
+        code = supervise_joint(sf.q_min[j], sf.q_max[j], sf.speed_limit[j],
+                               sf.position_tolerance, sf.following_error[j],
+                               sf.stop_deceleration[j], float(bank.centers[s, 0]), r_q,
+                               float(bank.centers[s, 1]), float(q_ref[j]), yc[p[0]], yc[p[1]],
+                               not iso[p[0]], not iso[p[1]], V[p[0]], V[p[1]], armed, model.dt)
         if code != sv.STOP_NONE:
             return code, j
     return sv.STOP_NONE, -1

@@ -27,6 +27,12 @@ in E, strictly inside A, so by continuity of qdd in time (continuous dynamics, t
 over the sample) it would stay in A a little longer, and so the state in B(A): a
 contradiction.
 
+Any trial box will do for soundness (only its validation matters), so the first trial is the
+last sample's bound, inflated (``apriori_inflation`` times its radius plus ``apriori_floor``),
+when there is one: the bound moves little from one sample to the next, and one enclosure
+validates it; else, or when it does not validate, the trials start from the enclosure over the
+box reached at zero acceleration.
+
 The zonotope arithmetic of the observer is plain floating point (not outward rounded): its
 rounding errors (~1e-16 relative) are ten orders below the set widths (>= 1e-6); the enclosure
 of the acceleration, where the nonlinearity is, is outward rounded.
@@ -109,15 +115,47 @@ def _out(a, b, c, sign):
 
 @njit(cache=True)
 def _sample_bound(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, start, T, inflation,
-                  floor, iterations, a_lo, a_hi):
+                  floor, iterations, a_lo, a_hi, guess):
     """Compiled :func:`sample_qdd_bound`: start (6, n) the box (q, qd, tau lo/hi rows); writes
-    a_lo, a_hi (n,); returns True when a trial box validated (else a_lo, a_hi are -inf, inf)."""
+    a_lo, a_hi (n,); returns True when a trial box validated (else a_lo, a_hi are -inf, inf).
+    guess (2, n): the last sample's bound (lo, hi rows), the first trial box inflated (NaN:
+    none)."""
     n = mass.shape[0]
     B = start.copy()
     E_lo = np.empty(n)
     E_hi = np.empty(n)
     A_lo = np.zeros(n)
     A_hi = np.zeros(n)
+    warm = True
+    for i in range(n):
+        if not (np.isfinite(guess[0, i]) and np.isfinite(guess[1, i])):
+            warm = False
+    if warm:  # one validation of the last bound, inflated
+        for i in range(n):
+            c = 0.5 * (guess[0, i] + guess[1, i])
+            r = 0.5 * (guess[1, i] - guess[0, i])
+            A_lo[i] = c - inflation * r - floor
+            A_hi[i] = c + inflation * r + floor
+            B[0, i] = _out(start[0, i], T * min(start[2, i], 0.0),
+                           0.5 * T * T * min(A_lo[i], 0.0), -1.0)
+            B[1, i] = _out(start[1, i], T * max(start[3, i], 0.0),
+                           0.5 * T * T * max(A_hi[i], 0.0), 1.0)
+            B[2, i] = _out(start[2, i], T * min(A_lo[i], 0.0), 0.0, -1.0)
+            B[3, i] = _out(start[3, i], T * max(A_hi[i], 0.0), 0.0, 1.0)
+        if enclose_box(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, B, E_lo,
+                       E_hi) == 0:
+            inside = True
+            for i in range(n):
+                if not (E_lo[i] > A_lo[i] and E_hi[i] < A_hi[i]):
+                    inside = False
+            if inside:
+                for i in range(n):
+                    a_lo[i] = E_lo[i]
+                    a_hi[i] = E_hi[i]
+                return True
+        for i in range(n):
+            A_lo[i] = 0.0
+            A_hi[i] = 0.0
     # pass 0 seeds the trial box with the enclosure over the box reached at zero acceleration
     # (the motion T qd is usually far larger than the state box); every later pass validates
     for it in range(iterations + 1):
@@ -175,7 +213,8 @@ def sample_qdd_bound(enc: QddEnclosure, q_lo: np.ndarray, q_hi: np.ndarray, v_lo
     W = np.zeros((tape_rows(n), 2 * n + 2))
     a_lo, a_hi = np.empty(n), np.empty(n)
     _sample_bound(W, *enc.args(), start, options.dt, options.apriori_inflation,
-                  options.apriori_floor, options.apriori_iterations, a_lo, a_hi)
+                  options.apriori_floor, options.apriori_iterations, a_lo, a_hi,
+                  np.full((2, n), np.nan))
     return a_lo, a_hi
 
 
@@ -289,7 +328,7 @@ def _bank_box(c, G, ng, joint, use, n, out):
 @njit(cache=True)
 def _bank_step(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, c, G, ng, joint, V, use,
                tau, tau_r, y, T, inflation, floor, iterations, c_out, G_out, ng_out, ok, a_lo,
-               a_hi):
+               a_hi, guess):
     """One compiled bank step: state box, a-priori bound, prediction and correction.
     Returns 0, 1 (a joint without a sensor in use) or 2 (no acceleration bound)."""
     n = mass.shape[0]
@@ -301,7 +340,7 @@ def _bank_step(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, c, G, ng, j
         start[4, i] = np.nextafter(tau[i] - tau_r[i], -np.inf)
         start[5, i] = np.nextafter(tau[i] + tau_r[i], np.inf)
     if not _sample_bound(W, R0, p0, axis, mass, lever, inertia, arm, fv, grav, start, T,
-                         inflation, floor, iterations, a_lo, a_hi):
+                         inflation, floor, iterations, a_lo, a_hi, guess):
         return 2
     _bank_update(c, G, ng, joint, V, a_lo, a_hi, y, T, c_out, G_out, ng_out, ok)
     return 0
@@ -398,14 +437,15 @@ class JointObserverBank:
         return out[0], out[1], out[2], out[3]
 
     def step(self, state: BankState, tau: Any, readings: Any,
-             use: np.ndarray | None = None, tau_radius: Any = None
+             use: np.ndarray | None = None, tau_radius: Any = None, guess: Any = None
              ) -> tuple[BankState, np.ndarray, tuple[np.ndarray, np.ndarray]]:
         """One sample: predict every set over the sample with torque ``tau`` held, then correct
         each with its sensor's next reading.
 
         Returns (state, consistent (S,) bool, (a_lo, a_hi) the acceleration bound used).
         ``tau_radius`` (n,) widens the torque (the robot's unmodelled friction bound is added
-        in any case).
+        in any case). ``guess`` (2, n): the last sample's acceleration bound (lo, hi), the
+        first trial box (module docstring; NaN or None: none).
         """
         T = self.options.dt
         n = self.robot.n
@@ -423,9 +463,14 @@ class JointObserverBank:
         ok = np.empty(S, dtype=np.bool_)
         a_lo, a_hi = np.empty(n), np.empty(n)
         o = self.options
+        gs = (np.full((2, n), np.nan) if guess is None
+              else np.ascontiguousarray(guess, dtype=np.float64))
+        if gs.shape != (2, n):
+            raise DimensionError(f"guess must be (2, {n}), got {gs.shape}")
         status = _bank_step(self._W, *self._args, state.centers, state.generators, state.counts,
                             self._joint, self._V, u, tau, tr, y, T, o.apriori_inflation,
-                            o.apriori_floor, o.apriori_iterations, c, G, ng, ok, a_lo, a_hi)
+                            o.apriori_floor, o.apriori_iterations, c, G, ng, ok, a_lo, a_hi,
+                            gs)
         if status == 1:
             raise ConfigError("every joint needs at least one sensor in use")
         if status == 2:

@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from numba.extending import register_jitable
+
 from zonoftc import supervision as sv
 from zonoftc.errors import ConfigError
 from zonoftc.robots.base import Robot
@@ -47,6 +49,9 @@ BRAKE_DECELERATION = 12.566
 CATEGORY = sv.STOP_CATEGORY
 
 _INF = np.inf
+
+# the supervision kernel, callable from compiled code as it is (plain Python for the oracle)
+register_jitable(sv.supervise)
 
 
 @dataclass(frozen=True)
@@ -117,31 +122,34 @@ class JointSafety:
         self.following_error_after = float(options.following_error_after)
 
 
-def supervise_joint(safety: JointSafety, j: int, q_hat: float, r_q: float, qd_hat: float,
-                    q_ref: float, y: np.ndarray, y_ok: np.ndarray, y_bound: np.ndarray,
-                    fe_armed: bool, dt: float) -> int:
-    """SLS, SLP and following error of joint j: :func:`zonoftc.supervision.supervise` with the
+@register_jitable
+def supervise_joint(q_min, q_max, speed_limit, tolerance, fe_limit, decel, q_hat, r_q, qd_hat,
+                    q_ref, y_a, y_b, ok_a, ok_b, bound_a, bound_b, fe_armed, dt):
+    """SLS, SLP and following error of one joint: :func:`zonoftc.supervision.supervise` with the
     joint as its first joint; returns the stop code (``supervision.STOP_SPEED``,
-    ``STOP_POSITION``, ``STOP_FOLLOWING``) or ``STOP_NONE``.
+    ``STOP_POSITION``, ``STOP_FOLLOWING``) or ``STOP_NONE``. Scalars only (compiled loops call
+    the same function).
 
-    q_hat, qd_hat : the estimate in the loop [rad, rad/s]; r_q : its position radius [rad];
-    y, y_ok, y_bound (2,) : the joint's two (compensated) readings, whether each sensor is
-    still trusted (not isolated), their bounds [rad]. Every comparison trips on a NaN.
+    q_min, q_max, speed_limit, fe_limit, decel : the joint's limits (:class:`JointSafety`);
+    tolerance : the brake's position tolerance [rad]; q_hat, qd_hat : the estimate in the loop
+    [rad, rad/s]; r_q : its position radius [rad]; q_ref : the reference [rad]; y_a, y_b,
+    ok_a, ok_b, bound_a, bound_b : the joint's two (compensated) readings, whether each sensor
+    is still trusted (not isolated), their bounds [rad]. Every comparison trips on a NaN.
     """
     x_hat = np.array([q_hat, q_hat, qd_hat, qd_hat])  # the second joint: relative 0, at rest
     x_lo = np.array([q_hat - r_q, q_hat - r_q, qd_hat, qd_hat])
     x_hi = np.array([q_hat + r_q, q_hat + r_q, qd_hat, qd_hat])
     x_ref = np.array([q_ref, q_ref, 0.0, 0.0])
-    y4 = np.array([y[0], y[1], 0.0, 0.0])
-    ok4 = np.array([bool(y_ok[0]), bool(y_ok[1]), False, False])
-    bound4 = np.array([y_bound[0], y_bound[1], 0.0, 0.0])
+    y4 = np.array([y_a, y_b, 0.0, 0.0])
+    ok4 = np.array([ok_a, ok_b, False, False])
+    bound4 = np.array([bound_a, bound_b, 0.0, 0.0])
+    joint_of = np.array([0, 0, 1, 1])
     code, _ = sv.supervise(
-        x_hat, x_lo, x_hi, x_ref, y4, ok4, bound4, _JOINT_OF, np.array([safety.q_min[j], -_INF]),
-        np.array([safety.q_max[j], _INF]), np.array([safety.speed_limit[j], _INF]),
-        np.array([safety.position_tolerance, 0.0]),
-        np.array([safety.following_error[j], _INF]), fe_armed,
-        np.array([safety.stop_deceleration[j], 1.0]), dt)
-    return int(code)
+        x_hat, x_lo, x_hi, x_ref, y4, ok4, bound4, joint_of, np.array([q_min, -np.inf]),
+        np.array([q_max, np.inf]), np.array([speed_limit, np.inf]),
+        np.array([tolerance, 0.0]), np.array([fe_limit, np.inf]), fe_armed,
+        np.array([decel, 1.0]), dt)
+    return code
 
 
 _JOINT_OF = np.array([0, 0, 1, 1], dtype=np.int64)

@@ -191,7 +191,7 @@ class JointScheme:
             pair = self._pair[j]
             latched = isolated[pair] & ~by_reading[pair] & ~confirmed[pair]
             explained = confirmed[pair] | (isolated[pair] & by_reading[pair])
-            if contact_on_joint(latched, explained, bool(agree[j])):
+            if latched.all() and contact_on_joint(latched, explained, bool(agree[j])):
                 contact.append(j)
                 events.append(JointEvent(t, "contact", f"q{j + 1}", "estimates left the model "
                                          "while the joint's sensors agree"))
