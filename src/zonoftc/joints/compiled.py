@@ -49,7 +49,8 @@ def run_quiet(k0, k1, dt, noise, chain, bank_args, fault_args, fault_state, sens
     amp, omega_ref, phase, offset, kp, kd, tau_max = control_args
     substeps, push_t0, push_t1, push_tau, ws = plant_args
     q, qd, tau, c, G, ng, last = state
-    (log_q, log_qd, log_qref, log_qhat, log_qdhat, log_tau, log_y, log_sel, log_limit) = logs
+    (log_q, log_qd, log_qref, log_qhat, log_qdhat, log_tau, log_y, log_sel, log_limit, log_alo,
+     log_ahi) = logs
     centers, gens = set_logs
     n = q.shape[0]
     S = joint.shape[0]
@@ -127,6 +128,8 @@ def run_quiet(k0, k1, dt, noise, chain, bank_args, fault_args, fault_state, sens
             log_qdhat[k, j] = qd_hat[j]
             log_tau[k, j] = tau_new[j]
             log_sel[k, j] = selected[j]
+            log_alo[k, j] = a_lo[j]
+            log_ahi[k, j] = a_hi[j]
         for s in range(S):
             log_y[k, s] = y[s]
         if log_sets:

@@ -119,7 +119,8 @@ class JointRunResult:
     stop_k : the stop's sample (-1: none); stop_category : 0 or 1 (-1: none); off_k : the
     sample of power-off (-1: never); escalation : the category-0 cause that ended a brake ("" if
     none); mode (N,) int8: 0 running, 1 braking (category 1), 2 power off; at_limit (N, n) the
-    plant at a hard stop (metrics).
+    plant at a hard stop (metrics); a_lo, a_hi (N, n) the acceleration bound the observers
+    used over the sample ending at each sample (NaN at the first and after power-off).
     """
 
     sensors: tuple[str, ...]
@@ -144,6 +145,8 @@ class JointRunResult:
     escalation: str = ""
     mode: np.ndarray | None = None
     at_limit: np.ndarray | None = None
+    a_lo: np.ndarray | None = None
+    a_hi: np.ndarray | None = None
 
     def events_of(self, kind: str) -> list[JointEvent]:
         return [e for e in self.events if e.kind == kind]
@@ -216,7 +219,7 @@ def _quiet_runner(model: LoopModel, engine: str, plant: str, push: Any,
     t0, t1, ptau = push if push is not None else (np.inf, np.inf, np.zeros(n))
     plant_args = (int(model.plant.substeps), float(t0), float(t1), ptau, workspace(n))
     log_tuple = (logs["q"], logs["qd"], logs["q_ref"], logs["q_hat"], logs["qd_hat"],
-                 logs["tau"], readings, selected, at_limit)
+                 logs["tau"], readings, selected, at_limit, logs["a_lo"], logs["a_hi"])
     g = bank.options.max_generators
     set_logs = (centers, gens) if centers is not None else (np.zeros((1, S, 2)),
                                                             np.zeros((1, S, 2, g)))
@@ -340,7 +343,7 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
                     schedule.initial_state(np.zeros(S)), np.zeros(S))
     base = np.zeros(S)
     logs = {name: np.full((N, n), np.nan) for name in ("q", "qd", "q_ref", "q_hat", "qd_hat",
-                                                       "tau")}
+                                                       "tau", "a_lo", "a_hi")}
     readings = np.full((N, S), np.nan)
     selected = np.full((N, n), -1, dtype=np.int64)
     mode_log = np.zeros(N, dtype=np.int8)
@@ -396,6 +399,7 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
                     cause = "no acceleration bound"
                     events.append(JointEvent(t, "stop", cause))
                 else:
+                    logs["a_lo"][k], logs["a_hi"][k] = a_bound
                     data.scheme, ev = model.scheme.decide(data.scheme, yc, ok, a_bound, dt, k,
                                                           t)
                     events.extend(ev)
