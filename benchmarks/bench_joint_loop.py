@@ -8,7 +8,8 @@ run of each (compile / cache load), ``--repeats`` runs each, interleaved. Prints
 the real-time factor (simulated time / CPU time), the CPU time per sample, and their ratio.
 ``--profile`` adds a cProfile breakdown of a 2 s Python-loop run.
 
-    PYTHONPATH=src python benchmarks/bench_joint_loop.py [--robot panda] [--duration 10] [--repeats 3] [--plant model|mujoco] [--substeps 4]
+    PYTHONPATH=src python benchmarks/bench_joint_loop.py [--robot panda] [--duration 10] \
+        [--repeats 3] [--python-duration 2] [--plant model|mujoco] [--substeps 4]
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def main() -> None:
     rtf = {}
     for eng in engines:
         m = statistics.median(cpu[eng])
-        N = int(round(dur[eng] * 1000)) + 1
+        N = round(dur[eng] * 1000) + 1
         rtf[eng] = dur[eng] / m
         print(f"  {eng:8s}: {dur[eng]:g} s simulated, median CPU {m:.3f} s, real-time factor "
               f"{rtf[eng]:.2f}x, {1e6 * m / N:.0f} us per sample")

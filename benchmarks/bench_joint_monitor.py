@@ -6,7 +6,8 @@ The readings and torques of a healthy closed-loop run (default a Panda on its si
 interleaved; CPU time of the process (time.process_time) per pass after a warm-up pass of
 each. Prints the medians: samples per second, microseconds per step and their ratio.
 
-    PYTHONPATH=src python benchmarks/bench_joint_monitor.py [--robot panda] [--duration 2] [--repeats 3]
+    PYTHONPATH=src python benchmarks/bench_joint_monitor.py [--robot panda] [--duration 2] \
+        [--repeats 3]
 """
 
 from __future__ import annotations

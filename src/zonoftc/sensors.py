@@ -70,7 +70,6 @@ from zonoftc.robot.params import ManipulatorParams
 __all__ = [
     "DEFAULT_PAIRS",
     "FAULT_CODES",
-    "SENSOR_NAME",
     "FAULT_KINDS",
     "HALL_SENSORS",
     "JOINT_OF",
@@ -78,6 +77,7 @@ __all__ = [
     "PAIRS",
     "PHASE_MARGIN",
     "SENSORS",
+    "SENSOR_NAME",
     "TIME_EPS",
     "WINDOW_KINDS",
     "FaultSchedule",

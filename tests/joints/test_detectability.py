@@ -7,8 +7,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from zonoftc.joints import JointFault, JointScheme, SchemeOptions, SineReference, default_layout
-from zonoftc.joints import simulate
+from zonoftc.joints import (
+    JointFault,
+    JointScheme,
+    SchemeOptions,
+    SineReference,
+    default_layout,
+    simulate,
+)
 from zonoftc.joints.detectability import acceleration_width, detectability
 from zonoftc.robots import load_robot
 

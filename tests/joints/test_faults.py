@@ -50,7 +50,7 @@ def test_bias_and_drift_readings_and_isolation(kind, value):
 def test_outage_holds_the_last_healthy_reading():
     lay, res = _run(JointFault("S3L", "outage", T_F))
     s = lay.index("S3L")
-    k_f = int(round(T_F / 1e-3))
+    k_f = round(T_F / 1e-3)
     assert np.all(res.readings[k_f + 1:, s] == res.readings[k_f, s])
     assert [x.subject for x in res.events_of("isolation")] == ["S3L"]
 
@@ -84,7 +84,8 @@ def test_dropout_is_isolated_by_the_reading_test():
     assert np.all(np.isnan(res.readings[res.t > T_F, s]))
     assert np.all(np.isfinite(res.readings[res.t <= T_F, s]))
     iso = res.events_of("isolation")
-    assert [(x.subject, x.detail, x.t) for x in iso] == [("S6M", "reading", pytest.approx(T_F + 1e-3))]
+    assert [(x.subject, x.detail) for x in iso] == [("S6M", "reading")]
+    assert iso[0].t == pytest.approx(T_F + 1e-3)
     assert res.stop == ""
     assert np.all(np.isfinite(res.q_hat))
 
@@ -95,12 +96,12 @@ def test_intermittent_windows_and_spike():
     s = lay.index("S7L")
     for a, b in f.windows:
         inside = (res.t > a + 1e-9) & (res.t <= b + 1e-9)
-        k_a = int(round(a / 1e-3))
+        k_a = round(a / 1e-3)
         assert np.all(res.readings[inside, s] == res.readings[k_a, s])
     spike = JointFault("S7L", "spike", None, times=(0.25,), size=40)
     lay, res = _run(spike)
     e, V = _link_error(lay, res, "S7L")
-    k = int(round(0.25 / 1e-3)) + 1
+    k = round(0.25 / 1e-3) + 1
     res_l = lay.kinds[s].resolution
     assert abs(e[k] - 40 * res_l) <= V + 1e-12
     assert np.all(np.abs(np.delete(e, k)) <= V + 1e-12)
@@ -110,19 +111,19 @@ def test_faults_are_checked_against_the_layout():
     robot = load_robot("ur5")
     lay = default_layout(robot)
     ref = SineReference(robot, np.full(6, 0.1), np.full(6, 1.0))
-    with pytest.raises(ConfigError, match="'S7L' is not in the layout"):
+    with pytest.raises(ConfigError, match=r"'S7L' is not in the layout"):
         simulate(robot, lay, ref, [JointFault("S7L", "bias", 0.1, 1e-3)], 0.01,
                  np.random.default_rng(0))
     crs = load_robot("crs_a465")
     with pytest.raises(ConfigError, match="does not apply to a per-joint layout"):
         simulate(crs, default_layout(crs), SineReference(crs, [0.1, 0.1], [1.0, 1.0]),
                  [JointFault("S1H", "hall_invalid", 0.0)], 0.01, np.random.default_rng(0))
-    with pytest.raises(ConfigError, match="fault.sensor must be a sensor name"):
+    with pytest.raises(ConfigError, match=r"fault\.sensor must be a sensor name"):
         JointFault("S1X", "bias", 0.1, 1e-3)
     # the pair engine's faults stay bound to the CRS A465's four counters
-    with pytest.raises(ConfigError, match="fault.sensor must be one of"):
+    with pytest.raises(ConfigError, match=r"fault\.sensor must be one of"):
         SensorFault("S3L", "bias", 0.1, 1e-3)
-    with pytest.raises(ConfigError, match="fault.sensor must be one of"):
+    with pytest.raises(ConfigError, match=r"fault\.sensor must be one of"):
         FaultSchedule(("S1L", "S1M"), [JointFault("S2L", "bias", 0.1, 1e-3)],
                       np.zeros(2, dtype=np.uint64))
 

@@ -154,7 +154,7 @@ def test_bad_input():
                  0.01, np.random.default_rng(0))
     with pytest.raises(ConfigError, match="fault.kind must be one of"):
         JointFault("S1L", "melt", 0.1)
-    with pytest.raises(ConfigError, match="fault.value is required"):
+    with pytest.raises(ConfigError, match=r"fault\.value is required"):
         JointFault("S1L", "bias", 0.1)
 
 

@@ -67,7 +67,7 @@ def test_sls_trips_a_category_1_brake(panda):
     sf = JointSafety(robot, SafetyOptions(speed_limit=0.5))
     q0, v0 = res.q_hat[0], res.qd_hat[0]
     for k in (10, 50, 100):
-        qb, vb, ab = brake_reference(sf, q0, v0, k * 1e-3)
+        qb, vb, _ = brake_reference(sf, q0, v0, k * 1e-3)
         np.testing.assert_array_equal(res.q_ref[k], qb)
         assert np.all(np.abs(vb) <= np.abs(v0))
     assert np.abs(res.q - res.q_ref)[: res.off_k].max() < 0.01  # it followed the brake

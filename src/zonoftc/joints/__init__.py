@@ -18,10 +18,12 @@ from zonoftc.joints.scheme import JointEvent, JointScheme, SchemeOptions, Scheme
 from zonoftc.joints.control import ComputedTorque, ModelPlant, SineReference
 from zonoftc.joints.mujoco_plant import MujocoPlant
 from zonoftc.joints.safety import JointSafety, SafetyOptions
+from zonoftc.joints.detectability import SensorDetectability, acceleration_width, detectability
+from zonoftc.joints.monitor import JointMonitor, MonitorOutput
 from zonoftc.joints.loop import FAULT_KINDS, JointFault, JointRunResult, LoopData, LoopModel, simulate
 
 __all__ = ["FAULT_KINDS", "KINDS", "BankState", "ComputedTorque", "JointEvent", "JointFault",
-           "JointObserverBank", "JointRunResult", "JointSafety", "JointScheme", "JointSensor", "LoopData",
-           "LoopModel", "ModelPlant", "MujocoPlant", "ObserverOptions", "SafetyOptions", "SchemeOptions", "SchemeState",
-           "SensorKind", "SensorLayout", "SineReference", "default_layout", "sample_qdd_bound",
+           "JointMonitor", "JointObserverBank", "JointRunResult", "JointSafety", "JointScheme", "JointSensor", "LoopData",
+           "LoopModel", "ModelPlant", "MonitorOutput", "MujocoPlant", "ObserverOptions", "SafetyOptions", "SchemeOptions", "SchemeState",
+           "SensorDetectability", "SensorKind", "SensorLayout", "SineReference", "acceleration_width", "default_layout", "detectability", "sample_qdd_bound",
            "simulate"]

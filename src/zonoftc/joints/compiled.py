@@ -16,15 +16,25 @@ runs both on the same seeds and compares events, logs and sets.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from numba import njit
 
+from zonoftc import jitcache
 from zonoftc.joints.observer import _bank_step
 from zonoftc.joints.safety import supervise_joint
 from zonoftc.robots.dynamics import inverse_dynamics, rk4_step
 from zonoftc.sensors import apply_faults
 
 __all__ = ["commit_quiet", "observe_quiet", "run_quiet"]
+
+# the kernels compile in the observer bank, the enclosure, the affine forms, the dynamics, the
+# fault library and the supervision kernels: their cache follows all of these files
+_PKG = Path(__file__).resolve().parents[1]
+jitcache.depends_on(__file__, *(_PKG / f for f in (
+    "joints/observer.py", "robots/enclosure.py", "sets/affine.py", "robots/dynamics.py",
+    "sensors.py", "joints/safety.py", "supervision.py")))
 
 
 @njit(cache=True)
@@ -39,12 +49,12 @@ def run_quiet(k0, k1, dt, noise, chain, bank_args, fault_args, fault_state, sens
     ``logs`` is updated in place for the samples run.
     """
     R0, p0, axis, mass, lever, inertia, arm, fv, grav = chain
-    W, joint, V, tau_r, infl, floor, iters = bank_args
+    joint, V = bank_args[1], bank_args[2]
     kind, ftime, fval, windows, n_win, noise_key = fault_args
     held, noise_n, win_i = fault_state
     sens_joint, motor, k_nom, k_true, res, base, noise_k0 = sensor_args
-    pair, window, tentative, rounding = scheme_args
-    isolated, selected, alarm_since, y_prev, a_prev, isolated_at, confirmed = scheme_state
+    pair = scheme_args[0]
+    isolated, selected, alarm_since = scheme_state[0], scheme_state[1], scheme_state[2]
     enabled, q_min, q_max, speed_limit, tol, fe_limit, decel, fe_after = safety_args
     amp, omega_ref, phase, offset, kp, kd, tau_max = control_args
     substeps, push_t0, push_t1, push_tau, ws = plant_args
@@ -162,7 +172,7 @@ def observe_quiet(k, dt, yc, tau, chain, bank_args, scheme_args, scheme_state, c
     R0, p0, axis, mass, lever, inertia, arm, fv, grav = chain
     W, joint, V, tau_r, infl, floor, iters = bank_args
     pair, window, tentative, rounding = scheme_args
-    isolated, selected, alarm_since, y_prev, a_prev, isolated_at, confirmed = scheme_state
+    isolated, _, alarm_since, y_prev, a_prev, isolated_at, confirmed = scheme_state
     S = yc.shape[0]
     n = pair.shape[0]
     for s in range(S):
@@ -216,7 +226,7 @@ def observe_quiet(k, dt, yc, tau, chain, bank_args, scheme_args, scheme_state, c
 def commit_quiet(yc, scheme_state, c, G, ng, c2, G2, ng2, a_lo, a_hi, alarm_new):
     """Commit a quiet sample of :func:`observe_quiet`: the sets, the reading and bound history,
     the joints' open alarms."""
-    isolated, selected, alarm_since, y_prev, a_prev, isolated_at, confirmed = scheme_state
+    alarm_since, y_prev, a_prev = scheme_state[2], scheme_state[3], scheme_state[4]
     c[:] = c2
     G[:] = G2
     ng[:] = ng2

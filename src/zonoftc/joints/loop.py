@@ -23,14 +23,15 @@ apart, as Pinocchio's ``model`` and ``data``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
 from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from zonoftc import supervision as sv
 from zonoftc.errors import ConfigError, NonFiniteError
+from zonoftc.joints.compiled import run_quiet
 from zonoftc.joints.control import ComputedTorque, ModelPlant, SineReference
 from zonoftc.joints.layout import SensorLayout
 from zonoftc.joints.mujoco_plant import MujocoPlant
@@ -44,8 +45,9 @@ from zonoftc.joints.safety import (
     end_stops,
     supervise_joint,
 )
-from zonoftc.joints.scheme import JointEvent, JointScheme, SchemeOptions, SchemeState
+from zonoftc.joints.scheme import ROUNDING, JointEvent, JointScheme, SchemeOptions, SchemeState
 from zonoftc.robots.base import Robot
+from zonoftc.robots.dynamics import workspace
 from zonoftc.sensors import FAULT_KINDS as SENSOR_FAULT_KINDS
 from zonoftc.sensors import FaultSchedule, SensorFault
 
@@ -194,9 +196,6 @@ def _quiet_runner(model: LoopModel, engine: str, plant: str, push: Any,
     if not able:
         raise ConfigError("engine 'compiled' needs the model plant, a SineReference and "
                           "ComputedTorque")
-    from zonoftc.joints.compiled import run_quiet
-    from zonoftc.robots.dynamics import workspace
-
     robot, lay, bank, sch, sf = model.robot, model.layout, model.bank, model.scheme, model.safety
     n, S, dt = robot.n, len(lay), model.dt
     f64 = np.float64
@@ -207,7 +206,6 @@ def _quiet_runner(model: LoopModel, engine: str, plant: str, push: Any,
     fault_args = (schedule.kind, schedule.time, schedule.value, schedule.windows,
                   schedule.window_count, schedule.noise_key)
     sensor_base = (lay.joint, lay.motor_side, np.asarray(lay.stiffness, f64), k_true, res, base)
-    from zonoftc.joints.scheme import ROUNDING
     scheme_args = (sch._pair, int(sch.options.isolation_window),
                    int(sch.options.tentative_samples), ROUNDING)
     safety_args = (bool(sf.enabled), sf.q_min, sf.q_max, sf.speed_limit,
@@ -235,7 +233,7 @@ def _quiet_runner(model: LoopModel, engine: str, plant: str, push: Any,
                  np.array(bs.centers), np.array(bs.generators), np.array(bs.counts),
                  np.array(data.last, f64))
         k_end = run_quiet(k, end, dt, noise.block, bank._args, bank_args, fault_args,
-                          data.faults, sensor_base + (noise.k0,), scheme_args, scheme_state,
+                          data.faults, (*sensor_base, noise.k0), scheme_args, scheme_state,
                           safety_args, control_args, plant_args, state, log_tuple,
                           centers is not None, set_logs)
         if k_end > k:
@@ -329,7 +327,7 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
                       ComputedTorque(robot) if control is None else control, reference,
                       _plant(robot, plant, substeps), dt,
                       JointSafety(robot, SafetyOptions() if safety is None else safety))
-    N = int(round(duration / dt)) + 1
+    N = round(duration / dt) + 1
     faults = _checked_faults(faults, layout, duration, dt)
     noise_bound = np.array([k.noise for k in layout.kinds])
     res = np.array([k.resolution for k in layout.kinds])

@@ -30,7 +30,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
 from numba.extending import register_jitable
 
 from zonoftc import supervision as sv

@@ -4,8 +4,8 @@ The float counterpart of :mod:`zonoftc.robots.enclosure`'s recursion (the same k
 Newton-Euler equations in the base frame, Luh, Walker & Paul 1980; Featherstone 2008, ch. 5),
 for compiled loops that cannot call Pinocchio: ``tau = M(q) qdd + h(q, qd)`` with
 ``h = C(q, qd) qd + g(q) + f_v qd`` and the armature on M's diagonal, as
-:class:`~zonoftc.robots.Robot`. M is assembled from n Newton-Euler passes at qd = 0 without
-gravity (column j: qdd = e_j), and ``qdd = M^-1 (tau - h)`` is solved by Cholesky. Tested
+:class:`~zonoftc.robots.Robot`. M is assembled by composite rigid bodies (Walker & Orin
+1982) in the base frame, and ``qdd = M^-1 (tau - h)`` is solved by Cholesky. Tested
 against Pinocchio (and the CRS A465's eq. (3)) in tests/robots/test_dynamics.py.
 
 Arguments are the chain arrays of :meth:`zonoftc.robots.enclosure.QddEnclosure.args`:
@@ -160,7 +160,66 @@ def workspace(n: int) -> np.ndarray:
 
 @njit(cache=True, inline="always")
 def _ws_size(n):
-    return 18 * n + 9 * n + 6 * n + 2 * n * n + 12 * n  # forward_dynamics 4n, rk4_step 8n
+    return 18 * n + 9 * n + 6 * n + 2 * n * n + 12 * n  # forward_dynamics 2n, rk4_step 8n
+
+
+@njit(cache=True)
+def _mass_matrix(z, d, e, Iw, mass, arm, M, work):
+    """M (n, n) by composite rigid bodies in the base frame (Walker & Orin 1982): the subtree of
+    joint j, accelerated about z_j at unit rate from rest, needs the force ``F_j = m_C z_j x
+    (c_C - o_j)`` and the moment about the base origin ``A_j = J_C z_j + c_C x F_j`` (J_C its
+    inertia about its centre of mass c_C); ``M_ij = z_i . (A_j - o_i x F_j)`` for i <= j, plus
+    the armature on the diagonal. work (n, 6) holds o_j and the subtree's c_C m_C."""
+    n = mass.shape[0]
+    ox = oy = oz = 0.0
+    for i in range(n):  # joint origins o_i (world)
+        ox += d[i, 0]
+        oy += d[i, 1]
+        oz += d[i, 2]
+        work[i, 0], work[i, 1], work[i, 2] = ox, oy, oz
+    mc = 0.0
+    sx = sy = sz = 0.0  # first moment sum m_b c_b
+    K = np.zeros((3, 3))  # sum Iw_b + m_b S(c_b) about the base origin
+    for j in range(n - 1, -1, -1):
+        cx = work[j, 0] + e[j, 0]
+        cy = work[j, 1] + e[j, 1]
+        cz = work[j, 2] + e[j, 2]
+        m = mass[j]
+        mc += m
+        sx += m * cx
+        sy += m * cy
+        sz += m * cz
+        cc = cx * cx + cy * cy + cz * cz
+        K[0, 0] += Iw[j, 0, 0] + m * (cc - cx * cx)
+        K[1, 1] += Iw[j, 1, 1] + m * (cc - cy * cy)
+        K[2, 2] += Iw[j, 2, 2] + m * (cc - cz * cz)
+        K[0, 1] += Iw[j, 0, 1] - m * cx * cy
+        K[0, 2] += Iw[j, 0, 2] - m * cx * cz
+        K[1, 2] += Iw[j, 1, 2] - m * cy * cz
+        # the subtree's centre of mass and its moment about the base origin: with unit angular
+        # acceleration about z through o, A = K z - m_C ... written with the first moment s:
+        # F = z x (s - m_C o), A = K z - o x (z x s) ... (moment of the point accelerations
+        # z x (p - o) about the base origin, summed over the subtree's mass)
+        zx, zy, zz = z[j, 0], z[j, 1], z[j, 2]
+        px, py, pz = work[j, 0], work[j, 1], work[j, 2]
+        # F = z x (s - m o)
+        rx, ry, rz = sx - mc * px, sy - mc * py, sz - mc * pz
+        Fx, Fy, Fz = _cx(zx, zy, zz, rx, ry, rz)
+        # A = K z - (z x s_o) terms: sum m p x (z x (p - o)) = K z (about origin, rotational
+        # part included) - sum m p x (z x o) = K z - s x (z x o)
+        Kz0 = K[0, 0] * zx + K[0, 1] * zy + K[0, 2] * zz
+        Kz1 = K[0, 1] * zx + K[1, 1] * zy + K[1, 2] * zz
+        Kz2 = K[0, 2] * zx + K[1, 2] * zy + K[2, 2] * zz
+        ux, uy, uz = _cx(zx, zy, zz, px, py, pz)
+        vx, vy, vz = _cx(sx, sy, sz, ux, uy, uz)
+        Ax, Ay, Az = Kz0 - vx, Kz1 - vy, Kz2 - vz
+        for i in range(j + 1):
+            ox, oy, oz = work[i, 0], work[i, 1], work[i, 2]
+            wx, wy, wz = _cx(ox, oy, oz, Fx, Fy, Fz)
+            v = z[i, 0] * (Ax - wx) + z[i, 1] * (Ay - wy) + z[i, 2] * (Az - wz)
+            M[i, j] = v
+            M[j, i] = v
+        M[j, j] += arm[j]
 
 
 @njit(cache=True)
@@ -189,19 +248,10 @@ def forward_dynamics(R0, p0, axis, mass, lever, inertia, arm, fv, grav, q, qd, t
     o += n
     zero = ws[o:o + n]
     o += n
-    col = ws[o:o + n]
-    o += n
-    zq = ws[o:o + n]
     kinematics(R0, p0, axis, lever, inertia, q, R, z, d, e, Iw)
     zero[:] = 0.0
-    zq[:] = 0.0
     _newton_euler(z, d, e, Iw, mass, arm, fv, grav, qd, zero, True, True, h, work)
-    for j in range(n):
-        zero[j] = 1.0
-        _newton_euler(z, d, e, Iw, mass, arm, fv, grav, zq, zero, False, False, col, work)
-        zero[j] = 0.0
-        for i in range(n):
-            M[i, j] = col[i]
+    _mass_matrix(z, d, e, Iw, mass, arm, M, work)
     for i in range(n):  # Cholesky M = L L^T (M symmetric: its lower triangle)
         for j in range(i + 1):
             s = M[i, j] if i >= j else M[j, i]
@@ -226,7 +276,7 @@ def rk4_step(R0, p0, axis, mass, lever, inertia, arm, fv, grav, q, qd, tau, dt, 
     :class:`zonoftc.joints.ModelPlant`, in place on q, qd); ws of :func:`workspace`."""
     n = q.shape[0]
     h = dt / substeps
-    base = 18 * n + 9 * n + 6 * n + 2 * n * n + 4 * n
+    base = 18 * n + 9 * n + 6 * n + 2 * n * n + 2 * n
     k1v = ws[base:base + n]
     k2v = ws[base + n:base + 2 * n]
     k3v = ws[base + 2 * n:base + 3 * n]
