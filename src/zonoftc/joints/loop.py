@@ -10,12 +10,16 @@
 2. the compensated readings (motor side minus the nominal deflection of the applied torque);
 3. the observer bank's step over the last sample (``use`` = the sensors not isolated), the
    scheme's decisions (:class:`~zonoftc.joints.scheme.JointScheme`);
-4. per joint the selected sensor's estimate (the centre of its set), the computed torque;
-5. the plant's step with the torque held.
+4. the fail-safe layer (:mod:`zonoftc.joints.safety`): the supervision of every joint, the
+   category-1 brake's reference after a trip, power off after a category-0 stop or the brake;
+5. per joint the selected sensor's estimate (the centre of its set), the computed torque;
+6. the plant's step with the torque held (after power off: the brakes), the end stops.
 
 Decisions use readings and torques only; the plant's state (the truth) and the fault schedule
-are used to make readings and for the logs. At a stop the run ends (the category-0/1 stop's
-braking is the safety layer's, not modelled here): the result's logs end at the stop's sample.
+are used to make readings and for the logs. A run goes on to its end after a stop (the arm
+braked, then held). The samples at which nothing is decided can run compiled
+(:mod:`zonoftc.joints.compiled`, ``engine=``); this loop runs every other sample and is the
+oracle of the compiled one.
 
 The constant model (:class:`LoopModel`) and the working data (:class:`LoopData`) are kept
 apart, as Pinocchio's ``model`` and ``data``.
