@@ -78,3 +78,11 @@ def test_the_engine_is_checked():
     with pytest.raises(ConfigError, match="needs the model plant"):
         simulate(robot, lay, ref, [], 0.01, np.random.default_rng(0), engine="compiled",
                  plant="mujoco")
+
+
+def test_a_push_agrees():
+    tau = np.zeros(7)
+    tau[1] = 80.0
+    py, co = _pair("panda", [], 0.5, 4, from_rest=False, external_torque=(0.3, 0.4, tau))
+    assert py.events_of("contact")
+    _same(py, co)

@@ -7,7 +7,14 @@ import numpy as np
 import pytest
 
 from zonoftc import supervision as sv
-from zonoftc.joints import JointSafety, SafetyOptions, SineReference, default_layout, simulate
+from zonoftc.joints import (
+    JointFault,
+    JointSafety,
+    SafetyOptions,
+    SineReference,
+    default_layout,
+    simulate,
+)
 from zonoftc.joints.safety import brake_reference, brake_samples, supervise_joint
 from zonoftc.robots import load_robot
 
@@ -139,3 +146,18 @@ def test_supervise_joint_at_its_boundaries(panda):
     fe = sf.following_error[j]
     assert sup(0.0, 0.0, q_ref=fe * (1 - 1e-9)) == sv.STOP_NONE
     assert sup(0.0, 0.0, q_ref=fe * (1 + 1e-9)) == sv.STOP_FOLLOWING
+
+
+def test_a_category_0_cause_during_the_brake_escalates_it(panda):
+    robot, lay = panda
+    ref = SineReference(robot, np.full(7, 0.3), np.full(7, 2.0), np.zeros(7))
+    # SLS trips at the first sample (0.6 rad/s > 0.5); both sensors of joint 3 lose their
+    # readings during the brake: no healthy sensor, category 0
+    faults = [JointFault("S3L", "dropout", 0.05), JointFault("S3M", "dropout", 0.05)]
+    res = simulate(robot, lay, ref, faults, 0.4, np.random.default_rng(3), from_rest=False,
+                   safety=SafetyOptions(speed_limit=0.5))
+    assert res.stop == "safely-limited speed exceeded on joint 1" and res.stop_category == 1
+    assert res.escalation == "no healthy sensor on joint 3"
+    assert res.t[res.off_k] == pytest.approx(0.051)
+    assert [e.subject for e in res.events_of("stop")][-1].startswith("brake escalated")
+    assert np.all(res.mode[res.off_k:] == 2) and np.all(res.mode[1:res.off_k] == 1)
