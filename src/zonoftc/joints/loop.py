@@ -276,6 +276,73 @@ def _plant(robot: Robot, kind: str, substeps: int) -> ModelPlant | MujocoPlant:
     raise ConfigError(f"plant must be 'model' or 'mujoco', got {kind!r}")
 
 
+def _read(layout: SensorLayout, data: LoopData, noise: _NoiseBlocks, schedule: FaultSchedule,
+          base: np.ndarray, res: np.ndarray, k: int, t: float) -> np.ndarray:
+    """Step 1 of sample k: every sensor's reading (S,) of the plant state, faults applied."""
+    theta = layout.sensed(data.q, data.tau, data.stiffness)
+    y = layout.quantise(theta, noise.row(k))
+    if k == 0:
+        base[:] = y  # the power-on readings: the origin of the scale fault's displacement
+    schedule.apply(t, y, y - base, base, res, data.faults)
+    return y
+
+
+def _seed_sequence(rng: np.random.Generator):
+    """The SeedSequence of ``rng``'s bit generator (None if it has none)."""
+    return getattr(getattr(rng, "bit_generator", None), "seed_seq", None)
+
+
+def _loop_model(robot: Robot, layout: SensorLayout, reference: SineReference, dt: float,
+                obs: ObserverOptions, scheme: SchemeOptions | None,
+                control: ComputedTorque | None, plant: str, substeps: int,
+                safety: SafetyOptions | None) -> LoopModel:
+    """The constants of a run (:class:`LoopModel`), the options' defaults filled in."""
+    if obs.dt != dt:
+        raise ConfigError(f"observer.dt {obs.dt} differs from dt {dt}")
+    return LoopModel(robot, layout, JointObserverBank(robot, layout.sensors, obs),
+                     JointScheme(layout, SchemeOptions() if scheme is None else scheme),
+                     ComputedTorque(robot) if control is None else control, reference,
+                     _plant(robot, plant, substeps), dt,
+                     JointSafety(robot, SafetyOptions() if safety is None else safety))
+
+
+def _allocate_logs(N: int, n: int, S: int, g: int) -> tuple:
+    """The per-sample logs of a run of N samples (time-major); the sets' logs when g >= 0."""
+    logs = {name: np.full((N, n), np.nan) for name in ("q", "qd", "q_ref", "q_hat", "qd_hat",
+                                                       "tau", "a_lo", "a_hi")}
+    centers = np.full((N, S, 2), np.nan) if g >= 0 else None
+    gens = np.zeros((N, S, 2, g)) if g >= 0 else None
+    return (logs, np.full((N, S), np.nan), np.full((N, n), -1, dtype=np.int64),
+            np.zeros(N, dtype=np.int8), np.zeros((N, n), dtype=np.bool_), centers, gens)
+
+
+def _observe_and_decide(model: LoopModel, data: LoopData, yc: np.ndarray, use: np.ndarray,
+                        k: int, qd0: np.ndarray, initial_speed_bound: float,
+                        events: list[JointEvent], logs: dict[str, np.ndarray]) -> str:
+    """Step 3 of sample k: the observer bank over the last sample and the scheme's decisions
+    on the compensated readings ``yc`` (S,); returns a category-0 cause ("" if none)."""
+    dt = model.dt
+    t = k * dt
+    # a reading of no value (NaN) or an invalid one (inf) never reaches an observer:
+    # the scheme isolates its sensor (reading test); the observer is fed its last one
+    data.last = np.where(np.isfinite(yc), yc, data.last)
+    if data.bank is None:
+        data.bank = model.bank.initial_state(yc, qd0 - initial_speed_bound,
+                                             qd0 + initial_speed_bound)
+        data.scheme = model.scheme.initial_state(yc)
+        return ""
+    try:
+        data.bank, ok, a_bound = model.bank.step(data.bank, data.tau, data.last, use,
+                                                 guess=data.scheme.a_prev)
+    except NonFiniteError:
+        events.append(JointEvent(t, "stop", "no acceleration bound"))
+        return "no acceleration bound"
+    logs["a_lo"][k], logs["a_hi"][k] = a_bound
+    data.scheme, ev = model.scheme.decide(data.scheme, yc, ok, a_bound, dt, k, t)
+    events.extend(ev)
+    return data.scheme.stop
+
+
 def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
              faults: tuple[SensorFault, ...] | list[SensorFault], duration: float,
              rng: np.random.Generator, *, from_rest: bool = True, dt: float = 1e-3,
@@ -322,15 +389,10 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
     if not (np.isfinite(duration) and duration > 0):
         raise ConfigError(f"duration must be > 0, got {duration}")
     obs = ObserverOptions(dt=dt) if observer is None else observer
-    if obs.dt != dt:
-        raise ConfigError(f"observer.dt {obs.dt} differs from dt {dt}")
     n, S = robot.n, len(layout)
     push = _external(external_torque, n)
-    model = LoopModel(robot, layout, JointObserverBank(robot, layout.sensors, obs),
-                      JointScheme(layout, SchemeOptions() if scheme is None else scheme),
-                      ComputedTorque(robot) if control is None else control, reference,
-                      _plant(robot, plant, substeps), dt,
-                      JointSafety(robot, SafetyOptions() if safety is None else safety))
+    model = _loop_model(robot, layout, reference, dt, obs, scheme, control, plant, substeps,
+                        safety)
     N = round(duration / dt) + 1
     faults = _checked_faults(faults, layout, duration, dt)
     noise_bound = np.array([k.noise for k in layout.kinds])
@@ -344,19 +406,10 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
     data = LoopData(qr0.copy(), qd0.copy(), np.zeros(n), k_true, None, None,
                     schedule.initial_state(np.zeros(S)), np.zeros(S))
     base = np.zeros(S)
-    logs = {name: np.full((N, n), np.nan) for name in ("q", "qd", "q_ref", "q_hat", "qd_hat",
-                                                       "tau", "a_lo", "a_hi")}
-    readings = np.full((N, S), np.nan)
-    selected = np.full((N, n), -1, dtype=np.int64)
-    mode_log = np.zeros(N, dtype=np.int8)
-    at_limit = np.zeros((N, n), dtype=np.bool_)
-    g = obs.max_generators
-    centers = np.full((N, S, 2), np.nan) if log_sets else None
-    gens = np.zeros((N, S, 2, g)) if log_sets else None
+    logs, readings, selected, mode_log, at_limit, centers, gens = _allocate_logs(
+        N, n, S, obs.max_generators if log_sets else -1)
     events: list[JointEvent] = []
-    use = np.ones(S, dtype=np.bool_)
-    sf = model.safety
-    mode = RUN
+    use, sf, mode = np.ones(S, dtype=np.bool_), model.safety, RUN
     stop, stop_k, stop_cat, off_k, escalation = "", -1, -1, -1, ""
     brake_len = 0
     brake_q0, brake_v0 = np.zeros(n), np.zeros(n)
@@ -374,39 +427,16 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
             if k >= N:
                 break
         t = k * dt
-        theta = layout.sensed(data.q, data.tau, data.stiffness)
-        y = layout.quantise(theta, noise.row(k))
-        if k == 0:
-            base[:] = y  # the power-on readings: the origin of the scale fault's displacement
-        schedule.apply(t, y, y - base, base, res, data.faults)
-        readings[k] = y
+        readings[k] = y = _read(layout, data, noise, schedule, base, res, k, t)
         logs["q"][k], logs["qd"][k] = data.q, data.qd
         q_ref, qd_ref, qdd_ref = reference.at(t)
         logs["q_ref"][k] = q_ref
         cause = ""  # a category-0 cause at this sample
         if mode != OFF:
             yc = layout.compensate(y, data.tau)
-            # a reading of no value (NaN) or an invalid one (inf) never reaches an observer:
-            # the scheme isolates its sensor (reading test); the observer is fed its last one
-            data.last = np.where(np.isfinite(yc), yc, data.last)
-            if data.bank is None:
-                data.bank = model.bank.initial_state(yc, qd0 - initial_speed_bound,
-                                                     qd0 + initial_speed_bound)
-                data.scheme = model.scheme.initial_state(yc)
-            else:
-                try:
-                    data.bank, ok, a_bound = model.bank.step(data.bank, data.tau, data.last,
-                                                             use, guess=data.scheme.a_prev)
-                except NonFiniteError:
-                    cause = "no acceleration bound"
-                    events.append(JointEvent(t, "stop", cause))
-                else:
-                    logs["a_lo"][k], logs["a_hi"][k] = a_bound
-                    data.scheme, ev = model.scheme.decide(data.scheme, yc, ok, a_bound, dt, k,
-                                                          t)
-                    events.extend(ev)
-                    use = ~data.scheme.isolated
-                    cause = data.scheme.stop
+            cause = _observe_and_decide(model, data, yc, use, k, qd0, initial_speed_bound,
+                                        events, logs)
+            use = ~data.scheme.isolated
             if log_sets:
                 centers[k] = data.bank.centers
                 gens[k] = data.bank.generators
@@ -448,11 +478,11 @@ def simulate(robot: Robot, layout: SensorLayout, reference: SineReference,
             q, qd = brake_step(data.q, data.qd, sf.brake_deceleration, dt)
         data.q, data.qd, at_limit[k] = end_stops(robot, q, qd)
         k += 1
-    if off_k < 0 and data.scheme is not None:
+    if off_k < 0 and data.scheme is not None:  # the run's end: the tentative isolations stand
         data.scheme, ev = model.scheme.settle(data.scheme, N - 1, dt, final=True)
         events.extend(ev)
     events.sort(key=lambda e: e.t)  # stable: isolations are reported when confirmed
-    seed = getattr(getattr(rng, "bit_generator", None), "seed_seq", None)
+    seed = _seed_sequence(rng)
     return JointRunResult(
         sensors=layout.names, t=np.arange(N) * dt, **logs, readings=readings,
         selected=selected, events=tuple(events), stop=stop,
