@@ -21,6 +21,8 @@ import numpy as np
 
 from zonoftc.errors import DimensionError, NonFiniteError
 from zonoftc.robot.dynamics import _vector
+from zonoftc.robot.equations import (bias_terms, inverse_mass_terms, lpv_rows_terms,
+                                   mass_matrix_terms)
 from zonoftc.robot.params import ManipulatorParams
 
 __all__ = ["N_THETA", "QuasiLPVModel", "sample_envelope"]
@@ -67,33 +69,11 @@ class QuasiLPVModel:
 
         With ``sin=np.sin, cos=np.cos, sinc=_sinc_array`` the same formulas on arrays
         (:meth:`scheduling_batch`)."""
-        b1, b2, b3, b4, b5, b6, b7, b8, b9 = self._b
         d = x1 - x0
-        s = sin(d)
-        c = cos(d)
-        b3c = b3 * c
-        d11, d12, d21, d22 = b1 + b3c, b2 + b3c, b3c - b8, b7  # eq. (4)
-        det = d11 * d22 - d12 * d21
-        i11, i12, i21, i22 = d22 / det, -d12 / det, -d21 / det, d11 / det
-        S1 = sinc(x0)
-        S2 = sinc(x1)
-        # G = [[-b5 S1, -b4 S2], [0, -b4 S2]]  so that g~ = G q~
-        g11, g12, g21, g22 = -b5 * S1, -b4 * S2, 0.0, -b4 * S2
-        # N = [[b6 + b3 s v1, -b3 s v2], [b3 s v1 - b9, b9]]  so that c~ + tau~_f = N dq~
-        n11, n12, n21, n22 = b6 + b3 * s * v1, -b3 * s * v2, b3 * s * v1 - b9, b9
-        mg = (
-            -(i11 * g11 + i12 * g21),
-            -(i11 * g12 + i12 * g22),
-            -(i21 * g11 + i22 * g21),
-            -(i21 * g12 + i22 * g22),
-        )
-        mn = (
-            -(i11 * n11 + i12 * n21),
-            -(i11 * n12 + i12 * n22),
-            -(i21 * n11 + i22 * n21),
-            -(i21 * n12 + i22 * n22),
-        )
-        return (i11, i12, i21, i22), mg, mn
+        # eqs. (4)-(7) with the factorisation of PAPER.md (zonoftc.robot.equations)
+        inv = inverse_mass_terms(self._b, cos(d))
+        mg, mn = lpv_rows_terms(self._b, sin(d), sinc(x0), sinc(x1), v1, v2, *inv)
+        return inv, mg, mn
 
     def _theta(self, x: np.ndarray) -> np.ndarray:
         inv, mg, mn = self._blocks(float(x[0]), float(x[1]), float(x[2]), float(x[3]))
@@ -195,21 +175,21 @@ class QuasiLPVModel:
         J : ndarray, shape (4, 4)
             ``d xdot / d x`` with ``xdot = [dq~, D~^{-1} r]``, ``r = tau - c~ - g~ - tau~_f``;
             ``d(D^{-1} r)/dx_j = D^{-1} (dr/dx_j - dD/dx_j D^{-1} r)``.
+
+        D~ and r are those of :mod:`zonoftc.robot.equations`; the partial derivatives dr/dx and
+        dD~/dx are written out here (a derivative is a different quantity; the tests hold them to
+        the jets of :mod:`zonoftc.estimation.jets`, which differentiate the one expression).
         """
         x = _vector("x", x, 4)
         tau = _vector("tau", tau, 2)
-        b1, b2, b3, b4, b5, b6, b7, b8, b9 = self._b
+        b3, b4, b5, b6, b9 = self._b[2], self._b[3], self._b[4], self._b[5], self._b[8]
         q1, q2, v1, v2 = (float(v) for v in x)
         s = math.sin(q2 - q1)
         c = math.cos(q2 - q1)
-        D = np.array([[b1 + b3 * c, b2 + b3 * c], [b3 * c - b8, b7]])
-        r = np.array(
-            [
-                tau[0]
-                - (b3 * s * (v1 * v1 - v2 * v2) - b4 * math.sin(q2) - b5 * math.sin(q1) + b6 * v1),
-                tau[1] - (b3 * s * v1 * v1 - b4 * math.sin(q2) + b9 * (v2 - v1)),
-            ]
-        )
+        d11, d12, d21, d22 = mass_matrix_terms(self._b, c)  # eq. (4)
+        D = np.array([[d11, d12], [d21, d22]])
+        n1, n2 = bias_terms(self._b, s, math.sin(q1), math.sin(q2), v1, v2)
+        r = np.array([tau[0] - n1, tau[1] - n2])  # eq. (3)
         Dinv = np.linalg.inv(D)
         a = Dinv @ r
         dD_dc = b3 * np.array([[1.0, 1.0], [1.0, 0.0]])

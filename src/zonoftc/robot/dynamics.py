@@ -11,7 +11,8 @@ Row 2 is the Euler-Lagrange equation of q~2 and row 1 the sum of both (virtual w
 tau1 dq1 + tau2 dq2 = (tau1 - tau2) dq~1 + tau2 dq~2), hence D~ is not symmetric; the symmetric
 Lagrangian inertia matrix in absolute coordinates is ``[[1, -1], [0, 1]] @ D~``.
 
-The public methods validate their inputs; the module-level functions ``_f``, ``_step`` and
+The equations themselves are those of :mod:`zonoftc.robot.equations` (written once over a number
+type). The public methods validate their inputs; the module-level functions ``_f``, ``_step`` and
 ``_rk4`` are the unchecked fast paths for the simulator's inner loop (plain Python floats, no
 array allocation per stage).
 """
@@ -24,6 +25,7 @@ from numbers import Integral
 import numpy as np
 
 from zonoftc.errors import DimensionError, NonFiniteError
+from zonoftc.robot.equations import forward_dynamics, inverse_terms, mass_matrix_terms
 from zonoftc.robot.params import ManipulatorParams
 
 __all__ = ["DEFAULT_SUBSTEPS", "Manipulator", "absolute_to_joint", "joint_to_absolute"]
@@ -82,22 +84,9 @@ def absolute_to_joint(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _f(b: tuple[float, ...], x0: float, x1: float, v1: float, v2: float, t1: float, t2: float):
-    """Unchecked right-hand side of eq. (3): returns (a1, a2) the absolute accelerations."""
-    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b
-    d = x1 - x0
-    s = math.sin(d)
-    c = math.cos(d)
-    b3c = b3 * c
-    # r = tau - c~ - g~ - tau~_f   (eq. 4, c~ with squared velocities per PAPER.md)
-    sin2 = math.sin(x1)
-    r1 = t1 - (b3 * s * (v1 * v1 - v2 * v2) - b4 * sin2 - b5 * math.sin(x0) + b6 * v1)
-    r2 = t2 - (b3 * s * v1 * v1 - b4 * sin2 + b9 * (v2 - v1))
-    # D~ = [[b1 + b3 c, b2 + b3 c], [b3 c - b8, b7]]   (eq. 4)
-    d11 = b1 + b3c
-    d12 = b2 + b3c
-    d21 = b3c - b8
-    det = d11 * b7 - d12 * d21
-    return (b7 * r1 - d12 * r2) / det, (d11 * r2 - d21 * r1) / det
+    """Unchecked right-hand side of eq. (3): returns (a1, a2) the absolute accelerations
+    (:func:`zonoftc.robot.equations.forward_dynamics`)."""
+    return forward_dynamics(b, x0, x1, v1, v2, t1, t2)  # eq. (3)
 
 
 def _rk4(
@@ -197,9 +186,8 @@ class Manipulator:
             Not symmetric (rows are the relative joint equations).
         """
         x = _vector("x", x, 4)
-        b1, b2, b3, _, _, _, b7, b8, _ = self._b
-        b3c = b3 * math.cos(x[1] - x[0])
-        return np.array([[b1 + b3c, b2 + b3c], [b3c - b8, b7]])  # eq. (4)
+        d11, d12, d21, d22 = mass_matrix_terms(self._b, math.cos(x[1] - x[0]))  # eq. (4)
+        return np.array([[d11, d12], [d21, d22]])
 
     def bias_torque(self, x: np.ndarray) -> np.ndarray:
         """c~ + g~ + tau~_f of eq. (4), shape (2,) [N m]."""
@@ -268,18 +256,12 @@ class Manipulator:
             raise DimensionError(f"QDD must be ({X.shape[0]}, 2), got {QDD.shape}")
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(QDD))):
             raise NonFiniteError("X and QDD must be finite")
-        b1, b2, b3, b4, b5, b6, b7, b8, b9 = self._b
         q1, q2, v1, v2 = X.T
         a1, a2 = QDD.T
-        s = np.sin(q2 - q1)
-        c = np.cos(q2 - q1)
-        sin2 = np.sin(q2)
+        d = q2 - q1
         tau = np.empty((X.shape[0], 2))
-        # eq. (3) with D~, c~, g~, tau~_f of eq. (4) (c~ with squared velocities, PAPER.md)
-        tau[:, 0] = ((b1 + b3 * c) * a1 + (b2 + b3 * c) * a2 + b3 * s * (v1 * v1 - v2 * v2)
-                     - b4 * sin2 - b5 * np.sin(q1) + b6 * v1)
-        tau[:, 1] = ((b3 * c - b8) * a1 + b7 * a2 + b3 * s * v1 * v1 - b4 * sin2
-                     + b9 * (v2 - v1))
+        tau[:, 0], tau[:, 1] = inverse_terms(  # eq. (3)
+            self._b, np.sin(d), np.cos(d), np.sin(q1), np.sin(q2), v1, v2, a1, a2)
         return tau
 
     def step(
