@@ -1,8 +1,8 @@
 """Second-order jets of the arm's model, over a number type: floats, arb balls, interval arrays.
 
-The dynamics of eq. (3) are written once (:func:`_model_jets`: f0, D̃⁻¹ and the velocity rows
-of A_ss, with their gradients and Hessians with respect to the absolute state of eq. 2) and
-evaluated on whatever number the components are: floats (:func:`model_derivatives`, the exact
+The dynamics of eq. (3), written once in :mod:`zonoftc.robot.equations`, are evaluated on jets
+(:func:`_model_jets`: f0, D̃⁻¹ and the velocity rows of A_ss, with their gradients and Hessians
+with respect to the absolute state of eq. 2) whatever number the components are: floats (:func:`model_derivatives`, the exact
 derivatives of the adversarial tests), python-flint ``arb`` balls, or the outward-rounded
 interval arrays :class:`_Iv` vectorised over the cells of :mod:`zonoftc.estimation.model_bounds`
 (:func:`_iv_jets`).
@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from zonoftc.errors import ConfigError
+from zonoftc.robot.equations import bias_terms, inverse_mass_terms, lpv_rows_terms
 
 __all__ = ["model_derivatives"]
 
@@ -108,6 +109,12 @@ class _Jet:
         h = tuple(f1 * self.h[i] + f2 * self.g[k] * self.g[m] for i, (k, m) in enumerate(_PAIRS))
         return _Jet(f0, g, h)
 
+    def __truediv__(self, o):
+        return self * o.inv() if isinstance(o, _Jet) else self * (1 / o)
+
+    def __rtruediv__(self, o):  # o / self, o a number
+        return self.inv() * o
+
     def inv(self):
         v = 1 / self.v
         return self.compose(v, -v * v, 2 * v * v * v)
@@ -134,10 +141,10 @@ def _model_jets(b, q1, q2, v1, v2, zero):
 
     ``q1, q2, v1, v2``: relative coordinates (arb balls or floats); the jets are taken with
     respect to the absolute state ``x = [q1, q1 + q2, v1, v1 + v2]`` (eq. 2). The expressions
-    are those of eq. (3)-(4) (``QuasiLPVModel.jacobian``) and of the factorisation of
-    ``QuasiLPVModel._blocks``.
+    are those of :mod:`zonoftc.robot.equations` (eqs. 3-4 and the factorisation of the
+    quasi-LPV rows), evaluated on jets; the angle difference ``q~2 - q~1`` enters as the relative
+    ``q2`` so that interval components keep its dependency.
     """
-    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b
     one = zero + 1
     e = [tuple(one if i == j else zero for i in range(4)) for j in range(4)]
     X0 = _Jet.var(q1, e[0], zero)
@@ -146,24 +153,12 @@ def _model_jets(b, q1, q2, v1, v2, zero):
     V1 = _Jet.var(v1, e[2], zero)
     V2 = _Jet.var(v1 + v2, e[3], zero)
     s, c = d.sin(), d.cos()
-    b3c = c * b3
-    d11, d12, d21 = b3c + b1, b3c + b2, b3c - b8
-    det = d11 * b7 - d12 * d21
-    idet = det.inv()
-    i11, i12, i21, i22 = idet * b7, -(d12 * idet), -(d21 * idet), d11 * idet
-    sx0, sx1 = X0.sin(), X1.sin()
-    bs = s * b3
-    n1 = bs * (V1 * V1 - V2 * V2) - sx1 * b4 - sx0 * b5 + V1 * b6
-    n2 = bs * (V1 * V1) - sx1 * b4 + (V2 - V1) * b9
+    # eqs. (3)-(4) and the quasi-LPV rows, zonoftc.robot.equations over jets
+    i11, i12, i21, i22 = inverse_mass_terms(b, c)
+    n1, n2 = bias_terms(b, s, X0.sin(), X1.sin(), V1, V2)
     f0 = (-(i11 * n1 + i12 * n2), -(i21 * n1 + i22 * n2))
-    S1, S2 = X0.sinc(), X1.sinc()
-    g11, g12 = S1 * (-b5), S2 * (-b4)
-    g22 = S2 * (-b4)
-    n11, n12, n21 = bs * V1 + b6, -(bs * V2), bs * V1 - b9
-    A = (
-        (-(i11 * g11), -(i11 * g12 + i12 * g22), -(i11 * n11 + i12 * n21), -(i11 * n12 + i12 * b9)),
-        (-(i21 * g11), -(i21 * g12 + i22 * g22), -(i21 * n11 + i22 * n21), -(i21 * n12 + i22 * b9)),
-    )
+    mg, mn = lpv_rows_terms(b, s, X0.sinc(), X1.sinc(), V1, V2, i11, i12, i21, i22)
+    A = ((mg[0], mg[1], mn[0], mn[1]), (mg[2], mg[3], mn[2], mn[3]))
     return f0, ((i11, i12), (i21, i22)), A
 
 

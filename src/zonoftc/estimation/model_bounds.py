@@ -51,6 +51,7 @@ import numpy as np
 
 from zonoftc.errors import ConfigError
 from zonoftc.estimation.jets import _ball, _Iv, _iv_jets, _up
+from zonoftc.robot.equations import forward_dynamics_over
 from zonoftc.robot.params import ManipulatorParams
 
 __all__ = [
@@ -69,7 +70,8 @@ __all__ = [
 _log = logging.getLogger(__name__)
 
 #: Bumped whenever the computation of the cached bounds changes (part of the cache key).
-BOUNDS_CODE_VERSION = "3"  # 2: second enclosure of J0 − A_ss; 3: the widened envelope
+BOUNDS_CODE_VERSION = "4"  # 2: second enclosure of J0 − A_ss; 3: the widened envelope;
+# 4: the jets evaluate robot/equations (c~ rounded as the plant rounds it, (b3 s dq~1) dq~1)
 #: How far the envelope of the bounds reaches beyond the arm's limits (relative coordinates):
 #: the bounds must hold on the whole hull of every healthy observer set, not only at the true
 #: state, and the run-time guard (:func:`zonoftc.supervision.guard_violation`) checks each
@@ -419,6 +421,15 @@ def envelope_bounds(
     return result
 
 
+
+def _sin(z):
+    return z.sin()
+
+
+def _cos(z):
+    return z.cos()
+
+
 # ------------------------------------------------------------------- model-derived Ω
 @dataclass(frozen=True)
 class OmegaBound:
@@ -435,17 +446,10 @@ class OmegaBound:
 
 
 def _f_series(b, x, u):
-    """Vector field of eq. (3) on arb_series (or arb) arguments: [v1, v2, a1, a2]."""
-    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b
+    """Vector field of eq. (3) on arb_series (or arb) arguments: [v1, v2, a1, a2]
+    (:func:`zonoftc.robot.equations.forward_dynamics_over` with their own sin and cos)."""
     x0, x1, v1, v2 = x
-    d = x1 - x0
-    s, c = d.sin(), d.cos()
-    d11, d12, d21 = b1 + b3 * c, b2 + b3 * c, b3 * c - b8
-    det = d11 * b7 - d12 * d21
-    r1 = u[0] - (b3 * s * (v1 * v1 - v2 * v2) - b4 * x1.sin() - b5 * x0.sin() + b6 * v1)
-    r2 = u[1] - (b3 * s * v1 * v1 - b4 * x1.sin() + b9 * (v2 - v1))
-    a1 = (b7 * r1 - d12 * r2) / det
-    a2 = (d11 * r2 - d21 * r1) / det
+    a1, a2 = forward_dynamics_over(b, x0, x1, v1, v2, u[0], u[1], _sin, _cos)  # eq. (3)
     return [v1, v2, a1, a2]
 
 
