@@ -72,7 +72,7 @@ def test_the_manipulator_is_the_one_expression():
 
 def test_inverse_inverts_forward_and_splits_into_mass_and_bias():
     """tau = D~ a + bias; forward(inverse(a)) = a; the parts add up to the whole."""
-    X, U, A = _states(200, 3)
+    X, U, _ = _states(200, 3)
     for x, u in zip(X, U, strict=True):
         a = eq.forward_dynamics(B, *x, *u)
         assert_allclose(eq.inverse_dynamics(B, *x, *a), u, rtol=ROUND_RTOL,
@@ -146,7 +146,7 @@ def test_jets_differentiate_the_one_expression():
     """The jets over floats give f0 = the forward dynamics at u = 0 and its gradient = the
     analytic Jacobian of QuasiLPVModel, and D~^{-1} = inverse_mass_terms (to rounding: the jets
     take the angle difference as the relative q2 and numpy's cosine)."""
-    X, U, _ = _states(60, 7)
+    X, _, _ = _states(60, 7)
     lpv = QuasiLPVModel(CRS_A465)
     xr = np.stack([X[:, 0], X[:, 1] - X[:, 0], X[:, 2], X[:, 3] - X[:, 2]])
     d = model_derivatives(CRS_A465.b, xr)

@@ -1,11 +1,11 @@
 """Second-order jets of the arm's model, over a number type: floats, arb balls, interval arrays.
 
-The dynamics of eq. (3), written once in :mod:`zonoftc.robot.equations`, are evaluated on jets
-(:func:`_model_jets`: f0, D̃⁻¹ and the velocity rows of A_ss, with their gradients and Hessians
-with respect to the absolute state of eq. 2) whatever number the components are: floats (:func:`model_derivatives`, the exact
-derivatives of the adversarial tests), python-flint ``arb`` balls, or the outward-rounded
-interval arrays :class:`_Iv` vectorised over the cells of :mod:`zonoftc.estimation.model_bounds`
-(:func:`_iv_jets`).
+The dynamics of eq. (3), written once in :mod:`zonoftc.robot.equations`, are evaluated on
+jets (:func:`_model_jets`: f0, D̃⁻¹ and the velocity rows of A_ss, with their gradients and
+Hessians with respect to the absolute state of eq. 2) whatever number the components are:
+floats (:func:`model_derivatives`, the exact derivatives of the adversarial tests),
+python-flint ``arb`` balls, or the outward-rounded interval arrays :class:`_Iv` vectorised over
+the cells of :mod:`zonoftc.estimation.model_bounds` (:func:`_iv_jets`).
 """
 
 from __future__ import annotations

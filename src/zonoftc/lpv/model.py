@@ -21,8 +21,12 @@ import numpy as np
 
 from zonoftc.errors import DimensionError, NonFiniteError
 from zonoftc.robot.dynamics import _vector
-from zonoftc.robot.equations import (bias_terms, inverse_mass_terms, lpv_rows_terms,
-                                   mass_matrix_terms)
+from zonoftc.robot.equations import (
+    bias_terms,
+    inverse_mass_terms,
+    lpv_rows_terms,
+    mass_matrix_terms,
+)
 from zonoftc.robot.params import ManipulatorParams
 
 __all__ = ["N_THETA", "QuasiLPVModel", "sample_envelope"]

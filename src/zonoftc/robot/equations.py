@@ -1,4 +1,4 @@
-"""The equations of motion of the 2-DOF arm, eqs. (3)-(4) of [Seed], written once over a number type.
+"""The 2-DOF arm's equations of motion, eqs. (3)-(4) of [Seed], written once over a number type.
 
 Absolute coordinates of eq. (2): ``x = [q~1, q~2, dq~1, dq~2]``; ``b = (b1, ..., b9)`` indexed
 ``b[0] .. b[8]`` (a tuple or an array of floats, or of python-flint ``arb`` balls). The model, with
