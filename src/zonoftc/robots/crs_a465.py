@@ -1,7 +1,7 @@
 """The CRS A465 (joints 2 and 3) behind the robot interface.
 
-The equations are the paper's, eqs. (1)-(4) of [Seed], kept in :mod:`zonoftc.robot.dynamics`
-(the only copy); this class maps the interface's relative joint coordinates ``q = (q1, q2)`` to
+The equations are the paper's, eqs. (1)-(4) of [Seed], kept in :mod:`zonoftc.robot.equations`
+(the only copy, behind :class:`zonoftc.robot.dynamics.Manipulator`); this class maps the interface's relative joint coordinates ``q = (q1, q2)`` to
 the absolute ones of eq. (2), ``q~ = T q`` with ``T = [[1, 0], [1, 1]]``, and back::
 
     tau = D~(T q) T qdd + n(T q, T qd)      so  M(q) = D~(T q) T,  h(q, qd) = n(T q, T qd)
