@@ -46,6 +46,7 @@ import math
 import numpy as np
 
 from zonoftc.errors import ConfigError
+from zonoftc.robot import equations
 from zonoftc.robot.params import ManipulatorParams
 
 __all__ = [
@@ -121,20 +122,16 @@ def _iv_accelerations(b, q1, q2, w1, w2, t1, t2):
     """
     from mpmath import iv
 
-    b1, b2, b3, b4, b5, b6, b7, b8, b9 = (iv.mpf(v) for v in b)
+    b = tuple(iv.mpf(v) for v in b)
     s = iv.sin(q2)
-    c = iv.cos(q2)
     sin_a = iv.sin(q1 + q2)
     v1sq = w1**2
     v2sq = (w1 + w2) ** 2
-    r1 = t1 - (b3 * s * (v1sq - v2sq) - b4 * sin_a - b5 * iv.sin(q1) + b6 * w1)
-    r2 = t2 - (b3 * s * v1sq - b4 * sin_a + b9 * w2)
-    d11 = b1 + b3 * c
-    d12 = b2 + b3 * c
-    d21 = b3 * c - b8
-    det = d11 * b7 - d12 * d21
-    a1 = (b7 * r1 - d12 * r2) / det
-    a2 = (d11 * r2 - d21 * r1) / det
+    # c~ of zonoftc.robot.equations.coriolis_terms with the tight interval squares
+    h1, h2 = b[2] * s * (v1sq - v2sq), b[2] * s * v1sq
+    n1, n2 = equations.add_gravity_friction_terms(b, iv.sin(q1), sin_a, w1, w2, h1, h2)
+    d11, d12, d21, d22 = equations.mass_matrix_terms(b, iv.cos(q2))
+    a1, a2 = equations.solve_terms(d11, d12, d21, d22, t1 - n1, t2 - n2)  # eq. (3)
     return a1, a2 - a1
 
 
@@ -601,16 +598,8 @@ def stop_reference(q0, v0, decel, tau, x_out, qdd_abs_out):
 
 def inverse_dynamics(b, x, qdd, out):
     """``D~ q~̈ + c~ + g~ + τ~_f`` of eq. (3) at the absolute state x (4,) and accelerations
-    qdd (2,) into out (2,) (the formula of ``Manipulator.inverse_dynamics_batch``)."""
-    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
-    q1, q2, v1, v2 = x[0], x[1], x[2], x[3]
-    s = math.sin(q2 - q1)
-    c = math.cos(q2 - q1)
-    sin2 = math.sin(q2)
-    a1, a2 = qdd[0], qdd[1]
-    out[0] = ((b1 + b3 * c) * a1 + (b2 + b3 * c) * a2 + b3 * s * (v1 * v1 - v2 * v2)
-              - b4 * sin2 - b5 * math.sin(q1) + b6 * v1)
-    out[1] = (b3 * c - b8) * a1 + b7 * a2 + b3 * s * v1 * v1 - b4 * sin2 + b9 * (v2 - v1)
+    qdd (2,) into out (2,) (:func:`zonoftc.robot.equations.inverse_dynamics`)."""
+    out[0], out[1] = equations.inverse_dynamics(b, x[0], x[1], x[2], x[3], qdd[0], qdd[1])
 
 
 def end_stops(x, q_min, q_max, hit):

@@ -84,7 +84,7 @@ def _kernel_sources_digest() -> str:
     pkg = Path(__file__).resolve().parents[1]
     h = hashlib.sha256()
     for rel in ("sim/fast.py", "sim/simd.py", "supervision.py", "controller/switching.py",
-                "detection/acceleration.py"):
+                "detection/acceleration.py", "robot/equations.py"):
         h.update((pkg / rel).read_bytes())
     return h.hexdigest()[:16]
 
@@ -140,6 +140,7 @@ from zonoftc import supervision as sv
 from zonoftc.controller import switching as sw
 from zonoftc.errors import ConfigError
 from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
+from zonoftc.robot import equations
 from zonoftc.sensors import JOINT_OF, TIME_EPS
 from zonoftc.sets.zonotope import BOX_MARGIN_ULPS
 from zonoftc.sim import simd
@@ -625,29 +626,23 @@ def _bank_scheduling(b, live, cB, trig, theta):
             trig[1, l] = 1.0
             trig[2, l] = 0.0
             trig[3, l] = 1.0
-    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
     x0, x1, v1, v2 = ld(cB, 0), ld(cB, 1), ld(cB, 2), ld(cB, 3)
     s1, c1, s2, c2 = ld(trig, 0), ld(trig, 1), ld(trig, 2), ld(trig, 3)
     s = s2 * c1 - c2 * s1  # sin(x2 − x1)
     cd = c2 * c1 + s2 * s1  # cos(x2 − x1)
     st(trig, 4, s)
     st(trig, 5, cd)
-    b3c = b3 * cd
-    d11, d12, d21, d22 = b1 + b3c, b2 + b3c, b3c - b8, splat(b7)  # eq. (4)
-    det = d11 * d22 - d12 * d21
-    i11, i12, i21, i22 = d22 / det, -d12 / det, -d21 / det, d11 / det
-    S1 = where(x0, s1 / x0, 1.0)
-    S2 = where(x1, s2 / x1, 1.0)
-    g11, g12, g21, g22 = -b5 * S1, -b4 * S2, splat(0.0), -b4 * S2
-    n11, n12, n21, n22 = b6 + b3 * s * v1, -b3 * s * v2, b3 * s * v1 - b9, splat(b9)
-    st(theta, 0, -(i11 * g11 + i12 * g21))  # h1..h4 = A_ss[2, :], eq. (6)
-    st(theta, 1, -(i11 * g12 + i12 * g22))
-    st(theta, 2, -(i11 * n11 + i12 * n21))
-    st(theta, 3, -(i11 * n12 + i12 * n22))
-    st(theta, 4, -(i21 * g11 + i22 * g21))  # h5..h8 = A_ss[3, :]
-    st(theta, 5, -(i21 * g12 + i22 * g22))
-    st(theta, 6, -(i21 * n11 + i22 * n21))
-    st(theta, 7, -(i21 * n12 + i22 * n22))
+    i11, i12, i21, i22 = equations.inverse_mass_terms(b, cd)  # eqs. (4)-(7)
+    mg, mn = equations.lpv_rows_terms(b, s, where(x0, s1 / x0, 1.0), where(x1, s2 / x1, 1.0),
+                                      v1, v2, i11, i12, i21, i22)
+    st(theta, 0, mg[0])  # h1..h4 = A_ss[2, :], eq. (6)
+    st(theta, 1, mg[1])
+    st(theta, 2, mn[0])
+    st(theta, 3, mn[1])
+    st(theta, 4, mg[2])  # h5..h8 = A_ss[3, :]
+    st(theta, 5, mg[3])
+    st(theta, 6, mn[2])
+    st(theta, 7, mn[3])
     st(theta, 8, i11)  # h9..h12 = B_ss[2:, :], eq. (7)
     st(theta, 9, i12)
     st(theta, 10, i21)
@@ -797,7 +792,7 @@ def _bank_model_error(b, cB, trig, u, theta, T, T3, Mu, Hu, rB, live, D, absD, t
     = min(Σ_l NA_jkl r_l, max(A_hi − Â, Â − A_lo, 0)_jk)``. Mu, Hu from
     :func:`_error_coefficients`.
     """
-    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
+    b3, b4, b5, b6, b9 = b[2], b[3], b[4], b[5], b[8]
     t1, t2 = u[0], u[1]
     hT2 = 0.5 * T * T
     c0, c1, v1, v2 = ld(cB, 0), ld(cB, 1), ld(cB, 2), ld(cB, 3)
@@ -805,11 +800,9 @@ def _bank_model_error(b, cB, trig, u, theta, T, T3, Mu, Hu, rB, live, D, absD, t
     # the Jacobian's velocity rows at x̂ (trig: sin, cos of x̂1, x̂2, x̂2 − x̂1)
     sq1, cq1, sq2, cq2, s, cd = (ld(trig, 0), ld(trig, 1), ld(trig, 2), ld(trig, 3),
                                  ld(trig, 4), ld(trig, 5))
-    d11, d12, d21, d22 = b1 + b3 * cd, b2 + b3 * cd, b3 * cd - b8, splat(b7)
-    e1 = t1 - (b3 * s * (v1 * v1 - v2 * v2) - b4 * sq2 - b5 * sq1 + b6 * v1)
-    e2 = t2 - (b3 * s * v1 * v1 - b4 * sq2 + b9 * (v2 - v1))
-    det = d11 * d22 - d12 * d21
-    i11, i12, i21, i22 = d22 / det, -d12 / det, -d21 / det, d11 / det
+    n1, n2 = equations.bias_terms(b, s, sq1, sq2, v1, v2)  # eqs. (3)-(4)
+    e1, e2 = t1 - n1, t2 - n2
+    i11, i12, i21, i22 = equations.inverse_mass_terms(b, cd)
     a1 = i11 * e1 + i12 * e2
     a2 = i21 * e1 + i22 * e2
     bs = b3 * s
@@ -1221,24 +1214,8 @@ def _command(u_ref, K, xi_star, u_cmd):
 @_jit_inline
 def _f(b, x0, x1, v1, v2, t1, t2):
     """Absolute accelerations of eq. (3) (``zonoftc.robot.dynamics._f``).
-
-    The same expression, term for term (the equality test holds the two engines to it).
-    Compiling ``robot.dynamics._f`` itself instead was measured 35 % slower on the 2-pair paper
-    run (205× vs 314× real time), so the formula is restated here.
-    """
-    b1, b2, b3, b4, b5, b6, b7, b8, b9 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
-    d = x1 - x0
-    s = math.sin(d)
-    c = math.cos(d)
-    b3c = b3 * c
-    sin2 = math.sin(x1)
-    r1 = t1 - (b3 * s * (v1 * v1 - v2 * v2) - b4 * sin2 - b5 * math.sin(x0) + b6 * v1)
-    r2 = t2 - (b3 * s * v1 * v1 - b4 * sin2 + b9 * (v2 - v1))
-    d11 = b1 + b3c
-    d12 = b2 + b3c
-    d21 = b3c - b8
-    det = d11 * b7 - d12 * d21
-    return (b7 * r1 - d12 * r2) / det, (d11 * r2 - d21 * r1) / det
+    The one expression of :mod:`zonoftc.robot.equations`, inlined."""
+    return equations.forward_dynamics(b, x0, x1, v1, v2, t1, t2)
 
 
 @_jit_inline
