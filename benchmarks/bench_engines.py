@@ -113,11 +113,11 @@ def _fast_block(n, ctrl, cst, scr, xl, xu, P, BC2, BG2, BM2):
     """n steps of the observer bank from the same sets: the row sums, detection (eqs. 18-19)
     and hull of every pair, the model-error coefficients M(u), H(u), eq. (18) + reduction of
     all P observers at once (stored into copies, so every step starts from the same sets)."""
-    BC, BG, BM = cst[0], cst[1], cst[2]
-    bw, ys, u, Mu, Hu = scr[0], scr[4], scr[7], scr[8], scr[9]
-    h_lo, h_hi = scr[-5], scr[-4]
-    sums = bw[-2]
-    M0, Mt, H0, Ht, vb = ctrl[15], ctrl[16], ctrl[17], ctrl[18], ctrl[13]
+    BC, BG, BM = cst.centers, cst.generators, cst.n_gen
+    bw, ys, u, Mu, Hu = scr.bank, scr.ys, scr.u, scr.Mu, scr.Hu
+    h_lo, h_hi = scr.h_lo, scr.h_hi
+    sums = bw.sums
+    M0, Mt, H0, Ht, vb = ctrl.M0, ctrl.Mtau, ctrl.H0, ctrl.Htau, ctrl.v_bound
     lo2, hi2, rl, ru = np.empty(2), np.empty(2), np.empty(2), np.empty(2)
     alarms = 0
     for _ in range(n):
@@ -127,9 +127,9 @@ def _fast_block(n, ctrl, cst, scr, xl, xu, P, BC2, BG2, BM2):
             alarms += 0 if ok else 1
             F._lane_hull(BC, sums, i, xl[i], xu[i])
         F._error_coefficients(u, M0, Mt, H0, Ht, Mu, Hu)
-        mmax = F._bank_load(BM, P, xl, xu, h_lo, h_hi, ys, 0, cst[-5], bw)
+        mmax = F._bank_load(BM, P, xl, xu, h_lo, h_hi, ys, 0, cst.h_live, bw)
         F._bank_step(ctrl, Mu, Hu, u, bw, BC, BG, mmax)
-        F._bank_store(BC2, BG2, BM2, P, bw, mmax, ctrl[-1][4])  # ctrl[-1][4]: T_b
+        F._bank_store(BC2, BG2, BM2, P, bw, mmax, ctrl.bank.T_b)
     return alarms
 
 
@@ -141,11 +141,11 @@ def bench_step(reps: int) -> dict[str, tuple[float, float] | None]:
     setup, fi, k = _state_after(0.5, ALL_PAIRS)
     i = 3  # the encoder pair S1E-S2E
     obs = setup.observers[i]
-    BC, BG, BM = fi.cstate[0], fi.cstate[1], fi.cstate[2]
+    BC, BG, BM = fi.cstate.centers, fi.cstate.generators, fi.cstate.n_gen
     m, s = int(BM[i]), int(setup.scenario.estimators.reduction_order)
     X = Zonotope(BC[:, i].copy(), BG[:, i].reshape(4, s)[:, :m].copy())
-    u = fi.logs[2][k - 1].copy()
-    y = fi.logs[3][k - 1][setup.pair_sensor_idx[i]].copy()
+    u = fi.out.u[k - 1].copy()
+    y = fi.sim_logs.readings[k - 1][setup.pair_sensor_idx[i]].copy()
     out: dict[str, tuple[float, float] | None] = {}
 
     def numpy_step():
@@ -156,11 +156,11 @@ def bench_step(reps: int) -> dict[str, tuple[float, float] | None]:
 
     P = len(setup.observers)
     # the bank's inputs of sample k: the readings of each pair and the applied torque
-    ys, scr = fi.scr[4], fi.scr
+    ys, scr = fi.scr.ys, fi.scr
     for j in range(P):
-        ys[j] = fi.logs[3][k - 1][setup.pair_sensor_idx[j]]
-    scr[7][:] = u
-    xl, xu = fi.out[3][k - 1].copy(), fi.out[4][k - 1].copy()
+        ys[j] = fi.sim_logs.readings[k - 1][setup.pair_sensor_idx[j]]
+    scr.u[:] = u
+    xl, xu = fi.out.X_hat_lower[k - 1].copy(), fi.out.X_hat_upper[k - 1].copy()
     args = (fi.ctrl, fi.cstate, scr, xl, xu, P, BC.copy(), BG.copy(), BM.copy())
     _fast_block(BLOCK, *args)  # compile / load
     blocks = max(reps // BLOCK, 50)

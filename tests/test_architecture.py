@@ -277,3 +277,82 @@ def test_the_slug_is_githubs():
     assert _slug("The paper's conclusions") == "the-papers-conclusions"
     assert _slug("Intermittent faults, dropouts and re-admission") == \
         "intermittent-faults-dropouts-and-re-admission"
+
+
+# ---------------------------------------------------------------- engine state by name
+#: Names the engine's structures go by (zonoftc.sim.state), bare or as an attribute
+#: (``self._cst``, ``st.out``, ``fi.plant``).
+_ENGINE_STATE = {"ctrl", "cst", "cstate", "scr", "pst", "pstate", "lscr", "bw", "sim_logs"}
+#: Names that are engine structures only in a module of the engine or one importing it (an
+#: ``out`` argument of a supervision kernel is the array it writes).
+_ENGINE_STATE_NEAR = {"out", "plant", "logs", "bank"}
+#: The modules whose importers may hold the engine's structures.
+_ENGINE_MODULES = ("zonoftc.sim.state", "zonoftc.sim.fast", "zonoftc.monitor",
+                   "zonoftc.replay_kernel")
+#: The one module that declares the engine's layout.
+_STATE_MODULE = SRC / "zonoftc" / "sim" / "state.py"
+
+
+def _int_index(node: ast.AST) -> bool:
+    """An integer literal (``3``, ``-1``) or a slice with one (``[:10]``, ``[-6:]``)."""
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        node = node.operand
+    if isinstance(node, ast.Constant):
+        return isinstance(node.value, int) and not isinstance(node.value, bool)
+    if isinstance(node, ast.Slice):
+        return any(p is not None and _int_index(p) for p in (node.lower, node.upper))
+    return False
+
+
+def _state_name(node: ast.AST, names: set[str]) -> str | None:
+    """The engine-state name (of ``names``) a subscripted expression is (``ctrl``,
+    ``self._cst``, ``st.out``), or None."""
+    if isinstance(node, ast.Name):
+        name = node.id
+    elif isinstance(node, ast.Attribute):
+        name = node.attr
+    else:
+        return None
+    name = name.lstrip("_")
+    return name if name in names else None
+
+
+def positional_state_reads(tree: ast.AST, near: bool = True) -> list[int]:
+    """Lines of ``tree`` that index an engine structure by position (``out[7]``,
+    ``ctrl[-1]``, ``self._cst[3]``, ``cst[:10]``), or unpack one by position
+    (``a, b = cst``), in line order. ``near``: the module is of the engine or imports it
+    (``out``, ``plant``, ... are then engine structures too)."""
+    names = _ENGINE_STATE | (_ENGINE_STATE_NEAR if near else set())
+    hits = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Subscript):
+            if _state_name(node.value, names) and _int_index(node.slice):
+                hits.add(node.lineno)
+        elif isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Tuple):
+            if _state_name(node.value, names):
+                hits.add(node.lineno)
+    return sorted(hits)
+
+
+def test_the_positional_state_scan_sees_indices_slices_and_unpacking():
+    src = ("a = out[7][0]\nb = self._cst[3]\nc = ctrl[-1]\nd = cst[:10]\ne, f = st.scr\n"
+           "g = out.alarm[0]\nh = ctrl.bank.T_b\ni = x[3]\nj = out[k]\n")
+    assert positional_state_reads(ast.parse(src)) == [1, 2, 3, 4, 5]
+    assert positional_state_reads(ast.parse(src), near=False) == [2, 3, 4, 5]
+
+
+def test_no_integer_indexed_engine_state_outside_its_declaration():
+    """Every engine structure is read by name (zonoftc.sim.state declares the layout once):
+    a positional read fails silently when a field is added."""
+    graph = import_graph()
+    hits = []
+    for path in sorted((SRC / "zonoftc").rglob("*.py")):
+        if path == _STATE_MODULE:
+            continue
+        name = _module_name(path)
+        near = (name.startswith("zonoftc.sim.") or name in _ENGINE_MODULES
+                or bool(graph.get(name, set()) & set(_ENGINE_MODULES)))
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for line in positional_state_reads(tree, near):
+            hits.append(f"{path.relative_to(SRC)}:{line}")
+    assert not hits, f"engine state read by position: {hits}"

@@ -34,7 +34,7 @@ SCENARIOS = ("paper_sim1", "paper_sim2", "paper_sim1_default", "paper_sim2_defau
 CAMPAIGNS = ("conclusions", "conclusions_mixed", "slow_faults", "detection", "intermittent",
              "dropout", "healthy_rest", "endstop_near_stops")
 #: Keys of a campaign's metrics that are timings, not decisions.
-_TIMING_KEYS = ("wall_time", "realtime_factor", "setup_s", "wall_time_s")
+_TIMING_KEYS = ("wall_time", "realtime_factor", "setup_s", "wall_time_s", "sim_wall_time")
 
 
 def _scenario_dir() -> Path:

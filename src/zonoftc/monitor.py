@@ -61,6 +61,7 @@ from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.scenario import Scenario
 from zonoftc.sensors import SENSORS
 from zonoftc.sim import fast as F
+from zonoftc.sim import state as S
 from zonoftc.sim.setup import SimulationSetup, StopRecord, prepare, stop_message
 
 __all__ = ["MODES", "Decision", "Monitor", "Replay", "replay"]
@@ -174,8 +175,9 @@ class Monitor:
         self._kernel = self._first_call  # then the compiled entry point (F.monitor_entry)
         # the rows _decision reads (views: the kernel writes into them, reset() in place)
         out = self._out
-        self._rows = (out[7][0], self._cst[3], out[12][0], self._dropout, out[13][0],
-                      out[9], out[2][0], out[1][0], self._cst[5])
+        self._rows = (out.test_alarm[0], self._cst.latched, out.isolated[0], self._dropout,
+                      out.available[0], out.selected, out.x_hat[0], out.u[0],
+                      self._cst.istate)
 
     @classmethod
     def from_scenario(
@@ -257,11 +259,11 @@ class Monitor:
 
     def stop_record(self) -> StopRecord:
         """How the monitor tripped so far (:class:`zonoftc.sim.setup.StopRecord`)."""
-        st = self._cst[5]
-        return StopRecord(k=int(st[F._I_STOP_K]), code=int(st[F._I_STOP_CODE]),
-                          subject=int(st[F._I_STOP_SUBJ]), escalation_k=int(st[F._I_ESC_K]),
-                          escalation_code=int(st[F._I_ESC_CODE]),
-                          escalation_subject=int(st[F._I_ESC_SUBJ]), off_k=int(st[F._I_OFF_K]))
+        st = self._cst.istate
+        return StopRecord(k=int(st[S.I_STOP_K]), code=int(st[S.I_STOP_CODE]),
+                          subject=int(st[S.I_STOP_SUBJ]), escalation_k=int(st[S.I_ESC_K]),
+                          escalation_code=int(st[S.I_ESC_CODE]),
+                          escalation_subject=int(st[S.I_ESC_SUBJ]), off_k=int(st[S.I_OFF_K]))
 
     # ------------------------------------------------------------------ the loop
     def reset(self) -> None:
@@ -376,7 +378,7 @@ class Monitor:
     def _decision(self, k: int) -> Decision:
         alarm, latched, iso, dropout, avail, selected, xh, u, istate = self._rows
         istate = istate.tolist()
-        seen = (istate[F._I_STOP_K], istate[F._I_ESC_K])
+        seen = (istate[S.I_STOP_K], istate[S.I_ESC_K])
         if seen != self._stop_seen:
             # the stop message, built once per trip (and once more on an escalation)
             rec = self.stop_record()
@@ -397,9 +399,24 @@ class Monitor:
             sel,
             tuple(xh[sel].tolist()) if sel >= 0 else None,
             tuple(u.tolist()),
-            MODES[istate[F._I_MODE]],
+            MODES[istate[S.I_MODE]],
             self._stop,
         )
+
+#: The arrays of a replay (:class:`Replay`, ``monitor_log.StreamReplay``) that are rows of
+#: the monitor's outputs (:class:`zonoftc.sim.state.Outputs`), by name; the flags first (one
+#: row per sample in a streamed replay), then the floats. ``latched`` (every test's latch, the
+#: state) and ``dropout`` come from the monitor's state.
+REPLAY_FLAGS = ("alarm", "latched", "isolated", "dropout", "available", "guard", "horizon",
+                "accel", "excluded")
+REPLAY_FLOATS = ("u_cmd", "command", "x_hat", "X_hat_lower", "X_hat_upper", "R_lower",
+                 "R_upper", "joint_R_lower", "joint_R_upper", "horizon_radius", "horizon_age")
+#: A replay's name of an output where it differs from the output's.
+REPLAY_OUTPUTS = {"alarm": "test_alarm", "command": "u"}
+#: The arrays of a :class:`Replay` copied from the outputs (``Replay`` has no ``excluded``).
+REPLAY_LOGGED = tuple(n for n in (*REPLAY_FLAGS, "selected", *REPLAY_FLOATS)
+                      if n not in ("latched", "dropout", "excluded"))
+
 
 @dataclass(frozen=True)
 class Replay:
@@ -503,14 +520,9 @@ def replay(monitor: Monitor, t, readings, torque, x_ref=None, u_ref=None) -> Rep
             monitor.step(y[k], prev, x_ref[k], u_ref[k])
         for full, row in zip(logs, rows, strict=True):
             full[k] = row[0]
-        lat[k] = monitor._cst[3]
+        lat[k] = monitor._cst.latched
         drop[k] = monitor._dropout
     wall = time.perf_counter() - start
-    (u_cmd, u, xh, xl, xu, rl, ru, alarm, _lat, selected, jl, ju, iso, avail, _excl,
-     _tl, guard, horizon, horizon_radius, horizon_age, accel) = logs
-    return Replay(pairs=monitor.pairs, test_names=monitor.test_names, t=t, alarm=alarm,
-                  latched=lat, isolated=iso, dropout=drop, available=avail, selected=selected,
-                  x_hat=xh, X_hat_lower=xl, X_hat_upper=xu, R_lower=rl, R_upper=ru,
-                  joint_R_lower=jl, joint_R_upper=ju, u_cmd=u_cmd, command=u, guard=guard,
-                  horizon=horizon, horizon_radius=horizon_radius, horizon_age=horizon_age,
-                  accel=accel, stop=monitor.stop_record(), wall_time_s=wall)
+    decisions = {name: getattr(logs, REPLAY_OUTPUTS.get(name, name)) for name in REPLAY_LOGGED}
+    return Replay(pairs=monitor.pairs, test_names=monitor.test_names, t=t, latched=lat,
+                  dropout=drop, stop=monitor.stop_record(), wall_time_s=wall, **decisions)

@@ -21,17 +21,20 @@ from __future__ import annotations
 
 import math
 import time
+from collections import namedtuple
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from zonoftc.errors import ConfigError
-from zonoftc.monitor import Monitor
+from zonoftc.monitor import REPLAY_FLAGS, REPLAY_FLOATS, REPLAY_OUTPUTS, Monitor
 from zonoftc.replay_kernel import replay_rows as _replay_rows
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.scenario import DEFAULT_INITIAL_RADIUS, Scenario
 from zonoftc.sensors import PAIRS
+from zonoftc.sim import state as S
 from zonoftc.sim.setup import StopRecord, prepare, safety_params
 from zonoftc.supervision import acceleration_bound
 
@@ -214,7 +217,7 @@ class LogMonitor(Monitor):
         # the bank's generator storage (zonoftc.sim.fast.controller_state): generator k of
         # row j of lane l at BG[j * s + k, l]; X̂_i(0) and the horizon predictor's X̄_i(0)
         # (lanes i and P + i) have the four generators r_j e_j
-        BG, BM = self._cst[1], self._cst[2]
+        BG, BM = self._cst.generators, self._cst.n_gen
         s = int(self._setup.scenario.estimators.reduction_order)
         P = len(self._pairs)
         for lane in range(2 * P):
@@ -226,11 +229,21 @@ class LogMonitor(Monitor):
 
 
 #: Flag arrays of a :class:`StreamReplay` (one row per sample) and float arrays (one row per
-#: ``stride`` samples), in :func:`_replay_rows` order.
-_FLAGS = ("alarm", "latched", "isolated", "dropout", "available", "guard", "horizon", "accel",
-          "excluded")
-_FLOATS = ("u_cmd", "command", "x_hat", "X_hat_lower", "X_hat_upper", "R_lower", "R_upper",
-           "joint_R_lower", "joint_R_upper", "horizon_radius", "horizon_age")
+#: ``stride`` samples): the replay's decision fields (``monitor.REPLAY_FLAGS``,
+#: ``monitor.REPLAY_FLOATS``), as the named tuples :func:`_replay_rows` fills.
+_Flags = namedtuple("_Flags", REPLAY_FLAGS)
+_Floats = namedtuple("_Floats", REPLAY_FLOATS)
+
+
+def _row_shape(name: str, P: int, T: int) -> tuple[tuple[int, ...], Any]:
+    """Shape after the row axis and dtype of a replay array (the monitor's output's, or its
+    state's for ``latched`` (every test) and ``dropout``)."""
+    if name == "latched":
+        return (T,), np.bool_
+    if name == "dropout":
+        return (4,), np.bool_
+    dims, dtype, _init = S.OUTPUT_LAYOUT[REPLAY_OUTPUTS.get(name, name)]
+    return tuple({"P": P, "T": T}.get(d, d) for d in dims), dtype
 
 
 @dataclass(frozen=True)
@@ -329,16 +342,13 @@ def replay_stream(monitor: Monitor, chunks: Iterable[LogChunk], *, steps: int | 
         raise ConfigError("replay_stream needs a fresh monitor (sample 0)")
     stride = max(1, math.ceil(steps / float_rows)) if steps else 1
     P, T = len(monitor.pairs), len(monitor.test_names)
-    flag_shapes = ((T,), (T,), (4,), (4,), (P,), (P,), (P,), (P,), (4,))
     # sized for the expected length (a longer log grows them)
     cap = steps + 1 if steps else 1024
-    flags = [_Grow(s, np.bool_, capacity=cap) for s in flag_shapes]
+    flags = [_Grow(_row_shape(f, P, T)[0], np.bool_, capacity=cap) for f in REPLAY_FLAGS]
     sel = _Grow((), np.int8, -1, capacity=cap)
     tt = _Grow((), float, capacity=cap)
-    float_shapes = ((2,), (2,), (P, 4), (P, 4), (P, 4), (P, 2), (P, 2), (2,), (2,), (P, 2), (P,))
     fcap = cap // stride + 2
-    floats = [_Grow(s, np.int64 if i == 10 else float, capacity=fcap)
-              for i, s in enumerate(float_shapes)]
+    floats = [_Grow(*_row_shape(f, P, T), capacity=fcap) for f in REPLAY_FLOATS]
     sel64 = np.zeros(0, dtype=np.int64)
     st = monitor._st
     monitor.warm_up()
@@ -348,9 +358,9 @@ def replay_stream(monitor: Monitor, chunks: Iterable[LogChunk], *, steps: int | 
     # load (or compile) the chunk loop outside the replay's wall time: a call with no rows
     e2, e4 = np.zeros((0, 2)), np.zeros((0, 4))
     tent = np.zeros((0, 4), dtype=np.int64)
-    _replay_rows(0, e4, e2, e4, e2, st, stride, 0, tuple(f.a[:0] for f in flags),
-                 sel64[:0], tuple(f.a[:0] for f in floats), tent)
-    iso = flags[_FLAGS.index("isolated")]
+    _replay_rows(0, e4, e2, e4, e2, st, stride, 0, _Flags(*(f.a[:0] for f in flags)),
+                 sel64[:0], _Floats(*(f.a[:0] for f in floats)), tent)
+    iso = flags[REPLAY_FLAGS.index("isolated")]
     start = time.perf_counter()
     for c in chunks:
         n = c.t.shape[0]
@@ -371,11 +381,11 @@ def replay_stream(monitor: Monitor, chunks: Iterable[LogChunk], *, steps: int | 
             XR = np.ascontiguousarray(c.x_ref, dtype=float)
             UR = np.ascontiguousarray(c.u_ref, dtype=float)
         Y = np.ascontiguousarray(c.readings, dtype=float)
-        fl = tuple(f.take(n) for f in flags)
+        fl = _Flags(*(f.take(n) for f in flags))
         if sel64.shape[0] < n:
             sel64 = np.empty(n, dtype=np.int64)
         m = len(range(-(-c.k0 // stride) * stride, c.k0 + n, stride))
-        fr = tuple(f.take(m) for f in floats)
+        fr = _Floats(*(f.take(m) for f in floats))
         if tent.shape[0] < n:
             tent = np.empty((n, 4), dtype=np.int64)
         done = _replay_rows(c.k0, Y, TP, XR, UR, st, stride, 0, fl, sel64[:n], fr, tent)
@@ -389,8 +399,8 @@ def replay_stream(monitor: Monitor, chunks: Iterable[LogChunk], *, steps: int | 
     monitor._k = k_next
     if k_next == 0:
         raise ConfigError("the log has no samples")
-    arrays = dict(zip(_FLAGS, (f.done() for f in flags), strict=True))
-    arrays.update(zip(_FLOATS, (f.done() for f in floats), strict=True))
+    arrays = dict(zip(REPLAY_FLAGS, (f.done() for f in flags), strict=True))
+    arrays.update(zip(REPLAY_FLOATS, (f.done() for f in floats), strict=True))
     k_float = np.arange(0, k_next, stride, dtype=np.int64)
     return StreamReplay(pairs=monitor.pairs, test_names=monitor.test_names, t=tt.done(),
                         selected=sel.done(), stride=stride, k_float=k_float,

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numba
 
 from zonoftc.sim import fast as F
+from zonoftc.sim import state as S
 
 __all__ = ["replay_rows"]
 
@@ -15,13 +16,13 @@ __all__ = ["replay_rows"]
 def replay_rows(k0, Y, TP, XR, UR, st, stride, kd, flags, sel, floats, tent):  # pragma: no cover
     """Samples k0 .. k0 + n − 1 through :func:`zonoftc.sim.fast._monitor_sample` with the
     reference of each sample; row i of the flags and ``sel`` gets sample k0 + i's decisions,
-    the float rows the samples k with k % stride == 0 (from row ``kd``); row i of ``tent``
+    the float rows the samples k with k % stride == 0 (from row ``kd``); ``flags`` and
+    ``floats`` are named tuples of the arrays of ``monitor.REPLAY_FLAGS`` and
+    ``monitor.REPLAY_FLOATS`` (the decision fields of a replay, declared there); row i of ``tent``
     (n, 4) the tentative isolations before sample k0 + i (supervision.settle_isolations: a
     confirmed one is logged from its own sample on, which the caller backfills). Returns the
     number of rows done (n, or the row of a non-finite torque)."""
-    alarm, latched, iso, drop, avail, guard, hor, acc, excl = flags
-    ucmd, u, xh, xl, xu, rl, ru, jl, ju, hr, ha = floats
-    out = st.out
+    out, cst = st.out, st.cst
     n = Y.shape[0]
     j = kd
     for i in range(n):
@@ -30,32 +31,30 @@ def replay_rows(k0, Y, TP, XR, UR, st, stride, kd, flags, sel, floats, tent):  #
         st.tau_in[:] = TP[i]
         st.ref_x[0, :] = XR[i]
         st.ref_u[0, :] = UR[i]
-        tent[i, :] = st.cst[5][F._I_TENT:F._I_TENT + 4]
+        tent[i, :] = cst.istate[S.I_TENT:S.I_TENT + 4]
         if F._monitor_sample(k, True, st):
             return i
-        alarm[i] = out[7][0]
-        latched[i] = st.cst[3]
-        iso[i] = out[12][0]
-        drop[i] = st.dropout
-        avail[i] = out[13][0]
-        sel[i] = out[9][0]
-        guard[i] = out[16][0]
-        hor[i] = out[17][0]
-        acc[i] = out[20][0]
-        excl[i] = out[14][0]
+        flags.alarm[i] = out.test_alarm[0]
+        flags.latched[i] = cst.latched
+        flags.isolated[i] = out.isolated[0]
+        flags.dropout[i] = st.dropout
+        flags.available[i] = out.available[0]
+        sel[i] = out.selected[0]
+        flags.guard[i] = out.guard[0]
+        flags.horizon[i] = out.horizon[0]
+        flags.accel[i] = out.accel[0]
+        flags.excluded[i] = out.excluded[0]
         if k % stride == 0:
-            ucmd[j] = out[0][0]
-            u[j] = out[1][0]
-            xh[j] = out[2][0]
-            xl[j] = out[3][0]
-            xu[j] = out[4][0]
-            rl[j] = out[5][0]
-            ru[j] = out[6][0]
-            jl[j] = out[10][0]
-            ju[j] = out[11][0]
-            hr[j] = out[18][0]
-            ha[j] = out[19][0]
+            floats.u_cmd[j] = out.u_cmd[0]
+            floats.command[j] = out.u[0]
+            floats.x_hat[j] = out.x_hat[0]
+            floats.X_hat_lower[j] = out.X_hat_lower[0]
+            floats.X_hat_upper[j] = out.X_hat_upper[0]
+            floats.R_lower[j] = out.R_lower[0]
+            floats.R_upper[j] = out.R_upper[0]
+            floats.joint_R_lower[j] = out.joint_R_lower[0]
+            floats.joint_R_upper[j] = out.joint_R_upper[0]
+            floats.horizon_radius[j] = out.horizon_radius[0]
+            floats.horizon_age[j] = out.horizon_age[0]
             j += 1
     return n
-
-

@@ -259,8 +259,8 @@ def test_the_bank_keeps_the_reference_observers_generators_in_their_order(overri
     fi = FastInputs(setup)
     k = 120
     fi.run(0, k)
-    BC, BG, BM = fi.cstate[0], fi.cstate[1], fi.cstate[2]
-    u_log, y_log = fi.logs[2], fi.logs[3]  # the applied torques, the readings (healthy: used)
+    BC, BG, BM = fi.cstate.centers, fi.cstate.generators, fi.cstate.n_gen
+    u_log, y_log = fi.out.u, fi.sim_logs.readings  # the applied torques, the readings (healthy)
     s = BG.shape[0] // 4
     for i, obs in enumerate(setup.observers):
         X = obs.initial_set(setup.x0, setup.initial_radius)

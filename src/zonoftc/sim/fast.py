@@ -135,14 +135,15 @@ def _load_numba_numpy_layer() -> None:
 _load_numba_numpy_layer()
 from numba.experimental import structref
 
-from zonoftc.detection import acceleration as at
 from zonoftc import supervision as sv
 from zonoftc.controller import switching as sw
+from zonoftc.detection import acceleration as at
 from zonoftc.errors import ConfigError
 from zonoftc.lpv.discretize import DEFAULT_TAYLOR_ORDER
 from zonoftc.sensors import JOINT_OF, TIME_EPS
 from zonoftc.sets.zonotope import BOX_MARGIN_ULPS
 from zonoftc.sim import simd
+from zonoftc.sim import state as S
 from zonoftc.sim.compile_cache import compiling
 from zonoftc.sim.results import SimulationResult
 from zonoftc.sim.setup import (
@@ -158,6 +159,28 @@ from zonoftc.sim.setup import (
     stop_message,
 )
 from zonoftc.sim.simd import LANES, ld, splat, st, vabs, vge, vgt, vmax, vmin, where
+from zonoftc.sim.state import (
+    EVENT_ARRAYS,
+    I_BRAKE_LEN,
+    I_BRAKE_PAIR,
+    I_CONF,
+    I_ESC_CODE,
+    I_ESC_K,
+    I_ESC_SUBJ,
+    I_MODE,
+    I_OFF_K,
+    I_PREV_SEL,
+    I_SINCE_SWITCH,
+    I_STOP_CODE,
+    I_STOP_K,
+    I_STOP_SUBJ,
+    I_TENT,
+    MODE_BRAKE,
+    MODE_OFF,
+    MODE_RUN,
+    N_ISTATE,
+    result_arrays,
+)
 
 __all__ = ["CHUNK", "COMPILED_REDUCTIONS", "MAX_REDUCTION_ORDER", "FastInputs", "run_fast"]
 
@@ -172,13 +195,6 @@ COMPILED_REDUCTIONS = ("combastel", "girard")
 _EPS = float(np.finfo(np.float64).eps)
 _TINY = float(np.finfo(np.float64).smallest_subnormal)
 
-# integer state carried between chunks
-(_I_PREV_SEL, _I_MODE, _I_STOP_K, _I_STOP_CODE, _I_STOP_SUBJ, _I_ESC_K, _I_ESC_CODE, _I_ESC_SUBJ,
- _I_OFF_K, _I_BRAKE_PAIR, _I_BRAKE_LEN, _I_SINCE_SWITCH) = range(12)
-# istate[_I_TENT:_I_TENT + 4]: the tentative isolations (supervision.settle_isolations);
-# istate[_I_CONF:_I_CONF + 4]: its confirmed_from output
-_I_TENT, _I_CONF, _N_ISTATE = 12, 16, 20
-_MODE_RUN, _MODE_BRAKE, _MODE_OFF = 0, 1, 2  # setup.MODE_*
 
 # error_model="numpy": a float division by zero gives inf / nan as in the reference's numpy
 # arrays, without the branch and Python exception path of the default model; that branch kept
@@ -904,11 +920,16 @@ def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
     ``j * s + k`` of ``GB``, ``j * (s + 6) + k`` of ``Gw``; box column q of row j is row
     ``4 j + q`` of ``box``.
     """
-    (b, T, T3, order, theta_mean, theta_scale, W, rho_lo, rho_hi, bits) = ctrl[:10]
-    s, method = ctrl[19], ctrl[20]
-    Lv, gain_on, vb, om, Tb, Tbi = ctrl[-1]
-    (live, m, rB, yB, trig, theta, A_d, B_d, L, F, D, absD, delta, Gw, score, keep,
-     box, cO, tail, lam, mu, cw, M1, z, rank, total, _inv, _sums, _c4) = bw
+    b, T, T3, order = ctrl.b, ctrl.dt, ctrl.T3, ctrl.taylor_order
+    theta_mean, theta_scale, W = ctrl.theta_mean, ctrl.theta_scale, ctrl.W
+    rho_lo, rho_hi, bits, s, method = ctrl.rho_lo, ctrl.rho_hi, ctrl.bits, ctrl.s, ctrl.method
+    lanes = ctrl.bank
+    Lv, gain_on, vb, om, Tb, Tbi = (lanes.L_vertices, lanes.gain_on, lanes.v_bound,
+                                    lanes.omega, lanes.T_b, lanes.T_b_inv)
+    live, m, rB, yB, trig, theta = bw.live, bw.m, bw.rB, bw.yB, bw.trig, bw.theta
+    A_d, B_d, L, F, D, absD, delta = bw.A_d, bw.B_d, bw.L, bw.F, bw.D, bw.absD, bw.delta
+    Gw, score, keep, box, cO, tail = bw.Gw, bw.score, bw.keep, bw.box, bw.cO, bw.tail
+    lam, mu, cw, M1, z, rank, total = bw.lam, bw.mu, bw.cw, bw.M1, bw.z, bw.rank, bw.total
     _bank_scheduling(b, live, cB, trig, theta)
     _bank_zoh(theta, T, order, A_d, B_d)  # eq. (8)
     _bank_gain(theta, theta_mean, theta_scale, W, rho_lo, rho_hi, bits, Lv, gain_on, z, lam,
@@ -1045,7 +1066,7 @@ def _bank_load(BM, P, xl, xu, h_lo, h_hi, ys, n_h, h_live, bw):
     ``xl``, ``xu``), lane P + i the horizon predictor X̄_i if it is live (□X̄_i: ``h_lo``,
     ``h_hi``); their m, hull radii and readings. Returns the generator columns in use, the
     largest m of the live lanes."""
-    live, m, rB, yB = bw[0], bw[1], bw[2], bw[3]
+    live, m, rB, yB = bw.live, bw.m, bw.rB, bw.yB
     for l in range(LANES):
         live[0, l] = 0.0
         m[0, l] = 0.0
@@ -1087,9 +1108,8 @@ def _bank_store(BC, BG, BM, P, bw, mmax, Tb):
     keeps its columns in column order (the ranks of a NaN are not a permutation). The kept
     (whitened) columns are gathered first, then mapped back by T_b all lanes at once
     (T_b g, the same sums as the reference's T_b reduce(.)), then the box columns written."""
-    live, m, keep, box, cO, rank, total, inv = (bw[0], bw[1], bw[15], bw[16], bw[17], bw[24],
-                                                bw[25], bw[26])
-    Gw = bw[13]
+    live, m, keep, box, cO = bw.live, bw.m, bw.keep, bw.box, bw.cO
+    rank, total, inv, Gw = bw.rank, bw.total, bw.inv, bw.Gw
     s = BG.shape[0] // 4
     w = s + 6
     mc = mmax + 6
@@ -1142,21 +1162,18 @@ def _bank_store(BC, BG, BM, P, bw, mmax, Tb):
             BC[j, l] = cO[j, l]
 
 
-@_jit_alloc
 def _bank_workspace(nv, nr, s, n):
     """Scratch of the observer bank (:func:`_bank_step`) of n lanes, (rows, n) each; zeros, so
     that a lane that never runs holds finite numbers."""
     w = s + 6
-    return (
-        np.zeros((1, n)), np.zeros((1, n)),
-        np.zeros((4, n)), np.zeros((2, n)), np.zeros((6, n)), np.zeros((12, n)),
-        np.zeros((16, n)), np.zeros((8, n)), np.zeros((8, n)), np.zeros((16, n)),
-        np.zeros((8, n)), np.zeros((8, n)), np.zeros((4, n)), np.zeros((4 * w, n)),
-        np.zeros((w, n)), np.zeros((w, n)), np.zeros((16, n)), np.zeros((4, n)),
-        np.zeros((1, n)), np.zeros((max(nr, 1), n)), np.zeros((max(nv, 1), n)),
-        np.zeros((4, n)), np.zeros((16, n)), np.zeros((12, n)), np.zeros((w, n)),
-        np.zeros((1, n)), np.zeros(w, np.int64),  # the scores' sum, a rank's column
-        np.zeros((6, n)), np.zeros(4),  # the generators' row sums (_bank_sums), a center
+    z = np.zeros
+    return S.BankWorkspace(
+        live=z((1, n)), m=z((1, n)), rB=z((4, n)), yB=z((2, n)), trig=z((6, n)),
+        theta=z((12, n)), A_d=z((16, n)), B_d=z((8, n)), L=z((8, n)), F=z((16, n)),
+        D=z((8, n)), absD=z((8, n)), delta=z((4, n)), Gw=z((4 * w, n)), score=z((w, n)),
+        keep=z((w, n)), box=z((16, n)), cO=z((4, n)), tail=z((1, n)), lam=z((max(nr, 1), n)),
+        mu=z((max(nv, 1), n)), cw=z((4, n)), M1=z((16, n)), z=z((12, n)), rank=z((w, n)),
+        total=z((1, n)), inv=z(w, np.int64), sums=z((6, n)), c4=z(4),
     )
 
 
@@ -1288,39 +1305,33 @@ def _brake_step(x, dt, deceleration):
 # ---------------------------------------------------------------- the controller
 # What a real controller does with the four readings of one sample and its own state, apart
 # from the plant so that the simulation (``_run_chunk``) and the online monitor
-# (:class:`zonoftc.monitor.Monitor`) run the same compiled code. The data are packed in tuples
-# (:class:`FastInputs`):
+# (:class:`zonoftc.monitor.Monitor`) run the same compiled code. The data are the named
+# tuples of :mod:`zonoftc.sim.state` (built by :class:`FastInputs`), read by name:
 #
-# ``ctrl``  problem data of the controller (model, designs, bounds, limits; never the plant's
-#           true state nor the fault schedule);
-# ``cst``   its state carried between samples (set estimates, latches, isolation, history, the
-#           integer state ``istate``, the brake's start);
-# ``scr``   scratch buffers (:func:`_control_scratch`); ``ys`` (the pair readings) and ``u``
+# ``ctrl``  problem data of the controller (``ControllerData``: model, designs, bounds, limits;
+#           never the plant's true state nor the fault schedule);
+# ``cst``   its state carried between samples (``ControllerState``: set estimates, latches,
+#           isolation, history, the integer state ``istate``, the brake's start);
+# ``scr``   scratch buffers (``ControllerScratch``); ``ys`` (the pair readings) and ``u``
 #           (the torque) are read by :func:`_observe` after :func:`_decide` wrote them;
-# ``out``   the per-sample outputs, rows ``r`` of arrays (the simulation's logs, r = k; the
-#           monitor's one-row buffers, r = 0). A stopped controller (category 0) repeats row
-#           ``rp`` (the previous sample: k − 1, or 0 for the monitor, where it is a no-op).
-@_jit_alloc
+# ``out``   the per-sample outputs (``Outputs``, state.OUTPUT_LAYOUT), rows ``r`` of arrays
+#           (the simulation's logs, r = k; the monitor's one-row buffers, r = 0). A stopped
+#           controller (category 0) repeats row ``rp`` (the previous sample: k − 1, or 0 for the
+#           monitor, where it is a no-op).
 def _control_scratch(P, T, nv, nr, s, M0, H0, n):
     """Scratch buffers of :func:`_control_step` for P pairs and T tests (allocated once per
-    chunk, or once per monitor); nv polytope vertices, nr PCA directions, reduction order s,
+    run, or once per monitor); nv polytope vertices, nr PCA directions, reduction order s,
     n lanes of the observer bank."""
-    return (
-        _bank_workspace(nv, nr, s, n), np.empty(1), np.empty(2), np.empty(2),
-        np.empty((P, 2)), np.empty((P, 4)), np.empty(2), np.zeros(2),
-        np.empty(M0.shape), np.empty(H0.shape), np.zeros(4, dtype=np.bool_),
-        np.zeros(2, dtype=np.bool_), np.zeros(P, dtype=np.bool_), np.zeros(P, dtype=np.bool_),
-        np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_), np.zeros(4), np.zeros(2),
-        np.zeros(2), np.empty(4),
-        # readings: gated readings, missing / invalid / unread, released tests, readmitted
-        # sensors, out of loop, the estimate of eq. (21), the hull of ξ̂ per pair
-        np.zeros(4), np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
-        np.zeros(4, dtype=np.bool_), np.zeros(T, dtype=np.bool_), np.zeros(4, dtype=np.bool_),
-        np.zeros(4, dtype=np.bool_), np.empty(4), np.empty((P, 4)), np.empty((P, 4)),
-        # detectors: □X̄ of each horizon predictor; the acceleration test's sample boxes and
-        # interval sines per pair lane (_bank_sample_boxes), a(u), and per channel lane
-        # (_bank_window_test) the bounds of q̈, valid runs and alarms
-        np.empty((P, 4)), np.empty((P, 4)), np.zeros((24, n)), np.empty(2), np.zeros((4, n)),
+    z, e, b = np.zeros, np.empty, np.bool_
+    return S.ControllerScratch(
+        bank=_bank_workspace(nv, nr, s, n), q1=e(1), lo2=e(2), hi2=e(2), ys=e((P, 2)),
+        xi=e((P, 4)), u_cmd=e(2), u=z(2), Mu=e(M0.shape), Hu=e(H0.shape), kin=z(4, dtype=b),
+        comm=z(2, dtype=b), available=z(P, dtype=b), unlatched=z(P, dtype=b),
+        implicated=z(4, dtype=b), sensor_ok=z(4, dtype=b), xs=z(4), qdds=z(2), u_ref_s=z(2),
+        xb=e(4), y_g=z(4), missing=z(4, dtype=b), invalid=z(4, dtype=b), unread=z(4, dtype=b),
+        released=z(T, dtype=b), readmitted=z(4, dtype=b), oo=z(4, dtype=b), xi_star=e(4),
+        xi_lo=e((P, 4)), xi_hi=e((P, 4)), h_lo=e((P, 4)), h_hi=e((P, 4)), ax=z((24, n)),
+        acc2=e(2), al=z((4, n)),
     )
 
 
@@ -1335,28 +1346,44 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     saturated torque into ``scr`` (``u``) and ``out`` row r; the observers are not advanced
     (:func:`_observe`).
     """
-    (b, dt, _T3, _taylor_order, _theta_mean, _theta_scale, _W, _rho_lo, _rho_hi, _bits, _L_vertices,
-     _basis, _basis_inv, v_bound, _omega, _M0, _Mtau, _H0, _Htau, _s, _method, K, P_w, tau_max,
-     stop_limit, pair_sensor_idx, is_hall, joint_idx, joint_w, res, test_mask, safety_on,
-     kin_threshold, speed_limit, slp, fe_limit, fe_from, stop_decel, hold, q_min, q_max,
-     torque_dev, joint_hall, joint_enc, partner, joint_of, settle_time,
-     policy, hyst, dwell_n, blend_n, readmit, n_r, rank, env_lo, env_hi, n_h, acc_on,
-     acc_w, _F0a, _Ftau_a, _lanes) = ctrl
-    (BC, BG, BM, latched, isolated, istate, y_prev, y_prev2, last_change, partner_at, bad_step,
-     brake_q0, brake_v0, y_last, valid_run, latch_k, pass_run, excluded, since, blend_off,
-     blend_state, h_age, h_live, h_clock, y_lane, a_lo, a_hi) = cst
-    (bw, q1, lo2, hi2, ys, xi, u_cmd, u, _Mu, _Hu, kin, comm, available, unlatched,
-     implicated, sensor_ok, xs, qdds, u_ref_s, xb, y_g, missing, invalid, unread, released,
-     readmitted, oo, xi_star, xi_lo, xi_hi, h_lo, h_hi, _ax, _acc2, al) = scr
-    (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
-     jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log, hr_log,
-     ha_log, acc_log) = out
+    b, dt, v_bound, K, P_w, tau_max = ctrl.b, ctrl.dt, ctrl.v_bound, ctrl.K, ctrl.P_w, ctrl.tau_max
+    stop_limit, pair_sensor_idx, is_hall = ctrl.stop_limit, ctrl.pair_sensor_idx, ctrl.is_hall
+    joint_idx, joint_w, res = ctrl.joint_idx, ctrl.joint_w, ctrl.resolution
+    test_mask, safety_on, kin_threshold = ctrl.test_mask, ctrl.safety_on, ctrl.kin_threshold
+    speed_limit, slp, fe_limit, fe_from = ctrl.speed_limit, ctrl.slp, ctrl.fe_limit, ctrl.fe_from
+    stop_decel, hold, q_min, q_max = ctrl.stop_decel, ctrl.hold, ctrl.q_min, ctrl.q_max
+    torque_dev, joint_hall, joint_enc = ctrl.torque_dev, ctrl.joint_hall, ctrl.joint_enc
+    partner, joint_of, settle_time = ctrl.partner, ctrl.joint_of, ctrl.settle_time
+    policy, hyst, dwell_n, blend_n = ctrl.policy, ctrl.hysteresis, ctrl.dwell_n, ctrl.blend_n
+    readmit, n_r, rank, env_lo = ctrl.readmit, ctrl.n_r, ctrl.rank, ctrl.env_lo
+    env_hi, n_h, acc_on = ctrl.env_hi, ctrl.n_h, ctrl.acc_on
+    BC, BG, BM, latched = cst.centers, cst.generators, cst.n_gen, cst.latched
+    isolated, istate, y_prev, y_prev2 = cst.isolated, cst.istate, cst.y_prev, cst.y_prev2
+    last_change, partner_at, bad_step = cst.last_change, cst.partner_at, cst.bad_step
+    brake_q0, brake_v0, y_last, valid_run = cst.brake_q0, cst.brake_v0, cst.y_last, cst.valid_run
+    latch_k, pass_run, excluded, since = cst.latch_k, cst.pass_run, cst.excluded, cst.since
+    blend_off, blend_state, h_age, h_live = cst.blend_off, cst.blend_state, cst.h_age, cst.h_live
+    h_clock, y_lane, a_lo, a_hi = cst.h_clock, cst.y_lane, cst.a_lo, cst.a_hi
+    bw, q1, lo2, hi2, ys, xi, u_cmd = scr.bank, scr.q1, scr.lo2, scr.hi2, scr.ys, scr.xi, scr.u_cmd
+    u, kin, comm, available, unlatched = scr.u, scr.kin, scr.comm, scr.available, scr.unlatched
+    implicated, sensor_ok, xs, qdds = scr.implicated, scr.sensor_ok, scr.xs, scr.qdds
+    u_ref_s, xb, y_g, missing, invalid = scr.u_ref_s, scr.xb, scr.y_g, scr.missing, scr.invalid
+    unread, released, readmitted, oo = scr.unread, scr.released, scr.readmitted, scr.oo
+    xi_star, xi_lo, xi_hi, h_lo, h_hi = scr.xi_star, scr.xi_lo, scr.xi_hi, scr.h_lo, scr.h_hi
+    al = scr.al
+    u_cmd_log, u_log, xh_log, xl_log = out.u_cmd, out.u, out.x_hat, out.X_hat_lower
+    xu_log, rl_log, ru_log, alarm = out.X_hat_upper, out.R_lower, out.R_upper, out.test_alarm
+    latched_log, selected, jl_log = out.latched, out.selected, out.joint_R_lower
+    ju_log, iso_log, avail_log = out.joint_R_upper, out.isolated, out.available
+    excl_log, tl_log, guard_log = out.excluded, out.test_latched, out.guard
+    horizon_log, hr_log, ha_log = out.horizon, out.horizon_radius, out.horizon_age
+    acc_log = out.accel
     P = pair_sensor_idx.shape[0]
     T_tests = latched.shape[0]
-    mode = istate[_I_MODE]
-    sums, c4 = bw[-2], bw[-1]
+    mode = istate[I_MODE]
+    sums, c4 = bw.sums, bw.c4
     _bank_sums(BG, BM, sums)  # the radii of every observer's hull, from its generators
-    if mode != _MODE_OFF:
+    if mode != MODE_OFF:
         # the driver boundary: a NaN (no reading) or inf (invalid hall code) goes no further
         _gate_readings(y_all, y_last, valid_run, missing, invalid, y_g)
         for j in range(4):
@@ -1370,7 +1397,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
             for i in range(P):
                 for c in range(2):
                     al[2, 2 * i + c] = valid_run[pair_sensor_idx[i, c]]
-            windows, chan = acc_w
+            windows, chan = ctrl.acc_windows, ctrl.acc_channels
             _bank_window_test(k, y_lane, a_lo, a_hi, al, h_clock[0], dt, chan, windows)
         _update_history(k, y_all, y_prev, y_prev2, last_change, partner_at, bad_step, res,
                         is_hall, partner)
@@ -1424,7 +1451,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
         _exclude_unread(unread, excluded, since, k)
         new_alarm = _latch_tests(k, alarm[r], latched, latch_k, pass_run)
         contact = 0
-        tent = istate[_I_TENT:_I_TENT + 4]
+        tent = istate[I_TENT:I_TENT + 4]
         if safety_on:  # a force outside the model, before any sensor is blamed for it
             for j in range(4):  # oo as scratch: the sensors that explain their tests
                 oo[j] = excluded[j] or (isolated[j] and tent[j] < 0)
@@ -1455,8 +1482,8 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                               unread, released, readmitted)
         if safety_on:
             _settle_isolations(k, isolated, tent, sv.TENTATIVE_SAMPLES, contact != 0, False,
-                               istate[_I_CONF:_I_CONF + 4])
-            _backfill_isolations(k, r, istate[_I_CONF:_I_CONF + 4], iso_log)
+                               istate[I_CONF:I_CONF + 4])
+            _backfill_isolations(k, r, istate[I_CONF:I_CONF + 4], iso_log)
         for j in range(4):
             iso_log[r, j] = isolated[j] and tent[j] < 0
             excl_log[r, j] = excluded[j]
@@ -1491,9 +1518,9 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                 xi_hi[i, j] = xu_log[r, i, j] - x_ref[kr, j]
         u_cmd[0] = 0.0
         u_cmd[1] = 0.0
-        if mode == _MODE_RUN:
+        if mode == MODE_RUN:
             sel = _policy_select(xi, xi_lo, xi_hi, P_w, available, policy, hyst, dwell_n,
-                                 istate[_I_PREV_SEL], istate[_I_SINCE_SWITCH], rank)  # eq. (20)
+                                 istate[I_PREV_SEL], istate[I_SINCE_SWITCH], rank)  # eq. (20)
             if code == sv.STOP_NONE and sel < 0:
                 bp = _policy_select(xi, xi_lo, xi_hi, P_w, unlatched, sw.POLICY_ARGMIN, 0.0, 0,
                                     -1, 0, rank)
@@ -1511,7 +1538,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                                            q_min, q_max, speed_limit, slp[:2], fe_limit,
                                            k >= fe_from, stop_decel, dt)
             if code == sv.STOP_NONE:
-                prev = istate[_I_PREV_SEL]
+                prev = istate[I_PREV_SEL]
                 _cancel_blend(blend_state, available)
                 _bumpless_estimate(xi, sel, prev, prev >= 0 and available[prev], blend_n,
                                    blend_off, blend_state, xi_star)
@@ -1524,41 +1551,41 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                     code = sv.STOP_TORQUE
                     subject = -1
             if code != sv.STOP_NONE:
-                istate[_I_STOP_K] = k
-                istate[_I_STOP_CODE] = code
-                istate[_I_STOP_SUBJ] = subject
+                istate[I_STOP_K] = k
+                istate[I_STOP_CODE] = code
+                istate[I_STOP_SUBJ] = subject
                 if sv.STOP_CATEGORY[code] == 1:
-                    mode = _MODE_BRAKE
+                    mode = MODE_BRAKE
                     bp = sel if code != sv.STOP_SUSPENDED else subject
-                    istate[_I_BRAKE_PAIR] = bp
-                    istate[_I_BRAKE_LEN] = _brake_start(xh_log[r, bp], stop_decel,
+                    istate[I_BRAKE_PAIR] = bp
+                    istate[I_BRAKE_LEN] = _brake_start(xh_log[r, bp], stop_decel,
                                                         settle_time, dt, brake_q0, brake_v0)
                     code = sv.STOP_NONE
                 else:
-                    mode = _MODE_OFF
-                    istate[_I_OFF_K] = k
+                    mode = MODE_OFF
+                    istate[I_OFF_K] = k
             else:
-                if sel != istate[_I_PREV_SEL]:
-                    istate[_I_SINCE_SWITCH] = 0
-                istate[_I_SINCE_SWITCH] += 1
-                istate[_I_PREV_SEL] = sel
+                if sel != istate[I_PREV_SEL]:
+                    istate[I_SINCE_SWITCH] = 0
+                istate[I_SINCE_SWITCH] += 1
+                istate[I_PREV_SEL] = sel
                 selected[r] = sel
-        if mode == _MODE_BRAKE:
-            bp = istate[_I_BRAKE_PAIR]
+        if mode == MODE_BRAKE:
+            bp = istate[I_BRAKE_PAIR]
             if code == sv.STOP_NONE and not unlatched[bp]:
                 code = sv.STOP_ESCALATED
                 subject = bp
             if code != sv.STOP_NONE:  # a category-0 cause during the brake
-                istate[_I_ESC_K] = k
-                istate[_I_ESC_CODE] = code
-                istate[_I_ESC_SUBJ] = subject
-                istate[_I_OFF_K] = k
-                mode = _MODE_OFF
-            elif k - istate[_I_STOP_K] >= istate[_I_BRAKE_LEN]:
-                istate[_I_OFF_K] = k
-                mode = _MODE_OFF
+                istate[I_ESC_K] = k
+                istate[I_ESC_CODE] = code
+                istate[I_ESC_SUBJ] = subject
+                istate[I_OFF_K] = k
+                mode = MODE_OFF
+            elif k - istate[I_STOP_K] >= istate[I_BRAKE_LEN]:
+                istate[I_OFF_K] = k
+                mode = MODE_OFF
             else:
-                _stop_reference(brake_q0, brake_v0, stop_decel, (k - istate[_I_STOP_K]) * dt,
+                _stop_reference(brake_q0, brake_v0, stop_decel, (k - istate[I_STOP_K]) * dt,
                                 xs, qdds)
                 _inverse_dynamics(b, xs, qdds, u_ref_s)
                 for j in range(4):
@@ -1567,12 +1594,12 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
                 u_cmd_log[r, 0] = u_cmd[0]
                 u_cmd_log[r, 1] = u_cmd[1]
                 selected[r] = bp
-        istate[_I_MODE] = mode
-        if mode == _MODE_OFF and safety_on:  # no later decision: the tentative ones stand
+        istate[I_MODE] = mode
+        if mode == MODE_OFF and safety_on:  # no later decision: the tentative ones stand
             _settle_isolations(k, isolated, tent, sv.TENTATIVE_SAMPLES, False, True,
-                               istate[_I_CONF:_I_CONF + 4])
-            _backfill_isolations(k, r, istate[_I_CONF:_I_CONF + 4], iso_log)
-        if mode != _MODE_OFF:
+                               istate[I_CONF:I_CONF + 4])
+            _backfill_isolations(k, r, istate[I_CONF:I_CONF + 4], iso_log)
+        if mode != MODE_OFF:
             for j in range(2):
                 u[j] = min(max(u_cmd[j], -tau_max[j]), tau_max[j])  # saturation
                 u_log[r, j] = u[j]
@@ -1594,7 +1621,7 @@ def _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
             ju_log[r, j] = ju_log[rp, j]
     for i in range(P):  # the pair tests' latches
         latched_log[r, i] = latched[i]
-    return istate[_I_MODE] != _MODE_OFF
+    return istate[I_MODE] != MODE_OFF
 
 
 @_jit_inline
@@ -1608,16 +1635,16 @@ def _observe(ctrl, cst, scr, out, r):
     ``sums`` (written by :func:`_decide` for the same sample): call it after :func:`_decide`
     of that sample and before the next one.
     """
-    b, dt = ctrl[0], ctrl[1]
-    M0, Mtau, H0, Htau = ctrl[15], ctrl[16], ctrl[17], ctrl[18]
-    n_h, acc_on, _acc_w, F0a, Ftau_a, _lanes = ctrl[-6:]
-    P = ctrl[25].shape[0]  # pair_sensor_idx
-    BC, BG, BM = cst[0], cst[1], cst[2]
-    h_age, h_live, h_clock, _y_lane, a_lo, a_hi = cst[-6:]
-    bw, ys, u, Mu, Hu = scr[0], scr[4], scr[7], scr[8], scr[9]
-    h_lo, h_hi, ax, acc2, al = scr[-5:]
-    sums = bw[-2]
-    xl_log, xu_log = out[3], out[4]
+    b, dt = ctrl.b, ctrl.dt
+    M0, Mtau, H0, Htau = ctrl.M0, ctrl.Mtau, ctrl.H0, ctrl.Htau
+    n_h, acc_on, F0a, Ftau_a = ctrl.n_h, ctrl.acc_on, ctrl.F0a, ctrl.Ftau_a
+    P = ctrl.pair_sensor_idx.shape[0]
+    BC, BG, BM = cst.centers, cst.generators, cst.n_gen
+    h_age, h_live, h_clock, a_lo, a_hi = cst.h_age, cst.h_live, cst.h_clock, cst.a_lo, cst.a_hi
+    bw, ys, u, Mu, Hu = scr.bank, scr.ys, scr.u, scr.Mu, scr.Hu
+    h_lo, h_hi, ax, acc2, al = scr.h_lo, scr.h_hi, scr.ax, scr.acc2, scr.al
+    sums = bw.sums
+    xl_log, xu_log = out.X_hat_lower, out.X_hat_upper
     _error_coefficients(u, M0, Mtau, H0, Htau, Mu, Hu)
     h_clock[0] += 1
     restart = n_h > 0 and h_clock[0] % n_h == 0
@@ -1631,7 +1658,7 @@ def _observe(ctrl, cst, scr, out, r):
         _bank_store_bounds(a_lo, a_hi, jr, al)
     mmax = _bank_load(BM, P, xl_log[r], xu_log[r], h_lo, h_hi, ys, n_h, h_live, bw)
     _bank_step(ctrl, Mu, Hu, u, bw, BC, BG, mmax)  # eqs. (14), (18)
-    _bank_store(BC, BG, BM, P, bw, mmax, ctrl[-1][4])
+    _bank_store(BC, BG, BM, P, bw, mmax, ctrl.bank.T_b)
     for i in range(P):
         if n_h > 0 and h_live[i]:
             h_age[i] += 1
@@ -1656,7 +1683,7 @@ def _observe(ctrl, cst, scr, out, r):
 def _control_step(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp):
     """One controller sample: :func:`_decide` on the readings y_all (4,), then, if it runs on,
     :func:`_observe` with the saturated torque it applies. Returns True if it runs on (the
-    torque is ``scr[7]`` and row r of ``out[1]``); False once stopped (category 0)."""
+    torque is ``scr.u`` and row r of ``out.u``); False once stopped (category 0)."""
     on = _decide(k, y_all, kr, x_ref, u_ref, ctrl, cst, scr, out, r, rp)
     if on:
         _observe(ctrl, cst, scr, out, r)
@@ -1684,12 +1711,12 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
     for j in range(2):
         if not math.isfinite(torque[j]):
             return 1
-    istate = cst[5]
+    istate = cst.istate
     # row 0 as an int64, not a literal: _decide and _observe are then the very functions the
     # simulation's loop calls (a literal 0 would compile, and cache, a second specialisation)
     r0 = np.int64(0)
-    if k > 0 and istate[_I_MODE] != _MODE_OFF:
-        u = scr[7]
+    if k > 0 and istate[I_MODE] != MODE_OFF:
+        u = scr.u
         u[0] = torque[0]
         u[1] = torque[1]
         _observe(ctrl, cst, scr, out, r0)  # X̂_k from X̂_{k−1}, y_{k−1} and the applied u_{k−1}
@@ -1702,9 +1729,10 @@ def _monitor_step(k, readings, torque, kr, x_ref, u_ref, ctrl, cst, scr, out, y,
         else:
             y[s] = y_hold[s]
             dropout[s] = True
-    (u_cmd_log, u_log, _xh, _xl, _xu, _rl, _ru, alarm, _lat, selected, _jl, _ju, _iso,
-     avail_log, _ex, _tl, guard_log, horizon_log, hr_log, ha_log, acc_log) = out
-    # the rows _decide writes only in some branches: their initial values (controller_outputs)
+    u_cmd_log, u_log, alarm, selected = out.u_cmd, out.u, out.test_alarm, out.selected
+    avail_log, guard_log, horizon_log = out.available, out.guard, out.horizon
+    hr_log, ha_log, acc_log = out.horizon_radius, out.horizon_age, out.accel
+    # the rows _decide writes only in some branches: their initial values (state.RESET_OUTPUTS)
     for j in range(2):
         u_cmd_log[0, j] = 0.0
         u_log[0, j] = 0.0
@@ -1803,14 +1831,18 @@ def _run_chunk(k0, k1, rb, ctrl, plant, cst, pst, out, sim_logs, scr, lscr):
     stopped controller). ``rb = 0``: full-length arrays; ``rb = k0 − 1``: a chunk buffer whose
     row 0 carries the previous chunk's last sample (long runs).
     """
-    (b, t, dt, substeps, brake_decel, res, phase, noise_key, q0_s, joint, kind, ftime, fval,
-     q_min, q_max, x_ref, u_ref, windows, n_win) = plant
-    x, held, noise_n, win_i = pst
-    x_log, y_log, in_hull, limit_log = sim_logs
-    xl_log, xu_log = out[3], out[4]
-    P = ctrl[25].shape[0]  # pair_sensor_idx
-    u = scr[7]
-    q, y_all, hit = lscr
+    b, t, dt, substeps, brake_decel = plant.b, plant.t, plant.dt, plant.substeps, plant.brake_decel
+    res, phase, noise_key, q0_s = plant.resolution, plant.phase, plant.noise_key, plant.q0_s
+    joint, kind, ftime, fval = plant.joint, plant.fault_kind, plant.fault_time, plant.fault_value
+    q_min, q_max, x_ref, u_ref = plant.q_min, plant.q_max, plant.x_ref, plant.u_ref
+    windows, n_win = plant.fault_windows, plant.n_windows
+    x, held, noise_n, win_i = pst.x, pst.held, pst.noise_n, pst.win_i
+    x_log, y_log = sim_logs.x, sim_logs.readings
+    in_hull, limit_log = sim_logs.state_in_hull, sim_logs.at_limit
+    xl_log, xu_log = out.X_hat_lower, out.X_hat_upper
+    P = ctrl.pair_sensor_idx.shape[0]
+    u = scr.u
+    q, y_all, hit = lscr.q, lscr.y_all, lscr.hit
     for k in range(k0, k1):
         r = k - rb
         tk = t[r]
@@ -1891,12 +1923,12 @@ def _floor_coefficients(a: np.ndarray) -> np.ndarray:
     return out
 
 
-def control_scratch(ctrl: tuple, P: int, T: int) -> tuple:
+def control_scratch(ctrl: S.ControllerData, P: int, T: int) -> S.ControllerScratch:
     """Scratch buffers of :func:`_decide` / :func:`_observe` (:func:`_control_scratch`) for the
     problem data ``ctrl`` (:func:`controller_data`), P pairs and T tests: allocated by the
     caller, once per run or monitor, since the kernels run without the NRT."""
-    return _control_scratch(P, T, ctrl[9].shape[0], ctrl[6].shape[1], ctrl[19], ctrl[15],
-                            ctrl[17], lanes_of(ctrl))
+    return _control_scratch(P, T, ctrl.bits.shape[0], ctrl.W.shape[1], ctrl.s, ctrl.M0,
+                            ctrl.H0, lanes_of(ctrl))
 
 
 def bank_width(P: int) -> int:
@@ -1926,16 +1958,17 @@ def _lanes_for(P: int, lanes: int | None) -> int:
     return n
 
 
-def lanes_of(ctrl: tuple) -> int:
+def lanes_of(ctrl: S.ControllerData) -> int:
     """Lanes of the observer bank of the problem data ``ctrl`` (:func:`controller_data`)."""
-    return int(ctrl[-1][1].shape[1])  # gain_on (1, lanes)
+    return int(ctrl.bank.gain_on.shape[1])  # (1, lanes)
 
 
-def controller_data(setup, lanes: int | None = None) -> tuple:
-    """The controller's problem data ``ctrl`` of a :class:`SimulationSetup` (the tuple
-    :func:`_decide` and :func:`_observe` unpack): model, designs, noise bounds, model-error
-    coefficients, gains, limits, the fail-safe numbers, the sensor resolutions. Nothing of the
-    plant's true state nor of the fault schedule. ``lanes``: of the observer bank
+def controller_data(setup, lanes: int | None = None) -> S.ControllerData:
+    """The controller's problem data ``ctrl`` of a :class:`SimulationSetup`
+    (:class:`zonoftc.sim.state.ControllerData`, read by :func:`_decide` and :func:`_observe`):
+    model, designs, noise bounds, model-error coefficients, gains, limits, the fail-safe
+    numbers, the sensor resolutions. Nothing of the plant's true state nor of the fault
+    schedule. ``lanes``: of the observer bank
     (:func:`bank_width` of the pairs unless given); the kernels that run on ``ctrl`` are those
     of :func:`kernels_at` that width.
 
@@ -1977,56 +2010,58 @@ def controller_data(setup, lanes: int | None = None) -> tuple:
         raise ConfigError(f"observers use different Taylor orders {sorted(orders)}")
     i64 = np.int64
     dt = float(sc.simulation.dt)
-    return (
-        arr(setup.manipulator.b_tuple), dt,
-        dt ** 3 / 6.0,  # T³/6 as the reference computes it (C pow)
-        int(orders.pop() if orders else DEFAULT_TAYLOR_ORDER),
-        arr(poly.theta_mean), arr(poly.theta_scale), arr(poly.W), arr(poly.rho_lo),
-        arr(poly.rho_hi), arr(poly._bits, np.bool_),
-        arr(np.stack([o.model.design.L_vertices for o in obs])),
-        arr(np.stack([o.basis for o in obs])), arr(np.stack([o.basis_inv for o in obs])),
-        arr(np.stack([o.v_bound for o in obs])), arr(np.stack([o.omega for o in obs])),
-        arr(M0), _floor_coefficients(Mtau), _floor_coefficients(H0), _floor_coefficients(Htau),
-        s, COMPILED_REDUCTIONS.index(method),
-        arr(ctrl.K), arr(ctrl.P), arr(ctrl.tau_max), float(ctrl.torque_stop_limit),
-        arr(setup.pair_sensor_idx, i64),
-        arr(IS_HALL, np.bool_), arr(np.stack([JOINT_HALL, JOINT_ENC], axis=1), i64),
-        float(sc.noise.bounds.hall + sc.noise.bounds.encoder),
-        arr(setup.safety.resolution),
-        arr(setup.test_mask, np.bool_), bool(sf.enabled), arr(sf.kin_threshold),
-        arr(sf.speed_limit),
-        arr(np.concatenate([np.full(2, sf.position_tolerance), sf.read_bound])),  # slp
-        arr(sf.following_error),
-        int(sf.following_error_from), arr(sf.stop_deceleration), int(sf.hold_samples),
-        arr(sf.q_min), arr(sf.q_max),
-        bool(sf.torque_stop_deviation), arr(JOINT_HALL, i64), arr(JOINT_ENC, i64),
-        arr(PARTNER, i64), arr(JOINT_OF, i64), float(sv.CAT1_SETTLE_TIME),
+    return S.ControllerData(
+        b=arr(setup.manipulator.b_tuple), dt=dt,
+        T3=dt ** 3 / 6.0,  # T³/6 as the reference computes it (C pow)
+        taylor_order=int(orders.pop() if orders else DEFAULT_TAYLOR_ORDER),
+        theta_mean=arr(poly.theta_mean), theta_scale=arr(poly.theta_scale), W=arr(poly.W),
+        rho_lo=arr(poly.rho_lo), rho_hi=arr(poly.rho_hi), bits=arr(poly._bits, np.bool_),
+        L_vertices=arr(np.stack([o.model.design.L_vertices for o in obs])),
+        basis=arr(np.stack([o.basis for o in obs])),
+        basis_inv=arr(np.stack([o.basis_inv for o in obs])),
+        v_bound=arr(np.stack([o.v_bound for o in obs])),
+        omega=arr(np.stack([o.omega for o in obs])),
+        M0=arr(M0), Mtau=_floor_coefficients(Mtau), H0=_floor_coefficients(H0),
+        Htau=_floor_coefficients(Htau), s=s, method=COMPILED_REDUCTIONS.index(method),
+        K=arr(ctrl.K), P_w=arr(ctrl.P), tau_max=arr(ctrl.tau_max),
+        stop_limit=float(ctrl.torque_stop_limit),
+        pair_sensor_idx=arr(setup.pair_sensor_idx, i64), is_hall=arr(IS_HALL, np.bool_),
+        joint_idx=arr(np.stack([JOINT_HALL, JOINT_ENC], axis=1), i64),
+        joint_w=float(sc.noise.bounds.hall + sc.noise.bounds.encoder),
+        resolution=arr(setup.safety.resolution), test_mask=arr(setup.test_mask, np.bool_),
+        safety_on=bool(sf.enabled), kin_threshold=arr(sf.kin_threshold),
+        speed_limit=arr(sf.speed_limit),
+        slp=arr(np.concatenate([np.full(2, sf.position_tolerance), sf.read_bound])),
+        fe_limit=arr(sf.following_error), fe_from=int(sf.following_error_from),
+        stop_decel=arr(sf.stop_deceleration), hold=int(sf.hold_samples),
+        q_min=arr(sf.q_min), q_max=arr(sf.q_max), torque_dev=bool(sf.torque_stop_deviation),
+        joint_hall=arr(JOINT_HALL, i64), joint_enc=arr(JOINT_ENC, i64),
+        partner=arr(PARTNER, i64), joint_of=arr(JOINT_OF, i64),
+        settle_time=float(sv.CAT1_SETTLE_TIME),
         # switching policy, bumpless transfer, re-admission
-        int(swp.policy), float(swp.hysteresis), int(swp.dwell_samples),
-        int(swp.blend_samples), bool(swp.readmit), int(swp.readmit_samples),
-        arr(swp.rank, i64),
+        policy=int(swp.policy), hysteresis=float(swp.hysteresis),
+        dwell_n=int(swp.dwell_samples), blend_n=int(swp.blend_samples),
+        readmit=bool(swp.readmit), n_r=int(swp.readmit_samples), rank=arr(swp.rank, i64),
         # the run-time guard's box per pair (the envelope of its model-error bounds)
-        arr(np.stack([o.model_error.lower for o in obs])),
-        arr(np.stack([o.model_error.upper for o in obs])),
+        env_lo=arr(np.stack([o.model_error.lower for o in obs])),
+        env_hi=arr(np.stack([o.model_error.upper for o in obs])),
         # the horizon test's restart period (0: off); its open-loop predictors
         # (eq. 18 with L = 0, SetValuedObserver.predict) are the bank's lanes without a gain
-        int(setup.horizon_samples),
+        n_h=int(setup.horizon_samples),
         # the acceleration test (detection.acceleration): on, its windows m, the envelope's
         # acceleration bound a(u) = F0 + |u1| Ftau[0] + |u2| Ftau[1]
-        bool(sc.diagnosis.acceleration_on), (arr(at.WINDOWS, i64), _channel_lanes(obs, n)),
-        arr(acc.F0),
-        arr(acc.Ftau),
+        acc_on=bool(sc.diagnosis.acceleration_on), acc_windows=arr(at.WINDOWS, i64),
+        acc_channels=_channel_lanes(obs, n), F0a=arr(acc.F0), Ftau_a=arr(acc.Ftau),
         # the per-observer data in the lanes of the observer bank
-        _bank_lanes(obs, int(setup.horizon_samples) > 0, n),
+        bank=_bank_lanes(obs, int(setup.horizon_samples) > 0, n),
     )
 
 
-def _bank_lanes(obs, horizon: bool, n: int) -> tuple:
+def _bank_lanes(obs, horizon: bool, n: int) -> S.BankLanes:
     """The observers' own data in the n lanes of the observer bank (the lane last): lane i the
     pair observer i, lane P + i its open-loop horizon predictor (if ``horizon``: zero gain, the
-    same bounds and basis); unused lanes have L = 0, identity bases, zero bounds. Returns
-    ``(L_vertices (nv * 8, n) rows v*8 + i*2 + j, gain_on (1, n) 1.0/0.0, v_bound (2, n),
-    omega (4, n), basis, basis_inv (16, n) rows i*4 + j)``."""
+    same bounds and basis); unused lanes have L = 0, identity bases, zero bounds
+    (:class:`zonoftc.sim.state.BankLanes`)."""
     P = len(obs)
     nv = obs[0].model.design.L_vertices.shape[0]
     Lv = np.zeros((nv, 4, 2, n))
@@ -2048,8 +2083,8 @@ def _bank_lanes(obs, horizon: bool, n: int) -> tuple:
         om[:, lane] = o.omega
         Tb[..., lane] = o.basis
         Tbi[..., lane] = o.basis_inv
-    return (_arr(Lv.reshape(nv * 8, n)), gain_on, vb, om, _arr(Tb.reshape(16, n)),
-            _arr(Tbi.reshape(16, n)))
+    return S.BankLanes(L_vertices=_arr(Lv.reshape(nv * 8, n)), gain_on=gain_on, v_bound=vb,
+                       omega=om, T_b=_arr(Tb.reshape(16, n)), T_b_inv=_arr(Tbi.reshape(16, n)))
 
 
 def _channel_lanes(obs, n: int) -> np.ndarray:
@@ -2067,8 +2102,9 @@ def _channel_lanes(obs, n: int) -> np.ndarray:
     return _arr(chan)
 
 
-def controller_state(setup, x0: np.ndarray | None = None, lanes: int | None = None) -> tuple:
-    """The controller's initial state ``cstate`` (the tuple :func:`_decide` unpacks): the
+def controller_state(setup, x0: np.ndarray | None = None,
+                     lanes: int | None = None) -> S.ControllerState:
+    """The controller's initial state ``cstate`` (:class:`zonoftc.sim.state.ControllerState`): the
     initial sets X̂_i(0) = x0 ⊕ r I₄ B⁴ (x0 of the scenario unless given, r its
     ``initial_radius``), nothing latched or isolated, an empty history, running; the observer
     bank of ``lanes`` lanes (:func:`bank_width` of the pairs unless given)."""
@@ -2091,71 +2127,54 @@ def controller_state(setup, x0: np.ndarray | None = None, lanes: int | None = No
             BC[:, lane] = Z.center
             BG[:, lane].reshape(4, s)[:, :m] = Z.generators
             BM[lane] = m
-    istate = np.full(_N_ISTATE, -1, dtype=np.int64)
-    istate[_I_PREV_SEL] = -2
-    istate[_I_MODE] = _MODE_RUN
-    istate[_I_STOP_CODE] = 0
-    istate[_I_ESC_CODE] = 0
-    istate[_I_BRAKE_LEN] = 0
-    istate[_I_SINCE_SWITCH] = 0
+    istate = np.full(N_ISTATE, -1, dtype=np.int64)
+    istate[I_PREV_SEL] = -2
+    istate[I_MODE] = MODE_RUN
+    istate[I_STOP_CODE] = 0
+    istate[I_ESC_CODE] = 0
+    istate[I_BRAKE_LEN] = 0
+    istate[I_SINCE_SWITCH] = 0
     T_tests = setup.test_mask.shape[0]
     i64 = np.int64
     q0 = np.array([x0[0], x0[1] - x0[0]])  # the counters start at the power-on pose
-    return (
-        BC, BG, BM,
-        np.zeros(T_tests, dtype=np.bool_), np.zeros(4, dtype=np.bool_), istate,
-        np.zeros(4), np.zeros(4), np.zeros(4, dtype=np.int64), np.zeros(4),
-        np.zeros(4, dtype=np.bool_), np.zeros(2), np.zeros(2),
-        # last valid readings, valid runs, latch samples, passing runs, excluded
-        # sensors, their fault samples, the blend (offset, state)
-        _arr(q0[[0, 0, 1, 1]]).copy(), np.zeros(4, dtype=i64),
-        np.zeros(T_tests, dtype=i64), np.zeros(T_tests, dtype=i64),
-        np.zeros(4, dtype=np.bool_), np.zeros(4, dtype=i64), np.zeros(4),
-        np.array([0, -1], dtype=i64),
+    return S.ControllerState(
+        centers=BC, generators=BG, n_gen=BM,
+        latched=np.zeros(T_tests, dtype=np.bool_), isolated=np.zeros(4, dtype=np.bool_),
+        istate=istate, y_prev=np.zeros(4), y_prev2=np.zeros(4),
+        last_change=np.zeros(4, dtype=np.int64), partner_at=np.zeros(4),
+        bad_step=np.zeros(4, dtype=np.bool_), brake_q0=np.zeros(2), brake_v0=np.zeros(2),
+        y_last=_arr(q0[[0, 0, 1, 1]]).copy(), valid_run=np.zeros(4, dtype=i64),
+        latch_k=np.zeros(T_tests, dtype=i64), pass_run=np.zeros(T_tests, dtype=i64),
+        excluded=np.zeros(4, dtype=np.bool_), since=np.zeros(4, dtype=i64),
+        blend_off=np.zeros(4), blend_state=np.array([0, -1], dtype=i64),
         # the horizon predictors' ages, live flags, and the number of observer
         # steps so far (the restart clock); their sets are lanes P.. of the bank
-        np.zeros(P, dtype=i64), np.ones(P, dtype=np.bool_), np.zeros(1, dtype=i64),
+        h_age=np.zeros(P, dtype=i64), h_live=np.ones(P, dtype=np.bool_),
+        h_clock=np.zeros(1, dtype=i64),
         # the acceleration test's rings, lane 2 i + c channel c of pair i
         # (_bank_window_test): the gated readings and the tables of the bounds of q̈ over each
         # sample (at.store_bound), by sample index mod at.RING
-        np.zeros((at.RING, n)), np.full((at.LEVELS, at.RING, n), np.nan),
-        np.full((at.LEVELS, at.RING, n), np.nan),
+        y_lane=np.zeros((at.RING, n)), a_lo=np.full((at.LEVELS, at.RING, n), np.nan),
+        a_hi=np.full((at.LEVELS, at.RING, n), np.nan),
     )
 
 
-def controller_outputs(n: int, P: int, T_tests: int) -> tuple:
-    """The controller's per-sample outputs ``out`` for n samples (rows), P pairs, T_tests tests
-    (the order :func:`_decide` unpacks); the initial values are those of a sample whose branch
-    does not write them (no command: 0, no pair: -1, no alarm, no pair available)."""
-    i64 = np.int64
-    return (
-        np.zeros((n, 2)), np.zeros((n, 2)), np.empty((n, P, 4)), np.empty((n, P, 4)),
-        np.empty((n, P, 4)), np.empty((n, P, 2)), np.empty((n, P, 2)),
-        np.zeros((n, T_tests), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
-        np.full(n, -1, dtype=i64), np.zeros((n, 2)), np.zeros((n, 2)),
-        np.zeros((n, 4), dtype=np.bool_), np.zeros((n, P), dtype=np.bool_),
-        # excluded sensors, every test's latch
-        np.zeros((n, 4), dtype=np.bool_), np.zeros((n, T_tests), dtype=np.bool_),
-        # the run-time guard of each set observer
-        np.zeros((n, P), dtype=np.bool_),
-        # the horizon test alarmed, the radii of its □(C X̄ ⊕ V) (NaN: no verdict),
-        # its predictor's age (-1: off or not live)
-        np.zeros((n, P), dtype=np.bool_), np.full((n, P, 2), np.nan),
-        np.full((n, P), -1, dtype=i64),
-        # the acceleration test alarmed
-        np.zeros((n, P), dtype=np.bool_),
-    )
+def controller_outputs(n: int, P: int, T_tests: int) -> S.Outputs:
+    """The controller's per-sample outputs for n samples (rows), P pairs, T_tests tests
+    (:data:`zonoftc.sim.state.OUTPUT_LAYOUT`); the initial values are those of a sample whose
+    branch does not write them (no command: 0, no pair: -1, no alarm, no pair available)."""
+    return S.allocate(S.OUTPUT_LAYOUT, S.Outputs, n, P, T_tests)
 
 
 class FastInputs:
     """The numbers of a :class:`SimulationSetup` as contiguous arrays for :func:`_run_chunk`.
 
-    Attributes (tuples in the kernels' unpacking order): ``ctrl`` the controller's problem data
-    (:func:`controller_data`), ``plant`` the plant's, the sensor model's and the reference,
-    ``cstate`` (:func:`controller_state`) and ``pstate`` the controller's and the plant's state
-    carried between chunks, ``out`` the controller's per-sample outputs
-    (:func:`controller_outputs`) and ``sim_logs`` the simulator's own; ``logs`` all of them in
-    the order :func:`run_fast` unpacks. Built by :meth:`from_setup`.
+    Attributes (the named tuples of :mod:`zonoftc.sim.state`): ``ctrl`` the controller's
+    problem data (:func:`controller_data`), ``plant`` the plant's, the sensor model's and the
+    reference, ``cstate`` (:func:`controller_state`) and ``pstate`` the controller's and the
+    plant's state carried between chunks, ``out`` the controller's per-sample outputs
+    (:func:`controller_outputs`) and ``sim_logs`` the simulator's own
+    (:data:`zonoftc.sim.state.SIM_LOG_LAYOUT`); ``scr`` and ``lscr`` the scratch.
 
     ``rows=None``: every time-indexed array (the outputs, ``sim_logs`` and the reference t,
     x_ref, u_ref of ``plant``) has one row per sample (row k = sample k). ``rows=C``: they are
@@ -2186,38 +2205,33 @@ class FastInputs:
             n = int(rows) + 1
             t, x_ref, u_ref = np.zeros(n), np.zeros((n, 4)), np.zeros((n, 2))
         # the plant, the sensor model (with its fault schedule) and the reference
-        self.plant = (
-            arr(setup.manipulator.b_tuple), arr(t), float(sc.simulation.dt),
-            int(sc.simulation.substeps), float(BRAKE_DECELERATION),
-            arr(sensors.resolution), arr(sensors.phase), arr(sensors.noise_key, np.uint64),
-            arr(sensors.q0[[0, 0, 1, 1]]), np.array([0, 0, 1, 1], dtype=i64),
-            arr(sensors.fault_kind, i64), arr(sensors.fault_time), arr(sensors.fault_value),
-            arr(sf.q_min), arr(sf.q_max), arr(x_ref), arr(u_ref),
-            arr(sensors.fault_windows), arr(sensors.fault_window_count, i64),
+        self.plant = S.PlantData(
+            b=arr(setup.manipulator.b_tuple), t=arr(t), dt=float(sc.simulation.dt),
+            substeps=int(sc.simulation.substeps), brake_decel=float(BRAKE_DECELERATION),
+            resolution=arr(sensors.resolution), phase=arr(sensors.phase),
+            noise_key=arr(sensors.noise_key, np.uint64), q0_s=arr(sensors.q0[[0, 0, 1, 1]]),
+            joint=np.array([0, 0, 1, 1], dtype=i64), fault_kind=arr(sensors.fault_kind, i64),
+            fault_time=arr(sensors.fault_time), fault_value=arr(sensors.fault_value),
+            q_min=arr(sf.q_min), q_max=arr(sf.q_max), x_ref=arr(x_ref), u_ref=arr(u_ref),
+            fault_windows=arr(sensors.fault_windows),
+            n_windows=arr(sensors.fault_window_count, i64),
         )
         P = self.P
         T_tests = setup.test_mask.shape[0]
         self.cstate = controller_state(setup, lanes=self.lanes)
-        self.pstate = (arr(setup.x0).copy(), arr(sensors.q0[[0, 0, 1, 1]]).copy(),
-                       np.zeros(4, dtype=i64), np.zeros(4, dtype=i64))
+        self.pstate = S.PlantState(x=arr(setup.x0).copy(),
+                                   held=arr(sensors.q0[[0, 0, 1, 1]]).copy(),
+                                   noise_n=np.zeros(4, dtype=i64), win_i=np.zeros(4, dtype=i64))
         self.out = controller_outputs(n, P, T_tests)
-        self.sim_logs = (np.empty((n, 4)), np.empty((n, 4)), np.zeros((n, P), dtype=np.bool_),
-                         np.zeros((n, 2), dtype=np.bool_))
+        self.sim_logs = S.allocate(S.SIM_LOG_LAYOUT, S.SimLogs, n, P, T_tests)
         self.scr = control_scratch(self.ctrl, P, T_tests)  # the loop allocates nothing
-        self.lscr = (np.empty(2), np.empty(4), np.zeros(2, dtype=np.bool_))
+        self.lscr = S.LoopScratch(q=np.empty(2), y_all=np.empty(4),
+                                  hit=np.zeros(2, dtype=np.bool_))
         self._kernel = kernels_at(self.lanes)["_run_chunk"]
         self.external_torque_at = setup.external_torque_at  # a plant option: the Python step
-        widths = {lanes_of(self.ctrl), self.cstate[0].shape[1], self.scr[-1].shape[1]}
+        widths = {lanes_of(self.ctrl), self.cstate.centers.shape[1], self.scr.al.shape[1]}
         if widths != {self.lanes}:  # ld/st do not check bounds: never a kernel on other arrays
             raise AssertionError(f"observer bank arrays of {widths} lanes, kernel {self.lanes}")
-        (u_cmd_log, u_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched_log, selected,
-         jl_log, ju_log, iso_log, avail_log, excl_log, tl_log, guard_log, horizon_log, hr_log,
-         ha_log, acc_log) = self.out
-        x_log, y_log, in_hull, limit_log = self.sim_logs
-        self.logs = (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log,
-                     alarm, latched_log, selected, in_hull, jl_log, ju_log, iso_log, avail_log,
-                     limit_log, excl_log, tl_log, guard_log, horizon_log, hr_log, ha_log,
-                     acc_log)
 
     @classmethod
     def from_setup(cls, setup) -> FastInputs:
@@ -2246,7 +2260,7 @@ class FastInputs:
         """The sample of each sensor's tentative isolation (supervision.settle_isolations),
         -1 where none is pending, as a copy: a confirmed one is logged from that sample on,
         which a chunked run must carry across its chunk boundary."""
-        return self.cstate[5][_I_TENT:_I_TENT + 4].copy()
+        return self.cstate.istate[I_TENT:I_TENT + 4].copy()
 
     def run_with_plant(self, k0: int, k1: int, plant, rb: int = 0) -> None:
         """Advance over samples k0..k1-1 with an external plant (``plant.step(x, u) -> x+``),
@@ -2257,14 +2271,14 @@ class FastInputs:
         ``plant.step(x_k, u_k)`` held at the end stops, and the sample's end-stop flags are
         recomputed. After power-off the compiled brakes act, as in the reference engine.
         """
-        x, istate = self.pstate[0], self.cstate[5]
-        x_log, limit_log = self.sim_logs[0], self.sim_logs[3]
-        u_log = self.out[1]
-        q_min, q_max = self.plant[13], self.plant[14]  # sf.q_min, sf.q_max
+        x, istate = self.pstate.x, self.cstate.istate
+        x_log, limit_log = self.sim_logs.x, self.sim_logs.at_limit
+        u_log = self.out.u
+        q_min, q_max = self.plant.q_min, self.plant.q_max
         hit = np.zeros(2, dtype=bool)
         for k in range(k0, k1):
             self.run(k, k + 1, rb)
-            if istate[_I_MODE] != _MODE_OFF:
+            if istate[I_MODE] != MODE_OFF:
                 r = k - rb
                 tau_ext = self.external_torque_at(k)
                 u_k = u_log[r] if tau_ext is None else u_log[r] + tau_ext
@@ -2274,11 +2288,11 @@ class FastInputs:
 
     def stop_record(self):
         """The run's :class:`zonoftc.sim.setup.StopRecord` from the integer state."""
-        st = self.cstate[5]
-        return StopRecord(k=int(st[_I_STOP_K]), code=int(st[_I_STOP_CODE]),
-                          subject=int(st[_I_STOP_SUBJ]), escalation_k=int(st[_I_ESC_K]),
-                          escalation_code=int(st[_I_ESC_CODE]),
-                          escalation_subject=int(st[_I_ESC_SUBJ]), off_k=int(st[_I_OFF_K]))
+        st = self.cstate.istate
+        return StopRecord(k=int(st[I_STOP_K]), code=int(st[I_STOP_CODE]),
+                          subject=int(st[I_STOP_SUBJ]), escalation_k=int(st[I_ESC_K]),
+                          escalation_code=int(st[I_ESC_CODE]),
+                          escalation_subject=int(st[I_ESC_SUBJ]), off_k=int(st[I_OFF_K]))
 
 
 
@@ -2332,16 +2346,12 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK,
         if progress is not None:
             progress(k1, n)
     wall = time.perf_counter() - loop_start
-    (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
-     selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, excl_log,
-     tl_log, guard_log, horizon_log, hr_log, ha_log, acc_log) = fi.logs
-    P = fi.P
+    out, logs = fi.out, fi.sim_logs
     stop = fi.stop_record()
-    arrays = dict(alarm=alarm[:, :P], joint_alarm=alarm[:, P : P + 2],
-                  sensor_alarm=alarm[:, P + 2 :], isolated=iso_log, available=avail_log,
-                  selected=selected, at_limit=limit_log, guard=guard_log)
-    events = build_events(setup, stop=stop, excluded=excl_log, latched=tl_log,
-                          horizon=horizon_log, accel=acc_log, **arrays)
+    arrays = result_arrays(out, logs, fi.P)
+    events = build_events(setup, stop=stop, excluded=out.excluded, latched=out.test_latched,
+                          horizon=out.horizon, accel=out.accel,
+                          **{k: arrays[k] for k in EVENT_ARRAYS})
     return setup.result(
         engine="fast",
         events=events,
@@ -2349,22 +2359,5 @@ def run_fast(setup, progress: ProgressFn | None = None, *, chunk: int = CHUNK,
         stop_reason=stop_message(stop.code, stop.subject, setup.pairs) if stop.k >= 0 else None,
         wall_time_s=wall,
         extra=stop_extra(setup, stop, setup_s=setup.prepare_s + loop_start - start),
-        x=x_log,
-        u_cmd=u_cmd_log,
-        u=u_log,
-        readings=y_log,
-        x_hat=xh_log,
-        X_hat_lower=xl_log,
-        X_hat_upper=xu_log,
-        R_lower=rl_log,
-        R_upper=ru_log,
-        latched=latched,
-        joint_R_lower=jl_log,
-        joint_R_upper=ju_log,
-        state_in_hull=in_hull,
-        horizon=horizon_log,
-        horizon_radius=hr_log,
-        horizon_age=ha_log,
-        accel=acc_log,
         **arrays,
     )

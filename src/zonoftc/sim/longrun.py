@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from zonoftc.sim import state as S
 from zonoftc.sim.results import (
     _ARRAY_FIELDS,
     DecisionRecord,
@@ -56,24 +57,30 @@ from zonoftc.sim.setup import (
 __all__ = ["log_layout", "run_chunked"]
 
 
+#: The result's arrays that are no engine log: the reference and the ground truth (metrics),
+#: rows of :meth:`zonoftc.sim.setup.SimulationSetup.timeseries`.
+_SERIES_LAYOUT = {
+    "t": ((), np.float64), "x_ref": ((4,), np.float64), "u_ref": ((2,), np.float64),
+    "pair_healthy": (("P",), np.bool_), "joint_healthy": ((2,), np.bool_),
+    "sensor_healthy": ((4,), np.bool_),
+}
+
+
 def log_layout(n_rows: int, n_pairs: int) -> dict[str, tuple[tuple[int, ...], Any]]:
-    """Shape and dtype of every array of a result with ``n_rows`` logged rows and P pairs."""
+    """Shape and dtype of every array of a result with ``n_rows`` logged rows and P pairs: the
+    engine's logs (:data:`zonoftc.sim.state.OUTPUT_LAYOUT`,
+    :data:`~zonoftc.sim.state.SIM_LOG_LAYOUT`), the alarms split per kind, the reference and
+    the ground truth."""
     n, P = int(n_rows), int(n_pairs)
-    f, b = np.float64, np.bool_
-    shapes = {
-        "t": ((n,), f), "x": ((n, 4), f), "x_ref": ((n, 4), f), "u_ref": ((n, 2), f),
-        "u_cmd": ((n, 2), f), "u": ((n, 2), f), "readings": ((n, 4), f),
-        "x_hat": ((n, P, 4), f), "X_hat_lower": ((n, P, 4), f), "X_hat_upper": ((n, P, 4), f),
-        "R_lower": ((n, P, 2), f), "R_upper": ((n, P, 2), f), "alarm": ((n, P), b),
-        "latched": ((n, P), b), "pair_healthy": ((n, P), b), "selected": ((n,), np.int64),
-        "state_in_hull": ((n, P), b), "joint_alarm": ((n, 2), b),
-        "joint_R_lower": ((n, 2), f), "joint_R_upper": ((n, 2), f),
-        "joint_healthy": ((n, 2), b), "sensor_alarm": ((n, 4), b),
-        "sensor_healthy": ((n, 4), b), "isolated": ((n, 4), b), "available": ((n, P), b),
-        "at_limit": ((n, 2), b), "guard": ((n, P), b), "horizon": ((n, P), b),
-        "horizon_radius": ((n, P, 2), f), "horizon_age": ((n, P), np.int64),
-        "accel": ((n, P), b),
-    }
+    dims = {"P": P}
+    shapes = {}
+    for layout in (S.OUTPUT_LAYOUT, S.SIM_LOG_LAYOUT, _SERIES_LAYOUT):
+        for name, (d, dtype, *_init) in layout.items():
+            if name in ("test_alarm", "excluded", "test_latched"):
+                continue
+            shapes[name] = ((n, *(dims.get(x, x) for x in d)), dtype)
+    for name, width in (("alarm", P), ("joint_alarm", 2), ("sensor_alarm", 4)):
+        shapes[name] = ((n, width), np.bool_)
     return {k: shapes[k] for k in _ARRAY_FIELDS}
 
 
@@ -265,11 +272,13 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
     fi.warm()
     plant = (None if setup.plant.name == "model" and setup.scenario.simulation.external_torque
              is None else setup.plant)  # model: the compiled RK4; else the Python step
-    t_buf, xr_buf, ur_buf = fi.plant[1], fi.plant[15], fi.plant[16]
-    (x_log, u_cmd_log, u_log, y_log, xh_log, xl_log, xu_log, rl_log, ru_log, alarm, latched,
-     selected, in_hull, jl_log, ju_log, iso_log, avail_log, limit_log, excl_log,
-     tl_log, guard_log, horizon_log, hr_log, ha_log, acc_log) = fi.logs
-    buffers = (*fi.out, *fi.sim_logs)
+    t_buf, xr_buf, ur_buf = fi.plant.t, fi.plant.x_ref, fi.plant.u_ref
+    out, logs = fi.out, fi.sim_logs
+    u_cmd_log, u_log, xh_log, alarm = out.u_cmd, out.u, out.x_hat, out.test_alarm
+    selected, iso_log, avail_log, excl_log = out.selected, out.isolated, out.available, out.excluded
+    tl_log, guard_log, horizon_log, acc_log = out.test_latched, out.guard, out.horizon, out.accel
+    x_log, y_log, in_hull, limit_log = logs.x, logs.readings, logs.state_in_hull, logs.at_limit
+    buffers = (*out, *logs)
     rec = _Record(P, T, [f.time - 1e-9 * dt for f in setup.faults])
     fault_times = [f.time for f in setup.faults]
     stats = FloatStats(dt, P, fault_times, n * dt)
@@ -293,17 +302,8 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
             xr_buf[rows] = ser.x_ref
             ur_buf[rows] = ser.u_ref
             # the outputs _decide writes only in some branches: their initial values
-            # (controller_outputs), as in a full-length array
-            u_cmd_log[rows] = 0.0
-            u_log[rows] = 0.0
-            alarm[rows] = False
-            selected[rows] = -1
-            avail_log[rows] = False
-            guard_log[rows] = False
-            horizon_log[rows] = False
-            hr_log[rows] = np.nan
-            ha_log[rows] = -1
-            acc_log[rows] = False
+            # (state.RESET_OUTPUTS), as in a full-length array
+            S.reset_rows(out, rows)
             if plant is None:
                 fi.run(k0, k1, k0 - 1)
             else:
@@ -337,20 +337,12 @@ def run_chunked(setup: SimulationSetup, progress: ProgressFn | None = None, *,
             if first < k1:
                 b = slice(first - k0 + 1, m + 1, L)  # its buffer rows
                 j = slice(first - k0, m, L)  # its rows of the chunk's series
-                sink.write(first // L, {
-                    "t": ser.t[j], "x": x_log[b], "x_ref": ser.x_ref[j], "u_ref": ser.u_ref[j],
-                    "u_cmd": u_cmd_log[b], "u": u_log[b], "readings": y_log[b],
-                    "x_hat": xh_log[b], "X_hat_lower": xl_log[b], "X_hat_upper": xu_log[b],
-                    "R_lower": rl_log[b], "R_upper": ru_log[b], "alarm": alarm[b, :P],
-                    "latched": latched[b], "pair_healthy": ser.pair_healthy[j],
-                    "selected": selected[b], "state_in_hull": in_hull[b],
-                    "joint_alarm": alarm[b, P : P + 2], "joint_R_lower": jl_log[b],
-                    "joint_R_upper": ju_log[b], "joint_healthy": ser.joint_healthy[j],
-                    "sensor_alarm": alarm[b, P + 2 :], "sensor_healthy": ser.sensor_healthy[j],
-                    "isolated": iso_log[b], "available": avail_log[b], "at_limit": limit_log[b],
-                    "guard": guard_log[b], "horizon": horizon_log[b], "horizon_radius": hr_log[b],
-                    "horizon_age": ha_log[b], "accel": acc_log[b],
-                })
+                block = {name: a[b] for name, a in S.result_arrays(out, logs, P).items()}
+                block.update(t=ser.t[j], x_ref=ser.x_ref[j], u_ref=ser.u_ref[j],
+                             pair_healthy=ser.pair_healthy[j],
+                             joint_healthy=ser.joint_healthy[j],
+                             sensor_healthy=ser.sensor_healthy[j])
+                sink.write(first // L, block)
             for a in buffers:  # carry the chunk's last sample into row 0
                 a[0] = a[m]
             if progress is not None:
