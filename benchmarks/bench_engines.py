@@ -52,6 +52,9 @@ import tempfile
 import time
 from pathlib import Path
 
+# numba through zonoftc.sim.fast, which sets numba's cache directory before importing it (an
+# earlier `import numba` here put this script's kernels into src/**/__pycache__)
+import numba
 import numpy as np
 import scipy
 
@@ -60,11 +63,9 @@ from zonoftc.scenario import load_scenario
 from zonoftc.sets import Zonotope
 from zonoftc.sim import fast as F
 from zonoftc.sim.closed_loop import run_reference
+from zonoftc.sim.kernels import bank as KB
+from zonoftc.sim.kernels import sets as KS
 from zonoftc.sim.setup import prepare
-
-# numba through zonoftc.sim.fast, which sets numba's cache directory before importing it (an
-# earlier `import numba` here put this script's kernels into src/**/__pycache__)
-numba = F.numba
 
 REPO = Path(__file__).resolve().parents[1]
 SIM1 = REPO / "scenarios" / "paper_sim1.toml"
@@ -121,15 +122,15 @@ def _fast_block(n, ctrl, cst, scr, xl, xu, P, BC2, BG2, BM2):
     lo2, hi2, rl, ru = np.empty(2), np.empty(2), np.empty(2), np.empty(2)
     alarms = 0
     for _ in range(n):
-        F._bank_sums(BG, BM, sums)
+        KS._bank_sums(BG, BM, sums)
         for i in range(P):
-            ok = F._lane_detect(BC, sums, i, vb[i], ys[i], lo2, hi2, rl, ru)
+            ok = KS._lane_detect(BC, sums, i, vb[i], ys[i], lo2, hi2, rl, ru)
             alarms += 0 if ok else 1
-            F._lane_hull(BC, sums, i, xl[i], xu[i])
-        F._error_coefficients(u, M0, Mt, H0, Ht, Mu, Hu)
-        mmax = F._bank_load(BM, P, xl, xu, h_lo, h_hi, ys, 0, cst.h_live, bw)
-        F._bank_step(ctrl, Mu, Hu, u, bw, BC, BG, mmax)
-        F._bank_store(BC2, BG2, BM2, P, bw, mmax, ctrl.bank.T_b)
+            KS._lane_hull(BC, sums, i, xl[i], xu[i])
+        KS._error_coefficients(u, M0, Mt, H0, Ht, Mu, Hu)
+        mmax = KB._bank_load(BM, P, xl, xu, h_lo, h_hi, ys, 0, cst.h_live, bw)
+        KB._bank_step(ctrl, Mu, Hu, u, bw, BC, BG, mmax)
+        KB._bank_store(BC2, BG2, BM2, P, bw, mmax, ctrl.bank.T_b)
     return alarms
 
 

@@ -8,7 +8,7 @@ process, less sensitive to other load on the machine). Reported: the median rate
 blocks [calls/s], and the share of one core a 1 kHz loop would use (1000 / rate).
 
 Also timed, as a breakdown: the compiled kernel alone on the monitor's struct
-(``fast._monitor_sample``, i.e. without the Python checks and the Decision), and the
+(``kernels.monitor._monitor_sample``, i.e. without the Python checks and the Decision), and the
 simulation's per-sample cost (``run_fast``, controller and plant) for the same pairs.
 
 Run: python benchmarks/bench_monitor.py [--pairs 4] [--seconds 5] [--block 1000]
@@ -29,6 +29,7 @@ import numpy as np
 from zonoftc.monitor import Monitor
 from zonoftc.scenario import load_scenario
 from zonoftc.sim import fast as F
+from zonoftc.sim.kernels.monitor import _monitor_sample
 from zonoftc.sim.setup import prepare
 
 REPO = Path(__file__).resolve().parents[1]
@@ -78,7 +79,7 @@ def main(argv: list[str] | None = None) -> None:
             step(Y[k], U[k])
 
     st = mon._st
-    kernel = F._monitor_sample
+    kernel = _monitor_sample
 
     def kernel_only(k0: int, k1: int) -> None:
         yin, tin = mon._y_in, mon._tau_in

@@ -43,6 +43,8 @@ def _child(scenario: str, runs: int, pairs: int, out: Path) -> None:
 
     from zonoftc.scenario import load_scenario
     from zonoftc.sim import fast as F
+    from zonoftc.sim.build import bank_width
+    from zonoftc.sim.kernels.lanes import kernels_at
     from zonoftc.sim.setup import prepare
 
     sc = load_scenario(scenario)
@@ -55,7 +57,7 @@ def _child(scenario: str, runs: int, pairs: int, out: Path) -> None:
         res = F.run_fast(setup)
     print(f"{runs} runs, {(time.perf_counter() - t0) / runs * 1e3:.1f} ms per run, "
           f"loop {res.wall_time_s * 1e3:.1f} ms", flush=True)
-    kernel = F.kernels_at(F.bank_width(len(setup.pairs)))["_run_chunk"]
+    kernel = kernels_at(bank_width(len(setup.pairs)))["_run_chunk"]
     (cres,) = kernel.overloads.values()
     addr = cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name)
     (out / "addr").write_text(f"{addr:x}\n")
@@ -140,7 +142,9 @@ def main(argv: list[str] | None = None) -> None:
         why = (probe.stderr.strip().splitlines() or ["no message"])[0]
         sys.exit(f"profile_loop: perf cannot record here ({why}); see "
                  f"/proc/sys/kernel/perf_event_paranoid")
-    from zonoftc.sim.fast import _kernel_sources_digest  # the shipped cache's key
+    from zonoftc.sim.kernels.jit import (
+        _kernel_sources_digest,  # the shipped cache's key
+    )
 
     cache = Path.home() / ".cache" / "zonoftc" / "numba-debuginfo" / _kernel_sources_digest()
     env = dict(os.environ, NUMBA_DEBUGINFO="1", NUMBA_BOUNDSCHECK="0", NUMBA_CACHE_DIR=str(cache))

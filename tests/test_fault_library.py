@@ -10,7 +10,7 @@ from zonoftc.errors import ConfigError
 from zonoftc.robot.params import CRS_A465
 from zonoftc.scenario import load_scenario
 from zonoftc.sensors import SensorArray, SensorFault, sensor_resolutions
-from zonoftc.sim import fast
+from zonoftc.sim.kernels import sensors as fast_sensors
 
 DT = 1e-3
 RES = sensor_resolutions(CRS_A465)
@@ -22,7 +22,8 @@ def _q(tk):
 
 
 def _readings(faults, seed=1):
-    """Readings of the reference counters and of the compiled counters (fast._measure)."""
+    """Readings of the reference counters and of the compiled counters
+    (kernels.sensors._measure)."""
     arr = SensorArray(CRS_A465, faults, np.random.default_rng(seed), np.zeros(2))
     ref = np.array([arr.measure(tk, _q(tk)) for tk in T])
     held = arr.q0[[0, 0, 1, 1]].copy()
@@ -31,7 +32,7 @@ def _readings(faults, seed=1):
     out = np.empty(4)
     comp = []
     for tk in T:
-        fast._measure(tk, _q(tk), arr.resolution, arr.phase, arr.noise_key,
+        fast_sensors._measure(tk, _q(tk), arr.resolution, arr.phase, arr.noise_key,
                       arr.q0[[0, 0, 1, 1]].copy(), np.array([0, 0, 1, 1]), arr.fault_kind,
                       arr.fault_time, arr.fault_value, arr.fault_windows,
                       arr.fault_window_count, held, noise_n, win_i, out)

@@ -1,8 +1,9 @@
 """The online monitor: zonoftc's detector, isolation, switching and control law for a live loop.
 
 :class:`Monitor` runs, one sample per call, the very compiled kernels the simulation runs
-(:func:`zonoftc.sim.fast._decide` and :func:`zonoftc.sim.fast._observe`, through
-:func:`zonoftc.sim.fast._monitor_step`): the set observers of eq. (18), the tests 0 ∈ □R of
+(:func:`zonoftc.sim.kernels.decide._decide` and :func:`zonoftc.sim.kernels.decide._observe`, through
+:func:`zonoftc.sim.kernels.monitor._monitor_step`): the set observers of eq. (18), the
+tests 0 ∈ □R of
 eq. (19) with latching, the joint and kinematic tests, isolation, availability, the selection
 of eq. (20), the fail-safe supervision and stops, and the command of eqs. (21)-(22) with
 saturation. It sees only what a real controller sees: the four readings and the applied
@@ -36,7 +37,7 @@ its decisions exactly (``zonoftc diagnose``, tests/test_diagnose.py).
 Cost: the compiled step allocates nothing; the call builds one small immutable
 :class:`Decision` (tuples of Python scalars). benchmarks/bench_monitor.py measures the rate.
 The first call of a process compiles or loads the kernel from numba's disk cache
-(:mod:`zonoftc.sim.fast`); :meth:`Monitor.warm_up` does it ahead of a loop.
+(:mod:`zonoftc.sim.kernels.jit`); :meth:`Monitor.warm_up` does it ahead of a loop.
 
 A non-finite reading is handled by the controller's driver boundary, as in the simulation
 (``supervision.gate_readings``): NaN is a dropout — the sensor is excluded from
@@ -60,9 +61,11 @@ from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.scenario import Scenario
 from zonoftc.sensors import SENSORS
-from zonoftc.sim import fast as F
+from zonoftc.sim import build as B
 from zonoftc.sim import state as S
+from zonoftc.sim.kernels import monitor as MK
 from zonoftc.sim.setup import SimulationSetup, StopRecord, prepare, stop_message
+from zonoftc.sim.simd import LANES
 
 __all__ = ["MODES", "Decision", "Monitor", "Replay", "replay"]
 
@@ -160,8 +163,9 @@ class Monitor:
         self._dt = float(setup.scenario.simulation.dt)
         self._x_ref = np.ascontiguousarray(setup.x_ref, dtype=float)
         self._u_ref = np.ascontiguousarray(setup.u_ref, dtype=float)
-        # the monitor's kernel is the eight-lane one (F.kernels_at: one compile for any pairs)
-        self._ctrl = F.controller_data(setup, F.LANES)
+        # the monitor's kernel is the eight-lane one (kernels.lanes.kernels_at: one compile for
+        # any pairs)
+        self._ctrl = B.controller_data(setup, LANES)
         self._scr, self._out = self._buffers()
         self._ref_x = np.zeros((1, 4))  # a reference given to step()
         self._ref_u = np.zeros((1, 2))
@@ -172,7 +176,7 @@ class Monitor:
         self._tau_in = np.zeros(2)
         self.reset()
         self._st = self._struct(self._cst, self._scr, self._out, self._y_hold)
-        self._kernel = self._first_call  # then the compiled entry point (F.monitor_entry)
+        self._kernel = self._first_call  # then the compiled entry point (MK.monitor_entry)
         # the rows _decision reads (views: the kernel writes into them, reset() in place)
         out = self._out
         self._rows = (out.test_alarm[0], self._cst.latched, out.isolated[0], self._dropout,
@@ -268,7 +272,7 @@ class Monitor:
     # ------------------------------------------------------------------ the loop
     def reset(self) -> None:
         """Back to sample 0: the initial sets, nothing latched or isolated, running."""
-        fresh = F.controller_state(self._setup, self._x0, F.LANES)
+        fresh = B.controller_state(self._setup, self._x0, LANES)
         if not hasattr(self, "_cst"):
             self._cst = fresh
         else:  # in place: the compiled struct holds these very arrays
@@ -284,28 +288,28 @@ class Monitor:
     def _first_call(self, k: int, use_ref: bool, st) -> int:
         """The step kernel through numba's dispatcher (it compiles or loads the code), after
         which :meth:`step` calls the compiled entry point directly."""
-        self._kernel = F.monitor_entry(st)  # compiles or loads, once a machine
-        return F._monitor_sample(k, use_ref, st)
+        self._kernel = MK.monitor_entry(st)  # compiles or loads, once a machine
+        return MK._monitor_sample(k, use_ref, st)
 
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the step kernel, on throwaway buffers: the
         monitor's state is not touched."""
-        st = self._struct(F.controller_state(self._setup, self._x0, F.LANES), *self._buffers(),
+        st = self._struct(B.controller_state(self._setup, self._x0, LANES), *self._buffers(),
                           self._y_hold.copy())
-        F.monitor_entry(st)  # compiles or loads, once a machine (fast.monitor_entry)
-        F._monitor_sample(0, False, st)
-        F._monitor_sample(0, True, st)
-        self._kernel = F.monitor_entry(self._st)
+        MK.monitor_entry(st)  # compiles or loads, once a machine (kernels.monitor.monitor_entry)
+        MK._monitor_sample(0, False, st)
+        MK._monitor_sample(0, True, st)
+        self._kernel = MK.monitor_entry(self._st)
 
     def _buffers(self) -> tuple[tuple, tuple]:
         """Scratch and one-row outputs of the step kernel (allocated once per monitor)."""
         P, T = len(self._pairs), len(self._test_names)
-        return F.control_scratch(self._ctrl, P, T), F.controller_outputs(1, P, T)
+        return B.control_scratch(self._ctrl, P, T), B.controller_outputs(1, P, T)
 
-    def _struct(self, cst, scr, out, y_hold) -> F.MonitorBuffers:
+    def _struct(self, cst, scr, out, y_hold) -> MK.MonitorBuffers:
         """The compiled struct of the step kernel over these buffers (fields in
-        :data:`zonoftc.sim.fast.MONITOR_FIELDS` order)."""
-        return F.MonitorBuffers(self._ctrl, cst, scr, out, self._x_ref, self._u_ref,
+        :data:`zonoftc.sim.kernels.monitor.MONITOR_FIELDS` order)."""
+        return MK.MonitorBuffers(self._ctrl, cst, scr, out, self._x_ref, self._u_ref,
                                 self._ref_x, self._ref_u, self._y_in, self._tau_in, self._y,
                                 y_hold, self._dropout)
 
@@ -506,7 +510,7 @@ def replay(monitor: Monitor, t, readings, torque, x_ref=None, u_ref=None) -> Rep
         x_ref = np.ascontiguousarray(x_ref, dtype=np.float64)
         u_ref = np.ascontiguousarray(u_ref, dtype=np.float64)
     P, T = len(monitor.pairs), len(monitor.test_names)
-    logs = F.controller_outputs(n, P, T)
+    logs = B.controller_outputs(n, P, T)
     lat = np.zeros((n, T), dtype=bool)
     drop = np.zeros((n, 4), dtype=bool)
     rows = monitor._out

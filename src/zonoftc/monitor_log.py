@@ -11,7 +11,8 @@ fault library's dropout, taken back after its passing samples). :func:`initial_s
 initial sets on the log's first reference state where it has one, else on its first readings,
 with a radius that covers what the first two samples say of the state.
 
-:func:`replay_stream` runs the monitor's compiled step (:func:`zonoftc.sim.fast._monitor_sample`)
+:func:`replay_stream` runs the monitor's compiled step
+(:func:`zonoftc.sim.kernels.monitor._monitor_sample`)
 over chunks of samples in one compiled loop (:func:`_replay_rows`) and keeps every sample's
 decisions (flags: one byte each) and, every ``stride`` samples, the estimates, sets, residual
 bounds and commands, so that a one-hour log replays in bounded memory.
@@ -214,7 +215,7 @@ class LogMonitor(Monitor):
 
     def reset(self) -> None:
         super().reset()
-        # the bank's generator storage (zonoftc.sim.fast.controller_state): generator k of
+        # the bank's generator storage (zonoftc.sim.build.controller_state): generator k of
         # row j of lane l at BG[j * s + k, l]; X̂_i(0) and the horizon predictor's X̄_i(0)
         # (lanes i and P + i) have the four generators r_j e_j
         BG, BM = self._cst.generators, self._cst.n_gen

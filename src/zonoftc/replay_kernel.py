@@ -6,15 +6,15 @@ from __future__ import annotations
 
 import numba
 
-from zonoftc.sim import fast as F
 from zonoftc.sim import state as S
+from zonoftc.sim.kernels.monitor import _monitor_sample
 
 __all__ = ["replay_rows"]
 
 
 @numba.njit(cache=True, nogil=True)
 def replay_rows(k0, Y, TP, XR, UR, st, stride, kd, flags, sel, floats, tent):  # pragma: no cover
-    """Samples k0 .. k0 + n − 1 through :func:`zonoftc.sim.fast._monitor_sample` with the
+    """Samples k0 .. k0 + n − 1 through :func:`zonoftc.sim.kernels.monitor._monitor_sample` with the
     reference of each sample; row i of the flags and ``sel`` gets sample k0 + i's decisions,
     the float rows the samples k with k % stride == 0 (from row ``kd``); ``flags`` and
     ``floats`` are named tuples of the arrays of ``monitor.REPLAY_FLAGS`` and
@@ -32,7 +32,7 @@ def replay_rows(k0, Y, TP, XR, UR, st, stride, kd, flags, sel, floats, tent):  #
         st.ref_x[0, :] = XR[i]
         st.ref_u[0, :] = UR[i]
         tent[i, :] = cst.istate[S.I_TENT:S.I_TENT + 4]
-        if F._monitor_sample(k, True, st):
+        if _monitor_sample(k, True, st):
             return i
         flags.alarm[i] = out.test_alarm[0]
         flags.latched[i] = cst.latched

@@ -11,7 +11,7 @@ import pytest
 from zonoftc.detection import acceleration as at
 from zonoftc.robot.dynamics import Manipulator
 from zonoftc.robot.params import CRS_A465
-from zonoftc.sim.fast import _f
+from zonoftc.sim.kernels.plant import _f
 
 B = np.array(Manipulator(CRS_A465).b_tuple)
 

@@ -1,4 +1,4 @@
-"""zonoftc.sim.fast skips numba's BLAS probe at import (``_load_numba_numpy_layer``): numba code
+"""zonoftc.sim.kernels.jit (imported by zonoftc.sim.fast) skips numba's BLAS probe at import (``_load_numba_numpy_layer``): numba code
 that calls BLAS (np.dot, np.linalg) must still work, and scipy.linalg must still import."""
 
 import subprocess
