@@ -69,3 +69,28 @@ def test_enclosure_and_bank_declare_their_dependencies():
                       (observer, ["robots/enclosure.py", "sets/affine.py"])):
         key = jitcache._key(mod.__file__)
         assert jitcache._DEPENDS[key] == tuple(jitcache._key(pkg / d) for d in deps)
+
+
+def test_compiled_sources_follow_the_imports_through_the_modules_that_compile_code(tmp_path):
+    """The numba cache's file list is derived from the code: a module's zonoftc imports (also
+    inside a function), followed through the modules that compile code; a module of constants
+    only is listed but not followed; a module nothing compiled imports is not listed."""
+    from zonoftc import jitcache
+    from zonoftc.sim.kernels import jit
+
+    src = Path(zonoftc.__file__).resolve().parent
+    files = set(jitcache.compiled_sources(*jit.KERNEL_FILES))
+    assert {src / "supervision.py", src / "sim" / "state.py", src / "sim" / "simd.py",
+            src / "sensors.py", src / "controller" / "switching.py",
+            src / "detection" / "acceleration.py"} <= files
+    assert set(jit.KERNEL_FILES) <= files
+    # the Python side of the engine is not compiled: editing it keeps the cache
+    assert not {src / "sim" / "setup.py", src / "sim" / "results.py", src / "sim" / "build.py",
+                src / "sim" / "fast.py", src / "monitor.py"} & files
+
+    mod = tmp_path / "user_kernels.py"
+    mod.write_text("import numba\n\n\ndef f():\n    from zonoftc.sim import state\n")
+    deps = (src / "sim" / "__init__.py", src / "sim" / "state.py")  # the package's too
+    assert jitcache.compiled_sources(mod) == tuple(sorted({mod.resolve(), *deps}))
+    jitcache.depends_on_imports(mod)
+    assert jitcache._DEPENDS[jitcache._key(mod)] == tuple(jitcache._key(d) for d in deps)

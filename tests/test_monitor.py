@@ -236,3 +236,26 @@ def test_from_scenario_ignores_the_faults_and_overrides_pairs_and_bounds():
     assert mon.setup.scenario.noise.hall_bound == 0.012
     with pytest.raises(ConfigError, match=r"estimators\.pairs"):
         Monitor.from_scenario(sc, pairs=("S1E-S9E",))
+
+
+def test_both_replays_declare_the_decision_fields_of_the_one_list():
+    """monitor.Replay and monitor_log.StreamReplay hold the arrays REPLAY_FLAGS and
+    REPLAY_FLOATS name (and the streamed one fills them from the same named rows of the
+    monitor's outputs), so a new decision field is added in one place."""
+    import dataclasses
+
+    from zonoftc.monitor import REPLAY_FLAGS, REPLAY_FLOATS, REPLAY_LOGGED, REPLAY_OUTPUTS, Replay
+    from zonoftc.monitor_log import StreamReplay, _Flags, _Floats
+    from zonoftc.sim.state import OUTPUT_LAYOUT
+
+    decision = {*REPLAY_FLAGS, "selected", *REPLAY_FLOATS}
+    replay = {f.name for f in dataclasses.fields(Replay)}
+    stream = {f.name for f in dataclasses.fields(StreamReplay)}
+    assert replay == decision - {"excluded"} | {"pairs", "test_names", "t", "stop", "wall_time_s"}
+    assert stream == decision | {"pairs", "test_names", "t", "stride", "k_float", "stop",
+                                 "wall_time_s"}
+    assert _Flags._fields == REPLAY_FLAGS and _Floats._fields == REPLAY_FLOATS
+    # every array copied from the outputs names an output
+    assert all(REPLAY_OUTPUTS.get(n, n) in OUTPUT_LAYOUT for n in REPLAY_LOGGED)
+    assert all(REPLAY_OUTPUTS.get(n, n) in OUTPUT_LAYOUT
+               for n in (*REPLAY_FLAGS, *REPLAY_FLOATS) if n not in ("latched", "dropout"))

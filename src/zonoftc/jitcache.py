@@ -17,13 +17,14 @@ module's ``__pycache__``, else the user-wide cache). A user who sets
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import os
 from pathlib import Path
 
 from numba.core import caching
 
-__all__ = ["depends_on", "source_stamp"]
+__all__ = ["compiled_sources", "depends_on", "depends_on_imports", "source_stamp"]
 
 _DEPENDS: dict[str, tuple[str, ...]] = {}
 
@@ -49,6 +50,68 @@ def depends_on(module_file: str | os.PathLike[str], *files: str | os.PathLike[st
         if not Path(d).is_file():
             raise FileNotFoundError(f"jitcache.depends_on: {d} is not a file")
     _DEPENDS[_key(module_file)] = deps
+
+
+def _module_file(name: str, root: Path) -> Path | None:
+    """The source file of module ``name`` under ``root`` (a package's ``__init__.py``)."""
+    base = root.joinpath(*name.split("."))
+    for p in (base.with_suffix(".py"), base / "__init__.py"):
+        if p.is_file():
+            return p.resolve()
+    return None
+
+
+def _imported_modules(tree: ast.AST, path: Path, root: Path) -> set[str]:
+    """Every module an ``import`` of ``tree`` (module level and inside functions) names, with
+    ``from a import b`` also ``a.b`` (b may be a module); relative imports resolved."""
+    try:
+        package = ".".join(path.relative_to(root).with_suffix("").parts[:-1])
+    except ValueError:  # a file outside the source tree: no relative import resolves
+        package = ""
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")
+                parts = parts[:len(parts) - node.level + 1]
+                base = ".".join([*parts, base] if base else parts)
+            names.add(base)
+            names.update(f"{base}.{a.name}" for a in node.names)
+    return names
+
+
+def compiled_sources(*files: Path, package: str = "zonoftc") -> tuple[Path, ...]:
+    """The source files the kernels of ``files`` may compile in: those files and every module
+    of ``package`` they import, transitively through the imported modules that compile code
+    themselves (their source names numba: a kernel, a jitable, an intrinsic); a module that
+    does not is included (its constants are compile-time constants) but not followed. Sorted,
+    so the list (and a digest of it) depends only on the code."""
+    root = Path(__file__).resolve().parents[1]
+    todo = [Path(f).resolve() for f in files]
+    found = set(todo)
+    while todo:
+        path = todo.pop()
+        for name in _imported_modules(ast.parse(path.read_text(encoding="utf-8")), path, root):
+            if name.split(".")[0] != package:
+                continue
+            q = _module_file(name, root)
+            if q is None or q in found:
+                continue
+            found.add(q)
+            if "numba" in q.read_text(encoding="utf-8"):
+                todo.append(q)
+    return tuple(sorted(found))
+
+
+def depends_on_imports(module_file: str | os.PathLike[str]) -> None:
+    """:func:`depends_on` with the files derived from the code: every zonoftc module that
+    ``module_file`` imports, followed through those that compile code
+    (:func:`compiled_sources`)."""
+    own = Path(module_file).resolve()
+    depends_on(own, *(p for p in compiled_sources(own) if p != own))
 
 
 class _Stamped:

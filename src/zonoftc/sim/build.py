@@ -215,8 +215,9 @@ def _bank_lanes(obs, horizon: bool, n: int) -> S.BankLanes:
         om[:, lane] = o.omega
         Tb[..., lane] = o.basis
         Tbi[..., lane] = o.basis_inv
-    return S.BankLanes(L_vertices=_arr(Lv.reshape(nv * 8, n)), gain_on=gain_on, v_bound=vb,
-                       omega=om, T_b=_arr(Tb.reshape(16, n)), T_b_inv=_arr(Tbi.reshape(16, n)))
+    c = _aligned_copy
+    return S.BankLanes(L_vertices=c(Lv.reshape(nv * 8, n)), gain_on=c(gain_on), v_bound=c(vb),
+                       omega=c(om), T_b=c(Tb.reshape(16, n)), T_b_inv=c(Tbi.reshape(16, n)))
 
 
 def _channel_lanes(obs, n: int) -> np.ndarray:
@@ -248,8 +249,8 @@ def controller_state(setup, x0: np.ndarray | None = None,
     X0 = [o.initial_set(x0, setup.initial_radius) for o in obs]
     # the observer bank (_bank_step): lane i X̂_i, lane P + i the horizon predictor X̄_i (it
     # starts as X̂_i(0)); generator k of row j in row j * s + k, zero beyond the lane's m
-    BC = np.zeros((4, n))
-    BG = np.zeros((4 * s, n))
+    BC = aligned((4, n))
+    BG = aligned((4 * s, n))
     BM = np.zeros(n, dtype=np.int64)
     for i, Z in enumerate(X0):
         m = Z.num_generators
@@ -286,8 +287,8 @@ def controller_state(setup, x0: np.ndarray | None = None,
         # the acceleration test's rings, lane 2 i + c channel c of pair i
         # (_bank_window_test): the gated readings and the tables of the bounds of q̈ over each
         # sample (at.store_bound), by sample index mod at.RING
-        y_lane=np.zeros((at.RING, n)), a_lo=np.full((at.LEVELS, at.RING, n), np.nan),
-        a_hi=np.full((at.LEVELS, at.RING, n), np.nan),
+        y_lane=aligned((at.RING, n)), a_lo=aligned((at.LEVELS, at.RING, n), fill=np.nan),
+        a_hi=aligned((at.LEVELS, at.RING, n), fill=np.nan),
     )
 
 
@@ -299,11 +300,40 @@ def controller_outputs(n: int, P: int, T_tests: int) -> S.Outputs:
 
 
 
+#: Alignment [B] of the observer bank's arrays: a cache line, so that no vector load of a row
+#: (4 or 8 lanes: 32 or 64 bytes) straddles two (numba's own arrays are 32-byte aligned; numpy's
+#: only 16).
+ALIGN = 64
+
+
+def aligned(shape, dtype=np.float64, fill=0.0) -> np.ndarray:
+    """A C-contiguous array of ``shape`` whose data start on an :data:`ALIGN`-byte boundary,
+    filled with ``fill`` (None: uninitialised, as ``np.empty``)."""
+    dtype = np.dtype(dtype)
+    shape = (shape,) if isinstance(shape, (int, np.integer)) else tuple(shape)
+    size = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    raw = np.empty(size + ALIGN, dtype=np.uint8)
+    off = (-raw.ctypes.data) % ALIGN
+    a = raw[off:off + size].view(dtype).reshape(shape)
+    if fill is not None:
+        a[...] = fill
+    return a
+
+
+def _aligned_copy(a: np.ndarray) -> np.ndarray:
+    out = aligned(a.shape, a.dtype, None)
+    out[...] = a
+    return out
+
+
 def _bank_workspace(nv, nr, s, n):
     """Scratch of the observer bank (:func:`_bank_step`) of n lanes, (rows, n) each; zeros, so
     that a lane that never runs holds finite numbers."""
     w = s + 6
-    z = np.zeros
+
+    def z(shape, dtype=np.float64):
+        return aligned(shape, dtype)
+
     return S.BankWorkspace(
         live=z((1, n)), m=z((1, n)), rB=z((4, n)), yB=z((2, n)), trig=z((6, n)),
         theta=z((12, n)), A_d=z((16, n)), B_d=z((8, n)), L=z((8, n)), F=z((16, n)),
@@ -319,7 +349,14 @@ def _control_scratch(P, T, nv, nr, s, M0, H0, n):
     """Scratch buffers of :func:`_control_step` for P pairs and T tests (allocated once per
     run, or once per monitor); nv polytope vertices, nr PCA directions, reduction order s,
     n lanes of the observer bank."""
-    z, e, b = np.zeros, np.empty, np.bool_
+    b = np.bool_
+
+    def z(shape, dtype=np.float64):
+        return aligned(shape, dtype)
+
+    def e(shape):
+        return aligned(shape, np.float64, None)
+
     return S.ControllerScratch(
         bank=_bank_workspace(nv, nr, s, n), q1=e(1), lo2=e(2), hi2=e(2), ys=e((P, 2)),
         xi=e((P, 4)), u_cmd=e(2), u=z(2), Mu=e(M0.shape), Hu=e(H0.shape), kin=z(4, dtype=b),

@@ -298,6 +298,48 @@ def _bank_model_error(b, cB, trig, u, theta, T, T3, Mu, Hu, rB, live, D, absD, t
 
 
 @_jit_inline
+def _bank_rank(score, rank, mc):
+    """The rank of each of the mc columns by its score, in every lane (stored in ``rank``): the
+    number of columns before it, ties to the lower column (the reference's stable sort)."""
+    # rank_j = #{k < j: score_k >= score_j} + #{k > j: score_k > score_j}. With no NaN score,
+    # [score_k > score_j] = 1 − [score_j >= score_k], so each pair j < k is compared once:
+    # c = [score_j >= score_k] counts for rank_k and 1 − c for rank_j (integers: exact). Four
+    # columns j at a time: the six pairs among them, then every k above them (each score_k
+    # loaded once for the four, rank_k accumulated in memory); the last mc mod 4 one by one.
+    # A NaN score makes the ranks no permutation (each pair still gives 1 to one of the two,
+    # so every rank stays in 0..mc−1); _bank_store then keeps column order.
+    for j in range(mc):
+        st(rank, j, splat(0.0))
+    nb = mc // 4 * 4
+    for j0 in range(0, nb, 4):
+        s0, s1, s2, s3 = ld(score, j0), ld(score, j0 + 1), ld(score, j0 + 2), ld(score, j0 + 3)
+        c01, c02, c03 = vge(s0, s1), vge(s0, s2), vge(s0, s3)
+        c12, c13, c23 = vge(s1, s2), vge(s1, s3), vge(s2, s3)
+        r0, r1, r2, r3 = splat(0.0), splat(0.0), splat(0.0), splat(0.0)
+        for k in range(j0 + 4, mc):  # r_i = #{k above the four: score_ji >= score_k}
+            sk = ld(score, k)
+            a0, a1, a2, a3 = vge(s0, sk), vge(s1, sk), vge(s2, sk), vge(s3, sk)
+            r0 = r0 + a0
+            r1 = r1 + a1
+            r2 = r2 + a2
+            r3 = r3 + a3
+            st(rank, k, ld(rank, k) + ((a0 + a1) + (a2 + a3)))
+        above = float(mc - j0 - 4)
+        st(rank, j0, ld(rank, j0) + ((((3.0 - c01) - c02) - c03) + (above - r0)))
+        st(rank, j0 + 1, ld(rank, j0 + 1) + (((c01 + (1.0 - c12)) + (1.0 - c13)) + (above - r1)))
+        st(rank, j0 + 2, ld(rank, j0 + 2) + (((c02 + c12) + (1.0 - c23)) + (above - r2)))
+        st(rank, j0 + 3, ld(rank, j0 + 3) + (((c03 + c13) + c23) + (above - r3)))
+    for j in range(nb, mc):
+        sj = ld(score, j)
+        r0 = splat(0.0)
+        for k in range(j + 1, mc):
+            a0 = vge(sj, ld(score, k))
+            r0 = r0 + a0
+            st(rank, k, ld(rank, k) + a0)
+        st(rank, j, ld(rank, j) + (float(mc - 1 - j) - r0))
+
+
+@_jit_inline
 def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
     """One step of eq. (18) in every lane of the bank (:func:`_bank_load` filled it), with the
     model-error terms and the whitened reduction (:meth:`SetValuedObserver.step`):
@@ -396,42 +438,7 @@ def _bank_step(ctrl, Mu, Hu, u, bw, cB, GB, mmax):
     st(total, 0, tot)
     red = vgt(mv + 6.0, s)  # the lanes that reduce (m + 6 > s); the others keep all
     nkeep = s - 4
-    # rank_j = #{k < j: score_k >= score_j} + #{k > j: score_k > score_j}. With no NaN score,
-    # [score_k > score_j] = 1 − [score_j >= score_k], so each pair j < k is compared once:
-    # c = [score_j >= score_k] counts for rank_k and 1 − c for rank_j (integers: exact). Four
-    # columns j at a time: the six pairs among them, then every k above them (each score_k
-    # loaded once for the four, rank_k accumulated in memory); the last mc mod 4 one by one.
-    # A NaN score makes the ranks no permutation (each pair still gives 1 to one of the two,
-    # so every rank stays in 0..mc−1); _bank_store then keeps column order.
-    for j in range(mc):
-        st(rank, j, splat(0.0))
-    nb = mc // 4 * 4
-    for j0 in range(0, nb, 4):
-        s0, s1, s2, s3 = ld(score, j0), ld(score, j0 + 1), ld(score, j0 + 2), ld(score, j0 + 3)
-        c01, c02, c03 = vge(s0, s1), vge(s0, s2), vge(s0, s3)
-        c12, c13, c23 = vge(s1, s2), vge(s1, s3), vge(s2, s3)
-        r0, r1, r2, r3 = splat(0.0), splat(0.0), splat(0.0), splat(0.0)
-        for k in range(j0 + 4, mc):  # r_i = #{k above the four: score_ji >= score_k}
-            sk = ld(score, k)
-            a0, a1, a2, a3 = vge(s0, sk), vge(s1, sk), vge(s2, sk), vge(s3, sk)
-            r0 = r0 + a0
-            r1 = r1 + a1
-            r2 = r2 + a2
-            r3 = r3 + a3
-            st(rank, k, ld(rank, k) + ((a0 + a1) + (a2 + a3)))
-        above = float(mc - j0 - 4)
-        st(rank, j0, ld(rank, j0) + ((((3.0 - c01) - c02) - c03) + (above - r0)))
-        st(rank, j0 + 1, ld(rank, j0 + 1) + (((c01 + (1.0 - c12)) + (1.0 - c13)) + (above - r1)))
-        st(rank, j0 + 2, ld(rank, j0 + 2) + (((c02 + c12) + (1.0 - c23)) + (above - r2)))
-        st(rank, j0 + 3, ld(rank, j0 + 3) + (((c03 + c13) + c23) + (above - r3)))
-    for j in range(nb, mc):
-        sj = ld(score, j)
-        r0 = splat(0.0)
-        for k in range(j + 1, mc):
-            a0 = vge(sj, ld(score, k))
-            r0 = r0 + a0
-            st(rank, k, ld(rank, k) + a0)
-        st(rank, j, ld(rank, j) + (float(mc - 1 - j) - r0))
+    _bank_rank(score, rank, mc)  # every column's rank by score, in every lane
     for j in range(mc):
         real = vgt(mv, j) if j < mmax else splat(1.0)
         st(keep, j, where(red, vgt(nkeep, ld(rank, j)), real))

@@ -4,63 +4,12 @@ three compile modes of the kernels."""
 
 from __future__ import annotations
 
-import ast
 import hashlib
 import os
 import sys
 from pathlib import Path
 
-
-def _module_file(name: str, root: Path) -> Path | None:
-    """The source file of module ``name`` under ``root`` (a package's ``__init__.py``)."""
-    base = root.joinpath(*name.split("."))
-    for p in (base.with_suffix(".py"), base / "__init__.py"):
-        if p.is_file():
-            return p.resolve()
-    return None
-
-
-def _imported_modules(tree: ast.AST, path: Path, root: Path) -> set[str]:
-    """Every module an ``import`` of ``tree`` (module level and inside functions) names, with
-    ``from a import b`` also ``a.b`` (b may be a module); relative imports resolved."""
-    package = ".".join(path.relative_to(root).with_suffix("").parts[:-1])
-    names = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                parts = package.split(".")
-                parts = parts[:len(parts) - node.level + 1]
-                base = ".".join([*parts, base] if base else parts)
-            names.add(base)
-            names.update(f"{base}.{a.name}" for a in node.names)
-    return names
-
-
-def compiled_sources(*files: Path, package: str = "zonoftc") -> tuple[Path, ...]:
-    """The source files the kernels of ``files`` may compile in: those files and every module
-    of ``package`` they import, transitively through the imported modules that compile code
-    themselves (their source names numba: a kernel, a jitable, an intrinsic); a module that
-    does not is included (its constants are compile-time constants) but not followed. Sorted,
-    so the list (and a digest of it) depends only on the code."""
-    root = Path(__file__).resolve().parents[len(__name__.split(".")) - 1]
-    todo = [Path(f).resolve() for f in files]
-    found = set(todo)
-    while todo:
-        path = todo.pop()
-        for name in _imported_modules(ast.parse(path.read_text(encoding="utf-8")), path, root):
-            if name.split(".")[0] != package:
-                continue
-            q = _module_file(name, root)
-            if q is None or q in found:
-                continue
-            found.add(q)
-            if "numba" in q.read_text(encoding="utf-8"):
-                todo.append(q)
-    return tuple(sorted(found))
-
+from zonoftc import jitcache
 
 #: The engine's kernel modules: this package.
 KERNEL_FILES = tuple(sorted(Path(__file__).resolve().parent.glob("*.py")))
@@ -68,7 +17,7 @@ KERNEL_FILES = tuple(sorted(Path(__file__).resolve().parent.glob("*.py")))
 
 def _kernel_sources_digest() -> str:
     """SHA-256 (16 hex digits) of the files the engine's kernels compile in
-    (:func:`compiled_sources` of :data:`KERNEL_FILES`).
+    (:func:`zonoftc.jitcache.compiled_sources` of :data:`KERNEL_FILES`).
 
     numba's cache checks only the source file of the function it compiles: a kernel of
     supervision.py, controller/switching.py or detection/acceleration.py inlined into
@@ -78,7 +27,7 @@ def _kernel_sources_digest() -> str:
     """
     root = Path(__file__).resolve().parents[len(__name__.split(".")) - 1]
     h = hashlib.sha256()
-    for p in compiled_sources(*KERNEL_FILES):
+    for p in jitcache.compiled_sources(*KERNEL_FILES):
         h.update(str(p.relative_to(root)).encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]
