@@ -7,6 +7,9 @@ version always runs first on a warming machine):
 
 - the default configuration's loop: ``zonoftc run scenarios/sim2_four_pairs.toml --out D
   --no-plots``, its ``realtime_factor`` (simulated s / loop wall s) from ``D/summary.json``;
+- the same loop's CPU time in a new process (``FastInputs.run`` over the chunks after a warm
+  run, ``time.process_time``: less sensitive to the other load of a shared machine), as
+  simulated seconds per CPU second;
 - the monitor: ``python benchmarks/bench_monitor.py`` of that version (four pairs, 5 s), its
   ``Monitor.step`` median rates, wall and CPU [kHz].
 
@@ -15,7 +18,7 @@ version's numba cache must be warm (run each once before: a compile is minutes, 
 
 Run: python benchmarks/bench_before_after.py --baseline SRC [--rounds 5]
 (SRC: the other version's ``src``; its ``benchmarks/bench_monitor.py`` next to it is used.
-``--smoke``: one round of this code alone on the smoke scenario and the monitor's smoke case.)
+``--smoke``: one round of this code alone on paper_sim1 and the monitor's smoke case.)
 """
 
 from __future__ import annotations
@@ -49,6 +52,29 @@ def loop_rate(src: Path, scenario: Path) -> float:
         return float(json.loads((Path(d) / "summary.json").read_text())["realtime_factor"])
 
 
+_LOOP_CPU = """
+import sys, time
+from zonoftc.scenario import load_scenario
+from zonoftc.sim import fast as F
+from zonoftc.sim.setup import prepare
+setup = prepare(load_scenario(sys.argv[1]))
+F.run_fast(setup)  # cache load
+fi = F.FastInputs(setup)
+fi.warm()
+t0 = time.process_time()
+for k0 in range(0, fi.steps, F.CHUNK):
+    fi.run(k0, min(k0 + F.CHUNK, fi.steps))
+print(fi.steps * setup.scenario.simulation.dt / (time.process_time() - t0))
+"""
+
+
+def loop_cpu_rate(src: Path, scenario: Path) -> float:
+    """Simulated s per CPU s of the compiled loop of SCENARIO with the sources ``src``."""
+    res = subprocess.run([sys.executable, "-c", _LOOP_CPU, str(scenario)], env=_env(src),
+                         check=True, capture_output=True, text=True)
+    return float(res.stdout.split()[-1])
+
+
 def monitor_rate(src: Path, smoke: bool) -> tuple[float, float]:
     """(wall, CPU) median rate [kHz] of ``Monitor.step`` from that version's bench_monitor.py."""
     script = src.parent / "benchmarks" / "bench_monitor.py"
@@ -70,14 +96,15 @@ def main(argv: list[str] | None = None) -> None:
     if args.baseline is not None and not args.smoke:
         versions["baseline"] = args.baseline.resolve()
     rounds = 1 if args.smoke else args.rounds
-    scenario = REPO / "scenarios" / ("smoke.toml" if args.smoke else "sim2_four_pairs.toml")
+    scenario = REPO / "scenarios" / ("paper_sim1.toml" if args.smoke else "sim2_four_pairs.toml")
     rates: dict[str, dict[str, list[float]]] = {
-        v: {"loop": [], "monitor wall": [], "monitor CPU": []} for v in versions}
+        v: {"loop": [], "loop CPU": [], "monitor wall": [], "monitor CPU": []} for v in versions}
     names = list(versions)
     for i in range(rounds):
         for v in (names if i % 2 == 0 else names[::-1]):
             src = versions[v]
             rates[v]["loop"].append(loop_rate(src, scenario))
+            rates[v]["loop CPU"].append(loop_cpu_rate(src, scenario))
             w, c = monitor_rate(src, args.smoke)
             rates[v]["monitor wall"].append(w)
             rates[v]["monitor CPU"].append(c)
@@ -89,7 +116,8 @@ def main(argv: list[str] | None = None) -> None:
     print("\n| measure | " + " | ".join(f"{v} (median)" for v in names)
           + (" | this code / baseline |" if len(names) == 2 else " |"))
     print("|---|" + "---:|" * (len(names) + (1 if len(names) == 2 else 0)))
-    for key, unit in (("loop", "x real time"), ("monitor wall", "kHz"), ("monitor CPU", "kHz")):
+    for key, unit in (("loop", "x real time"), ("loop CPU", "sim s / CPU s"),
+                      ("monitor wall", "kHz"), ("monitor CPU", "kHz")):
         meds = [statistics.median(rates[v][key]) for v in names]
         row = f"| {key} [{unit}] | " + " | ".join(f"{m:.1f}" for m in meds)
         if len(names) == 2:
