@@ -1,8 +1,9 @@
 """The online monitor: zonoftc's detector, isolation, switching and control law for a live loop.
 
 :class:`Monitor` runs, one sample per call, the very compiled kernels the simulation runs
-(:func:`zonoftc.sim.fast._decide` and :func:`zonoftc.sim.fast._observe`, through
-:func:`zonoftc.sim.fast._monitor_step`): the set observers of eq. (18), the tests 0 ∈ □R of
+(:func:`zonoftc.sim.kernels.decide._decide` and :func:`zonoftc.sim.kernels.decide._observe`, through
+:func:`zonoftc.sim.kernels.monitor._monitor_step`): the set observers of eq. (18), the
+tests 0 ∈ □R of
 eq. (19) with latching, the joint and kinematic tests, isolation, availability, the selection
 of eq. (20), the fail-safe supervision and stops, and the command of eqs. (21)-(22) with
 saturation. It sees only what a real controller sees: the four readings and the applied
@@ -36,7 +37,7 @@ its decisions exactly (``zonoftc diagnose``, tests/test_diagnose.py).
 Cost: the compiled step allocates nothing; the call builds one small immutable
 :class:`Decision` (tuples of Python scalars). benchmarks/bench_monitor.py measures the rate.
 The first call of a process compiles or loads the kernel from numba's disk cache
-(:mod:`zonoftc.sim.fast`); :meth:`Monitor.warm_up` does it ahead of a loop.
+(:mod:`zonoftc.sim.kernels.jit`); :meth:`Monitor.warm_up` does it ahead of a loop.
 
 A non-finite reading is handled by the controller's driver boundary, as in the simulation
 (``supervision.gate_readings``): NaN is a dropout — the sensor is excluded from
@@ -61,8 +62,11 @@ from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.scenario import Scenario
 from zonoftc.sensors import SENSORS
-from zonoftc.sim import fast as F
+from zonoftc.sim import build as B
+from zonoftc.sim import state as S
+from zonoftc.sim.kernels import monitor as MK
 from zonoftc.sim.setup import SimulationSetup, StopRecord, prepare, stop_message
+from zonoftc.sim.simd import LANES
 
 __all__ = ["MODES", "Decision", "Monitor", "Replay", "replay"]
 
@@ -160,8 +164,9 @@ class Monitor:
         self._dt = float(setup.scenario.simulation.dt)
         self._x_ref = np.ascontiguousarray(setup.x_ref, dtype=float)
         self._u_ref = np.ascontiguousarray(setup.u_ref, dtype=float)
-        # the monitor's kernel is the eight-lane one (F.kernels_at: one compile for any pairs)
-        self._ctrl = F.controller_data(setup, F.LANES)
+        # the monitor's kernel is the eight-lane one (kernels.lanes.kernels_at: one compile for
+        # any pairs)
+        self._ctrl = B.controller_data(setup, LANES)
         self._scr, self._out = self._buffers()
         self._ref_x = np.zeros((1, 4))  # a reference given to step()
         self._ref_u = np.zeros((1, 2))
@@ -172,11 +177,12 @@ class Monitor:
         self._tau_in = np.zeros(2)
         self.reset()
         self._st = self._struct(self._cst, self._scr, self._out, self._y_hold)
-        self._kernel = self._first_call  # then the compiled entry point (F.monitor_entry)
+        self._kernel = self._first_call  # then the compiled entry point (MK.monitor_entry)
         # the rows _decision reads (views: the kernel writes into them, reset() in place)
         out = self._out
-        self._rows = (out[7][0], self._cst[3], out[12][0], self._dropout, out[13][0],
-                      out[9], out[2][0], out[1][0], self._cst[5])
+        self._rows = (out.test_alarm[0], self._cst.latched, out.isolated[0], self._dropout,
+                      out.available[0], out.selected, out.x_hat[0], out.u[0],
+                      self._cst.istate)
 
     @classmethod
     def from_scenario(
@@ -258,16 +264,16 @@ class Monitor:
 
     def stop_record(self) -> StopRecord:
         """How the monitor tripped so far (:class:`zonoftc.sim.setup.StopRecord`)."""
-        st = self._cst[5]
-        return StopRecord(k=int(st[F._I_STOP_K]), code=int(st[F._I_STOP_CODE]),
-                          subject=int(st[F._I_STOP_SUBJ]), escalation_k=int(st[F._I_ESC_K]),
-                          escalation_code=int(st[F._I_ESC_CODE]),
-                          escalation_subject=int(st[F._I_ESC_SUBJ]), off_k=int(st[F._I_OFF_K]))
+        st = self._cst.istate
+        return StopRecord(k=int(st[S.I_STOP_K]), code=int(st[S.I_STOP_CODE]),
+                          subject=int(st[S.I_STOP_SUBJ]), escalation_k=int(st[S.I_ESC_K]),
+                          escalation_code=int(st[S.I_ESC_CODE]),
+                          escalation_subject=int(st[S.I_ESC_SUBJ]), off_k=int(st[S.I_OFF_K]))
 
     # ------------------------------------------------------------------ the loop
     def reset(self) -> None:
         """Back to sample 0: the initial sets, nothing latched or isolated, running."""
-        fresh = F.controller_state(self._setup, self._x0, F.LANES)
+        fresh = B.controller_state(self._setup, self._x0, LANES)
         if not hasattr(self, "_cst"):
             self._cst = fresh
         else:  # in place: the compiled struct holds these very arrays
@@ -283,28 +289,28 @@ class Monitor:
     def _first_call(self, k: int, use_ref: bool, st) -> int:
         """The step kernel through numba's dispatcher (it compiles or loads the code), after
         which :meth:`step` calls the compiled entry point directly."""
-        self._kernel = F.monitor_entry(st)  # compiles or loads, once a machine
-        return F._monitor_sample(k, use_ref, st)
+        self._kernel = MK.monitor_entry(st)  # compiles or loads, once a machine
+        return MK._monitor_sample(k, use_ref, st)
 
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the step kernel, on throwaway buffers: the
         monitor's state is not touched."""
-        st = self._struct(F.controller_state(self._setup, self._x0, F.LANES), *self._buffers(),
+        st = self._struct(B.controller_state(self._setup, self._x0, LANES), *self._buffers(),
                           self._y_hold.copy())
-        F.monitor_entry(st)  # compiles or loads, once a machine (fast.monitor_entry)
-        F._monitor_sample(0, False, st)
-        F._monitor_sample(0, True, st)
-        self._kernel = F.monitor_entry(self._st)
+        MK.monitor_entry(st)  # compiles or loads, once a machine (kernels.monitor.monitor_entry)
+        MK._monitor_sample(0, False, st)
+        MK._monitor_sample(0, True, st)
+        self._kernel = MK.monitor_entry(self._st)
 
     def _buffers(self) -> tuple[tuple, tuple]:
         """Scratch and one-row outputs of the step kernel (allocated once per monitor)."""
         P, T = len(self._pairs), len(self._test_names)
-        return F.control_scratch(self._ctrl, P, T), F.controller_outputs(1, P, T)
+        return B.control_scratch(self._ctrl, P, T), B.controller_outputs(1, P, T)
 
-    def _struct(self, cst, scr, out, y_hold) -> F.MonitorBuffers:
+    def _struct(self, cst, scr, out, y_hold) -> MK.MonitorBuffers:
         """The compiled struct of the step kernel over these buffers (fields in
-        :data:`zonoftc.sim.fast.MONITOR_FIELDS` order)."""
-        return F.MonitorBuffers(self._ctrl, cst, scr, out, self._x_ref, self._u_ref,
+        :data:`zonoftc.sim.kernels.monitor.MONITOR_FIELDS` order)."""
+        return MK.MonitorBuffers(self._ctrl, cst, scr, out, self._x_ref, self._u_ref,
                                 self._ref_x, self._ref_u, self._y_in, self._tau_in, self._y,
                                 y_hold, self._dropout)
 
@@ -377,7 +383,7 @@ class Monitor:
     def _decision(self, k: int) -> Decision:
         alarm, latched, iso, dropout, avail, selected, xh, u, istate = self._rows
         istate = istate.tolist()
-        seen = (istate[F._I_STOP_K], istate[F._I_ESC_K])
+        seen = (istate[S.I_STOP_K], istate[S.I_ESC_K])
         if seen != self._stop_seen:
             # the stop message, built once per trip (and once more on an escalation)
             rec = self.stop_record()
@@ -398,9 +404,24 @@ class Monitor:
             sel,
             tuple(xh[sel].tolist()) if sel >= 0 else None,
             tuple(u.tolist()),
-            MODES[istate[F._I_MODE]],
+            MODES[istate[S.I_MODE]],
             self._stop,
         )
+
+#: The arrays of a replay (:class:`Replay`, ``monitor_log.StreamReplay``) that are rows of
+#: the monitor's outputs (:class:`zonoftc.sim.state.Outputs`), by name; the flags first (one
+#: row per sample in a streamed replay), then the floats. ``latched`` (every test's latch, the
+#: state) and ``dropout`` come from the monitor's state.
+REPLAY_FLAGS = ("alarm", "latched", "isolated", "dropout", "available", "guard", "horizon",
+                "accel", "excluded")
+REPLAY_FLOATS = ("u_cmd", "command", "x_hat", "X_hat_lower", "X_hat_upper", "R_lower",
+                 "R_upper", "joint_R_lower", "joint_R_upper", "horizon_radius", "horizon_age")
+#: A replay's name of an output where it differs from the output's.
+REPLAY_OUTPUTS = {"alarm": "test_alarm", "command": "u"}
+#: The arrays of a :class:`Replay` copied from the outputs (``Replay`` has no ``excluded``).
+REPLAY_LOGGED = tuple(n for n in (*REPLAY_FLAGS, "selected", *REPLAY_FLOATS)
+                      if n not in ("latched", "dropout", "excluded"))
+
 
 @dataclass(frozen=True)
 class Replay:
@@ -490,7 +511,7 @@ def replay(monitor: Monitor, t, readings, torque, x_ref=None, u_ref=None) -> Rep
         x_ref = np.ascontiguousarray(x_ref, dtype=np.float64)
         u_ref = np.ascontiguousarray(u_ref, dtype=np.float64)
     P, T = len(monitor.pairs), len(monitor.test_names)
-    logs = F.controller_outputs(n, P, T)
+    logs = B.controller_outputs(n, P, T)
     lat = np.zeros((n, T), dtype=bool)
     drop = np.zeros((n, 4), dtype=bool)
     rows = monitor._out
@@ -505,19 +526,15 @@ def replay(monitor: Monitor, t, readings, torque, x_ref=None, u_ref=None) -> Rep
             monitor.step(y[k], prev, x_ref[k], u_ref[k])
         for full, row in zip(logs, rows, strict=True):
             full[k] = row[0]
-        lat[k] = monitor._cst[3]
+        lat[k] = monitor._cst.latched
         drop[k] = monitor._dropout
     wall = time.perf_counter() - start
-    (u_cmd, u, xh, xl, xu, rl, ru, alarm, _lat, selected, jl, ju, iso, avail, excl,
-     _tl, guard, horizon, horizon_radius, horizon_age, accel) = logs
+    decisions = {name: getattr(logs, REPLAY_OUTPUTS.get(name, name)) for name in REPLAY_LOGGED}
     stop = monitor.stop_record()
     sv.withdraw_contact_suspensions(  # a contact's suspensions were tentative
-        avail, lat[:, :P], iso | excl, monitor.setup.pair_sensor_idx,
+        decisions["available"], lat[:, :P], decisions["isolated"] | logs.excluded,
+        monitor.setup.pair_sensor_idx,
         sv.contact_sample(stop.code, stop.k, stop.escalation_code, stop.escalation_k),
         sv.TENTATIVE_SAMPLES, rows=k_first + np.arange(n))
-    return Replay(pairs=monitor.pairs, test_names=monitor.test_names, t=t, alarm=alarm,
-                  latched=lat, isolated=iso, dropout=drop, available=avail, selected=selected,
-                  x_hat=xh, X_hat_lower=xl, X_hat_upper=xu, R_lower=rl, R_upper=ru,
-                  joint_R_lower=jl, joint_R_upper=ju, u_cmd=u_cmd, command=u, guard=guard,
-                  horizon=horizon, horizon_radius=horizon_radius, horizon_age=horizon_age,
-                  accel=accel, stop=stop, wall_time_s=wall)
+    return Replay(pairs=monitor.pairs, test_names=monitor.test_names, t=t, latched=lat,
+                  dropout=drop, stop=stop, wall_time_s=wall, **decisions)
