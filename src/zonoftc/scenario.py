@@ -915,7 +915,9 @@ class Scenario:
         ConfigError
             Unknown key (full dotted name), missing required key, wrong type, invalid value.
         """
-        d = _table("scenario", d)
+        from zonoftc.joints.config import pairs_view
+
+        d = pairs_view(_table("scenario", d))  # [robot] model = "crs_a465", scheme = "pairs"
         _check_keys("", d, _TOP_KEYS, ("name", "simulation", "trajectory", "estimators"))
         faults_raw = d.get("faults", [])
         if isinstance(faults_raw, (str, bytes)) or not isinstance(faults_raw, (list, tuple)):

@@ -1,0 +1,73 @@
+"""``zonoftc run`` for an arm with n joints (the per-joint scheme): parse, call, print.
+
+:mod:`zonoftc.cli`'s ``run`` hands a scenario file here when it runs the per-joint scheme
+(:func:`arm_scenario_of`); the run writes ``summary.json``, ``timeseries.npz`` and the figures of
+:mod:`zonoftc.viz.joints` into OUT, then the completion marker.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from zonoftc.errors import ConfigError
+
+__all__ = ["arm_scenario_of", "print_arm_summary", "run_arm_file"]
+
+
+def arm_scenario_of(path: Path) -> Any:
+    """The :class:`~zonoftc.joints.config.ArmScenario` of ``path`` when the file runs the
+    per-joint scheme, else None (a 2-DOF scenario, or a file the 2-DOF loader reports)."""
+    from zonoftc.joints.config import is_arm_scenario, load_arm_scenario, read_toml
+
+    try:
+        data = read_toml(path)
+    except ConfigError:
+        return None  # the 2-DOF loader names the file's problem as it always did
+    try:
+        arm = is_arm_scenario(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    return load_arm_scenario(path) if arm else None
+
+
+def run_arm_file(scenario: Any, out: Path, plots: bool, quiet: bool,
+                 progress_bar: Callable[[str, bool], AbstractContextManager[Any]],
+                 refused: dict[str, bool]) -> dict[str, Any]:
+    """Run an ArmScenario into ``out``; ``refused`` maps options of the 2-DOF run that were
+    given to True (each is refused with one line: it has no meaning for this scheme)."""
+    from zonoftc.atomic import write_marker
+    from zonoftc.joints.run import arm_summary, run_arm, save_arm_run
+
+    for opt, given in refused.items():
+        if given:
+            raise ConfigError(f"{opt} is an option of the CRS A465's pair scheme; the per-joint "
+                              "scheme writes summary.json, timeseries.npz and its figures")
+    with progress_bar(scenario.name, quiet) as prog:
+        run = run_arm(scenario, progress=prog)
+    summary = arm_summary(run)
+    files = save_arm_run(run, out, summary)
+    if plots:
+        from zonoftc.viz.joints import save_joint_figures
+
+        files += save_joint_figures(run, out)
+    write_marker(out, files, kind="run")
+    return summary
+
+
+def print_arm_summary(summary: dict[str, Any], out: Path) -> None:
+    """One line: detections, isolations, stop, false alarms, tracking error, speed."""
+    det = {j: (f"{t:.3f} s" if t is not None else "none")
+           for j, t in summary["detections"].items()}
+    iso = {s: f"{t:.3f} s" for s, t in summary["isolations"].items()}
+    stop = f"{summary['stop_reason']} at {summary['stop_time']:.3f} s" if summary["stopped"] \
+        else "none"
+    typer.echo(
+        f"{summary['name']} ({summary['robot']}, {summary['joints']} joints): detections {det}; "
+        f"isolations {iso}; stop {stop}; false alarms {summary['false_alarms']}; max tracking "
+        f"error {max(summary['max_abs_tracking_error']):.3g} rad; loop "
+        f"{summary['realtime_factor']:.2f}x real time -> {out}")
