@@ -71,3 +71,24 @@ def print_arm_summary(summary: dict[str, Any], out: Path) -> None:
         f"isolations {iso}; stop {stop}; false alarms {summary['false_alarms']}; max tracking "
         f"error {max(summary['max_abs_tracking_error']):.3g} rad; loop "
         f"{summary['realtime_factor']:.2f}x real time -> {out}")
+
+
+def run_arm_campaign_file(target: str, out: Path, workers: int | None, scheduler: str | None,
+                          engine: str | None, no_safety: bool, quiet: bool) -> Any:
+    """Run the campaign file ``target`` into ``out`` when it is an arm campaign ([robot] or
+    scheme = "joints"; its summary), else None (a 2-DOF campaign)."""
+    from zonoftc.experiments.arm_campaign import (
+        campaign_file_is_arm,
+        load_arm_campaign,
+        run_arm_campaign,
+    )
+
+    if not campaign_file_is_arm(target):
+        return None
+    for opt, given in (("--scheduler", scheduler is not None), ("--engine", engine is not None),
+                       ("--no-safety", no_safety)):
+        if given:
+            raise ConfigError(f"{opt} is an option of the CRS A465's pair scheme; an arm "
+                              "campaign runs on a local pool (--workers)")
+    return run_arm_campaign(load_arm_campaign(target), out, workers=workers,
+                            progress=not quiet)

@@ -114,14 +114,21 @@ def register(app: typer.Typer) -> None:
                 raise ConfigError(f"--workers must be >= 1, got {workers}")
             if workers is not None and scheduler is not None:
                 raise ConfigError("--workers and --scheduler exclude each other")
-            config = load_campaign(target)
-            if engine is not None:
+            from zonoftc.cli_arms import run_arm_campaign_file
+
+            arm = run_arm_campaign_file(target, out, workers, scheduler, engine, no_safety, quiet)
+            if arm is not None:  # [robot] or scheme = "joints": the per-joint scheme
+                summary = arm
+            else:
+                config = load_campaign(target)
+            if arm is None and engine is not None:
                 config = config.with_engine(engine)
-            if no_safety:
+            if arm is None and no_safety:
                 config = config.with_safety(False)
-            summary = run_campaign(
-                config, out, workers=workers, scheduler=scheduler, progress=not quiet
-            )
+            if arm is None:
+                summary = run_campaign(
+                    config, out, workers=workers, scheduler=scheduler, progress=not quiet
+                )
         except (ZonoftcError, OSError) as exc:
             raise _error_exit(exc) from None
         except KeyboardInterrupt:
@@ -171,10 +178,12 @@ def register(app: typer.Typer) -> None:
         ] = False,
     ) -> None:
         """Write DIR/report.md and PNG plots from a campaign's results."""
+        from zonoftc.experiments.arm_report import arm_report, is_arm_store
         from zonoftc.experiments.report import report
 
         try:
-            path = report(directory, partial=partial)
+            arm = is_arm_store(directory)  # an arm campaign's store (scheme joints)
+            path = (arm_report if arm else report)(directory, partial=partial)
         except (ZonoftcError, OSError) as exc:
             raise _error_exit(exc) from None
         typer.echo(str(path))
