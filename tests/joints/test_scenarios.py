@@ -199,3 +199,26 @@ def test_each_shipped_scenario_loads_and_a_short_run_works(name):
     assert s["state_outside_sets"] == 0
     for f in short.faults:  # the frozen link encoder on a moving joint is isolated
         assert s["isolations"].get(f.sensor) is not None
+
+
+# -- the monitor --------------------------------------------------------------------------------
+
+def test_the_monitor_replays_a_run_exactly(faulty_run):
+    """Readings and applied torques of a run through ArmMonitor: the same events, the same
+    estimates, the same commands (the monitor and the loop compose the same steps)."""
+    from zonoftc.joints.monitor import ArmMonitor
+
+    res = faulty_run.result
+    mon = ArmMonitor.from_scenario(faulty_run.scenario)
+    events = []
+    held = np.zeros(7)
+    for k in range(len(res.t)):
+        d = mon.step(res.readings[k], held)
+        events.extend(d.events)
+        np.testing.assert_array_equal(d.q_hat, res.q_hat[k])
+        np.testing.assert_array_equal(d.command, res.tau[k])
+        held = res.tau[k]
+    assert tuple(events) == res.events and "S3L" in d.isolated
+    assert d.selected[2] == "S3M"
+    with pytest.raises(Exception, match=r"readings must be \(14,\)"):
+        mon.step(np.zeros(13), held)
