@@ -185,7 +185,8 @@ def test_the_shipped_fault_campaign_covers_every_sensor_kind_and_band():
     c = load_arm_campaign(SCENARIOS / "panda_faults.toml")
     grid = dict(c.grid)
     assert set(grid["fault_sensor"]) == set(c.sensors) and len(c.sensors) == 14
-    assert {k for k, _ in grid["fault"]} == {"outage", "bias", "drift"}
+    assert {f[0] for f in grid["fault"]} == {"outage", "bias", "drift", "scale", "noise",
+                                             "stuck", "intermittent", "dropout"}
     assert grid["fault_speed"] == ((0.0, 0.1), (0.2, 0.6), (0.8, 2.0))
     assert c.runs >= 2
     assert all(plan_arm_run(c, i).status == "planned" for i in range(0, c.planned_runs, 17))

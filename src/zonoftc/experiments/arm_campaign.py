@@ -31,11 +31,13 @@ Schema::
     [fault]
     sensors = ["S1L", "S4M", "none"]  # layout names, "all" (every sensor) or "none" (healthy);
                                 # one drawn per run
-    kind = "outage"             # outage | stuck | bias | drift
+    kind = "outage"             # a kind of the fault library (zonoftc.sensors)
     value = [0.005, 0.02]       # uniform (bias, stuck: rad; drift: rad/s)
     time = [0.5, 2.5]           # uniform, s, on the dt grid
     [grid]                      # optional lists, crossed
-    fault = [{ kind = "outage" }, { kind = "bias", value = 0.01 }]
+    fault = [{ kind = "outage" }, { kind = "bias", value = 0.01 },
+             { kind = "intermittent", period = 0.2, duty = 0.25 }]   # kind, value, period,
+                                # duty, size
     fault_speed = [[0.0, 0.1], [0.2, 0.6]]   # rad/s: t_f where the faulty joint's reference
                                 # speed is in the band
     fault_sensor = ["S1L", "S1M"]
@@ -65,7 +67,7 @@ import numpy as np
 
 from zonoftc.errors import ConfigError
 from zonoftc.joints.config import ArmScenario, is_arm_scenario, read_toml
-from zonoftc.joints.loop import FAULT_KINDS
+from zonoftc.joints.loop import FAULT_KINDS, JointFault
 
 __all__ = ["ArmCampaign", "ArmPlannedRun", "arm_columns", "arm_metrics", "is_arm_campaign",
            "campaign_file_is_arm", "execute_arm_run", "load_arm_campaign", "plan_arm_run",
@@ -241,8 +243,8 @@ class ArmCampaign:
         if kind not in FAULT_KINDS:
             raise ConfigError(f"fault.kind must be one of {list(FAULT_KINDS)}, got {kind!r}")
         value = _range("fault.value", fd["value"]) if "value" in fd else None
-        if kind != "outage" and value is None and "fault" not in in_grid:
-            raise ConfigError(f"fault.value: a {kind!r} fault needs a value range")
+        if "fault" not in in_grid:  # the library's checks of the kind and value
+            JointFault("S1L", kind, 0.0, None if value is None else value[0])
         ftime = _range("fault.time", fd["time"]) if "time" in fd else None
         faulty = any(s != "none" for s in sensors + dict(grid).get("fault_sensor", ()))
         if faulty and ftime is None:
@@ -289,16 +291,18 @@ def _sensor(key: str, v: Any, names: tuple[str, ...]) -> str:
     return str(v)
 
 
-def _grid_fault(key: str, v: Any) -> tuple[str, float | None]:
+def _grid_fault(key: str, v: Any) -> tuple[str, float | None, tuple[tuple[str, Any], ...]]:
+    """(kind, value, the other keys of the fault: period, duty, size) of a grid entry."""
     t = _table(key, v)
-    _keys(key, t, ("kind", "value"))
+    _keys(key, t, ("kind", "value", "period", "duty", "size"))
     kind = t.get("kind")
     if kind not in FAULT_KINDS:
         raise ConfigError(f"{key}.kind must be one of {list(FAULT_KINDS)}, got {kind!r}")
     value = _num(f"{key}.value", t["value"]) if "value" in t else None
-    if (kind == "outage") != (value is None):
-        raise ConfigError(f"{key}: an outage has no value, the other kinds need one")
-    return str(kind), value
+    extra = tuple((k, _num(f"{key}.{k}", t[k])) for k in ("period", "duty", "size") if k in t)
+    # the library checks the rest (a value where the kind needs one, period with duty, ...)
+    JointFault("S1L", str(kind), 0.0, value, **dict(extra))
+    return str(kind), value, extra
 
 
 def load_arm_campaign(path: str | Path) -> ArmCampaign:
@@ -349,12 +353,12 @@ def plan_arm_run(config: ArmCampaign, run_id: int) -> ArmPlannedRun:
     seed = int(rng.integers(0, 2**31 - 1))
     sensor = point.get("fault_sensor") or config.fault_sensors[
         int(rng.integers(len(config.fault_sensors)))]
-    kind, value = config.fault_kind, None
+    kind, value, extra = config.fault_kind, None, ()
     if config.fault_value is not None:
         value = float(rng.uniform(*config.fault_value))
     if "fault" in point:
-        kind, value = point["fault"]
-    if kind == "outage":
+        kind, value, extra = point["fault"]
+    if kind in ("outage", "dropout", "intermittent") and "fault" not in point:
         value = None
     healthy = sensor == "none"
     joint = int(sensor[1:-1]) - 1 if not healthy else None
@@ -386,7 +390,7 @@ def plan_arm_run(config: ArmCampaign, run_id: int) -> ArmPlannedRun:
             else:
                 t_f = round(round(float(rng.uniform(*config.fault_time)) / config.dt)
                             * config.dt, 12)
-            fault: dict[str, Any] = {"sensor": sensor, "kind": kind, "time": t_f}
+            fault: dict[str, Any] = {"sensor": sensor, "kind": kind, "time": t_f, **dict(extra)}
             if value is not None:
                 fault["value"] = value
             faults.append(fault)
@@ -449,6 +453,7 @@ def arm_metrics(summary: Mapping[str, Any], scenario: ArmScenario) -> dict[str, 
     (single faults): no stop and the faulty joint's error after the fault <= TRACKING_KEPT.
     """
     from zonoftc.experiments.metrics import RUNAWAY_ERROR, RUNAWAY_SPEED_RATIO
+    from zonoftc.joints.run import fault_onsets
 
     s = scenario.setup()
     robot, lay = s.robot, s.layout
@@ -483,11 +488,12 @@ def arm_metrics(summary: Mapping[str, Any], scenario: ArmScenario) -> dict[str, 
         after_v = summary["max_abs_tracking_error_after_fault"]
         after = float(np.max(after_v))
         fj = float(after_v[j])
-        _, qd_ref, _ = s.reference.at(fault.time)
+        t_f = fault_onsets(scenario)[fault.sensor]
+        _, qd_ref, _ = s.reference.at(t_f)
         row.update(detected=int(det is not None),
-                   detection_delay=None if det is None else det - fault.time,
+                   detection_delay=None if det is None else det - t_f,
                    isolated=int(iso is not None),
-                   isolation_delay=None if iso is None else iso - fault.time,
+                   isolation_delay=None if iso is None else iso - t_f,
                    max_error_after_fault=after, faulty_joint_error_after_fault=fj,
                    kept_tracking=int(not summary["stopped"] and fj <= TRACKING_KEPT),
                    speed_at_fault=float(abs(qd_ref[j])))

@@ -41,9 +41,15 @@ schema of :mod:`zonoftc.scenario`, unchanged (:func:`pairs_view`). Schema::
     zeta = 1.0
     [[faults]]                          # zero or more, at most one per sensor
     sensor = "S4L"                      # a name of the layout
-    kind = "outage"                     # outage | stuck | bias | drift
+    kind = "outage"                     # the library's kinds (zonoftc.sensors): outage | bias |
+                                        # drift | scale | noise | intermittent | stuck | spike |
+                                        # dropout
     time = 1.0                          # s, 0 <= time < duration
-    value = 0.01                        # rad (stuck, bias) or rad/s (drift)
+    value = 0.01                        # rad (stuck, bias, noise), rad/s (drift), relative (scale)
+    windows = [[1.0, 1.2]]              # intermittent / dropout: (start, end] windows, or
+    period = 0.5                        #   period and duty from time on (intermittent)
+    duty = 0.2
+    times = [1.0, 2.5]                  # spike: its times; size: the miscount in counts
 
 Bad input raises :class:`~zonoftc.errors.ConfigError` with one line naming it: a robot file
 that does not parse, a joint without two sensors, two sensors of one kind on a joint, a sensor
@@ -87,7 +93,7 @@ _SIMULATION = ("duration", "dt", "seed", "substeps", "initial_state", "plant",
                "initial_speed_bound")
 _TRAJECTORY = ("kind", "amplitude", "angular_frequency", "phase", "offset")
 _ESTIMATORS = ("scheme", "isolation_window", "max_generators", "pairs")
-_FAULT = ("sensor", "kind", "time", "value")
+_FAULT = ("sensor", "kind", "time", "value", "windows", "period", "duty", "times", "size")
 _KIND_KEYS = ("resolution", "noise")
 
 
@@ -291,10 +297,18 @@ class ArmScenario:
                 raise ConfigError(f"faults[{i}].sensor = {f.sensor!r}: already has a fault "
                                   f"(faults[{seen[f.sensor]}]); at most one per sensor")
             seen[f.sensor] = i
-            if f.time >= self.duration:
+            if f.time is not None and f.time >= self.duration:
                 raise ConfigError(f"faults[{i}].time = {f.time} s must be < simulation.duration "
                                   f"= {self.duration} s")
-        order = sorted(self.faults, key=lambda f: setup.layout.index(f.sensor))
+        expanded = []
+        for i, f in enumerate(self.faults):
+            try:
+                g = f.expanded(self.duration)
+                g.check_horizon(self.duration, self.dt, f"faults[{i}]")
+            except ConfigError as exc:
+                raise ConfigError(str(exc).replace("fault.", f"faults[{i}].")) from exc
+            expanded.append(g)
+        order = sorted(expanded, key=lambda f: setup.layout.index(f.sensor))
         object.__setattr__(self, "faults", tuple(order))
         object.__setattr__(self, "_setup", setup)
 
@@ -438,12 +452,7 @@ class ArmScenario:
                                    "stiffness_tolerance": self.stiffness_tolerance}
         for code, res, noise in self.kinds:
             sensors[code] = {"resolution": res, "noise": noise}
-        faults = []
-        for f in self.faults:
-            fd: dict[str, Any] = {"sensor": f.sensor, "kind": f.kind, "time": f.time}
-            if f.value is not None:
-                fd["value"] = f.value
-            faults.append(fd)
+        faults = [f.to_dict() for f in self.faults]
         return {
             "name": self.name, "description": self.description, "robot": robot,
             "sensors": sensors,
@@ -473,12 +482,19 @@ class ArmScenario:
 def _fault(i: int, d: Any) -> JointFault:
     key = f"faults[{i}]"
     d = _table(key, d)
-    _keys(key, d, _FAULT, ("sensor", "kind", "time"))
-    value = _number(f"{key}.value", d["value"]) if "value" in d else None
+    _keys(key, d, _FAULT, ("sensor", "kind"))
+    if "time" not in d and "windows" not in d and "times" not in d:
+        raise ConfigError(f"missing required key '{key}.time'")
     kind = _string(f"{key}.kind", d["kind"], FAULT_KINDS)
+    extra = {k: d[k] for k in ("windows", "period", "duty", "times", "size") if k in d}
+    for k in ("windows", "times"):
+        if k in extra and isinstance(extra[k], list):
+            extra[k] = tuple(tuple(w) if isinstance(w, list) else w for w in extra[k])
     try:
         return JointFault(_string(f"{key}.sensor", d["sensor"]), kind,
-                          _number(f"{key}.time", d["time"]), value)
+                          _number(f"{key}.time", d["time"]) if "time" in d else None,
+                          _number(f"{key}.value", d["value"]) if "value" in d else None,
+                          **extra)
     except ConfigError as exc:
         raise ConfigError(str(exc).replace("fault.", f"{key}.")) from exc
 

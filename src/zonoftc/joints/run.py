@@ -134,8 +134,13 @@ def sets_hold(centers: np.ndarray, generators: np.ndarray, points: np.ndarray) -
 
 
 def fault_onsets(scenario: ArmScenario) -> dict[str, float]:
-    """Fault time per faulty sensor name."""
-    return {f.sensor: float(f.time) for f in scenario.faults}
+    """Onset per faulty sensor name [s]: the fault's time, else its first window's start or
+    its first spike (a sensor counts as faulty from its onset on: docs/assumptions.md)."""
+    out = {}
+    for f in scenario.faults:
+        t = f.time if f.time is not None else (f.windows[0][0] if f.windows else f.times[0])
+        out[f.sensor] = float(t)
+    return out
 
 
 def _joint_of_event(layout: SensorLayout, e: Any) -> int | None:
@@ -219,7 +224,7 @@ def arm_summary(run: ArmRun) -> dict[str, Any]:
         "rng_seed": None if res.seed is None else [int(res.seed[0]), list(res.seed[1])],
         "plant": sc.plant,
         "initial_state": sc.initial_state,
-        "faults": [f for f in sc.to_dict()["faults"]],
+        "faults": sc.to_dict()["faults"],
         "detections": detections,
         "isolations": isolations,
         "switches": [[e.t, e.subject, e.detail] for e in res.events if e.kind == "switch"],
