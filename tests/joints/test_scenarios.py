@@ -203,13 +203,22 @@ def test_each_shipped_scenario_loads_and_a_short_run_works(name):
 
 # -- the monitor --------------------------------------------------------------------------------
 
-def test_the_monitor_replays_a_run_exactly(faulty_run):
+@pytest.mark.parametrize("dropout", [False, True])
+def test_the_monitor_replays_a_run_exactly(faulty_run, dropout):
     """Readings and applied torques of a run through ArmMonitor: the same events, the same
-    estimates, the same commands (the monitor and the loop compose the same steps)."""
+    estimates, the same commands (the monitor and the loop compose the same steps); also with
+    a reading of no value (a dropout of S5M, NaN)."""
     from zonoftc.joints.monitor import ArmMonitor
 
-    res = faulty_run.result
-    mon = ArmMonitor.from_scenario(faulty_run.scenario)
+    run = faulty_run
+    if dropout:
+        sc = faulty_run.scenario
+        extra = ArmScenario.from_dict({**sc.to_dict(), "faults": [
+            *sc.to_dict()["faults"], {"sensor": "S5M", "kind": "dropout", "time": 0.15}]})
+        run = run_arm(extra)
+        assert "S5M" in arm_summary(run)["isolations"]
+    res = run.result
+    mon = ArmMonitor.from_scenario(run.scenario)
     events = []
     held = np.zeros(7)
     for k in range(len(res.t)):

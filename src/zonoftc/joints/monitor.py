@@ -3,7 +3,9 @@ with n joints (``step(readings (2n,), torque (n,))``).
 
 :class:`ArmMonitor` composes the pieces the closed loop of :func:`zonoftc.joints.simulate`
 composes, in its order: the compensated readings (motor side minus the nominal deflection of
-the torque held over the last sample), the observer bank's step over the last sample with the
+the torque held over the last sample; a reading that is not finite replaced by the sensor's
+last finite one for the observers, and isolated by the scheme's reading test), the observer
+bank's step over the last sample with the
 sensors not isolated, the scheme's decisions, per joint the selected sensor's estimate and the
 computed torque to apply over the next sample. It sees only readings and torques::
 
@@ -111,6 +113,7 @@ class ArmMonitor:
         n = self.layout.n
         self._stopped = False
         self._zero = np.zeros(n)
+        self._last = np.zeros(len(self.layout))
 
     def step(self, readings: Any, torque: Any) -> ArmDecision:
         """Decide sample k from its readings (S,) and the torque (n,) held over the last sample;
@@ -127,6 +130,9 @@ class ArmMonitor:
         if self._stopped:
             return self._decision(t, (), self._zero, self._zero, self._zero)
         yc = lay.compensate(y, tau)
+        # as the loop: a reading of no value (NaN) or an invalid one (inf) never reaches an
+        # observer (the scheme's reading test isolates its sensor); it is fed the last finite one
+        self._last = np.where(np.isfinite(yc), yc, self._last)
         events: list[JointEvent] = []
         if self._bank is None:
             b = self.initial_speed_bound
@@ -135,7 +141,7 @@ class ArmMonitor:
         else:
             assert self._state is not None
             try:
-                self._bank, ok, a_bound = self.bank.step(self._bank, tau, yc,
+                self._bank, ok, a_bound = self.bank.step(self._bank, tau, self._last,
                                                          ~self._state.isolated)
             except NonFiniteError:
                 self._state = replace(self._state, stop="no acceleration bound")
