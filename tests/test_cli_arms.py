@@ -190,3 +190,29 @@ def test_the_shipped_fault_campaign_covers_every_sensor_kind_and_band():
     assert grid["fault_speed"] == ((0.0, 0.1), (0.2, 0.6), (0.8, 2.0))
     assert c.runs >= 2
     assert all(plan_arm_run(c, i).status == "planned" for i in range(0, c.planned_runs, 17))
+
+
+def test_export_log_and_diagnose_replay_the_run(tmp_path):
+    sc = _write(tmp_path, faults='[[faults]]\nsensor = "S6M"\nkind = "bias"\ntime = 0.08\n'
+                'value = 2e-3\n')
+    log = tmp_path / "log.csv"
+    res = runner.invoke(app, ["run", str(sc), "--out", str(tmp_path / "run"), "--no-plots",
+                              "-q", "--export-log", str(log)])
+    assert res.exit_code == 0, res.output
+    run = json.loads((tmp_path / "run" / "summary.json").read_text())
+    res = runner.invoke(app, ["diagnose", str(log), "--scenario", str(sc), "--out",
+                              str(tmp_path / "diag")])
+    assert res.exit_code == 0, res.output
+    diag = json.loads((tmp_path / "diag" / "summary.json").read_text())
+    assert diag["events"] == run["events"] and "S6M" in diag["isolations"]
+    assert {p.name for p in (tmp_path / "diag").iterdir()} >= {"events.csv", "decisions.npz",
+                                                                 "complete.json"}
+    lines = log.read_text().splitlines()
+    cells = lines[5].split(",")
+    cells[3] = "abc"
+    lines[5] = ",".join(cells)
+    log.write_text("\n".join(lines) + "\n")
+    res = runner.invoke(app, ["diagnose", str(log), "--scenario", str(sc), "--out",
+                              str(tmp_path / "d2")])
+    assert res.exit_code == 2
+    assert "row 5 (line 6), column S2L: 'abc' is not a number" in _error_line(res)

@@ -257,10 +257,11 @@ def run(
 
         arm = arm_scenario_of(scenario)  # [robot] or scheme = "joints": the per-joint scheme
         if arm is not None:
-            opts = {"--export-log": export_log is not None, "--export-bag": export_bag is not None,
-                    "--log-every": log_every is not None, "--stream": stream,
-                    "--params": params is not None, "--memory-limit": memory_limit is not None}
-            print_arm_summary(run_arm_file(arm, out, not no_plots, quiet, progress_bar, opts), out)
+            opts = {"--export-bag": export_bag is not None, "--log-every": log_every is not None,
+                    "--stream": stream, "--params": params is not None,
+                    "--memory-limit": memory_limit is not None}
+            print_arm_summary(run_arm_file(arm, out, not no_plots, quiet, progress_bar, opts,
+                                           export_log), out)
             return
         summary = _run_one(scenario, out, not no_plots, engine, quiet, params_path=params,
                            export_log=export_log, log_every=log_every, stream=stream,

@@ -16,7 +16,8 @@ import typer
 
 from zonoftc.errors import ConfigError
 
-__all__ = ["arm_scenario_of", "print_arm_summary", "run_arm_file"]
+__all__ = ["arm_scenario_of", "diagnose_arm", "print_arm_summary", "run_arm_campaign_file",
+           "run_arm_file"]
 
 
 def arm_scenario_of(path: Path) -> Any:
@@ -37,9 +38,10 @@ def arm_scenario_of(path: Path) -> Any:
 
 def run_arm_file(scenario: Any, out: Path, plots: bool, quiet: bool,
                  progress_bar: Callable[[str, bool], AbstractContextManager[Any]],
-                 refused: dict[str, bool]) -> dict[str, Any]:
+                 refused: dict[str, bool], export_log: Path | None = None) -> dict[str, Any]:
     """Run an ArmScenario into ``out``; ``refused`` maps options of the 2-DOF run that were
-    given to True (each is refused with one line: it has no meaning for this scheme)."""
+    given to True (each is refused with one line: it has no meaning for this scheme);
+    ``export_log``: also write the run's log for ``zonoftc diagnose`` (CSV)."""
     from zonoftc.atomic import write_marker
     from zonoftc.joints.run import arm_summary, run_arm, save_arm_run
 
@@ -56,6 +58,12 @@ def run_arm_file(scenario: Any, out: Path, plots: bool, quiet: bool,
 
         files += save_joint_figures(run, out)
     write_marker(out, files, kind="run")
+    if export_log is not None:
+        from zonoftc.joints.diagnose import write_arm_log
+
+        if export_log.suffix.lower() != ".csv":
+            raise ConfigError(f"--export-log {export_log}: an arm's log is a .csv file")
+        write_arm_log(run.result, scenario.setup().layout, export_log)
     return summary
 
 
@@ -92,3 +100,20 @@ def run_arm_campaign_file(target: str, out: Path, workers: int | None, scheduler
                               "campaign runs on a local pool (--workers)")
     return run_arm_campaign(load_arm_campaign(target), out, workers=workers,
                             progress=not quiet)
+
+
+def diagnose_arm(log: Path, scenario: Any, out: Path, refused: bool) -> None:
+    """Replay an arm's log through its scenario's monitor into ``out`` and print one line."""
+    from zonoftc.joints.diagnose import replay_arm_log
+
+    if refused:
+        raise ConfigError("--map and --params are the CRS A465's pair scheme's; an arm's log is "
+                          "a CSV of its layout's sensors and torques")
+    rep = replay_arm_log(log, scenario)
+    lay = scenario.setup().layout
+    rep.save(out, lay)
+    s = rep.summary(lay)
+    stop = f"{s['stop_reason']} at {s['stop_time']:.3f} s" if s["stopped"] else "none"
+    iso = {k: f"{v:.3f} s" for k, v in s["isolations"].items()}
+    typer.echo(f"{s['steps']} samples at {s['dt'] * 1e3:g} ms: isolations {iso}; switches "
+               f"{len(s['switches'])}; stop {stop} -> {out}")

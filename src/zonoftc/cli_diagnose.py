@@ -30,6 +30,9 @@ log's period, initial sets from its first samples); the terminal and summary.jso
 was assumed. With --scenario: its pairs, noise bounds, dt and tables (its faults ignored).
 DIR receives events.csv, summary.json, decisions.npz, residual_R<i>.png, switching.png and
 complete.json. A bad log or map exits with code 2 and one line naming it.
+With a --scenario of an arm with n joints ([robot], scheme = "joints"), LOG is a CSV with t,
+the layout's sensors and tau1 .. taun (`zonoftc run ARM.toml --export-log FILE` writes one);
+DIR receives events.csv, summary.json, decisions.npz and complete.json.
 """
 
 
@@ -78,6 +81,12 @@ def register(app: typer.Typer) -> None:
             from zonoftc.robot.params import CRS_A465, ManipulatorParams
             from zonoftc.scenario import load_scenario
 
+            from zonoftc.cli_arms import arm_scenario_of, diagnose_arm
+
+            arm = arm_scenario_of(scenario) if scenario is not None else None
+            if arm is not None:  # an arm with n joints: its monitor replays the log
+                diagnose_arm(log, arm, out, map_ is not None or params is not None)
+                return
             sc = load_scenario(scenario) if scenario is not None else None
             lm = load_map(map_) if map_ is not None else None
             p = CRS_A465 if params is None else ManipulatorParams.from_toml(params)
