@@ -165,8 +165,12 @@ def test_the_figures_show_seven_joints_without_overlap(faulty_run, tmp_path):
     import matplotlib
 
     matplotlib.use("Agg")
-    from zonoftc.viz.joints import figure_decisions, figure_sensors, figure_tracking, \
-        save_joint_figures
+    from zonoftc.viz.joints import (
+        figure_decisions,
+        figure_sensors,
+        figure_tracking,
+        save_joint_figures,
+    )
 
     for make in (figure_tracking, figure_sensors, figure_decisions):
         fig = make(faulty_run)

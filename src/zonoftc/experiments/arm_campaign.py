@@ -69,9 +69,18 @@ from zonoftc.errors import ConfigError
 from zonoftc.joints.config import ArmScenario, is_arm_scenario, read_toml
 from zonoftc.joints.loop import FAULT_KINDS, JointFault
 
-__all__ = ["ArmCampaign", "ArmPlannedRun", "arm_columns", "arm_metrics", "is_arm_campaign",
-           "campaign_file_is_arm", "execute_arm_run", "load_arm_campaign", "plan_arm_run",
-           "run_arm_campaign"]
+__all__ = [
+    "ArmCampaign",
+    "ArmPlannedRun",
+    "arm_columns",
+    "arm_metrics",
+    "campaign_file_is_arm",
+    "execute_arm_run",
+    "is_arm_campaign",
+    "load_arm_campaign",
+    "plan_arm_run",
+    "run_arm_campaign",
+]
 
 _TOP = ("name", "description", "runs", "seed", "duration", "dt", "max_redraws", "robot",
         "sensors", "estimators", "sample", "fault", "grid", "scenario")

@@ -78,8 +78,10 @@ def _worst(faulty: list[dict[str, Any]]) -> list[str]:
 
     out = []
     for r in sorted(faulty, key=key, reverse=True)[:8]:
-        d = "not detected" if not r["detected"] else f"detected after {1e3 * r['detection_delay']:.1f} ms"
-        i = "not isolated" if not r["isolated"] else f"isolated after {1e3 * r['isolation_delay']:.1f} ms"
+        d = ("not detected" if not r["detected"]
+             else f"detected after {1e3 * r['detection_delay']:.1f} ms")
+        i = ("not isolated" if not r["isolated"]
+             else f"isolated after {1e3 * r['isolation_delay']:.1f} ms")
         stop = f", stop ({r['stop_reason']})" if r["stopped"] else ""
         out.append(f"- run {r['run_id']}: {r['fault_kind']} on {r['fault_sensor']} at "
                    f"{r['fault_time']:.3f} s, joint speed {r['speed_at_fault']:.3f} rad/s: {d}, "
@@ -189,8 +191,8 @@ def arm_report(out_dir: str | Path, *, partial: bool = False) -> Path:
         lines.append("- no completed runs")
     plots: list[str] = []
     if faulty:
-        lines += ["", "## Detection per cell", ""] + _cells(config, faulty)
-        lines += ["", "## Worst runs (longest or missing detection)", ""] + _worst(faulty)
+        lines += ["", "## Detection per cell", "", *_cells(config, faulty)]
+        lines += ["", "## Worst runs (longest or missing detection)", "", *_worst(faulty)]
         plots = _plot(out, faulty)
     if plots:
         lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in plots]

@@ -126,7 +126,7 @@ class ArmReplay:
                 first.setdefault(j, e.t)
         stop = [e for e in self.events if e.kind == "stop"]
         dt = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
-        return {"steps": int(len(self.t)), "dt": dt, "sensors": list(self.sensors),
+        return {"steps": len(self.t), "dt": dt, "sensors": list(self.sensors),
                 "detections": first,
                 "isolations": {e.subject: e.t for e in self.events if e.kind == "isolation"},
                 "switches": [[e.t, e.subject, e.detail] for e in self.events

@@ -91,7 +91,7 @@ def run_arm(scenario: ArmScenario, *, progress: Callable[[int, int], None] | Non
         ``default_rng(SeedSequence(scenario.seed))`` (recorded in the result).
     """
     s = scenario.setup()
-    total = int(round(scenario.duration / scenario.dt)) + 1
+    total = round(scenario.duration / scenario.dt) + 1
     count = [0]
 
     def tick() -> None:
@@ -219,7 +219,7 @@ def arm_summary(run: ArmRun) -> dict[str, Any]:
         "sensors": list(lay.names),
         "duration": sc.duration,
         "dt": sc.dt,
-        "steps": int(len(res.t)),
+        "steps": len(res.t),
         "seed": sc.seed,
         "rng_seed": None if res.seed is None else [int(res.seed[0]), list(res.seed[1])],
         "plant": sc.plant,
