@@ -498,6 +498,9 @@ def report(out_dir: str | Path, *, partial: bool = False) -> Path:
     runs = read_runs(out)
     manifest = read_manifest(out)
     config = read_config(out)
+    if config.get("scheme") == "joints":  # an arm campaign's store
+        raise ConfigError(f"{out}: an arm campaign (scheme joints): its report is "
+                          "zonoftc.experiments.arm_report.arm_report (zonoftc report picks it)")
     rows = runs.as_dicts()
     dt = float(config.get("dt", 0.001))
     counts: dict[str, int] = {}
