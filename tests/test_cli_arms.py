@@ -179,6 +179,11 @@ def test_campaign_store_and_report(tmp_path):
     assert "robot panda (7 joints), scheme joints" in text
     assert "runs with a false alarm" in text and "**0 of 4**" in text
     assert "## Detection per cell" in text and "runaways" in text
+    from zonoftc.errors import ConfigError
+    from zonoftc.experiments.report import report
+
+    with pytest.raises(ConfigError, match="an arm campaign"):
+        report(out)
 
 
 def test_the_shipped_fault_campaign_covers_every_sensor_kind_and_band():
