@@ -6,8 +6,9 @@ layout by name (``S1L``, ``S1M``, ... [rad], the raw readings; an empty cell or 
 reading of no value), and ``tau1`` .. ``taun`` [N m], row k the torque applied over
 ``[t_k, t_k+1)`` (0 after a stop). Columns may come in any order; the times must be on the
 scenario's sample grid (within 10 % of dt). :func:`replay_arm_log` feeds row k's readings and row
-k-1's torque to :class:`~zonoftc.joints.monitor.ArmMonitor`, the order of the closed loop, so
-the replay of a run's own log gives the run's events exactly.
+k-1's torque to :class:`~zonoftc.joints.monitor.JointMonitor`, the order of the closed loop, so
+the replay of a run's own log gives the scheme's events of the run (the fail-safe layer's own
+stops, speed and position limits, are the controller's and not in a log's replay).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from zonoftc.errors import ConfigError
 from zonoftc.joints.config import ArmScenario
 from zonoftc.joints.layout import SensorLayout
 from zonoftc.joints.loop import JointRunResult
-from zonoftc.joints.monitor import ArmMonitor
+from zonoftc.joints.monitor import JointMonitor
 from zonoftc.joints.scheme import JointEvent
 
 __all__ = ["ArmReplay", "read_arm_log", "replay_arm_log", "write_arm_log"]
@@ -105,13 +106,12 @@ def read_arm_log(path: str | Path, layout: SensorLayout,
 @dataclass(frozen=True, eq=False)
 class ArmReplay:
     """What the monitor decided over a log: t (N,), selected (N, n) sensor indices, isolated
-    (N, S) bool, command, q_hat, qd_hat (N, n), events, stop, wall time [s]."""
+    (N, S) bool, q_hat, qd_hat (N, n), events, stop, wall time [s]."""
 
     sensors: tuple[str, ...]
     t: np.ndarray
     selected: np.ndarray
     isolated: np.ndarray
-    command: np.ndarray
     q_hat: np.ndarray
     qd_hat: np.ndarray
     events: tuple[JointEvent, ...]
@@ -148,8 +148,7 @@ class ArmReplay:
             w.writerow([f"{e.t:.6f}", e.kind, e.subject, e.detail])
         write_text(d / "events.csv", buf.getvalue())
         write_text(d / "summary.json", json.dumps(self.summary(layout), indent=2) + "\n")
-        arrays = {k: getattr(self, k) for k in ("t", "selected", "isolated", "command", "q_hat",
-                                                "qd_hat")}
+        arrays = {k: getattr(self, k) for k in ("t", "selected", "isolated", "q_hat", "qd_hat")}
         atomic_write(d / "decisions.npz", lambda fh: np.savez(fh, **arrays))
         files = ["events.csv", "summary.json", "decisions.npz"]
         write_marker(d, files, kind="diagnose")
@@ -157,31 +156,32 @@ class ArmReplay:
 
 
 def replay_arm_log(path: str | Path, scenario: ArmScenario) -> ArmReplay:
-    """Replay a log through the scenario's monitor (its layout, reference, options)."""
-    mon = ArmMonitor.from_scenario(scenario)
-    lay = mon.layout
-    t, y, tau = read_arm_log(path, lay, mon.dt)
+    """Replay a log through the per-joint monitor with the scenario's layout and options."""
+    s = scenario.setup()
+    qd0 = None if scenario.initial_state == "rest" else s.reference.at(0.0)[1]
+    mon = JointMonitor(s.robot, s.layout, dt=scenario.dt, qd0=qd0,
+                       initial_speed_bound=scenario.initial_speed_bound,
+                       observer=scenario.observer_options(), scheme=scenario.scheme_options())
+    lay = s.layout
+    t, y, tau = read_arm_log(path, lay, scenario.dt)
     N, n = len(t), lay.n
     sel = np.zeros((N, n), dtype=np.int64)
     iso = np.zeros((N, len(lay)), dtype=np.bool_)
-    cmd, qh, qdh = (np.full((N, n), np.nan) for _ in range(3))
+    qh, qdh = np.full((N, n), np.nan), np.full((N, n), np.nan)
     events: list[JointEvent] = []
     stop = ""
     t0 = time.perf_counter()
     held = np.zeros(n)
+    cut = N
     for k in range(N):
         d = mon.step(y[k], held)
         events.extend(d.events)
-        sel[k] = [lay.index(s) for s in d.selected]
-        iso[k] = [s in d.isolated for s in lay.names]
-        cmd[k], qh[k], qdh[k] = d.command, d.q_hat, d.qd_hat
+        sel[k], iso[k], qh[k], qdh[k] = d.selected, d.isolated, d.q_hat, d.qd_hat
         held = tau[k]
         if d.stop:
             stop = d.stop
             cut = k + 1
             break
-    else:
-        cut = N
     wall = time.perf_counter() - t0
-    return ArmReplay(lay.names, t[:cut], sel[:cut], iso[:cut], cmd[:cut], qh[:cut], qdh[:cut],
+    return ArmReplay(lay.names, t[:cut], sel[:cut], iso[:cut], qh[:cut], qdh[:cut],
                      tuple(events), stop, wall)

@@ -1,168 +1,154 @@
-"""The online monitor of the per-joint scheme: one sample per call, for a live loop on an arm
-with n joints (``step(readings (2n,), torque (n,))``).
+"""A per-sample monitor of the per-joint scheme for an n-joint arm, fed by a real controller.
 
-:class:`ArmMonitor` composes the pieces the closed loop of :func:`zonoftc.joints.simulate`
-composes, in its order: the compensated readings (motor side minus the nominal deflection of
-the torque held over the last sample; a reading that is not finite replaced by the sensor's
-last finite one for the observers, and isolated by the scheme's reading test), the observer
-bank's step over the last sample with the
-sensors not isolated, the scheme's decisions, per joint the selected sensor's estimate and the
-computed torque to apply over the next sample. It sees only readings and torques::
-
-    from zonoftc.joints.config import load_arm_scenario
-    from zonoftc.joints.monitor import ArmMonitor
-
-    mon = ArmMonitor.from_scenario(load_arm_scenario("scenarios/panda_healthy.toml"))
-    tau = np.zeros(7)                       # nothing applied before the first sample
-    while running:                          # every T = mon.dt seconds
-        d = mon.step(read_encoders(), tau)  # (14,) readings in layout order, the torque held
-        tau = d.command
-        if d.stop:
-            engage_brakes()
-
-``torque`` is the torque that was applied over the previous sample (the last call's command);
-at the first call it is the torque the readings were taken under (zero at rest). Replaying a
-simulation's readings and applied torques gives its events exactly (tests/joints).
+``JointMonitor(robot, layout).step(readings, torque)`` takes one sample's readings (S,) = (2n,)
+and the torque (n,) held over the sample that ends at them (the torque the controller applied
+at the previous sample; zeros at the first), and returns the scheme's decisions: the events of
+the sample (``alarm``, ``isolation``, ``switch``, ``contact``, ``stop``), the isolated sensors,
+the selected sensor of each joint and its estimate. The observers and the tests run in the
+compiled step of the loop (:func:`zonoftc.joints.compiled.observe_quiet`); a sample at which
+anything is decided is run by the readable scheme (:meth:`JointScheme.decide`), as in
+:func:`zonoftc.joints.simulate`. After a stop the monitor decides nothing more (the arm is
+powered off) and returns the stop.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
-from typing import Any, NamedTuple
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
-from zonoftc.errors import DimensionError, NonFiniteError
-from zonoftc.joints.config import ArmScenario
-from zonoftc.joints.control import ComputedTorque, SineReference
+from zonoftc.errors import ConfigError, DimensionError, NonFiniteError
+from zonoftc.joints.compiled import commit_quiet, observe_quiet
 from zonoftc.joints.layout import SensorLayout
 from zonoftc.joints.observer import BankState, JointObserverBank, ObserverOptions
-from zonoftc.joints.scheme import JointEvent, JointScheme, SchemeOptions, SchemeState
+from zonoftc.joints.scheme import ROUNDING, JointEvent, JointScheme, SchemeOptions
+from zonoftc.robots.base import Robot
 
-__all__ = ["ArmDecision", "ArmMonitor"]
+__all__ = ["JointMonitor", "MonitorOutput"]
 
 
-class ArmDecision(NamedTuple):
-    """One sample's outcome: time t [s]; command (n,) the torque to apply now [N m] (zeros
-    after a stop); q_hat, qd_hat (n,) the estimates used; selected (n,) the sensor name per
-    joint; isolated the names isolated so far; events of this sample; stop ("" running)."""
+@dataclass(frozen=True, eq=False)
+class MonitorOutput:
+    """One sample's decisions: k, t [s]; events; isolated (S,) bool; selected (n,) sensor
+    index per joint; q_hat, qd_hat (n,) the selected sensors' estimates (NaN after a stop);
+    stop ("" while running)."""
 
+    k: int
     t: float
-    command: np.ndarray
+    events: tuple[JointEvent, ...]
+    isolated: np.ndarray
+    selected: np.ndarray
     q_hat: np.ndarray
     qd_hat: np.ndarray
-    selected: tuple[str, ...]
-    isolated: tuple[str, ...]
-    events: tuple[JointEvent, ...]
     stop: str
 
 
-class ArmMonitor:
-    """Detection, isolation, selection and computed torque for one arm, sample by sample.
+class JointMonitor:
+    """The per-joint scheme on streamed samples (see the module docstring).
 
     Parameters
     ----------
-    layout : SensorLayout
-    reference : SineReference (the trajectory the control law tracks)
-    control : ComputedTorque, optional. observer, scheme : the algorithm options.
-    qd0 : (n,) the a-priori joint speed at the first sample (default 0, at rest);
-    initial_speed_bound : its bound |qd(0) - qd0| [rad/s].
+    robot, layout : the arm and its sensors. dt : sample time [s].
+    qd0 : (n,) the speed at the first sample [rad/s] (default 0), known to within
+        ``initial_speed_bound`` [rad/s].
+    observer, scheme : the options (defaults as :func:`zonoftc.joints.simulate`'s).
+    engine : ``"compiled"`` (default) or ``"python"`` (every sample by the readable scheme).
     """
 
-    def __init__(self, layout: SensorLayout, reference: SineReference, *,
-                 control: ComputedTorque | None = None, observer: ObserverOptions | None = None,
-                 scheme: SchemeOptions | None = None, qd0: Any = None,
-                 initial_speed_bound: float = 0.05) -> None:
-        robot = layout.robot
-        self.layout = layout
-        self.reference = reference
-        self.options = ObserverOptions() if observer is None else observer
-        self.bank = JointObserverBank(robot, layout.sensors, self.options)
+    def __init__(self, robot: Robot, layout: SensorLayout, *, dt: float = 1e-3, qd0: Any = None,
+                 initial_speed_bound: float = 0.05, observer: ObserverOptions | None = None,
+                 scheme: SchemeOptions | None = None, engine: str = "compiled") -> None:
+        if layout.robot is not robot:
+            raise ConfigError("the layout was made for another robot")
+        if engine not in ("compiled", "python"):
+            raise ConfigError(f"engine must be 'compiled' or 'python', got {engine!r}")
+        obs = ObserverOptions(dt=dt) if observer is None else observer
+        if obs.dt != dt:
+            raise ConfigError(f"observer.dt {obs.dt} differs from dt {dt}")
+        self.robot, self.layout, self.dt, self.engine = robot, layout, float(dt), engine
+        self.bank = JointObserverBank(robot, layout.sensors, obs)
         self.scheme = JointScheme(layout, SchemeOptions() if scheme is None else scheme)
-        self.control = ComputedTorque(robot) if control is None else control
-        self.qd0 = np.zeros(robot.n) if qd0 is None else np.asarray(qd0, dtype=np.float64)
-        if self.qd0.shape != (robot.n,):
-            raise DimensionError(f"qd0 must be ({robot.n},), got {self.qd0.shape}")
-        self.initial_speed_bound = float(initial_speed_bound)
-        self.reset()
+        n = robot.n
+        self._qd0 = np.zeros(n) if qd0 is None else np.asarray(qd0, dtype=np.float64)
+        if self._qd0.shape != (n,):
+            raise DimensionError(f"qd0 must be ({n},), got {self._qd0.shape}")
+        self._v0 = float(initial_speed_bound)
+        self.k = 0
+        self._bs: BankState | None = None
+        self._st = None
+        self._last = np.zeros(len(layout))
+        o = obs
+        tau_r = np.ascontiguousarray(np.broadcast_to(robot.friction_bound, (n,)), np.float64)
+        self._bank_args = (self.bank._W, self.bank._joint, self.bank._V, tau_r,
+                           float(o.apriori_inflation), float(o.apriori_floor),
+                           int(o.apriori_iterations))
+        self._scheme_args = (self.scheme._pair, int(self.scheme.options.isolation_window),
+                             int(self.scheme.options.tentative_samples), ROUNDING)
+        S, g = len(layout), o.max_generators
+        self._scratch = (np.empty(S, dtype=np.bool_), np.empty((S, 2)), np.empty((S, 2, g)),
+                         np.empty(S, dtype=np.int64), np.empty(S, dtype=np.bool_),
+                         np.empty(n), np.empty(n), np.empty(n, dtype=np.int64))
 
-    @classmethod
-    def from_scenario(cls, scenario: ArmScenario) -> ArmMonitor:
-        """The monitor of a scenario (its layout, reference, control and options; the initial
-        speed of its ``initial_state``)."""
-        s = scenario.setup()
-        qd0 = None if scenario.initial_state == "rest" else s.reference.at(0.0)[1]
-        return cls(s.layout, s.reference, control=scenario.control(),
-                   observer=scenario.observer_options(), scheme=scenario.scheme_options(),
-                   qd0=qd0, initial_speed_bound=scenario.initial_speed_bound)
-
-    @property
-    def dt(self) -> float:
-        return self.options.dt
-
-    @property
-    def k(self) -> int:
-        """The next sample's index."""
-        return self._k
-
-    def reset(self) -> None:
-        """Back to before the first sample."""
-        self._k = 0
-        self._bank: BankState | None = None
-        self._state: SchemeState | None = None
-        n = self.layout.n
-        self._stopped = False
-        self._zero = np.zeros(n)
-        self._last = np.zeros(len(self.layout))
-
-    def step(self, readings: Any, torque: Any) -> ArmDecision:
-        """Decide sample k from its readings (S,) and the torque (n,) held over the last sample;
-        returns the command for the next sample."""
-        lay = self.layout
+    def step(self, readings: Any, torque: Any) -> MonitorOutput:
+        """One sample: readings (S,) [rad] (NaN: no reading), torque (n,) [N m] held over the
+        sample that ends at them. Returns the sample's :class:`MonitorOutput`."""
+        lay, n = self.layout, self.robot.n
         y = np.asarray(readings, dtype=np.float64)
         tau = np.asarray(torque, dtype=np.float64)
-        if y.shape != (len(lay),) or tau.shape != (lay.n,):
-            raise DimensionError(f"readings must be ({len(lay)},) and torque ({lay.n},), got "
-                                 f"{y.shape}, {tau.shape}")
-        k = self._k
-        t = k * self.dt
-        self._k += 1
-        if self._stopped:
-            return self._decision(t, (), self._zero, self._zero, self._zero)
-        yc = lay.compensate(y, tau)
-        # as the loop: a reading of no value (NaN) or an invalid one (inf) never reaches an
-        # observer (the scheme's reading test isolates its sensor); it is fed the last finite one
-        self._last = np.where(np.isfinite(yc), yc, self._last)
+        if y.shape != (len(lay),):
+            raise DimensionError(f"readings must be ({len(lay)},), got {y.shape}")
+        if tau.shape != (n,) or not np.all(np.isfinite(tau)):
+            raise DimensionError(f"torque must be ({n},) finite, got {tau.tolist()}")
+        k, t = self.k, self.k * self.dt
+        self.k += 1
         events: list[JointEvent] = []
-        if self._bank is None:
-            b = self.initial_speed_bound
-            self._bank = self.bank.initial_state(yc, self.qd0 - b, self.qd0 + b)
-            self._state = self.scheme.initial_state(yc)
-        else:
-            assert self._state is not None
-            try:
-                self._bank, ok, a_bound = self.bank.step(self._bank, tau, self._last,
-                                                         ~self._state.isolated)
-            except NonFiniteError:
-                self._state = replace(self._state, stop="no acceleration bound")
-                self._stopped = True
-                ev = (JointEvent(t, "stop", "no acceleration bound"),)
-                return self._decision(t, ev, self._zero, self._zero, self._zero)
-            self._state, ev = self.scheme.decide(self._state, yc, ok, a_bound, self.dt, k, t)
-            events.extend(ev)
-        if self._state.stop:
-            self._stopped = True
-            return self._decision(t, tuple(events), self._zero, self._zero, self._zero)
-        sel = self._state.selected
-        q_hat, qd_hat = self._bank.centers[sel, 0], self._bank.centers[sel, 1]
-        command = self.control.torque(q_hat, qd_hat, *self.reference.at(t))
-        return self._decision(t, tuple(events), command, q_hat, qd_hat)
+        yc = lay.compensate(y, tau)
+        if self._st is not None and self._st.stop:
+            return self._output(k, t, events)
+        if self._bs is None:
+            if not np.all(np.isfinite(yc)):
+                raise NonFiniteError("the first sample needs every reading")
+            self._bs = self.bank.initial_state(yc, self._qd0 - self._v0, self._qd0 + self._v0)
+            self._st = self.scheme.initial_state(yc)
+            self._last = yc.copy()
+            return self._output(k, t, events)
+        if self.engine == "compiled" and self._quiet(k, yc, tau):
+            return self._output(k, t, events)
+        self._last = np.where(np.isfinite(yc), yc, self._last)
+        try:
+            self._bs, ok, a_bound = self.bank.step(self._bs, tau, self._last,
+                                                   ~self._st.isolated, guess=self._st.a_prev)
+        except NonFiniteError:
+            self._st = replace(self._st, stop="no acceleration bound")
+            events.append(JointEvent(t, "stop", "no acceleration bound"))
+            return self._output(k, t, events)
+        self._st, ev = self.scheme.decide(self._st, yc, ok, a_bound, self.dt, k, t)
+        events.extend(ev)
+        return self._output(k, t, events)
 
-    def _decision(self, t: float, events: tuple[JointEvent, ...], command: np.ndarray,
-                  q_hat: np.ndarray, qd_hat: np.ndarray) -> ArmDecision:
-        names = self.layout.names
-        st = self._state
-        sel = () if st is None else tuple(names[i] for i in st.selected)
-        iso = () if st is None else tuple(names[i] for i in np.flatnonzero(st.isolated))
-        return ArmDecision(t, command.copy(), q_hat.copy(), qd_hat.copy(), sel, iso, events,
-                           "" if st is None else st.stop)
+    def _quiet(self, k: int, yc: np.ndarray, tau: np.ndarray) -> bool:
+        st, bs = self._st, self._bs
+        state = tuple(np.array(a) for a in (st.isolated, st.selected, st.alarm_since, st.y_prev,
+                                            st.a_prev, st.isolated_at, st.confirmed))
+        c, G, ng = np.array(bs.centers), np.array(bs.generators), np.array(bs.counts)
+        use, c2, G2, ng2, ok, a_lo, a_hi, alarm_new = self._scratch
+        last = np.array(self._last)
+        if not observe_quiet(k, self.dt, np.ascontiguousarray(yc), np.ascontiguousarray(tau),
+                             self.bank._args, self._bank_args, self._scheme_args, state, c, G,
+                             ng, last, use, c2, G2, ng2, ok, a_lo, a_hi, alarm_new):
+            return False
+        commit_quiet(yc, state, c, G, ng, c2, G2, ng2, a_lo, a_hi, alarm_new)
+        self._last = last
+        self._bs = BankState(c, G, ng)
+        self._st = replace(st, alarm_since=state[2], y_prev=state[3], a_prev=state[4])
+        return True
+
+    def _output(self, k: int, t: float, events: list[JointEvent]) -> MonitorOutput:
+        st, bs = self._st, self._bs
+        sel = st.selected
+        stopped = bool(st.stop)
+        nan = np.full(self.robot.n, np.nan)
+        return MonitorOutput(k, t, tuple(events), st.isolated.copy(), sel.copy(),
+                             nan if stopped else bs.centers[sel, 0].copy(),
+                             nan if stopped else bs.centers[sel, 1].copy(), st.stop)

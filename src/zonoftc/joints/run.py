@@ -18,8 +18,9 @@ count were made from readings and torques only. Definitions (docs/assumptions.md
   ``state_in_set_fraction`` = 1 - that over the checks (needs the sets logged);
 - tracking error ``e = q - q_ref`` per joint over the run (``tracking_rmse``,
   ``max_abs_tracking_error``) and from the first fault on (``..._after_fault``), up to the
-  stop's sample;
-- ``joint_limit_hits``: joints whose angle left ``[q_min, q_max]`` (an end stop hit).
+  stop's sample (after it the arm brakes, then the power is off);
+- ``joint_limit_hits``: joints whose angle left ``[q_min, q_max]`` or that reached a hard stop
+  (an end stop hit).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +36,6 @@ import numpy as np
 
 from zonoftc.atomic import atomic_write, clear_marker, make_dir, write_text
 from zonoftc.joints.config import ArmScenario
-from zonoftc.joints.control import ComputedTorque
 from zonoftc.joints.layout import SensorLayout
 from zonoftc.joints.loop import JointRunResult, simulate
 from zonoftc.sets.zonotope import PLANAR_ATOL, PLANAR_RTOL
@@ -44,22 +44,8 @@ __all__ = ["ARRAYS", "ArmRun", "arm_summary", "fault_onsets", "run_arm", "save_a
            "sets_hold"]
 
 #: The arrays of timeseries.npz (centers and generators when the sets were logged).
-ARRAYS = ("t", "q", "qd", "q_ref", "q_hat", "qd_hat", "tau", "readings", "selected", "centers",
-          "generators")
-
-
-@dataclass(frozen=True)
-class _CountingTorque(ComputedTorque):
-    """Computed torque that reports each sample it computes (the loop's progress): the loop
-    calls ``torque`` once per sample before the stop."""
-
-    on_sample: Callable[[], None] | None = field(default=None, compare=False)
-
-    def torque(self, *args: np.ndarray) -> np.ndarray:
-        tau = super().torque(*args)
-        if self.on_sample is not None:
-            self.on_sample()
-        return tau
+ARRAYS = ("t", "q", "qd", "q_ref", "q_hat", "qd_hat", "tau", "readings", "selected", "mode",
+          "a_lo", "a_hi", "centers", "generators")
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,32 +71,21 @@ def run_arm(scenario: ArmScenario, *, progress: Callable[[int, int], None] | Non
     ----------
     scenario : ArmScenario
     progress : callable (done, total), optional
-        Called every 100 samples and at the end.
+        The loop's progress (:func:`zonoftc.joints.simulate`'s).
     log_sets : keep every sensor's set (for the figures and ``state_outside_sets``).
     rng : the generator of noise and true stiffness; default
         ``default_rng(SeedSequence(scenario.seed))`` (recorded in the result).
     """
     s = scenario.setup()
-    total = round(scenario.duration / scenario.dt) + 1
-    count = [0]
-
-    def tick() -> None:
-        count[0] += 1
-        if progress is not None and count[0] % 100 == 0:
-            progress(count[0], total)
-
-    control = _CountingTorque(s.robot, scenario.omega, scenario.zeta, on_sample=tick)
     gen = rng if rng is not None else np.random.default_rng(np.random.SeedSequence(scenario.seed))
     t0 = time.perf_counter()
     result = simulate(s.robot, s.layout, s.reference, scenario.faults, scenario.duration, gen,
                       from_rest=scenario.initial_state == "rest", dt=scenario.dt,
-                      control=control, observer=scenario.observer_options(),
+                      control=scenario.control(), observer=scenario.observer_options(),
                       scheme=scenario.scheme_options(), substeps=scenario.substeps,
                       plant=scenario.plant, initial_speed_bound=scenario.initial_speed_bound,
-                      log_sets=log_sets)
+                      log_sets=log_sets, progress=progress)
     wall = time.perf_counter() - t0
-    if progress is not None:
-        progress(total, total)
     return ArmRun(scenario, result, wall)
 
 
@@ -185,8 +160,11 @@ def arm_summary(run: ArmRun) -> dict[str, Any]:
             false_alarms += 1
     isolations = {e.subject: e.t for e in res.events if e.kind == "isolation"}
     stop = res.events_of("stop")
-    # the stop's sample has no control: the error is taken over the controlled samples
+    # the error is taken while the scheme runs the arm (up to the stop; after it the arm
+    # brakes along the brake's reference, then the power is off)
     ctrl = np.isfinite(res.q_hat).all(axis=1)
+    if res.stop_k >= 0:
+        ctrl &= np.arange(len(res.t)) < res.stop_k
     e = (res.q - res.q_ref)[ctrl]
     t_ctrl = res.t[ctrl]
     t_first = min(onset.values()) if onset else None
@@ -194,8 +172,10 @@ def arm_summary(run: ArmRun) -> dict[str, Any]:
     if t_first is not None:
         m = t_ctrl > t_first
         after = np.abs(e[m]).max(axis=0).tolist() if m.any() else [0.0] * robot.n
+    at_limit = res.at_limit if res.at_limit is not None else np.zeros(res.q.shape, bool)
     hits = [int(j) + 1 for j in range(robot.n)
-            if np.any(res.q[:, j] < robot.q_min[j]) or np.any(res.q[:, j] > robot.q_max[j])]
+            if np.any(res.q[:, j] < robot.q_min[j]) or np.any(res.q[:, j] > robot.q_max[j])
+            or np.any(at_limit[:, j])]
     outside, checks = None, None
     if res.centers is not None:
         outside, checks = 0, 0
@@ -230,6 +210,7 @@ def arm_summary(run: ArmRun) -> dict[str, Any]:
         "switches": [[e.t, e.subject, e.detail] for e in res.events if e.kind == "switch"],
         "stopped": bool(res.stop),
         "stop_time": stop[0].t if stop else None,
+        "stop_category": None if res.stop_k < 0 else res.stop_category,
         "stop_reason": res.stop or None,
         "false_alarms": false_alarms,
         "tracking_rmse": (np.sqrt((e**2).mean(axis=0)).tolist() if len(e)
