@@ -232,3 +232,20 @@ def test_the_monitor_replays_a_run(faulty_run, dropout):
         held = res.tau[k]
     assert tuple(events) == res.events
     assert d.isolated[s.layout.index("S3L")] and s.layout.names[d.selected[2]] == "S3M"
+
+
+def test_a_stopped_run_checks_the_sets_only_while_the_observers_run():
+    """A drifting motor-side encoder the scheme cannot isolate: the joint stops; the sets are
+    checked up to power-off (and the true state was in them there)."""
+    sc = ArmScenario.from_dict(_panda(simulation={"initial_state": "reference", "seed": 2,
+                                                  "duration": 0.4},
+                                      faults=[{"sensor": "S3M", "kind": "drift", "time": 0.1,
+                                               "value": 0.1}]))
+    run = run_arm(sc)
+    s = arm_summary(run)
+    assert s["stopped"] and "joint 3" in s["stop_reason"]
+    res = run.result
+    powered = int((res.mode != 2).sum())
+    assert powered < len(res.t)
+    assert s["state_outside_sets"] == 0
+    assert 0 < s["state_checks"] <= 14 * powered

@@ -14,7 +14,8 @@ count were made from readings and torques only. Definitions (docs/assumptions.md
 - ``detections``: per joint with a faulty sensor, the first alarm of that joint at or after
   the fault (None: not detected); ``isolations``: per sensor, the time of its isolation;
 - ``state_outside_sets``: samples where the true (q_j, qd_j) lies outside the set of a sensor
-  of joint j that is healthy and not isolated (exact planar membership), and
+  of joint j that is healthy and not isolated (exact planar membership), up to power-off (after
+  it the observers no longer run), and
   ``state_in_set_fraction`` = 1 - that over the checks (needs the sets logged);
 - tracking error ``e = q - q_ref`` per joint over the run (``tracking_rmse``,
   ``max_abs_tracking_error``) and from the first fault on (``..._after_fault``), up to the
@@ -187,6 +188,10 @@ def arm_summary(run: ArmRun) -> dict[str, Any]:
                 m &= res.t <= onset[lay.names[i]] + 1e-12
             if i in iso_at:
                 m &= res.t < iso_at[i] - 1e-12
+            # while the observers run: not after power-off (the sets are no longer updated)
+            m &= np.isfinite(res.centers[:, i]).all(axis=1)
+            if res.mode is not None:
+                m &= res.mode != 2
             pts = np.stack([res.q[:, j], res.qd[:, j]], axis=1)[m]
             ok = sets_hold(res.centers[m, i], res.generators[m, i], pts)
             outside += int((~ok).sum())
