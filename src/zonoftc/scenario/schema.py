@@ -16,6 +16,7 @@ from typing import Any
 
 from zonoftc.controller.reference import SineTrajectory, startup_time
 from zonoftc.errors import ConfigError
+from zonoftc.joints.config import pairs_view
 from zonoftc.robot.params import CRS_A465, ManipulatorParams
 from zonoftc.scenario.readers import _check_keys, _number, _numbers, _string, _table
 from zonoftc.scenario.sections import (
@@ -216,7 +217,7 @@ class Scenario:
         ConfigError
             Unknown key (full dotted name), missing required key, wrong type, invalid value.
         """
-        d = _table("scenario", d)
+        d = pairs_view(_table("scenario", d))  # [robot] model = "crs_a465", scheme = "pairs"
         _check_keys("", d, _TOP_KEYS,
                     ("name", *(sec.key for sec in SECTIONS if sec.required)))
         faults_raw = d.get("faults", [])
