@@ -168,7 +168,7 @@ ControllerState = namedtuple("ControllerState", _fields("""
     a_hi
 """))
 
-#: The observer bank's scratch (fast._bank_workspace), (rows, lanes) each.
+#: The observer bank's scratch (build._bank_workspace), (rows, lanes) each.
 BankWorkspace = namedtuple("BankWorkspace", _fields("""
     live     # (1, lanes) the lane steps
     m        # (1, lanes) its generators
