@@ -249,6 +249,17 @@ def test_no_product_module_is_named_like_a_test():
     assert not named_like_tests, f"product modules named like tests: {named_like_tests}"
 
 
+def test_no_two_test_modules_share_a_basename():
+    # the tests are not packages: pytest imports each module under its basename (rootdir
+    # "rootdir/conftest" mode), so a second test_monitor.py in another folder is an import
+    # error at collection when both run in one session
+    seen: dict[str, list[str]] = {}
+    for p in sorted((ROOT / "tests").rglob("test_*.py")):
+        seen.setdefault(p.name, []).append(str(p.relative_to(ROOT)))
+    shared = {name: paths for name, paths in seen.items() if len(paths) > 1}
+    assert not shared, f"test modules sharing a basename: {shared}"
+
+
 # -- (d) the README is a manual, and proves its test command ------------------------------------
 
 

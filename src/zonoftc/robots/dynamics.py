@@ -6,7 +6,7 @@ for compiled loops that cannot call Pinocchio: ``tau = M(q) qdd + h(q, qd)`` wit
 ``h = C(q, qd) qd + g(q) + f_v qd`` and the armature on M's diagonal, as
 :class:`~zonoftc.robots.Robot`. M is assembled by composite rigid bodies (Walker & Orin
 1982) in the base frame, and ``qdd = M^-1 (tau - h)`` is solved by Cholesky. Tested
-against Pinocchio (and the CRS A465's eq. (3)) in tests/robots/test_dynamics.py.
+against Pinocchio (and the CRS A465's eq. (3)) in tests/robots/test_chain_dynamics.py.
 
 Arguments are the chain arrays of :meth:`zonoftc.robots.enclosure.QddEnclosure.args`:
 ``R0 (n, 3, 3), p0 (n, 3), axis (n, 3), mass (n,), lever (n, 3), inertia (n, 3, 3),
