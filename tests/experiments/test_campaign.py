@@ -54,6 +54,16 @@ BASE: dict[str, Any] = {
     "estimators": {"pairs": ["S1H-S2E", "S1E-S2E"]},
 }
 
+def test_a_campaign_naming_the_crs_a465_and_the_pair_scheme_is_the_same_campaign():
+    named = cfg(robot={"model": "crs_a465"},
+                estimators={"pairs": ["S1H-S2E", "S1E-S2E"], "scheme": "pairs"})
+    assert named == cfg()
+    with pytest.raises(ConfigError, match="per-joint scheme"):  # an arm campaign's file
+        cfg(robot={"model": "panda"}, estimators={})
+    with pytest.raises(ConfigError, match="estimators.pairs is the pair scheme's"):
+        cfg(estimators={"pairs": ["S1H-S2E"], "scheme": "joints"})
+
+
 # Volatile columns: they differ between two executions of the same run.
 VOLATILE = {"wall_time", "sim_wall_time"}
 

@@ -67,6 +67,7 @@ from typing import Any
 import numpy as np
 
 from zonoftc.errors import ConfigError
+from zonoftc.joints.config import pairs_view
 
 __all__ = [
     "FAULT_KINDS",
@@ -219,7 +220,7 @@ class CampaignConfig:
             Unknown key, missing field, wrong type or inconsistent values; the message names the
             dotted key.
         """
-        d = _table("campaign", d)
+        d = pairs_view(_table("campaign", d))  # [robot] model = "crs_a465", scheme = "pairs"
         _check_keys("", d, _TOP_KEYS)
         for req in ("name", "runs", "seed", "duration", "fault", "estimators"):
             if req not in d:
